@@ -1,0 +1,1 @@
+"""Calibration of sensors and model constants from measured data."""
