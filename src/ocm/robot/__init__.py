@@ -1,0 +1,1 @@
+"""Continuum manipulator: kinematics, statics, FK/IK."""
