@@ -1,0 +1,330 @@
+"""The per-layer OCM model: axial force F_A(eps, P) (eqs. 1, 5-9) and bending moment
+F_B(phi, s) (eqs. 10-21).
+
+All N layers deform alike (the paper's uniform-deformation assumption), so the
+actuator's potential is N times that of one layer of height h = l/N. The end rings
+keep their shape; the free inner coordinates of a layer, the middle-ring radius ``r``
+and the mid-node radius ``rho``, either minimise the potential at fixed h with the
+pressure work included (``inner="relaxed"``, the default), or follow the documented
+kinematic path with diagonals and middle half-edges inextensible
+(``inner="prescribed"``; then F is exactly affine in P).
+
+Signs (docs/model.md): ``F_A = -dPi/dl`` is the axial force the actuator exerts on its
+end plates, push positive; equivalently the compressive load it carries in
+equilibrium. ``M = dPi/dphi`` is the bending moment it carries at bending angle phi.
+Inputs broadcast; outputs are arrays of the broadcast shape.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+
+from ocm.design import Design
+from ocm.energy import evaluate, reference
+from ocm.errors import ConvergenceError, RangeError
+from ocm.layer import LayerGeometry
+
+INNER_MODES = ("relaxed", "prescribed")
+P_MIN = -101_325.0  # Pa: no gauge pressure below absolute vacuum
+
+
+def _check_finite(name: str, value) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if not np.all(np.isfinite(arr)):
+        raise RangeError(f"{name} must be finite; got {arr[~np.isfinite(arr)].ravel()[:3]} (NaN or inf)")
+    return arr
+
+
+@dataclass(frozen=True)
+class AxialState:
+    """Equilibrium of the inner nodes at given strain and pressure (whole actuator, SI)."""
+
+    strain: np.ndarray
+    pressure: np.ndarray
+    force: np.ndarray  # F_A (N), push positive
+    dforce_dl: np.ndarray  # dF_A/dl along the equilibrium path (N/m)
+    energy: np.ndarray  # Pi of the whole actuator (J)
+    volume: np.ndarray  # chamber volume of the whole actuator (m^3)
+    area: np.ndarray  # effective area dV/dl along the equilibrium path (m^2)
+    r: np.ndarray  # middle-ring radius (m)
+    rho: np.ndarray  # mid-node radius (m)
+    iterations: int
+
+
+@dataclass(frozen=True)
+class BendState:
+    """A bent actuator (whole actuator, SI); see docs/model.md "Bending"."""
+
+    phi: np.ndarray  # bending angle of the whole OCM (rad)
+    s: np.ndarray  # backbone (axis arc) length (m)
+    h: np.ndarray  # layer chord height (m)
+    delta_l: np.ndarray  # ring offset at lateral distance R (m), eq. 11's delta l
+    radius: np.ndarray  # radius of curvature of the axis (m), eq. 14
+    moment: np.ndarray  # M = dPi/dphi at fixed h (N m), eq. 20
+    dmoment_dphi: np.ndarray  # (N m / rad)
+    volume_change: np.ndarray  # V(phi) - V(0) at the same h (m^3), Fig. 3B
+    energy: np.ndarray  # Pi of the whole actuator (J)
+
+
+class Actuator:
+    """Forward model of one OCM design."""
+
+    def __init__(self, design: Design, inner: str = "relaxed", tol: float = 1e-12, max_iter: int = 60):
+        if inner not in INNER_MODES:
+            raise RangeError(f"inner = {inner!r}: must be one of {INNER_MODES}")
+        self.design = design
+        self.inner = inner
+        self.geometry = LayerGeometry(design)
+        self.tol = tol * design.k_b_N_per_m * design.L_m  # absolute tolerance on dPi/dq (N)
+        self.max_iter = max_iter
+
+    # --- reference --------------------------------------------------------------------
+    @cached_property
+    def rest_radii(self) -> tuple[float, float]:
+        """(r0, rho0): the manufactured shape at l0 (kinematic path point at h0)."""
+        r, rho = self.geometry.prescribed_radii(self.design.h0)
+        return float(r), float(rho)
+
+    @cached_property
+    def reference(self):
+        """Rest lengths, rest dihedral angles and rest volume of one layer (full mesh)."""
+        X0 = self.geometry.nodes(self.design.h0, *self.rest_radii)
+        return reference(X0, self.geometry.mesh)
+
+    @cached_property
+    def _sym(self):
+        """Symmetric mesh and its reference (the same rest values, representatives only)."""
+        mesh = self.geometry.symmetric_mesh
+        X0 = self.geometry.nodes(self.design.h0, *self.rest_radii)
+        return mesh, reference(X0, mesh)
+
+    @cached_property
+    def _axial_dirs(self):
+        _, D, _ = self.geometry.directions(self.design.h0, *self.rest_radii)
+        return D[:3]  # (3, np, 3): d/dh, d/dr, d/drho (constant for axial states)
+
+    # --- ranges -----------------------------------------------------------------------
+    def check_strain(self, eps, limit: str = "geometric") -> np.ndarray:
+        """Validate strains: geometric range (-1, eps*], or the configured operating limits."""
+        eps = _check_finite("strain", eps)
+        d = self.design
+        lo, hi = (-1.0, d.eps_star) if limit == "geometric" else (d.strain_min, d.strain_max)
+        bad = (eps <= lo) | (eps > hi) if limit == "geometric" else (eps < lo) | (eps > hi)
+        if np.any(bad):
+            worst = eps[bad].ravel()[0]
+            raise RangeError(
+                f"strain {worst:.6g} outside the {limit} range "
+                f"{'(' if limit == 'geometric' else '['}{lo:.6g}, {hi:.6g}] of design {d.name!r}"
+            )
+        return eps
+
+    @staticmethod
+    def check_pressure(P) -> np.ndarray:
+        P = _check_finite("pressure", P)
+        if np.any(P < P_MIN):
+            raise RangeError(f"pressure {P.min():.6g} Pa is below absolute vacuum ({P_MIN} Pa gauge)")
+        return P
+
+    # --- axial ------------------------------------------------------------------------
+    def _energy(self, h, r, rho, P, order):
+        mesh, ref = self._sym
+        X = self.geometry.nodes(h, r, rho)
+        d = self.design
+        return evaluate(X, mesh, ref, d.k_b_N_per_m, d.k_h_N, P, D=self._axial_dirs, order=order)
+
+    def _relax(self, h, P, r, rho):
+        """Damped Newton on (r, rho) at fixed (h, P), vectorised; returns radii and iterations."""
+        r, rho = r.copy(), rho.copy()
+        for it in range(self.max_iter):
+            E = self._energy(h, r, rho, P, 2)
+            g, H = E.grad[..., 1:], E.hess[..., 1:, 1:]
+            gnorm = np.hypot(g[..., 0], g[..., 1])
+            todo = gnorm > self.tol
+            if not np.any(todo):
+                return r, rho, it
+            det = H[..., 0, 0] * H[..., 1, 1] - H[..., 0, 1] ** 2
+            pd = (H[..., 0, 0] > 0) & (det > 0)
+            safe = np.where(pd, det, 1.0)
+            s0 = np.where(pd, -(H[..., 1, 1] * g[..., 0] - H[..., 0, 1] * g[..., 1]) / safe, 0.0)
+            s1 = np.where(pd, -(H[..., 0, 0] * g[..., 1] - H[..., 0, 1] * g[..., 0]) / safe, 0.0)
+            # not positive definite: a gradient step scaled by the diagonal
+            scale = np.maximum(np.abs(H[..., 0, 0]) + np.abs(H[..., 1, 1]), 1e-12)
+            s0 = np.where(pd, s0, -g[..., 0] / scale)
+            s1 = np.where(pd, s1, -g[..., 1] / scale)
+            s0, s1 = np.where(todo, s0, 0.0), np.where(todo, s1, 0.0)
+            slope = g[..., 0] * s0 + g[..., 1] * s1
+            alpha = np.ones_like(r)
+            accepted = ~todo
+            for _ in range(40):  # backtracking (Armijo) on the potential
+                tr, trho = r + alpha * s0, rho + alpha * s1
+                Et = self._energy(h, tr, trho, P, 0).total
+                ok = (Et <= E.total + 1e-4 * alpha * slope + 1e-14 * np.abs(E.total)) & ~accepted
+                r, rho = np.where(ok, tr, r), np.where(ok, trho, rho)
+                accepted |= ok
+                if np.all(accepted):
+                    break
+                alpha = np.where(accepted, alpha, alpha / 2)
+        E = self._energy(h, r, rho, P, 1)
+        res = np.hypot(E.grad[..., 1], E.grad[..., 2])
+        if np.any(res > 1e3 * self.tol):
+            raise ConvergenceError(
+                f"inner-node equilibrium not reached after {self.max_iter} Newton steps: "
+                f"residual {res.max():.3g} N (tolerance {self.tol:.3g} N); the pressure may admit no equilibrium"
+            )
+        return r, rho, self.max_iter
+
+    def inner_radii(self, h, P):
+        """Inner radii (r, rho) at layer height h and pressure P (relaxed or prescribed)."""
+        r, rho = self.geometry.prescribed_radii(h)
+        if self.inner == "prescribed":
+            return np.broadcast_to(r, np.broadcast(h, P).shape).copy(), np.broadcast_to(rho, np.broadcast(h, P).shape).copy(), 0
+        h, P, r, rho = np.broadcast_arrays(h, P, r, rho)
+        return self._relax(h, P, r, rho)
+
+    def axial(self, eps, P=0.0) -> AxialState:
+        """Axial equilibrium at strains ``eps`` and gauge pressures ``P`` (Pa), broadcast."""
+        eps = self.check_strain(eps)
+        P = self.check_pressure(P)
+        eps, P = np.broadcast_arrays(eps, P)
+        d = self.design
+        h = d.h0 * (1.0 + eps)
+        r, rho, iters = self.inner_radii(h, P)
+        E = self._energy(h, r, rho, P, 2)
+        g, H = E.grad, E.hess
+        dV, d2V = E.dvolume, E.d2volume
+        if self.inner == "relaxed":
+            # envelope theorem: dPi*/dh = Pi_h; second derivative by the Schur complement
+            Hqq, Hqh = H[..., 1:, 1:], H[..., 1:, 0]
+            dq_dh = -np.linalg.solve(Hqq, Hqh[..., None])[..., 0]
+            d2Pi = H[..., 0, 0] + np.einsum("...i,...i->...", Hqh, dq_dh)
+            area = dV[..., 0] + np.einsum("...i,...i->...", dV[..., 1:], dq_dh)
+        else:
+            dr, drho = self._path_slope(h)
+            t = np.stack([np.ones_like(h), dr, drho], -1)
+            c2 = np.stack([np.zeros_like(h), *self._path_curvature(h)], -1)
+            d2Pi = np.einsum("...i,...ij,...j->...", t, H, t) + np.einsum("...i,...i->...", g, c2)
+            area = np.einsum("...i,...i->...", dV, t)
+            g = np.einsum("...i,...i->...", g, t)[..., None]
+        return AxialState(
+            strain=eps,
+            pressure=P,
+            force=-g[..., 0],
+            dforce_dl=-d2Pi / d.N,
+            energy=d.N * E.total,
+            volume=d.N * E.volume,
+            area=area,
+            r=r,
+            rho=rho,
+            iterations=iters,
+        )
+
+    def _path_slope(self, h):
+        """d(r, rho)/dh of the prescribed path (analytic)."""
+        d = self.design
+        c, s = np.cos(np.pi / d.n), np.sin(np.pi / d.n)
+        r, _ = self.geometry.prescribed_radii(h)
+        root1 = np.sqrt(np.maximum(d.tri_height**2 - h**2 / 4, 0.0))
+        dr = np.where(root1 > 0, -(h / 4) / np.where(root1 > 0, root1, 1.0), 0.0)
+        root2 = np.sqrt(np.maximum(d.L_m**2 / 4 - (r * s) ** 2, 0.0))
+        drho = dr * (c - np.where(root2 > 0, r * s * s / np.where(root2 > 0, root2, 1.0), 0.0))
+        return dr, drho
+
+    def _path_curvature(self, h):
+        """d2(r, rho)/dh2 of the prescribed path (analytic)."""
+        d = self.design
+        c, s = np.cos(np.pi / d.n), np.sin(np.pi / d.n)
+        r, _ = self.geometry.prescribed_radii(h)
+        dr, _ = self._path_slope(h)
+        root1 = np.sqrt(np.maximum(d.tri_height**2 - h**2 / 4, 0.0))
+        safe1 = np.where(root1 > 0, root1, 1.0)
+        d2r = np.where(root1 > 0, -0.25 / safe1 - (h / 4) ** 2 / safe1**3, 0.0)
+        root2 = np.sqrt(np.maximum(d.L_m**2 / 4 - (r * s) ** 2, 0.0))
+        safe2 = np.where(root2 > 0, root2, 1.0)
+        # rho = r c + root2(r);  root2' = -r s^2/root2;  root2'' = -s^2/root2 - r^2 s^4/root2^3
+        g1 = np.where(root2 > 0, -r * s * s / safe2, 0.0)
+        g2 = np.where(root2 > 0, -s * s / safe2 - (r * s * s) ** 2 / safe2**3, 0.0)
+        d2rho = d2r * (c + g1) + dr**2 * g2
+        return d2r, d2rho
+
+    def force(self, eps, P=0.0) -> np.ndarray:
+        """F_A(eps, P) (N), eq. 9 as a derivative with respect to length; push positive."""
+        return self.axial(eps, P).force
+
+    # --- bending ----------------------------------------------------------------------
+    def bend_geometry(self, h, psi):
+        """Closed-form bending geometry of a layer of chord height h bent by psi (eqs. 13-15).
+
+        Returns ``(delta_l, radius, s_layer)``: delta_l = R sin(psi/2), radius of
+        curvature h / (2 sin(psi/2)), arc length s = h (psi/2)/sin(psi/2).
+        """
+        half = np.asarray(psi, float) / 2
+        ratio = np.where(half == 0, 1.0, half / np.where(half == 0, 1.0, np.sin(half)))
+        with np.errstate(divide="ignore"):
+            radius = np.where(half == 0, np.inf, h / (2 * np.sin(half)))
+        return self.design.ring_radius * np.sin(half), radius, h * ratio
+
+    def phi_max(self, h) -> np.ndarray:
+        """Largest bending angle of the whole OCM at chord height h: delta_l < h/2."""
+        R = self.design.ring_radius
+        return 2 * self.design.N * np.arcsin(np.minimum(np.asarray(h, float) / (2 * R), 1.0))
+
+    def bend(self, eps0, phi, P=0.0, beta: float = 0.0) -> BendState:
+        """Bending at initial strain ``eps0`` (chord height h = h0 (1 + eps0)) by angle phi.
+
+        The inner radii stay at their axial equilibrium for (h, P) (the paper's "same
+        geometric constraints as in the axial kinematics"); M = dPi/dphi at fixed h
+        (eq. 20). ``beta`` rotates the pattern relative to the bending direction.
+        """
+        eps0 = self.check_strain(eps0)
+        phi = _check_finite("bending angle phi", phi)
+        P = self.check_pressure(P)
+        eps0, phi, P = np.broadcast_arrays(eps0, phi, P)
+        d = self.design
+        h = d.h0 * (1.0 + eps0)
+        pmax = self.phi_max(h)
+        bad = (phi < 0) | (phi >= pmax)
+        if np.any(bad):
+            i = np.flatnonzero(bad.ravel())[0]
+            raise RangeError(
+                f"bending angle {phi.ravel()[i]:.6g} rad outside [0, {pmax.ravel()[i]:.6g}) at strain "
+                f"{eps0.ravel()[i]:.6g}: delta_l = R sin(phi/2N) must stay below h/2 (eq. 15 text)"
+            )
+        psi = phi / d.N
+        r, rho, _ = self.inner_radii(h, P)
+        X, D, D2 = self.geometry.directions(h, r, rho, psi, beta)
+        sel = [0, 3]
+        ref = self.reference
+        E = evaluate(
+            X, self.geometry.mesh, ref, d.k_b_N_per_m, d.k_h_N, P,
+            D=D[..., sel, :, :], D2=D2[..., sel, :, :, :][..., :, sel, :, :], order=2,
+        )
+        X0 = self.geometry.nodes(h, r, rho, 0.0, beta)
+        V0 = evaluate(X0, self.geometry.mesh, ref, d.k_b_N_per_m, d.k_h_N, P, order=0).volume
+        dl, radius, s_layer = self.bend_geometry(h, psi)
+        return BendState(
+            phi=phi,
+            s=d.N * s_layer,
+            h=h,
+            delta_l=dl,
+            radius=radius,
+            moment=E.grad[..., 1],
+            dmoment_dphi=E.hess[..., 1, 1] / d.N,
+            volume_change=d.N * (E.volume - V0),
+            energy=d.N * E.total,
+        )
+
+    def moment(self, phi, s, P=0.0) -> np.ndarray:
+        """F_B(phi, s) (N m), eq. 21: the moment at bending angle phi and backbone length s."""
+        return self.bend(self.strain_from_backbone(phi, s), phi, P).moment
+
+    def strain_from_backbone(self, phi, s) -> np.ndarray:
+        """Initial strain eps0 whose chord height gives backbone length s at angle phi."""
+        phi = _check_finite("bending angle phi", phi)
+        s = _check_finite("backbone length s", s)
+        d = self.design
+        half = phi / (2 * d.N)
+        ratio = np.where(half == 0, 1.0, np.sin(half) / np.where(half == 0, 1.0, half))
+        return s * ratio / d.l0_m - 1.0
