@@ -1,0 +1,282 @@
+// OCM/1 reference board firmware (docs/protocol.md) for Arduino-class boards.
+//
+// Reference only: not built by the Python test-suite. Everything that depends on the
+// board's analog hardware is in the "hardware adaptation" section; the protocol part
+// below it is portable C++ (no heap, no String, no float formatting).
+
+#include <Arduino.h>
+#include <string.h>
+#ifdef __AVR__
+#include <avr/wdt.h>
+#endif
+
+// ------------------------------------------------------------------ configuration
+
+static const uint32_t BAUD = 115200;
+static const uint8_t N_PRESSURE = 3;               // 1..9
+static const uint8_t N_HALL = 3;                   // 1..9
+static const uint32_t SAMPLE_PERIOD_US = 10000;    // SENS at 100 Hz
+static const uint32_t WATCHDOG_US = 250000;        // protocol watchdog, 250 ms
+
+// ------------------------------------------------------------------ hardware adaptation
+//
+// Command path assumed: PWM (or DAC) 0..OUT_FULL_SCALE, RC-filtered, amplified x2 to
+// 0..10 V at the regulator input. Inputs: analogRead over 0..ADC_REF_MV; the 1-5 V
+// monitor and the Hall sensors are wired so that 0..5 V reaches the ADC (dividers on
+// 3.3 V boards: scale INPUT_SCALE_NUM/DEN accordingly).
+
+static const uint8_t CMD_PINS[N_PRESSURE] = {3, 5, 6};
+static const uint8_t MON_PINS[N_PRESSURE] = {A0, A1, A2};
+static const uint8_t HALL_PINS[N_HALL] = {A3, A4, A5};
+static const uint32_t OUT_FULL_SCALE = 255;   // analogWrite range (8-bit PWM on AVR)
+static const uint32_t ADC_FULL_SCALE = 1023;  // analogRead range (10-bit on AVR)
+static const uint32_t ADC_REF_MV = 5000;      // ADC reference
+static const uint32_t INPUT_SCALE_NUM = 1;    // input divider: volts at the connector =
+static const uint32_t INPUT_SCALE_DEN = 1;    //   volts at the ADC * NUM / DEN
+
+static void writeCommand_mV(uint8_t ch, uint16_t mv) {
+  analogWrite(CMD_PINS[ch], (uint32_t)mv * OUT_FULL_SCALE / 10000u);
+}
+
+static uint16_t readInput_mV(uint8_t pin) {
+  uint32_t mv = (uint32_t)analogRead(pin) * ADC_REF_MV * INPUT_SCALE_NUM /
+                (ADC_FULL_SCALE * INPUT_SCALE_DEN);
+  return mv > 5000u ? 5000u : (uint16_t)mv;  // the wire range is 0..5000 mV
+}
+
+// ------------------------------------------------------------------ protocol constants
+
+static const uint8_t MAX_LINE = 128;           // '$' .. checksum, terminator excluded
+static const uint8_t MAX_FIELDS = 1 + 1 + 9;   // TYPE, seq, 9 channels
+static const uint16_t CMD_MAX_MV = 10000;
+static const uint32_t SEQ_MAX = 65535;
+
+enum ErrorCode : uint8_t {
+  ERR_CHECKSUM = 1, ERR_SYNTAX = 2, ERR_UNKNOWN_TYPE = 3, ERR_FIELD_COUNT = 4,
+  ERR_RANGE = 5, ERR_WATCHDOG = 6, ERR_TRIPPED = 7, ERR_FAULT = 8,
+};
+static const char *const ERROR_TEXT[] = {
+  "", "checksum", "syntax", "unknown_type", "field_count", "range", "watchdog", "tripped", "fault",
+};
+
+enum State : uint8_t { VENTED, ARMED, TRIPPED };
+static const char *const STATE_NAME[] = {"VENTED", "ARMED", "TRIPPED"};
+
+static State state = VENTED;
+static uint64_t lastValidHostUs = 0;
+static uint64_t nextSampleUs = 0;
+static uint16_t sampleSeq = 0;
+
+// ------------------------------------------------------------------ time
+
+// Microseconds since reset as a 64-bit count (micros() wraps every 71.6 minutes).
+// Called on every loop pass, so no wrap is ever missed.
+static uint64_t nowUs() {
+  static uint32_t last = 0;
+  static uint32_t high = 0;
+  uint32_t t = micros();
+  if (t < last) high++;
+  last = t;
+  return ((uint64_t)high << 32) | t;
+}
+
+// ------------------------------------------------------------------ output lines
+
+static uint8_t crc8(const char *s, size_t n) {
+  uint8_t crc = 0x00;
+  for (size_t i = 0; i < n; i++) {
+    crc ^= (uint8_t)s[i];
+    for (uint8_t bit = 0; bit < 8; bit++)
+      crc = (crc & 0x80) ? (uint8_t)((crc << 1) ^ 0x07) : (uint8_t)(crc << 1);
+  }
+  return crc;
+}
+
+// A message body under construction: TYPE and ",field" appends, then send().
+struct Body {
+  char text[MAX_LINE];
+  uint8_t len = 0;
+
+  void put(const char *s) {
+    while (*s && len < sizeof(text) - 1) text[len++] = *s++;
+  }
+  void field(const char *s) { put(","); put(s); }
+  void field(uint64_t v) {
+    char digits[21];
+    uint8_t i = sizeof(digits) - 1;
+    digits[i] = '\0';
+    do { digits[--i] = (char)('0' + v % 10); v /= 10; } while (v);
+    field(&digits[i]);
+  }
+  void send() {
+    static const char HEX_DIGITS[] = "0123456789ABCDEF";
+    uint8_t crc = crc8(text, len);
+    Serial.write('$');
+    Serial.write((const uint8_t *)text, len);
+    Serial.write('*');
+    Serial.write(HEX_DIGITS[crc >> 4]);
+    Serial.write(HEX_DIGITS[crc & 0x0F]);
+    Serial.write('\n');
+  }
+};
+
+static void sendError(uint8_t code) {
+  Body b; b.put("ERR"); b.field((uint64_t)code); b.field(ERROR_TEXT[code]); b.send();
+}
+
+static void sendHeartbeat() {
+  Body b; b.put("HB"); b.field(nowUs()); b.field(STATE_NAME[state]); b.send();
+}
+
+static void sendHello() {
+  Body b; b.put("HELLO"); b.field("OCM/1");
+  b.field((uint64_t)N_PRESSURE); b.field((uint64_t)N_HALL); b.send();
+}
+
+static void sendSample() {
+  Body b; b.put("SENS"); b.field(nowUs()); b.field((uint64_t)sampleSeq++);
+  for (uint8_t i = 0; i < N_HALL; i++) b.field((uint64_t)readInput_mV(HALL_PINS[i]));
+  for (uint8_t i = 0; i < N_PRESSURE; i++) b.field((uint64_t)readInput_mV(MON_PINS[i]));
+  b.send();
+}
+
+static void ventAll() {
+  for (uint8_t ch = 0; ch < N_PRESSURE; ch++) writeCommand_mV(ch, 0);
+}
+
+// ------------------------------------------------------------------ input lines
+
+// 0 if token is a decimal integer in 0..max (stored in *out), else the ERR code:
+// syntax for anything but [-]digits, range for a sign or a value above max.
+static uint8_t parseUint(const char *token, uint32_t max, uint32_t *out) {
+  const char *p = token;
+  bool negative = (*p == '-');
+  if (negative) p++;
+  if (*p == '\0') return ERR_SYNTAX;
+  uint32_t value = 0;
+  bool tooBig = false;
+  for (; *p; p++) {
+    if (*p < '0' || *p > '9') return ERR_SYNTAX;
+    if (!tooBig) {  // stop accumulating past max: no uint32 overflow for max < 4e8
+      value = value * 10 + (uint32_t)(*p - '0');
+      tooBig = value > max;
+    }
+  }
+  if (negative || tooBig) return ERR_RANGE;
+  *out = value;
+  return 0;
+}
+
+static bool isUpperHex(char c) { return (c >= '0' && c <= '9') || (c >= 'A' && c <= 'F'); }
+static uint8_t hexValue(char c) { return c <= '9' ? c - '0' : c - 'A' + 10; }
+
+// Validates one complete line (terminator stripped) and acts on it. Any rejection is
+// answered with ERR and changes nothing else (docs/protocol.md, section 8).
+static void handleLine(char *line, uint8_t len) {
+  if (len == 0) return;  // empty lines are ignored
+  for (uint8_t i = 0; i < len; i++)
+    if (line[i] < 0x20 || line[i] > 0x7E) { sendError(ERR_SYNTAX); return; }
+  // framing: $BODY*CC with no '$' or '*' inside BODY
+  if (len < 4 || line[0] != '$' || line[len - 3] != '*' ||
+      !isUpperHex(line[len - 2]) || !isUpperHex(line[len - 1])) { sendError(ERR_SYNTAX); return; }
+  char *body = line + 1;
+  uint8_t bodyLen = len - 4;
+  for (uint8_t i = 0; i < bodyLen; i++)
+    if (body[i] == '$' || body[i] == '*') { sendError(ERR_SYNTAX); return; }
+  uint8_t check = (uint8_t)(hexValue(line[len - 2]) << 4 | hexValue(line[len - 1]));
+  if (crc8(body, bodyLen) != check) { sendError(ERR_CHECKSUM); return; }
+  body[bodyLen] = '\0';
+
+  // split into TYPE and fields (in place); count beyond MAX_FIELDS without storing
+  char *fields[MAX_FIELDS];
+  uint8_t n = 0;
+  char *start = body;
+  for (char *p = body;; p++) {
+    if (*p == ',' || *p == '\0') {
+      bool end = (*p == '\0');
+      *p = '\0';
+      if (n < MAX_FIELDS) fields[n] = start;
+      n++;
+      start = p + 1;
+      if (end) break;
+    }
+  }
+  const char *type = fields[0];
+  uint8_t expected;
+  if (!strcmp(type, "HELLO") || !strcmp(type, "VENT") || !strcmp(type, "PING")) expected = 1;
+  else if (!strcmp(type, "SET")) expected = 2 + N_PRESSURE;
+  else { sendError(ERR_UNKNOWN_TYPE); return; }
+  if (n != expected) { sendError(ERR_FIELD_COUNT); return; }
+
+  if (!strcmp(type, "SET")) {
+    uint32_t seq, mv[N_PRESSURE];
+    uint8_t err = parseUint(fields[1], SEQ_MAX, &seq);
+    for (uint8_t ch = 0; ch < N_PRESSURE && !err; ch++) err = parseUint(fields[2 + ch], CMD_MAX_MV, &mv[ch]);
+    if (err) { sendError(err); return; }
+    lastValidHostUs = nowUs();
+    if (state == TRIPPED) { sendError(ERR_TRIPPED); return; }
+    for (uint8_t ch = 0; ch < N_PRESSURE; ch++) writeCommand_mV(ch, (uint16_t)mv[ch]);
+    state = ARMED;
+    Body b; b.put("ACK"); b.field((uint64_t)seq); b.send();
+    return;
+  }
+  lastValidHostUs = nowUs();
+  if (!strcmp(type, "HELLO")) {
+    if (state == TRIPPED) state = VENTED;
+    sendHello();
+  } else if (!strcmp(type, "VENT")) {
+    ventAll();
+    if (state == ARMED) state = VENTED;
+    sendHeartbeat();
+  } else {  // PING
+    sendHeartbeat();
+  }
+}
+
+// Line assembly with bounded memory: a line longer than MAX_LINE (+ a '\r') is dropped
+// up to its '\n' and answered with ERR syntax.
+static void onByte(char c) {
+  static char line[MAX_LINE + 2];
+  static uint8_t len = 0;
+  static bool overflow = false;
+  if (c == '\n') {
+    if (len > 0 && line[len - 1] == '\r') len--;
+    if (overflow || len > MAX_LINE) sendError(ERR_SYNTAX);
+    else handleLine(line, len);
+    len = 0;
+    overflow = false;
+  } else if (!overflow) {
+    if (len >= MAX_LINE + 1) overflow = true;
+    else line[len++] = c;
+  }
+}
+
+// ------------------------------------------------------------------ main loop
+
+void setup() {
+  ventAll();  // first thing: hardware must already be at 0 V, make sure of it
+  Serial.begin(BAUD);
+#ifdef __AVR__
+  wdt_enable(WDTO_250MS);  // hung firmware -> MCU reset -> outputs back to 0 V
+#endif
+  nextSampleUs = nowUs();
+}
+
+void loop() {
+#ifdef __AVR__
+  wdt_reset();
+#endif
+  while (Serial.available() > 0) onByte((char)Serial.read());
+  uint64_t now = nowUs();
+  if (state == ARMED && now - lastValidHostUs > WATCHDOG_US) {
+    ventAll();
+    state = TRIPPED;
+    sendError(ERR_WATCHDOG);
+    sendHeartbeat();
+  }
+  if (now >= nextSampleUs) {
+    sendSample();
+    nextSampleUs += SAMPLE_PERIOD_US;
+    if (nextSampleUs < now) nextSampleUs = now + SAMPLE_PERIOD_US;  // fell behind: skip
+  }
+}
