@@ -78,7 +78,7 @@ class Actuator:
         self.design = design
         self.inner = inner
         self.geometry = LayerGeometry(design)
-        self.tol = tol * design.k_b_N_per_m * design.L_m  # absolute tolerance on dPi/dq (N)
+        self.rel_tol = tol
         self.max_iter = max_iter
 
     # --- reference --------------------------------------------------------------------
@@ -138,11 +138,14 @@ class Actuator:
     def _relax(self, h, P, r, rho):
         """Damped Newton on (r, rho) at fixed (h, P), vectorised; returns radii and iterations."""
         r, rho = r.copy(), rho.copy()
+        d = self.design
+        # gradient scale: bar forces and pressure forces on a facet (N); round-off sits near 1e-16 of it
+        tol = self.rel_tol * (d.k_b_N_per_m * d.L_m + np.abs(P) * d.L_m**2)
         for it in range(self.max_iter):
             E = self._energy(h, r, rho, P, 2)
             g, H = E.grad[..., 1:], E.hess[..., 1:, 1:]
             gnorm = np.hypot(g[..., 0], g[..., 1])
-            todo = gnorm > self.tol
+            todo = gnorm > tol
             if not np.any(todo):
                 return r, rho, it
             det = H[..., 0, 0] * H[..., 1, 1] - H[..., 0, 1] ** 2
@@ -161,7 +164,8 @@ class Actuator:
             for _ in range(40):  # backtracking (Armijo) on the potential
                 tr, trho = r + alpha * s0, rho + alpha * s1
                 Et = self._energy(h, tr, trho, P, 0).total
-                ok = (Et <= E.total + 1e-4 * alpha * slope + 1e-14 * np.abs(E.total)) & ~accepted
+                tiny = np.hypot(s0, s1) * alpha < 1e-9 * d.L_m  # below the energy's round-off
+                ok = ((Et <= E.total + 1e-4 * alpha * slope) | tiny) & ~accepted
                 r, rho = np.where(ok, tr, r), np.where(ok, trho, rho)
                 accepted |= ok
                 if np.all(accepted):
@@ -169,10 +173,12 @@ class Actuator:
                 alpha = np.where(accepted, alpha, alpha / 2)
         E = self._energy(h, r, rho, P, 1)
         res = np.hypot(E.grad[..., 1], E.grad[..., 2])
-        if np.any(res > 1e3 * self.tol):
+        if np.any(res > 10 * tol):
+            i = np.argmax(res / tol)
             raise ConvergenceError(
-                f"inner-node equilibrium not reached after {self.max_iter} Newton steps: "
-                f"residual {res.max():.3g} N (tolerance {self.tol:.3g} N); the pressure may admit no equilibrium"
+                f"inner-node equilibrium not reached after {self.max_iter} Newton steps at h = "
+                f"{np.ravel(h)[i]:.6g} m, P = {np.ravel(P)[i]:.6g} Pa: residual {np.ravel(res)[i]:.3g} N "
+                f"(tolerance {np.ravel(tol)[i]:.3g} N); the pressure may admit no equilibrium"
             )
         return r, rho, self.max_iter
 

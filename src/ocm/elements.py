@@ -26,7 +26,7 @@ TWO_PI = 2.0 * np.pi
 
 
 def _dot(a, b):
-    return np.einsum("...i,...i->...", a, b)
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
 
 
 def _cross(a, b):

@@ -76,19 +76,24 @@ def reference(X0, mesh: Mesh) -> Reference:
     return Reference(bar_length=lb, hinge_angle=th, volume=float(vol))
 
 
+def _dot3(a, b):
+    """Dot product over the last (length-3) axis by explicit components (faster than einsum)."""
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
 def _along(g_blocks, D_blocks):
     """sum over the element's nodes of g . D: (..., ne, 3) x (..., nq, ne, 3) -> (..., nq, ne)."""
-    return sum(np.einsum("...ec,...qec->...qe", g, d) for g, d in zip(g_blocks, D_blocks))
+    return sum(_dot3(g[..., None, :, :], d) for g, d in zip(g_blocks, D_blocks))
 
 
 def _along_curv(g_blocks, D2_blocks):
     """Curvature terms: sum of g . D2_ab: (..., ne, 3) x (..., a, b, ne, 3) -> (..., a, b, ne)."""
-    return sum(np.einsum("...ec,...abec->...abe", g, d) for g, d in zip(g_blocks, D2_blocks))
+    return sum(_dot3(g[..., None, None, :, :], d) for g, d in zip(g_blocks, D2_blocks))
 
 
 def _along2(dg_blocks, D_blocks):
     """Second derivatives: sum of dg_b . D_a: (..., nq_b, ne, 3) x (..., nq_a, ne, 3) -> (..., a, b, ne)."""
-    return sum(np.einsum("...bec,...aec->...abe", dg, d) for dg, d in zip(dg_blocks, D_blocks))
+    return sum(_dot3(dg[..., None, :, :, :], d[..., :, None, :, :]) for dg, d in zip(dg_blocks, D_blocks))
 
 
 def evaluate(X, mesh: Mesh, ref: Reference, k_b, k_h, P, D=None, D2=None, order: int = 2) -> Energy:
@@ -135,11 +140,12 @@ def evaluate(X, mesh: Mesh, ref: Reference, k_b, k_h, P, D=None, D2=None, order:
         D2t = [D2[..., t[:, c], :] for c in range(4)]
 
     wb_, wh_ = wb * dlb, wh * dth
-    grad_bar = k_b * np.einsum("...qe,...e->...q", d_lb, wb_)
-    grad_hinge = k_h * (
-        0.5 * np.einsum("...qe,...e->...q", d_lh, wh * dth**2) + np.einsum("...qe,...e->...q", d_th, wh_ * lh)
-    )
-    dvol = np.einsum("...qe,e->...q", d_vt, wt)
+    def weigh(t, w):  # sum_e t_qe w_e
+        return np.sum(t * w[..., None, :], axis=-1)
+
+    grad_bar = k_b * weigh(d_lb, wb_)
+    grad_hinge = k_h * (weigh(d_lh, 0.5 * wh * dth**2) + weigh(d_th, wh_ * lh))
+    dvol = weigh(d_vt, wt)
     grad = grad_bar + grad_hinge - P[..., None] * dvol
     if order == 1:
         return Energy(total, U_bar, U_hinge, vol, grad=grad, dvolume=dvol)
@@ -158,17 +164,20 @@ def evaluate(X, mesh: Mesh, ref: Reference, k_b, k_h, P, D=None, D2=None, order:
         d2_th = d2_th + _along_curv(gth, D2h)
         d2_vt = d2_vt + _along_curv(gvt, D2t)
 
-    def outer(a, b, w):
-        return np.einsum("...ae,...be,...e->...ab", a, b, w)
+    def outer(a, b, w):  # sum_e a_ae b_be w_e
+        return np.sum(a[..., :, None, :] * b[..., None, :, :] * w[..., None, None, :], axis=-1)
 
-    hess_bar = k_b * (outer(d_lb, d_lb, wb) + np.einsum("...abe,...e->...ab", d2_lb, wb_))
+    def contract(t, w):  # sum_e t_abe w_e
+        return np.sum(t * w[..., None, None, :], axis=-1)
+
+    hess_bar = k_b * (outer(d_lb, d_lb, wb) + contract(d2_lb, wb_))
     hess_hinge = k_h * (
-        0.5 * np.einsum("...abe,...e->...ab", d2_lh, wh * dth**2)
+        contract(0.5 * d2_lh, wh * dth**2)
         + outer(d_lh, d_th, wh_)
         + outer(d_th, d_lh, wh_)
         + outer(d_th, d_th, wh * lh)
-        + np.einsum("...abe,...e->...ab", d2_th, wh_ * lh)
+        + contract(d2_th, wh_ * lh)
     )
-    d2vol = np.einsum("...abe,e->...ab", d2_vt, wt)
+    d2vol = contract(d2_vt, wt)
     hess = hess_bar + hess_hinge - P[..., None, None] * d2vol
     return Energy(total, U_bar, U_hinge, vol, grad=grad, hess=hess, dvolume=dvol, d2volume=d2vol)
