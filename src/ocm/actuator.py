@@ -60,12 +60,12 @@ class BendState:
 
     phi: np.ndarray  # bending angle of the whole OCM (rad)
     s: np.ndarray  # backbone (axis arc) length (m)
-    h: np.ndarray  # layer chord height (m)
+    h: np.ndarray  # layer chord height (m), (s/N) sin(psi/2)/(psi/2)
     delta_l: np.ndarray  # ring offset at lateral distance R (m), eq. 11's delta l
-    radius: np.ndarray  # radius of curvature of the axis (m), eq. 14
-    moment: np.ndarray  # M = dPi/dphi at fixed h (N m), eq. 20
+    radius: np.ndarray  # radius of curvature of the whole OCM's axis, s/phi (m), eq. 14
+    moment: np.ndarray  # M = dPi/dphi at fixed s (N m), eqs. 20-21
     dmoment_dphi: np.ndarray  # (N m / rad)
-    volume_change: np.ndarray  # V(phi) - V(0) at the same h (m^3), Fig. 3B
+    volume_change: np.ndarray  # V(phi) - V(0) at the same s (m^3), Fig. 3B
     energy: np.ndarray  # Pi of the whole actuator (J)
 
 
@@ -267,70 +267,82 @@ class Actuator:
         curvature h / (2 sin(psi/2)), arc length s = h (psi/2)/sin(psi/2).
         """
         half = np.asarray(psi, float) / 2
-        ratio = np.where(half == 0, 1.0, half / np.where(half == 0, 1.0, np.sin(half)))
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
             radius = np.where(half == 0, np.inf, h / (2 * np.sin(half)))
-        return self.design.ring_radius * np.sin(half), radius, h * ratio
+        return self.design.ring_radius * np.sin(half), radius, h / _sinc_half(half)[0]
 
-    def phi_max(self, h) -> np.ndarray:
-        """Largest bending angle of the whole OCM at chord height h: delta_l < h/2."""
-        R = self.design.ring_radius
-        return 2 * self.design.N * np.arcsin(np.minimum(np.asarray(h, float) / (2 * R), 1.0))
+    def phi_max(self, s) -> np.ndarray:
+        """Largest bending angle of the whole OCM at backbone length s (rad): s / R.
+
+        delta_l < h/2 (eq. 15 text) with h = (s/N) sin(psi/2)/(psi/2) reduces to a radius
+        of curvature s/phi above the ring radius R: the inner side must not fold through.
+        """
+        return np.asarray(s, float) / self.design.ring_radius
 
     def bend(self, eps0, phi, P=0.0, beta: float = 0.0) -> BendState:
-        """Bending at initial strain ``eps0`` (chord height h = h0 (1 + eps0)) by angle phi.
+        """Bending by angle ``phi`` at constant backbone length s = l0 (1 + eps0).
 
-        The inner radii stay at their axial equilibrium for (h, P) (the paper's "same
-        geometric constraints as in the axial kinematics"); M = dPi/dphi at fixed h
-        (eq. 20). ``beta`` rotates the pattern relative to the bending direction.
+        The inner radii stay at the axial equilibrium of the unbent state (s, P) (the
+        paper's "same geometric constraints as in the axial kinematics"); the moment is
+        M = dPi/dphi at fixed s (eqs. 20-21). ``beta`` rotates the pattern relative to
+        the bending direction (0: corner node a1_0 on the inner side).
         """
         eps0 = self.check_strain(eps0)
         phi = _check_finite("bending angle phi", phi)
         P = self.check_pressure(P)
         eps0, phi, P = np.broadcast_arrays(eps0, phi, P)
         d = self.design
-        h = d.h0 * (1.0 + eps0)
-        pmax = self.phi_max(h)
+        s = d.l0_m * (1.0 + eps0)
+        pmax = self.phi_max(s)
         bad = (phi < 0) | (phi >= pmax)
         if np.any(bad):
             i = np.flatnonzero(bad.ravel())[0]
             raise RangeError(
                 f"bending angle {phi.ravel()[i]:.6g} rad outside [0, {pmax.ravel()[i]:.6g}) at strain "
-                f"{eps0.ravel()[i]:.6g}: delta_l = R sin(phi/2N) must stay below h/2 (eq. 15 text)"
+                f"{eps0.ravel()[i]:.6g}: delta_l = R sin(phi/2N) must stay below h/2 (eq. 15 text), "
+                f"i.e. phi < s/R"
             )
         psi = phi / d.N
-        r, rho, _ = self.inner_radii(h, P)
+        c, dc, d2c = _sinc_half(psi / 2)  # h = (s/N) c(psi/2): chord of the arc
+        h = s / d.N * c
+        r, rho, _ = self.inner_radii(s / d.N, P)
         X, D, D2 = self.geometry.directions(h, r, rho, psi, beta)
         sel = [0, 3]
-        ref = self.reference
         E = evaluate(
-            X, self.geometry.mesh, ref, d.k_b_N_per_m, d.k_h_N, P,
+            X, self.geometry.mesh, self.reference, d.k_b_N_per_m, d.k_h_N, P,
             D=D[..., sel, :, :], D2=D2[..., sel, :, :, :][..., :, sel, :, :], order=2,
         )
-        X0 = self.geometry.nodes(h, r, rho, 0.0, beta)
-        V0 = evaluate(X0, self.geometry.mesh, ref, d.k_b_N_per_m, d.k_h_N, P, order=0).volume
-        dl, radius, s_layer = self.bend_geometry(h, psi)
+        # total derivatives along psi at fixed s: dh/dpsi = (s/N) c'/2, d2h/dpsi2 = (s/N) c''/4
+        h1, h2 = s / d.N * dc / 2, s / d.N * d2c / 4
+        (Ph, Pp), H = E.grad.T, E.hess
+        dPi = Pp + Ph * h1
+        d2Pi = H[..., 1, 1] + 2 * H[..., 0, 1] * h1 + H[..., 0, 0] * h1**2 + Ph * h2
+        X0 = self.geometry.nodes(s / d.N, r, rho, 0.0, beta)
+        V0 = evaluate(X0, self.geometry.mesh, self.reference, d.k_b_N_per_m, d.k_h_N, P, order=0).volume
+        dl, radius, _ = self.bend_geometry(h, psi)
         return BendState(
             phi=phi,
-            s=d.N * s_layer,
+            s=s,
             h=h,
             delta_l=dl,
             radius=radius,
-            moment=E.grad[..., 1],
-            dmoment_dphi=E.hess[..., 1, 1] / d.N,
+            moment=dPi,
+            dmoment_dphi=d2Pi / d.N,
             volume_change=d.N * (E.volume - V0),
             energy=d.N * E.total,
         )
 
     def moment(self, phi, s, P=0.0) -> np.ndarray:
-        """F_B(phi, s) (N m), eq. 21: the moment at bending angle phi and backbone length s."""
-        return self.bend(self.strain_from_backbone(phi, s), phi, P).moment
+        """F_B(phi, s) (N m), eq. 21: the moment at bending angle phi and backbone length s (m)."""
+        return self.bend(np.asarray(s, float) / self.design.l0_m - 1.0, phi, P).moment
 
-    def strain_from_backbone(self, phi, s) -> np.ndarray:
-        """Initial strain eps0 whose chord height gives backbone length s at angle phi."""
-        phi = _check_finite("bending angle phi", phi)
-        s = _check_finite("backbone length s", s)
-        d = self.design
-        half = phi / (2 * d.N)
-        ratio = np.where(half == 0, 1.0, np.sin(half) / np.where(half == 0, 1.0, half))
-        return s * ratio / d.l0_m - 1.0
+
+def _sinc_half(x):
+    """c(x) = sin(x)/x and its first two derivatives, stable at x = 0 (series below 1e-3)."""
+    x = np.asarray(x, float)
+    small = np.abs(x) < 1e-3
+    xs = np.where(small, 1.0, x)
+    c = np.where(small, 1 - x**2 / 6 + x**4 / 120, np.sin(xs) / xs)
+    dc = np.where(small, -x / 3 + x**3 / 30, (xs * np.cos(xs) - np.sin(xs)) / xs**2)
+    d2c = np.where(small, -1 / 3 + x**2 / 10, -np.sin(xs) / xs - 2 * np.cos(xs) / xs**2 + 2 * np.sin(xs) / xs**3)
+    return c, dc, d2c
