@@ -346,3 +346,50 @@ def _sinc_half(x):
     dc = np.where(small, -x / 3 + x**3 / 30, (xs * np.cos(xs) - np.sin(xs)) / xs**2)
     d2c = np.where(small, -1 / 3 + x**2 / 10, -np.sin(xs) / xs - 2 * np.cos(xs) / xs**2 + 2 * np.sin(xs) / xs**3)
     return c, dc, d2c
+
+
+def surface(act: Actuator, eps0=0.0, phi=0.0, P=0.0):
+    """Points (m) and outward facets of the whole N-layer cylinder bent by phi at constant
+    backbone length l0 (1 + eps0): each layer is the same bent layer, placed along the arc."""
+    d = act.design
+    st = act.bend(eps0, phi, P)
+    r, rho, _ = act.inner_radii(d.l0_m * (1 + eps0) / d.N, P)
+    psi = phi / d.N
+    g = act.geometry
+    X = g.nodes(st.h, r, rho, psi)[: 4 * d.n]
+    c, s = np.cos(psi), np.sin(psi)
+    rot = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+    top = g.nodes(st.h, r, rho, psi)[4 * d.n + 1]
+    points, facets = [], []
+    R, p = np.eye(3), np.zeros(3)
+    for k in range(d.N):
+        points.append(X @ R.T + p)
+        facets.append(g.facets + 4 * d.n * k)
+        p, R = p + R @ top, R @ rot
+    return np.vstack(points), np.vstack(facets)
+
+
+def info(act: Actuator) -> dict:
+    """What follows from a design, SI units (the `ocm actuator info --json` object)."""
+    d = act.design
+    rest = act.axial(0.0, np.array([0.0, 1e4, 2e4, 3e4]))
+    g = act.geometry
+    return {
+        "design": d.model_dump(),
+        "h0": d.h0,
+        "h_max": d.h_max,
+        "eps_star": d.eps_star,
+        "flat_foldable": d.flat_foldable,
+        "ring_radius": d.ring_radius,
+        "rest_inner_radii": {"r": act.rest_radii[0], "rho": act.rest_radii[1]},
+        "rest_volume": float(rest.volume[0]),
+        "effective_area": float(rest.area[0]),
+        "axial_stiffness_at_rest": float(-rest.dforce_dl[0]),
+        "blocked_force": {str(int(p)): float(f) for p, f in zip(rest.pressure[1:], rest.force[1:])},
+        "phi_max_at_rest": float(act.phi_max(d.l0_m)),
+        "n_nodes": g.mesh.n_nodes,
+        "n_bars": len(g.bars),
+        "n_hinges": len(g.hinges),
+        "n_facets": len(g.facets),
+        "inner": act.inner,
+    }
