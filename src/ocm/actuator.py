@@ -23,6 +23,7 @@ from functools import cached_property
 import numpy as np
 
 from ocm.design import Design
+from ocm import kernels
 from ocm.energy import evaluate, reference
 from ocm.errors import ConvergenceError, RangeError
 from ocm.layer import LayerGeometry
@@ -101,11 +102,6 @@ class Actuator:
         X0 = self.geometry.nodes(self.design.h0, *self.rest_radii)
         return mesh, reference(X0, mesh)
 
-    @cached_property
-    def _axial_dirs(self):
-        _, D, _ = self.geometry.directions(self.design.h0, *self.rest_radii)
-        return D[:3]  # (3, np, 3): d/dh, d/dr, d/drho (constant for axial states)
-
     # --- ranges -----------------------------------------------------------------------
     def check_strain(self, eps, limit: str = "geometric") -> np.ndarray:
         """Validate strains: geometric range (-1, eps*], or the configured operating limits."""
@@ -129,66 +125,45 @@ class Actuator:
         return P
 
     # --- axial ------------------------------------------------------------------------
-    def _energy(self, h, r, rho, P, order):
+    @cached_property
+    def _kernel_args(self):
+        """Constant inputs of the compiled axial kernel: layout, symmetric mesh, reference."""
+        g, d = self.geometry, self.design
+        w, _, _, u, _, _ = g.frame_offsets(0.0)
+        _, _, kind = g._local
         mesh, ref = self._sym
-        X = self.geometry.nodes(h, r, rho)
-        d = self.design
-        return evaluate(X, mesh, ref, d.k_b_N_per_m, d.k_h_N, P, D=self._axial_dirs, order=order)
+        return (np.ascontiguousarray(w), np.ascontiguousarray(u), kind.astype(np.int64), d.ring_radius,
+                mesh.bars, mesh.hinges, mesh.tets, mesh.bar_weight, mesh.hinge_weight, mesh.tet_weight,
+                ref.bar_length, ref.hinge_angle, ref.volume, d.k_b_N_per_m, d.k_h_N)
 
-    def _relax(self, h, P, r, rho):
-        """Damped Newton on (r, rho) at fixed (h, P), vectorised; returns radii and iterations."""
-        r, rho = r.copy(), rho.copy()
-        d = self.design
-        # gradient scale: bar forces and pressure forces on a facet (N); round-off sits near 1e-16 of it
-        tol = self.rel_tol * (d.k_b_N_per_m * d.L_m + np.abs(P) * d.L_m**2)
-        for it in range(self.max_iter):
-            E = self._energy(h, r, rho, P, 2)
-            g, H = E.grad[..., 1:], E.hess[..., 1:, 1:]
-            gnorm = np.hypot(g[..., 0], g[..., 1])
-            todo = gnorm > tol
-            if not np.any(todo):
-                return r, rho, it
-            det = H[..., 0, 0] * H[..., 1, 1] - H[..., 0, 1] ** 2
-            pd = (H[..., 0, 0] > 0) & (det > 0)
-            safe = np.where(pd, det, 1.0)
-            s0 = np.where(pd, -(H[..., 1, 1] * g[..., 0] - H[..., 0, 1] * g[..., 1]) / safe, 0.0)
-            s1 = np.where(pd, -(H[..., 0, 0] * g[..., 1] - H[..., 0, 1] * g[..., 0]) / safe, 0.0)
-            # not positive definite: a gradient step scaled by the diagonal
-            scale = np.maximum(np.abs(H[..., 0, 0]) + np.abs(H[..., 1, 1]), 1e-12)
-            s0 = np.where(pd, s0, -g[..., 0] / scale)
-            s1 = np.where(pd, s1, -g[..., 1] / scale)
-            s0, s1 = np.where(todo, s0, 0.0), np.where(todo, s1, 0.0)
-            slope = g[..., 0] * s0 + g[..., 1] * s1
-            alpha = np.ones_like(r)
-            accepted = ~todo
-            for _ in range(40):  # backtracking (Armijo) on the potential
-                tr, trho = r + alpha * s0, rho + alpha * s1
-                Et = self._energy(h, tr, trho, P, 0).total
-                tiny = np.hypot(s0, s1) * alpha < 1e-9 * d.L_m  # below the energy's round-off
-                ok = ((Et <= E.total + 1e-4 * alpha * slope) | tiny) & ~accepted
-                r, rho = np.where(ok, tr, r), np.where(ok, trho, rho)
-                accepted |= ok
-                if np.all(accepted):
-                    break
-                alpha = np.where(accepted, alpha, alpha / 2)
-        E = self._energy(h, r, rho, P, 1)
-        res = np.hypot(E.grad[..., 1], E.grad[..., 2])
-        if np.any(res > 10 * tol):
-            i = np.argmax(res / tol)
+    def _solve(self, h, P):
+        """Inner radii and derivatives of axial states (batch arrays of equal shape).
+
+        Relaxed: damped Newton (exact Hessian, Armijo backtracking) from the kinematic
+        path; prescribed: the path itself. Raises ConvergenceError with the residual.
+        """
+        shape = h.shape
+        r0, rho0 = self.geometry.prescribed_radii(h)
+        flat = [np.ascontiguousarray(np.broadcast_to(a, shape), dtype=float).ravel() for a in (h, r0, rho0, P)]
+        r, rho, total, vol, grad, hess, dvol, iters, res, tol = kernels.axial_batch(
+            *flat, *self._kernel_args, self.inner == "relaxed", self.rel_tol, self.design.L_m, self.max_iter
+        )
+        if self.inner == "relaxed" and np.any(res > 10 * tol):
+            i = int(np.argmax(res / tol))
             raise ConvergenceError(
-                f"inner-node equilibrium not reached after {self.max_iter} Newton steps at h = "
-                f"{np.ravel(h)[i]:.6g} m, P = {np.ravel(P)[i]:.6g} Pa: residual {np.ravel(res)[i]:.3g} N "
-                f"(tolerance {np.ravel(tol)[i]:.3g} N); the pressure may admit no equilibrium"
+                f"inner-node equilibrium not reached after {self.max_iter} Newton steps at h = {flat[0][i]:.6g} m, "
+                f"P = {flat[3][i]:.6g} Pa: residual {res[i]:.3g} N (tolerance {tol[i]:.3g} N); "
+                "the pressure may admit no equilibrium"
             )
-        return r, rho, self.max_iter
+        return (r.reshape(shape), rho.reshape(shape), total.reshape(shape), vol.reshape(shape),
+                grad.reshape(shape + (3,)), hess.reshape(shape + (3, 3)), dvol.reshape(shape + (3,)),
+                int(iters.max(initial=0)))
 
     def inner_radii(self, h, P):
         """Inner radii (r, rho) at layer height h and pressure P (relaxed or prescribed)."""
-        r, rho = self.geometry.prescribed_radii(h)
-        if self.inner == "prescribed":
-            return np.broadcast_to(r, np.broadcast(h, P).shape).copy(), np.broadcast_to(rho, np.broadcast(h, P).shape).copy(), 0
-        h, P, r, rho = np.broadcast_arrays(h, P, r, rho)
-        return self._relax(h, P, r, rho)
+        h, P = np.broadcast_arrays(np.asarray(h, float), np.asarray(P, float))
+        r, rho, *_ , iters = self._solve(h, P)
+        return r, rho, iters
 
     def axial(self, eps, P=0.0) -> AxialState:
         """Axial equilibrium at strains ``eps`` and gauge pressures ``P`` (Pa), broadcast."""
@@ -197,30 +172,28 @@ class Actuator:
         eps, P = np.broadcast_arrays(eps, P)
         d = self.design
         h = d.h0 * (1.0 + eps)
-        r, rho, iters = self.inner_radii(h, P)
-        E = self._energy(h, r, rho, P, 2)
-        g, H = E.grad, E.hess
-        dV, d2V = E.dvolume, E.d2volume
+        r, rho, total, vol, g, H, dV, iters = self._solve(h, P)
         if self.inner == "relaxed":
             # envelope theorem: dPi*/dh = Pi_h; second derivative by the Schur complement
             Hqq, Hqh = H[..., 1:, 1:], H[..., 1:, 0]
             dq_dh = -np.linalg.solve(Hqq, Hqh[..., None])[..., 0]
             d2Pi = H[..., 0, 0] + np.einsum("...i,...i->...", Hqh, dq_dh)
             area = dV[..., 0] + np.einsum("...i,...i->...", dV[..., 1:], dq_dh)
+            dPi = g[..., 0]
         else:
             dr, drho = self._path_slope(h)
             t = np.stack([np.ones_like(h), dr, drho], -1)
             c2 = np.stack([np.zeros_like(h), *self._path_curvature(h)], -1)
             d2Pi = np.einsum("...i,...ij,...j->...", t, H, t) + np.einsum("...i,...i->...", g, c2)
             area = np.einsum("...i,...i->...", dV, t)
-            g = np.einsum("...i,...i->...", g, t)[..., None]
+            dPi = np.einsum("...i,...i->...", g, t)
         return AxialState(
             strain=eps,
             pressure=P,
-            force=-g[..., 0],
+            force=-dPi,
             dforce_dl=-d2Pi / d.N,
-            energy=d.N * E.total,
-            volume=d.N * E.volume,
+            energy=d.N * total,
+            volume=d.N * vol,
             area=area,
             r=r,
             rho=rho,

@@ -1,9 +1,10 @@
 """Bar-and-hinge element kernels: value, exact gradient and exact Hessian-vector products.
 
-Pure numpy functions on node coordinates that broadcast over any leading batch axes
-(arrays ``(..., 3)``). They serve both the per-layer model (reduced coordinates, where
-the Hessian is needed only along a few directions) and the full stack solver (where
-the element Hessian is the HVP along each local unit direction).
+One source serves two uses. The core functions (suffix ``_c``) work on 3-vectors given
+as tuples of components; a component is a numpy array (then every operation broadcasts
+over a batch) or a float inside numba-compiled code (``ocm.kernels``, through
+``register_jitable``). The public functions take arrays ``(..., 3)`` and broadcast over
+any leading batch axes; the full stack solver assembles its sparse tangent from them.
 
 Conventions
 -----------
@@ -21,107 +22,162 @@ Conventions
 from __future__ import annotations
 
 import numpy as np
+from numba.extending import register_jitable
 
 TWO_PI = 2.0 * np.pi
 
-
-def _dot(a, b):
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+jitable = register_jitable
 
 
-def _cross(a, b):
-    """Cross product on the last axis (faster than np.cross for small batches)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+# --- 3-vector algebra on component tuples ------------------------------------------
+@jitable
+def add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
 
 
-# --- bars -------------------------------------------------------------------------
+@jitable
+def sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+@jitable
+def scale(s, a):
+    return (s * a[0], s * a[1], s * a[2])
+
+
+@jitable
+def dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@jitable
+def cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+# --- core kernels on component tuples ------------------------------------------------
+@jitable
+def bar_c(xa, xb):
+    """Length of bar a-b and d length / d x_b (the unit vector; minus it for x_a)."""
+    u = sub(xb, xa)
+    length = np.sqrt(dot(u, u))
+    return length, scale(1.0 / length, u)
+
+
+@jitable
+def bar_hvp_c(length, unit, va, vb):
+    """Directional derivative of d length/d x_b along node velocities (va, vb):
+    ((I - u u^T)/length)(vb - va); the x_a block is its negative."""
+    dv = sub(vb, va)
+    return scale(1.0 / length, sub(dv, scale(dot(unit, dv), unit)))
+
+
+@jitable
+def dihedral_c(xi, xj, xk, xl):
+    """Dihedral angle of hinge (i, j, k, l), its gradient blocks and reusable intermediates."""
+    rij, e, rkl = sub(xi, xj), sub(xk, xj), sub(xk, xl)
+    m, n = cross(rij, e), cross(e, rkl)
+    e2 = dot(e, e)
+    el = np.sqrt(e2)
+    m2, n2 = dot(m, m), dot(n, n)
+    # theta = pi + atan2(-|e| m.rkl, -m.n): pi when flat, in (0, 2 pi).
+    theta = np.pi + np.arctan2(-el * dot(m, rkl), -dot(m, n))
+    gi = scale(el / m2, m)
+    gl = scale(-el / n2, n)
+    A = dot(rij, e) / e2
+    B = dot(rkl, e) / e2
+    gj = sub(scale(A - 1.0, gi), scale(B, gl))
+    gk = sub(scale(B - 1.0, gl), scale(A, gi))
+    aux = (rij, e, rkl, m, n, gi, gl, e2, el, m2, n2, A, B)
+    return theta, gi, gj, gk, gl, aux
+
+
+@jitable
+def dihedral_hvp_c(aux, vi, vj, vk, vl):
+    """Directional derivatives of the four gradient blocks (forward-mode differentiation of
+    the closed-form gradient): the 12x12 hinge Hessian times (vi, vj, vk, vl)."""
+    rij, e, rkl, m, n, gi, gl, e2, el, m2, n2, A, B = aux
+    drij, de, drkl = sub(vi, vj), sub(vk, vj), sub(vk, vl)
+    dm = add(cross(drij, e), cross(rij, de))
+    dn = add(cross(de, rkl), cross(e, drkl))
+    e_de = dot(e, de)
+    del_ = e_de / el
+    dgi = add(scale(del_ / m2 - 2.0 * el * dot(m, dm) / (m2 * m2), m), scale(el / m2, dm))
+    dgl = scale(-1.0, add(scale(del_ / n2 - 2.0 * el * dot(n, dn) / (n2 * n2), n), scale(el / n2, dn)))
+    dA = (dot(drij, e) + dot(rij, de)) / e2 - 2.0 * A * e_de / e2
+    dB = (dot(drkl, e) + dot(rkl, de)) / e2 - 2.0 * B * e_de / e2
+    dgj = sub(add(scale(dA, gi), scale(A - 1.0, dgi)), add(scale(dB, gl), scale(B, dgl)))
+    dgk = sub(add(scale(dB, gl), scale(B - 1.0, dgl)), add(scale(dA, gi), scale(A, dgi)))
+    return dgi, dgj, dgk, dgl
+
+
+@jitable
+def tet_c(xo, xa, xb, xc):
+    """Signed volume of tetrahedron (o, a, b, c) and its gradient blocks (go, ga, gb, gc)."""
+    a, b, c = sub(xa, xo), sub(xb, xo), sub(xc, xo)
+    ga, gb, gc = scale(1.0 / 6.0, cross(b, c)), scale(1.0 / 6.0, cross(c, a)), scale(1.0 / 6.0, cross(a, b))
+    vol = dot(a, ga)
+    go = scale(-1.0, add(add(ga, gb), gc))
+    return vol, go, ga, gb, gc
+
+
+@jitable
+def tet_hvp_c(xo, xa, xb, xc, vo, va, vb, vc):
+    """Directional derivatives of the tetrahedron's gradient blocks (exact, bilinear)."""
+    a, b, c = sub(xa, xo), sub(xb, xo), sub(xc, xo)
+    da, db, dc = sub(va, vo), sub(vb, vo), sub(vc, vo)
+    dga = scale(1.0 / 6.0, add(cross(db, c), cross(b, dc)))
+    dgb = scale(1.0 / 6.0, add(cross(dc, a), cross(c, da)))
+    dgc = scale(1.0 / 6.0, add(cross(da, b), cross(a, db)))
+    return scale(-1.0, add(add(dga, dgb), dgc)), dga, dgb, dgc
+
+
+# --- array API: (..., 3) in, (..., 3) out --------------------------------------------
+def _split(x):
+    x = np.asarray(x, dtype=float)
+    return (x[..., 0], x[..., 1], x[..., 2])
+
+
+def _join(v):
+    return np.stack(np.broadcast_arrays(*v), axis=-1)
+
+
 def bar(xa, xb):
     """Length of bar a-b and its gradient with respect to ``x_b`` (= minus that for ``x_a``).
 
     Returns ``(length, unit)``: ``length`` (...,), ``unit`` (..., 3) = d length / d x_b.
     """
-    u = xb - xa
-    length = np.sqrt(_dot(u, u))
-    return length, u / length[..., None]
+    length, unit = bar_c(_split(xa), _split(xb))
+    return length, _join(unit)
 
 
 def bar_hvp(length, unit, va, vb):
-    """Directional derivative of ``unit`` (= d length / d x_b) along node velocities va, vb.
-
-    The Hessian of the length is ``(I - u u^T)/length`` on the block pattern
-    ``[[+1, -1], [-1, +1]]``; this returns its product with ``(va, vb)`` restricted to
-    the ``x_b`` block (the ``x_a`` block is its negative).
-    """
-    dv = vb - va
-    return (dv - unit * _dot(unit, dv)[..., None]) / length[..., None]
+    """Hessian of the bar length times node velocities, restricted to the ``x_b`` block."""
+    return _join(bar_hvp_c(length, _split(unit), _split(va), _split(vb)))
 
 
-# --- hinges -----------------------------------------------------------------------
 def dihedral(xi, xj, xk, xl):
     """Dihedral angle of hinge (i, j, k, l) and its gradient (Liu & Paulino 2017).
 
-    Returns ``(theta, (gi, gj, gk, gl), aux)``; ``aux`` holds the intermediate vectors
-    that :func:`dihedral_hvp` reuses.
+    Returns ``(theta, (gi, gj, gk, gl), aux)``; ``aux`` holds the intermediates that
+    :func:`dihedral_hvp` reuses.
     """
-    rij, e, rkl = xi - xj, xk - xj, xk - xl
-    m, n = _cross(rij, e), _cross(e, rkl)
-    e2 = _dot(e, e)
-    el = np.sqrt(e2)
-    m2, n2 = _dot(m, m), _dot(n, n)
-    # theta = pi + atan2(-|e| m.rkl, -m.n): pi when flat, in (0, 2 pi).
-    theta = np.pi + np.arctan2(-el * _dot(m, rkl), -_dot(m, n))
-    gi = (el / m2)[..., None] * m
-    gl = -(el / n2)[..., None] * n
-    A = _dot(rij, e) / e2
-    B = _dot(rkl, e) / e2
-    gj = (A - 1.0)[..., None] * gi - B[..., None] * gl
-    gk = (B - 1.0)[..., None] * gl - A[..., None] * gi
-    aux = (rij, e, rkl, m, n, e2, el, m2, n2, A, B, gi, gl)
-    return theta, (gi, gj, gk, gl), aux
+    theta, gi, gj, gk, gl, aux = dihedral_c(_split(xi), _split(xj), _split(xk), _split(xl))
+    return theta, (_join(gi), _join(gj), _join(gk), _join(gl)), aux
 
 
 def dihedral_hvp(aux, vi, vj, vk, vl):
-    """Directional derivatives of the four gradient blocks along node velocities.
-
-    Exact (forward-mode differentiation of the closed-form gradient); returns
-    ``(dgi, dgj, dgk, dgl)`` so that ``H @ v`` for the 12x12 hinge Hessian is their
-    concatenation.
-    """
-    rij, e, rkl, m, n, e2, el, m2, n2, A, B, gi, gl = aux
-    drij, de, drkl = vi - vj, vk - vj, vk - vl
-    dm = _cross(drij, e) + _cross(rij, de)
-    dn = _cross(de, rkl) + _cross(e, drkl)
-    e_de = _dot(e, de)
-    del_ = e_de / el
-    dgi = ((del_ / m2) - 2.0 * el * _dot(m, dm) / (m2 * m2))[..., None] * m + (el / m2)[..., None] * dm
-    dgl = -(((del_ / n2) - 2.0 * el * _dot(n, dn) / (n2 * n2))[..., None] * n + (el / n2)[..., None] * dn)
-    dA = (_dot(drij, e) + _dot(rij, de)) / e2 - 2.0 * A * e_de / e2
-    dB = (_dot(drkl, e) + _dot(rkl, de)) / e2 - 2.0 * B * e_de / e2
-    dgj = dA[..., None] * gi + (A - 1.0)[..., None] * dgi - dB[..., None] * gl - B[..., None] * dgl
-    dgk = dB[..., None] * gl + (B - 1.0)[..., None] * dgl - dA[..., None] * gi - A[..., None] * dgi
-    return dgi, dgj, dgk, dgl
+    """The 12x12 hinge Hessian times node velocities: ``(dgi, dgj, dgk, dgl)``. ``aux`` (from
+    :func:`dihedral`) broadcasts against the velocities' batch shape."""
+    return tuple(_join(b) for b in dihedral_hvp_c(aux, _split(vi), _split(vj), _split(vk), _split(vl)))
 
 
-# --- volume -----------------------------------------------------------------------
 def tet(xo, xa, xb, xc):
-    """Signed volume of tetrahedron (o, a, b, c) and its gradient blocks.
-
-    Returns ``(volume, (go, ga, gb, gc))``.
-    """
-    a, b, c = xa - xo, xb - xo, xc - xo
-    bc, ca, ab = _cross(b, c), _cross(c, a), _cross(a, b)
-    vol = _dot(a, bc) / 6.0
-    ga, gb, gc = bc / 6.0, ca / 6.0, ab / 6.0
-    return vol, (-(ga + gb + gc), ga, gb, gc)
+    """Signed volume of tetrahedron (o, a, b, c) and its gradient blocks ``(go, ga, gb, gc)``."""
+    vol, *g = tet_c(_split(xo), _split(xa), _split(xb), _split(xc))
+    return vol, tuple(_join(b) for b in g)
 
 
 def tet_hvp(xo, xa, xb, xc, vo, va, vb, vc):
     """Directional derivatives of the tetrahedron's gradient blocks (exact, bilinear)."""
-    a, b, c = xa - xo, xb - xo, xc - xo
-    da, db, dc = va - vo, vb - vo, vc - vo
-    dga = (_cross(db, c) + _cross(b, dc)) / 6.0
-    dgb = (_cross(dc, a) + _cross(c, da)) / 6.0
-    dgc = (_cross(da, b) + _cross(a, db)) / 6.0
-    return -(dga + dgb + dgc), dga, dgb, dgc
+    return tuple(_join(b) for b in tet_hvp_c(*(_split(x) for x in (xo, xa, xb, xc, vo, va, vb, vc))))

@@ -1,0 +1,36 @@
+"""Time of the forward model: F_A over 1000 strains x 16 pressures, M over 1000 bending
+states (issue 2 target: <= 10 us per strain value, vectorised). Prints the figures."""
+
+import time
+
+import numpy as np
+
+from ocm.actuator import Actuator
+from ocm.design import PAPER
+
+
+def best_of(fn, repeat=3):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main():
+    eps = np.linspace(-0.6, 0.6, 1000)[:, None]
+    P = (np.arange(16) * 2000.0)[None, :]
+    phi = np.linspace(0.0, 1.5, 1000)
+    for inner in ("relaxed", "prescribed"):
+        act = Actuator(PAPER, inner=inner)
+        act.force(0.0, 0.0)  # warm caches
+        t_f = best_of(lambda: act.force(eps, P))
+        t_m = best_of(lambda: act.bend(0.3, phi, 0.0))
+        print(f"[{inner}] F_A 1000 strains x 16 pressures: {t_f * 1e3:.1f} ms = "
+              f"{t_f / 1000 * 1e6:.1f} us per strain value ({t_f / 16000 * 1e6:.2f} us per (eps, P) pair)")
+        print(f"[{inner}] M over 1000 bending states: {t_m * 1e3:.1f} ms = {t_m / 1000 * 1e6:.1f} us per state")
+
+
+if __name__ == "__main__":
+    main()
