@@ -144,10 +144,16 @@ class Actuator:
         """
         shape = h.shape
         r0, rho0 = self.geometry.prescribed_radii(h)
-        flat = [np.ascontiguousarray(np.broadcast_to(a, shape), dtype=float).ravel() for a in (h, r0, rho0, P)]
-        r, rho, total, vol, grad, hess, dvol, iters, res, tol = kernels.axial_batch(
+        flat = [np.broadcast_to(a, shape).astype(float).ravel() for a in (h, r0, rho0, P)]
+        order = np.lexsort((flat[0], flat[3]))  # along h at each P, so each solve warm-starts
+        flat = [np.ascontiguousarray(a[order]) for a in flat]
+        out = kernels.axial_batch(
             *flat, *self._kernel_args, self.inner == "relaxed", self.rel_tol, self.design.L_m, self.max_iter
         )
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(order.size)
+        r, rho, total, vol, grad, hess, dvol, iters, res, tol = (a[inverse] for a in out)
+        flat = [a[inverse] for a in flat]
         if self.inner == "relaxed" and np.any(res > 10 * tol):
             i = int(np.argmax(res / tol))
             raise ConvergenceError(

@@ -26,23 +26,28 @@ def _dvec(D, q, i):
 
 
 @njit(cache=True)
-def point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P, order, curved=True):
+def scratch(nq):
+    """Work arrays for :func:`point_energy`: grad, hess, dV, d2V and two direction buffers."""
+    return np.zeros(nq), np.zeros((nq, nq)), np.zeros(nq), np.zeros((nq, nq)), np.zeros(nq), np.zeros(nq)
+
+
+@njit(cache=True)
+def point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P, order, curved, work):
     """Potential of one state X (np, 3) with gradient/Hessian along D (nq, np, 3) and the
     second derivatives D2 (nq, nq, np, 3) of X (read only when ``curved``; X affine in q
-    otherwise).
+    otherwise). ``work`` from :func:`scratch` receives grad, hess, dV, d2V (overwritten).
 
-    Returns (total, U_bar, U_hinge, V, grad, hess, dV, d2V).
+    Returns (total, U_bar, U_hinge, V).
     """
     nq = D.shape[0]
-    g = np.zeros(nq)
-    H = np.zeros((nq, nq))
-    dV = np.zeros(nq)
-    d2V = np.zeros((nq, nq))
+    g, H, dV, d2V, dl, dt = work
+    g[:] = 0.0
+    H[:, :] = 0.0
+    dV[:] = 0.0
+    d2V[:, :] = 0.0
     U_bar = 0.0
     U_hinge = 0.0
     V = 0.0
-    dl = np.zeros(nq)
-    dt = np.zeros(nq)
     for e in range(bars.shape[0]):
         a, b = bars[e, 0], bars[e, 1]
         length, u = el.bar_c(_vec(X, a), _vec(X, b))
@@ -127,7 +132,7 @@ def point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
         g[q] -= P * dV[q]
         for q2 in range(nq):
             H[q, q2] -= P * d2V[q, q2]
-    return total, U_bar, U_hinge, V, g, H, dV, d2V
+    return total, U_bar, U_hinge, V
 
 
 @njit(cache=True)
@@ -163,6 +168,8 @@ def axial_batch(h, r, rho, P, w, u, kind, R, bars, hinges, tets, wb, wh, wt, lb0
     iters = np.zeros(n, dtype=np.int64)
     resid = np.empty(n)
     tols = np.empty(n)
+    work, trial = scratch(3), scratch(3)
+    g, H, dV = work[0], work[1], work[2]
     for b in range(n):
         tol = tol_rel * (kb * L + abs(P[b]) * L * L)
         tols[b] = tol
@@ -170,7 +177,7 @@ def axial_batch(h, r, rho, P, w, u, kind, R, bars, hinges, tets, wb, wh, wt, lb0
         if relax and b > 0 and abs(h[b] - h[b - 1]) < 0.05 * L and abs(P[b] - P[b - 1]) < 1e4:
             rb, pb = r_out[b - 1], rho_out[b - 1]  # warm start from the neighbouring state
         _axial_state(h[b], rb, pb, w, u, kind, R, X, D)
-        E, _, _, V, g, H, dV, _ = point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P[b], 2, False)
+        E, _, _, V = point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P[b], 2, False, work)
         it = 0
         while relax and it < max_iter and np.hypot(g[1], g[2]) > tol:
             it += 1
@@ -186,13 +193,15 @@ def axial_batch(h, r, rho, P, w, u, kind, R, bars, hinges, tets, wb, wh, wt, lb0
             alpha = 1.0
             for _ in range(40):
                 _axial_state(h[b], rb + alpha * s0, pb + alpha * s1, w, u, kind, R, X, D)
-                Et = point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P[b], 0, False)[0]
+                Et = point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P[b], 0, False,
+                                  trial)[0]
                 if Et <= E + 1e-4 * alpha * slope or np.hypot(s0, s1) * alpha < 1e-9 * L:
                     break
                 alpha *= 0.5
             rb, pb = rb + alpha * s0, pb + alpha * s1
             _axial_state(h[b], rb, pb, w, u, kind, R, X, D)
-            E, _, _, V, g, H, dV, _ = point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P[b], 2, False)
+            E, _, _, V = point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P[b], 2, False,
+                                      work)
         r_out[b], rho_out[b] = rb, pb
         total[b], vol[b] = E, V
         grad[b], hess[b], dvol[b] = g, H, dV
@@ -202,7 +211,7 @@ def axial_batch(h, r, rho, P, w, u, kind, R, bars, hinges, tets, wb, wh, wt, lb0
 
 
 @njit(cache=True)
-def energy_batch(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P, order):
+def energy_batch(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P, order, curved):
     """:func:`point_energy` over a batch: X (B, np, 3), D (B, nq, np, 3), D2 (B, nq, nq, np, 3), P (B,)."""
     n, nq = X.shape[0], D.shape[1]
     out = np.empty((n, 4))
@@ -210,9 +219,10 @@ def energy_batch(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
     hess = np.zeros((n, nq, nq))
     dvol = np.zeros((n, nq))
     d2vol = np.zeros((n, nq, nq))
+    work = scratch(nq)
     for b in range(n):
-        E, Ub, Uh, V, g, H, dV, d2V = point_energy(X[b], D[b], D2[b], bars, hinges, tets, wb, wh, wt,
-                                                   lb0, th0, V0, kb, kh, P[b], order)
+        E, Ub, Uh, V = point_energy(X[b], D[b], D2[b] if curved else D2[0], bars, hinges, tets, wb, wh, wt,
+                                    lb0, th0, V0, kb, kh, P[b], order, curved, work)
         out[b, 0], out[b, 1], out[b, 2], out[b, 3] = E, Ub, Uh, V
-        grad[b], hess[b], dvol[b], d2vol[b] = g, H, dV, d2V
+        grad[b], hess[b], dvol[b], d2vol[b] = work[0], work[1], work[2], work[3]
     return out, grad, hess, dvol, d2vol
