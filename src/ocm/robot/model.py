@@ -1,0 +1,647 @@
+"""The OCM manipulator: forward (eq. 35) and inverse (eq. 36) kinematics from pressures with loads.
+
+Conventions are those of :mod:`ocm.robot.kinematics` (frames, ``gamma_i``, bending angle theta,
+bending direction phi, ``u = theta (cos phi, sin phi)``) and :mod:`ocm.robot.statics` (floor
+loads, column forces push positive). Pressures are gauge Pa, three per segment, base segment
+first: ``(..., 3 K)``. Positions are of the tool point in the world frame (m), quaternions scalar
+first ``(w, x, y, z)`` of the tip orientation in the world frame.
+
+FK (eq. 35): the loads depend on the configuration, so the coupled problem
+``z = G(z, P)`` with ``z = (S, ux, uy)`` per segment is solved by Newton's method:
+``G`` = loads at z -> column forces (eqs. 27-31) -> strains ``eps = F_A^-1(F, P)`` (eq. 33,
+the LUT) -> column lengths (eq. 34) -> z (eq. 26). The Jacobian ``dG/dz`` is the chain of the
+LUT's exact ``d eps/dF`` and a forward difference of the (cheap, geometric) force map; Newton stops
+when the last step moves no column by more than ``tol`` (default 1e-9 m). Strain limits act as
+hard stops (``saturate=True``) or raise RangeError (default).
+
+IK (eq. 36): the target fixes the configuration (closed form for one segment), the statics at
+that configuration give the column forces explicitly, and each column's pressure solves the
+monotone scalar equation ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i`` (bracketed Newton).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ocm.errors import ConvergenceError, DesignError, RangeError
+from ocm.robot import kinematics as kin
+from ocm.robot import statics as st
+from ocm.robot.config import RobotConfig, load_robot
+
+FD_STEP = 1e-7  # m and rad: forward-difference step of the force map in the Newton Jacobian
+_PSI_MIN = 1e-4  # rad: M_B / psi is evaluated at max(psi, _PSI_MIN) (M_B is linear near 0)
+
+
+def default_lut(design):
+    """The project's LUT for a design (``ocm.lut.default_lut``), imported on first use."""
+    from ocm.lut import default_lut as build
+
+    return build(design)
+
+
+class OCMMaps:
+    """The three OCM maps the robot needs, from an ``ActuatorLUT`` (eqs. 24, 25, 33).
+
+    ``strain(F, P)`` -> eps, d eps/dF, d eps/dP, inside; ``backbone(eps)`` -> F_A(eps, 0);
+    ``stiffness(psi, s)`` -> F_B(psi, s)/psi (N m/rad), smooth at psi = 0.
+    """
+
+    def __init__(self, lut):
+        self.lut = lut
+        self.design = lut.design
+
+    def strain(self, F, P):
+        q = self.lut.strain(F, P, clamp=True)
+        try:
+            eF, eP = self.lut.dstrain(F, P, clamp=True)
+        except TypeError:  # a LUT whose dstrain has no clamp flag
+            eF, eP = self.lut.dstrain(F, P)
+        inside = np.asarray(q.inside, dtype=bool)
+        eF = np.where(inside, eF, 0.0)
+        eP = np.where(inside, eP, 0.0)
+        return np.asarray(q.value, dtype=float), eF, eP, inside
+
+    def backbone(self, eps):
+        return np.asarray(self.lut.force(eps, 0.0, clamp=True).value, dtype=float)
+
+    def stiffness(self, psi, s):
+        psi = np.maximum(psi, _PSI_MIN)
+        return np.asarray(self.lut.moment(psi, s, 0.0, clamp=True).value, dtype=float) / psi
+
+
+@dataclass
+class FKResult:
+    """Equilibrium configuration for a batch of pressures (batch shape ``B``)."""
+
+    pressures: np.ndarray  # B + (3K,) Pa
+    lengths: np.ndarray  # B + (K, 3) column lengths (m)
+    su: np.ndarray  # B + (K, 3) (S, ux, uy) per segment (m, rad, rad)
+    transform: np.ndarray  # B + (4, 4) world pose of the tool frame
+    position: np.ndarray  # B + (3,) tool point, world (m)
+    quaternion: np.ndarray  # B + (4,) tip orientation, world, (w, x, y, z)
+    forces: list  # per segment B + (F, 3) column forces (N), push positive
+    strains: list  # per segment B + (F, 3) OCM strains
+    saturated: np.ndarray  # B bool: some OCM at a strain limit (hard stop)
+    iterations: int
+    step: float  # largest column-length change of the last Newton step (m)
+    jacobian_z: np.ndarray = field(repr=False, default=None)  # B + (3K, 3K) dG/dz at the solution
+    dG_dP: np.ndarray = field(repr=False, default=None)  # B + (3K, 3K) dG/dP at the solution
+
+    @property
+    def config(self):
+        """(S, theta, phi) per segment, each B + (K,)."""
+        S, ux, uy = np.moveaxis(self.su, -1, 0)
+        theta = np.hypot(ux, uy)
+        return S, theta, np.where(theta == 0, 0.0, np.arctan2(uy, ux))
+
+
+@dataclass
+class IKResult:
+    pressures: np.ndarray  # B + (3K,) Pa
+    lengths: np.ndarray  # B + (K, 3) m
+    su: np.ndarray  # B + (K, 3)
+    position: np.ndarray  # B + (3,) the tool point of that configuration (m)
+    quaternion: np.ndarray  # B + (4,)
+    forces: list
+    strains: list
+    reachable: np.ndarray  # B bool
+    reason: np.ndarray  # B object: '' or why not reachable
+
+
+class Robot:
+    """A manipulator model: a :class:`RobotConfig` and one OCM LUT per segment design."""
+
+    def __init__(self, config: RobotConfig | str | None = None, lut=None):
+        self.config = config if isinstance(config, RobotConfig) else load_robot(config)
+        cfg = self.config
+        self.K = cfg.n_segments
+        self.segments = [
+            st.SegmentStatics(d=s.d_m, gamma1=s.gamma1_rad, floors=s.floors, l0=des.l0_m, spacer=s.spacer_m,
+                              ocm_mass=des.mass_kg, plate_mass=s.plate_mass_kg, backbone=s.backbone,
+                              strain_min=des.strain_min, strain_max=des.strain_max)
+            for s, des in zip(cfg.segments, cfg.designs)
+        ]
+        maps = {}
+        self.maps = []
+        for des in cfg.designs:
+            if des.digest not in maps:
+                if lut is None:
+                    table = default_lut(des)
+                elif callable(lut) and not hasattr(lut, "strain"):
+                    table = lut(des)
+                else:
+                    table = lut
+                    if getattr(table, "design", des).digest != des.digest:
+                        raise DesignError(f"the LUT is for design {table.design.name!r}, the robot's segment "
+                                          f"uses {des.name!r}: pass a LUT per design (a callable design -> LUT)")
+                maps[des.digest] = OCMMaps(table)
+            self.maps.append(maps[des.digest])
+        self.base = cfg.base_transform
+        self.gravity = np.asarray(cfg.gravity_m_per_s2, dtype=float)
+        self.tool_offset = np.asarray(cfg.tool_offset_m, dtype=float)
+        self.tool = np.eye(4)
+        self.tool[:3, 3] = self.tool_offset
+        self.p_min, self.p_max = cfg.pressure_min_Pa, cfg.pressure_max_Pa
+        self._Lmat = [seg.lengths_matrix() for seg in self.segments]
+        self._Bsu = [seg.su_matrix() for seg in self.segments]
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def rest_su(self) -> np.ndarray:
+        """(K, 3): every OCM at its rest length, straight."""
+        return np.array([[seg.floors * (seg.l0 + seg.spacer), 0.0, 0.0] for seg in self.segments])
+
+    def _payload(self, payload_kg):
+        m = self.config.payload_kg if payload_kg is None else payload_kg
+        m = np.asarray(m, dtype=float)
+        if not np.all(np.isfinite(m)) or np.any(m < 0):
+            raise RangeError(f"payload_kg = {m!r} is not allowed: must be finite and >= 0 kg")
+        return m + self.config.tool_mass_kg
+
+    def check_pressures(self, pressures) -> np.ndarray:
+        """Pressures as an array (..., 3K) inside the regulator range, else RangeError naming it."""
+        P = np.asarray(pressures, dtype=float)
+        n = 3 * self.K
+        if P.ndim == 0 or P.shape[-1] != n:
+            raise RangeError(f"pressures have shape {P.shape}: expected (..., {n}) "
+                             f"(three per segment, Pa, base segment first)")
+        bad = ~np.isfinite(P) | (P < self.p_min) | (P > self.p_max)
+        if bad.any():
+            idx = tuple(int(i) for i in np.argwhere(bad)[0])
+            raise RangeError(f"pressure {P[idx]!r} Pa at index {idx} is outside the regulator range "
+                             f"[{self.p_min:g}, {self.p_max:g}] Pa (pressure_min_Pa, pressure_max_Pa)")
+        return P
+
+    def lengths_from_su(self, su):
+        """Column lengths (..., K, 3) from (S, ux, uy) per segment (..., K, 3) (eq. 26)."""
+        return np.stack([su[..., k, :] @ self._Lmat[k].T for k in range(self.K)], axis=-2)
+
+    def su_from_lengths(self, lengths):
+        return np.stack([lengths[..., k, :] @ self._Bsu[k].T for k in range(self.K)], axis=-2)
+
+    def _loads(self, su, mass, f_ext=None, m_ext=None):
+        sus = [tuple(su[..., k, c] for c in range(3)) for k in range(self.K)]
+        return st.floor_loads(self.segments, sus, self.base, self.gravity, self.tool_offset, mass, f_ext, m_ext)
+
+    def passive(self, su):
+        """Per segment (F_bb, dF_bb/dS, kb) at configuration su (..., K, 3): the backbone OCM's force
+        ``F_A(eps_b, 0)`` (N) at backbone strain ``eps_b = (S/F - spacer)/l0 - 1``, its derivative
+        w.r.t. S (N/m), and ``kb = sum F_B(theta/F, s_c)/(theta/F)`` (N m/rad) over the bending OCMs,
+        each at its own length ``s_c`` per floor."""
+        out = []
+        for k, seg in enumerate(self.segments):
+            S, ux, uy = su[..., k, 0], su[..., k, 1], su[..., k, 2]
+            F = seg.floors
+            maps = self.maps[k]
+            s_bb = S / F - seg.spacer
+            if seg.backbone:
+                e_bb = s_bb / seg.l0 - 1.0
+                fbb = maps.backbone(e_bb)
+                eF = maps.strain(fbb, np.zeros_like(fbb))[1]
+                dfbb = np.where(eF != 0, 1.0 / np.where(eF != 0, eF, 1.0), 0.0) / (F * seg.l0)
+            else:
+                fbb = dfbb = np.zeros_like(S)
+            psi = np.hypot(ux, uy) / F
+            l_cols = (su[..., k, :] @ self._Lmat[k].T) / F - seg.spacer
+            s_all = np.concatenate([l_cols, s_bb[..., None]], axis=-1) if seg.backbone else l_cols
+            kb = maps.stiffness(psi[..., None], s_all).sum(-1)
+            out.append((fbb, dfbb, kb))
+        return out
+
+    def column_forces(self, su, mass, f_ext=None, m_ext=None, passive=None, su_ref=None):
+        """Column forces per segment, each (..., F, 3) (N), at configuration su (..., K, 3).
+
+        Floor loads (statics.floor_loads) minus the backbone's axial force and the bent OCMs'
+        moment ``M_ocm = -kb psi w_hat = -(kb/F) (-uy, ux)``, shared by eq. 29 (statics.share).
+        ``passive``/``su_ref``: (F_bb, dF_bb/dS, kb) evaluated at ``su_ref`` and extrapolated to
+        ``su`` linearly in S (backbone) with kb frozen (used for the Newton Jacobian).
+        """
+        loads = self._loads(su, mass, f_ext, m_ext)
+        if passive is None:
+            passive, su_ref = self.passive(su), su
+        out = []
+        for k, seg in enumerate(self.segments):
+            S, ux, uy = su[..., k, 0], su[..., k, 1], su[..., k, 2]
+            fbb, dfbb, kb = passive[k]
+            if su_ref is not su:
+                fbb = fbb + dfbb * (S - su_ref[..., k, 0])
+            A = loads.Fz[k] - fbb[..., None]
+            M = loads.M[k]
+            mx = M[..., 0] + (kb * uy / seg.floors)[..., None]
+            my = M[..., 1] - (kb * ux / seg.floors)[..., None]
+            out.append(st.share(A, mx, my, seg.d, seg.gamma1))
+        return out, loads
+
+    def _strains(self, k, F, P):
+        """Clipped strains, d eps/dF, d eps/dP, saturated mask for segment k; F (..., F, 3), P (..., 3)."""
+        seg = self.segments[k]
+        e, eF, eP, inside = self.maps[k].strain(F, P[..., None, :])
+        hi, lo = e > seg.strain_max, e < seg.strain_min
+        sat = hi | lo | ~inside
+        e = np.clip(e, seg.strain_min, seg.strain_max)
+        eF = np.where(hi | lo, 0.0, eF)
+        eP = np.where(hi | lo, 0.0, eP)
+        return e, eF, eP, sat
+
+    def _G(self, z, P, mass, f_ext, m_ext, jac=True, central=False):
+        """G(z): configuration from the strains under the loads at z. z (N, K, 3), P (N, K, 3)."""
+        N, K = z.shape[0], self.K
+        n = 3 * K
+        if jac:
+            h = FD_STEP
+            steps = np.eye(n).reshape(n, K, 3) * h
+            if central:
+                zz = np.concatenate([z[:, None], z[:, None] + steps, z[:, None] - steps], axis=1)
+            else:
+                zz = np.concatenate([z[:, None], z[:, None] + steps], axis=1)
+            mm = np.asarray(mass)[..., None] if np.ndim(mass) else mass
+            fe = None if f_ext is None else np.asarray(f_ext)[..., None, :]
+            me = None if m_ext is None else np.asarray(m_ext)[..., None, :]
+            passive = [tuple(v[:, None] for v in p) for p in self.passive(z)]
+            forces, _ = self.column_forces(zz, mm, fe, me, passive, z[:, None])
+        else:
+            forces, _ = self.column_forces(z, mass, f_ext, m_ext)
+        Gz = np.empty((N, K, 3))
+        dG = np.empty((N, n, n)) if jac else None
+        dGP = np.zeros((N, n, n)) if jac else None
+        strains, F0s, sat = [], [], np.zeros(N, dtype=bool)
+        for k, seg in enumerate(self.segments):
+            Fk = forces[k]
+            F0 = Fk[:, 0] if jac else Fk
+            e, eF, eP, s = self._strains(k, F0, P[:, k, :])
+            sat |= s.any(axis=(-1, -2))
+            l = (seg.l0 * (1.0 + e) + seg.spacer).sum(axis=-2)  # (N, 3)
+            Gz[:, k] = l @ self._Bsu[k].T
+            if jac:
+                if central:
+                    dF = (Fk[:, 1:n + 1] - Fk[:, n + 1:]) / (2 * FD_STEP)  # (N, n, F, 3)
+                else:
+                    dF = (Fk[:, 1:] - F0[:, None]) / FD_STEP
+                dl = seg.l0 * (eF[:, None] * dF).sum(axis=-2)  # (N, n, 3): d l_i / d z_m
+                dG[:, 3 * k:3 * k + 3, :] = np.swapaxes(dl @ self._Bsu[k].T, -1, -2)
+                dlP = seg.l0 * eP.sum(axis=-2)  # (N, 3): d l_i / d P_i
+                dGP[:, 3 * k:3 * k + 3, 3 * k:3 * k + 3] = self._Bsu[k][None] * dlP[:, None, :]
+            strains.append(e)
+            F0s.append(F0)
+        return Gz, dG, dGP, F0s, strains, sat
+
+    # ------------------------------------------------------------------ FK (eq. 35)
+    def fk(self, pressures, payload_kg=None, f_ext=None, m_ext=None, saturate=False, tol=1e-9,
+           max_iter=40, z0=None) -> FKResult:
+        """Equilibrium tip pose for pressures (..., 3K) Pa under gravity, payload and external loads.
+
+        ``payload_kg`` (scalar or batch, default the config's) hangs at the tool point with the tool
+        mass; ``f_ext`` (N) at the tool point and ``m_ext`` (N m), world frame, (3,) or batch.
+        ``saturate``: strain limits as hard stops (reported in ``saturated``) instead of RangeError.
+        """
+        P = self.check_pressures(pressures)
+        batch = P.shape[:-1]
+        Pf = P.reshape(-1, self.K, 3)
+        N = Pf.shape[0]
+        mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
+        fe = None if f_ext is None else np.broadcast_to(st.check_shapes("f_ext", f_ext, (3,)), batch + (3,)).reshape(N, 3)
+        me = None if m_ext is None else np.broadcast_to(st.check_shapes("m_ext", m_ext, (3,)), batch + (3,)).reshape(N, 3)
+        self.check_hold(mass - self.config.tool_mass_kg, fe)
+        z = np.broadcast_to(self.rest_su if z0 is None else np.asarray(z0, float), (N, self.K, 3)).copy()
+        step_max = np.array([0.02, 0.2, 0.2] * self.K)
+        dl = np.inf
+        for it in range(1, max_iter + 1):
+            Gz, dG, dGP, F0s, strains, sat = self._G(z, Pf, mass, fe, me, jac=True)
+            r = (Gz - z).reshape(N, -1)
+            J = dG - np.eye(3 * self.K)
+            dz = -np.linalg.solve(J, r[..., None])[..., 0]
+            scale = np.max(np.abs(dz) / step_max, axis=-1, keepdims=True)
+            dz = dz / np.maximum(scale, 1.0)
+            dz = dz.reshape(N, self.K, 3)
+            z = z + dz
+            dl = float(np.max(np.abs(self.lengths_from_su(dz)))) if N else 0.0
+            if dl < tol:
+                break
+        else:
+            raise ConvergenceError(f"FK: Newton did not converge in {max_iter} iterations: last step moved a "
+                                   f"column by {dl:.3g} m (tolerance {tol:.3g} m)")
+        # final evaluation at the solution (forces and strains consistent with z)
+        Gz, dG, dGP, F0s, strains, sat = self._G(z, Pf, mass, fe, me, jac=True)
+        if not saturate and sat.any():
+            self._raise_saturated(Pf, F0s, strains, sat)
+        lengths = self.lengths_from_su(z)
+        T = self._chain(lengths)
+        return FKResult(
+            pressures=P, lengths=lengths.reshape(batch + (self.K, 3)), su=z.reshape(batch + (self.K, 3)),
+            transform=T.reshape(batch + (4, 4)), position=T[:, :3, 3].reshape(batch + (3,)),
+            quaternion=kin.rotation_to_quaternion(T[:, :3, :3]).reshape(batch + (4,)),
+            forces=[f.reshape(batch + f.shape[1:]) for f in F0s],
+            strains=[e.reshape(batch + e.shape[1:]) for e in strains],
+            saturated=sat.reshape(batch), iterations=it, step=dl,
+            jacobian_z=dG.reshape(batch + dG.shape[1:]), dG_dP=dGP.reshape(batch + dGP.shape[1:]),
+        )
+
+    def _chain(self, lengths):
+        return kin.chain_transform([lengths[:, k] for k in range(self.K)], [s.d for s in self.segments],
+                                   [s.gamma1 for s in self.segments], base=self.base, tool=self.tool)
+
+    def _raise_saturated(self, Pf, F0s, strains, sat):
+        n = int(np.argmax(sat))
+        for k, seg in enumerate(self.segments):
+            e = strains[k][n]
+            raw, _, _, inside = self.maps[k].strain(F0s[k][n], Pf[n, k][None, :])
+            bad = (raw > seg.strain_max) | (raw < seg.strain_min) | ~inside
+            if bad.any():
+                j, i = (int(v) for v in np.argwhere(bad)[0])
+                where = f" at batch index {n}" if len(Pf) > 1 else ""
+                value = f"{raw[j, i]:.4g}" if inside[j, i] else "beyond the LUT"
+                raise RangeError(
+                    f"pressures {Pf[n].ravel().tolist()} Pa{where}: segment {k + 1} column {i + 1} floor {j + 1} "
+                    f"would reach strain {value} under {F0s[k][n][j, i]:.4g} N, outside the operating range "
+                    f"[{seg.strain_min:g}, {seg.strain_max:g}] of design {self.maps[k].design.name!r}; "
+                    f"use saturate=True to treat the limits as hard stops")
+
+    # ------------------------------------------------------------------ holding a payload
+    def check_hold(self, payload_kg, f_ext=None):
+        """RangeError if the straight robot cannot hold ``payload_kg`` within the strain limits at any
+        pressure of the regulator range (the most loaded floor, nearest the base)."""
+        m = np.atleast_1d(np.asarray(payload_kg, dtype=float)).ravel()
+        worst = np.unique(m)
+        if f_ext is None and np.all(worst == 0):
+            worst = worst[:1]
+        mass = worst + self.config.tool_mass_kg
+        z = np.broadcast_to(self.rest_su, (len(worst), self.K, 3))
+        forces, _ = self.column_forces(z, mass, None if f_ext is None else np.asarray(f_ext).reshape(-1, 3)[:1])
+        for k, seg in enumerate(self.segments):
+            F = forces[k]  # (n, F, 3)
+            e_lo = self.maps[k].strain(F, np.full(F.shape, self.p_min))[0]
+            e_hi = self.maps[k].strain(F, np.full(F.shape, self.p_max))[0]
+            bad = (e_lo > seg.strain_max) | (e_hi < seg.strain_min)
+            if bad.any():
+                n = int(np.argwhere(bad)[0][0])
+                side = (f"stretches an OCM beyond strain {seg.strain_max:g} even at pressure_min = {self.p_min:g} Pa"
+                        if (e_lo > seg.strain_max)[n].any() else
+                        f"compresses an OCM below strain {seg.strain_min:g} even at pressure_max = {self.p_max:g} Pa")
+                raise RangeError(f"payload {worst[n]:g} kg is beyond what robot {self.config.name!r} can hold: "
+                                 f"segment {k + 1}'s load ({F[n].max():.3g} N per column at most) {side}")
+
+    # ------------------------------------------------------------------ Jacobian w.r.t. pressures
+    def jacobian(self, pressures, payload_kg=None, f_ext=None, m_ext=None, exact=True, fk=None):
+        """Jacobian (..., 6, 3K) of the tool pose w.r.t. the pressures (m/Pa, rad/Pa), world frame.
+
+        Rows 0-2: tool-point velocity, rows 3-5: angular velocity (as kinematics.chain_jacobian).
+        ``exact=True``: the static equilibrium's derivative by the implicit function theorem,
+        ``dz/dP = (I - dG/dz)^-1 dG/dP`` (load redistribution as the robot moves included; dG/dz
+        from central differences of the force map). ``exact=False``: ``dl/dP`` at fixed forces.
+        """
+        if fk is None:
+            fk = self.fk(pressures, payload_kg, f_ext, m_ext, saturate=True)
+        batch = fk.pressures.shape[:-1]
+        N, n = int(np.prod(batch, dtype=int)), 3 * self.K
+        z = fk.su.reshape(N, self.K, 3)
+        P = fk.pressures.reshape(N, self.K, 3)
+        mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
+        fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
+        me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
+        _, dG, dGP, *_ = self._G(z, P, mass, fe, me, jac=True, central=True)
+        dz = np.linalg.solve(np.eye(n) - dG, dGP) if exact else dGP
+        # lengths from z (block diagonal), then the chain Jacobian w.r.t. lengths
+        Lz = np.zeros((n, n))
+        for k in range(self.K):
+            Lz[3 * k:3 * k + 3, 3 * k:3 * k + 3] = self._Lmat[k]
+        lengths = self.lengths_from_su(z)
+        Jl = kin.chain_jacobian([lengths[:, k] for k in range(self.K)], [s.d for s in self.segments],
+                                [s.gamma1 for s in self.segments], base=self.base, tool=self.tool)
+        return (Jl @ (Lz @ dz)).reshape(batch + (6, n))
+
+    # ------------------------------------------------------------------ IK (eq. 36)
+    def pressures_for(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=60):
+        """Pressures (..., 3K) that hold configuration ``su`` (..., K, 3) under the loads (eq. 36).
+
+        Returns (P, forces, strains, ok, reason): the statics at the known configuration give the
+        column forces; each column's pressure solves ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i``
+        (monotone in P; bracketed Newton in the regulator range). ``ok`` is False where the pressure
+        falls outside the regulator range or an OCM outside its strain limits.
+        """
+        su = np.asarray(su, dtype=float)
+        batch = su.shape[:-2]
+        z = su.reshape(-1, self.K, 3)
+        N = z.shape[0]
+        mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
+        fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
+        me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
+        lengths = self.lengths_from_su(z)
+        forces, _ = self.column_forces(z, mass, fe, me)
+        P = np.empty((N, self.K, 3))
+        strains, ok, reason = [], np.ones(N, dtype=bool), np.full(N, "", dtype=object)
+        for k, seg in enumerate(self.segments):
+            F = forces[k]  # (N, F, 3)
+            target = lengths[:, k]  # (N, 3)
+            maps = self.maps[k]
+
+            def g(p):
+                e, _, eP, inside = maps.strain(F, p[:, None, :])
+                return (seg.l0 * (1 + e) + seg.spacer).sum(-2) - target, seg.l0 * eP.sum(-2), e
+
+            lo = np.full((N, 3), self.p_min)
+            hi = np.full((N, 3), self.p_max)
+            g_lo, _, _ = g(lo)
+            g_hi, _, _ = g(hi)
+            low = g_lo > 0  # even the lowest pressure makes the column too long
+            high = g_hi < 0  # even the highest pressure leaves it too short
+            # regula falsi start, then bracketed Newton
+            denom = np.where(g_hi - g_lo > 0, g_hi - g_lo, 1.0)
+            p = np.clip(lo - g_lo * (hi - lo) / denom, lo, hi)
+            for _ in range(max_iter):
+                r, dr, e = g(p)
+                neg = r < 0
+                lo = np.where(neg, p, lo)
+                hi = np.where(neg, hi, p)
+                newton = p - r / np.where(dr > 0, dr, np.inf)
+                bad = ~((newton > lo) & (newton < hi)) | (dr <= 0)
+                p_new = np.where(bad, 0.5 * (lo + hi), newton)
+                done = (np.abs(r) < tol) | low | high
+                p = np.where(done, p, p_new)
+                if done.all():
+                    break
+            r, _, e = g(p)
+            strains.append(e)
+            P[:, k] = p
+            col = low.any(-1) | high.any(-1)
+            for n in np.flatnonzero(col & ok):
+                i = int(np.argmax(low[n] | high[n]))
+                side = "below pressure_min" if low[n, i] else "above pressure_max"
+                reason[n] = f"segment {k + 1} column {i + 1} would need a pressure {side} ({self.p_min:g}..{self.p_max:g} Pa)"
+            ok &= ~col
+            lim = ((e > seg.strain_max + 1e-12) | (e < seg.strain_min - 1e-12)).any(axis=(-1, -2))
+            for n in np.flatnonzero(lim & ok):
+                j, i = (int(v) for v in np.argwhere((e[n] > seg.strain_max + 1e-12) | (e[n] < seg.strain_min - 1e-12))[0])
+                reason[n] = (f"segment {k + 1} column {i + 1} floor {j + 1} would need strain {e[n, j, i]:.4g}, outside "
+                             f"[{seg.strain_min:g}, {seg.strain_max:g}]")
+            ok &= ~lim
+            unconverged = ~col & (np.abs(r) > 1e3 * tol).any(-1)
+            for n in np.flatnonzero(unconverged & ok):
+                reason[n] = f"segment {k + 1}: pressure solve did not converge (residual {np.abs(r[n]).max():.3g} m)"
+            ok &= ~unconverged
+        return (P.reshape(batch + (3 * self.K,)), [f.reshape(batch + f.shape[1:]) for f in forces],
+                [e.reshape(batch + e.shape[1:]) for e in strains], ok.reshape(batch), reason.reshape(batch))
+
+    def su_for_position(self, target):
+        """Configuration (..., 1, 3) of a one-segment robot whose tool point is at ``target`` (..., 3) (world, m).
+
+        Closed form without a tool offset: in the base frame, ``phi = atan2(y, x)``, ``theta = 2
+        atan2(r, z)``, ``S = |p| (theta/2)/sin(theta/2)``; with a tool offset, Newton from that.
+        Returns (su, ok, reason).
+        """
+        if self.K != 1:
+            raise RangeError(f"su_for_position: the robot has {self.K} segments; position IK is closed form for one "
+                             f"segment only (use ik_pose or pressures_for with a configuration per segment)")
+        target = np.asarray(target, dtype=float)
+        R, o = self.base[:3, :3], self.base[:3, 3]
+        pb = (target - o) @ R  # R^T (p - o)
+        su, ok = self._arc_su(pb)
+        if np.any(self.tool_offset != 0):
+            seg = self.segments[0]
+            for _ in range(30):
+                l = np.maximum(su @ self._Lmat[0].T, 1e-6)
+                T = kin.segment_transform_from_lengths(l, seg.d, seg.gamma1)
+                p = T[..., :3, 3] + T[..., :3, :3] @ self.tool_offset
+                err = pb - p
+                if np.max(np.abs(err), initial=0.0) < 1e-13:
+                    break
+                J = kin.chain_jacobian([l], seg.d, seg.gamma1, tool=self.tool)[..., :3, :] @ self._Lmat[0]
+                su = su + np.linalg.lstsq(J, err[..., None], rcond=None)[0][..., 0] if J.ndim == 2 else \
+                    su + np.linalg.solve(J, err[..., None])[..., 0]
+            ok = ok & (np.abs(err).max(-1) < 1e-9)
+        ok = ok & (np.min(su @ self._Lmat[0].T, axis=-1) > 0)
+        return su[..., None, :], ok
+
+    @staticmethod
+    def _arc_su(pb):
+        x, y, zc = pb[..., 0], pb[..., 1], pb[..., 2]
+        r = np.hypot(x, y)
+        theta = 2.0 * np.arctan2(r, zc)
+        phi = np.arctan2(y, x)
+        half = theta / 2
+        sinc = np.where(half < 1e-8, 1.0 - half * half / 6.0, np.sin(half) / np.where(half < 1e-8, 1.0, half))
+        S = np.linalg.norm(pb, axis=-1) / np.maximum(sinc, 1e-300)
+        ok = (zc > 0) | ((r > 0) & (theta < np.pi))
+        ok &= theta < np.pi
+        su = np.stack([S, theta * np.cos(phi), theta * np.sin(phi)], axis=-1)
+        return su, ok
+
+    def ik(self, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, nearest=True) -> IKResult:
+        """Pressures (..., 3) that put the tool point of a one-segment robot at ``target`` (..., 3), world (m).
+
+        ``strict``: an unreachable target raises RangeError naming the nearest reachable point
+        (found by a bounded least squares over the pressures, only on that path); otherwise the
+        result's ``reachable``/``reason`` say which targets failed.
+        """
+        target = st.check_shapes("target", target, (3,))
+        su, ok_geo = self.su_for_position(target)
+        safe = np.where(ok_geo[..., None, None], su, self.rest_su)
+        P, forces, strains, ok, reason = self.pressures_for(safe, payload_kg, f_ext, m_ext)
+        reason = np.where(ok_geo, reason, "no constant-curvature arc of the segment reaches it")
+        ok = ok & ok_geo
+        if strict and not np.all(ok):
+            n = tuple(int(i) for i in np.argwhere(~np.asarray(ok))[0]) if np.ndim(ok) else ()
+            t = target[n]
+            msg = f"target {np.round(t, 6).tolist()} m is outside the workspace: {np.asarray(reason)[n]}"
+            if nearest:
+                q, pt = self.nearest_reachable(t, payload_kg, f_ext, m_ext)
+                msg += (f"; nearest reachable point {np.round(pt, 6).tolist()} m "
+                        f"({np.linalg.norm(pt - t) * 1e3:.2f} mm away) at pressures {np.round(q, 1).tolist()} Pa")
+            raise RangeError(msg)
+        lengths = self.lengths_from_su(safe)
+        flat = lengths.reshape(-1, self.K, 3)
+        T = self._chain(np.maximum(flat, 1e-9)).reshape(lengths.shape[:-2] + (4, 4))
+        return IKResult(pressures=P, lengths=lengths, su=safe, position=T[..., :3, 3],
+                        quaternion=kin.rotation_to_quaternion(T[..., :3, :3]), forces=forces, strains=strains,
+                        reachable=np.asarray(ok), reason=np.asarray(reason))
+
+    def ik_config(self, S, theta, phi, payload_kg=None, f_ext=None, m_ext=None, strict=True):
+        """Pressures (..., 3K) for a target configuration per segment: S, theta, phi each (..., K) (eq. 36)."""
+        S, theta, phi = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (S, theta, phi)))
+        if S.shape[-1:] != (self.K,):
+            raise RangeError(f"S, theta, phi must have shape (..., {self.K}) (one per segment); got {S.shape}")
+        if np.any(theta < 0) or np.any(S <= 0) or not np.all(np.isfinite(S + theta + phi)):
+            raise RangeError("configuration: need S > 0 m, theta >= 0 rad, all finite")
+        su = np.stack([S, theta * np.cos(phi), theta * np.sin(phi)], axis=-1)
+        if np.any(self.lengths_from_su(su) <= 0):
+            raise RangeError("configuration: some column length S - theta d cos(gamma_i - phi) is <= 0")
+        P, forces, strains, ok, reason = self.pressures_for(su, payload_kg, f_ext, m_ext)
+        if strict and not np.all(ok):
+            n = tuple(int(i) for i in np.argwhere(~np.asarray(ok))[0]) if np.ndim(ok) else ()
+            raise RangeError(f"configuration {np.round(su[n], 6).tolist()} (S, ux, uy per segment) is not reachable: "
+                             f"{np.asarray(reason)[n]}")
+        return P, ok
+
+    def ik_pose(self, position, quaternion=None, payload_kg=None, f_ext=None, m_ext=None, z0=None,
+                damping=1e-3, tol=1e-9, max_iter=200, orientation_weight=0.05):
+        """Multi-segment IK: configuration by damped least squares on the chain Jacobian, then pressures.
+
+        Target tool ``position`` (3,) world (m) and optionally the tip ``quaternion`` (w, x, y, z);
+        orientation errors are weighted by ``orientation_weight`` m/rad. Returns (P, su); RangeError if
+        the pose is not reached to ``tol`` (m) or needs pressures/strains outside the limits.
+        """
+        position = st.check_shapes("position", position, (3,)).reshape(3)
+        Rt = None if quaternion is None else kin.quaternion_to_rotation(quaternion)
+        z = np.array(self.rest_su if z0 is None else z0, dtype=float).reshape(self.K, 3)
+        n = 3 * self.K
+        Lz = np.zeros((n, n))
+        for k in range(self.K):
+            Lz[3 * k:3 * k + 3, 3 * k:3 * k + 3] = self._Lmat[k]
+        w = 1.0
+        for it in range(max_iter):
+            lengths = np.maximum(self.lengths_from_su(z[None])[0], 1e-6)
+            T = self._chain(lengths[None])[0]
+            e = position - T[:3, 3]
+            J = kin.chain_jacobian(list(lengths), [s.d for s in self.segments], [s.gamma1 for s in self.segments],
+                                   base=self.base, tool=self.tool) @ Lz
+            if Rt is None:
+                err, A = e, J[:3]
+            else:
+                Re = Rt @ T[:3, :3].T
+                q = kin.rotation_to_quaternion(Re)
+                ang = 2 * np.arctan2(np.linalg.norm(q[1:]), q[0])
+                axis = q[1:] / max(np.linalg.norm(q[1:]), 1e-300)
+                err = np.concatenate([e, orientation_weight * ang * axis])
+                A = np.concatenate([J[:3], orientation_weight * J[3:]])
+            if np.linalg.norm(err) < tol * 1e-3:
+                break
+            lam = damping * w
+            dz = A.T @ np.linalg.solve(A @ A.T + lam * lam * np.eye(len(A)), err)
+            dz = dz / max(1.0, np.max(np.abs(dz) / np.array([0.02, 0.2, 0.2] * self.K)))
+            z = z + dz.reshape(self.K, 3)
+        if np.linalg.norm(e) > tol or (Rt is not None and ang > 1e-6):
+            raise RangeError(f"pose target {np.round(position, 6).tolist()} m not reached by any constant-curvature "
+                             f"configuration: closest tool point {np.round(T[:3, 3], 6).tolist()} m")
+        P, ok = self.ik_config(*self._config_of(z), payload_kg=payload_kg, f_ext=f_ext, m_ext=m_ext)
+        return P, z
+
+    @staticmethod
+    def _config_of(z):
+        S, ux, uy = z[..., 0], z[..., 1], z[..., 2]
+        th = np.hypot(ux, uy)
+        return S, th, np.where(th == 0, 0.0, np.arctan2(uy, ux))
+
+    def nearest_reachable(self, target, payload_kg=None, f_ext=None, m_ext=None):
+        """(pressures, point): the reachable tool point nearest ``target`` (3,) (bounded least squares
+        over the pressures on the saturating FK; for error messages, slow)."""
+        from scipy.optimize import least_squares
+
+        target = np.asarray(target, dtype=float).reshape(3)
+        n = 3 * self.K
+        # start from the best of a coarse grid
+        levels = np.linspace(self.p_min, self.p_max, 5)
+        grid = np.stack(np.meshgrid(*([levels] * min(n, 3)), indexing="ij"), -1).reshape(-1, min(n, 3))
+        if n > 3:
+            grid = np.concatenate([grid, np.full((len(grid), n - 3), self.p_min)], axis=1)
+        fk = self.fk(grid, payload_kg, f_ext, m_ext, saturate=True)
+        x0 = grid[np.argmin(np.linalg.norm(fk.position - target, axis=-1))]
+        scale = self.p_max - self.p_min
+
+        def res(x):
+            return self.fk(self.p_min + x * scale, payload_kg, f_ext, m_ext, saturate=True).position - target
+
+        sol = least_squares(res, (x0 - self.p_min) / scale, bounds=(0.0, 1.0), diff_step=1e-6, xtol=1e-10)
+        P = np.clip(self.p_min + sol.x * scale, self.p_min, self.p_max)
+        return P, self.fk(P, payload_kg, f_ext, m_ext, saturate=True).position
