@@ -26,6 +26,11 @@ def _dvec(D, q, i):
 
 
 @njit(cache=True)
+def _d2vec(D2, q1, q2, i):
+    return (D2[q1, q2, i, 0], D2[q1, q2, i, 1], D2[q1, q2, i, 2])
+
+
+@njit(cache=True)
 def scratch(nq):
     """Work arrays for :func:`point_energy`: grad, hess, dV, d2V and two direction buffers."""
     return np.zeros(nq), np.zeros((nq, nq)), np.zeros(nq), np.zeros((nq, nq)), np.zeros(nq), np.zeros(nq)
@@ -65,8 +70,7 @@ def point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
             for q1 in range(nq):
                 d2 = el.dot(hv, el.sub(_dvec(D, q1, b), _dvec(D, q1, a)))
                 if curved:
-                    d2 += el.dot(u, el.sub((D2[q1, q2, b, 0], D2[q1, q2, b, 1], D2[q1, q2, b, 2]),
-                                           (D2[q1, q2, a, 0], D2[q1, q2, a, 1], D2[q1, q2, a, 2])))
+                    d2 += el.dot(u, el.sub(_d2vec(D2, q1, q2, b), _d2vec(D2, q1, q2, a)))
                 H[q1, q2] += kb * wb[e] * (dl[q1] * dl[q2] + s * d2)
     for e in range(hinges.shape[0]):
         i, j, k, l = hinges[e, 0], hinges[e, 1], hinges[e, 2], hinges[e, 3]
@@ -94,13 +98,11 @@ def point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
                 d2t = (el.dot(hi, _dvec(D, q1, i)) + el.dot(hj, _dvec(D, q1, j))
                        + el.dot(hk, _dvec(D, q1, k)) + el.dot(hq, _dvec(D, q1, l)))
                 if curved:
-                    c = (D2[q1, q2, k, 0] - D2[q1, q2, j, 0], D2[q1, q2, k, 1] - D2[q1, q2, j, 1],
-                         D2[q1, q2, k, 2] - D2[q1, q2, j, 2])
-                    d2l += el.dot(uh, c)
-                    d2t += (el.dot(gi, (D2[q1, q2, i, 0], D2[q1, q2, i, 1], D2[q1, q2, i, 2]))
-                            + el.dot(gj, (D2[q1, q2, j, 0], D2[q1, q2, j, 1], D2[q1, q2, j, 2]))
-                            + el.dot(gk, (D2[q1, q2, k, 0], D2[q1, q2, k, 1], D2[q1, q2, k, 2]))
-                            + el.dot(gl, (D2[q1, q2, l, 0], D2[q1, q2, l, 1], D2[q1, q2, l, 2])))
+                    d2l += el.dot(uh, el.sub(_d2vec(D2, q1, q2, k), _d2vec(D2, q1, q2, j)))
+                    d2t += (el.dot(gi, _d2vec(D2, q1, q2, i))
+                            + el.dot(gj, _d2vec(D2, q1, q2, j))
+                            + el.dot(gk, _d2vec(D2, q1, q2, k))
+                            + el.dot(gl, _d2vec(D2, q1, q2, l)))
                 H[q1, q2] += w * (0.5 * s * s * d2l + s * (dl[q1] * dt[q2] + dl[q2] * dt[q1])
                                   + lh * (dt[q1] * dt[q2] + s * d2t))
     for e in range(tets.shape[0]):
@@ -122,10 +124,10 @@ def point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
                 d2 = (el.dot(ho, _dvec(D, q1, o)) + el.dot(ha, _dvec(D, q1, a))
                       + el.dot(hb, _dvec(D, q1, b)) + el.dot(hc, _dvec(D, q1, c)))
                 if curved:
-                    d2 += (el.dot(go, (D2[q1, q2, o, 0], D2[q1, q2, o, 1], D2[q1, q2, o, 2]))
-                           + el.dot(ga, (D2[q1, q2, a, 0], D2[q1, q2, a, 1], D2[q1, q2, a, 2]))
-                           + el.dot(gb, (D2[q1, q2, b, 0], D2[q1, q2, b, 1], D2[q1, q2, b, 2]))
-                           + el.dot(gc, (D2[q1, q2, c, 0], D2[q1, q2, c, 1], D2[q1, q2, c, 2])))
+                    d2 += (el.dot(go, _d2vec(D2, q1, q2, o))
+                           + el.dot(ga, _d2vec(D2, q1, q2, a))
+                           + el.dot(gb, _d2vec(D2, q1, q2, b))
+                           + el.dot(gc, _d2vec(D2, q1, q2, c)))
                 d2V[q1, q2] += wt[e] * d2
     total = U_bar + U_hinge - P * (V - V0)
     for q in range(nq):
