@@ -1,0 +1,635 @@
+"""End conditions, loading and the Newton solver of the N-layer stack.
+
+Coordinates. Every node has coordinates ``y`` in its own frame, ``X = o + F y``
+(identity frames, except the end rings when they breathe: cylindrical frames, turned
+with the top plate when it rotates). Each ``y`` component is either fixed or a degree
+of freedom; several components may share one degree of freedom (a rigid ring's axial
+position, the top plate's axial position ``w``). Degrees of freedom are numbered in
+node order, so the tangent is banded by layer and is solved as a band matrix
+(``scipy.linalg.solve_banded``): the cost of a Newton step grows linearly with N.
+
+End conditions (``ends``):
+
+* ``"plates"`` (default): both end rings bonded to rigid plates, as the device is
+  built; the base plate is fixed, the top plate moves along the axis (length or force
+  control) or is rotated about an axis in its plane (bending).
+* ``"free"``: the end rings stay in the plates' planes but breathe in them (radial and
+  tangential motion free); three tangential components of the base ring are fixed,
+  which removes exactly the in-plane rigid-body modes (translation, spin) and carries
+  no load in equilibrium.
+
+Corner-ring freedom (``rings``): ``"free"`` (default) lets every shared ring deform in
+3-D; ``"rigid"`` holds each shared ring to its regular n-gon of circumradius R, free to
+move axially only, which is the per-layer model's assumption (axial loading only).
+
+Signs: ``force`` F_A = -dPi/dl (push positive, the actuator issue's convention);
+``moment`` = +dPi/dphi for a rotation of the top plate about its in-plane axis through
+its centre.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
+import numpy as np
+import scipy.linalg as sl
+
+from ocm.design import Design
+from ocm.errors import ConvergenceError, RangeError
+from ocm.stack.energy import FOLD_LIMIT, StackModel, enclosed_volume, reduced_system
+from ocm.stack.mesh import StackMesh
+
+ENDS = ("plates", "free")
+RINGS = ("free", "rigid")
+P_ATM = 101_325.0  # Pa, ambient pressure for the sealed (isothermal) chamber
+P_MIN = -P_ATM  # gauge pressure of absolute vacuum
+MAX_STEP = 1e-3  # m, largest length increment of a path (the issue's 1 mm)
+PRESSURE_STEP = 10_000.0  # Pa, first pressure increment of a ramp
+MAX_HALVINGS = 12
+
+
+def rotation(axis, angle: float) -> np.ndarray:
+    """Rotation matrix about the unit vector ``axis`` by ``angle`` (rad), Rodrigues."""
+    a = np.asarray(axis, float)
+    K = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + math.sin(angle) * K + (1.0 - math.cos(angle)) * K @ K
+
+
+@dataclass(frozen=True)
+class Gas:
+    """A sealed chamber: a fixed mass of air, isothermal ideal gas, sealed at gauge
+    pressure ``P_seal`` (Pa) and volume ``V_seal`` (m^3).
+
+    Potential of the gas relative to the atmosphere: Pi_gas(V) = -C ln(V/V_seal) +
+    p_atm (V - V_seal) with C = (P_seal + p_atm) V_seal, so dPi_gas/dV = -P(V), the gauge
+    pressure P(V) = C/V - p_atm, and d2Pi_gas/dV2 = C/V^2 (the chamber's stiffness).
+    """
+
+    P_seal: float
+    V_seal: float
+
+    @property
+    def C(self) -> float:
+        return (self.P_seal + P_ATM) * self.V_seal
+
+    def __call__(self, V: float):
+        return -self.C * math.log(V / self.V_seal) + P_ATM * (V - self.V_seal), -self.pressure(V), self.C / V**2
+
+    def pressure(self, V: float) -> float:
+        """Gauge pressure (Pa) at chamber volume V."""
+        return self.C / V - P_ATM
+
+
+@dataclass
+class StackState:
+    """One equilibrium of the stack (SI units). ``heights``: distance of consecutive ring
+    centres (N,), base layer first; ``ring_radii``: distance of each corner node from its
+    ring's centre (N+1, n); ``bar_strain``: (l - l0)/l0 of every bar."""
+
+    length: float
+    pressure: float
+    force: float
+    X: np.ndarray
+    q: np.ndarray
+    heights: np.ndarray
+    ring_radii: np.ndarray
+    volume: float
+    bar_strain: np.ndarray
+    energy: float
+    iterations: int
+    residual: float
+    fold_margin: float
+    phi: float = 0.0
+    moment: float = 0.0
+    s: float = 0.0
+
+
+class _Layout:
+    """Degrees of freedom of one end condition and top-plate pose (see module doc)."""
+
+    def __init__(self, mesh: StackMesh, ends: str, rings: str, pose=None):
+        n, N, nn = mesh.n, mesh.N, mesh.n_nodes
+        X0 = mesh.rest_nodes
+        self.pose = pose  # None: axial (top plate translates along z, dof w); else (c, Q) fixed
+        frames = np.tile(np.eye(3), (nn, 1, 1))
+        offsets = np.zeros((nn, 3))
+        y0 = X0.copy()
+        ang = 2 * np.pi * np.arange(n) / n
+        cyl = np.stack([np.stack([np.cos(ang), np.sin(ang), 0 * ang], -1),
+                        np.stack([-np.sin(ang), np.cos(ang), 0 * ang], -1),
+                        np.tile([0.0, 0.0, 1.0], (n, 1))], axis=-1)  # columns e_r, e_t, e_z
+        R = mesh.design.ring_radius
+        dof = np.full((nn, 3), -1)
+        free = np.zeros((nn, 3), bool)
+        shared = {}  # dof key -> list of (node, comp)
+        CONTROL = "w"
+        counter = 0
+        keys = np.full((nn, 3), None, dtype=object)
+        for j in range(N + 1):
+            ring = mesh.ring_nodes(j)
+            if j == 0:
+                if ends == "free":
+                    frames[ring], y0[ring] = cyl, np.column_stack([np.full(n, R), np.zeros(n), np.zeros(n)])
+                    free[ring, 0] = True
+                    free[ring[3:], 1] = True
+            elif j == N:
+                if pose is not None:
+                    c, Q = pose
+                    offsets[ring] = c
+                    if ends == "free":
+                        frames[ring] = Q @ cyl
+                        y0[ring] = np.column_stack([np.full(n, R), np.zeros(n), np.zeros(n)])
+                        free[ring, :2] = True
+                    else:
+                        frames[ring] = Q
+                        y0[ring] = np.column_stack([R * np.cos(ang), R * np.sin(ang), np.zeros(n)])
+                else:
+                    if ends == "free":
+                        frames[ring] = cyl
+                        y0[ring] = np.column_stack([np.full(n, R), np.zeros(n), X0[ring, 2]])
+                        free[ring, :2] = True
+                    keys[ring, 2] = CONTROL
+            elif rings == "rigid":
+                keys[ring, 2] = f"ring{j}"
+            else:
+                free[ring] = True
+            if j < N:
+                inner = 3 * n * j + n + np.arange(2 * n)
+                free[inner] = True
+            # number this block's degrees of freedom in node order
+            block = np.arange(3 * n * j, min(3 * n * (j + 1), nn))
+            for i in block:
+                for c in range(3):
+                    if free[i, c]:
+                        dof[i, c] = counter
+                        counter += 1
+                    elif keys[i, c] is not None and keys[i, c] != CONTROL:
+                        if keys[i, c] not in shared:
+                            shared[keys[i, c]] = counter
+                            counter += 1
+                        dof[i, c] = shared[keys[i, c]]
+        self.n_free = counter
+        self.has_control = pose is None
+        if self.has_control:
+            dof[keys == CONTROL] = counter
+            counter += 1
+        self.n_dof = counter
+        self.y0 = y0
+        self.cdof = dof
+        self.framed_nodes = ~np.all(np.isclose(frames, np.eye(3)), axis=(1, 2))
+        self.frames = frames
+        self.offsets = offsets
+        self.framed = bool(self.framed_nodes.any())
+        self._free_coords = np.flatnonzero(dof.ravel() >= 0)
+        self.u = max(self._span(dof[mesh.bars]), self._span(dof[mesh.hinges]), self._span(dof[mesh.surface]))
+
+    @staticmethod
+    def _span(d) -> int:
+        """Largest distance between two degrees of freedom of one element (the half band)."""
+        d = d.reshape(len(d), -1)
+        hi = d.max(axis=1)
+        lo = np.where(d >= 0, d, np.iinfo(d.dtype).max).min(axis=1)
+        ok = hi >= 0
+        return int(np.max(hi[ok] - lo[ok], initial=0))
+
+    def nodes(self, q: np.ndarray) -> np.ndarray:
+        """Node coordinates X (n_nodes, 3) of the degrees of freedom q."""
+        y = self.y0.copy().ravel()
+        y[self._free_coords] = q[self.cdof.ravel()[self._free_coords]]
+        y = y.reshape(-1, 3)
+        if self.framed:
+            return self.offsets + np.einsum("nij,nj->ni", self.frames, y)
+        return self.offsets + y
+
+    def dofs_of(self, X: np.ndarray) -> np.ndarray:
+        """Degrees of freedom that reproduce X where the layout allows (shared ones averaged)."""
+        y = np.einsum("nji,nj->ni", self.frames, X - self.offsets).ravel()
+        sel = self._free_coords
+        d = self.cdof.ravel()[sel]
+        return np.bincount(d, weights=y[sel], minlength=self.n_dof) / np.bincount(d, minlength=self.n_dof)
+
+    def system(self, model: StackModel, X, dU_dV: float, order: int = 2):
+        """(U_bar, U_hinge, V, fold margin, gradient, dV/dq, band tangent) at X, reduced to
+        the degrees of freedom (compiled assembly, pressure stiffness included)."""
+        ref, m = model.ref, model.mesh
+        return reduced_system(
+            X, m.bars, m.hinges, m.surface, ref.bar_length, ref.hinge_angle, ref.fold_lo, ref.fold_hi,
+            model.k_b, model.k_h, float(dU_dV), self.frames, self.framed_nodes, self.cdof, self.u, self.n_dof, order,
+        )
+
+
+@dataclass
+class _Result:
+    q: np.ndarray
+    energy: float
+    volume: float
+    margin: float
+    g: np.ndarray
+    gv: np.ndarray
+    iterations: int
+    residual: float
+    converged: bool
+    tangent: np.ndarray | None  # dq/dw of the free dofs from the last factorised tangent
+
+
+class Stack:
+    """The full N-layer bar-and-hinge model of one design (see the module doc).
+
+    ``ring_creases``: the creases along the shared rings fold with stiffness k_h (on by
+    default); ``ends``: ``"plates"`` or ``"free"``; ``rings``: ``"free"`` or ``"rigid"``
+    (per-layer model's ring freedom); ``fold_limit``: theta1 of the fold-stiffening law
+    (rad, None for the linear law of eq. 6); ``tol``: residual tolerance relative to the
+    force scale k_b L + |P| L^2 (N).
+    """
+
+    def __init__(
+        self,
+        design: Design,
+        ring_creases: bool = True,
+        ends: str = "plates",
+        rings: str = "free",
+        fold_limit: float | None = FOLD_LIMIT,
+        tol: float = 1e-10,
+        max_iter: int = 30,
+    ):
+        if ends not in ENDS:
+            raise RangeError(f"ends = {ends!r}: must be one of {ENDS}")
+        if rings not in RINGS:
+            raise RangeError(f"rings = {rings!r}: must be one of {RINGS}")
+        self.design = design
+        self.ends, self.rings = ends, rings
+        self.mesh = StackMesh(design, ring_creases)
+        self.model = StackModel(self.mesh, fold_limit)
+        self.tol, self.max_iter = tol, max_iter
+
+    @cached_property
+    def axial_layout(self) -> _Layout:
+        return _Layout(self.mesh, self.ends, self.rings)
+
+    def counts(self) -> dict:
+        return self.mesh.counts()
+
+    # --- checks ---------------------------------------------------------------------
+    def check_length(self, length) -> np.ndarray:
+        """Lengths must be finite and inside the geometric range (0, N h_max] (m)."""
+        arr = np.atleast_1d(np.asarray(length, float))
+        d = self.design
+        top = d.N * d.h_max
+        bad = ~np.isfinite(arr) | (arr <= 0) | (arr > top)
+        if np.any(bad):
+            raise RangeError(
+                f"length {arr[bad][0]:.6g} m outside the geometric range (0, {top:.6g}] m = "
+                f"(0, N L tan(theta_d)] of design {d.name!r}"
+            )
+        return arr
+
+    @staticmethod
+    def check_pressure(P) -> float:
+        P = float(P)
+        if not math.isfinite(P) or P < P_MIN:
+            raise RangeError(f"pressure {P!r} Pa must be finite and at least {P_MIN} Pa (absolute vacuum)")
+        return P
+
+    def phi_max(self, length: float) -> float:
+        """Fold limit of bending at length l: a layer's inner side closes when
+        R sin(phi/2N) reaches h/2 (the per-layer model's limit, eq. 15 text)."""
+        d = self.design
+        return 2 * d.N * math.asin(min(length / d.N / (2 * d.ring_radius), 1.0))
+
+    # --- Newton ---------------------------------------------------------------------
+    def _scale(self, P: float) -> float:
+        d = self.design
+        return d.k_b_N_per_m * d.L_m + abs(P) * d.L_m**2
+
+    def _newton(self, lay: _Layout, q, P, gas=None, load=None) -> _Result:
+        """Newton with a line search on |residual|^2 at fixed top plate (load None) or
+        under the axial load ``load`` (N, push positive; w free)."""
+        nf = lay.n_free if load is None else lay.n_dof
+        tol = self.tol * self._scale(P if gas is None else gas.P_seal)
+        q = q.copy()
+
+        def state(q, order):
+            X = lay.nodes(q)
+            dU_dV = -P if gas is None else gas(enclosed_volume(X, self.mesh.surface))[1]
+            Ub, Uh, V, margin, g, gv, ab = lay.system(self.model, X, dU_dV, order)
+            U_p = -P * (V - self.model.ref.volume) if gas is None else gas(V)[0]
+            r = g[:nf].copy()
+            if load is not None:
+                r[-1] += load
+            return (Ub + Uh + U_p, V, margin), g, gv, ab, r
+
+        E, g, gv, ab, r = state(q, 1)
+        res = float(np.max(np.abs(r)))
+        tangent, it = None, 0
+        while math.isfinite(res):
+            if res <= tol:
+                return _Result(q, *E, g, gv, it, res, True, tangent)
+            if it == self.max_iter:
+                break
+            it += 1
+            if ab.shape[0] == 1:  # tangent not yet evaluated at this point
+                E, g, gv, ab, r = state(q, 2)
+            cols = [-r]
+            if load is None and lay.has_control:  # also the tangent dq/dw for a predictor
+                cols.append(-self._band_column(ab, lay, nf))
+            try:
+                sol = self._solve(lay, ab, nf, np.column_stack(cols), gv, None if gas is None else gas(E[1])[2])
+            except (np.linalg.LinAlgError, ValueError):
+                break
+            step = sol[:, 0]
+            if sol.shape[1] > 1:
+                tangent = sol[:, 1]
+            alpha, accepted, phi0 = 1.0, False, float(r @ r)
+            for _ in range(MAX_HALVINGS + 8):  # backtracking on the merit |r|^2 (Armijo)
+                qt = q.copy()
+                qt[:nf] += alpha * step
+                trial = state(qt, 1)
+                rt = trial[-1]
+                if np.all(np.isfinite(rt)) and float(rt @ rt) <= (1 - 2e-4 * alpha) * phi0:
+                    accepted = True
+                    break
+                alpha *= 0.5
+            if not accepted:
+                break
+            q, (E, g, gv, ab, r) = qt, trial
+            res = float(np.max(np.abs(r)))
+        return _Result(q, *E, g, gv, it, res, False, tangent)
+
+    @staticmethod
+    def _solve(lay: _Layout, ab, nf: int, rhs, gv, c_gas):
+        """Solve K x = rhs with the band tangent of the first nf dofs; with a sealed chamber
+        K + c_gas dV dV^T by Sherman-Morrison (the rank-one term is dense)."""
+        if c_gas is None:
+            return sl.solve_banded((lay.u, lay.u), ab[:, :nf], rhs, check_finite=False)
+        sol = sl.solve_banded((lay.u, lay.u), ab[:, :nf], np.column_stack([rhs, gv[:nf]]), check_finite=False)
+        z, x = sol[:, -1], sol[:, :-1]
+        return x - np.outer(z, c_gas * (gv[:nf] @ x) / (1.0 + c_gas * gv[:nf] @ z))
+
+    def _tangent(self, q, P, gas=None):
+        """dq/dw of the free dofs and the axial stiffness dF_A/dl along the equilibrium path
+        at the axial state q (exact: K_qq t = -K_qw, dF/dl = -(K_ww + K_wq t))."""
+        lay = self.axial_layout
+        X = lay.nodes(q)
+        V = enclosed_volume(X, self.mesh.surface)
+        dU_dV = -P if gas is None else gas(V)[1]
+        *_, gv, ab = lay.system(self.model, X, dU_dV, 2)
+        nf = lay.n_free
+        col = self._band_column(ab, lay, nf)
+        t = self._solve(lay, ab, nf, -col[:, None], gv, None if gas is None else gas(V)[2])[:, 0]
+        k_ww = ab[lay.u, nf] + (0.0 if gas is None else gas(V)[2] * gv[nf] ** 2)
+        k_wq = col + (0.0 if gas is None else gas(V)[2] * gv[nf] * gv[:nf])
+        return t, -(k_ww + k_wq @ t)
+
+    @staticmethod
+    def _band_column(ab, lay: _Layout, nf: int) -> np.ndarray:
+        """Column nf (the top plate's axial dof) of the band matrix, rows 0..nf-1."""
+        u = lay.u
+        col = np.zeros(nf)
+        rows = np.arange(max(0, nf - u), nf)
+        col[rows] = ab[u + rows - nf, nf]
+        return col
+
+    def _fail(self, what: str, res: _Result, P: float):
+        raise ConvergenceError(
+            f"{what}: Newton did not converge after {res.iterations} iterations, residual "
+            f"{res.residual:.3g} N (tolerance {self.tol * self._scale(P):.3g} N); "
+            "the pressure may admit no equilibrium or the step is too large"
+        )
+
+    # --- states ---------------------------------------------------------------------
+    def rest_state(self) -> StackState:
+        """The manufactured state (length l0, P = 0): zero force and zero energy."""
+        lay = self.axial_layout
+        q = lay.dofs_of(self.mesh.rest_nodes)
+        return self._state(lay, self._newton(lay, q, 0.0), 0.0, None)
+
+    def _state(self, lay: _Layout, res: _Result, P: float, gas, bend=None) -> StackState:
+        """The outputs of a converged result; ``bend`` = (phi, length, axis) for bending."""
+        X = lay.nodes(res.q)
+        mesh, N = self.mesh, self.design.N
+        rings = np.stack([X[mesh.ring_nodes(j)] for j in range(N + 1)])
+        centres = rings.mean(axis=1)
+        b = mesh.bars
+        lb = np.linalg.norm(X[b[:, 1]] - X[b[:, 0]], axis=1)
+        if bend is None:
+            phi, length, force, moment = 0.0, float(res.q[-1]), float(-res.g[-1]), 0.0
+        else:  # reactions of the top plate from the node-coordinate gradient
+            phi, length, axis = bend
+            c, Q = lay.pose
+            top = mesh.ring_nodes(N)
+            grad = self.model.evaluate(X, P, order=1, gas=gas).grad[top]
+            force = float(-grad.sum(axis=0) @ Q[:, 2])
+            moment = float(axis @ np.sum(np.cross(X[top] - c, grad), axis=0))
+        return StackState(
+            length=length, pressure=float(P if gas is None else gas.pressure(res.volume)), force=force,
+            X=X, q=res.q, heights=np.linalg.norm(np.diff(centres, axis=0), axis=1),
+            ring_radii=np.linalg.norm(rings - centres[:, None, :], axis=2), volume=res.volume,
+            bar_strain=lb / self.model.ref.bar_length - 1.0, energy=res.energy, iterations=res.iterations,
+            residual=res.residual, fold_margin=res.margin, phi=phi, moment=moment, s=backbone_length(rings),
+        )
+
+    def _predict(self, res: _Result, l_to: float, tangent, prev) -> np.ndarray:
+        """Predictor for the next length: the tangent dq/dw, corrected by the curvature that
+        the previous converged state ``prev`` implies (second order in the step)."""
+        q = res.q.copy()
+        nf = self.axial_layout.n_free
+        dl = l_to - q[-1]
+        if tangent is not None:
+            q[:nf] += tangent * dl
+            if prev is not None and prev[-1] != res.q[-1]:
+                back = prev[-1] - res.q[-1]
+                q[:nf] += (prev[:nf] - res.q[:nf] - tangent * back) * (dl / back) ** 2
+        q[-1] = l_to
+        return q
+
+    def _march(self, res: _Result, l_to: float, P, gas, tangent, prev=None, max_step=MAX_STEP):
+        """Move the top plate from res to l_to in steps of at most max_step, halving on
+        failure. Returns the last result, its tangent and the state before it."""
+        start = float(res.q[-1])
+        steps = max(1, math.ceil(abs(l_to - start) / max_step - 1e-9))
+        targets = list(start + (l_to - start) * np.arange(1, steps + 1) / steps)
+        halvings = 0
+        if tangent is None:
+            tangent = self._tangent(res.q, P, gas)[0]
+        while targets:
+            new = self._newton(self.axial_layout, self._predict(res, targets[0], tangent, prev), P, gas)
+            if new.converged:
+                tangent = new.tangent if new.tangent is not None else tangent
+                prev, res = res.q, new
+                targets.pop(0)
+                continue
+            halvings += 1
+            if halvings > MAX_HALVINGS:
+                self._fail(f"length {targets[0]:.6g} m at P = {P:.6g} Pa", new, P)
+            prev = None
+            targets.insert(0, 0.5 * (float(res.q[-1]) + targets[0]))
+        return res, tangent, prev
+
+    def _pressurise(self, res: _Result, P_from: float, P_to: float) -> _Result:
+        """Ramp the pressure at fixed length; report the last equilibrium if none exists."""
+        lay = self.axial_layout
+        P, dP = P_from, math.copysign(min(PRESSURE_STEP, abs(P_to - P_from)), P_to - P_from) if P_to != P_from else 0.0
+        halvings = 0
+        while P != P_to:
+            target = P_to if abs(P_to - P) <= abs(dP) else P + dP
+            new = self._newton(lay, res.q, target)
+            if new.converged:
+                res, P = new, target
+                continue
+            halvings += 1
+            dP *= 0.5
+            if halvings > MAX_HALVINGS:
+                raise ConvergenceError(
+                    f"no equilibrium at P = {target:.6g} Pa (length {res.q[-1]:.6g} m): the pressure ramp "
+                    f"stalled after {P:.6g} Pa (last step {dP:.3g} Pa, residual {new.residual:.3g} N); "
+                    "the chamber bursts the model at this pressure"
+                )
+        return res
+
+    def solve(self, length: float, pressure: float = 0.0, start: StackState | None = None) -> StackState:
+        """Equilibrium at prescribed length (m) and gauge pressure (Pa), displacement control."""
+        return self.path([length], pressure, start=start)[0]
+
+    def path(self, lengths, pressure: float = 0.0, start: StackState | None = None, sealed: bool = False,
+             progress=None) -> list[StackState]:
+        """Equilibria along prescribed lengths (m) at gauge pressure P (Pa).
+
+        Starts from ``start`` or from the rest state pressurised at l0, marches to each
+        length in steps of at most 1 mm (halved on failure) with a tangent predictor; the
+        displacement control follows the force-length curve through its turning points
+        (snap-through under load control). ``sealed``: the valves shut at the first length
+        and pressure; the chamber then holds a fixed mass of air (isothermal) and the
+        pressure follows the volume. ``progress``: a callable invoked once per state.
+        """
+        lengths = self.check_length(lengths)
+        P = self.check_pressure(pressure)
+        lay = self.axial_layout
+        if start is None:
+            res = self._newton(lay, lay.dofs_of(self.mesh.rest_nodes), 0.0)
+            res = self._pressurise(res, 0.0, P)
+        else:
+            q = lay.dofs_of(start.X)
+            q[-1] = start.length
+            res = self._newton(lay, q, start.pressure)
+            if not res.converged:
+                self._fail("restart", res, start.pressure)
+            res = self._pressurise(res, start.pressure, P)
+        res, tangent, prev = self._march(res, float(lengths[0]), P, None, res.tangent)
+        gas = None
+        if sealed:
+            gas = Gas(P, res.volume)
+        out = []
+        for i, l in enumerate(lengths):
+            if i:
+                res, tangent, prev = self._march(res, float(l), P, gas, tangent, prev)
+            out.append(self._state(lay, res, P, gas))
+            if progress is not None:
+                progress(out[-1])
+        return out
+
+    def solve_force(self, force: float, pressure: float = 0.0, start: StackState | None = None) -> StackState:
+        """Equilibrium under a prescribed axial load (N, push positive: the compressive load
+        the actuator carries) at pressure P, from ``start`` (default: the pressurised rest
+        state). The top plate's position is free; the load enters as +F w in the potential."""
+        P = self.check_pressure(pressure)
+        if not math.isfinite(force):
+            raise RangeError(f"force {force!r} N must be finite")
+        st = start if start is not None else self.solve(self.design.l0_m, P)
+        lay = self.axial_layout
+        q = lay.dofs_of(st.X)
+        q[-1] = st.length
+        res = self._newton(lay, q, P, load=float(force))
+        if not res.converged:
+            self._fail(f"axial load {force:.6g} N at P = {P:.6g} Pa", res, P)
+        length = float(res.q[-1])
+        self.check_length(length)
+        return self._state(lay, res, P, None)
+
+    # --- bending --------------------------------------------------------------------
+    def _bend_pose(self, phi: float, length: float, direction: float):
+        """Top-plate pose at bending angle phi: the plate centre on the per-layer model's
+        circular backbone of N chords of length l/N (eqs. 13-14), the plate turned by phi
+        about the in-plane axis perpendicular to the bending direction."""
+        N = self.design.N
+        h = length / N
+        b = np.array([math.cos(direction), math.sin(direction), 0.0])
+        axis = np.array([-math.sin(direction), math.cos(direction), 0.0])
+        if phi == 0.0:
+            c = np.array([0.0, 0.0, length])
+        else:
+            rho = h / (2 * math.sin(phi / (2 * N)))
+            c = rho * (1 - math.cos(phi)) * b + rho * math.sin(phi) * np.array([0.0, 0.0, 1.0])
+        return c, rotation(axis, phi), axis
+
+    def bend(self, phis, length: float, pressure: float = 0.0, direction: float = 0.0,
+             progress=None) -> list[StackState]:
+        """Prescribed rotations phi (rad, increasing from 0) of the top plate at length l (m)
+        and pressure P (Pa): the plate centre follows the constant-curvature backbone of
+        chord height l/N per layer, the reaction moment about the plate's in-plane axis is
+        the bending moment, ``s`` the backbone length through the ring centres."""
+        if self.rings == "rigid":
+            raise RangeError("rings = 'rigid' holds the shared rings to axial motion: an axial-only option")
+        phis = np.atleast_1d(np.asarray(phis, float))
+        length = float(self.check_length(length)[0])
+        P = self.check_pressure(pressure)
+        pmax = self.phi_max(length)
+        bad = ~np.isfinite(phis) | (phis < 0) | (phis >= pmax)
+        if np.any(bad):
+            raise RangeError(
+                f"bending angle {phis[bad][0]:.6g} rad outside [0, {pmax:.6g}) at length {length:.6g} m: the "
+                "inner side of every layer folds flat at R sin(phi/2N) = l/2N (the fold limit)"
+            )
+        if np.any(np.diff(phis) < 0):
+            raise RangeError("bending angles must be given in increasing order (a continuation path)")
+        straight = self.solve(length, P)
+        X = straight.X
+        out, phi_done = [], 0.0
+        max_dphi = 0.02
+        for phi in phis:
+            steps = max(1, math.ceil((phi - phi_done) / max_dphi - 1e-9))
+            targets = list(phi_done + (phi - phi_done) * np.arange(1, steps + 1) / steps) if phi > phi_done else [phi]
+            halvings = 0
+            while targets:
+                c, Q, axis = self._bend_pose(float(targets[0]), length, direction)
+                lay = _Layout(self.mesh, self.ends, self.rings, pose=(c, Q))
+                res = self._newton(lay, lay.dofs_of(X), P)
+                if res.converged:
+                    X, phi_done = lay.nodes(res.q), float(targets.pop(0))
+                    continue
+                halvings += 1
+                if halvings > MAX_HALVINGS:
+                    self._fail(f"bending angle {targets[0]:.6g} rad at length {length:.6g} m", res, P)
+                targets.insert(0, 0.5 * (phi_done + targets[0]))
+            out.append(self._state(lay, res, P, None, bend=(float(phi), length, axis)))
+            if progress is not None:
+                progress(out[-1])
+        return out
+
+    # --- derived quantities -----------------------------------------------------------
+    def force_parts(self, state: StackState) -> dict[str, float]:
+        """The axial force split by what carries it along the equilibrium path:
+        F_part = -dPi_part/dl with dX/dl = dX/dw + dX/dq dq/dw (exact; they sum to F_A).
+        Keys: bars, layer_creases, ring_creases, pressure."""
+        lay, q = self.axial_layout, state.q
+        dq = np.append(self._tangent(state.q, state.pressure)[0], 1.0)
+        dX = lay.nodes(q + dq) - lay.nodes(q)  # X is affine in q
+        parts = self.model.gradient_parts(state.X, state.pressure)
+        return {k: float(-np.sum(v * dX)) for k, v in parts.items()}
+
+
+def backbone_length(rings: np.ndarray) -> float:
+    """Backbone length through the ring centres (m): per layer the circular arc between
+    consecutive centres whose end tangents are the ring normals, s_j = d_j (psi_j/2) /
+    sin(psi_j/2) with d_j the chord and psi_j the angle between the normals (eq. 14)."""
+    centres = rings.mean(axis=1)
+    rel = rings - centres[:, None, :]
+    normals = np.sum(np.cross(rel, np.roll(rel, -1, axis=1)), axis=1)
+    normals /= np.linalg.norm(normals, axis=1)[:, None]
+    cosang = np.clip(np.sum(normals[1:] * normals[:-1], axis=1), -1.0, 1.0)
+    psi = np.arccos(cosang)
+    d = np.linalg.norm(np.diff(centres, axis=0), axis=1)
+    half = psi / 2
+    ratio = np.where(half > 1e-12, half / np.sin(np.where(half > 1e-12, half, 1.0)), 1.0)
+    return float(np.sum(d * ratio))
