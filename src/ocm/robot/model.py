@@ -171,7 +171,7 @@ class Robot:
         bad = ~np.isfinite(P) | (P < self.p_min) | (P > self.p_max)
         if bad.any():
             idx = tuple(int(i) for i in np.argwhere(bad)[0])
-            raise RangeError(f"pressure {P[idx]!r} Pa at index {idx} is outside the regulator range "
+            raise RangeError(f"pressure {float(P[idx]):g} Pa at index {idx} is outside the regulator range "
                              f"[{self.p_min:g}, {self.p_max:g}] Pa (pressure_min_Pa, pressure_max_Pa)")
         return P
 
@@ -260,8 +260,11 @@ class Robot:
             mm = np.asarray(mass)[..., None] if np.ndim(mass) else mass
             fe = None if f_ext is None else np.asarray(f_ext)[..., None, :]
             me = None if m_ext is None else np.asarray(m_ext)[..., None, :]
-            passive = [tuple(v[:, None] for v in p) for p in self.passive(z)]
-            forces, _ = self.column_forces(zz, mm, fe, me, passive, z[:, None])
+            if central:  # exact derivative of every term (jacobian())
+                forces, _ = self.column_forces(zz, mm, fe, me)
+            else:  # Newton: backbone force linear in S, kb frozen at z (one LUT call each per step)
+                passive = [tuple(v[:, None] for v in p) for p in self.passive(z)]
+                forces, _ = self.column_forces(zz, mm, fe, me, passive, z[:, None])
         else:
             forces, _ = self.column_forces(z, mass, f_ext, m_ext)
         Gz = np.empty((N, K, 3))
@@ -574,48 +577,45 @@ class Robot:
                              f"{np.asarray(reason)[n]}")
         return P, ok
 
-    def ik_pose(self, position, quaternion=None, payload_kg=None, f_ext=None, m_ext=None, z0=None,
-                damping=1e-3, tol=1e-9, max_iter=200, orientation_weight=0.05):
-        """Multi-segment IK: configuration by damped least squares on the chain Jacobian, then pressures.
+    def ik_pose(self, position, quaternion=None, payload_kg=None, f_ext=None, m_ext=None, p0=None,
+                damping=1e-4, tol=1e-9, max_iter=100, orientation_weight=0.05):
+        """Multi-segment IK: damped least squares on the pressures with the pressure Jacobian.
 
-        Target tool ``position`` (3,) world (m) and optionally the tip ``quaternion`` (w, x, y, z);
-        orientation errors are weighted by ``orientation_weight`` m/rad. Returns (P, su); RangeError if
-        the pose is not reached to ``tol`` (m) or needs pressures/strains outside the limits.
+        Target tool ``position`` (3,) world (m) and optionally the tip ``quaternion`` (w, x, y, z)
+        (orientation errors weighted by ``orientation_weight`` m/rad). Each step solves
+        ``(A^T A + lambda^2 I) dP = A^T e`` with ``A = W J_P`` (``jacobian``, exact statics) and clips
+        the pressures to the regulator range, so the answer is always admissible. Starts from ``p0``
+        (default: 2 % of the range above pressure_min, inside the strain limits). Returns (P, FKResult); RangeError
+        if the pose is not reached to ``tol`` (m, and tol/orientation_weight rad).
         """
         position = st.check_shapes("position", position, (3,)).reshape(3)
-        Rt = None if quaternion is None else kin.quaternion_to_rotation(quaternion)
-        z = np.array(self.rest_su if z0 is None else z0, dtype=float).reshape(self.K, 3)
         n = 3 * self.K
-        Lz = np.zeros((n, n))
-        for k in range(self.K):
-            Lz[3 * k:3 * k + 3, 3 * k:3 * k + 3] = self._Lmat[k]
-        w = 1.0
+        P = np.full(n, self.p_min + 0.02 * (self.p_max - self.p_min)) if p0 is None else \
+            np.asarray(p0, dtype=float).reshape(n).copy()
+        scale = self.p_max - self.p_min
         for it in range(max_iter):
-            lengths = np.maximum(self.lengths_from_su(z[None])[0], 1e-6)
-            T = self._chain(lengths[None])[0]
-            e = position - T[:3, 3]
-            J = kin.chain_jacobian(list(lengths), [s.d for s in self.segments], [s.gamma1 for s in self.segments],
-                                   base=self.base, tool=self.tool) @ Lz
-            if Rt is None:
-                err, A = e, J[:3]
+            fk = self.fk(P, payload_kg, f_ext, m_ext, saturate=True, tol=1e-12)
+            e = position - fk.position
+            if quaternion is not None:
+                qe = kin.quaternion_multiply(quaternion, kin.quaternion_conjugate(fk.quaternion))
+                qe = qe if qe[0] >= 0 else -qe
+                rot = 2.0 * qe[1:] * (np.arctan2(np.linalg.norm(qe[1:]), qe[0]) / max(np.linalg.norm(qe[1:]), 1e-300)) \
+                    if np.linalg.norm(qe[1:]) > 0 else np.zeros(3)
+                err = np.concatenate([e, orientation_weight * rot])
             else:
-                Re = Rt @ T[:3, :3].T
-                q = kin.rotation_to_quaternion(Re)
-                ang = 2 * np.arctan2(np.linalg.norm(q[1:]), q[0])
-                axis = q[1:] / max(np.linalg.norm(q[1:]), 1e-300)
-                err = np.concatenate([e, orientation_weight * ang * axis])
-                A = np.concatenate([J[:3], orientation_weight * J[3:]])
-            if np.linalg.norm(err) < tol * 1e-3:
-                break
-            lam = damping * w
-            dz = A.T @ np.linalg.solve(A @ A.T + lam * lam * np.eye(len(A)), err)
-            dz = dz / max(1.0, np.max(np.abs(dz) / np.array([0.02, 0.2, 0.2] * self.K)))
-            z = z + dz.reshape(self.K, 3)
-        if np.linalg.norm(e) > tol or (Rt is not None and ang > 1e-6):
-            raise RangeError(f"pose target {np.round(position, 6).tolist()} m not reached by any constant-curvature "
-                             f"configuration: closest tool point {np.round(T[:3, 3], 6).tolist()} m")
-        P, ok = self.ik_config(*self._config_of(z), payload_kg=payload_kg, f_ext=f_ext, m_ext=m_ext)
-        return P, z
+                err = e
+            if np.linalg.norm(err) < tol:
+                return P, fk
+            J = self.jacobian(P, payload_kg, f_ext, m_ext, fk=fk) * scale  # per unit of the range
+            A = J[:3] if quaternion is None else np.concatenate([J[:3], orientation_weight * J[3:]])
+            free = ~(((P <= self.p_min) & ((A.T @ err) < 0)) | ((P >= self.p_max) & ((A.T @ err) > 0)))
+            Af = A[:, free]
+            dx = Af.T @ np.linalg.solve(Af @ Af.T + damping ** 2 * np.eye(len(Af)), err)
+            dx = dx / max(1.0, np.abs(dx).max() / 0.1)
+            P[free] = np.clip(P[free] + dx * scale, self.p_min, self.p_max)
+        raise RangeError(f"pose target {np.round(position, 6).tolist()} m not reached within the regulator range "
+                         f"after {max_iter} steps: closest tool point {np.round(fk.position, 6).tolist()} m "
+                         f"({np.linalg.norm(e) * 1e3:.3f} mm away) at pressures {np.round(P, 1).tolist()} Pa")
 
     @staticmethod
     def _config_of(z):
