@@ -1,0 +1,71 @@
+"""`ocm robot workspace|fk|ik` (with the stand-in LUT)."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import ocm.robot.model as model
+from ocm.cli import cli
+from test_robot_standin import standin_lut
+
+
+@pytest.fixture(autouse=True)
+def _standin(monkeypatch):
+    monkeypatch.setattr(model, "default_lut", standin_lut)
+
+
+def _run(*args):
+    res = CliRunner().invoke(cli, list(args), catch_exceptions=True)
+    return res
+
+
+def test_fk_ik_json_round_trip():
+    res = _run("robot", "fk", "--pressures", "2000,0,1000", "--payload", "0.1", "--json")
+    assert res.exit_code == 0, res.output
+    fk = json.loads(res.output)
+    assert set(fk) >= {"position_m", "quaternion_wxyz", "pressures_Pa", "lengths_m"}
+    assert fk["pressures_Pa"] == [2000.0, 0.0, 1000.0] and len(fk["lengths_m"][0]) == 3
+    target = ",".join(repr(v) for v in fk["position_m"])
+    res = _run("robot", "ik", "--target", target, "--payload", "0.1", "--json")
+    assert res.exit_code == 0, res.output
+    ik = json.loads(res.output)
+    assert np.allclose(ik["pressures_Pa"], [2000.0, 0.0, 1000.0], atol=1e-3)
+    assert np.allclose(ik["position_m"], fk["position_m"], atol=1e-12)
+
+
+def test_fk_bad_pressure_and_ik_unreachable_messages():
+    res = _run("robot", "fk", "--pressures", "2000,0,90000")
+    assert res.exit_code != 0 and "regulator range" in str(res.exception)
+    res = _run("robot", "ik", "--target", "0.2,0,-0.2")
+    assert res.exit_code != 0 and "nearest reachable point" in str(res.exception)
+    res = _run("robot", "fk", "--pressures", "1,2")
+    assert res.exit_code != 0 and "expected 3" in res.output
+
+
+def test_help_states_units():
+    for cmd in ("fk", "ik", "workspace"):
+        text = _run("robot", cmd, "--help").output
+        assert "Pa" in text or " m" in text
+    assert "kg" in _run("robot", "fk", "--help").output
+
+
+def test_workspace_files(tmp_path):
+    out = tmp_path / "ws"
+    res = _run("robot", "workspace", "--out", str(out), "--max-pressure", "6000", "--step", "2000")
+    assert res.exit_code == 0, res.output
+    rows = list(csv.reader((out / "workspace.csv").open()))
+    assert rows[0] == ["p1_Pa", "p2_Pa", "p3_Pa", "x_m", "y_m", "z_m", "qw", "qx", "qy", "qz"]
+    assert len(rows) == 1 + 4 ** 3
+    data = np.array(rows[1:], dtype=float)
+    assert np.allclose(np.linalg.norm(data[:, 6:], axis=1), 1.0)
+    rom = json.loads((out / "rom.json").read_text())
+    ext = data[:, 3:6].max(0) - data[:, 3:6].min(0)
+    assert np.allclose(rom["extent_m"], ext, atol=1e-8)
+    assert rom["l_max_m"] == pytest.approx(np.linalg.norm(ext), rel=1e-6)
+    assert 0.1 < rom["theta_max_rad"] < 1.5
+    assert (out / "workspace.png").stat().st_size > 1000
