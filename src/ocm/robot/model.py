@@ -421,7 +421,7 @@ class Robot:
 
         Returns (P, forces, strains, ok, reason): the statics at the known configuration give the
         column forces; each column's pressure solves ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i``
-        (monotone in P; bracketed Newton in the regulator range). ``ok`` is False where the pressure
+        (monotone in P; Newton from the LUT's pressure for the mean strain, bounded by the table). ``ok`` is False where the pressure
         falls outside the regulator range or an OCM outside its strain limits.
         """
         su = np.asarray(su, dtype=float)
@@ -436,6 +436,10 @@ class Robot:
         P = np.empty((N, self.K, 3))
         strains, ok, reason = [], np.ones(N, dtype=bool), np.full(N, "", dtype=object)
         for k, seg in enumerate(self.segments):
+            # Newton may leave the regulator range (up to the table's) to tell how far off a target is
+            p_lo, p_hi = self.maps[k].lut.pressure_range if hasattr(self.maps[k].lut, "pressure_range") \
+                else (self.p_min, self.p_max)
+            p_lo, p_hi = min(p_lo, self.p_min), max(p_hi, self.p_max)
             F = forces[k]  # (N, F, 3)
             target = lengths[:, k]  # (N, 3)
             maps = self.maps[k]
@@ -444,30 +448,22 @@ class Robot:
                 e, _, eP, inside = maps.strain(F, p[:, None, :])
                 return (seg.l0 * (1 + e) + seg.spacer).sum(-2) - target, seg.l0 * eP.sum(-2), e
 
-            lo = np.full((N, 3), self.p_min)
-            hi = np.full((N, 3), self.p_max)
-            g_lo, _, _ = g(lo)
-            g_hi, _, _ = g(hi)
-            low = g_lo > 0  # even the lowest pressure makes the column too long
-            high = g_hi < 0  # even the highest pressure leaves it too short
-            # regula falsi start, then bracketed Newton
-            denom = np.where(g_hi - g_lo > 0, g_hi - g_lo, 1.0)
-            p = np.clip(lo - g_lo * (hi - lo) / denom, lo, hi)
+            # start: the pressure that gives every floor the column's mean strain at its mean force
+            e_mean = (target / seg.floors - seg.spacer) / seg.l0 - 1.0
+            p = np.asarray(maps.lut.pressure(F.mean(axis=-2), e_mean, clamp=True).value, dtype=float)
+            p = np.clip(p, p_lo, p_hi)
             for _ in range(max_iter):
                 r, dr, e = g(p)
-                neg = r < 0
-                lo = np.where(neg, p, lo)
-                hi = np.where(neg, hi, p)
-                newton = p - r / np.where(dr > 0, dr, np.inf)
-                bad = ~((newton > lo) & (newton < hi)) | (dr <= 0)
-                p_new = np.where(bad, 0.5 * (lo + hi), newton)
-                done = (np.abs(r) < tol) | low | high
-                p = np.where(done, p, p_new)
-                if done.all():
+                done = np.abs(r) < tol
+                p_new = np.clip(p - r / np.where(dr > 0, dr, np.inf), p_lo, p_hi)
+                stuck = p_new == p  # at a bound of the table (no root inside) or converged
+                if np.all(done | stuck):
                     break
-            r, _, e = g(p)
+                p = np.where(done, p, p_new)
             strains.append(e)
             P[:, k] = p
+            low = (~done & (r > 0) & (p <= p_lo)) | (p < self.p_min)  # too long even at the lowest pressure
+            high = (~done & (r < 0) & (p >= p_hi)) | (p > self.p_max)  # too short even at the highest
             col = low.any(-1) | high.any(-1)
             for n in np.flatnonzero(col & ok):
                 i = int(np.argmax(low[n] | high[n]))

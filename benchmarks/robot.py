@@ -1,0 +1,55 @@
+"""Benchmark of ocm.robot.model on the built-in paper robot with the default LUT.
+
+Prints: the 16^3 workspace sweep with a 250 g payload (target <= 20 ms), one FK and one IK
+query (targets <= 50 us), and the IK speed-up against scipy.optimize.least_squares on the same
+FK (target >= 100x). Run: .venv/bin/python benchmarks/robot.py
+"""
+
+import time
+import timeit
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from ocm.robot.model import Robot
+from ocm.robot.workspace import pressure_grid
+
+
+def best(fn, repeat=5, number=None):
+    timer = timeit.Timer(fn)
+    if number is None:
+        number, _ = timer.autorange()
+    return min(timer.repeat(repeat=repeat, number=number)) / number
+
+
+def main():
+    t0 = time.perf_counter()
+    robot = Robot("paper")
+    print(f"robot + LUT ready in {time.perf_counter() - t0:.2f} s")
+    payload = 0.25
+    grid = pressure_grid()
+    fk = robot.fk(grid, payload_kg=payload, saturate=True)
+    t_ws = best(lambda: robot.fk(grid, payload_kg=payload, saturate=True), repeat=3, number=1)
+    print(f"{t_ws * 1e3:10.1f} ms  workspace 16^3 = {len(grid)} FK, payload {payload} kg "
+          f"({fk.iterations} Newton iterations, tol 1e-9 m; target <= 20 ms)")
+    P = np.array([1500.0, 400.0, 900.0])
+    t_fk = best(lambda: robot.fk(P, payload_kg=payload))
+    print(f"{t_fk * 1e6:10.1f} us  one FK (target <= 50 us)")
+    target = robot.fk(P, payload_kg=payload).position
+    t_ik = best(lambda: robot.ik(target, payload_kg=payload))
+    print(f"{t_ik * 1e6:10.1f} us  one IK (target <= 50 us)")
+
+    def generic():
+        sol = least_squares(lambda p: robot.fk(p, payload_kg=payload, saturate=True).position - target,
+                            np.full(3, 2000.0), bounds=(0.0, 40e3), x_scale=1e3, xtol=1e-12, ftol=1e-12)
+        return sol
+
+    sol = generic()
+    t_gen = best(generic, repeat=3, number=1)
+    print(f"{t_gen * 1e6:10.1f} us  IK by scipy least_squares on the same FK "
+          f"(|dP| vs ours {np.abs(sol.x - robot.ik(target, payload_kg=payload).pressures).max():.2g} Pa)")
+    print(f"{t_gen / t_ik:10.0f} x   speed-up of the explicit IK (target >= 100x)")
+
+
+if __name__ == "__main__":
+    main()
