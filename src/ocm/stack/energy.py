@@ -56,7 +56,8 @@ def fold_law(theta, theta0, lo, hi):
     so a crease cannot fold through. ``lo = 0`` and ``hi = 2 pi`` give the linear law.
     Arrays broadcast; angles in rad.
     """
-    theta, theta0, lo, hi = np.broadcast_arrays(*(np.asarray(a, float) for a in (theta, theta0, lo, hi)))
+    shape = np.broadcast(theta, theta0, lo, hi).shape
+    theta, theta0, lo, hi = (np.broadcast_to(np.asarray(a, float), shape).ravel() for a in (theta, theta0, lo, hi))
     d = theta - theta0
     psi, dpsi, d2psi = 0.5 * d * d, d.copy(), np.ones_like(d)
     for below in (True, False):
@@ -71,7 +72,7 @@ def fold_law(theta, theta0, lo, hi):
         psi[sel] = 0.5 * (e - t0) ** 2 + (e - t0) * (theta[sel] - e) - (4.0 * w * w / np.pi**2) * np.log(c)
         dpsi[sel] = (e - t0) + (2.0 * w / np.pi) * np.tan(t)
         d2psi[sel] = 1.0 / (c * c)
-    return psi, dpsi, d2psi
+    return psi.reshape(shape), dpsi.reshape(shape), d2psi.reshape(shape)
 
 
 @dataclass(frozen=True)

@@ -75,6 +75,9 @@ class Gas:
         return (self.P_seal + P_ATM) * self.V_seal
 
     def __call__(self, V: float):
+        """(Pi_gas, dPi_gas/dV, d2Pi_gas/dV2) at volume V (inf outside V > 0)."""
+        if not V > 0.0:
+            return math.inf, math.inf, math.inf
         return -self.C * math.log(V / self.V_seal) + P_ATM * (V - self.V_seal), -self.pressure(V), self.C / V**2
 
     def pressure(self, V: float) -> float:
@@ -104,6 +107,7 @@ class StackState:
     phi: float = 0.0
     moment: float = 0.0
     s: float = 0.0
+    plate_force: np.ndarray | None = None  # bending: force of the actuator on the top plate (N)
 
 
 class _Layout:
@@ -414,13 +418,14 @@ class Stack:
         b = mesh.bars
         lb = np.linalg.norm(X[b[:, 1]] - X[b[:, 0]], axis=1)
         if bend is None:
-            phi, length, force, moment = 0.0, float(res.q[-1]), float(-res.g[-1]), 0.0
+            phi, length, force, moment, plate_force = 0.0, float(res.q[-1]), float(-res.g[-1]), 0.0, None
         else:  # reactions of the top plate from the node-coordinate gradient
             phi, length, axis = bend
             c, Q = lay.pose
             top = mesh.ring_nodes(N)
             grad = self.model.evaluate(X, P, order=1, gas=gas).grad[top]
-            force = float(-grad.sum(axis=0) @ Q[:, 2])
+            plate_force = -grad.sum(axis=0)
+            force = float(plate_force @ Q[:, 2])
             moment = float(axis @ np.sum(np.cross(X[top] - c, grad), axis=0))
         return StackState(
             length=length, pressure=float(P if gas is None else gas.pressure(res.volume)), force=force,
@@ -428,6 +433,7 @@ class Stack:
             ring_radii=np.linalg.norm(rings - centres[:, None, :], axis=2), volume=res.volume,
             bar_strain=lb / self.model.ref.bar_length - 1.0, energy=res.energy, iterations=res.iterations,
             residual=res.residual, fold_margin=res.margin, phi=phi, moment=moment, s=backbone_length(rings),
+            plate_force=plate_force,
         )
 
     def _predict(self, res: _Result, l_to: float, tangent, prev) -> np.ndarray:
@@ -468,18 +474,18 @@ class Stack:
         return res, tangent, prev
 
     def _pressurise(self, res: _Result, P_from: float, P_to: float) -> _Result:
-        """Ramp the pressure at fixed length; report the last equilibrium if none exists."""
+        """Ramp the pressure at fixed length (steps doubled after a success, halved after a
+        failure); when no equilibrium exists, report the last pressure that had one."""
         lay = self.axial_layout
-        P, dP = P_from, math.copysign(min(PRESSURE_STEP, abs(P_to - P_from)), P_to - P_from) if P_to != P_from else 0.0
-        halvings = 0
+        P, dP, halvings = P_from, math.copysign(PRESSURE_STEP, P_to - P_from), 0
         while P != P_to:
             target = P_to if abs(P_to - P) <= abs(dP) else P + dP
             new = self._newton(lay, res.q, target)
             if new.converged:
-                res, P = new, target
+                res, P, dP = new, target, 2 * dP
                 continue
             halvings += 1
-            dP *= 0.5
+            dP = 0.5 * (target - P)
             if halvings > MAX_HALVINGS:
                 raise ConvergenceError(
                     f"no equilibrium at P = {target:.6g} Pa (length {res.q[-1]:.6g} m): the pressure ramp "
@@ -518,8 +524,9 @@ class Stack:
             res = self._pressurise(res, start.pressure, P)
         res, tangent, prev = self._march(res, float(lengths[0]), P, None, res.tangent)
         gas = None
-        if sealed:
+        if sealed:  # same equilibrium, potential now that of the shut-in air
             gas = Gas(P, res.volume)
+            res = self._newton(lay, res.q, P, gas)
         out = []
         for i, l in enumerate(lengths):
             if i:
@@ -608,6 +615,16 @@ class Stack:
         return out
 
     # --- derived quantities -----------------------------------------------------------
+    def stability(self, state: StackState) -> float:
+        """Smallest eigenvalue (N/m) of the tangent at fixed length and pressure of an axial
+        state: negative means the equilibrium is unstable (it is a saddle of Pi)."""
+        lay = self.axial_layout
+        ab = lay.system(self.model, state.X, -state.pressure, 2)[6]
+        nf, u = lay.n_free, lay.u
+        upper = ab[: u + 1, :nf]  # rows 0..u of the band hold the upper triangle
+        return float(sl.eig_banded(upper, lower=False, eigvals_only=True, select="i", select_range=(0, 0))[0])
+
+
     def force_parts(self, state: StackState) -> dict[str, float]:
         """The axial force split by what carries it along the equilibrium path:
         F_part = -dPi_part/dl with dX/dl = dX/dw + dX/dq dq/dw (exact; they sum to F_A).
