@@ -368,8 +368,17 @@ class Robot:
         pressure of the regulator range (the most loaded floor, nearest the base)."""
         m = np.atleast_1d(np.asarray(payload_kg, dtype=float)).ravel()
         worst = np.unique(m)
-        if f_ext is None and np.all(worst == 0):
-            worst = worst[:1]
+        if f_ext is None:  # the answer depends on the payload only: remember the ones that passed
+            cache = self.__dict__.setdefault("_held", set())
+            worst = np.array([v for v in worst if float(v) not in cache])
+            if len(worst) == 0:
+                return
+            self._check_hold(worst, None)
+            cache.update(float(v) for v in worst)
+            return
+        self._check_hold(worst, f_ext)
+
+    def _check_hold(self, worst, f_ext):
         mass = worst + self.config.tool_mass_kg
         z = np.broadcast_to(self.rest_su, (len(worst), self.K, 3))
         forces, _ = self.column_forces(z, mass, None if f_ext is None else np.asarray(f_ext).reshape(-1, 3)[:1])
@@ -431,6 +440,7 @@ class Robot:
         mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
         fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
         me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
+        self.check_hold(mass - self.config.tool_mass_kg, fe)
         lengths = self.lengths_from_su(z)
         forces, _ = self.column_forces(z, mass, fe, me)
         P = np.empty((N, self.K, 3))
