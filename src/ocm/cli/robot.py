@@ -87,7 +87,7 @@ def command() -> None:
 @click.option("--saturate", is_flag=True, help="Treat the OCM strain limits as hard stops instead of an error.")
 @json_option
 def fk_cmd(pressures, robot_src, payload, saturate, as_json):
-    """Tip pose from pressures (eq. 35), with gravity and payload.
+    """Tip pose from pressures, with gravity and payload (paper eq 35).
 
     Example: ocm robot fk --pressures 2000,0,1000 --payload 0.1 --json
     """
@@ -103,7 +103,7 @@ def fk_cmd(pressures, robot_src, payload, saturate, as_json):
 @payload_option
 @json_option
 def ik_cmd(target, robot_src, payload, as_json):
-    """Pressures for a tool-point target (eq. 36), with gravity and payload (one-segment robots).
+    """Pressures for a tool-point target, with gravity and payload (paper eq 36; one segment).
 
     An unreachable target is an error naming the nearest reachable point.
     Example: ocm robot ik --target 0.02,0.0,-0.22 --json
@@ -124,7 +124,7 @@ def ik_cmd(target, robot_src, payload, as_json):
               help="Pressure step in Pa (the paper: 16 levels, 0-30 kPa in 2 kPa steps).")
 @click.option("--no-plot", is_flag=True, help="Skip the PNG figure.")
 def workspace_cmd(robot_src, payload, out_dir, p_max, step, no_plot):
-    """All pressure combinations -> tip poses (Fig. 7A): DIR/workspace.csv, DIR/rom.json, DIR/workspace.png.
+    """All pressure combinations -> tip poses, like Fig 7A: DIR/workspace.csv, rom.json, workspace.png.
 
     CSV columns p1_Pa,p2_Pa,p3_Pa,x_m,y_m,z_m,qw,qx,qy,qz (world frame); rom.json holds l_max_m
     (eq. 40), theta_max_rad and extent_m = [dx, dy, dz]. Strain limits act as hard stops.
