@@ -444,8 +444,8 @@ class Stack:
         dl = l_to - q[-1]
         if tangent is not None:
             q[:nf] += tangent * dl
-            if prev is not None and prev[-1] != res.q[-1]:
-                back = prev[-1] - res.q[-1]
+            back = 0.0 if prev is None else prev[-1] - res.q[-1]
+            if abs(back) > 0.1 * abs(dl):  # a genuine previous step, not a restart in place
                 q[:nf] += (prev[:nf] - res.q[:nf] - tangent * back) * (dl / back) ** 2
         q[-1] = l_to
         return q
