@@ -226,9 +226,9 @@ def test_bending_moment_is_the_plate_reaction_and_energy_consistent():
     phis = np.array([0.3 - dphi, 0.3, 0.3 + dphi])
     s = st.bend(phis, l, 10e3)
     c = [st._bend_pose(p, l, 0.0)[0] for p in phis]
-    dc = (c[2] - c[0]) / (2 * dphi)
+    assert (c[2] - c[0]) / (2 * dphi) == pytest.approx(st._bend_pose(0.3, l, 0.0)[3], rel=1e-6)
     dE = (s[2].energy - s[0].energy) / (2 * dphi)
-    assert dE == pytest.approx(s[1].moment - s[1].plate_force @ dc, rel=1e-5)
+    assert dE == pytest.approx(s[1].dpi_dphi, rel=1e-5)
     assert st.bend([0.3], l, 0.0)[0].moment > 0  # unpressurised: resists bending
     zero = st.bend([0.0], l, 10e3)[0]
     assert abs(zero.moment) < 1e-12 and zero.s == pytest.approx(l, rel=1e-12)

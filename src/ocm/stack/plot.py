@@ -60,3 +60,120 @@ def layer_profiles(profiles, path, title: str) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def comparison(design, out_dir, pressures=(0.0, 10e3, 20e3, 30e3)) -> dict:
+    """The per-layer and the full model side by side (docs/stack.md): writes
+    ``stack_force_length.png``, ``stack_layer_heights.png``, ``stack_bending.png`` and
+    ``stack_show.png`` into ``out_dir`` and returns the numbers quoted there (SI)."""
+    from pathlib import Path
+
+    from ocm.actuator import Actuator
+    from ocm.stack.solve import Stack
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    l0 = design.l0_m
+    eps = np.linspace(design.strain_min, design.strain_max, 25)
+    L = l0 * (1 + eps)
+    act = Actuator(design)
+    variants = {
+        "full (ring creases, free rings)": dict(),
+        "no ring creases, free rings": dict(ring_creases=False),
+        "ring creases, rigid rings": dict(rings="rigid"),
+        "per-layer freedom (rigid rings, no ring creases)": dict(ring_creases=False, rings="rigid"),
+    }
+    stacks = {k: Stack(design, **v) for k, v in variants.items()}
+
+    def curve(st, P):
+        lo = st.path(L[eps <= 0][::-1], P)[::-1]
+        hi = st.path(L[eps > 0], P)
+        return lo + hi
+
+    states = {(k, P): curve(st, P) for k, st in stacks.items() for P in pressures}
+    forces = {key: np.array([s.force for s in v]) for key, v in states.items()}
+    per_layer = {P: act.axial(eps, P).force for P in pressures}
+    numbers: dict = {"strain": eps.tolist()}
+    styles = ["-", "--", "-.", ":"]
+    curves = []
+    for i, P in enumerate(pressures):
+        c = plt.cm.viridis(i / max(len(pressures) - 1, 1))
+        curves.append((f"per-layer x N, {P / 1e3:.0f} kPa", "k" + styles[i % 4], L, per_layer[P]))
+        curves.append((f"full, {P / 1e3:.0f} kPa", styles[i % 4], L, forces[("full (ring creases, free rings)", P)]))
+        del c
+    force_curves(curves, out_dir / "stack_force_length.png", f"F_A(l): per-layer model vs full stack ({design.name})")
+    key_full, key_eq = "full (ring creases, free rings)", "per-layer freedom (rigid rings, no ring creases)"
+    numbers["equivalence_max_rel_error"] = {
+        str(P): float(np.max(np.abs(forces[(key_eq, P)] - per_layer[P])) / np.max(np.abs(per_layer[P])))
+        for P in pressures
+    }
+    numbers["force_at_strain"] = {
+        k: {str(P): {f"{e:+.2f}": float(f) for e, f in zip(eps[[0, 6, 18, 24]], forces[(k, P)][[0, 6, 18, 24]])}
+            for P in pressures} for k in variants
+    }
+    numbers["per_layer_force_at_strain"] = {
+        str(P): {f"{e:+.2f}": float(f) for e, f in zip(eps[[0, 6, 18, 24]], per_layer[P][[0, 6, 18, 24]])}
+        for P in pressures
+    }
+    # layer-height profiles
+    profiles = []
+    full = stacks[key_full]
+    for P in (pressures[0], pressures[-1]):
+        for j in (0, 6, 12, 24):
+            s = states[(key_full, P)][j]
+            profiles.append((f"l = {s.length * 1e3:.0f} mm, {P / 1e3:.0f} kPa", s.heights))
+    layer_profiles(profiles, out_dir / "stack_layer_heights.png", "layer heights, full model (plates at both ends)")
+    numbers["height_ratio_end_to_middle"] = {
+        str(P): {f"{eps[j]:+.2f}": float(states[(key_full, P)][j].heights[0] / states[(key_full, P)][j].heights[design.N // 2])
+                 for j in (0, 6, 18, 24)} for P in pressures
+    }
+    # force carried by the shared-ring creases, stability
+    numbers["ring_crease_share"] = {
+        str(P): {f"{eps[j]:+.2f}": float(full.force_parts(states[(key_full, P)][j])["ring_creases"]
+                                         / states[(key_full, P)][j].force) for j in (0, 6, 18, 24)}
+        for P in pressures
+    }
+    numbers["smallest_eigenvalue_N_per_m"] = {
+        k: {str(P): {f"{eps[j]:+.2f}": stacks[k].stability(states[(k, P)][j]) for j in (0, 12, 24)} for P in pressures}
+        for k in (key_full, "no ring creases, free rings", key_eq)
+    }
+    lo, hi = 0.0, pressures[-1]
+    if full.stability(full.solve(l0, hi)) < 0:
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if full.stability(full.solve(l0, mid)) > 0 else (lo, mid)
+        numbers["squirm_pressure_at_l0_Pa"] = 0.5 * (lo + hi)
+    # bending: moment and backbone length, P = 0
+    phis = np.linspace(0.0, 0.5 * full.phi_max(l0), 11)
+    bent = full.bend(phis, l0, 0.0)
+    bent_nc = stacks["no ring creases, free rings"].bend(phis, l0, 0.0)
+    pl = act.bend(0.0, phis, 0.0)
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
+    a1.plot(phis, pl.moment, "k--", label="per-layer M = dPi/dphi at fixed s")
+    a1.plot(phis, [s.dpi_dphi for s in bent], "o-", ms=3, label="full, ring creases: dPi/dphi")
+    a1.plot(phis, [s.moment for s in bent], "x:", ms=4, label="full, ring creases: plate reaction moment")
+    a1.plot(phis, [s.dpi_dphi for s in bent_nc], "s-", ms=3, label="full, no ring creases: dPi/dphi")
+    a1.set(xlabel="phi (rad)", ylabel="moment (N m)", title=f"bending at s = {l0 * 1e3:.0f} mm, P = 0")
+    a1.legend(fontsize=7)
+    a2.plot(phis, (np.array([s.s for s in bent]) - l0) * 1e3, "o-", ms=3, label="full, ring creases")
+    a2.plot(phis, (np.array([s.s for s in bent_nc]) - l0) * 1e3, "s-", ms=3, label="full, no ring creases")
+    a2.axhline(0, color="k", ls="--", lw=0.8, label="per-layer (s held)")
+    a2.set(xlabel="phi (rad)", ylabel="s - l (mm)", title="backbone length through the ring centres")
+    a2.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out_dir / "stack_bending.png", dpi=120)
+    plt.close(fig)
+    six = design.replace(l0_m=0.006 * design.N)  # the paper's s check is quoted at l0/N = 6 mm
+    st6 = Stack(six)
+    phis6 = np.linspace(0.0, 0.5 * st6.phi_max(six.l0_m), 11)
+    numbers["bending"] = {
+        "phi_rad": phis.tolist(),
+        "dpi_dphi_full_Nm": [s.dpi_dphi for s in bent],
+        "moment_reaction_full_Nm": [s.moment for s in bent],
+        "dpi_dphi_no_ring_creases_Nm": [s.dpi_dphi for s in bent_nc],
+        "moment_per_layer_Nm": pl.moment.tolist(),
+        "s_full_m": [s.s for s in bent],
+        "max_s_deviation_l0_per_N_6mm_m": max(abs(s.s - six.l0_m) for s in st6.bend(phis6, six.l0_m, 0.0)),
+    }
+    show_state(states[(key_full, pressures[-1])][6], full.mesh, out_dir / "stack_show.png")
+    return numbers

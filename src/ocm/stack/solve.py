@@ -108,6 +108,7 @@ class StackState:
     moment: float = 0.0
     s: float = 0.0
     plate_force: np.ndarray | None = None  # bending: force of the actuator on the top plate (N)
+    dpi_dphi: float = 0.0  # bending: dPi/dphi along the prescribed plate path (N m)
 
 
 class _Layout:
@@ -297,10 +298,10 @@ class Stack:
         return P
 
     def phi_max(self, length: float) -> float:
-        """Fold limit of bending at length l: a layer's inner side closes when
-        R sin(phi/2N) reaches h/2 (the per-layer model's limit, eq. 15 text)."""
-        d = self.design
-        return 2 * d.N * math.asin(min(length / d.N / (2 * d.ring_radius), 1.0))
+        """Fold limit of bending at backbone length s (rad): s / R, where the radius of
+        curvature s/phi reaches the ring radius and the inner side of every layer folds
+        flat (delta_l = h/2, eq. 15 text; the per-layer model's limit)."""
+        return length / self.design.ring_radius
 
     # --- Newton ---------------------------------------------------------------------
     def _scale(self, P: float) -> float:
@@ -410,7 +411,7 @@ class Stack:
         return self._state(lay, self._newton(lay, q, 0.0), 0.0, None)
 
     def _state(self, lay: _Layout, res: _Result, P: float, gas, bend=None) -> StackState:
-        """The outputs of a converged result; ``bend`` = (phi, length, axis) for bending."""
+        """The outputs of a converged result; ``bend`` = (phi, length, axis, dc/dphi) for bending."""
         X = lay.nodes(res.q)
         mesh, N = self.mesh, self.design.N
         rings = np.stack([X[mesh.ring_nodes(j)] for j in range(N + 1)])
@@ -418,22 +419,23 @@ class Stack:
         b = mesh.bars
         lb = np.linalg.norm(X[b[:, 1]] - X[b[:, 0]], axis=1)
         if bend is None:
-            phi, length, force, moment, plate_force = 0.0, float(res.q[-1]), float(-res.g[-1]), 0.0, None
+            phi, length, force, moment, plate_force, dpi = 0.0, float(res.q[-1]), float(-res.g[-1]), 0.0, None, 0.0
         else:  # reactions of the top plate from the node-coordinate gradient
-            phi, length, axis = bend
+            phi, length, axis, dc = bend
             c, Q = lay.pose
             top = mesh.ring_nodes(N)
             grad = self.model.evaluate(X, P, order=1, gas=gas).grad[top]
             plate_force = -grad.sum(axis=0)
             force = float(plate_force @ Q[:, 2])
             moment = float(axis @ np.sum(np.cross(X[top] - c, grad), axis=0))
+            dpi = moment - float(plate_force @ dc)
         return StackState(
             length=length, pressure=float(P if gas is None else gas.pressure(res.volume)), force=force,
             X=X, q=res.q, heights=np.linalg.norm(np.diff(centres, axis=0), axis=1),
             ring_radii=np.linalg.norm(rings - centres[:, None, :], axis=2), volume=res.volume,
             bar_strain=lb / self.model.ref.bar_length - 1.0, energy=res.energy, iterations=res.iterations,
             residual=res.residual, fold_margin=res.margin, phi=phi, moment=moment, s=backbone_length(rings),
-            plate_force=plate_force,
+            plate_force=plate_force, dpi_dphi=dpi,
         )
 
     def _predict(self, res: _Result, l_to: float, tangent, prev) -> np.ndarray:
@@ -556,26 +558,29 @@ class Stack:
 
     # --- bending --------------------------------------------------------------------
     def _bend_pose(self, phi: float, length: float, direction: float):
-        """Top-plate pose at bending angle phi: the plate centre on the per-layer model's
-        circular backbone of N chords of length l/N (eqs. 13-14), the plate turned by phi
-        about the in-plane axis perpendicular to the bending direction."""
-        N = self.design.N
-        h = length / N
+        """Top-plate pose at bending angle phi: the plate centre at the end of a circular
+        backbone of arc length s = ``length`` (eqs. 13-14, the per-layer model's constant
+        s), the plate turned by phi about the in-plane axis normal to the bending direction
+        ``direction`` (rad from +x). Returns (centre, rotation, axis, d centre/d phi)."""
         b = np.array([math.cos(direction), math.sin(direction), 0.0])
         axis = np.array([-math.sin(direction), math.cos(direction), 0.0])
-        if phi == 0.0:
-            c = np.array([0.0, 0.0, length])
+        ez = np.array([0.0, 0.0, 1.0])
+        if abs(phi) < 1e-4:  # series of (1 - cos phi)/phi and sin(phi)/phi and their slopes
+            f, g = phi / 2 - phi**3 / 24, 1 - phi**2 / 6
+            df, dg = 0.5 - phi**2 / 8, -phi / 3
         else:
-            rho = h / (2 * math.sin(phi / (2 * N)))
-            c = rho * (1 - math.cos(phi)) * b + rho * math.sin(phi) * np.array([0.0, 0.0, 1.0])
-        return c, rotation(axis, phi), axis
+            f, g = (1 - math.cos(phi)) / phi, math.sin(phi) / phi
+            df, dg = (phi * math.sin(phi) - 1 + math.cos(phi)) / phi**2, (phi * math.cos(phi) - math.sin(phi)) / phi**2
+        return length * (f * b + g * ez), rotation(axis, phi), axis, length * (df * b + dg * ez)
 
     def bend(self, phis, length: float, pressure: float = 0.0, direction: float = 0.0,
              progress=None) -> list[StackState]:
-        """Prescribed rotations phi (rad, increasing from 0) of the top plate at length l (m)
-        and pressure P (Pa): the plate centre follows the constant-curvature backbone of
-        chord height l/N per layer, the reaction moment about the plate's in-plane axis is
-        the bending moment, ``s`` the backbone length through the ring centres."""
+        """Prescribed rotations phi (rad, increasing from 0) of the top plate at backbone
+        length l (m) and pressure P (Pa): the plate centre follows a constant-curvature arc
+        of length l (the per-layer model's constant s). ``moment`` is the reaction moment
+        about the plate's in-plane axis through its centre, ``dpi_dphi`` the derivative of
+        the potential along the prescribed plate path (the per-layer model's M) and ``s``
+        the backbone length through the ring centres."""
         if self.rings == "rigid":
             raise RangeError("rings = 'rigid' holds the shared rings to axial motion: an axial-only option")
         phis = np.atleast_1d(np.asarray(phis, float))
@@ -586,7 +591,7 @@ class Stack:
         if np.any(bad):
             raise RangeError(
                 f"bending angle {phis[bad][0]:.6g} rad outside [0, {pmax:.6g}) at length {length:.6g} m: the "
-                "inner side of every layer folds flat at R sin(phi/2N) = l/2N (the fold limit)"
+                "inner side of every layer folds flat at phi = s/R (the fold limit)"
             )
         if np.any(np.diff(phis) < 0):
             raise RangeError("bending angles must be given in increasing order (a continuation path)")
@@ -599,7 +604,7 @@ class Stack:
             targets = list(phi_done + (phi - phi_done) * np.arange(1, steps + 1) / steps) if phi > phi_done else [phi]
             halvings = 0
             while targets:
-                c, Q, axis = self._bend_pose(float(targets[0]), length, direction)
+                c, Q, axis, dc = self._bend_pose(float(targets[0]), length, direction)
                 lay = _Layout(self.mesh, self.ends, self.rings, pose=(c, Q))
                 res = self._newton(lay, lay.dofs_of(X), P)
                 if res.converged:
@@ -609,7 +614,7 @@ class Stack:
                 if halvings > MAX_HALVINGS:
                     self._fail(f"bending angle {targets[0]:.6g} rad at length {length:.6g} m", res, P)
                 targets.insert(0, 0.5 * (phi_done + targets[0]))
-            out.append(self._state(lay, res, P, None, bend=(float(phi), length, axis)))
+            out.append(self._state(lay, res, P, None, bend=(float(phi), length, axis, dc)))
             if progress is not None:
                 progress(out[-1])
         return out
