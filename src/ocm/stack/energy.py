@@ -12,10 +12,16 @@ A 473: 20170348; MERLIN), see :func:`fold_law`. ``V`` is the volume enclosed by 
 closed, outward-oriented surface (lateral facets and the two end caps) by signed
 tetrahedra from the origin (divergence theorem).
 
-Every element's Hessian is built from the Hessian-vector products of
-:mod:`ocm.elements` along its local unit directions (6 per bar, 12 per hinge, 9 per
-surface triangle), all elements at once; :func:`tangent` assembles them into a
-scipy.sparse CSR matrix over the 3 n_nodes coordinates (coordinate ``3 i + c``).
+Two implementations of the same potential, tested against each other:
+
+* :class:`StackModel` (numpy, vectorised over all elements): element gradients and
+  element Hessians in closed form (the dihedral Hessian is the forward-mode HVP of
+  :mod:`ocm.elements` along all 12 local unit directions, written as Jacobians, see
+  :func:`dihedral_hessian`); :meth:`StackModel.tangent` assembles them into a
+  scipy.sparse CSR matrix over the 3 n_nodes coordinates (coordinate ``3 i + c``).
+* :func:`reduced_system` (numba, the solver's hot path): the element Hessians from the
+  HVPs of :mod:`ocm.elements` along each local unit direction, turned into the nodes'
+  frames and added straight into the band matrix of the solver's degrees of freedom.
 """
 
 from __future__ import annotations
