@@ -275,3 +275,22 @@ def test_layout_round_trips_node_coordinates():
     lay = _Layout(StackMesh(SMALL), "plates", "free")
     q = lay.dofs_of(StackMesh(SMALL).rest_nodes)
     assert np.allclose(lay.nodes(q), StackMesh(SMALL).rest_nodes, rtol=0, atol=1e-15)
+
+
+def test_bending_direction_is_a_symmetry_for_free_and_plate_ends():
+    """n = 4: bending toward +y is bending toward +x turned by a quarter turn."""
+    for ends in ("plates", "free"):
+        st = Stack(SMALL, ends=ends)
+        a = st.bend([0.2], 0.012, 5e3, direction=0.0)[0]
+        b = st.bend([0.2], 0.012, 5e3, direction=np.pi / 2)[0]
+        assert b.moment == pytest.approx(a.moment, rel=1e-8) and b.s == pytest.approx(a.s, rel=1e-10)
+        assert np.max(np.abs(rotate_and_permute(a.X, st.mesh, shift=1) - b.X)) <= 1e-9 * SMALL.ring_radius
+
+
+def test_grid_force_is_the_path_force_in_any_strain_order():
+    eps = np.array([0.3, -0.2, 0.0, -0.45, 0.1])
+    F = stack_axial_force(SMALL, eps, [0.0, 20e3])
+    st = Stack(SMALL)
+    for i, P in enumerate([0.0, 20e3]):
+        direct = [st.solve(SMALL.l0_m * (1 + e), P).force for e in eps]
+        assert np.allclose(F[i], direct, rtol=1e-8, atol=1e-9)

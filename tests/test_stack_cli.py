@@ -25,7 +25,7 @@ def test_solve_writes_forces_layers_and_summary(tmp_path):
     assert list(force[0]) == ["pressure_Pa", "length_m", "force_N"] and len(force) == 6
     direct = Stack(PAPER).solve(0.035, 20e3).force
     row = next(x for x in force if float(x["pressure_Pa"]) == 20e3 and np.isclose(float(x["length_m"]), 0.035))
-    assert float(row["force_N"]) == direct
+    assert abs(float(row["force_N"]) - direct) <= 1e-9 * abs(direct)
     layers = rows(out / "layers.csv")
     assert list(layers[0]) == ["pressure_Pa", "length_m", "layer", "height_m"] and len(layers) == 6 * PAPER.N
     assert {int(x["layer"]) for x in layers} == set(range(1, PAPER.N + 1))

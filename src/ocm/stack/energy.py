@@ -403,12 +403,75 @@ def _vec(X, i):
 
 
 @njit(cache=True)
+def _add_skew(J, col, v, sign):
+    """J[:, col:col+3] += sign * skew(v) (skew(v) w = v x w)."""
+    J[0, col + 1] -= sign * v[2]
+    J[0, col + 2] += sign * v[1]
+    J[1, col] += sign * v[2]
+    J[1, col + 2] -= sign * v[0]
+    J[2, col] -= sign * v[1]
+    J[2, col + 1] += sign * v[0]
+
+
+@njit(cache=True)
+def _dihedral_hessian_c(xi, xj, xk, xl, gi, gl, work, H):
+    """Scalar twin of :func:`dihedral_hessian`: the 12x12 Hessian of the dihedral angle into
+    H (the HVPs of ocm.elements along the 12 unit directions, as Jacobians). ``work``:
+    (8, 12) scratch."""
+    rij, e, rkl = el.sub(xi, xj), el.sub(xk, xj), el.sub(xk, xl)
+    m, n = el.cross(rij, e), el.cross(e, rkl)
+    e2 = el.dot(e, e)
+    len_e = np.sqrt(e2)
+    m2, n2 = el.dot(m, m), el.dot(n, n)
+    A, B = el.dot(rij, e) / e2, el.dot(rkl, e) / e2
+    em, rm = el.cross(e, m), el.cross(rij, m)
+    en, kn = el.cross(e, n), el.cross(rkl, n)
+    Jm, Jn = work[0:3], work[3:6]
+    wi, wl = work[6], work[7]
+    Jm[:] = 0.0
+    Jn[:] = 0.0
+    _add_skew(Jm, 0, e, -1.0)
+    _add_skew(Jm, 3, e, 1.0)
+    _add_skew(Jm, 3, rij, -1.0)
+    _add_skew(Jm, 6, rij, 1.0)
+    _add_skew(Jn, 3, rkl, 1.0)
+    _add_skew(Jn, 6, e, 1.0)
+    _add_skew(Jn, 6, rkl, -1.0)
+    _add_skew(Jn, 9, e, -1.0)
+    ci, cl = 2.0 * len_e / (m2 * m2), 2.0 * len_e / (n2 * n2)
+    for c in range(3):
+        u = e[c] / len_e
+        wi[c] = -ci * em[c]
+        wi[3 + c] = -u / m2 - ci * (rm[c] - em[c])
+        wi[6 + c] = u / m2 + ci * rm[c]
+        wi[9 + c] = 0.0
+        wl[c] = 0.0
+        wl[3 + c] = -u / n2 + cl * kn[c]
+        wl[6 + c] = u / n2 - cl * (kn[c] - en[c])
+        wl[9 + c] = -cl * en[c]
+    for c in range(3):
+        dA = (e[c] / e2, (2.0 * A * e[c] - e[c] - rij[c]) / e2, (rij[c] - 2.0 * A * e[c]) / e2, 0.0)
+        dB = (0.0, (2.0 * B * e[c] - rkl[c]) / e2, (e[c] + rkl[c] - 2.0 * B * e[c]) / e2, -e[c] / e2)
+        for r in range(3):
+            for blk in range(4):
+                col = 3 * blk + c
+                hi_ = m[r] * wi[col] + len_e / m2 * Jm[r, col]
+                hl_ = -(n[r] * wl[col] + len_e / n2 * Jn[r, col])
+                H[r, col] = hi_
+                H[9 + r, col] = hl_
+                H[3 + r, col] = gi[r] * dA[blk] + (A - 1.0) * hi_ - gl[r] * dB[blk] - B * hl_
+                H[6 + r, col] = gl[r] * dB[blk] + (B - 1.0) * hl_ - gi[r] * dA[blk] - A * hi_
+
+
+@njit(cache=True)
 def reduced_system(X, bars, hinges, surface, lb0, th0, lo, hi, kb, kh, dUdV, frames, framed, cdof, u, ndof, order):
     """Potential parts, reduced gradient and band tangent of one state, compiled.
 
-    The same energy as :meth:`StackModel.evaluate` (eqs. 5-7, the fold law) with every
-    element's Hessian from the HVPs of :mod:`ocm.elements` along its local unit
-    directions, turned into the nodes' frames and added into the degrees of freedom
+    The same energy as :meth:`StackModel.evaluate` (eqs. 5-7, the fold law) with the
+    element Hessians in closed form (bars; the dihedral angle's by
+    :func:`_dihedral_hessian_c`, the HVPs of :mod:`ocm.elements` along the local unit
+    directions as Jacobians; the bilinear tetrahedra), turned into the nodes' frames and
+    added into the degrees of freedom
     ``cdof`` (n_nodes, 3; -1 fixed). ``dUdV``: derivative of the pressure term by V (-P).
     Returns (U_bar, U_hinge, V, fold margin, g (ndof,), dV/dq (ndof,), band (2u+1, ndof)).
     """
@@ -419,6 +482,11 @@ def reduced_system(X, bars, hinges, surface, lb0, th0, lo, hi, kb, kh, dUdV, fra
     U_bar, U_hinge, V, margin = 0.0, 0.0, 0.0, TWO_PI
     gl = np.zeros(12)
     Hl = np.zeros((12, 12))
+    Ht = np.zeros((12, 12))
+    P = np.zeros((3, 3))
+    work = np.zeros((8, 12))
+    dth = np.empty(12)
+    dln = np.zeros(12)
     zero = (0.0, 0.0, 0.0)
     for e in range(bars.shape[0]):
         a, b = bars[e, 0], bars[e, 1]
@@ -443,32 +511,23 @@ def reduced_system(X, bars, hinges, surface, lb0, th0, lo, hi, kb, kh, dUdV, fra
         margin = min(margin, th, TWO_PI - th)
         psi, dpsi, d2psi = _fold_c(th, th0[e], lo[e], hi[e])
         U_hinge += kh * lh * psi
-        dth = np.empty(12)
-        dln = np.zeros(12)
         for c in range(3):
             dth[c], dth[3 + c], dth[6 + c], dth[9 + c] = gi[c], gj[c], gk[c], gq[c]
             dln[3 + c], dln[6 + c] = -uh[c], uh[c]
         for r in range(12):
             gl[r] = kh * (psi * dln[r] + lh * dpsi * dth[r])
         if order == 2:
-            for cc in range(12):
-                node, c = cc // 3, cc % 3
-                ec = (1.0 if c == 0 else 0.0, 1.0 if c == 1 else 0.0, 1.0 if c == 2 else 0.0)
-                v = (ec if node == 0 else zero, ec if node == 1 else zero,
-                     ec if node == 2 else zero, ec if node == 3 else zero)
-                hi_, hj_, hk_, hl_ = el.dihedral_hvp_c(aux, v[0], v[1], v[2], v[3])
-                hlen = el.bar_hvp_c(lh, uh, v[1], v[2])  # x_k block; x_j block is its negative
-                for r in range(3):
-                    col = (hi_[r], hj_[r], hk_[r], hl_[r])
-                    for nr in range(4):
-                        rr = 3 * nr + r
-                        d2l = 0.0
-                        if nr == 1:
-                            d2l = -hlen[r]
-                        elif nr == 2:
-                            d2l = hlen[r]
-                        Hl[rr, cc] = kh * (psi * d2l + dpsi * (dln[rr] * dth[cc] + dth[rr] * dln[cc])
-                                           + lh * d2psi * dth[rr] * dth[cc] + lh * dpsi * col[nr])
+            _dihedral_hessian_c(xi, xj, xk, xl, gi, gq, work, Ht)
+            for r in range(3):  # (I - u u^T)/l of the crease length on the (j, k) blocks
+                for c in range(3):
+                    P[r, c] = ((1.0 if r == c else 0.0) - uh[r] * uh[c]) / lh
+            for rr in range(12):
+                for cc in range(12):
+                    d2l = 0.0
+                    if 3 <= rr < 9 and 3 <= cc < 9:
+                        d2l = P[rr % 3, cc % 3] * (1.0 if (rr < 6) == (cc < 6) else -1.0)
+                    Hl[rr, cc] = kh * (psi * d2l + dpsi * (dln[rr] * dth[cc] + dth[rr] * dln[cc])
+                                       + lh * d2psi * dth[rr] * dth[cc] + lh * dpsi * Ht[rr, cc])
         _scatter_local(hinges[e], gl, Hl, frames, framed, cdof, u, g, ab, order)
     for e in range(surface.shape[0]):
         a, b, c3 = surface[e, 0], surface[e, 1], surface[e, 2]
@@ -477,14 +536,11 @@ def reduced_system(X, bars, hinges, surface, lb0, th0, lo, hi, kb, kh, dUdV, fra
         V += vol
         for c in range(3):
             gl[c], gl[3 + c], gl[6 + c] = ga[c], gb[c], gc[c]
-        if order == 2 and dUdV != 0.0:
-            for cc in range(9):
-                node, c = cc // 3, cc % 3
-                ec = (1.0 if c == 0 else 0.0, 1.0 if c == 1 else 0.0, 1.0 if c == 2 else 0.0)
-                _, ha, hb, hc = el.tet_hvp_c(zero, xa, xb, xc, zero, ec if node == 0 else zero,
-                                             ec if node == 1 else zero, ec if node == 2 else zero)
-                for r in range(3):
-                    Hl[r, cc], Hl[3 + r, cc], Hl[6 + r, cc] = ha[r], hb[r], hc[r]
+        if order == 2 and dUdV != 0.0:  # d2V/da db = -[c]x/6, d2V/da dc = [b]x/6, d2V/db dc = -[a]x/6
+            Hl[:9, :9] = 0.0
+            for (r0, c0, v, sgn) in ((0, 3, xc, -1.0), (0, 6, xb, 1.0), (3, 6, xa, -1.0)):
+                _add_skew(Hl[r0:r0 + 3], c0, v, sgn / 6.0)
+                _add_skew(Hl[c0:c0 + 3], r0, v, -sgn / 6.0)
         _scatter_local(surface[e], gl[:9], Hl[:9, :9], frames, framed, cdof, u, gv, abv,
                        order if dUdV != 0.0 else 1)
     if order == 2 and dUdV != 0.0:

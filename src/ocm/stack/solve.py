@@ -13,10 +13,11 @@ End conditions (``ends``):
 * ``"plates"`` (default): both end rings bonded to rigid plates, as the device is
   built; the base plate is fixed, the top plate moves along the axis (length or force
   control) or is rotated about an axis in its plane (bending).
-* ``"free"``: the end rings stay in the plates' planes but breathe in them (radial and
-  tangential motion free); three tangential components of the base ring are fixed,
-  which removes exactly the in-plane rigid-body modes (translation, spin) and carries
-  no load in equilibrium.
+* ``"free"``: the end rings breathe: each end-ring node moves radially in its plate's
+  plane, its tangential and normal components held by the plate. The tangential holds
+  at n >= 3 nodes remove exactly the in-plane rigid-body modes (translation, spin); in
+  axial loading they carry no load (n-fold symmetry), in bending they take the plate's
+  lateral reaction symmetrically.
 
 Corner-ring freedom (``rings``): ``"free"`` (default) lets every shared ring deform in
 3-D; ``"rigid"`` holds each shared ring to its regular n-gon of circumradius R, free to
@@ -112,73 +113,75 @@ class StackState:
 
 
 class _Layout:
-    """Degrees of freedom of one end condition and top-plate pose (see module doc)."""
+    """Degrees of freedom of one end condition and top-plate pose (see the module doc).
+
+    ``pose`` None: axial loading, the top ring's axial components share the last degree
+    of freedom ``w`` (the plate's position, = the length). Otherwise ``(c, Q)``: the top
+    plate is placed at centre c turned by Q (bending) and has no degree of freedom.
+    Attributes: ``cdof`` (n_nodes, 3) degree of freedom of every frame component (-1
+    fixed), ``frames``/``offsets`` (X = o + F y), ``y0`` the fixed components, ``n_free``
+    the degrees of freedom except ``w``, ``n_dof`` all of them, ``u`` the half band.
+    """
 
     def __init__(self, mesh: StackMesh, ends: str, rings: str, pose=None):
         n, N, nn = mesh.n, mesh.N, mesh.n_nodes
         X0 = mesh.rest_nodes
-        self.pose = pose  # None: axial (top plate translates along z, dof w); else (c, Q) fixed
+        R = mesh.design.ring_radius
+        ang = 2 * np.pi * np.arange(n) / n
+        zero, one = np.zeros(n), np.ones(n)
+        cyl = np.stack([np.stack([np.cos(ang), np.sin(ang), zero], -1),
+                        np.stack([-np.sin(ang), np.cos(ang), zero], -1),
+                        np.stack([zero, zero, one], -1)], axis=-1)  # columns e_r, e_t, e_z
+        radial = np.column_stack([R * one, zero, zero])  # a ring node in its cylindrical frame
         frames = np.tile(np.eye(3), (nn, 1, 1))
         offsets = np.zeros((nn, 3))
         y0 = X0.copy()
-        ang = 2 * np.pi * np.arange(n) / n
-        cyl = np.stack([np.stack([np.cos(ang), np.sin(ang), 0 * ang], -1),
-                        np.stack([-np.sin(ang), np.cos(ang), 0 * ang], -1),
-                        np.tile([0.0, 0.0, 1.0], (n, 1))], axis=-1)  # columns e_r, e_t, e_z
-        R = mesh.design.ring_radius
-        dof = np.full((nn, 3), -1)
-        free = np.zeros((nn, 3), bool)
-        shared = {}  # dof key -> list of (node, comp)
-        CONTROL = "w"
-        counter = 0
-        keys = np.full((nn, 3), None, dtype=object)
+        free = np.zeros((nn, 3), bool)  # a degree of freedom of its own
+        group = np.full((nn, 3), -1)  # components sharing one: ring j (its axial position), N + 1 = w
+        W = N + 1
         for j in range(N + 1):
             ring = mesh.ring_nodes(j)
             if j == 0:
-                if ends == "free":
-                    frames[ring], y0[ring] = cyl, np.column_stack([np.full(n, R), np.zeros(n), np.zeros(n)])
+                if ends == "free":  # breathing: the radial component free
+                    frames[ring], y0[ring] = cyl, radial
                     free[ring, 0] = True
-                    free[ring[3:], 1] = True
             elif j == N:
-                if pose is not None:
+                if pose is None:
+                    if ends == "free":
+                        frames[ring], y0[ring] = cyl, radial + X0[ring, 2:3] * np.array([0.0, 0.0, 1.0])
+                        free[ring, 0] = True
+                    group[ring, 2] = W
+                else:
                     c, Q = pose
                     offsets[ring] = c
                     if ends == "free":
-                        frames[ring] = Q @ cyl
-                        y0[ring] = np.column_stack([np.full(n, R), np.zeros(n), np.zeros(n)])
-                        free[ring, :2] = True
+                        frames[ring], y0[ring] = Q @ cyl, radial
+                        free[ring, 0] = True
                     else:
-                        frames[ring] = Q
-                        y0[ring] = np.column_stack([R * np.cos(ang), R * np.sin(ang), np.zeros(n)])
-                else:
-                    if ends == "free":
-                        frames[ring] = cyl
-                        y0[ring] = np.column_stack([np.full(n, R), np.zeros(n), X0[ring, 2]])
-                        free[ring, :2] = True
-                    keys[ring, 2] = CONTROL
+                        frames[ring], y0[ring] = Q, np.column_stack([R * np.cos(ang), R * np.sin(ang), zero])
             elif rings == "rigid":
-                keys[ring, 2] = f"ring{j}"
+                group[ring, 2] = j
             else:
                 free[ring] = True
             if j < N:
-                inner = 3 * n * j + n + np.arange(2 * n)
-                free[inner] = True
-            # number this block's degrees of freedom in node order
-            block = np.arange(3 * n * j, min(3 * n * (j + 1), nn))
-            for i in block:
-                for c in range(3):
-                    if free[i, c]:
-                        dof[i, c] = counter
-                        counter += 1
-                    elif keys[i, c] is not None and keys[i, c] != CONTROL:
-                        if keys[i, c] not in shared:
-                            shared[keys[i, c]] = counter
-                            counter += 1
-                        dof[i, c] = shared[keys[i, c]]
+                free[3 * n * j + n + np.arange(2 * n)] = True  # middle ring and mid nodes
+        # number the degrees of freedom in node order (band structure); w last
+        dof = np.full((nn, 3), -1)
+        first = {}
+        counter = 0
+        for i in range(nn):
+            for c in range(3):
+                if free[i, c]:
+                    dof[i, c], counter = counter, counter + 1
+                elif 0 <= group[i, c] < W:
+                    if group[i, c] not in first:
+                        first[group[i, c]], counter = counter, counter + 1
+                    dof[i, c] = first[group[i, c]]
         self.n_free = counter
         self.has_control = pose is None
+        self.pose = pose
         if self.has_control:
-            dof[keys == CONTROL] = counter
+            dof[group == W] = counter
             counter += 1
         self.n_dof = counter
         self.y0 = y0
@@ -325,7 +328,7 @@ class Stack:
                 r[-1] += load
             return (Ub + Uh + U_p, V, margin), g, gv, ab, r
 
-        E, g, gv, ab, r = state(q, 1)
+        E, g, gv, ab, r = state(q, 2)  # a start point almost always needs a correction
         res = float(np.max(np.abs(r)))
         tangent, it = None, 0
         while math.isfinite(res):
@@ -434,7 +437,8 @@ class Stack:
             X=X, q=res.q, heights=np.linalg.norm(np.diff(centres, axis=0), axis=1),
             ring_radii=np.linalg.norm(rings - centres[:, None, :], axis=2), volume=res.volume,
             bar_strain=lb / self.model.ref.bar_length - 1.0, energy=res.energy, iterations=res.iterations,
-            residual=res.residual, fold_margin=res.margin, phi=phi, moment=moment, s=backbone_length(rings),
+            residual=res.residual, fold_margin=res.margin, phi=phi, moment=moment,
+            s=float(np.linalg.norm(centres[-1] - centres[0])) if bend is None else backbone_length(rings),
             plate_force=plate_force, dpi_dphi=dpi,
         )
 
