@@ -1,0 +1,92 @@
+"""`ocm fit axial|bending|hall DATA.csv --out FILE`: calibration from measured data.
+
+CSV formats: docs/data_formats.md (columns carry SI unit suffixes; a ``direction``
+column tags loading/unloading rows).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+_design = click.option("--design", "design_src", default=None, metavar="FILE|NAME",
+                       help="Initial design (TOML with a [design] table, or a built-in name; default: paper).")
+_out = click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
+                    help="TOML file to write: the fitted [design] and a [fit] table with errors and intervals.")
+_inner = click.option("--inner", type=click.Choice(["relaxed", "prescribed"]), default="relaxed", show_default=True,
+                      help="Inner nodes of the model used in the fit.")
+_loss = click.option("--loss", type=click.Choice(["soft_l1", "huber", "cauchy", "arctan", "linear"]),
+                     default="soft_l1", show_default=True, help="Robust loss of the least squares.")
+
+
+@click.group("fit")
+def command() -> None:
+    """Fit model coefficients (k_b, k_h) or a Hall sensor map to measured data."""
+
+
+def _write(out: str, text: str) -> None:
+    Path(out).write_text(text)
+    click.echo(f"wrote {out}")
+
+
+@command.command("axial")
+@click.argument("data", type=click.Path(dir_okay=False))
+@_design
+@_out
+@click.option("--area-scale", is_flag=True, help="Also fit a scale of the pressure part of the force.")
+@_inner
+@_loss
+def axial_cmd(data, design_src, out, area_scale, inner, loss):
+    """Fit k_b, k_h to force-strain-pressure curves (loading/unloading), eqs. 37-39.
+
+    Example: ocm fit axial src/ocm/data/axial_example.csv --out fitted.toml
+    """
+    from ocm.calibration.fit import fit_axial_file
+    from ocm.design import load_design
+
+    res = fit_axial_file(data, load_design(design_src), fit_area_scale=area_scale, inner=inner, loss=loss)
+    click.echo(res.summary())
+    _write(out, res.to_toml())
+
+
+@command.command("bending")
+@click.argument("data", type=click.Path(dir_okay=False))
+@_design
+@_out
+@_inner
+@_loss
+def bending_cmd(data, design_src, out, inner, loss):
+    """Fit k_b, k_h to moment-angle curves at several initial strains (eqs. 37-39).
+
+    Example: ocm fit bending src/ocm/data/bending_example.csv --out fitted.toml
+    """
+    from ocm.calibration.fit import fit_bending_file
+    from ocm.design import load_design
+
+    res = fit_bending_file(data, load_design(design_src), inner=inner, loss=loss)
+    click.echo(res.summary())
+    _write(out, res.to_toml())
+
+
+@command.command("hall")
+@click.argument("data", type=click.Path(dir_okay=False))
+@_out
+@click.option("--degree", type=int, default=1, show_default=True, help="Polynomial degree of length(voltage).")
+@click.option("--loss", type=click.Choice(["linear", "soft_l1", "huber", "cauchy", "arctan"]), default="linear",
+              show_default=True, help="Plain or robust least squares.")
+def hall_cmd(data, out, degree, loss):
+    """Fit the Hall sensor map voltage -> length (voltage_V, length_m columns).
+
+    Example: ocm fit hall src/ocm/data/hall_example.csv --out hall.toml
+    """
+    import tomli_w
+
+    from ocm.calibration.hall import fit_hall_file
+
+    cal = fit_hall_file(data, degree=degree, loss=loss)
+    lo, hi = cal.v_range
+    click.echo(f"Hall calibration, degree {cal.degree}, {cal.n_points} points over {lo:.4g}..{hi:.4g} V")
+    click.echo("  length_m = " + " + ".join(f"{c:.6g} V^{i}" for i, c in enumerate(cal.coefficients)))
+    click.echo(f"  residuals: rms {cal.residual_rms_m * 1e3:.4g} mm, max {cal.residual_max_m * 1e3:.4g} mm")
+    _write(out, tomli_w.dumps({"hall": cal.to_dict()}))
