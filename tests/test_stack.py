@@ -294,3 +294,8 @@ def test_grid_force_is_the_path_force_in_any_strain_order():
     for i, P in enumerate([0.0, 20e3]):
         direct = [st.solve(SMALL.l0_m * (1 + e), P).force for e in eps]
         assert np.allclose(F[i], direct, rtol=1e-8, atol=1e-9)
+
+
+def test_fold_limit_outside_its_range_is_refused():
+    with pytest.raises(RangeError, match="fold_limit"):
+        Stack(SMALL, fold_limit=4.0)

@@ -35,6 +35,7 @@ import scipy.sparse as sp
 from numba import njit
 
 from ocm import elements as el
+from ocm.errors import RangeError
 from ocm.stack.mesh import StackMesh
 
 TWO_PI = 2.0 * np.pi
@@ -109,7 +110,7 @@ def reference(mesh: StackMesh, fold_limit: float | None = FOLD_LIMIT) -> StackRe
         lo, hi = np.zeros_like(th), np.full_like(th, TWO_PI)
     else:
         if not 0.0 <= fold_limit < np.pi:
-            raise ValueError(f"fold_limit = {fold_limit!r} rad must be in [0, pi)")
+            raise RangeError(f"fold_limit = {fold_limit!r} rad must be in [0, pi) (or None for the linear law)")
         lo, hi = np.minimum(fold_limit, th), np.maximum(TWO_PI - fold_limit, th)
     return StackReference(lb, th, lo, hi, float(enclosed_volume(X0, mesh.surface)))
 

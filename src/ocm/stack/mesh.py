@@ -26,8 +26,6 @@ import numpy as np
 from ocm.design import Design
 from ocm.layer import END_RING_BARS, LayerGeometry, hinges_from_facets
 
-#: per-layer ring codes of LayerGeometry (a1, a2, a3, m)
-_A1, _A2, _A3, _M = 0, 1, 2, 3
 
 
 @dataclass(frozen=True)
@@ -65,27 +63,12 @@ class StackMesh:
         return np.concatenate([base + k, base + n + k, base + 3 * n + k, base + 2 * n + k])
 
     @cached_property
-    def _layer_bars(self):
-        """(N, 10n, 2) global bars of every layer and the template index of each."""
-        lb = self.layer.bars
-        return np.stack([self.layer_map(j)[lb] for j in range(self.N)]), np.tile(np.arange(10), self.n)
-
-    @cached_property
     def bars(self) -> np.ndarray:
-        """(10nN - n(N-1), 2) bars; a shared ring's edges once (as the lower layer's top edges)."""
-        return self.bars_and_kind[0]
-
-    @cached_property
-    def bars_and_kind(self):
-        """Bars, their per-layer template index (0..9, see ocm.layer.BAR_TEMPLATE) and their layer."""
-        per, tmpl = self._layer_bars
-        keep, kind, layer = [], [], []
-        for j in range(self.N):
-            sel = np.ones(len(tmpl), bool) if j == 0 else tmpl != END_RING_BARS[0]
-            keep.append(per[j][sel])
-            kind.append(tmpl[sel])
-            layer.append(np.full(sel.sum(), j))
-        return np.vstack(keep), np.concatenate(kind), np.concatenate(layer)
+        """(10nN - n(N-1), 2) bars, layer by layer in the per-layer template order; a shared
+        ring's edges once (as the lower layer's top edges)."""
+        lb = self.layer.bars
+        bottom = np.tile(np.arange(10), self.n) == END_RING_BARS[0]
+        return np.vstack([self.layer_map(j)[lb if j == 0 else lb[~bottom]] for j in range(self.N)])
 
     @cached_property
     def facets(self) -> np.ndarray:

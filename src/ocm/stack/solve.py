@@ -274,9 +274,11 @@ class Stack:
 
     @cached_property
     def axial_layout(self) -> _Layout:
+        """Degrees of freedom of axial loading (the top plate's axial position last)."""
         return _Layout(self.mesh, self.ends, self.rings)
 
     def counts(self) -> dict:
+        """Node, bar, hinge (and shared-ring crease) and facet counts."""
         return self.mesh.counts()
 
     # --- checks ---------------------------------------------------------------------
@@ -295,6 +297,7 @@ class Stack:
 
     @staticmethod
     def check_pressure(P) -> float:
+        """A gauge pressure (Pa) must be finite and not below absolute vacuum."""
         P = float(P)
         if not math.isfinite(P) or P < P_MIN:
             raise RangeError(f"pressure {P!r} Pa must be finite and at least {P_MIN} Pa (absolute vacuum)")
