@@ -1,0 +1,126 @@
+"""Closed-loop rate through the emulated rig over pseudo-terminals, with jitter.
+
+The emulator runs as its own process (`ocm emulate`, first-order model, board SENS at
+1 kHz, 921600 baud) so it does not share the host's interpreter lock, as a real board
+would not. The host is a SerialRig with the full safety supervision. Two loops:
+
+* fixed rate: ``wait_until`` a 250 Hz tick, read, PI step, ``send_pressures``;
+* sample-synchronous: block for each new board sample, then read and command.
+
+Printed: achieved rate, period p50/p99/max, late ticks (> 1/2 period), SET->ACK round
+trip p50/p99, age of the sample the controller used (p50/p99).
+
+Run: .venv/bin/python benchmarks/serial.py [--seconds 5] [--rate-hz 250]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+# This file is named like pyserial's package: keep its folder off the import path.
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
+
+import argparse  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import tempfile  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from ocm.hardware.rig import SerialRig, load_rig  # noqa: E402
+
+V0, K = 2.5, -2e-5  # the first-order model's Hall map
+
+
+def start_emulator(folder: Path, rate_hz: float) -> tuple[subprocess.Popen, Path]:
+    rig = folder / "rig.toml"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from ocm.cli import main; main()", "emulate", "--model", "first-order",
+         "--rate-hz", str(rate_hz), "--baud", "921600", "--imu-rate-hz", "200", "--write-rig", str(rig)],
+        stdout=subprocess.PIPE, text=True,
+    )
+    for line in proc.stdout:
+        if line.startswith("ready"):
+            return proc, rig
+    raise SystemExit(f"emulator did not start (exit code {proc.wait()})")
+
+
+def controller():
+    """A PI step on the Hall voltages (cheap: the benchmark measures the I/O path)."""
+    integral = np.zeros(3)
+
+    def step(m, t):
+        nonlocal integral
+        ref = 20e3 + 10e3 * np.sin(2 * np.pi * 0.5 * t + np.array([0.0, 2.1, 4.2]))
+        e = ref - (m.hall_V - V0) / K
+        integral = integral + e * 0.004
+        return ref + 0.5 * e + 10.0 * integral
+
+    return step
+
+
+def summarise(name: str, starts: list[float], ages: list[float], period: float | None, acks) -> None:
+    starts = np.asarray(starts)
+    d = np.diff(starts)
+    rate = (len(starts) - 1) / (starts[-1] - starts[0])
+    late = int(np.sum(d > 1.5 * period)) if period else 0
+    ack = np.asarray(acks)
+    print(f"{name}")
+    print(f"  achieved rate      {rate:8.1f} Hz over {starts[-1] - starts[0]:.1f} s ({len(starts)} steps)")
+    print(f"  period p50 / p99   {np.percentile(d, 50) * 1e3:8.3f} / {np.percentile(d, 99) * 1e3:.3f} ms"
+          f"   max {d.max() * 1e3:.3f} ms" + (f", {late} late (> 1.5 periods)" if period else ""))
+    print(f"  sample age p50/p99 {np.percentile(ages, 50) * 1e3:8.3f} / {np.percentile(ages, 99) * 1e3:.3f} ms")
+    if ack.size:
+        print(f"  SET->ACK p50/p99   {np.percentile(ack, 50) * 1e3:8.3f} / {np.percentile(ack, 99) * 1e3:.3f} ms")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--rate-hz", type=float, default=250.0, help="fixed control rate")
+    ap.add_argument("--board-hz", type=float, default=1000.0, help="emulated board SENS rate")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        emulator, rig_file = start_emulator(Path(tmp), args.board_hz)
+        try:
+            cfg = load_rig(rig_file)
+            with SerialRig(cfg) as rig:
+                step = controller()
+                # fixed-rate loop
+                period = 1.0 / args.rate_hz
+                starts, ages = [], []
+                t0 = rig.time()
+                rig.board.ack_latency_s.clear()
+                for k in range(int(args.seconds * args.rate_hz)):
+                    rig.wait_until(t0 + k * period)
+                    now = rig.time()
+                    starts.append(now)
+                    m = rig.read()
+                    ages.append(now - m.t)
+                    rig.send_pressures(step(m, now - t0))
+                summarise(f"fixed-rate loop, target {args.rate_hz:g} Hz (board SENS {args.board_hz:g} Hz)",
+                          starts, ages, period, list(rig.board.ack_latency_s))
+                # sample-synchronous loop
+                starts, ages = [], []
+                rig.board.ack_latency_s.clear()
+                t_end = rig.time() + args.seconds
+                while rig.time() < t_end:
+                    m = rig.wait_new_sample()
+                    now = rig.time()
+                    starts.append(now)
+                    ages.append(now - m.t)
+                    rig.send_pressures(step(m, now))
+                summarise("sample-synchronous loop (one SET per board sample)", starts, ages, None,
+                          list(rig.board.ack_latency_s))
+                s = rig.stats()
+                b = s["board"]
+                print(f"  board: {b['samples']} samples, {b['lost_samples']} lost, rejected {b['rejected']}, "
+                      f"{b['acks']} ACKs, {b['acks_missed']} missed; fault: {s['fault']}")
+        finally:
+            emulator.send_signal(signal.SIGTERM)
+            emulator.wait(5)
+
+
+if __name__ == "__main__":
+    main()

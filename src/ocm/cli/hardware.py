@@ -1,0 +1,183 @@
+"""`ocm emulate` and `ocm run`: an emulated rig behind pseudo-terminals, and any
+experiment on a rig described by a rig config file (docs/hardware.md)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sys
+import threading
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ocm.errors import DesignError, SafetyError
+
+#: Hardware bring-up experiments built into `ocm run` (open loop, pressure only).
+BUILTIN_EXPERIMENTS = ("hold", "sine")
+#: After a fault `ocm run` vents, closes the log, prints the message and leaves with
+#: ``os._exit(2)``: the interpreter's normal teardown with numpy/scipy/matplotlib loaded
+#: takes ~0.2 s, too long for a host that must be out within 200 ms of a fault. Tests
+#: that call the command in-process set this to False.
+FAST_EXIT_ON_FAULT = True
+
+
+# --------------------------------------------------------------------------- ocm emulate
+
+
+def _make_model(kind: str, seed: int, n: int):
+    """(device model, hall calibration dicts or [], p_max) for `ocm emulate --model`."""
+    from ocm.hardware import emulator
+
+    if kind in ("twin", "auto"):
+        try:
+            twin_model = emulator.twin_device_model(seed=seed)
+        except ImportError as exc:
+            if kind == "twin":
+                raise DesignError(f"--model twin: the digital twin is not available ({exc})") from None
+        else:
+            return twin_model
+    model = emulator.FirstOrderModel(n, seed=seed)
+    return model, [], model.p_max_Pa
+
+
+@click.command("emulate")
+@click.option("--model", "kind", type=click.Choice(["auto", "twin", "first-order"]), default="auto",
+              show_default=True, help="Device model behind the terminals (auto: the twin if available).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the model's noise.")
+@click.option("--channels", "n", type=click.IntRange(1, 9), default=3, show_default=True,
+              help="Channels of the first-order model.")
+@click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True, help="Board SENS rate (Hz).")
+@click.option("--imu-rate-hz", "imu_rate", type=float, default=100.0, show_default=True, help="IMU line rate (Hz).")
+@click.option("--baud", type=int, default=115200, show_default=True, help="Board baud rate (a host at another rate reads garbage).")
+@click.option("--imu-baud", type=int, default=115200, show_default=True, help="IMU baud rate.")
+@click.option("--imu-mode", type=click.Choice(["quaternion", "euler"]), default="quaternion", show_default=True)
+@click.option("--firmware-version", "version", default="OCM/1", show_default=True,
+              help="Protocol version the board reports in HELLO (to test a mismatch).")
+@click.option("--link-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Also create stable symlinks DIR/board, DIR/imu1, ...")
+@click.option("--write-rig", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Write a rig config TOML for the emulated devices to this file.")
+@click.option("--duration", type=float, default=None, help="Stop after this many seconds (default: until Ctrl-C).")
+def emulate(kind, seed, n, rate, imu_rate, baud, imu_baud, imu_mode, version, link_dir, write_rig, duration):
+    """Emulate a rig (OCM/1 board + EBIMU IMUs) on pseudo-terminals and print their paths.
+
+    Example: ocm emulate --write-rig /tmp/rig.toml   then, elsewhere:
+    ocm run --rig /tmp/rig.toml sine
+    """
+    from ocm.hardware.emulator import Emulator, emulated_rig_config
+
+    model, hall, p_max = _make_model(kind, seed, n)
+    em = Emulator(model, sample_rate_Hz=rate, imu_rate_Hz=imu_rate, board_baud=baud, imu_baud=imu_baud,
+                  imu_mode=imu_mode, version=version, link_dir=link_dir, seed=seed)
+    stop = threading.Event()
+
+    def on_signal(signum, frame):  # noqa: ARG001
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    em.start()
+    try:
+        paths = em.paths()
+        click.echo(f"board: {paths['board']} ({version}, {model.n_pressure} pressure + {model.n_hall} Hall, "
+                   f"{rate:g} Hz, {baud} baud, model {type(model).__name__})")
+        for k in range(model.n_imu):
+            click.echo(f"imu{k + 1}: {paths[f'imu{k + 1}']} (EBIMU {imu_mode}, {imu_rate:g} Hz, {imu_baud} baud)")
+        if write_rig is not None:
+            import tomli_w
+
+            cfg = emulated_rig_config(em, hall_calibrations=hall, p_max_Pa=p_max)
+            write_rig.parent.mkdir(parents=True, exist_ok=True)
+            write_rig.write_text(tomli_w.dumps(cfg))
+            click.echo(f"rig config: {write_rig}")
+        click.echo("ready (Ctrl-C to stop)")
+        sys.stdout.flush()
+        stop.wait(duration)
+    finally:
+        em.stop()
+    if em.error:
+        raise SafetyError(f"emulator stopped: {em.error}")
+
+
+# --------------------------------------------------------------------------- ocm run
+
+
+def _builtin(name: str, rig, duration: float, pressure: float, rate: float):
+    from ocm.hardware.rig import run_pressure_profile
+
+    n = rig.n_channels
+    if name == "hold":
+        target = np.full(n, pressure)
+        return run_pressure_profile(rig, lambda t: target, duration, rate)
+    phases = 2 * np.pi * np.arange(n) / n
+    return run_pressure_profile(
+        rig, lambda t: pressure * (0.5 + 0.5 * np.sin(2 * np.pi * t / 2.0 + phases)), duration, rate
+    )
+
+
+@click.command("run")
+@click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="Rig config TOML (see examples/rig.toml).")
+@click.argument("experiment")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/rig"),
+              show_default=True, help="Output folder (log, results).")
+@click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Sample log CSV (default OUT/rig_log.csv), flushed every sample.")
+@click.option("--duration", type=float, default=5.0, show_default=True, help="Duration of a built-in experiment (s).")
+@click.option("--pressure", type=float, default=20e3, show_default=True, help="Pressure of hold / peak of sine (Pa).")
+@click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True, help="Control rate of a built-in experiment.")
+def run(rig_path, experiment, out, log_path, duration, pressure, rate):
+    """Run EXPERIMENT on the rig RIG: a built-in bring-up check (hold, sine) or one of
+    the experiments of `ocm experiment`. Vents on every exit; exits 2 on a fault.
+
+    Example: ocm run --rig examples/rig.toml sine --duration 10
+    """
+    from ocm.hardware.rig import SerialRig, load_rig
+    from ocm.hardware.safety import sigterm_raises, vent_on_exit
+
+    config = load_rig(rig_path)
+    runner = None
+    if experiment not in BUILTIN_EXPERIMENTS:
+        runner = _resolve_experiment(experiment)
+    log_path = log_path or out / "rig_log.csv"
+    with sigterm_raises():
+        rig = SerialRig(config, log=log_path)
+        click.echo(f"rig {config.name}: board {config.board.port}, {len(config.imu)} IMU(s), "
+                   f"limits {config.limits.min_Pa:g}..{config.limits.max_Pa:g} Pa; log {log_path}")
+        try:
+            with vent_on_exit(rig):
+                if runner is None:
+                    result = _builtin(experiment, rig, duration, pressure, rate)
+                else:
+                    result = runner(rig, out)
+        except SafetyError as exc:
+            stats = rig.stats()["board"]
+            message = f"{exc} [log {log_path}: {stats['samples']} samples]"
+            if FAST_EXIT_ON_FAULT:
+                click.echo(f"error: {message}", err=True)
+                sys.stdout.flush()
+                sys.stderr.flush()
+                os._exit(2)  # rig vented and closed, log closed: nothing left to tear down
+            raise SafetyError(message) from None
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {"experiment": experiment, "result": result, "stats": rig.stats()}
+    (out / "run_summary.json").write_text(json.dumps(summary, indent=2, default=str))
+    click.echo(f"done: {json.dumps(result, default=str)}; vented; log {log_path}")
+
+
+def _resolve_experiment(name: str):
+    """The experiment `name` of ocm.experiments as ``runner(plant, out_dir) -> result``."""
+    try:
+        from ocm.experiments import run_on_plant  # type: ignore[attr-defined]
+    except ImportError:
+        raise DesignError(
+            f"experiment {name!r}: not a built-in ({', '.join(BUILTIN_EXPERIMENTS)}) and the "
+            f"experiments package is not available"
+        ) from None
+    return lambda plant, out: run_on_plant(name, plant, out)
+
+
+COMMANDS = [emulate, run]

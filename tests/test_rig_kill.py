@@ -1,0 +1,135 @@
+"""The command line end to end, as on a lab PC: `ocm emulate` and `ocm run` in separate
+processes talking over pseudo-terminals. Killing the emulator mid-run must vent, exit
+non-zero with a clear message within 200 ms, and leave every sample in the log."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from ocm.cli import cli
+from ocm.hardware.emulator import Emulator, FirstOrderModel, emulated_rig_config
+
+OCM = [sys.executable, "-c", "from ocm.cli import main; main()"]
+SETUP_TIMEOUT_S = 30.0  # process start-up on a loaded 2-core machine; not what is tested
+
+
+def start_emulator(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, Path]:
+    rig = tmp_path / "rig.toml"
+    proc = subprocess.Popen(
+        [*OCM, "emulate", "--model", "first-order", "--write-rig", str(rig), *args],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    deadline = time.monotonic() + SETUP_TIMEOUT_S
+    lines = []
+    for line in proc.stdout:  # blocks until the emulator prints; it prints "ready" last
+        lines.append(line)
+        if line.startswith("ready") or time.monotonic() > deadline:
+            break
+    assert lines and lines[-1].startswith("ready"), (lines, proc.stderr.read() if proc.poll() is not None else "")
+    assert lines[0].startswith("board: /dev/") and lines[1].startswith("imu1: /dev/")
+    return proc, rig
+
+
+def stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+
+
+def log_rows(path: Path) -> tuple[list[list[str]], list[str]]:
+    lines = path.read_text().splitlines()
+    return [ln.split(",") for ln in lines[1:] if not ln.startswith("#")], [ln for ln in lines if ln.startswith("#")]
+
+
+def test_killing_the_emulator_mid_run_vents_and_exits_within_200_ms(tmp_path):
+    emulator, rig = start_emulator(tmp_path)
+    log = tmp_path / "log.csv"
+    host = subprocess.Popen(
+        [*OCM, "run", "--rig", str(rig), "hold", "--duration", "60", "--log", str(log), "--out", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        deadline = time.monotonic() + SETUP_TIMEOUT_S
+        while not (log.exists() and log.read_text().count("\n") > 60):
+            assert host.poll() is None, host.communicate()
+            assert time.monotonic() < deadline, "the host never started logging"
+            time.sleep(0.01)
+        t_kill = time.monotonic()
+        os.kill(emulator.pid, signal.SIGKILL)
+        rc = host.wait(10)
+        reaction = time.monotonic() - t_kill
+        out, err = host.communicate()
+    finally:
+        stop(host)
+        stop(emulator)
+    print(f"host reaction to the kill: {reaction * 1e3:.1f} ms")
+    assert rc == 2, (out, err)
+    assert reaction < 0.200, f"host took {reaction * 1e3:.0f} ms"
+    assert err.startswith("error: ") and "disappeared" in err and "VENT" in err
+    n = int(re.search(r"(\d+) samples\]", err).group(1))
+    rows, comments = log_rows(log)
+    assert len(rows) == n >= 60  # every sample the host received is in the log
+    assert [int(r[2]) for r in rows] == list(range(1, n + 1))
+    seq = [int(r[3]) for r in rows]
+    assert all((b - a) % 65536 == 1 for a, b in zip(seq, seq[1:]))  # none lost on the way
+    assert comments[-1].startswith("# fault at") and "disappeared" in comments[-1]
+
+
+def test_ocm_run_completes_and_vents(tmp_path):
+    emulator, rig = start_emulator(tmp_path)
+    try:
+        result = subprocess.run(
+            [*OCM, "run", "--rig", str(rig), "sine", "--duration", "1", "--out", str(tmp_path)],
+            capture_output=True, text=True, timeout=SETUP_TIMEOUT_S,
+        )
+        assert emulator.poll() is None
+    finally:
+        stop(emulator)
+    assert result.returncode == 0, result.stderr
+    assert "done:" in result.stdout and "vented" in result.stdout
+    summary = json.loads((tmp_path / "run_summary.json").read_text())
+    assert summary["result"]["steps"] == 100 and summary["stats"]["fault"] is None
+    rows, comments = log_rows(tmp_path / "rig_log.csv")
+    assert len(rows) >= 95 and comments[-1].startswith("# end")
+    assert emulator.returncode == 0
+
+
+def test_ocm_run_names_bad_devices(tmp_path):
+    """In-process CLI with an in-process emulator: wrong version and wrong port."""
+    import tomli_w
+
+    runner = CliRunner()
+    with Emulator(FirstOrderModel(), version="OCM/3") as em:
+        rig = tmp_path / "rig.toml"
+        rig.write_text(tomli_w.dumps(emulated_rig_config(em)))
+        result = runner.invoke(cli, ["run", "--rig", str(rig), "hold", "--out", str(tmp_path)])
+    assert result.exit_code != 0
+    assert "speaks protocol OCM/3" in str(result.exception)
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[board]\nport = "/dev/ttyNOPE"\n')
+    result = runner.invoke(cli, ["run", "--rig", str(bad), "hold"])
+    assert "board.port = '/dev/ttyNOPE'" in str(result.exception)
+    result = runner.invoke(cli, ["run", "--rig", str(bad), "no-such-experiment"])
+    assert "no-such-experiment" in str(result.exception)
+
+
+@pytest.mark.parametrize("args", [["--help"]])
+def test_commands_are_registered(args):
+    runner = CliRunner()
+    for command in ("emulate", "run"):
+        result = runner.invoke(cli, [command, *args])
+        assert result.exit_code == 0 and "Example" in result.output

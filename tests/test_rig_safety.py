@@ -1,0 +1,258 @@
+"""Safety of the serial rig through real pseudo-terminals: every fault vents the board,
+latches, and ends the run with a clear SafetyError; exceptions and Ctrl-C vent."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from ocm.errors import SafetyError
+from ocm.hardware.emulator import Emulator, FirstOrderModel, emulated_rig_config
+from ocm.hardware.protocol import encode_error, encode_heartbeat, encode_sensor_sample
+from ocm.hardware.rig import SerialRig, load_rig
+from ocm.hardware.safety import RejectRateMonitor, SafetyLatch, vent_on_exit
+
+
+def rig_config(em, **safety):
+    cfg = emulated_rig_config(em)
+    cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0, **safety}
+    return load_rig(cfg)
+
+
+@pytest.fixture()
+def em():
+    with Emulator(FirstOrderModel(seed=4)) as emulator:
+        yield emulator
+
+
+def pressurise(rig, p=20e3, duration=0.3):
+    """Run a 100 Hz loop holding ``p`` for ``duration`` s, so the board is ARMED."""
+    t0 = rig.time()
+    for k in range(int(duration * 100)):
+        rig.wait_until(t0 + 0.01 * (k + 1))
+        rig.read()
+        rig.send_pressures(np.full(rig.n_channels, p))
+
+
+def run_until_fault(rig, timeout=3.0, p=20e3):
+    """Keep the control loop going until a SafetyError; return (error, seconds waited)."""
+    t0 = time.monotonic()
+    with pytest.raises(SafetyError) as info:
+        while time.monotonic() - t0 < timeout:
+            rig.wait_until(rig.time() + 0.01)
+            rig.read()
+            rig.send_pressures(np.full(rig.n_channels, p))
+    return info.value, time.monotonic() - t0
+
+
+def wait_for(predicate, timeout=2.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        time.sleep(0.005)
+    return predicate()
+
+
+def assert_vented(em):
+    """The emulated board received VENT (or vented itself) and its outputs are 0 V."""
+    assert wait_for(lambda: em.board.counts["VENT"] >= 1 or em.board.state == "TRIPPED")
+    assert wait_for(lambda: np.all(em.board.command_V == 0.0))
+    assert em.board.state in ("VENTED", "TRIPPED")
+
+
+def assert_latched(rig, words):
+    for call in (rig.read, lambda: rig.send_pressures([1.0, 1.0, 1.0]), lambda: rig.wait_until(rig.time() + 1)):
+        with pytest.raises(SafetyError) as info:
+            call()
+        for w in words:
+            assert w in str(info.value)
+
+
+# --------------------------------------------------------------------------- watchdog and lost devices
+
+
+def test_sensor_silence_vents_and_latches(em):
+    with SerialRig(rig_config(em, sensor_timeout_s=0.25)) as rig:
+        pressurise(rig)
+        em.set_silent("board")
+        err, waited = run_until_fault(rig)
+        assert "no valid sensor sample" in str(err) and "limit 0.25 s" in str(err)
+        assert "VENT sent to the board" in str(err)
+        assert 0.2 < waited < 0.25 + 0.25  # fires at the timeout, not long after
+        assert_vented(em)
+        assert_latched(rig, ["no valid sensor sample"])
+
+
+def test_imu_silence_vents(em):
+    with SerialRig(rig_config(em, imu_timeout_s=0.2)) as rig:
+        pressurise(rig)
+        em.set_silent("imu1")
+        err, waited = run_until_fault(rig)
+        assert "imu[1]" in str(err) and "no valid orientation" in str(err) and waited < 0.6
+        assert_vented(em)
+
+
+def test_imu_that_disappears_vents_the_board(em):
+    with SerialRig(rig_config(em)) as rig:
+        pressurise(rig)
+        em.disconnect("imu1")
+        err, waited = run_until_fault(rig)
+        assert "imu[1]" in str(err) and "disappeared" in str(err) and "VENT sent" in str(err)
+        assert waited < 0.2
+        assert_vented(em)
+
+
+def test_board_that_disappears_ends_with_a_clear_message(em, tmp_path):
+    with SerialRig(rig_config(em), log=tmp_path / "log.csv") as rig:
+        pressurise(rig)
+        n = rig.board.n_samples
+        em.disconnect("board")
+        err, waited = run_until_fault(rig)
+        msg = str(err)
+        assert "board" in msg and "disappeared" in msg and "VENT could not be sent" in msg
+        assert "watchdog vents it" in msg and waited < 0.2
+    text = (tmp_path / "log.csv").read_text()
+    assert "# fault at" in text and text.count("\n") - 2 >= n  # header + fault comment
+
+
+def test_missing_acks_trip_after_three(em):
+    with SerialRig(rig_config(em)) as rig:
+        pressurise(rig, duration=0.1)
+        em.board.drop_acks = True
+        err, waited = run_until_fault(rig)
+        assert "3 consecutive SETs without ACK within 50 ms" in str(err)
+        assert waited < 0.5
+        assert_vented(em)
+
+
+def test_a_slow_reader_does_not_fake_missing_acks(em):
+    """ACK deadlines are judged on the board's clock: a host reader held up for 150 ms
+    (here: the GIL held by a busy loop) sees late ACKs, but no fault."""
+    with SerialRig(rig_config(em)) as rig:
+        pressurise(rig, duration=0.1)
+        for _ in range(3):
+            rig.send_pressures(np.full(3, 20e3))
+            t_end = time.monotonic() + 0.05
+            while time.monotonic() < t_end:
+                sum(range(20000))  # keep the interpreter busy
+        pressurise(rig, duration=0.2)
+        assert rig.fault is None and rig.board.acks_missed == 0
+
+
+def test_board_watchdog_vents_a_silent_host(em):
+    """The last line of defence: a host that stops talking (its supervisor stopped, no
+    SETs) is vented by the board itself within 250 ms; the host then reports it."""
+    with SerialRig(rig_config(em)) as rig:
+        pressurise(rig)
+        rig._supervisor.stop()
+        t0 = time.monotonic()
+        assert wait_for(lambda: em.board.state == "TRIPPED", 1.0)
+        assert 0.2 < time.monotonic() - t0 < 0.25 + 0.15
+        assert np.all(em.board.command_V == 0.0)
+        assert wait_for(lambda: rig.fault is not None)
+        assert "board watchdog fired" in rig.fault
+
+
+@pytest.mark.parametrize(
+    "line, words",
+    [
+        (encode_error(8, "brown-out"), ["reports a fault: brown-out"]),
+        (encode_error(5, "range"), ["host/board channel mismatch or host bug"]),
+        (encode_heartbeat(1.0, "TRIPPED"), ["reports state TRIPPED"]),
+        (encode_sensor_sample(1000.0, 1, [2.5] * 3, [1.0, 0.2, 1.0]),
+         ["connector 2 reads 0.200 V", "monitor wire broken"]),
+        (encode_sensor_sample(1e-6, 5, [2.5] * 3, [1.0] * 3), ["was reset"]),
+    ],
+)
+def test_board_reports_and_bad_readings_vent(em, line, words):
+    with SerialRig(rig_config(em)) as rig:
+        pressurise(rig, duration=0.1)
+        em.inject("board", line)
+        err, _ = run_until_fault(rig)
+        for w in words:
+            assert w in str(err)
+        assert_vented(em)
+
+
+def test_checksum_errors_from_the_board_are_only_counted(em):
+    with SerialRig(rig_config(em)) as rig:
+        pressurise(rig, duration=0.1)
+        for _ in range(5):
+            em.inject("board", encode_error(1, "checksum") + encode_error(2, "syntax"))
+        pressurise(rig, duration=0.1)
+        assert rig.fault is None and rig.board.errors == {1: 5, 2: 5}
+
+
+def test_degraded_link_vents(em):
+    with SerialRig(rig_config(em)) as rig:
+        pressurise(rig, duration=0.3)
+        t0 = rig.time()
+        with pytest.raises(SafetyError, match=r"link degraded, \d+% of the last \d+ lines rejected"):
+            for k in range(100):
+                em.inject("board", b"$SENS,garbage*00\n" * 3)
+                rig.wait_until(t0 + 0.01 * (k + 1))
+                rig.send_pressures(np.full(3, 20e3))
+        assert_vented(em)
+
+
+# --------------------------------------------------------------------------- exceptions, Ctrl-C
+
+
+def test_an_exception_in_the_controller_vents(em):
+    with pytest.raises(ZeroDivisionError):
+        with SerialRig(rig_config(em)) as rig:
+            pressurise(rig)
+            assert np.all(em.board.command_V > 0)
+            1 / 0
+    assert_vented(em)
+    assert em.board.counts["VENT"] == 1
+
+
+def test_ctrl_c_vents_and_propagates(em):
+    rig = SerialRig(rig_config(em))
+    with pytest.raises(KeyboardInterrupt):
+        with vent_on_exit(rig):
+            pressurise(rig)
+            raise KeyboardInterrupt
+    assert_vented(em)
+    with pytest.raises(SafetyError, match="closed"):
+        rig.read()
+    rig.close()  # idempotent
+
+
+def test_vent_resets_the_ramp(em):
+    with SerialRig(rig_config(em)) as rig:
+        pressurise(rig, p=30e3, duration=0.4)
+        rig.vent()
+        assert wait_for(lambda: em.board.state == "VENTED")
+        time.sleep(0.01)
+        applied = rig.send_pressures(np.full(3, 30e3))
+        assert applied.max() < 30e3 / 2  # ramps up again from 0 at the rate limit
+
+
+# --------------------------------------------------------------------------- building blocks
+
+
+def test_latch_keeps_the_first_fault_and_notes_the_vent():
+    calls = []
+    latch = SafetyLatch(on_trip=lambda reason: calls.append(reason) or "vented")
+    assert latch.trip("first") and not latch.trip("second")
+    assert latch.message == "first; vented" and calls == ["first"]
+    with pytest.raises(SafetyError, match="first; vented"):
+        latch.check()
+    broken = SafetyLatch(on_trip=lambda reason: 1 / 0)
+    broken.trip("x")
+    assert "venting failed" in broken.message
+
+
+def test_reject_rate_window():
+    mon = RejectRateMonitor(max_fraction=0.1, window_s=1.0, min_lines=20)
+    mon.record(0.0, 5, 2)
+    assert not mon.degraded(0.0)  # too few lines to judge
+    mon.record(0.5, 90, 5)
+    assert not mon.degraded(0.5)  # 7 / 102
+    mon.record(0.9, 0, 10)
+    assert mon.degraded(0.9)  # 17 / 112
+    mon.record(1.95, 100, 0)
+    assert not mon.degraded(1.95)  # the bad chunks left the window

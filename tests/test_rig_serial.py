@@ -1,0 +1,281 @@
+"""SerialRig end to end through real pseudo-terminals: a controller-like loop matches the
+direct model within the noise, the rig's calibration and channel map, limits enforced
+again at the driver, a complete log, bad input with clear messages, and garbage in the
+streams counted without disturbing the loop."""
+
+from __future__ import annotations
+
+import random
+import time
+
+import numpy as np
+import pytest
+
+from ocm.errors import DataError
+from ocm.hardware.emulator import Emulator, FirstOrderModel, ModelPlant, emulated_rig_config
+from ocm.hardware.protocol import encode_sensor_sample
+from ocm.hardware.rig import SerialRig, load_rig, run_pressure_profile
+from ocm.plant import Plant
+
+#: The first-order model's Hall map: V = V0 + K p.
+V0, K = 2.5, -2e-5
+
+
+def rig_config(em: Emulator, patch: dict | None = None, **safety):
+    """A rig config for ``em`` with relaxed timeouts (these tests are not about them)."""
+    cfg = emulated_rig_config(em)
+    cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0, **safety}
+    for table, values in (patch or {}).items():
+        if isinstance(cfg.get(table), list):
+            for entry in cfg[table]:
+                entry.update(values)
+        else:
+            cfg.setdefault(table, {}).update(values)
+    return load_rig(cfg)
+
+
+@pytest.fixture()
+def em():
+    with Emulator(FirstOrderModel(seed=1)) as emulator:
+        yield emulator
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+def pi_tracking_rmse(plant, duration_s: float = 2.5, rate_Hz: float = 100.0) -> float:
+    """A controller-like loop: read the Hall voltages, PI on the pressure they stand for,
+    command pressures at ``rate_Hz``; returns the tracking RMSE (Pa) after 0.5 s."""
+    phases = np.array([0.0, 2.1, 4.2])
+    ref = lambda t: 20e3 + 10e3 * np.sin(2 * np.pi * 0.5 * t + phases)  # noqa: E731
+    kp, ki = 0.5, 10.0
+    integral = np.zeros(3)
+    errors = []
+    t0 = plant.time()
+    for k in range(int(duration_s * rate_Hz)):
+        plant.wait_until(t0 + k / rate_Hz)
+        m = plant.read()
+        t = plant.time() - t0
+        e = ref(t) - (m.hall_V - V0) / K
+        integral += e / rate_Hz
+        plant.send_pressures(ref(t) + kp * e + ki * integral)
+        if t > 0.5:
+            errors.append(e)
+    return float(np.sqrt(np.mean(np.square(errors))))
+
+
+def test_closed_loop_through_ptys_matches_the_direct_model_within_the_noise(em):
+    """Comparison rule (docs/hardware.md): the serial run's metric must lie inside the
+    range the direct run spans when its sensor samples are 0 and one period old (the
+    board samples asynchronously, so serial samples are in between), widened by 4
+    standard deviations of the direct metric over noise seeds."""
+    direct = {
+        delay: [pi_tracking_rmse(ModelPlant(FirstOrderModel(seed=s), sensor_delay_s=delay)) for s in range(5)]
+        for delay in (0.0, 0.01)
+    }
+    sigma = max(np.std(direct[0.0], ddof=1), np.std(direct[0.01], ddof=1))
+    lo, hi = min(direct[0.0]) - 4 * sigma, max(direct[0.01]) + 4 * sigma
+    with SerialRig(rig_config(em)) as rig:
+        assert isinstance(rig, Plant)
+        serial_rmse = pi_tracking_rmse(rig)
+        stats = rig.stats()
+    assert lo <= serial_rmse <= hi, (serial_rmse, direct, sigma)
+    assert stats["fault"] is None and stats["board"]["lost_samples"] == 0
+    assert stats["board"]["acks"] >= 240 and stats["board"]["rejected"].keys() <= {"framing"}
+
+
+# --------------------------------------------------------------------------- measurement, channels, limits
+
+
+def test_measurement_channel_map_and_calibration():
+    model = FirstOrderModel(seed=2, noise_V=0.0, imu_noise_rad=0.0, tau_s=0.01)
+    with Emulator(model) as em:
+        cfg = rig_config(em, {"channels": {"pressure": [3, 1, 2], "hall": [2, 3, 1]},
+                              "limits": {"rate_Pa_per_s": 1e7}})
+        with SerialRig(cfg) as rig:
+            assert rig.n_channels == 3 and rig.limits.max_Pa == 40e3
+            m0 = rig.read()
+            assert m0.quat_wxyz.shape == (1, 4) and m0.hall_V.shape == (3,)
+            time.sleep(0.02)
+            applied = rig.send_pressures([10e3, 20e3, 30e3])
+            np.testing.assert_allclose(applied, [10e3, 20e3, 30e3])
+            # plant channel 0 -> connector 3, 1 -> 1, 2 -> 2 (10 kPa = 0.2 V)
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline and em.board.command_V[2] == 0:
+                time.sleep(0.01)
+            np.testing.assert_allclose(em.board.command_V, [0.4, 0.6, 0.2], atol=1e-3)
+            rig.wait_until(rig.time() + 0.3)
+            m = rig.read()
+            # connector pressures are 20, 30, 10 kPa; hall channel j reads connector hall[j]
+            np.testing.assert_allclose(m.pressure_Pa, [10e3, 20e3, 30e3], atol=300)
+            np.testing.assert_allclose(m.hall_V, V0 + K * np.array([30e3, 10e3, 20e3]), atol=0.01)
+            assert m.seq > m0.seq and m.t > m0.t
+
+
+def test_driver_enforces_limits_and_rate_again(em):
+    cfg = rig_config(em, {"limits": {"max_Pa": 30e3, "rate_Pa_per_s": 100e3}})
+    with SerialRig(cfg) as rig:
+        sent, before, after = [], [], []
+        t0 = rig.time()
+        for k in range(60):
+            rig.wait_until(t0 + 0.01 * (k + 1))
+            before.append(rig.time())
+            sent.append(rig.send_pressures([1e6, -5e3, np.nan]))
+            after.append(rig.time())
+        sent = np.array(sent)
+        assert sent.max() <= 30e3 and sent.min() >= 0.0
+        # ramps at <= 100 kPa/s: the limiter's clock reading of call k is within [before, after]
+        max_step = 100e3 * (np.array(after[1:]) - np.array(before[:-1]))
+        assert np.all(np.diff(sent[:, 0]) <= max_step + 1e-6)
+        assert sent[5, 0] < 10e3
+        assert sent[-1, 0] == 30e3 and np.all(sent[:, 2] == 0.0)  # NaN holds the last (0)
+        time.sleep(0.05)
+        assert em.board.command_V.max() <= 30e3 / 0.5e6 * 10 + 1e-9  # what reached the board
+        assert rig.stats()["commands_clipped"] == 60
+
+
+def test_log_holds_every_sample_and_is_flushed_as_it_goes(em, tmp_path):
+    log = tmp_path / "log.csv"
+    with SerialRig(rig_config(em), log=log) as rig:
+        run_pressure_profile(rig, lambda t: np.full(3, 10e3), 0.5)
+        n_now = rig.board.n_samples
+        rows_now = log.read_text().count("\n") - 1  # before close: already on disk
+        assert rows_now >= n_now - 1
+    lines = log.read_text().splitlines()
+    header, rows = lines[0].split(","), [ln.split(",") for ln in lines[1:] if not ln.startswith("#")]
+    assert header[:4] == ["time_s", "board_time_s", "sample", "board_seq"]
+    assert "command1_Pa" in header and "imu1_w" in header and "hall3_V" in header
+    samples = [int(r[2]) for r in rows]
+    assert samples == list(range(1, len(rows) + 1)) and len(rows) == rig.board.n_samples
+    board_seq = [int(r[3]) for r in rows]
+    assert all((b - a) % 65536 == 1 for a, b in zip(board_seq, board_seq[1:]))
+    assert lines[-1].startswith("# end")
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+def test_wrong_board_baud_names_the_baud(em):
+    cfg = rig_config(em, {"board": {"baud": 9600, "sample_rate_Hz": 10.0, "handshake_timeout_s": 0.6}},
+                     sensor_timeout_s=1.0)
+    t0 = time.monotonic()
+    with pytest.raises(DataError) as info:
+        SerialRig(cfg)
+    msg = str(info.value)
+    assert "no valid HELLO reply" in msg and "9600 baud" in msg and "baud rate is probably wrong" in msg
+    assert "board.baud = 9600" in msg and time.monotonic() - t0 < 5
+    assert em.board.counts["SET"] == 0
+
+
+def test_wrong_imu_baud_names_the_baud(em):
+    cfg = rig_config(em, {"imu": {"baud": 57600, "startup_timeout_s": 0.5}})
+    with pytest.raises(DataError, match=r"imu\[1\].*57600 baud.*baud rate is probably wrong"):
+        SerialRig(cfg)
+    assert em.board.counts["SET"] == 0 and em.board.state == "VENTED"
+
+
+def test_imu_output_format_mismatch(em):
+    em.imus[0].mode = "euler"
+    cfg = rig_config(em, {"imu": {"configure": False, "startup_timeout_s": 0.5}})
+    with pytest.raises(DataError, match=r"none fits mode 'quaternion' with 4 fields"):
+        SerialRig(cfg)
+
+
+def test_wrong_protocol_version_is_refused_before_any_set():
+    with Emulator(FirstOrderModel(), version="OCM/2") as em:
+        with pytest.raises(DataError) as info:
+            SerialRig(rig_config(em))
+        msg = str(info.value)
+        assert "speaks protocol OCM/2" in msg and "this host speaks OCM/1" in msg and "no SET" in msg
+        assert em.board.counts["SET"] == 0
+
+
+def test_channel_count_mismatch_is_refused():
+    with Emulator(FirstOrderModel(n=2)) as em:
+        cfg = emulated_rig_config(em)
+        cfg["board"].update(n_pressure=3, n_hall=3)
+        with pytest.raises(DataError, match=r"reports 2 pressure and 2 Hall channels.*board.n_pressure = 3"):
+            SerialRig(load_rig(cfg))
+
+
+def test_silent_device_is_named():
+    with Emulator(FirstOrderModel()) as em:
+        em.set_silent("board")
+        em.board.feed = lambda data, now: b""  # a board that hears nothing and says nothing
+        cfg = rig_config(em, {"board": {"handshake_timeout_s": 0.3}})
+        with pytest.raises(DataError, match="nothing at all was received"):
+            SerialRig(cfg)
+
+
+# --------------------------------------------------------------------------- garbage in the streams
+
+
+def _garbage_lines(rng: random.Random, n: int) -> list[bytes]:
+    """Junk a noisy link produces: random bytes, single-byte corruptions of real lines
+    (CRC-8 catches every one), truncations, NaN fields, wrong field counts, overlong."""
+    good = encode_sensor_sample(12.345678, 321, [1.2, 2.3, 3.4], [1.0, 2.0, 3.0]).rstrip(b"\n")
+    out = []
+    for _ in range(n):
+        kind = rng.randrange(6)
+        if kind == 0:
+            body = bytes(rng.randrange(256) for _ in range(rng.randrange(1, 60))).replace(b"\n", b"")
+        elif kind == 1:
+            i = rng.randrange(len(good))
+            body = good[:i] + bytes([rng.choice([b for b in range(256) if b not in (good[i], 10)])]) + good[i + 1:]
+        elif kind == 2:
+            body = good[: rng.randrange(1, len(good) - 1)]
+        elif kind == 3:
+            body = good.replace(b"1234", b"nan", 1)
+        elif kind == 4:
+            body = b"$SENS,1,2,3*00"
+        else:
+            body = b"$" + b"9" * rng.randrange(129, 400)
+        out.append(body + b"\n")
+    return out
+
+
+def test_garbage_injected_into_both_streams_is_counted_and_harmless(em):
+    rng = random.Random(6)
+    cfg = rig_config(em, max_reject_fraction=1.0)  # this test is about counting, not tripping
+    with SerialRig(cfg) as rig:
+        rig.read()
+        board_rejects0 = sum(rig.board.parser.stats.values())
+        imu_rejects0 = sum(rig.imus[0].parser.stats.values())
+        board_junk = _garbage_lines(rng, 3000)
+        imu_junk = [bytes(rng.randrange(256) for _ in range(rng.randrange(1, 80))).replace(b"\n", b"") + b"\r\n"
+                    for _ in range(1000)]
+        imu_junk += [b"*nan,0,0,1\r\n", b"*1,2\r\n", b"*0.5,0.5,0.5,0.9\r\n", b"<ok>\r\n"] * 50
+        t0 = rig.time()
+        for k in range(0, 3000, 30):  # injected between real lines while the loop runs
+            em.inject("board", b"".join(board_junk[k:k + 30]))
+            em.inject("imu1", b"".join(imu_junk[k // 3:k // 3 + 12]))
+            rig.wait_until(t0 + 0.01 * (k // 30 + 1))
+            rig.read()
+            rig.send_pressures([5e3, 5e3, 5e3])
+        deadline = time.monotonic() + 3.0
+        expected = sum(line.count(b"\n") for line in board_junk)
+        while time.monotonic() < deadline and sum(rig.board.parser.stats.values()) - board_rejects0 < expected:
+            time.sleep(0.02)
+        n0 = rig.board.n_samples
+        rig.wait_new_sample()
+        assert rig.board.n_samples > n0 and rig.fault is None
+        assert sum(rig.board.parser.stats.values()) - board_rejects0 == expected
+        imu_rejected = sum(rig.imus[0].parser.stats.values()) - imu_rejects0
+        assert imu_rejected >= 0.98 * len(imu_junk)
+        assert rig.board.parser.pending_bytes <= 130 and rig.imus[0].parser.pending_bytes <= 258
+        assert rig.board.lost_samples == 0 and rig.board.acks_missed == 0
+
+
+def test_imu_frames_and_fast_pressure_conversion():
+    from ocm.hardware.protocol import monitor_V_to_pressure
+
+    model = FirstOrderModel(noise_V=0.0, imu_noise_rad=0.0)
+    with Emulator(model) as em:
+        s = 0.5**0.5
+        cfg = rig_config(em, {"imu": {"world_in_base_wxyz": [s, 0.0, 0.0, s], "mount_wxyz": [s, s, 0.0, 0.0]}})
+        with SerialRig(cfg) as rig:
+            q = rig.read().quat_wxyz[0]
+            # world_in_base * identity * conj(mount): 90 deg about z, then -90 deg about x
+            np.testing.assert_allclose(q, [0.5, -0.5, -0.5, 0.5], atol=1e-3)
+            monitor = list(np.random.default_rng(0).uniform(0.9, 5.1, 50))
+            np.testing.assert_allclose(rig._monitor_to_Pa(monitor), monitor_V_to_pressure(np.array(monitor)))
