@@ -1,0 +1,106 @@
+"""`ocm experiment rom|triangle|circle|points|load-ramp|all`: the paper's experiments (Fig. 7,
+Table 2) on the digital twin, each writing CSV logs, a metrics JSON and plots."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import click
+
+from ocm.control.pd import Gains
+
+
+def _options(f):
+    for opt in reversed([
+        click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/experiments"),
+                     show_default=True, help="Output directory."),
+        click.option("--seed", type=int, default=0, show_default=True, help="Twin seed (mismatch, noise, targets)."),
+        click.option("--robot", default="paper", show_default=True, metavar="NAME|FILE", help="Robot config."),
+        click.option("--quick", is_flag=True, help="Shorter runs (1 cycle, 4 targets, 8^3 sweep, short ramp)."),
+        click.option("--kp", type=float, default=None, help="Proportional gain, all axes (default 0.8)."),
+        click.option("--ki", type=float, default=None, help="Integral gain 1/s, all axes (default 6)."),
+        click.option("--kd", type=float, default=None, help="Derivative gain s, all axes (default 0.1)."),
+        click.option("--lead", type=float, default=None, help="Feed-forward lead in s (default 0.2)."),
+        click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON."),
+    ]):
+        f = opt(f)
+    return f
+
+
+def _setup(seed, robot, kp, ki, kd, lead):
+    from ocm.experiments import common
+
+    g = common.GAINS
+    changes = {k: (v,) * 3 for k, v in (("kp", kp), ("ki", ki), ("kd", kd)) if v is not None}
+    settings = {"gains": dataclasses.replace(g, **changes) if changes else g}
+    if lead is not None:
+        settings["lead_s"] = lead
+    return common.twin_setup(robot, seed, **settings)
+
+
+def _print(name, metrics, out, as_json):
+    if as_json:
+        from ocm.experiments.common import _jsonable
+
+        click.echo(json.dumps(_jsonable(metrics), indent=2, sort_keys=True))
+        return
+    click.echo(f"{name}: outputs in {out}")
+    for k in sorted(metrics):
+        v = metrics[k]
+        if isinstance(v, float) and (k.startswith(("rmse", "orientation", "force", "mean_")) or k.endswith("_s")):
+            click.echo(f"  {k} = {v * 1e3:.3f} mm" if k.endswith("_m") else f"  {k} = {v:.4g}")
+    for k, v in metrics.get("status", {}).items():
+        if v != "completed":
+            click.echo(f"  {k}: {v}")
+
+
+@click.group("experiment")
+def command() -> None:
+    """The paper's experiments on the digital twin (Fig. 7, Table 2)."""
+
+
+def _make(name, doc):
+    @command.command(name.replace("_", "-"), help=doc)
+    @_options
+    def cmd(out, seed, robot, quick, kp, ki, kd, lead, as_json):
+        from ocm.experiments import run_experiment
+
+        setup = _setup(seed, robot, kp, ki, kd, lead)
+        _print(name, run_experiment(name, setup, out, seed, quick), out, as_json)
+
+    return cmd
+
+
+_make("rom", "16^3 pressure sweep: model estimate vs measured tool pose (eqs. 40-43).\n\n"
+             "Example: ocm experiment rom --out out/experiments")
+_make("triangle", "Triangle on the z = -245 mm plane, 10 s per cycle, open vs closed loop.\n\n"
+                  "Example: ocm experiment triangle --kp 0.8 --ki 6")
+_make("circle", "Circle on the z = -245 mm plane, 10 s per cycle, open vs closed loop.\n\n"
+                "Example: ocm experiment circle --quick")
+_make("points", "10 random reachable targets with a 250 g payload, 10 s each; rise and settling times.\n\n"
+                "Example: ocm experiment points --seed 3")
+_make("load_ramp", "Hold the orientation while the tool load rises 0.75 -> 1.80 N over 25 s; force estimate.\n\n"
+                   "Example: ocm experiment load-ramp")
+
+
+@command.command("all")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True,
+              help="Output directory (experiments in OUT/experiments, report in OUT/report.md).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--quick", is_flag=True, help="Shorter runs.")
+def all_cmd(out, seed, quick):
+    """Every experiment on the twin, then the report.
+
+    Example: ocm experiment all --out out
+    """
+    from ocm.experiments import run_all_experiments
+
+    res = run_all_experiments(out, seed, quick)
+    for name, m in res.items():
+        if isinstance(m, dict):
+            parts = [f"{k} = {m[k] * 1e3:.2f} mm" for k in ("rmse_open_loop_m", "rmse_closed_loop_m", "rmse_position_m")
+                     if isinstance(m.get(k), float)]
+            click.echo(f"{name}: {', '.join(parts)} ({m['runtime_s']:.1f} s)")
+    click.echo(f"report: {out / 'report.md'} (total {res['runtime_s']:.1f} s)")

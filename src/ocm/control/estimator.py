@@ -1,0 +1,161 @@
+"""State estimation from the sensors a Plant reports: Hall lengths and the IMU (eq. 26).
+
+Hall voltages -> column lengths through each sensor's calibration (:mod:`ocm.calibration.hall`)
+-> configuration ``(S, ux, uy)`` of the segment (eq. 26, linear in the lengths) -> tip pose by
+the constant-curvature transform. The IMU gives the tip orientation in the base frame; in a
+constant-curvature segment that orientation is ``exp([w]x)`` with ``w = (-uy, ux, 0)``, so it
+measures the bending vector ``u`` directly (its rotation about the tip axis, which the model
+has none of, is dropped). The two measurements of ``u`` are fused with a fixed weight
+``imu_weight`` (0: Hall only, 1: IMU only); ``S`` comes from the Hall sensors alone (the paper:
+"the IMU and the Hall-effect sensors ... the orientation of {S} and the length of the backbone").
+
+Everything here is scalar pure Python on floats: one estimate is a few microseconds, fit for
+the control loop. Frames and conventions: :mod:`ocm.robot.kinematics`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ocm.calibration.hall import HallCalibration
+from ocm.errors import DataError, DesignError
+from ocm.robot.kinematics import _f
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """What the estimator needs of a one-segment robot (SI): column radius ``d`` (m), angle of
+    column 1 ``gamma1`` (rad), world pose of the base ``base`` (4, 4), tool point in the tip frame
+    ``tool_offset`` (3,) (m)."""
+
+    d: float
+    gamma1: float
+    base: tuple
+    tool_offset: tuple
+
+    @property
+    def directions(self) -> tuple[tuple[float, float], ...]:
+        """(cos gamma_i, sin gamma_i) of the three columns."""
+        return tuple((math.cos(self.gamma1 + i * 2 * math.pi / 3), math.sin(self.gamma1 + i * 2 * math.pi / 3))
+                     for i in range(3))
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One state estimate (SI): column lengths (m), configuration ``su = (S, ux, uy)`` (m, rad, rad),
+    tool-point position in the world (m), tip orientation in the base frame (w, x, y, z)."""
+
+    t: float
+    seq: int
+    lengths: tuple
+    su: tuple
+    position: tuple
+    quat_base: tuple
+
+
+def lengths_to_su(l, dirs, d) -> tuple[float, float, float]:
+    """(S, ux, uy) from three column lengths (m) (eq. 26): S the mean, u = -(2/(3d)) sum l_i e_i."""
+    l1, l2, l3 = l
+    (c1, s1), (c2, s2), (c3, s3) = dirs
+    k = -2.0 / (3.0 * d)
+    # on the differences to l1: exact for equal lengths (the directions sum to zero)
+    a, b = l2 - l1, l3 - l1
+    return l1 + (a + b) / 3.0, k * (a * c2 + b * c3), k * (a * s2 + b * s3)
+
+
+def su_to_lengths(su, dirs, d) -> tuple[float, float, float]:
+    """Column lengths (m) from (S, ux, uy) (eq. 26): l_i = S - d (ux cos g_i + uy sin g_i)."""
+    S, ux, uy = su
+    return tuple(S - d * (ux * c + uy * s) for c, s in dirs)
+
+
+def bending_from_quaternion(q) -> tuple[float, float]:
+    """Bending vector (ux, uy) (rad) of a constant-curvature tip orientation ``q`` (w, x, y, z)
+    in the segment base frame: the rotation vector ``w = (-uy, ux, w_z)``; ``w_z`` is dropped."""
+    w, x, y, z = q
+    n = math.sqrt(x * x + y * y + z * z)
+    if w < 0:
+        w, x, y, n = -w, -x, -y, n
+    k = 2.0 * math.atan2(n, w) / n if n > 1e-12 else 2.0
+    return k * y, -k * x
+
+
+def su_to_quaternion(su) -> tuple[float, float, float, float]:
+    """Tip orientation (w, x, y, z) in the segment base frame of configuration (S, ux, uy)."""
+    _, ux, uy = su
+    theta = math.hypot(ux, uy)
+    half = 0.5 * theta
+    s = math.sin(half) / theta if theta > 1e-12 else 0.5
+    return math.cos(half), -uy * s, ux * s, 0.0
+
+
+def tool_position(su, geometry: Geometry) -> tuple[float, float, float]:
+    """Tool point in the world (m) for configuration (S, ux, uy) (constant-curvature transform,
+    :func:`ocm.robot.kinematics.segment_transform`, then the base pose)."""
+    S, ux, uy = su
+    t = ux * ux + uy * uy
+    f1, f2 = _f(1, t), _f(2, t)
+    gx, gy = f2 * ux, f2 * uy
+    ox, oy, oz = geometry.tool_offset
+    # tip-frame rotation rows applied to the tool offset, plus the tip position
+    px = (1.0 - gx * ux) * ox - gx * uy * oy + f1 * ux * oz + S * gx
+    py = -gx * uy * ox + (1.0 - gy * uy) * oy + f1 * uy * oz + S * gy
+    pz = -f1 * ux * ox - f1 * uy * oy + (1.0 - f2 * t) * oz + S * f1
+    B = geometry.base
+    return tuple(B[i][0] * px + B[i][1] * py + B[i][2] * pz + B[i][3] for i in range(3))
+
+
+class Estimator:
+    """Hall + IMU state estimator of a one-segment robot (see the module docstring).
+
+    ``calibrations``: one :class:`HallCalibration` per column (voltage -> column length).
+    ``imu_weight`` in [0, 1]: weight of the IMU's bending vector against the Hall one's.
+    """
+
+    def __init__(self, calibrations, geometry: Geometry, imu_weight: float = 0.3):
+        cals = list(calibrations)
+        if len(cals) != 3 or not all(isinstance(c, HallCalibration) for c in cals):
+            raise DesignError(f"estimator: need 3 HallCalibration objects (one per column), got {len(cals)}")
+        if not (0.0 <= imu_weight <= 1.0):
+            raise DesignError(f"estimator: imu_weight = {imu_weight!r} must be in [0, 1]")
+        self.geometry = geometry
+        self.imu_weight = float(imu_weight)
+        self._coef = [tuple(reversed(c.coefficients)) for c in cals]  # Horner order
+        margin = [0.05 * (c.v_range[1] - c.v_range[0]) for c in cals]
+        self._vrange = [(c.v_range[0] - m, c.v_range[1] + m) for c, m in zip(cals, margin)]
+        self._dirs = geometry.directions
+
+    def lengths(self, hall_V) -> tuple[float, float, float]:
+        """Column lengths (m) from the three Hall voltages (V); DataError if a voltage is NaN or
+        beyond the calibrated range (plus 5 %): the sensor or its wiring has failed."""
+        out = []
+        for i, (v, coef, (lo, hi)) in enumerate(zip(hall_V, self._coef, self._vrange)):
+            v = float(v)
+            if not lo <= v <= hi:  # also catches NaN
+                raise DataError(f"Hall sensor {i + 1} reads {v!r} V, outside its calibrated range "
+                                f"{lo:.3f}..{hi:.3f} V: sensor fault")
+            acc = 0.0
+            for c in coef:
+                acc = acc * v + c
+            out.append(acc)
+        return tuple(out)
+
+    def update(self, m) -> Estimate:
+        """Estimate from one :class:`ocm.plant.Measurement` (hall_V required, quat_wxyz optional)."""
+        if m.hall_V is None:
+            raise DataError("measurement has no Hall voltages: the estimator needs them")
+        l = self.lengths(m.hall_V)
+        S, ux, uy = lengths_to_su(l, self._dirs, self.geometry.d)
+        if m.quat_wxyz is not None and self.imu_weight > 0:
+            q = np.asarray(m.quat_wxyz, dtype=float).reshape(-1)[:4]
+            if not np.all(np.isfinite(q)) or not (0.5 < float(q @ q) < 2.0):
+                raise DataError(f"IMU quaternion {q.tolist()} is not a finite unit quaternion: sensor fault")
+            vx, vy = bending_from_quaternion(q.tolist())
+            a = self.imu_weight
+            ux, uy = (1.0 - a) * ux + a * vx, (1.0 - a) * uy + a * vy
+        su = (S, ux, uy)
+        return Estimate(t=float(m.t), seq=int(m.seq), lengths=l, su=su,
+                        position=tool_position(su, self.geometry), quat_base=su_to_quaternion(su))

@@ -1,0 +1,233 @@
+"""The fixed-rate control loop on any :class:`ocm.plant.Plant`, with its safe-state logic.
+
+Each tick ``k`` of the reference (period ``ref.dt``): wait for plant time ``t0 + t_k``, read
+the measurement, run the controller, send the pressures, log. Whatever goes wrong ends in a
+safe state with a message, never in an exception:
+
+* NaN / non-finite measurement, or a sensor reading the estimator rejects (out of its
+  calibrated range) -> sensor fault;
+* stale sensor: no new ``seq`` (or a measurement older than ``stale_s``) for ``stale_s``;
+* instability: the configuration error beyond ``error_bound`` for longer than
+  ``bound_grace_s``; the error's RMS growing by ``growth_factor`` in each of three
+  consecutive windows; or the pressure commands oscillating (``oscillation_reversals``
+  reversals of at least ``oscillation_swing`` of the pressure range within a window);
+* deadline: ``max_deadline_misses`` consecutive ticks whose computation overran the period;
+* any error raised by the plant or the controller.
+
+The safe state is latched: the loop vents the plant (or, for sensor faults with
+``sensor_fault_action="hold"``, holds the last good command), stops and returns a
+:class:`RunResult` with ``status = "tripped"`` and the reason.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ocm.errors import DesignError
+
+LOG_FIELDS = ("t", "seq", "p_cmd", "p_applied", "p_meas", "lengths_est", "su_est", "position_est", "quat_est",
+              "saturated", "compute_s")
+
+
+@dataclass(frozen=True)
+class SafetyParams:
+    """Thresholds of the safe-state logic (SI; error bounds per axis S m, ux rad, uy rad)."""
+
+    stale_s: float = 0.1
+    error_bound: tuple = (0.05, 0.8, 0.8)
+    bound_grace_s: float = 2.0
+    growth_window_s: float = 1.0
+    growth_factor: float = 2.0
+    growth_floor: float = 0.2
+    oscillation_window_s: float = 1.0
+    oscillation_reversals: int = 6
+    oscillation_swing: float = 0.1
+    max_deadline_misses: int = 20
+    sensor_fault_action: str = "vent"
+
+    def __post_init__(self):
+        if self.sensor_fault_action not in ("vent", "hold"):
+            raise DesignError(f"safety: sensor_fault_action = {self.sensor_fault_action!r} must be 'vent' or 'hold'")
+        if len(self.error_bound) != 3 or not all(b > 0 for b in self.error_bound):
+            raise DesignError(f"safety: error_bound = {self.error_bound!r} needs 3 positive values")
+        for name in ("stale_s", "bound_grace_s", "growth_window_s", "growth_factor", "oscillation_window_s",
+                     "oscillation_swing"):
+            if not (math.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise DesignError(f"safety: {name} = {getattr(self, name)!r} must be a finite number > 0")
+
+
+@dataclass
+class RunResult:
+    """Outcome of :func:`run`: ``status`` "completed" or "tripped", the safe-state ``kind``
+    ("sensor", "stale", "instability", "deadline", "error") and ``message``, the trip time, the
+    log (arrays over the ticks run, SI) and the count of deadline misses."""
+
+    controller: str
+    status: str
+    message: str
+    kind: str | None
+    t_trip: float | None
+    log: dict = field(repr=False)
+    deadline_misses: int = 0
+
+    @property
+    def completed(self) -> bool:
+        return self.status == "completed"
+
+
+class _Oscillation:
+    """Counts reversals of one command channel with swings of at least ``swing`` (Pa)."""
+
+    def __init__(self, swing: float, window: float):
+        self.swing, self.window = swing, window
+        self.extreme, self.direction = None, 0
+        self.times: deque = deque()
+
+    def update(self, t: float, p: float) -> int:
+        if self.extreme is None:
+            self.extreme = p
+            return 0
+        d = p - self.extreme
+        if self.direction >= 0 and d > 0 or self.direction <= 0 and d < 0:
+            if self.direction == 0 and abs(d) >= self.swing:
+                self.direction = 1 if d > 0 else -1
+            if self.direction != 0:
+                self.extreme = p
+        elif abs(d) >= self.swing:  # moved back by a full swing: a reversal
+            self.times.append(t)
+            self.direction, self.extreme = -self.direction, p
+        while self.times and self.times[0] < t - self.window:
+            self.times.popleft()
+        return len(self.times)
+
+
+class _Watch:
+    """Instability monitors over the normalised configuration error and the commands."""
+
+    def __init__(self, safety: SafetyParams, limits, dt: float):
+        self.s, self.dt = safety, dt
+        swing = safety.oscillation_swing * (limits.max_Pa - limits.min_Pa)
+        self.osc = [_Oscillation(swing, safety.oscillation_window_s) for _ in range(3)]
+        self.outside_since = None
+        self.n_window = max(1, int(round(safety.growth_window_s / dt)))
+        self.acc, self.count, self.rms = 0.0, 0, deque(maxlen=4)
+
+    def check(self, t: float, err, p) -> str | None:
+        s = self.s
+        e = max(abs(x) / b for x, b in zip(err, s.error_bound))
+        if e > 1.0:
+            self.outside_since = t if self.outside_since is None else self.outside_since
+            if t - self.outside_since > s.bound_grace_s:
+                return (f"configuration error beyond its bound for {t - self.outside_since:.2f} s "
+                        f"(error {[round(x, 4) for x in err]} vs bound {list(s.error_bound)} in m, rad, rad)")
+        else:
+            self.outside_since = None
+        self.acc += e * e
+        self.count += 1
+        if self.count == self.n_window:
+            self.rms.append(math.sqrt(self.acc / self.count))
+            self.acc, self.count = 0.0, 0
+            r = list(self.rms)
+            if len(r) == 4 and r[-1] > s.growth_floor and all(b > s.growth_factor * a for a, b in zip(r, r[1:])):
+                return (f"configuration error growing: window RMS {[round(x, 3) for x in r]} (fraction of the "
+                        f"bound) rose by more than {s.growth_factor}x in each of three windows")
+        for i, (o, x) in enumerate(zip(self.osc, p)):
+            n = o.update(t, x)
+            if n >= s.oscillation_reversals:
+                return (f"pressure command {i + 1} oscillating: {n} reversals of at least {o.swing:.0f} Pa "
+                        f"within {s.oscillation_window_s:g} s")
+        return None
+
+
+def _finite(a) -> bool:
+    return a is None or bool(np.all(np.isfinite(np.asarray(a, dtype=float))))
+
+
+def run(plant, controller, ref, safety: SafetyParams | None = None) -> RunResult:
+    """Run ``controller`` along reference ``ref`` on ``plant`` at the reference's rate.
+
+    Ticks at plant time ``t0 + ref.t[k]`` with ``t0`` the plant time at the call. Returns a
+    :class:`RunResult`; on a trip the plant has been vented (or holds, see SafetyParams).
+    """
+    s = safety or SafetyParams()
+    dt = ref.dt
+    watch = _Watch(s, plant.limits, dt)
+    rows = {name: [] for name in LOG_FIELDS}
+    t0 = plant.time()
+    last_seq, last_new_t, last_good = None, t0, None
+    misses, total_misses = 0, 0
+    controller.reset()
+
+    def trip(kind: str, message: str, t: float) -> RunResult:
+        hold = kind in ("sensor", "stale") and s.sensor_fault_action == "hold" and last_good is not None
+        action = "holding the last good command" if hold else "vented"
+        try:
+            plant.send_pressures(np.asarray(last_good)) if hold else plant.vent()
+        except Exception as exc:  # the plant is gone too: nothing more we can do here
+            action = f"venting failed too ({type(exc).__name__}: {exc})"
+        return RunResult(controller.name, "tripped", f"safe state ({action}) at t = {t - t0:.3f} s: {message}", kind,
+                         t - t0, _arrays(rows), total_misses)
+
+    for k in range(len(ref)):
+        t_tick = t0 + float(ref.t[k] - ref.t[0])
+        try:
+            plant.wait_until(t_tick)
+            m = plant.read()
+        except Exception as exc:
+            return trip("error", f"plant failed: {type(exc).__name__}: {exc}", t_tick)
+        if not (_finite(m.hall_V) and _finite(m.quat_wxyz) and _finite(m.pressure_Pa) and math.isfinite(m.t)):
+            return trip("sensor", f"non-finite measurement (seq {m.seq}): hall_V = {m.hall_V}, "
+                                  f"quat_wxyz = {m.quat_wxyz}", t_tick)
+        if m.seq != last_seq:
+            last_seq, last_new_t = m.seq, t_tick
+        age = max(t_tick - last_new_t, t_tick - m.t)
+        if age > s.stale_s:
+            return trip("stale", f"sensor stale: no new sample for {age:.3f} s (seq stuck at {m.seq}, "
+                                 f"limit {s.stale_s:g} s)", t_tick)
+        w0 = time.perf_counter()
+        try:
+            cmd = controller.step(k, m, ref)
+        except Exception as exc:
+            kind = "sensor" if type(exc).__name__ == "DataError" else "error"
+            return trip(kind, f"controller {controller.name}: {type(exc).__name__}: {exc}", t_tick)
+        compute = time.perf_counter() - w0
+        late = plant.time() - t_tick
+        if compute > dt or late > dt:
+            misses, total_misses = misses + 1, total_misses + 1
+            if misses >= s.max_deadline_misses:
+                return trip("deadline", f"{misses} consecutive ticks missed the {dt * 1e3:.1f} ms deadline "
+                                        f"(last: compute {compute * 1e3:.2f} ms, late {late * 1e3:.2f} ms)", t_tick)
+        else:
+            misses = 0
+        est = cmd.estimate
+        if est is not None and controller.closed_loop:
+            reason = watch.check(t_tick - t0, [a - b for a, b in zip(ref.rows["su"][k], est.su)], cmd.pressures)
+            if reason is not None:
+                return trip("instability", reason, t_tick)
+        try:
+            applied = plant.send_pressures(np.asarray(cmd.pressures))
+        except Exception as exc:
+            return trip("error", f"plant rejected the command: {type(exc).__name__}: {exc}", t_tick)
+        last_good = cmd.pressures
+        nan3, nan4 = (math.nan,) * 3, (math.nan,) * 4
+        rows["t"].append(t_tick - t0)
+        rows["seq"].append(m.seq)
+        rows["p_cmd"].append(cmd.pressures)
+        rows["p_applied"].append(tuple(np.asarray(applied, dtype=float)))
+        rows["p_meas"].append(nan3 if m.pressure_Pa is None else tuple(m.pressure_Pa))
+        rows["lengths_est"].append(nan3 if est is None else est.lengths)
+        rows["su_est"].append(nan3 if est is None else est.su)
+        rows["position_est"].append(nan3 if est is None else est.position)
+        rows["quat_est"].append(nan4 if est is None else est.quat_base)
+        rows["saturated"].append(cmd.saturated)
+        rows["compute_s"].append(compute)
+    return RunResult(controller.name, "completed", "completed", None, None, _arrays(rows), total_misses)
+
+
+def _arrays(rows: dict) -> dict:
+    return {k: np.asarray(v, dtype=float) for k, v in rows.items()}

@@ -1,0 +1,135 @@
+"""Sensor models of the digital twin: Hall length sensors and the tip IMU (SI units).
+
+Hall sensor (one per actuator column, paper Supplemental Information B): the voltage is
+linear in the chamber length, ``V = offset_V + slope_V_per_m * l`` with a per-sensor gain and
+offset that the controller does not know (it fits them from :func:`hall_calibration_data`
+with :func:`ocm.calibration.hall.fit_hall`), white noise, and an ADC that quantises to
+``adc_bits`` over ``0..adc_range_V``.
+
+IMU (EBIMU class, 100 Hz): the tip-plate orientation in the base frame, disturbed by a
+rotation vector ``b + n``: white noise ``n`` (``noise_rad`` per axis) and a bias ``b`` that
+starts at ``N(0, bias0_rad)`` and drifts as a random walk (``bias_walk_rad_per_sqrt_s``).
+
+Faults for testing the safety logic: NaN readings from a time on, or a sensor that stops
+updating (the measurement and its ``seq`` freeze).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ocm.errors import DesignError
+
+
+def _positive(what: str, **values):
+    for name, v in values.items():
+        if not (math.isfinite(v) and v > 0):
+            raise DesignError(f"{what}: {name} = {v!r} must be a finite number > 0")
+
+
+@dataclass(frozen=True)
+class HallParams:
+    """Nominal Hall map and its imperfections (V, m). ``gain_spread``/``offset_spread_V`` are
+    the standard deviations of each sensor's gain (fraction) and offset (V) around nominal."""
+
+    slope_V_per_m: float = -20.0
+    offset_V: float = 7.3
+    gain_spread: float = 0.05
+    offset_spread_V: float = 0.1
+    noise_V: float = 0.002
+    adc_bits: int = 12
+    adc_range_V: float = 5.0
+
+    def __post_init__(self):
+        _positive("hall sensor", noise_V=self.noise_V, adc_range_V=self.adc_range_V)
+        if self.slope_V_per_m == 0 or not math.isfinite(self.slope_V_per_m):
+            raise DesignError(f"hall sensor: slope_V_per_m = {self.slope_V_per_m!r} must be finite and non-zero")
+        if not 4 <= self.adc_bits <= 24:
+            raise DesignError(f"hall sensor: adc_bits = {self.adc_bits!r} must be in 4..24")
+
+    @property
+    def adc_quantum_V(self) -> float:
+        return self.adc_range_V / 2**self.adc_bits
+
+
+@dataclass(frozen=True)
+class ImuParams:
+    """IMU orientation errors (rad) and its sample rate (Hz)."""
+
+    rate_Hz: float = 100.0
+    noise_rad: float = 0.003
+    bias0_rad: float = 0.003
+    bias_walk_rad_per_sqrt_s: float = 2e-4
+
+    def __post_init__(self):
+        _positive("imu", rate_Hz=self.rate_Hz, noise_rad=self.noise_rad)
+        if self.bias0_rad < 0 or self.bias_walk_rad_per_sqrt_s < 0:
+            raise DesignError("imu: bias0_rad and bias_walk_rad_per_sqrt_s must be >= 0")
+
+
+@dataclass(frozen=True)
+class SensorFaults:
+    """Injected faults (plant time, s): readings become NaN from ``nan_from_s``; the
+    measurement stops updating (same ``seq``) from ``freeze_from_s``. None: no fault."""
+
+    nan_from_s: float | None = None
+    freeze_from_s: float | None = None
+
+
+def hall_voltage(l, gain, offset_V, params: HallParams, noise) -> np.ndarray:
+    """ADC reading (V) of Hall sensors at column lengths ``l`` (m) with per-sensor ``gain``
+    (fraction of the nominal slope) and ``offset_V``; ``noise`` (V) is added before the ADC."""
+    v = offset_V + gain * params.slope_V_per_m * np.asarray(l, dtype=float) + noise
+    q = params.adc_quantum_V
+    return np.clip(q * np.round(v / q), 0.0, params.adc_range_V - q)
+
+
+def rotvec_quaternion(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) of the rotation vector (rx, ry, rz) (rad)."""
+    a = math.sqrt(rx * rx + ry * ry + rz * rz)
+    s = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
+    return math.cos(0.5 * a), s * rx, s * ry, s * rz
+
+
+def imu_quaternion(q_true, error_rotvec) -> tuple[float, float, float, float]:
+    """Measured orientation: the true quaternion ``q_true`` (w, x, y, z) turned by a small error
+    rotation (rotation vector, rad) in the base frame, ``q_err * q_true`` (Hamilton product)."""
+    w1, x1, y1, z1 = rotvec_quaternion(*error_rotvec)
+    w2, x2, y2, z2 = q_true
+    return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+
+
+class SensorSuite:
+    """The twin's Hall sensors and IMU with their drawn imperfections and random state."""
+
+    def __init__(self, n_columns: int, hall: HallParams, imu: ImuParams, rng: np.random.Generator):
+        self.hall, self.imu, self.rng = hall, imu, rng
+        self.gain = 1.0 + hall.gain_spread * rng.standard_normal(n_columns)
+        self.offset_V = hall.offset_V + hall.offset_spread_V * rng.standard_normal(n_columns)
+        self.bias = imu.bias0_rad * rng.standard_normal(3)
+        self._walk = imu.bias_walk_rad_per_sqrt_s / math.sqrt(imu.rate_Hz)
+
+    def sample(self, lengths, q_true) -> tuple[np.ndarray, np.ndarray]:
+        """One sample: Hall voltages (V) and IMU quaternion (4,); advances the IMU bias by one period."""
+        n = self.rng.standard_normal(9)
+        v = hall_voltage(lengths, self.gain, self.offset_V, self.hall, self.hall.noise_V * n[:3])
+        self.bias = self.bias + self._walk * n[3:6]
+        e = (self.bias + self.imu.noise_rad * n[6:]).tolist()
+        return v, np.array(imu_quaternion(q_true, e))
+
+
+def hall_calibration_data(sensors: SensorSuite, lengths, reference_noise_m: float = 5e-5, n_average: int = 16):
+    """Calibration pairs as a bench measurement gives them: for each column, the mean of
+    ``n_average`` ADC readings at each reference length (m) and the reference length read by
+    a length gauge with ``reference_noise_m`` error. Returns (voltages (C, K), lengths (C, K))."""
+    l = np.asarray(lengths, dtype=float)
+    rng, p = sensors.rng, sensors.hall
+    C = sensors.gain.size
+    noise = p.noise_V * rng.standard_normal((n_average, C, l.size))
+    v = hall_voltage(l[None, None, :], sensors.gain[None, :, None], sensors.offset_V[None, :, None], p, noise)
+    ref = l[None, :] + reference_noise_m * rng.standard_normal((C, l.size))
+    return v.mean(axis=0), ref

@@ -1,0 +1,86 @@
+"""The paper's experiments on the twin: short runs with a fixed seed (acceptance checks)."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ocm.experiments import common, run_load_ramp, run_points, run_rom, run_trajectory
+from ocm.experiments.report import write_report
+
+
+@pytest.fixture(scope="module")
+def setup():
+    return common.twin_setup("paper", seed=0)
+
+
+@pytest.fixture(scope="module")
+def out(tmp_path_factory):
+    return tmp_path_factory.mktemp("experiments")
+
+
+@pytest.mark.parametrize("shape", ["triangle", "circle"])
+def test_closed_loop_tracks_within_2_mm_and_beats_open_loop(setup, out, shape):
+    m = run_trajectory(setup, shape, out, cycles=1)
+    assert m["status"] == {"open_loop": "completed", "closed_loop": "completed"}
+    assert m["rmse_closed_loop_m"] <= 2e-3
+    assert m["rmse_closed_loop_m"] < 0.5 * m["rmse_open_loop_m"]
+    saved = json.loads((out / f"{shape}_metrics.json").read_text())
+    assert {"rmse_open_loop_m", "rmse_closed_loop_m"} <= saved.keys()
+    for f in (f"{shape}_open_loop.csv", f"{shape}_closed_loop.csv", f"{shape}_xy.png", f"{shape}_z_pressures.png"):
+        assert (out / f).stat().st_size > 0
+    header = (out / f"{shape}_closed_loop.csv").read_text().splitlines()[0].split(",")
+    assert {"t_s", "ref_x_m", "true_x_m", "est_x_m", "p1_cmd_Pa"} <= set(header)
+
+
+def test_points_closed_loop_beats_open_loop(setup, out):
+    m = run_points(setup, out, n_targets=3, window_s=6.0)
+    assert m["rmse_closed_loop_m"] < 0.5 * m["rmse_open_loop_m"]
+    assert m["rmse_closed_loop_m"] <= 2e-3
+    assert len(m["rise_time_closed_loop_s"]) == 3 and np.all(np.isfinite(m["rise_time_closed_loop_s"]))
+    assert (out / "points.png").exists() and (out / "points_metrics.json").exists()
+
+
+def test_load_ramp_holds_the_orientation_and_estimates_the_force(setup, out):
+    m = run_load_ramp(setup, out, settle_s=3.0, ramp_s=6.0, hold_s=1.0)
+    assert m["orientation_rmse_closed_loop_rad"] < 0.5 * m["orientation_rmse_open_loop_rad"]
+    assert m["orientation_rmse_closed_loop_rad"] < 0.02
+    assert m["force_rmse_closed_loop_N"] < 0.3
+    assert {"rmse_open_loop_m", "rmse_closed_loop_m"} <= json.loads((out / "load_ramp_metrics.json").read_text()).keys()
+    header = (out / "load_ramp_closed_loop.csv").read_text().splitlines()[0]
+    assert "w_est_tared_N" in header and "true_tool_load_N" in header
+
+
+def test_rom_sweep_compares_model_and_sensors(setup, out):
+    m = run_rom(setup, out, n_levels=5)
+    assert m["n_points"] == 125 and m["l_max_m"] > 0.05
+    assert 0.5e-3 < m["rmse_position_m"] < 0.02  # the model mismatch shows, within reason
+    assert m["rmse_sensors_vs_truth_m"] < 2e-3  # the sensors see the truth well
+    assert (out / "rom.csv").exists() and (out / "rom.png").exists()
+
+
+def test_report_has_the_table_and_figures(out):
+    path = write_report(out.parent / "report_here", out)
+    text = path.read_text()
+    assert "| Metric (Table 2) | Paper (prototype)" in text
+    assert "Triangle tracking RMSE | OL 15.30 mm, CL 7.22 mm" in text
+    assert "triangle_xy.png" in text
+
+
+def test_unreachable_experiment_is_refused_before_running(setup, out):
+    from ocm.errors import RangeError
+
+    with pytest.raises(RangeError, match="circle trajectory .*not reachable"):
+        run_trajectory(setup, "circle", out, cycles=1, size_m=0.2)
+
+
+def test_cli_experiment_and_report(tmp_path):
+    from ocm.cli import cli
+
+    runner = CliRunner()
+    r = runner.invoke(cli, ["experiment", "circle", "--quick", "--out", str(tmp_path / "experiments"), "--json"])
+    assert r.exit_code == 0, r.output
+    assert json.loads(r.output)["rmse_closed_loop_m"] < 2e-3
+    r = runner.invoke(cli, ["report", "--out", str(tmp_path)])
+    assert r.exit_code == 0 and (tmp_path / "report.md").exists()
