@@ -185,7 +185,7 @@ class _Recorder(DigitalTwin):
         return super().send_pressures(p_Pa)
 
 
-@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(kp=st.floats(0.0, 20.0), ki=st.floats(0.0, 100.0), kd=st.floats(0.0, 1.0),
        offset=st.tuples(st.floats(-0.05, 0.05), st.floats(-0.6, 0.6), st.floats(-0.6, 0.6)),
        fault=st.sampled_from([None, "nan", "freeze"]), fault_at=st.floats(0.1, 2.5),
@@ -212,6 +212,71 @@ def test_pressure_commands_never_leave_the_limits(model, calibrations, hold_ref,
         assert np.all(np.isfinite(a))
         assert np.all(a >= limits.min_Pa) and np.all(a <= limits.max_Pa)
     assert np.all(np.abs(np.diff(applied, axis=0)) <= limits.rate_Pa_per_s * 0.01 + 1e-6)
-    assert np.all(tw.truth.pressure <= limits.max_Pa + 1e-6)
+    # the regulator rounds a set-point to its 50 Pa resolution: at most half a step above the limit
+    assert np.all(tw.truth.pressure <= limits.max_Pa + 0.5 * TwinConfig().regulator.quantum_Pa + 1e-6)
     if fault is not None and fault_at < 2.8:
         assert res.status == "tripped" and not math.isnan(res.t_trip)
+
+
+class _Fixed:
+    """Estimator stand-in: always the same configuration."""
+
+    def __init__(self, su):
+        self.su = su
+
+    def update(self, m):
+        from ocm.control.estimator import Estimate
+
+        return Estimate(m.t, m.seq, (0.2, 0.2, 0.2), self.su, (0.0, 0.0, -0.2), (1.0, 0.0, 0.0, 0.0))
+
+
+def _const_ref(su, n=50):
+    t = np.arange(n) * 0.01
+    s = np.tile(su, (n, 1))
+    from ocm.control.reference import Reference
+
+    return Reference(t=t, su=s, position=np.zeros((n, 3)), quat_base=np.tile([1.0, 0, 0, 0], (n, 1)),
+                     tool_force_N=np.zeros(n), su_ff=s, pressures=np.zeros((n, 3)), payload_kg=0.0, lead_s=0.0)
+
+
+def test_integrator_does_not_wind_up_while_saturated():
+    limits = PressureLimits(max_Pa=5e3)
+
+    def table(saturated):
+        return lambda S, ux, uy, w: ((1e3, 1e3, 1e3), saturated)
+
+    ref = _const_ref(np.array([0.25, 0.0, 0.0]))
+    m = Measurement(0.0, 1, hall_V=np.zeros(3))
+    gains = Gains(kp=(0.0,) * 3, ki=(5.0,) * 3, kd=(0.0,) * 3, response_tau_s=0.0)
+    free = PDController(_Fixed((0.24, 0.0, 0.0)), table(False), gains, limits, 0.01)
+    stuck = PDController(_Fixed((0.24, 0.0, 0.0)), table(True), gains, limits, 0.01)
+    for k in range(50):
+        free.step(k, m, ref)
+        stuck.step(k, m, ref)
+    assert free.integral[0] == pytest.approx(50 * 5.0 * 0.01 * 0.01)  # ki e dt per tick
+    assert stuck.integral[0] == 0.0  # conditional integration: no growth while saturated
+    assert free.integral[1] == 0.0
+
+
+def test_deadline_misses_trip_the_loop(model, calibrations, table, hold_ref):
+    import time as _time
+
+    class Slow(OpenLoopController):
+        def step(self, k, m, ref):
+            _time.sleep(0.012)
+            return super().step(k, m, ref)
+
+    tw = DigitalTwin("paper", TwinConfig(), 0)
+    res = run(tw, Slow(TwinConfig().limits, 0.01), hold_ref, SafetyParams(max_deadline_misses=3))
+    assert res.kind == "deadline" and "3 consecutive ticks missed the 10.0 ms deadline" in res.message
+
+
+def test_growing_error_is_detected():
+    from ocm.control.loop import _Watch
+
+    w = _Watch(SafetyParams(error_bound=(1.0, 1.0, 1.0), growth_window_s=0.1, bound_grace_s=100.0),
+               PressureLimits(), 0.01)
+    reason = None
+    for k in range(100):
+        reason = reason or w.check(k * 0.01, [0.001 * 2.7 ** (k / 10), 0.0, 0.0], (0.0, 0.0, 0.0))
+    assert reason is not None and "growing" in reason

@@ -58,11 +58,10 @@ def test_relax_step_matches_second_order_and_converges():
     assert max(ls) > 1.05  # underdamped: overshoot
 
 
-def test_load_schedule_interpolates_and_validates():
-    s = LoadSchedule.vertical_ramp(1.0, 3.0, 0.5, 1.5)
-    m, f = s.at(2.0)
-    assert m == 0.0 and f[2] == pytest.approx(-1.0)
-    assert s.at(0.0)[1][2] == pytest.approx(-0.5) and s.at(10.0)[1][2] == pytest.approx(-1.5)
+def test_load_schedule_breakpoints_and_validation():
+    t, w = LoadSchedule.vertical_ramp(1.0, 3.0, 0.5, 1.5).along_gravity((0, 0, -9.81))
+    assert t == [1.0, 3.0] and w == pytest.approx([0.5, 1.5])
+    assert LoadSchedule.constant(0.1).along_gravity((0, 0, -9.81))[1] == pytest.approx([0.981])
     with pytest.raises(DesignError, match="increasing"):
         LoadSchedule((0.0, 0.0), (0.0, 0.0), ((0, 0, 0), (0, 0, 0)))
     with pytest.raises(DesignError, match="payload"):
@@ -194,6 +193,15 @@ def test_twin_faults_nan_and_freeze(twin_factory):
     tw = twin_factory(faults=SensorFaults(freeze_from_s=0.2))
     m = _run(tw, [1e3] * 3, 0.5)
     assert m.seq == 21 and m.t == pytest.approx(0.2)
+
+
+def test_twin_follows_a_load_ramp(twin_factory):
+    tw = twin_factory(load=LoadSchedule.vertical_ramp(0.5, 1.5, 0.0, 2.0))
+    _run(tw, [2e3] * 3, 2.0)
+    w = tw.truth.tool_load_N
+    assert w[0] == 0.0 and w[50] == pytest.approx(0.0) and w[75] == pytest.approx(0.5)
+    assert w[100] == pytest.approx(1.0) and w[150] == pytest.approx(2.0) and w[-1] == pytest.approx(2.0)
+    assert tw.truth.su[-1, 0] > tw.truth.su[40, 0] + 5e-3
 
 
 def test_twin_rejects_lateral_loads():

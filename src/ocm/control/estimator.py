@@ -129,11 +129,10 @@ class Estimator:
         self._dirs = geometry.directions
 
     def lengths(self, hall_V) -> tuple[float, float, float]:
-        """Column lengths (m) from the three Hall voltages (V); DataError if a voltage is NaN or
-        beyond the calibrated range (plus 5 %): the sensor or its wiring has failed."""
+        """Column lengths (m) from the three Hall voltages (V, array (3,)); DataError if a voltage
+        is NaN or beyond the calibrated range (plus 5 %): the sensor or its wiring has failed."""
         out = []
-        for i, (v, coef, (lo, hi)) in enumerate(zip(hall_V, self._coef, self._vrange)):
-            v = float(v)
+        for i, (v, coef, (lo, hi)) in enumerate(zip(hall_V.tolist(), self._coef, self._vrange)):
             if not lo <= v <= hi:  # also catches NaN
                 raise DataError(f"Hall sensor {i + 1} reads {v!r} V, outside its calibrated range "
                                 f"{lo:.3f}..{hi:.3f} V: sensor fault")
@@ -147,13 +146,14 @@ class Estimator:
         """Estimate from one :class:`ocm.plant.Measurement` (hall_V required, quat_wxyz optional)."""
         if m.hall_V is None:
             raise DataError("measurement has no Hall voltages: the estimator needs them")
-        l = self.lengths(m.hall_V)
+        l = self.lengths(np.asarray(m.hall_V, dtype=float))
         S, ux, uy = lengths_to_su(l, self._dirs, self.geometry.d)
         if m.quat_wxyz is not None and self.imu_weight > 0:
-            q = np.asarray(m.quat_wxyz, dtype=float).reshape(-1)[:4]
-            if not np.all(np.isfinite(q)) or not (0.5 < float(q @ q) < 2.0):
-                raise DataError(f"IMU quaternion {q.tolist()} is not a finite unit quaternion: sensor fault")
-            vx, vy = bending_from_quaternion(q.tolist())
+            q = np.asarray(m.quat_wxyz, dtype=float).reshape(-1)[:4].tolist()
+            n2 = sum(x * x for x in q)
+            if not 0.5 < n2 < 2.0:  # also catches NaN and inf
+                raise DataError(f"IMU quaternion {q} is not a finite unit quaternion: sensor fault")
+            vx, vy = bending_from_quaternion(q)
             a = self.imu_weight
             ux, uy = (1.0 - a) * ux + a * vx, (1.0 - a) * uy + a * vy
         su = (S, ux, uy)

@@ -2,8 +2,7 @@
 :mod:`ocm.robot.model` (eqs. 26-36), so that a change there is a change here only.
 
 :class:`RobotModel` wraps a one-segment :class:`ocm.robot.model.Robot` and offers, in SI units:
-static equilibrium from pressures and loads with its pressure Jacobian (FK, eq. 35, strain
-limits as hard stops), pressures that hold a configuration (IK, eq. 36), the closed-form
+static equilibrium from pressures and loads (FK, eq. 35, strain limits as hard stops), pressures that hold a configuration (IK, eq. 36), the closed-form
 configuration of a tool position, the load-sharing column forces (eqs. 27-31) and the OCM
 force map ``F_A(eps, P)`` (eq. 23). Loads are a payload mass at the tool point and an
 external force there (world frame).
@@ -23,14 +22,13 @@ from ocm.robot.config import RobotConfig, load_robot
 @dataclass(frozen=True)
 class Equilibrium:
     """FK result (batch ``B``): column lengths B + (3,) (m), configuration B + (3,), tool position
-    B + (3,) (world, m), tip orientation B + (4,) in the base frame, ``dl_dP`` B + (3, 3) (m/Pa),
-    ``saturated`` B (an OCM at a strain limit)."""
+    B + (3,) (world, m), tip orientation B + (4,) in the base frame, ``saturated`` B (an OCM at a
+    strain limit)."""
 
     lengths: np.ndarray
     su: np.ndarray
     position: np.ndarray
     quat_base: np.ndarray
-    dl_dP: np.ndarray
     saturated: np.ndarray
 
 
@@ -72,17 +70,12 @@ class RobotModel:
         return self.robot.maps[0].lut
 
     # ------------------------------------------------------------------ FK (eq. 35)
-    def equilibrium(self, pressures, payload_kg=0.0, f_ext=None, z0=None) -> Equilibrium:
+    def equilibrium(self, pressures, payload_kg=0.0, f_ext=None) -> Equilibrium:
         """Static equilibrium at pressures (..., 3) Pa, payload (kg) and tool force (..., 3) N."""
         P = np.clip(np.asarray(pressures, dtype=float), self.p_min, self.p_max)
-        fk = self.robot.fk(P, payload_kg, f_ext, saturate=True, z0=None if z0 is None else np.asarray(z0)[..., None, :])
-        n = fk.jacobian_z.shape[-1]
-        dz = np.linalg.solve(np.eye(n) - fk.jacobian_z, fk.dG_dP)
-        L = self.segment.lengths_matrix()
-        R = self.base[:3, :3]
-        q_world = fk.quaternion
+        fk = self.robot.fk(P, payload_kg, f_ext, saturate=True)
         return Equilibrium(lengths=fk.lengths[..., 0, :], su=fk.su[..., 0, :], position=fk.position,
-                           quat_base=_rotate_back(R, q_world), dl_dP=L @ dz, saturated=fk.saturated)
+                           quat_base=_rotate_back(self.base[:3, :3], fk.quaternion), saturated=fk.saturated)
 
     # ------------------------------------------------------------------ IK (eq. 36)
     def su_for_position(self, target):

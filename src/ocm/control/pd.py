@@ -59,13 +59,6 @@ class Gains:
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise DesignError(f"gains: {name} = {getattr(self, name)!r} must be finite and >= 0")
 
-    @classmethod
-    def scaled(cls, factor: float, **changes) -> "Gains":
-        """Default gains with kp, ki, kd multiplied by ``factor`` (and other fields changed)."""
-        g = cls(**changes)
-        return cls(**{**g.__dict__, "kp": tuple(factor * x for x in g.kp), "ki": tuple(factor * x for x in g.ki),
-                      "kd": tuple(factor * x for x in g.kd)})
-
 
 class CommandLimiter:
     """Pressure commands inside ``limits`` (:class:`ocm.plant.PressureLimits`) and its rate limit.
@@ -92,12 +85,11 @@ class CommandLimiter:
 @dataclass(frozen=True)
 class Command:
     """One controller output: pressures (Pa), the estimate used (or None), whether something
-    saturated, and the configuration correction (m, rad, rad)."""
+    saturated."""
 
     pressures: tuple
     estimate: object
     saturated: bool
-    correction: tuple = (0.0, 0.0, 0.0)
 
 
 class PDController:
@@ -161,4 +153,4 @@ class PDController:
         for a in range(3):
             if not ((saturated or clip[a]) and abs(trial[a]) > abs(self.integral[a])):
                 self.integral[a] = trial[a]
-        return Command(p, est, saturated, tuple(corr))
+        return Command(p, est, saturated)

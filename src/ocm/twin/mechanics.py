@@ -93,13 +93,14 @@ class LoadSchedule:
         down = g / np.linalg.norm(g)
         return cls((t0_s, t1_s), (payload_kg, payload_kg), (tuple(f0_N * down), tuple(f1_N * down)))
 
-    def at(self, t: float) -> tuple[float, np.ndarray]:
-        """(payload (kg), external force (3,) in N) at time ``t`` (s)."""
-        ts, m, f = self.arrays
-        if ts.size == 1 or t <= ts[0]:
-            return float(m[0]), f[0]
-        if t >= ts[-1]:
-            return float(m[-1]), f[-1]
-        k = int(np.searchsorted(ts, t)) - 1
-        w = (t - ts[k]) / (ts[k + 1] - ts[k])
-        return float(m[k] + w * (m[k + 1] - m[k])), f[k] + w * (f[k + 1] - f[k])
+    def along_gravity(self, gravity) -> tuple[list, list]:
+        """Breakpoints (times s, tool loads along ``gravity`` N: payload weight plus the force's
+        component) for a simulator of vertical loads; DesignError if a force has a lateral part."""
+        t, m, f = self.arrays
+        g = np.asarray(gravity, dtype=float)
+        down = g / np.linalg.norm(g)
+        lateral = f - (f @ down)[:, None] * down
+        if np.abs(lateral).max(initial=0.0) > 1e-9:
+            raise DesignError("the twin supports tool loads along gravity only (payload and vertical forces); "
+                              f"the schedule has a lateral force component of {np.abs(lateral).max():.3g} N")
+        return t.tolist(), (m * np.linalg.norm(g) + f @ down).tolist()

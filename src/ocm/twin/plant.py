@@ -183,7 +183,7 @@ class DigitalTwin:
         self._stops = [(seg.floors * (seg.l0 * (1 + d.strain_min) + seg.spacer) + dl * (1 + d.strain_min),
                         seg.floors * (seg.l0 * (1 + d.strain_max) + seg.spacer) + dl * (1 + d.strain_max))
                        for dl in self._dl0]
-        self._tw, self._w = self._load_breakpoints()
+        self._tw, self._w = self.load.along_gravity(m.gravity)
         self.table = self._table()
         self.period = 1.0 / cfg.imu.rate_Hz
         self.dt = self.period / cfg.substeps
@@ -202,17 +202,6 @@ class DigitalTwin:
         span = float(abs(m.ocm_force(np.array([d.strain_min]), 0.0)[0] - m.ocm_force(np.array([d.strain_max]), 0.0)[0]))
         stroke = seg.floors * seg.l0 * (d.strain_max - d.strain_min)
         return 0.5 * seg.floors * mis.hysteresis * span / k_ocm, mis.hysteresis_travel * stroke
-
-    def _load_breakpoints(self) -> tuple[list, list]:
-        """Breakpoints (times s, tool loads along gravity N) of the schedule; DesignError for lateral loads."""
-        down = self.model.down
-        ts, m, f = self.load.arrays
-        lateral = f - (f @ down)[:, None] * down
-        if np.abs(lateral).max(initial=0.0) > 1e-9:
-            raise DesignError("the twin supports tool loads along gravity only (payload and vertical forces); "
-                              f"the schedule has a lateral force component of {np.abs(lateral).max():.3g} N")
-        w = m * float(np.linalg.norm(self.model.gravity)) + f @ down
-        return ts.tolist(), w.tolist()
 
     def _table(self) -> EquilibriumTable:
         cfg, m = self.config, self.model
