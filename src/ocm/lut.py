@@ -50,7 +50,7 @@ import numpy as np
 import pydantic
 
 import ocm
-from ocm.config import Frozen, build
+from ocm.config import Frozen
 from ocm.design import Design, make_design
 from ocm.errors import ConvergenceError, DataError, DesignError, RangeError
 
@@ -1109,7 +1109,7 @@ class ActuatorLUT:
         self._raise("pressure(force, strain)", n_bad, F.size, point, why)
 
     # ---------------------------------------------------------------- eq. 25
-    def _bend_coords(self, s, P, clamp, what, extra=None):
+    def _bend_coords(self, s, P):
         """Grid coordinates (ue, up) of backbone length s (m) and pressure P (Pa)."""
         e0, ei, e1, en = self._be
         p0, pi, p1, pn = self._bp
@@ -1187,7 +1187,7 @@ class ActuatorLUT:
             return Query(self._binv.s3(ue, mu * self._nmu1, up) * S / self._R, inside)
         M, S, P = np.broadcast_arrays(*(np.asarray(v, float) for v in (moment, s, pressure)))
         self._finite("moment, s, pressure", M, S, P)
-        ue, up, inside = self._bend_coords(S, P, clamp, "phi")
+        ue, up, inside = self._bend_coords(S, P)
         top = self._btop.value(ue, up)
         mu = M / top
         okm = (mu >= -_TOL) & (mu <= 1 + _TOL)
@@ -1226,7 +1226,7 @@ class ActuatorLUT:
             return Query(self._bm.s3(ue, uw, up), inside)
         A, S, P = np.broadcast_arrays(*(np.asarray(v, float) for v in (phi, s, pressure)))
         self._finite("phi, s, pressure", A, S, P)
-        ue, up, inside = self._bend_coords(S, P, clamp, "moment")
+        ue, up, inside = self._bend_coords(S, P)
         Sq = self._l0 * (1.0 + self._be[0] + ue / self._be[1])
         uw = A * self._R / Sq * wi
         okw = (uw >= -_TOL) & (uw <= wn + _TOL)
