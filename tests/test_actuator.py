@@ -208,6 +208,14 @@ def test_moment_is_the_angle_derivative_of_the_energy(act):
         assert np.all(b.moment > 0) and np.all(np.diff(b.moment) > 0)
 
 
+def test_bending_broadcasts_over_two_dimensional_batches(act):
+    eps0 = np.array([[0.1], [0.3]])
+    phi = np.array([[0.2, 0.5, 0.9]])
+    grid = act.bend(eps0, phi, 1e4).moment
+    assert grid.shape == (2, 3)
+    assert grid[1, 2] == pytest.approx(act.bend(0.3, 0.9, 1e4).moment, rel=1e-12)
+
+
 def test_backbone_length_during_bending_matches_the_derivation(act):
     """s from the node positions (circle through the three ring centres) equals the closed
     form s = h (psi/2)/sin(psi/2); its largest deviation from h at h = 6 mm is

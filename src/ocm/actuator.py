@@ -293,7 +293,7 @@ class Actuator:
         )
         # total derivatives along psi at fixed s: dh/dpsi = (s/N) c'/2, d2h/dpsi2 = (s/N) c''/4
         h1, h2 = s / d.N * dc / 2, s / d.N * d2c / 4
-        (Ph, Pp), H = E.grad.T, E.hess
+        Ph, Pp, H = E.grad[..., 0], E.grad[..., 1], E.hess
         dPi = Pp + Ph * h1
         d2Pi = H[..., 1, 1] + 2 * H[..., 0, 1] * h1 + H[..., 0, 0] * h1**2 + Ph * h2
         X0 = self.geometry.nodes(s / d.N, r, rho, 0.0, beta)
