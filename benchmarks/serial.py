@@ -10,7 +10,12 @@ would not. The host is a SerialRig with the full safety supervision. Two loops:
 Printed: achieved rate, period p50/p99/max, late ticks (> 1/2 period), SET->ACK round
 trip p50/p99, age of the sample the controller used (p50/p99).
 
-Run: .venv/bin/python benchmarks/serial.py [--seconds 5] [--rate-hz 250]
+With ``--circle``: the full circle experiment (``ocm.experiments.trajectories``, one
+10 s lap) on the digital twin directly and behind an in-process emulator over
+pseudo-terminals, same seed, evaluated on the twin's ground truth; prints both metrics
+and the direct band they are compared with (docs/hardware.md, "Emulator comparison").
+
+Run: .venv/bin/python benchmarks/serial.py [--seconds 5] [--rate-hz 250] [--circle]
 """
 
 from __future__ import annotations
@@ -75,12 +80,62 @@ def summarise(name: str, starts: list[float], ages: list[float], period: float |
         print(f"  SET->ACK p50/p99   {np.percentile(ack, 50) * 1e3:8.3f} / {np.percentile(ack, 99) * 1e3:.3f} ms")
 
 
+def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
+    """Full-length circle: direct twin (sensor delays 0/10/20 ms, 4 noise seeds) vs serial."""
+    import dataclasses
+
+    from ocm.experiments import common
+    from ocm.experiments.trajectories import run_trajectory
+    from ocm.hardware.emulator import EmulatedTwinRig, Emulator, SensorDelay, emulated_rig_config, twin_device_model
+    from ocm.twin.plant import DigitalTwin, TwinConfig
+
+    base = common.twin_setup("paper", seed)
+    cfg = TwinConfig()
+    keys = ("rmse_open_loop_m", "rmse_closed_loop_m")
+
+    def metrics(make_plant, folder):
+        setup = dataclasses.replace(base, make_plant=make_plant)
+        m = run_trajectory(setup, "circle", folder, cycles=cycles)
+        return {k: m[k] for k in keys}
+
+    def emulated(load):
+        model, cals, p_max = twin_device_model(seed, load=load)
+        em = Emulator(model).start()
+        rig_cfg = emulated_rig_config(em, hall_calibrations=cals, p_max_Pa=p_max)
+        return EmulatedTwinRig(em, SerialRig(load_rig(rig_cfg)))
+
+    def noisy(load, k):
+        twin = DigitalTwin("paper", cfg, seed, load)
+        twin.sensors.rng = np.random.default_rng(1000 + k)
+        return twin
+
+    with tempfile.TemporaryDirectory() as tmp:
+        by_delay = [metrics(lambda load, d=d: SensorDelay(DigitalTwin("paper", cfg, seed, load), d), Path(tmp) / f"d{d}")
+                    for d in (0.0, 0.01, 0.02)]
+        by_noise = [metrics(lambda load, k=k: noisy(load, k), Path(tmp) / f"n{k}") for k in range(4)]
+        serial = metrics(emulated, Path(tmp) / "serial")
+    speed = 2 * np.pi * 0.040 / 10.0  # circle tool speed, m/s
+    print(f"circle experiment, {cycles} lap(s), twin seed {seed}: direct vs over pseudo-terminals")
+    for k in keys:
+        delays = [m[k] for m in by_delay]
+        sigma = float(np.std([m[k] for m in by_noise] + [delays[0]], ddof=1))
+        tol = 4 * sigma + speed * 1e-3
+        lo, hi = min(delays) - tol, max(delays) + tol
+        verdict = "inside" if lo <= serial[k] <= hi else "OUTSIDE"
+        print(f"  {k:20s} direct {delays[0] * 1e3:7.3f} mm (delay 10/20 ms: {delays[1] * 1e3:.3f} / "
+              f"{delays[2] * 1e3:.3f}; noise sigma {sigma * 1e3:.3f})   serial {serial[k] * 1e3:7.3f} mm   "
+              f"band {lo * 1e3:.3f}..{hi * 1e3:.3f} mm: {verdict}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--rate-hz", type=float, default=250.0, help="fixed control rate")
     ap.add_argument("--board-hz", type=float, default=1000.0, help="emulated board SENS rate")
+    ap.add_argument("--circle", action="store_true", help="also compare the full circle experiment")
     args = ap.parse_args()
+    if args.circle:
+        circle_comparison()
     with tempfile.TemporaryDirectory() as tmp:
         emulator, rig_file = start_emulator(Path(tmp), args.board_hz)
         try:

@@ -102,15 +102,19 @@ def test_ocm_run_completes_and_vents(tmp_path):
     assert result.returncode == 0, result.stderr
     assert "done:" in result.stdout and "vented" in result.stdout
     summary = json.loads((tmp_path / "run_summary.json").read_text())
-    assert summary["result"]["steps"] == 100 and summary["stats"]["fault"] is None
+    assert summary["result"]["steps"] == 100 and summary["stats"][0]["fault"] is None
     rows, comments = log_rows(tmp_path / "rig_log.csv")
     assert len(rows) >= 95 and comments[-1].startswith("# end")
     assert emulator.returncode == 0
 
 
-def test_ocm_run_names_bad_devices(tmp_path):
+def test_ocm_run_names_bad_devices(tmp_path, monkeypatch):
     """In-process CLI with an in-process emulator: wrong version and wrong port."""
     import tomli_w
+
+    from ocm.cli import hardware
+
+    monkeypatch.setattr(hardware, "FAST_EXIT_ON_FAULT", False)  # never os._exit the test process
 
     runner = CliRunner()
     with Emulator(FirstOrderModel(), version="OCM/3") as em:

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from ocm.errors import SafetyError
+from ocm.errors import DesignError, SafetyError
 from ocm.hardware.emulator import Emulator, FirstOrderModel, emulated_rig_config
 from ocm.hardware.protocol import encode_error, encode_heartbeat, encode_sensor_sample
 from ocm.hardware.rig import SerialRig, load_rig
@@ -256,3 +256,29 @@ def test_reject_rate_window():
     assert mon.degraded(0.9)  # 17 / 112
     mon.record(1.95, 100, 0)
     assert not mon.degraded(1.95)  # the bad chunks left the window
+
+
+def test_experiment_setup_on_a_rig_stops_after_a_fault(em):
+    """rig_setup: one SerialRig per run, the fault hook is called once (after VENT), and
+    no further run starts once a run faulted."""
+    import tomllib
+    from pathlib import Path
+
+    from ocm.hardware.rig import rig_setup
+
+    cfg = emulated_rig_config(em)
+    cfg["hall"] = tomllib.loads((Path(__file__).parents[1] / "examples" / "rig.toml").read_text())["hall"]
+    faults, loads = [], []
+    setup = rig_setup(load_rig(cfg), on_fault=faults.append, on_load=loads.append)
+    assert len(setup.calibrations) == 3 and setup.limits.max_Pa == 40e3 and "rig" in setup.source
+    plant = setup.make_plant("load-1")
+    pressurise(plant, duration=0.1)
+    em.set_silent("board")
+    run_until_fault(plant)
+    assert len(faults) == 1 and "no valid sensor sample" in faults[0] and "VENT sent" in faults[0]
+    with pytest.raises(SafetyError, match="previous one faulted"):
+        setup.make_plant("load-2")
+    assert loads == ["load-1"]
+    plant.close()
+    with pytest.raises(DesignError, match="one \\[\\[hall\\]\\] calibration per column"):
+        rig_setup(load_rig(emulated_rig_config(em)))

@@ -17,23 +17,24 @@ from ocm.errors import DesignError, SafetyError
 
 #: Hardware bring-up experiments built into `ocm run` (open loop, pressure only).
 BUILTIN_EXPERIMENTS = ("hold", "sine")
-#: After a fault `ocm run` vents, closes the log, prints the message and leaves with
-#: ``os._exit(2)``: the interpreter's normal teardown with numpy/scipy/matplotlib loaded
-#: takes ~0.2 s, too long for a host that must be out within 200 ms of a fault. Tests
-#: that call the command in-process set this to False.
+#: After a fault `ocm run --on-fault exit` vents, writes the fault to the log, prints the
+#: message and leaves with ``os._exit(2)`` from the thread that found the fault: the
+#: interpreter's normal teardown with numpy/scipy/matplotlib loaded takes ~0.2 s, too long
+#: for a host that must be out within 200 ms of a fault. In-process callers (tests) set
+#: this to False and get a SafetyError instead.
 FAST_EXIT_ON_FAULT = True
 
 
 # --------------------------------------------------------------------------- ocm emulate
 
 
-def _make_model(kind: str, seed: int, n: int):
+def _make_model(kind: str, seed: int, n: int, robot: str):
     """(device model, hall calibration dicts or [], p_max) for `ocm emulate --model`."""
     from ocm.hardware import emulator
 
     if kind in ("twin", "auto"):
         try:
-            twin_model = emulator.twin_device_model(seed=seed)
+            twin_model = emulator.twin_device_model(seed=seed, robot=robot)
         except ImportError as exc:
             if kind == "twin":
                 raise DesignError(f"--model twin: the digital twin is not available ({exc})") from None
@@ -46,7 +47,8 @@ def _make_model(kind: str, seed: int, n: int):
 @click.command("emulate")
 @click.option("--model", "kind", type=click.Choice(["auto", "twin", "first-order"]), default="auto",
               show_default=True, help="Device model behind the terminals (auto: the twin if available).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the model's noise.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the model (twin: mismatch and noise).")
+@click.option("--robot", default="paper", show_default=True, metavar="NAME|FILE", help="Robot of the twin.")
 @click.option("--channels", "n", type=click.IntRange(1, 9), default=3, show_default=True,
               help="Channels of the first-order model.")
 @click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True, help="Board SENS rate (Hz).")
@@ -61,15 +63,15 @@ def _make_model(kind: str, seed: int, n: int):
 @click.option("--write-rig", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write a rig config TOML for the emulated devices to this file.")
 @click.option("--duration", type=float, default=None, help="Stop after this many seconds (default: until Ctrl-C).")
-def emulate(kind, seed, n, rate, imu_rate, baud, imu_baud, imu_mode, version, link_dir, write_rig, duration):
+def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, version, link_dir, write_rig, duration):
     """Emulate a rig (OCM/1 board + EBIMU IMUs) on pseudo-terminals and print their paths.
 
     Example: ocm emulate --write-rig /tmp/rig.toml   then, elsewhere:
-    ocm run --rig /tmp/rig.toml sine
+    ocm run --rig /tmp/rig.toml circle --quick
     """
     from ocm.hardware.emulator import Emulator, emulated_rig_config
 
-    model, hall, p_max = _make_model(kind, seed, n)
+    model, hall, p_max = _make_model(kind, seed, n, robot)
     em = Emulator(model, sample_rate_Hz=rate, imu_rate_Hz=imu_rate, board_baud=baud, imu_baud=imu_baud,
                   imu_mode=imu_mode, version=version, link_dir=link_dir, seed=seed)
     stop = threading.Event()
@@ -123,61 +125,109 @@ def _builtin(name: str, rig, duration: float, pressure: float, rate: float):
               help="Rig config TOML (see examples/rig.toml).")
 @click.argument("experiment")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/rig"),
-              show_default=True, help="Output folder (log, results).")
+              show_default=True, help="Output folder (logs, metrics, plots).")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Sample log CSV (default OUT/rig_log.csv), flushed every sample.")
-@click.option("--duration", type=float, default=5.0, show_default=True, help="Duration of a built-in experiment (s).")
+              help="Sample log CSV of a built-in check (default OUT/rig_log.csv); experiments write "
+                   "OUT/rig_log_<run>.csv. Flushed every sample.")
+@click.option("--on-fault", type=click.Choice(["exit", "finish"]), default="exit", show_default=True,
+              help="exit: vent and leave at once (exit code 2); finish: vent, let the experiment "
+                   "write its partial results, then exit 2.")
+@click.option("--duration", type=float, default=5.0, show_default=True, help="Duration of a built-in check (s).")
 @click.option("--pressure", type=float, default=20e3, show_default=True, help="Pressure of hold / peak of sine (Pa).")
-@click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True, help="Control rate of a built-in experiment.")
-def run(rig_path, experiment, out, log_path, duration, pressure, rate):
-    """Run EXPERIMENT on the rig RIG: a built-in bring-up check (hold, sine) or one of
-    the experiments of `ocm experiment`. Vents on every exit; exits 2 on a fault.
+@click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True, help="Control rate of a built-in check.")
+@click.option("--robot", default="paper", show_default=True, metavar="NAME|FILE", help="Robot model of the controllers.")
+@click.option("--quick", is_flag=True, help="Shorter experiments (as `ocm experiment --quick`).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of an experiment's random targets.")
+def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate, robot, quick, seed):
+    """Run EXPERIMENT on the rig RIG: a built-in bring-up check (hold, sine: open-loop
+    pressures) or one of the experiments of `ocm experiment` (rom, triangle, circle,
+    points, load-ramp). Vents on every exit; a fault exits with code 2.
 
     Example: ocm run --rig examples/rig.toml sine --duration 10
     """
-    from ocm.hardware.rig import SerialRig, load_rig
+    from ocm.hardware.rig import SerialRig, load_rig, rig_setup
     from ocm.hardware.safety import sigterm_raises, vent_on_exit
 
     config = load_rig(rig_path)
-    runner = None
-    if experiment not in BUILTIN_EXPERIMENTS:
-        runner = _resolve_experiment(experiment)
-    log_path = log_path or out / "rig_log.csv"
-    with sigterm_raises():
-        rig = SerialRig(config, log=log_path)
-        click.echo(f"rig {config.name}: board {config.board.port}, {len(config.imu)} IMU(s), "
-                   f"limits {config.limits.min_Pa:g}..{config.limits.max_Pa:g} Pa; log {log_path}")
-        try:
-            with vent_on_exit(rig):
-                if runner is None:
-                    result = _builtin(experiment, rig, duration, pressure, rate)
-                else:
-                    result = runner(rig, out)
-        except SafetyError as exc:
-            stats = rig.stats()["board"]
-            message = f"{exc} [log {log_path}: {stats['samples']} samples]"
-            if FAST_EXIT_ON_FAULT:
-                click.echo(f"error: {message}", err=True)
-                sys.stdout.flush()
-                sys.stderr.flush()
-                os._exit(2)  # rig vented and closed, log closed: nothing left to tear down
-            raise SafetyError(message) from None
+    name = experiment.replace("-", "_")
+    if name not in BUILTIN_EXPERIMENTS:
+        _check_experiment(name, experiment)
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"experiment": experiment, "result": result, "stats": rig.stats()}
-    (out / "run_summary.json").write_text(json.dumps(summary, indent=2, default=str))
-    click.echo(f"done: {json.dumps(result, default=str)}; vented; log {log_path}")
+    exit_now = _fast_exit if on_fault == "exit" and FAST_EXIT_ON_FAULT else None
+    with sigterm_raises():
+        if name in BUILTIN_EXPERIMENTS:
+            log_path = log_path or out / "rig_log.csv"
+            hook = (lambda message: exit_now(f"{message} [log {log_path}: {rig.board.n_samples} samples]")) \
+                if exit_now else None
+            rig = SerialRig(config, log=log_path, on_fault=hook)
+            rigs = [rig]
+            click.echo(f"rig {config.name}: board {config.board.port}, {len(config.imu)} IMU(s), "
+                       f"limits {config.limits.min_Pa:g}..{config.limits.max_Pa:g} Pa; log {log_path}")
+            try:
+                with vent_on_exit(rig):
+                    result = _builtin(name, rig, duration, pressure, rate)
+            except SafetyError as exc:
+                raise SafetyError(f"{exc} [log {log_path}: {rig.board.n_samples} samples]") from None
+        else:
+            from ocm.experiments import run_experiment
+
+            holder: list = []
+            hook = (lambda message: exit_now(f"{message} [logs in {out}: {_samples(holder)} samples]")) \
+                if exit_now else None
+            setup = rig_setup(config, robot, log_dir=out, on_load=_tell_load, on_fault=hook)
+            holder.append(setup)
+            rigs = setup.rigs
+            click.echo(f"rig {config.name}: {name} on {config.board.port}; outputs in {out}")
+            try:
+                result = run_experiment(name, setup, out, seed=seed, quick=quick)
+            finally:
+                for r in rigs:
+                    r.close()
+            faults = [r.fault for r in rigs if r.fault]
+            if faults:
+                raise SafetyError(f"{faults[0]} [partial results in {out}]")
+    summary = {"experiment": name, "result": result, "stats": [r.stats() for r in rigs]}
+    (out / "run_summary.json").write_text(json.dumps(summary, indent=2, default=_plain))
+    click.echo(f"done: {json.dumps(result, default=_plain)}; vented; outputs in {out}")
 
 
-def _resolve_experiment(name: str):
-    """The experiment `name` of ocm.experiments as ``runner(plant, out_dir) -> result``."""
+def _plain(x):
+    """JSON fallback for numpy values in results."""
     try:
-        from ocm.experiments import run_on_plant  # type: ignore[attr-defined]
+        return x.item() if np.ndim(x) == 0 else np.asarray(x).tolist()
+    except Exception:
+        return str(x)
+
+
+def _samples(holder: list) -> int:
+    return sum(r.board.n_samples for r in holder[0].rigs) if holder else 0
+
+
+def _fast_exit(message: str) -> None:
+    """Called in the thread that found the fault, after VENT and the log's fault line."""
+    click.echo(f"error: {message}", err=True)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(2)  # the plant is vented and every sample is in the log: nothing to tear down
+
+
+def _tell_load(load) -> None:
+    """A rig cannot put loads on the tool: tell the operator what the run expects."""
+    t, mass, force = load.arrays
+    if np.any(mass) or np.any(force):
+        click.echo(f"  this run expects a tool payload of {mass.max():.3g} kg and vertical force up to "
+                   f"{np.abs(force).max():.3g} N (t = {t[0]:g}..{t[-1]:g} s): apply it on the rig", err=True)
+
+
+def _check_experiment(name: str, given: str) -> None:
+    """DesignError unless ``name`` is an experiment of ocm.experiments."""
+    try:
+        from ocm.experiments import EXPERIMENTS
     except ImportError:
-        raise DesignError(
-            f"experiment {name!r}: not a built-in ({', '.join(BUILTIN_EXPERIMENTS)}) and the "
-            f"experiments package is not available"
-        ) from None
-    return lambda plant, out: run_on_plant(name, plant, out)
+        EXPERIMENTS = ()
+    if name not in EXPERIMENTS:
+        known = ", ".join([*BUILTIN_EXPERIMENTS, *(e.replace("_", "-") for e in EXPERIMENTS)])
+        raise DesignError(f"experiment {given!r}: unknown; choose one of {known}")
 
 
 COMMANDS = [emulate, run]

@@ -65,6 +65,11 @@ __all__ = [
     "BoardLogic",
     "ImuLogic",
     "Emulator",
+    "SensorDelay",
+    "twin_device_model",
+    "emulated_rig_config",
+    "TruthOnRigClock",
+    "EmulatedTwinRig",
 ]
 
 
@@ -164,13 +169,14 @@ class FirstOrderModel:
 
 
 class TwinDeviceModel:
-    """The digital twin (:mod:`ocm.twin`) as a :class:`DeviceModel`.
+    """The digital twin (:class:`ocm.twin.plant.DigitalTwin`) as a :class:`DeviceModel`.
 
     Regulator commands become twin set-points (V -> Pa by the regulator scaling), the
     twin's measurement supplies the Hall voltages, the regulator pressures (as monitor
     voltages ``1 + 4 p / p_max``) and the IMU orientation(s). ``step(dt)`` advances the
-    twin's own clock by ``dt``. The twin's limiter is the emulated hardware's range, so
-    build the twin with limits up to ``p_max_Pa`` (:func:`twin_for_emulation`).
+    twin's own clock by ``dt``, tracking the total so that many small steps add up (the
+    twin simulates in substeps of ``twin.dt``). The twin's own limiter should not bind
+    before the rig's: :func:`twin_device_model` gives it a rate limit it never reaches.
     """
 
     def __init__(self, twin, *, p_max_Pa: float = 0.5e6, v_max: float = 10.0) -> None:
@@ -182,6 +188,7 @@ class TwinDeviceModel:
         self.n_hall = int(np.size(m.hall_V)) if m.hall_V is not None else self.n_pressure
         self.n_imu = 0 if m.quat_wxyz is None else int(np.reshape(m.quat_wxyz, (-1, 4)).shape[0])
         self._setpoint = np.zeros(self.n_pressure)
+        self._target = float(twin.time())
 
     def apply_command_V(self, v: np.ndarray) -> None:
         self._setpoint = np.clip(np.asarray(v, float), 0.0, self.v_max) / self.v_max * self.p_max_Pa
@@ -189,11 +196,12 @@ class TwinDeviceModel:
 
     def step(self, dt: float) -> None:
         if dt > 0:
-            self.twin.wait_until(self.twin.time() + dt)
+            self._target += dt
+            self.twin.wait_until(self._target)
             self._m = self.twin.read()
 
     def hall_V(self) -> np.ndarray:
-        return np.clip(np.asarray(self._m.hall_V, float), 0.0, 5.0)
+        return np.clip(np.nan_to_num(np.asarray(self._m.hall_V, float), nan=0.0), 0.0, 5.0)
 
     def monitor_V(self) -> np.ndarray:
         p = self._m.pressure_Pa if self._m.pressure_Pa is not None else self._setpoint
@@ -288,6 +296,58 @@ class ModelPlant:
 
     def close(self) -> None:
         self.vent()
+
+
+class SensorDelay:
+    """A plant whose measurements arrive ``delay_s`` late: ``read`` at time ``t`` returns
+    the newest measurement the inner plant produced at or before ``t - delay_s``.
+
+    For simulated plants (the twin): ``wait_until`` advances the inner plant in steps of at
+    most ``step_s`` and records every new measurement. Everything else, including a
+    ``truth`` channel, passes through. Used to bracket the serial path's sample age in
+    the emulator comparison.
+    """
+
+    def __init__(self, plant, delay_s: float, step_s: float = 0.005) -> None:
+        if not (delay_s >= 0 and step_s > 0):
+            raise DesignError(f"SensorDelay: delay_s = {delay_s!r} must be >= 0, step_s = {step_s!r} > 0")
+        self.plant = plant
+        self.delay_s, self.step_s = delay_s, step_s
+        self.n_channels = plant.n_channels
+        self.limits = plant.limits
+        self._buf: deque[Measurement] = deque([plant.read()])
+
+    def __getattr__(self, name):  # truth, hall_calibration_data, ... of the inner plant
+        return getattr(self.plant, name)
+
+    def _record(self) -> None:
+        m = self.plant.read()
+        if m.seq != self._buf[-1].seq:
+            self._buf.append(m)
+        horizon = self.plant.time() - self.delay_s + 1e-9
+        while len(self._buf) > 1 and self._buf[1].t <= horizon:
+            self._buf.popleft()
+
+    def time(self) -> float:
+        return self.plant.time()
+
+    def send_pressures(self, p_Pa) -> np.ndarray:
+        return self.plant.send_pressures(p_Pa)
+
+    def read(self) -> Measurement:
+        return self._buf[0]
+
+    def wait_until(self, t: float) -> None:
+        while self.plant.time() < t - 1e-12:
+            self.plant.wait_until(min(t, self.plant.time() + self.step_s))
+            self._record()
+        self._record()
+
+    def vent(self) -> None:
+        self.plant.vent()
+
+    def close(self) -> None:
+        self.plant.close()
 
 
 # --------------------------------------------------------------------------- device logic
@@ -719,17 +779,82 @@ class Emulator:
 # --------------------------------------------------------------------------- helpers for the CLI
 
 
-def twin_device_model(seed: int = 0, **twin_options):
-    """(TwinDeviceModel, Hall calibration dicts, p_max_Pa) of a default digital twin.
+def twin_device_model(seed: int = 0, robot="paper", config=None, load=None):
+    """(TwinDeviceModel, Hall calibration dicts, p_max_Pa) of a digital twin for emulation.
 
-    Raises ImportError while :mod:`ocm.twin` is not available.
+    The twin is built as the experiments build theirs (``robot``, ``config`` =
+    :class:`ocm.twin.plant.TwinConfig`, ``seed``, ``load``), with its rate limit lifted
+    (the rig's driver limits the commands; the emulated hardware has only its range).
+    Its Hall sensors are calibrated on a separate bench twin of the same seed, as
+    :func:`ocm.experiments.common.twin_setup` does, so the twin behind the terminals
+    draws exactly the noise a direct twin of that seed draws.
     """
-    from ocm.twin import DigitalTwin  # noqa: F401  (ImportError until the twin exists)
+    from ocm.calibration.hall import fit_hall
+    from ocm.twin.plant import DigitalTwin, TwinConfig
 
-    twin = DigitalTwin(seed=seed, **twin_options)
-    p_max = float(getattr(twin.limits, "hardware_max_Pa", 0.5e6))
-    calibrations = getattr(twin, "hall_calibrations", None) or ()
-    return TwinDeviceModel(twin, p_max_Pa=p_max), [c.to_dict() for c in calibrations], p_max
+    cfg = config or TwinConfig()
+    lim = cfg.limits
+    emulated = cfg.with_(limits=PressureLimits(lim.min_Pa, lim.max_Pa, 1e12, lim.hardware_max_Pa))
+    bench = DigitalTwin(robot, cfg, seed)
+    V, L = bench.hall_calibration_data()
+    calibrations = [fit_hall(V[i], L[i]).to_dict() for i in range(V.shape[0])]
+    twin = DigitalTwin(robot, emulated, seed, load)
+    p_max = float(cfg.regulator.max_Pa)
+    model = TwinDeviceModel(twin, p_max_Pa=p_max)
+    model.limits = lim  # what a rig config for this twin should enforce
+    return model, calibrations, p_max
+
+
+class TruthOnRigClock:
+    """The ground truth of the twin behind an in-process :class:`Emulator`, on the clock of
+    a plant that talks to it (a :class:`~ocm.hardware.rig.SerialRig`): ``at(t)`` takes
+    times relative to the plant's first ``time()`` call, like a fresh twin's truth. For
+    evaluating the serial path against ground truth; a real rig has no such channel."""
+
+    def __init__(self, em: Emulator, rig) -> None:
+        self.em, self.rig = em, rig
+        self.t_first: float | None = None
+
+    def at(self, t) -> dict:
+        twin = self.em.model.twin
+        # twin time = monotonic - emulator start; rig time = monotonic - rig start
+        origin = (self.t_first or 0.0) + self.rig._t0 - self.em._t0
+        with self.em._lock:  # the emulator thread appends to the truth log while it steps
+            return twin.truth.at(np.asarray(t, float) + origin)
+
+
+class EmulatedTwinRig:
+    """A SerialRig to an in-process emulated twin, with that twin's ``truth`` (see
+    :class:`TruthOnRigClock`). ``close`` closes the rig and stops the emulator."""
+
+    def __init__(self, em: Emulator, rig) -> None:
+        self.em, self.rig = em, rig
+        self.n_channels, self.limits = rig.n_channels, rig.limits
+        self.truth = TruthOnRigClock(em, rig)
+
+    def time(self) -> float:
+        t = self.rig.time()
+        if self.truth.t_first is None:
+            self.truth.t_first = t
+        return t
+
+    def send_pressures(self, p_Pa) -> np.ndarray:
+        return self.rig.send_pressures(p_Pa)
+
+    def read(self) -> Measurement:
+        return self.rig.read()
+
+    def wait_until(self, t: float) -> None:
+        self.rig.wait_until(t)
+
+    def vent(self) -> None:
+        self.rig.vent()
+
+    def close(self) -> None:
+        try:
+            self.rig.close()
+        finally:
+            self.em.stop()
 
 
 def emulated_rig_config(
@@ -737,11 +862,14 @@ def emulated_rig_config(
     *,
     hall_calibrations: Sequence[dict] = (),
     p_max_Pa: float = 0.5e6,
-    max_Pa: float = 40e3,
-    rate_Pa_per_s: float = 200e3,
+    limits: PressureLimits | None = None,
     name: str = "emulated rig",
 ) -> dict:
-    """A rig config (dict, the TOML layout of examples/rig.toml) for an emulator's devices."""
+    """A rig config (dict, the TOML layout of examples/rig.toml) for an emulator's devices.
+
+    ``limits`` default to the model's ``limits`` attribute if it has one (the twin's
+    configured safety limits), else 0..40 kPa at 200 kPa/s."""
+    limits = limits or getattr(em.model, "limits", None) or PressureLimits(0.0, 40e3, 200e3, p_max_Pa)
     paths = em.paths()
     cfg: dict = {
         "name": name,
@@ -758,7 +886,8 @@ def emulated_rig_config(
             for k in range(len(em.imus))
         ],
         "regulator": {"p_max_Pa": p_max_Pa},
-        "limits": {"min_Pa": 0.0, "max_Pa": min(max_Pa, p_max_Pa), "rate_Pa_per_s": rate_Pa_per_s},
+        "limits": {"min_Pa": float(limits.min_Pa), "max_Pa": float(min(limits.max_Pa, p_max_Pa)),
+                   "rate_Pa_per_s": float(limits.rate_Pa_per_s)},
     }
     if hall_calibrations:
         cfg["hall"] = [dict(c) for c in hall_calibrations]
