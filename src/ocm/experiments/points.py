@@ -1,10 +1,10 @@
 """Position control with a payload (paper Fig. 7E-F, Table 2): 10 random reachable targets,
 10 s each, with 250 g hanging at the tool point, open loop against closed loop.
 
-Targets are drawn from the experiment's seed as configurations (bending angle up to 0.4 rad,
-any direction, backbone length over the stroke) and kept only where the controller's model
-reaches them within the pressure limits with a margin of 10 % of the range: reachable by
-construction. The reference steps from target to target, each given when its window starts (no feed-forward
+Targets are drawn from the experiment's seed as configurations (bending angle 0.05..0.45 rad,
+any direction, backbone length 5..50 mm above the loaded rest length) and kept only where the
+controller's model reaches them with every pressure at least ``margin_Pa`` inside the limits:
+reachable by construction. The reference steps from target to target, each given when its window starts (no feed-forward
 lead: a target is not known in advance); both controllers know the payload.
 Per target: the RMS error over the last ``steady_s`` of its window (the reported RMSE pools
 these samples), and rise (10-90 %) and settling (5 % band) times of the step from where the
@@ -31,18 +31,17 @@ PAPER = {"rmse_open_loop_m": 14.29e-3, "rmse_closed_loop_m": 5.86e-3, "rise_time
          "axis_error_closed_loop_m": [5.6e-3, 4.7e-3, 7.3e-3]}
 
 
-def random_targets(setup, n: int, rng: np.random.Generator, payload_kg: float = PAYLOAD_KG, margin: float = 0.1):
-    """(n, 3) configurations reachable by the model with pressures inside the limits' middle
-    ``1 - 2 margin`` (RangeError if too few candidates qualify)."""
+def random_targets(setup, n: int, rng: np.random.Generator, payload_kg: float = PAYLOAD_KG, margin_Pa: float = 300.0):
+    """(n, 3) configurations reachable by the model with every pressure ``margin_Pa`` inside the
+    limits and no OCM at a strain limit (RangeError if too few candidates qualify)."""
     model, lim = setup.model, setup.limits
     rest = common.rest_su(model, payload_kg)
     m = 40 * n
-    S = rest[0] + rng.uniform(0.005, 0.06, m)
-    theta, phi = rng.uniform(0.05, 0.4, m), rng.uniform(-np.pi, np.pi, m)
+    S = rest[0] + rng.uniform(0.005, 0.05, m)
+    theta, phi = rng.uniform(0.05, 0.45, m), rng.uniform(-np.pi, np.pi, m)
     su = np.stack([S, theta * np.cos(phi), theta * np.sin(phi)], -1)
     P, ok, _ = model.pressures_for(su, payload_kg)
-    lo = lim.min_Pa + margin * (lim.max_Pa - lim.min_Pa)
-    hi = lim.max_Pa - margin * (lim.max_Pa - lim.min_Pa)
+    lo, hi = lim.min_Pa + margin_Pa, lim.max_Pa - margin_Pa
     good = np.flatnonzero(ok & np.all((P >= lo) & (P <= hi), axis=1))
     if good.size < n:
         raise RangeError(f"only {good.size} of {m} random configurations are reachable with a {payload_kg} kg payload "
