@@ -42,9 +42,9 @@ def _setup(seed, robot, kp, ki, kd, lead):
 
 def _print(name, metrics, out, as_json):
     if as_json:
-        from ocm.experiments.common import _jsonable
+        from ocm.experiments.common import jsonable
 
-        click.echo(json.dumps(_jsonable(metrics), indent=2, sort_keys=True))
+        click.echo(json.dumps(jsonable(metrics), indent=2, sort_keys=True))
         return
     click.echo(f"{name}: outputs in {out}")
     for k in sorted(metrics):

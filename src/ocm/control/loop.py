@@ -28,10 +28,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ocm.errors import DesignError
+from ocm.errors import DataError, DesignError
 
-LOG_FIELDS = ("t", "seq", "p_cmd", "p_applied", "p_meas", "lengths_est", "su_est", "position_est", "quat_est",
-              "saturated", "compute_s")
+#: Log columns and their widths (0: one value per tick).
+LOG_FIELDS = {"t": 0, "seq": 0, "p_cmd": 3, "p_applied": 3, "p_meas": 3, "lengths_est": 3, "su_est": 3,
+              "position_est": 3, "quat_est": 4, "saturated": 0, "compute_s": 0}
 
 
 @dataclass(frozen=True)
@@ -193,7 +194,7 @@ def run(plant, controller, ref, safety: SafetyParams | None = None) -> RunResult
         try:
             cmd = controller.step(k, m, ref)
         except Exception as exc:
-            kind = "sensor" if type(exc).__name__ == "DataError" else "error"
+            kind = "sensor" if isinstance(exc, DataError) else "error"
             return trip(kind, f"controller {controller.name}: {type(exc).__name__}: {exc}", t_tick)
         compute = time.perf_counter() - w0
         late = plant.time() - t_tick
@@ -230,4 +231,6 @@ def run(plant, controller, ref, safety: SafetyParams | None = None) -> RunResult
 
 
 def _arrays(rows: dict) -> dict:
-    return {k: np.asarray(v, dtype=float) for k, v in rows.items()}
+    """The log as float arrays, (N,) or (N, width), also when no tick ran."""
+    return {k: np.asarray(v, dtype=float).reshape((-1, LOG_FIELDS[k]) if LOG_FIELDS[k] else -1)
+            for k, v in rows.items()}

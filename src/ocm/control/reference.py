@@ -15,7 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
-from ocm.control.estimator import su_to_quaternion
+from ocm.control.estimator import su_to_quaternion, tool_position
 from ocm.errors import DesignError, RangeError
 
 
@@ -77,7 +77,7 @@ def configuration_reference(model, t, su, payload_kg=0.0, tool_force_N=None, lea
     if lead_s < 0:
         raise DesignError(f"{what}: lead_s = {lead_s!r} must be >= 0")
     w = np.zeros(t.size) if tool_force_N is None else np.broadcast_to(np.asarray(tool_force_N, float), t.shape).copy()
-    lengths = su[:, :1] - model.segment.d * (su[:, 1:] @ np.stack(_dirs(model.segment.gamma1)))
+    lengths = su @ model.segment.lengths_matrix().T  # eq. 26
     if np.any(lengths <= 0):
         _first_bad(np.all(lengths > 0, axis=1), t, what + " (column lengths must be > 0)", lengths, None)
     su_ff = _lead(su, t, lead_s)
@@ -120,8 +120,6 @@ def position_reference(model, t, position, payload_kg=0.0, tool_force_N=None, le
 
 def model_positions(model, su) -> np.ndarray:
     """Tool positions (N, 3), world (m), of configurations ``su`` (N, 3)."""
-    from ocm.control.estimator import tool_position
-
     g = model.geometry
     return np.array([tool_position(tuple(s), g) for s in np.asarray(su, dtype=float)])
 
@@ -130,7 +128,3 @@ def quaternions(su) -> np.ndarray:
     """Tip orientations (N, 4) in the base frame of configurations ``su`` (N, 3)."""
     return np.array([su_to_quaternion(tuple(s)) for s in np.asarray(su, dtype=float)])
 
-
-def _dirs(gamma1):
-    g = gamma1 + np.arange(3) * 2 * np.pi / 3
-    return np.cos(g), np.sin(g)

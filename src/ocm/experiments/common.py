@@ -212,18 +212,22 @@ def write_csv(path: Path, cols: dict) -> None:
 
 
 def write_metrics(path: Path, metrics: dict) -> None:
-    path.write_text(json.dumps(_jsonable(metrics), indent=2, sort_keys=True) + "\n")
+    path.write_text(json.dumps(jsonable(metrics), indent=2, sort_keys=True) + "\n")
 
 
-def _jsonable(x):
+def jsonable(x):
+    """``x`` with numpy values as plain Python, non-finite floats as None (JSON has no NaN)."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple, np.ndarray)):
-        return [_jsonable(v) for v in np.asarray(x, dtype=object).tolist()] if not isinstance(x, (list, tuple)) \
-            else [_jsonable(v) for v in x]
-    if isinstance(x, (np.floating, float)):
-        return None if not math.isfinite(float(x)) else float(x)
-    if isinstance(x, (np.integer,)):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
         return int(x)
     return x
 

@@ -26,7 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ocm.control.estimator import lengths_to_su, su_to_quaternion, tool_position
-from ocm.errors import DesignError
+from ocm.errors import DataError, DesignError
 from ocm.plant import Limiter, Measurement, PressureLimits
 from ocm.twin.equilibrium import EquilibriumTable, saturation_pressure
 from ocm.twin.mechanics import LoadSchedule, MechanicsParams, relax_step
@@ -83,7 +83,7 @@ def twin_lut(design):
     if path.exists():
         try:
             lut = ActuatorLUT.load(path, design)
-        except Exception:  # a stale or corrupt cache file: rebuild it
+        except (DataError, OSError):  # a stale or corrupt cache file: rebuild it
             lut = None
     if lut is None:
         import warnings
@@ -168,10 +168,10 @@ class DigitalTwin:
         m = self.model
         self.n_channels = 3
         self.limits = cfg.limits
-        seeds = np.random.SeedSequence(seed).spawn(3)
-        self._rng_draw, rng_sensors, self._rng_noise = (np.random.default_rng(s) for s in seeds)
+        rng_draw, rng_sensors, self._rng_noise = (np.random.default_rng(s) for s in
+                                                  np.random.SeedSequence(seed).spawn(3))
         seg = m.segment
-        self.drawn = draw(cfg.mismatch, seg.floors, self._rng_draw)
+        self.drawn = draw(cfg.mismatch, seg.floors, rng_draw)
         self.sensors = SensorSuite(3, cfg.hall, cfg.imu, rng_sensors)
         self._gain = self.drawn.pressure_gain.tolist()
         self._dl0 = ((self.drawn.l0_scale - 1.0).sum(axis=1) * seg.l0).tolist()
@@ -188,9 +188,7 @@ class DigitalTwin:
         self.period = 1.0 / cfg.imu.rate_Hz
         self.dt = self.period / cfg.substeps
         self.phi = cfg.mechanics.transition(self.dt)
-        self._limiter = Limiter(self.limits, 3)
         self._pending: deque = deque()
-        self._truth = TruthLog()
         self.reset()
 
     # ------------------------------------------------------------------ set-up
@@ -336,7 +334,7 @@ class DigitalTwin:
         pos = tool_position(su, g)
         self._truth.append(t=self.t, lengths=tuple(self.l), su=su, position=pos, quat_base=q,
                            pressure=tuple(self.p), setpoint=tuple(self.setpoint), tool_load_N=self._tool_load(self.t))
-        hall, quat = self.sensors.sample(self.l, np.asarray(q))
+        hall, quat = self.sensors.sample(self.l, q)
         qm = cfg.monitor_quantum_Pa
         noise = (cfg.monitor_noise_Pa * self._rng_noise.standard_normal(3)).tolist()
         p_meas = np.array([max(0.0, qm * round((p + n) / qm)) for p, n in zip(self.p, noise)])
