@@ -1,4 +1,8 @@
-"""`ocm demo`: the paper's pipeline on the built-in Table 1 design, into one folder."""
+"""`ocm demo`: the paper's pipeline on the built-in Table 1 design, into one folder.
+
+Actuator model -> lookup tables -> manipulator workspace -> experiments on the digital
+twin -> a Markdown report (``OUT/report.md``) with a Table-2-style comparison and plots.
+"""
 
 from __future__ import annotations
 
@@ -12,14 +16,87 @@ from ocm.actuator import Actuator, info
 from ocm.cli.actuator import write_curves
 from ocm.design import PAPER
 
+PAPER_ROM = {"extent_mm": [160, 160, 80], "l_max_mm": 157.79, "theta_max_rad": 0.788}
+
+
+def _pipeline_section(act_info: dict, lut_summary: str, rom: dict, t: dict) -> list[str]:
+    """Report lines for the stages before the experiments."""
+    bf = act_info["blocked_force"]
+    ext = ", ".join(f"{v * 1e3:.1f}" for v in rom["extent_m"])
+    return [
+        "## Actuator, lookup tables, workspace",
+        "",
+        f"Design `paper` (Table 1): h_max = {act_info['h_max'] * 1e3:.2f} mm per layer, eps* = {act_info['eps_star']:.3f}, "
+        f"rest volume {act_info['rest_volume'] * 1e6:.2f} cm^3, effective area {act_info['effective_area'] * 1e6:.0f} mm^2, "
+        f"blocked force {bf['10000']:.1f} / {bf['20000']:.1f} / {bf['30000']:.1f} N at 10 / 20 / 30 kPa "
+        f"({t['actuator']:.1f} s).",
+        "",
+        "![axial](actuator/axial.png)",
+        "![bending](actuator/bending.png)",
+        "![volume](actuator/volume.png)",
+        "![backbone](actuator/backbone.png)",
+        "",
+        f"Lookup table `lut/paper.npz` ({t['lut']:.1f} s):",
+        "",
+        "```",
+        lut_summary.strip(),
+        "```",
+        "",
+        f"Workspace over the paper's 16^3 grid (0-30 kPa, 2 kPa steps), no payload ({t['workspace']:.1f} s): "
+        f"extent {ext} mm (paper {' x '.join(map(str, PAPER_ROM['extent_mm']))} mm), "
+        f"l_max = {rom['l_max_m'] * 1e3:.1f} mm (paper {PAPER_ROM['l_max_mm']} mm), "
+        f"theta_max = {rom['theta_max_rad']:.3f} rad (paper {PAPER_ROM['theta_max_rad']} rad), "
+        f"{rom['saturated_fraction'] * 100:.0f} % of the points at a strain limit (docs/model.md explains).",
+        "",
+        "![workspace](workspace/workspace.png)",
+        "",
+    ]
+
 
 @click.command("demo")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True)
-def command(out: Path) -> None:
-    """Run the pipeline on the paper design and write its outputs under OUT."""
-    t0 = time.perf_counter()
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the digital twin.")
+@click.option("--quick", is_flag=True, help="Shorter experiments (a smoke run).")
+def command(out: Path, seed: int, quick: bool) -> None:
+    """Run the whole pipeline on the paper design and write its outputs and report under OUT.
+
+    Example: ocm demo --out out
+    """
+    from ocm.experiments import run_all_experiments
+    from ocm.lut import build_lut
+    from ocm.robot.model import Robot
+    from ocm.robot.workspace import sweep, write
+
     out.mkdir(parents=True, exist_ok=True)
+    t = {}
+    t0 = time.perf_counter()
     act = Actuator(PAPER)
-    (out / "actuator_info.json").write_text(json.dumps(info(act), indent=2))
+    act_info = info(act)
+    (out / "actuator_info.json").write_text(json.dumps(act_info, indent=2))
     write_curves(act, out / "actuator")
-    click.echo(f"actuator: info and curves in {out} ({time.perf_counter() - t0:.1f} s)")
+    t["actuator"] = time.perf_counter() - t0
+    click.echo(f"[1/4] actuator model: info and curves in {out / 'actuator'} ({t['actuator']:.1f} s)")
+
+    t0 = time.perf_counter()
+    lut = build_lut(PAPER, progress=False)
+    (out / "lut").mkdir(exist_ok=True)
+    lut.save(out / "lut" / "paper.npz")
+    t["lut"] = time.perf_counter() - t0
+    click.echo(f"[2/4] lookup tables: {out / 'lut' / 'paper.npz'} ({t['lut']:.1f} s)")
+
+    t0 = time.perf_counter()
+    rom = write(sweep(Robot("paper", lut=lut)), out / "workspace")
+    t["workspace"] = time.perf_counter() - t0
+    click.echo(f"[3/4] workspace: {out / 'workspace'} ({t['workspace']:.1f} s)")
+
+    t0 = time.perf_counter()
+    run_all_experiments(out, seed=seed, quick=quick)
+    t["experiments"] = time.perf_counter() - t0
+    click.echo(f"[4/4] experiments on the digital twin: {out / 'experiments'} ({t['experiments']:.1f} s)")
+
+    report = out / "report.md"
+    head, _, rest = report.read_text().partition("## Table 2, side by side")
+    section = _pipeline_section(act_info, lut.summary(), rom, t)
+    report.write_text(head + "\n".join(section) + "\n## Table 2, side by side" + rest)
+    (out / "demo_metrics.json").write_text(json.dumps({"timings_s": t, "rom": rom}, indent=2))
+    click.echo(f"report: {report} (total {sum(t.values()):.1f} s)")
