@@ -108,6 +108,32 @@ def test_ocm_run_completes_and_vents(tmp_path):
     assert emulator.returncode == 0
 
 
+@pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 130)])
+def test_ctrl_c_and_sigterm_vent_the_board(tmp_path, sig, code):
+    emulator, rig = start_emulator(tmp_path)
+    log = tmp_path / "log.csv"
+    host = subprocess.Popen(
+        [*OCM, "run", "--rig", str(rig), "hold", "--duration", "60", "--log", str(log), "--out", str(tmp_path)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )
+    try:
+        deadline = time.monotonic() + SETUP_TIMEOUT_S
+        while not (log.exists() and log.read_text().count("\n") > 30):
+            assert host.poll() is None and time.monotonic() < deadline, host.communicate()
+            time.sleep(0.01)
+        host.send_signal(sig)
+        rc = host.wait(10)
+        emulator.send_signal(signal.SIGTERM)
+        summary = emulator.communicate(timeout=10)[0]
+    finally:
+        stop(host)
+        stop(emulator)
+    assert rc == code
+    assert "stopped: board VENTED, outputs 0.000, 0.000, 0.000 V" in summary and "1 VENT" in summary
+    rows, comments = log_rows(log)
+    assert comments[-1].startswith("# end") and "vented" in comments[-1]
+
+
 def test_ocm_run_names_bad_devices(tmp_path, monkeypatch):
     """In-process CLI with an in-process emulator: wrong version and wrong port."""
     import tomli_w

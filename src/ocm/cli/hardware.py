@@ -100,6 +100,10 @@ def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, vers
         stop.wait(duration)
     finally:
         em.stop()
+    b = em.board
+    click.echo(f"stopped: board {b.state}, outputs {', '.join(f'{v:.3f}' for v in b.command_V)} V; received "
+               f"{b.counts['HELLO']} HELLO, {b.counts['SET']} SET, {b.counts['VENT']} VENT, {b.counts['PING']} PING; "
+               f"sent {em.samples_sent} samples, {b.counts['ERR']} ERR, {b.counts['watchdog']} watchdog trips")
     if em.error:
         raise SafetyError(f"emulator stopped: {em.error}")
 

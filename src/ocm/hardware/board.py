@@ -14,6 +14,7 @@ is decided is in docs/hardware.md.
 
 from __future__ import annotations
 
+import termios
 import threading
 import time
 from collections import deque
@@ -48,8 +49,9 @@ from ocm.hardware.safety import RejectRateMonitor, SafetyLatch
 CLOCK_DRIFT = 2e-4
 #: Unknown-type ERR reports tolerated before calling it a version mismatch.
 MAX_UNKNOWN_TYPE_ERRORS = 3
-#: Errors that mean "serial port gone" when raised by pyserial on read/write.
-_PORT_ERRORS = (serial.SerialException, OSError, TypeError, AttributeError, ValueError)
+#: Errors that mean "serial port gone" when raised by pyserial on read/write (termios
+#: raises its own error type, not an OSError, e.g. from tcdrain on a hung-up line).
+_PORT_ERRORS = (serial.SerialException, OSError, TypeError, AttributeError, ValueError, termios.error)
 
 
 def port_error_text(exc: BaseException) -> str:
@@ -282,7 +284,11 @@ class BoardDriver:
         return self._seq
 
     def vent(self) -> bool:
-        """Send ``VENT`` (best effort, never raises); True if it was written to the port."""
+        """Send ``VENT`` (best effort, never raises); True if it was written to the port.
+
+        No ``flush`` (tcdrain): a safety path must not wait on the kernel's output queue
+        of a line that may be hung up; the kernel sends what was written.
+        """
         self.armed = False
         ser = self._ser
         if ser is None:
@@ -290,11 +296,10 @@ class BoardDriver:
         try:
             with self._wlock:
                 ser.write(encode_vent())
-                ser.flush()
                 self.last_tx_t = self.clock()
                 self.lines_tx += 1
             return True
-        except _PORT_ERRORS as exc:
+        except Exception as exc:  # whatever the port raises, VENT must not raise
             self.port_error = self.port_error or port_error_text(exc)
             return False
 

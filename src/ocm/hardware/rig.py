@@ -454,16 +454,20 @@ class SerialRig:
         return out
 
     def _on_trip(self, reason: str) -> str:
-        delivered = self.board.vent() if self.board.connected else False
-        self._limiter.last = np.zeros(self.n_channels)
-        note = (
-            "VENT sent to the board"
-            if delivered
-            else f"VENT could not be sent ({self.board.port_error or 'board not connected'}); "
-            f"the board's own {WATCHDOG_S * 1e3:.0f} ms watchdog vents it"
-        )
-        if self._log is not None:
-            self._log.comment(f"fault at time_s={self.time():.6f}: {reason}; {note}")
+        """The latch's action, in the detecting thread: VENT, log, tell ``on_fault``."""
+        try:
+            delivered = self.board.vent() if self.board.connected else False
+            self._limiter.last = np.zeros(self.n_channels)
+            note = (
+                "VENT sent to the board"
+                if delivered
+                else f"VENT could not be sent ({self.board.port_error or 'board not connected'}); "
+                f"the board's own {WATCHDOG_S * 1e3:.0f} ms watchdog vents it"
+            )
+            if self._log is not None:
+                self._log.comment(f"fault at time_s={self.time():.6f}: {reason}; {note}")
+        except Exception as exc:  # never skip on_fault: it may be what ends the process
+            note = f"venting or logging failed ({type(exc).__name__}: {exc})"
         if self.on_fault is not None:
             self.on_fault(f"{reason}; {note}")
         return note
