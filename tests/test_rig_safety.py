@@ -84,6 +84,13 @@ def test_sensor_silence_vents_and_latches(em):
         assert_latched(rig, ["no valid sensor sample"])
 
 
+def test_board_that_answers_but_never_streams(em):
+    em.set_silent("board")
+    with SerialRig(rig_config(em, sensor_timeout_s=0.25)) as rig:
+        with pytest.raises(SafetyError, match="no valid sensor sample .* after 0 samples"):
+            rig.read()
+
+
 def test_imu_silence_vents(em):
     with SerialRig(rig_config(em, imu_timeout_s=0.2)) as rig:
         pressurise(rig)

@@ -227,6 +227,8 @@ class BoardDriver:
         self.rejects = RejectRateMonitor(
             self.rejects.max_fraction, self.rejects.window_s, self.rejects.min_lines
         )
+        if self.last_sample_t is None:  # silence counts from the handshake on
+            self.last_sample_t = self.clock()
         self.connected = True
         return hello
 

@@ -24,7 +24,7 @@ from pydantic_core import PydanticCustomError
 
 from ocm.calibration.hall import HallCalibration
 from ocm.config import Frozen, build, read_toml
-from ocm.errors import DataError, DesignError, RangeError, SafetyError
+from ocm.errors import DataError, DesignError, SafetyError
 from ocm.hardware.board import BoardDriver
 from ocm.hardware.ebimu import EBIMU_BAUD, MODE_FIELDS
 from ocm.hardware.imu import ImuDriver
