@@ -152,7 +152,7 @@ def test_stale_sensor_ends_in_a_safe_state(model, calibrations, table, hold_ref)
     tw = DigitalTwin("paper", TwinConfig(faults=SensorFaults(freeze_from_s=1.0)), 0)
     res = run(tw, _pd(model, calibrations, table), hold_ref, SafetyParams(stale_s=0.1))
     assert res.status == "tripped" and res.kind == "stale" and "seq stuck" in res.message
-    assert 1.1 <= res.t_trip <= 1.15
+    assert res.t_trip == pytest.approx(1.125, abs=0.025)  # frozen at 1.0 s, stale limit 0.1 s, 10 ms ticks
     held = DigitalTwin("paper", TwinConfig(faults=SensorFaults(freeze_from_s=1.0)), 0)
     res = run(held, _pd(model, calibrations, table), hold_ref, SafetyParams(sensor_fault_action="hold"))
     assert "holding the last good command" in res.message and max(held.setpoint) > 0

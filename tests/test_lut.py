@@ -332,7 +332,6 @@ def test_default_lut_is_memoised_and_cached_on_disk(lut, tmp_path, monkeypatch):
 
 # ------------------------------------------------------------------ other models
 def test_stack_model_is_wired_and_recorded():
-    pytest.importorskip("ocm.stack")
     from ocm.stack import stack_axial_force
 
     t = build_lut(PAPER, LUTGrid(strain_min=-0.5, strain_max=0.5, n_strain=9, pressure_step_Pa=20e3, n_force=17,
