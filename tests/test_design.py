@@ -25,7 +25,7 @@ GOOD = PAPER.model_dump()
         ({"theta_d_rad": math.pi / 2}, ["theta_d_rad", "less than 1.57"]),
         ({"N": 0}, ["N", "0", "greater than or equal to 1"]),
         ({"l0_m": 0.2}, ["l0_m/N", "0.02", "h_max"]),
-        ({"k_b_N_per_m": float("nan")}, ["k_b_N_per_m", "nan", "greater than 0"]),
+        ({"k_b_N_per_m": float("nan")}, ["k_b_N_per_m", "nan", "finite number"]),
         ({"colour": "red"}, ["colour", "unknown key", "allowed keys"]),
         ({"strain_max": 3.0}, ["strain_max", "eps*"]),
         ({"N": "ten"}, ["N", "ten", "integer"]),

@@ -20,9 +20,9 @@ M = TypeVar("M", bound=pydantic.BaseModel)
 
 
 class Frozen(pydantic.BaseModel):
-    """Base for configuration models: immutable, unknown keys rejected."""
+    """Base for configuration models: immutable, unknown keys rejected, NaN and inf refused."""
 
-    model_config = pydantic.ConfigDict(frozen=True, extra="forbid")
+    model_config = pydantic.ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
 def format_validation_error(exc: pydantic.ValidationError, what: str) -> str:

@@ -41,13 +41,6 @@ class Design(Frozen):
     strain_min: float = pydantic.Field(default=-0.6, gt=-1, lt=0, description="operating strain limit, lower")
     strain_max: float = pydantic.Field(default=0.6, gt=0, description="operating strain limit, upper")
 
-    @pydantic.field_validator("L_m", "theta_d_rad", "l0_m", "k_b_N_per_m", "k_h_N", "mass_kg")
-    @classmethod
-    def _finite(cls, v: float) -> float:
-        if not math.isfinite(v):
-            raise ValueError("must be a finite number")
-        return v
-
     @pydantic.model_validator(mode="after")
     def _geometry(self) -> "Design":
         h0, h_max = self.l0_m / self.N, self.L_m * math.tan(self.theta_d_rad)

@@ -50,12 +50,6 @@ from ocm.errors import DesignError
 Vec3 = tuple[float, float, float]
 
 
-def _finite_vector(v):
-    if not all(math.isfinite(x) for x in v):
-        raise ValueError("every component must be a finite number")
-    return v
-
-
 class SegmentConfig(Frozen):
     """One segment: three columns of ``floors`` OCMs at radius ``d_m``, plus the backbone."""
 
@@ -67,13 +61,6 @@ class SegmentConfig(Frozen):
                                      description="rigid length per floor added to each column (m)")
     backbone: bool = pydantic.Field(default=True, description="passive backbone OCM on the axis")
     gamma1_rad: float = pydantic.Field(default=0.0, description="angle of column 1 from base +x (rad)")
-
-    @pydantic.field_validator("d_m", "plate_mass_kg", "spacer_m", "gamma1_rad")
-    @classmethod
-    def _finite(cls, v: float) -> float:
-        if not math.isfinite(v):
-            raise ValueError("must be a finite number")
-        return v
 
 
 class RobotConfig(Frozen):
@@ -90,18 +77,6 @@ class RobotConfig(Frozen):
     gravity_m_per_s2: Vec3 = pydantic.Field(default=(0.0, 0.0, -9.81), description="gravity in the world (m/s^2)")
     pressure_min_Pa: float = pydantic.Field(default=0.0, ge=-101_325.0, description="regulator minimum (Pa gauge)")
     pressure_max_Pa: float = pydantic.Field(default=40_000.0, le=1e6, description="regulator maximum (Pa gauge)")
-
-    @pydantic.field_validator("tool_offset_m", "base_position_m", "base_rpy_rad", "gravity_m_per_s2")
-    @classmethod
-    def _finite_vec(cls, v):
-        return _finite_vector(v)
-
-    @pydantic.field_validator("payload_kg", "tool_mass_kg", "pressure_min_Pa", "pressure_max_Pa")
-    @classmethod
-    def _finite(cls, v: float) -> float:
-        if not math.isfinite(v):
-            raise ValueError("must be a finite number")
-        return v
 
     @pydantic.model_validator(mode="after")
     def _range(self) -> "RobotConfig":
