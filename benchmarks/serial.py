@@ -81,7 +81,9 @@ def summarise(name: str, starts: list[float], ages: list[float], period: float |
 
 
 def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
-    """Full-length circle: direct twin (sensor delays 0/10/20 ms, 4 noise seeds) vs serial."""
+    """Full-length circle, same twin seed: over pseudo-terminals, then directly with the
+    fixed sensor delays just below and above the serial runs' mean sensor delay, and with
+    4 other noise seeds (the comparison rule of docs/hardware.md, section 7)."""
     import dataclasses
 
     from ocm.experiments import common
@@ -91,40 +93,46 @@ def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
 
     base = common.twin_setup("paper", seed)
     cfg = TwinConfig()
-    keys = ("rmse_open_loop_m", "rmse_closed_loop_m")
+    keys = {"open_loop": "rmse_open_loop_m", "closed_loop": "rmse_closed_loop_m"}
+    rigs: list = []
 
     def metrics(make_plant, folder):
-        setup = dataclasses.replace(base, make_plant=make_plant)
-        m = run_trajectory(setup, "circle", folder, cycles=cycles)
-        return {k: m[k] for k in keys}
+        m = run_trajectory(dataclasses.replace(base, make_plant=make_plant), "circle", folder, cycles=cycles)
+        return {name: m[key] for name, key in keys.items()}
 
     def emulated(load):
         model, cals, p_max = twin_device_model(seed, load=load)
         em = Emulator(model).start()
-        rig_cfg = emulated_rig_config(em, hall_calibrations=cals, p_max_Pa=p_max)
-        return EmulatedTwinRig(em, SerialRig(load_rig(rig_cfg)))
+        rigs.append(EmulatedTwinRig(em, SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=cals,
+                                                                                p_max_Pa=p_max)))))
+        return rigs[-1]
 
-    def noisy(load, k):
+    def noisy(load, k, delay):
         twin = DigitalTwin("paper", cfg, seed, load)
         twin.sensors.rng = np.random.default_rng(1000 + k)
-        return twin
+        return SensorDelay(twin, delay)
 
     with tempfile.TemporaryDirectory() as tmp:
-        by_delay = [metrics(lambda load, d=d: SensorDelay(DigitalTwin("paper", cfg, seed, load), d), Path(tmp) / f"d{d}")
-                    for d in (0.0, 0.01, 0.02)]
-        by_noise = [metrics(lambda load, k=k: noisy(load, k), Path(tmp) / f"n{k}") for k in range(4)]
         serial = metrics(emulated, Path(tmp) / "serial")
+        mu = {name: r.mean_delay_s() for name, r in zip(keys, rigs)}  # run order: open, closed loop
+        steps = {name: int(mu[name] // 0.01) for name in keys}  # delays in 10 ms steps (the twin's period)
+        needed = sorted({k + j for k in steps.values() for j in (0, 1)})
+        direct = {k: metrics(lambda load, k=k: SensorDelay(DigitalTwin("paper", cfg, seed, load), 0.01 * k),
+                             Path(tmp) / f"d{k}") for k in needed}
+        lowest = min(steps.values())
+        by_noise = [metrics(lambda load, j=j: noisy(load, j, 0.01 * lowest), Path(tmp) / f"n{j}") for j in range(4)]
     speed = 2 * np.pi * 0.040 / 10.0  # circle tool speed, m/s
-    print(f"circle experiment, {cycles} lap(s), twin seed {seed}: direct vs over pseudo-terminals")
-    for k in keys:
-        delays = [m[k] for m in by_delay]
-        sigma = float(np.std([m[k] for m in by_noise] + [delays[0]], ddof=1))
+    print(f"circle experiment, {cycles} lap(s) of 10 s, twin seed {seed}: over pseudo-terminals vs direct")
+    for name, key in keys.items():
+        k = steps[name]
+        pair = [direct[k][name], direct[k + 1][name]]
+        sigma = float(np.std([m[name] for m in by_noise] + [direct[lowest][name]], ddof=1))
         tol = 4 * sigma + speed * 1e-3
-        lo, hi = min(delays) - tol, max(delays) + tol
-        verdict = "inside" if lo <= serial[k] <= hi else "OUTSIDE"
-        print(f"  {k:20s} direct {delays[0] * 1e3:7.3f} mm (delay 10/20 ms: {delays[1] * 1e3:.3f} / "
-              f"{delays[2] * 1e3:.3f}; noise sigma {sigma * 1e3:.3f})   serial {serial[k] * 1e3:7.3f} mm   "
-              f"band {lo * 1e3:.3f}..{hi * 1e3:.3f} mm: {verdict}")
+        lo, hi = min(pair) - tol, max(pair) + tol
+        verdict = "inside" if lo <= serial[name] <= hi else "OUTSIDE"
+        print(f"  {key:20s} serial {serial[name] * 1e3:7.3f} mm (mean sensor delay {mu[name] * 1e3:.1f} ms); "
+              f"direct {pair[0] * 1e3:.3f} / {pair[1] * 1e3:.3f} mm at {k * 10} / {(k + 1) * 10} ms, "
+              f"noise sigma {sigma * 1e3:.3f} mm; band {lo * 1e3:.3f}..{hi * 1e3:.3f} mm: {verdict}")
 
 
 def main() -> None:

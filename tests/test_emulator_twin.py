@@ -4,12 +4,14 @@ twin's metrics within the noise.
 How we compare (docs/hardware.md, "Emulator comparison"): the same twin (same seed, so
 the same mismatch draw and the same sensor-noise sequence) runs the experiment's circle
 (reference, controllers and evaluation of :mod:`ocm.experiments`, shortened to a 3 s lap
-so a test stays under 10 s) directly and behind the emulator. The serial path adds
-sensor-sample age (the twin's 100 Hz samples are re-sampled by the emulated board at
-100 Hz: 0-20 ms old) and ~1 ms of command latency and jitter. The direct metric is
-computed with sensor delays of 0, 10 and 20 ms (``SensorDelay``); the serial metric
-must lie within [min, max] of those, widened by 4 standard deviations of the direct
-metric over sensor-noise seeds plus the tool speed times 1 ms (timing allowance).
+so a test stays under 10 s) directly and behind the emulator. The serial path acts on
+older sensor data: the twin's 100 Hz sample is re-sampled by the emulated board, read
+by the controller some time later, on ticks that wake slightly late; its mean delay
+``mu`` is measured in the run. The direct twin runs with fixed sensor delays
+(``SensorDelay``, in steps of the twin's 10 ms period) just below and just above ``mu``;
+the serial metric must lie within [min, max] of those two, widened by 4 standard
+deviations of the direct metric over sensor-noise seeds plus the tool speed times 1 ms
+(command timing).
 """
 
 from __future__ import annotations
@@ -36,7 +38,7 @@ from ocm.twin.plant import DigitalTwin, TwinConfig  # noqa: E402
 
 SEED = 0
 PERIOD_S = 3.0
-DELAYS_S = (0.0, 0.01, 0.02)  # the twin samples every 10 ms
+TWIN_PERIOD_S = 0.01  # the twin samples every 10 ms: delays are in these steps
 TIMING_ALLOWANCE_S = 0.001
 
 
@@ -63,28 +65,34 @@ class Circle:
         assert run.result.completed, run.result.message
         return common.position_rmse(run, self.ref, self.start)
 
-    def direct_band(self, which: str) -> tuple[float, float, dict]:
+    def direct_band(self, which: str, mean_delay_s: float) -> tuple[float, float, dict]:
         cfg = TwinConfig()
+        k = int(np.floor(mean_delay_s / TWIN_PERIOD_S))
+        delays = [TWIN_PERIOD_S * k, TWIN_PERIOD_S * (k + 1)]
         by_delay = [self.rmse(lambda load, d=d: SensorDelay(DigitalTwin("paper", cfg, SEED, load), d), which)
-                    for d in DELAYS_S]
+                    for d in delays]
 
         def noisy(load, k):
             twin = DigitalTwin("paper", cfg, SEED, load)
             twin.sensors.rng = np.random.default_rng(1000 + k)  # same twin, other noise
             return twin
 
-        by_noise = [self.rmse(lambda load, k=k: noisy(load, k), which) for k in range(4)]
+        by_noise = [self.rmse(lambda load, k=k: SensorDelay(noisy(load, k), delays[0]), which) for k in range(4)]
         sigma = float(np.std(by_noise + [by_delay[0]], ddof=1))
         tol = 4 * sigma + self.speed * TIMING_ALLOWANCE_S
-        return min(by_delay) - tol, max(by_delay) + tol, {"by_delay": by_delay, "by_noise": by_noise, "tol": tol}
+        return min(by_delay) - tol, max(by_delay) + tol, {"delays": delays, "by_delay": by_delay,
+                                                          "by_noise": by_noise, "tol": tol}
 
-    @staticmethod
-    def emulated(load):
+    def emulated(self, load):
         model, calibrations, p_max = twin_device_model(SEED, load=load)
         em = Emulator(model).start()
         cfg = emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max)
         cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0}  # a loaded CI machine
-        return EmulatedTwinRig(em, SerialRig(load_rig(cfg)))
+        self.last_rig = EmulatedTwinRig(em, SerialRig(load_rig(cfg)))
+        return self.last_rig
+
+    def serial_delay(self) -> float:
+        return self.last_rig.mean_delay_s()
 
 
 @pytest.fixture(scope="module")
@@ -94,10 +102,12 @@ def experiment():
 
 @pytest.mark.parametrize("which", ["closed_loop", "open_loop"])
 def test_circle_through_the_emulator_matches_the_direct_twin(experiment, which):
-    lo, hi, info = experiment.direct_band(which)
     serial = experiment.rmse(experiment.emulated, which)
-    print(f"{which}: serial {serial * 1e3:.3f} mm, direct band {lo * 1e3:.3f}..{hi * 1e3:.3f} mm "
-          f"(by delay {[round(v * 1e3, 3) for v in info['by_delay']]} mm, tol {info['tol'] * 1e3:.3f} mm)")
+    delay = experiment.serial_delay()
+    lo, hi, info = experiment.direct_band(which, delay)
+    print(f"{which}: serial {serial * 1e3:.3f} mm (mean sensor delay {delay * 1e3:.1f} ms), direct "
+          f"{[round(v * 1e3, 3) for v in info['by_delay']]} mm at {info['delays']} s, band "
+          f"{lo * 1e3:.3f}..{hi * 1e3:.3f} mm (tol {info['tol'] * 1e3:.3f} mm)")
     assert lo <= serial <= hi
 
 

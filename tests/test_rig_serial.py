@@ -43,9 +43,10 @@ def em():
 # --------------------------------------------------------------------------- closed loop
 
 
-def pi_tracking_rmse(plant, duration_s: float = 2.5, rate_Hz: float = 100.0) -> float:
+def pi_tracking_rmse(plant, duration_s: float = 2.5, rate_Hz: float = 100.0, timing: list | None = None) -> float:
     """A controller-like loop: read the Hall voltages, PI on the pressure they stand for,
-    command pressures at ``rate_Hz``; returns the tracking RMSE (Pa) after 0.5 s."""
+    command pressures at ``rate_Hz``; returns the tracking RMSE (Pa) after 0.5 s.
+    ``timing`` collects (sample age + lateness of the tick) per tick, s."""
     phases = np.array([0.0, 2.1, 4.2])
     ref = lambda t: 20e3 + 10e3 * np.sin(2 * np.pi * 0.5 * t + phases)  # noqa: E731
     kp, ki = 0.5, 10.0
@@ -53,9 +54,13 @@ def pi_tracking_rmse(plant, duration_s: float = 2.5, rate_Hz: float = 100.0) -> 
     errors = []
     t0 = plant.time()
     for k in range(int(duration_s * rate_Hz)):
-        plant.wait_until(t0 + k / rate_Hz)
+        tick = t0 + k / rate_Hz
+        plant.wait_until(tick)
         m = plant.read()
-        t = plant.time() - t0
+        now = plant.time()
+        if timing is not None:
+            timing.append(now - m.t + now - tick)
+        t = now - t0
         e = ref(t) - (m.hall_V - V0) / K
         integral += e / rate_Hz
         plant.send_pressures(ref(t) + kp * e + ki * integral)
@@ -65,21 +70,25 @@ def pi_tracking_rmse(plant, duration_s: float = 2.5, rate_Hz: float = 100.0) -> 
 
 
 def test_closed_loop_through_ptys_matches_the_direct_model_within_the_noise(em):
-    """Comparison rule (docs/hardware.md): the serial run's metric must lie inside the
-    range the direct run spans when its sensor samples are 0 and one period old (the
-    board samples asynchronously, so serial samples are in between), widened by 4
-    standard deviations of the direct metric over noise seeds."""
-    direct = {
-        delay: [pi_tracking_rmse(ModelPlant(FirstOrderModel(seed=s), sensor_delay_s=delay)) for s in range(5)]
-        for delay in (0.0, 0.01)
-    }
-    sigma = max(np.std(direct[0.0], ddof=1), np.std(direct[0.01], ddof=1))
-    lo, hi = min(direct[0.0]) - 4 * sigma, max(direct[0.01]) + 4 * sigma
+    """Comparison rule (docs/hardware.md): the serial run acts on sensor data of a mean
+    age ``mu`` (measured: sample age at read + tick lateness; the board samples
+    asynchronously, so ~5 ms, more on a loaded machine). The direct model runs with the
+    fixed sensor delays of its 10 ms sample grid just below and above ``mu``; the serial
+    metric must lie within [min, max] of those, widened by 4 standard deviations of the
+    direct metric over 5 noise seeds."""
+    timing: list[float] = []
     with SerialRig(rig_config(em)) as rig:
         assert isinstance(rig, Plant)
-        serial_rmse = pi_tracking_rmse(rig)
+        serial_rmse = pi_tracking_rmse(rig, timing=timing)
         stats = rig.stats()
-    assert lo <= serial_rmse <= hi, (serial_rmse, direct, sigma)
+    mu = float(np.mean(timing))
+    k = int(np.floor(mu / 0.01))
+    direct = {d: [pi_tracking_rmse(ModelPlant(FirstOrderModel(seed=s), sensor_delay_s=d)) for s in range(5)]
+              for d in (0.01 * k, 0.01 * (k + 1))}
+    sigma = max(np.std(v, ddof=1) for v in direct.values())
+    lo = min(min(v) for v in direct.values()) - 4 * sigma
+    hi = max(max(v) for v in direct.values()) + 4 * sigma
+    assert lo <= serial_rmse <= hi, (serial_rmse, mu, direct, sigma)
     assert stats["fault"] is None and stats["board"]["lost_samples"] == 0
     assert stats["board"]["acks"] >= 240 and stats["board"]["rejected"].keys() <= {"framing"}
 

@@ -189,6 +189,8 @@ class TwinDeviceModel:
         self.n_imu = 0 if m.quat_wxyz is None else int(np.reshape(m.quat_wxyz, (-1, 4)).shape[0])
         self._setpoint = np.zeros(self.n_pressure)
         self._target = float(twin.time())
+        #: age of the twin's sample each time the board read it (twin time - sample time), s
+        self.sample_age_s: deque[float] = deque(maxlen=100_000)
 
     def apply_command_V(self, v: np.ndarray) -> None:
         self._setpoint = np.clip(np.asarray(v, float), 0.0, self.v_max) / self.v_max * self.p_max_Pa
@@ -201,6 +203,7 @@ class TwinDeviceModel:
             self._m = self.twin.read()
 
     def hall_V(self) -> np.ndarray:
+        self.sample_age_s.append(float(self.twin.time() - self._m.t))
         return np.clip(np.nan_to_num(np.asarray(self._m.hall_V, float), nan=0.0), 0.0, 5.0)
 
     def monitor_V(self) -> np.ndarray:
@@ -825,12 +828,28 @@ class TruthOnRigClock:
 
 class EmulatedTwinRig:
     """A SerialRig to an in-process emulated twin, with that twin's ``truth`` (see
-    :class:`TruthOnRigClock`). ``close`` closes the rig and stops the emulator."""
+    :class:`TruthOnRigClock`). ``close`` closes the rig and stops the emulator.
+
+    Records the timing the controller saw: ``sample_age_s`` (rig time at each ``read``
+    minus the sample's receive time) and ``lateness_s`` (how late each ``wait_until``
+    returned); with the twin's own sample age at each board sample
+    (``TwinDeviceModel.sample_age_s``) that is the sensor delay of the serial path,
+    which :meth:`mean_delay_s` sums up for the comparison with the direct twin.
+    """
 
     def __init__(self, em: Emulator, rig) -> None:
         self.em, self.rig = em, rig
         self.n_channels, self.limits = rig.n_channels, rig.limits
         self.truth = TruthOnRigClock(em, rig)
+        self.sample_age_s: deque[float] = deque(maxlen=100_000)
+        self.lateness_s: deque[float] = deque(maxlen=100_000)
+
+    def mean_delay_s(self) -> float:
+        """Mean age of the twin state the controller acted on: the twin sample's age when
+        the board sampled it + the board sample's age at ``read`` + the tick's lateness."""
+        twin_age = self.em.model.sample_age_s
+        parts = [twin_age, self.sample_age_s, self.lateness_s]
+        return float(sum(np.mean(p) for p in parts if len(p)))
 
     def time(self) -> float:
         t = self.rig.time()
@@ -842,10 +861,13 @@ class EmulatedTwinRig:
         return self.rig.send_pressures(p_Pa)
 
     def read(self) -> Measurement:
-        return self.rig.read()
+        m = self.rig.read()
+        self.sample_age_s.append(self.rig.time() - m.t)
+        return m
 
     def wait_until(self, t: float) -> None:
         self.rig.wait_until(t)
+        self.lateness_s.append(max(0.0, self.rig.time() - t))
 
     def vent(self) -> None:
         self.rig.vent()
