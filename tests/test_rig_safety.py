@@ -133,18 +133,30 @@ def test_missing_acks_trip_after_three(em):
         assert_vented(em)
 
 
-def test_a_slow_reader_does_not_fake_missing_acks(em):
-    """ACK deadlines are judged on the board's clock: a host reader held up for 150 ms
-    (here: the GIL held by a busy loop) sees late ACKs, but no fault."""
-    with SerialRig(rig_config(em)) as rig:
-        pressurise(rig, duration=0.1)
-        for _ in range(3):
-            rig.send_pressures(np.full(3, 20e3))
-            t_end = time.monotonic() + 0.05
-            while time.monotonic() < t_end:
-                sum(range(20000))  # keep the interpreter busy
-        pressurise(rig, duration=0.2)
-        assert rig.fault is None and rig.board.acks_missed == 0
+def test_ack_deadlines_are_judged_on_the_board_clock():
+    """A reader thread held up for 250 ms receives the samples and the ACK together, in
+    stream order: no miss. Samples sent (board clock) after a SET's deadline without its
+    ACK before them are misses; three in a row trip."""
+    from ocm.hardware.board import BoardDriver, _Pending
+    from ocm.hardware.protocol import Ack, SensorSample
+
+    latch = SafetyLatch()
+    d = BoardDriver("/dev/emulated", 115200, 3, 3, latch)
+    d.connected = True
+    sample = lambda k: SensorSample(0.01 * k, k, (2.5,) * 3, (1.0,) * 3)  # noqa: E731
+    for k in range(5):  # host time = board time + 1 s (+ 0.5 ms transport)
+        d._handle(sample(k), 1.0005 + 0.01 * k)
+    d._pending.append(_Pending(1, 1.045))  # SET sent at host 1.045 s, due by 1.095 s
+    for k in range(5, 10):  # sent up to board 0.09 s = host 1.09 s, all read late at 1.3 s
+        d._handle(sample(k), 1.3)
+    d._handle(Ack(1), 1.3)
+    assert d.acks == 1 and d.acks_missed == 0 and not latch.tripped
+    for seq, t in ((2, 1.11), (3, 1.12), (4, 1.13)):  # three SETs the board never acknowledges
+        d._pending.append(_Pending(seq, t))
+    for k in range(10, 20):
+        d._handle(sample(k), 1.0005 + 0.01 * k)
+    assert latch.tripped and "3 consecutive SETs without ACK within 50 ms" in latch.message
+    assert d.acks_missed == 3
 
 
 def test_board_watchdog_vents_a_silent_host(em):
