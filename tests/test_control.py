@@ -16,10 +16,10 @@ from ocm.control.inverse import Box, InverseTable
 from ocm.control.loop import SafetyParams, run
 from ocm.control.model import RobotModel
 from ocm.control.openloop import OpenLoopController
-from ocm.control.pd import CommandLimiter, Gains, PDController
+from ocm.control.pd import Gains, PDController
 from ocm.control.reference import configuration_reference, position_reference
 from ocm.errors import DataError, RangeError
-from ocm.plant import Measurement, PressureLimits
+from ocm.plant import Limiter, Measurement, PressureLimits
 from ocm.robot import kinematics as kin
 from ocm.twin.plant import DigitalTwin, TwinConfig
 from ocm.twin.sensors import SensorFaults
@@ -99,11 +99,19 @@ def test_inverse_table_matches_the_exact_inverse(model, table, hold_ref):
 
 
 def test_command_limiter_clamps_rate_and_nan():
-    lim = CommandLimiter(PressureLimits(max_Pa=10e3, rate_Pa_per_s=1e5), 0.01)
-    p, clipped = lim((5e3, -1.0, float("nan")))
+    lim = Limiter(PressureLimits(max_Pa=10e3, rate_Pa_per_s=1e5), 3)
+    p, clipped = lim.step((5e3, -1.0, float("nan")), 0.01)
     assert p == (1e3, 0.0, 0.0) and clipped
-    p, _ = lim((5e3, 100.0, 200.0))
+    p, _ = lim.step((5e3, 100.0, 200.0), 0.01)
     assert p == (2e3, 100.0, 200.0)
+    assert lim.clipped == 2  # both commands were changed
+
+
+def test_plant_side_limiter_rate_limits_the_first_command_too():
+    lim = Limiter(PressureLimits(max_Pa=10e3, rate_Pa_per_s=1e5), 3, t0=0.0)
+    np.testing.assert_allclose(lim((9e3, 9e3, 9e3), 0.02), [2e3, 2e3, 2e3])
+    held = Limiter(PressureLimits(max_Pa=10e3), 3)  # no start time: the first call is held
+    np.testing.assert_allclose(held((9e3, 0.0, 5e3), 5.0), [0.0, 0.0, 0.0])
 
 
 # ----------------------------------------------------------------------------- force estimation

@@ -8,7 +8,7 @@ the twin advances its simulation in ``wait_until``; a rig sleeps.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -55,33 +55,52 @@ class PressureLimits:
             raise DesignError(f"pressure limits: rate_Pa_per_s must be > 0, got {self.rate_Pa_per_s}")
 
 
-@dataclass
 class Limiter:
-    """Clamps commands to the limits and the rate limit; NaN commands become a hold of the
-    last safe command. Stateful (remembers the last command and its time)."""
+    """Clamps pressure commands to the limits and to the rate limit; NaN components hold the
+    last command. One implementation for both lines of defence: controllers call
+    :meth:`step` with their fixed period, plant backends call the limiter with their clock.
+    Pure Python over a few channels, fast enough for a 50 us control step.
 
-    limits: PressureLimits
-    n: int
-    last: np.ndarray = field(default=None)
-    last_t: float | None = None
-    clipped: int = 0
+    ``start``: the command to start from (default every channel at ``min_Pa``); ``t0``: the
+    plant time it holds from (None: the first call's time, so the first call is held at
+    ``start``: the very first command is rate limited too).
+    """
 
-    def __post_init__(self):
-        if self.last is None:
-            self.last = np.full(self.n, self.limits.min_Pa)
+    def __init__(self, limits: PressureLimits, n: int, start=None, t0: float | None = None):
+        self.limits, self.n = limits, n
+        self.clipped = 0  # number of commands changed by the limits
+        self.reset(start, t0)
+
+    def reset(self, start=None, t: float | None = None) -> None:
+        """Restart from ``start`` (clamped to the limits) at plant time ``t``."""
+        lo, hi = self.limits.min_Pa, self.limits.max_Pa
+        self.last = [lo] * self.n if start is None else [min(max(float(p), lo), hi) for p in start]
+        self.last_t = t
+
+    def step(self, p, dt_s: float) -> tuple[tuple, bool]:
+        """Limit one command ``p`` (n values, Pa) issued ``dt_s`` after the previous one.
+        Returns (limited command, whether anything was changed)."""
+        if len(p) != self.n:
+            raise SafetyError(f"pressure command has {len(p)} channels, the plant has {self.n}")
+        lo0, hi0 = self.limits.min_Pa, self.limits.max_Pa
+        rate_step = self.limits.rate_Pa_per_s * max(dt_s, 0.0)
+        out, clipped = [], False
+        for x, prev in zip(p, self.last):
+            y = x if x == x else prev
+            lo, hi = max(lo0, prev - rate_step), min(hi0, prev + rate_step)
+            y = lo if y < lo else (hi if y > hi else y)
+            clipped |= y != x
+            out.append(y)
+        self.last = out
+        self.clipped += clipped
+        return tuple(out), clipped
 
     def __call__(self, p_Pa, t: float) -> np.ndarray:
-        p = np.asarray(p_Pa, dtype=float).reshape(-1)
-        if p.shape != (self.n,):
-            raise SafetyError(f"pressure command has {p.size} channels, the plant has {self.n}")
-        p = np.where(np.isfinite(p), p, self.last)
-        out = np.clip(p, self.limits.min_Pa, self.limits.max_Pa)
-        if self.last_t is not None:
-            step = self.limits.rate_Pa_per_s * max(t - self.last_t, 0.0)
-            out = np.clip(out, self.last - step, self.last + step)
-        self.clipped += int(np.any(out != p))
-        self.last, self.last_t = out, t
-        return out
+        """Plant side: the command ``p_Pa`` arriving at plant time ``t``; the applied pressures."""
+        dt = 0.0 if self.last_t is None else t - self.last_t
+        self.last_t = t
+        out, _ = self.step(np.asarray(p_Pa, dtype=float).reshape(-1).tolist(), dt)
+        return np.array(out)
 
 
 @runtime_checkable

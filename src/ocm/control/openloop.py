@@ -8,7 +8,8 @@ estimated (when an estimator is given) so that open and closed loop are logged a
 
 from __future__ import annotations
 
-from ocm.control.pd import Command, CommandLimiter
+from ocm.control.pd import Command
+from ocm.plant import Limiter
 
 
 class OpenLoopController:
@@ -22,9 +23,9 @@ class OpenLoopController:
         self.reset()
 
     def reset(self, start_pressures=None) -> None:
-        self.limiter = CommandLimiter(self.limits, self.dt, start_pressures)
+        self.limiter = Limiter(self.limits, 3, start_pressures)
 
     def step(self, k: int, m, ref) -> Command:
         est = None if self.estimator is None else self.estimator.update(m)
-        p, clipped = self.limiter(ref.rows["pressures"][k])
+        p, clipped = self.limiter.step(ref.rows["pressures"][k], self.dt)
         return Command(p, est, clipped)

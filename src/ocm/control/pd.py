@@ -10,7 +10,7 @@ At every tick, with the estimate ``su_hat`` (:mod:`ocm.control.estimator`) and t
     c   = clip(c, -max_correction, +max_correction)       saturation
     su* = su_ff + c                                       feed-forward lead_s ahead
     P   = InverseTable(su*, w)                            eq. 36, tool force w along gravity
-    P   = clamp to the plant's limits and rate limit      :class:`CommandLimiter`
+    P   = clamp to the plant's limits and rate limit      :class:`ocm.plant.Limiter`
 
 Two degrees of freedom: the feed-forward moves the robot, and the feedback acts on its deviation
 from the response the nominal plant would give, ``su_m``, a first-order lag of
@@ -22,7 +22,7 @@ error that model mismatch leaves, which the paper's 10 s windows let its PD aver
 windup by conditional integration: while the correction or the pressures saturate, ``I`` only
 moves back toward zero, and it is bounded by ``integral_limit``. Derivative on the measurement
 (no kick on reference steps) through a first-order filter of ``derivative_tau_s``. The
-controller itself never produces a pressure outside the limits (:class:`CommandLimiter`); the
+controller itself never produces a pressure outside the limits (:class:`ocm.plant.Limiter`); the
 plant clamps again.
 """
 
@@ -32,6 +32,7 @@ import math
 from dataclasses import dataclass
 
 from ocm.errors import DesignError
+from ocm.plant import Limiter
 
 
 @dataclass(frozen=True)
@@ -58,28 +59,6 @@ class Gains:
         for name in ("derivative_tau_s", "response_tau_s"):
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise DesignError(f"gains: {name} = {getattr(self, name)!r} must be finite and >= 0")
-
-
-class CommandLimiter:
-    """Pressure commands inside ``limits`` (:class:`ocm.plant.PressureLimits`) and its rate limit.
-    Scalar pure Python; NaN components hold the last command."""
-
-    def __init__(self, limits, dt_s: float, start=None):
-        self.lo, self.hi = float(limits.min_Pa), float(limits.max_Pa)
-        self.step = float(limits.rate_Pa_per_s) * float(dt_s)
-        self.last = [self.lo] * 3 if start is None else [min(max(float(p), self.lo), self.hi) for p in start]
-
-    def __call__(self, p) -> tuple[tuple, bool]:
-        """(limited command, whether anything was clipped)."""
-        out, clipped = [], False
-        for x, prev in zip(p, self.last):
-            y = x if x == x else prev
-            lo, hi = max(self.lo, prev - self.step), min(self.hi, prev + self.step)
-            y = lo if y < lo else (hi if y > hi else y)
-            clipped |= y != x
-            out.append(y)
-        self.last = out
-        return tuple(out), clipped
 
 
 @dataclass(frozen=True)
@@ -117,7 +96,7 @@ class PDController:
         self.deriv = [0.0, 0.0, 0.0]
         self.prev = None
         self.expected = None
-        self.limiter = CommandLimiter(self.limits, self.dt, start_pressures)
+        self.limiter = Limiter(self.limits, 3, start_pressures)
         if self.force_estimator is not None:
             self.force_estimator.reset()
 
@@ -148,7 +127,7 @@ class PDController:
         self.prev, self.expected = su_hat, expected
         w = rows["tool_force_N"][k] if self.force_estimator is None else self.force_estimator.update(m, est)
         p, sat_table = self.inverse(su_ff[0] + corr[0], su_ff[1] + corr[1], su_ff[2] + corr[2], w)
-        p, clipped = self.limiter(p)
+        p, clipped = self.limiter.step(p, self.dt)
         saturated = sat_table or clipped
         for a in range(3):
             if not ((saturated or clip[a]) and abs(trial[a]) > abs(self.integral[a])):

@@ -249,8 +249,7 @@ class ModelPlant:
         self._period = 1.0 / sample_rate_Hz
         self._delay = sensor_delay_s
         self._t = 0.0
-        self._limiter = Limiter(self.limits, self.n_channels)
-        self._limiter.last_t = 0.0
+        self._limiter = Limiter(self.limits, self.n_channels, t0=0.0)
         self._k = 0  # samples taken
         self._samples: deque[Measurement] = deque()
         self._sample()
@@ -295,7 +294,7 @@ class ModelPlant:
 
     def vent(self) -> None:
         self.model.apply_command_V(np.zeros(self.n_channels))
-        self._limiter.last = np.zeros(self.n_channels)
+        self._limiter.reset([0.0] * self.n_channels, self._t)
 
     def close(self) -> None:
         self.vent()

@@ -392,8 +392,7 @@ class SerialRig:
             imu.open()
             imu.wait_first(c.startup_timeout_s)
         # The plant starts vented: the first command ramps up from zero.
-        self._limiter.last = np.zeros(self.n_channels)
-        self._limiter.last_t = self.time()
+        self._limiter.reset([0.0] * self.n_channels, self.time())
         checks = [self.board.check] + [imu.check for imu in self.imus]
         self._supervisor = Supervisor(
             self._latch, checks, [self.board.keepalive], period_s=self.config.safety.supervisor_period_s
@@ -457,7 +456,7 @@ class SerialRig:
         """The latch's action, in the detecting thread: VENT, log, tell ``on_fault``."""
         try:
             delivered = self.board.vent() if self.board.connected else False
-            self._limiter.last = np.zeros(self.n_channels)
+            self._limiter.reset([0.0] * self.n_channels, self._limiter.last_t)
             note = (
                 "VENT sent to the board"
                 if delivered
@@ -528,8 +527,7 @@ class SerialRig:
     def vent(self) -> None:
         """Command 0 Pa on every channel now (VENT); SafetyError if it cannot be sent."""
         delivered = self.board.vent()
-        self._limiter.last = np.zeros(self.n_channels)
-        self._limiter.last_t = self.time()
+        self._limiter.reset([0.0] * self.n_channels, self.time())
         self._last_cmd = np.zeros(self.n_channels)
         if not delivered:
             self._latch.trip(f"board {self.board.port}: VENT could not be sent ({self.board.port_error})")

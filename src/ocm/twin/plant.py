@@ -220,7 +220,7 @@ class DigitalTwin:
         self.p = [0.0, 0.0, 0.0]
         self.setpoint = [0.0, 0.0, 0.0]
         self._pending.clear()
-        self._limiter = Limiter(self.limits, 3)
+        self._limiter = Limiter(self.limits, 3, t0=self.t)
         w = self._tool_load(0.0)
         self._x_eq = self._mean_equilibrium(self.p, w)
         self.z = [0.0, 0.0, 0.0]
@@ -264,7 +264,7 @@ class DigitalTwin:
             self._substep()
 
     def vent(self) -> None:
-        self._limiter.last = np.zeros(3)
+        self._limiter.reset([0.0, 0.0, 0.0], self.t)
         self._pending.clear()
         self.setpoint = [0.0, 0.0, 0.0]
         self._pending.append((self.t, [0.0, 0.0, 0.0]))
