@@ -1,5 +1,6 @@
 """The `ocm` command line. Each command group lives in its own module here and only
-wires library functions together; no physics in this package."""
+wires library functions together; no physics in this package. Modules are imported only
+when their command runs, so `ocm <command>` starts without loading the others."""
 
 from __future__ import annotations
 
@@ -10,26 +11,38 @@ import click
 from ocm import __version__
 from ocm.errors import OcmError
 
-# Command groups, one module each (ocm/cli/<name>.py exposing `command`).
-_GROUPS = ["actuator", "lut", "fit", "robot", "experiment", "report", "hardware", "stack", "demo"]
+# command name -> (module under ocm.cli, attribute holding the click command)
+COMMANDS = {
+    "actuator": ("actuator", "command"),
+    "lut": ("lut", "command"),
+    "fit": ("fit", "command"),
+    "robot": ("robot", "command"),
+    "stack": ("stack", "command"),
+    "experiment": ("experiment", "command"),
+    "report": ("report", "command"),
+    "emulate": ("hardware", "emulate"),
+    "run": ("hardware", "run"),
+    "demo": ("demo", "command"),
+}
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class LazyGroup(click.Group):
+    """A click group whose subcommands are imported on first use."""
+
+    def list_commands(self, ctx):
+        return list(COMMANDS)
+
+    def get_command(self, ctx, name):
+        if name not in COMMANDS:
+            return None
+        module, attr = COMMANDS[name]
+        return getattr(importlib.import_module(f"ocm.cli.{module}"), attr)
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="ocm")
 def cli() -> None:
     """Origami cylinder modules: model, lookup tables, manipulator, control, rig I/O."""
-
-
-for _name in _GROUPS:
-    try:
-        _mod = importlib.import_module(f"ocm.cli.{_name}")
-    except ModuleNotFoundError as exc:  # a group not built yet
-        if exc.name != f"ocm.cli.{_name}":
-            raise
-        continue
-    for _cmd in getattr(_mod, "COMMANDS", [getattr(_mod, "command", None)]):
-        if _cmd is not None:
-            cli.add_command(_cmd)
 
 
 def main() -> None:

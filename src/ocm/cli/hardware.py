@@ -233,5 +233,3 @@ def _check_experiment(name: str, given: str) -> None:
         known = ", ".join([*BUILTIN_EXPERIMENTS, *(e.replace("_", "-") for e in EXPERIMENTS)])
         raise DesignError(f"experiment {given!r}: unknown; choose one of {known}")
 
-
-COMMANDS = [emulate, run]
