@@ -284,7 +284,7 @@ class Actuator:
         psi = phi / d.N
         c, dc, d2c = _sinc_half(psi / 2)  # h = (s/N) c(psi/2): chord of the arc
         h = s / d.N * c
-        r, rho, _ = self.inner_radii(s / d.N, P)
+        r, rho, _, V0, *_ = self._solve(s / d.N, P)  # the unbent state at the same s
         X, D, D2 = self.geometry.directions(h, r, rho, psi, beta)
         sel = [0, 3]
         E = evaluate(
@@ -296,8 +296,6 @@ class Actuator:
         Ph, Pp, H = E.grad[..., 0], E.grad[..., 1], E.hess
         dPi = Pp + Ph * h1
         d2Pi = H[..., 1, 1] + 2 * H[..., 0, 1] * h1 + H[..., 0, 0] * h1**2 + Ph * h2
-        X0 = self.geometry.nodes(s / d.N, r, rho, 0.0, beta)
-        V0 = evaluate(X0, self.geometry.mesh, self.reference, d.k_b_N_per_m, d.k_h_N, P, order=0).volume
         dl, radius, _ = self.bend_geometry(h, psi)
         return BendState(
             phi=phi,

@@ -154,7 +154,8 @@ def axial_batch(h, r, rho, P, w, u, kind, R, bars, hinges, tets, wb, wh, wt, lb0
                 relax, tol_rel, L, max_iter):
     """Axial states of a batch (1-D arrays h, r, rho, P): optionally relax (r, rho) by damped
     Newton with Armijo backtracking (starting from the previous state of the batch when it
-    is close in h and P, else from the given radii), then evaluate. Returns (r, rho, total, V, grad (B, 3),
+    is close in h and P, extrapolated along h from the two before it at the same P; else
+    from the given radii), then evaluate. Returns (r, rho, total, V, grad (B, 3),
     hess (B, 3, 3), dV (B, 3), iterations (B,), residual (B,), tol (B,))."""
     n = h.shape[0]
     npt = w.shape[0]
@@ -178,6 +179,11 @@ def axial_batch(h, r, rho, P, w, u, kind, R, bars, hinges, tets, wb, wh, wt, lb0
         rb, pb = r_out[b], rho_out[b]
         if relax and b > 0 and abs(h[b] - h[b - 1]) < 0.05 * L and abs(P[b] - P[b - 1]) < 1e4:
             rb, pb = r_out[b - 1], rho_out[b - 1]  # warm start from the neighbouring state
+            if b > 1 and P[b - 2] == P[b - 1] == P[b] and h[b - 1] != h[b - 2]:
+                f = (h[b] - h[b - 1]) / (h[b - 1] - h[b - 2])  # secant predictor along h
+                if 0.0 < f <= 2.0:
+                    rb += f * (r_out[b - 1] - r_out[b - 2])
+                    pb += f * (rho_out[b - 1] - rho_out[b - 2])
         _axial_state(h[b], rb, pb, w, u, kind, R, X, D)
         E, _, _, V = point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P[b], 2, False, work)
         it = 0
