@@ -1036,7 +1036,7 @@ class ActuatorLUT:
                     self._pressure_error(np.array(F), np.array(E))
                 inside = False
                 v = 0.0 if v < 0.0 else 1.0
-            return Query(self._pinv.s2(ue, v * self._nv1), inside)
+            return Query(min(max(self._pinv.s2(ue, v * self._nv1), p0), p1), inside)  # cubic round-off at the edges
         F, E = np.broadcast_arrays(np.asarray(force, float), np.asarray(strain, float))
         self._finite("force, strain", F, E)
         shape = F.shape
@@ -1080,6 +1080,7 @@ class ActuatorLUT:
             i *= self._cv
             i += j
             out[sl] = _horner(self._pinv.coefT.take(i, axis=1), [t, w])
+        np.clip(out, p0, p1, out=out)  # cubic round-off at the table's edges
         inside = inside.reshape(shape)
         if not clamp and not inside.all():
             self._pressure_error(F, E)
