@@ -21,7 +21,7 @@ pressures). The fit follows the paper's evaluation (eqs. 37-39):
 
 The forward model is :class:`ocm.actuator.Actuator` (relaxed inner nodes by default);
 its Jacobian is taken by forward differences (one model evaluation per parameter).
-CSV formats: docs/data_formats.md.
+CSV formats: the README, "Measured data: CSV formats".
 """
 
 from __future__ import annotations
@@ -173,12 +173,12 @@ def _read(path, required, ordinate: dict[str, str], optional=None) -> dict[str, 
 
 
 def read_axial(path) -> dict[str, np.ndarray]:
-    """Read an axial CSV (docs/data_formats.md) into arrays; DataError on bad files."""
+    """Read an axial CSV (the README, "Measured data: CSV formats") into arrays; DataError on bad files."""
     return _read(path, AXIAL_COLUMNS, AXIAL_FORCE)
 
 
 def read_bending(path) -> dict[str, np.ndarray]:
-    """Read a bending CSV (docs/data_formats.md) into arrays; DataError on bad files."""
+    """Read a bending CSV (the README, "Measured data: CSV formats") into arrays; DataError on bad files."""
     return _read(path, BENDING_COLUMNS, BENDING_MOMENT, {"pressure_Pa": "gauge pressure (default 0)"})
 
 
@@ -384,7 +384,7 @@ def fit_axial(
 ) -> FitResult:
     """Fit k_b, k_h (and optionally a pressure-area scale) to axial force data.
 
-    ``data``: a CSV path (docs/data_formats.md) or a mapping with ``strain``,
+    ``data``: a CSV path (the README, "Measured data: CSV formats") or a mapping with ``strain``,
     ``pressure_Pa`` and either ``force_N`` (+ optional boolean ``loading``) or
     ``force_loading_N`` and ``force_unloading_N``. Rows are grouped into curves by
     pressure (values closer than ``pressure_tol_Pa``, default max(200 Pa, 2 % of the
@@ -531,12 +531,12 @@ def fit_bending(
 
 
 def fit_axial_file(path, design: Design, **kwargs) -> FitResult:
-    """:func:`fit_axial` on a CSV file (docs/data_formats.md)."""
+    """:func:`fit_axial` on a CSV file (the README, "Measured data: CSV formats")."""
     return fit_axial(read_axial(path), design, **kwargs)
 
 
 def fit_bending_file(path, design: Design, **kwargs) -> FitResult:
-    """:func:`fit_bending` on a CSV file (docs/data_formats.md)."""
+    """:func:`fit_bending` on a CSV file (the README, "Measured data: CSV formats")."""
     return fit_bending(read_bending(path), design, **kwargs)
 
 

@@ -1,6 +1,6 @@
 """`ocm fit axial|bending|hall DATA.csv --out FILE`: calibration from measured data.
 
-CSV formats: docs/data_formats.md (columns carry SI unit suffixes; a ``direction``
+CSV formats: the README, "Measured data: CSV formats" (columns carry SI unit suffixes; a ``direction``
 column tags loading/unloading rows).
 """
 

@@ -66,7 +66,7 @@ def command() -> None:
 @click.option("--inner", type=click.Choice(["relaxed", "prescribed"]), default="relaxed", show_default=True,
               help="Inner nodes minimise the energy, or follow the kinematic path (F affine in P).")
 @click.option("--grid", "grid_file", type=click.Path(exists=True, dir_okay=False), default=None,
-              help="TOML file with a [lut] table of LUTGrid keys (see docs/lut.md).")
+              help="TOML file with a [lut] table of LUTGrid keys (see docs/model.md section 6).")
 @click.option("--strain-min", type=STRAIN, default=None, help="Lowest strain (default -0.99).")
 @click.option("--strain-max", type=STRAIN, default=None, help="Highest strain (default eps*).")
 @click.option("--n-strain", type=int, default=None, help="Strain nodes of the forward table (default 129).")

@@ -34,9 +34,9 @@ from ocm.twin.mechanics import LoadSchedule
 #: Control rate of every experiment (Hz), the paper's sensor rate.
 RATE_HZ = 100.0
 #: Default feed-forward lead (s): the nominal lag of regulators (tau 0.08 s), mechanics
-#: (2 zeta / omega_n = 0.07 s), latency and sampling; see docs/control.md.
+#: (2 zeta / omega_n = 0.07 s), latency and sampling; see docs/model.md section 8.
 LEAD_S = 0.2
-#: Default closed-loop gains (docs/control.md, "Settings").
+#: Default closed-loop gains (docs/model.md section 8, "Settings").
 GAINS = Gains()
 
 

@@ -101,7 +101,7 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
              f"Plant: **{src}**. Positions evaluated on: "
              f"{next((v.get('position_source') for v in m.values() if v.get('position_source')), 'n/a')}. "
              "The paper's figures come from its prototype; ours from the digital twin with its default model "
-             "mismatch and sensor noise (docs/control.md). Lengths in mm, angles in rad.", ""]
+             "mismatch and sensor noise (docs/model.md section 8). Lengths in mm, angles in rad.", ""]
     if results and "runtime_s" in results:
         lines += [f"Total runtime of the experiments: {results['runtime_s']:.1f} s.", ""]
     lines += ["## Table 2, side by side", ""] + table2(m) + [""]

@@ -4,7 +4,7 @@ plane, 10 s per cycle, open loop (inverse model only) against closed loop (PD on
 The paper's plane is "z = -100 mm" in its prototype's frame, whose origin it does not give;
 its reduced range of motion spans z = 70..140 mm. Our model's tool point hangs 216..282 mm
 below the base, so the plane sits at the same relative depth of the stroke, z = -245 mm in the
-world (base) frame (docs/control.md). Shapes are centred on the axis: a circle of radius
+world (base) frame (docs/model.md section 8). Shapes are centred on the axis: a circle of radius
 40 mm and an equilateral triangle of circumradius 45 mm, one corner on +y, both traversed at
 constant speed. The robot first moves from rest to the start point (2 s) and holds (1 s);
 the RMSE is over the cycles only.

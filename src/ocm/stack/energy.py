@@ -39,7 +39,7 @@ from ocm.errors import RangeError
 from ocm.stack.mesh import StackMesh
 
 TWO_PI = 2.0 * np.pi
-#: default linear band of the fold law: [15 deg, 345 deg] (see docs/stack.md)
+#: default linear band of the fold law: [15 deg, 345 deg] (see docs/model.md section 9)
 FOLD_LIMIT = np.radians(15.0)
 
 _E3 = np.eye(3)

@@ -1,5 +1,5 @@
 """Pictures of the full stack model: the deformed truss with bars coloured by strain, and
-the comparison figures of docs/stack.md. Data are SI; axes label mm, kPa."""
+the comparison figures of docs/model.md section 9. Data are SI; axes label mm, kPa."""
 
 from __future__ import annotations
 
@@ -63,7 +63,7 @@ def layer_profiles(profiles, path, title: str) -> None:
 
 
 def comparison(design, out_dir, pressures=(0.0, 10e3, 20e3, 30e3)) -> dict:
-    """The per-layer and the full model side by side (docs/stack.md): writes
+    """The per-layer and the full model side by side (docs/model.md section 9): writes
     ``stack_force_length.png``, ``stack_layer_heights.png``, ``stack_bending.png`` and
     ``stack_show.png`` into ``out_dir`` and returns the numbers quoted there (SI)."""
     from pathlib import Path
