@@ -70,21 +70,23 @@ def pi_tracking_rmse(plant, duration_s: float = 2.5, rate_Hz: float = 100.0, tim
 
 
 def test_closed_loop_through_ptys_matches_the_direct_model_within_the_noise(em):
-    """Comparison rule (docs/hardware.md): the serial run acts on sensor data of a mean
-    age ``mu`` (measured: sample age at read + tick lateness; the board samples
-    asynchronously, so ~5 ms, more on a loaded machine). The direct model runs with the
-    fixed sensor delays of its 10 ms sample grid just below and above ``mu``; the serial
-    metric must lie within [min, max] of those, widened by 4 standard deviations of the
-    direct metric over 5 noise seeds."""
+    """Comparison rule (docs/hardware.md): the serial run acts on sensor data whose age
+    (measured per tick: sample age at read + tick lateness; the board samples
+    asynchronously, so ~5 ms, more and more spread on a loaded machine) varies. The
+    direct model runs with the fixed sensor delays of its 10 ms sample grid at the
+    bottom (10th percentile, rounded down) and top (90th percentile, rounded up) of the
+    measured ages; the serial metric must lie within [min, max] of those, widened by 4
+    standard deviations of the direct metric over 5 noise seeds."""
     timing: list[float] = []
     with SerialRig(rig_config(em)) as rig:
         assert isinstance(rig, Plant)
         serial_rmse = pi_tracking_rmse(rig, timing=timing)
         stats = rig.stats()
     mu = float(np.mean(timing))
-    k = int(np.floor(mu / 0.01))
+    k_lo = int(np.floor(np.percentile(timing, 10) / 0.01))
+    k_hi = max(int(np.ceil(np.percentile(timing, 90) / 0.01)), k_lo + 1)
     direct = {d: [pi_tracking_rmse(ModelPlant(FirstOrderModel(seed=s), sensor_delay_s=d)) for s in range(5)]
-              for d in (0.01 * k, 0.01 * (k + 1))}
+              for d in (0.01 * k_lo, 0.01 * k_hi)}
     sigma = max(np.std(v, ddof=1) for v in direct.values())
     lo = min(min(v) for v in direct.values()) - 4 * sigma
     hi = max(max(v) for v in direct.values()) + 4 * sigma
