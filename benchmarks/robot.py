@@ -1,21 +1,27 @@
 """Benchmark of ocm.robot.model on the built-in paper robot with the default LUT.
 
-Prints: the 16^3 workspace sweep with a 250 g payload (target <= 20 ms), one FK and one IK
-query (targets <= 50 us), and the IK speed-up against scipy.optimize.least_squares on the same
-FK (target >= 100x). Run: .venv/bin/python benchmarks/robot.py
+Prints: the 16^3 workspace sweep with a 250 g payload (target <= 20 ms; on numba's threads, and on
+one thread for comparison), one FK and one IK query (targets <= 50 us), and the IK speed-up against
+scipy.optimize.least_squares on the same FK (target >= 100x). Every figure is the best of several
+repeats (the development machine is a loaded 2-core box: the median is up to 2x slower). The
+compiled kernels (ocm.robot.fast) are built or loaded from numba's cache before timing.
+Run: .venv/bin/python benchmarks/robot.py
 """
 
 import time
 import timeit
 
+import numba
 import numpy as np
 from scipy.optimize import least_squares
 
 from ocm.robot.model import Robot
 from ocm.robot.workspace import pressure_grid
 
+REPEAT = 7
 
-def best(fn, repeat=5, number=None):
+
+def best(fn, repeat=REPEAT, number=None):
     timer = timeit.Timer(fn)
     if number is None:
         number, _ = timer.autorange()
@@ -25,13 +31,22 @@ def best(fn, repeat=5, number=None):
 def main():
     t0 = time.perf_counter()
     robot = Robot("paper")
-    print(f"robot + LUT ready in {time.perf_counter() - t0:.2f} s")
+    print(f"robot + LUT ready in {time.perf_counter() - t0:.2f} s "
+          f"({'compiled' if robot._fast is not None else 'numpy'} path)")
     payload = 0.25
     grid = pressure_grid()
+    t0 = time.perf_counter()
     fk = robot.fk(grid, payload_kg=payload, saturate=True)
-    t_ws = best(lambda: robot.fk(grid, payload_kg=payload, saturate=True), repeat=3, number=1)
-    print(f"{t_ws * 1e3:10.1f} ms  workspace 16^3 = {len(grid)} FK, payload {payload} kg "
-          f"({fk.iterations} Newton iterations, tol 1e-9 m; target <= 20 ms)")
+    robot.ik(fk.position[0], payload_kg=payload, strict=False)
+    print(f"kernels compiled or loaded in {time.perf_counter() - t0:.2f} s (first use)")
+    threads = numba.get_num_threads()
+    t_ws = best(lambda: robot.fk(grid, payload_kg=payload, saturate=True), number=1)
+    print(f"{t_ws * 1e3:10.1f} ms  workspace 16^3 = {len(grid)} FK, payload {payload} kg, {threads} threads "
+          f"({fk.iterations} Newton iterations at most, tol 1e-9 m; target <= 20 ms)")
+    numba.set_num_threads(1)
+    t_ws1 = best(lambda: robot.fk(grid, payload_kg=payload, saturate=True), number=1)
+    numba.set_num_threads(threads)
+    print(f"{t_ws1 * 1e3:10.1f} ms  the same on one thread")
     P = np.array([1500.0, 400.0, 900.0])
     t_fk = best(lambda: robot.fk(P, payload_kg=payload))
     print(f"{t_fk * 1e6:10.1f} us  one FK (target <= 50 us)")
@@ -45,9 +60,9 @@ def main():
         return sol
 
     sol = generic()
-    t_gen = best(generic, repeat=3, number=1)
-    print(f"{t_gen * 1e6:10.1f} us  IK by scipy least_squares on the same FK "
-          f"(|dP| vs ours {np.abs(sol.x - robot.ik(target, payload_kg=payload).pressures).max():.2g} Pa)")
+    t_gen = best(generic, number=1)
+    print(f"{t_gen * 1e6:10.1f} us  IK by scipy least_squares on the same FK ({sol.nfev + 3 * sol.njev} FK calls; "
+          f"|dP| vs ours {np.abs(sol.x - robot.ik(target, payload_kg=payload).pressures).max():.2g} Pa)")
     print(f"{t_gen / t_ik:10.0f} x   speed-up of the explicit IK (target >= 100x)")
 
 

@@ -721,6 +721,27 @@ class ActuatorLUT:
         self._fk = (self._e[0], self._e[1], self._e[3], self._p[0], self._p[1], self._p[3],
                     fw.cells[0], fw.cells[1], fw.flat)
 
+    # ---------------------------------------------------------------- raw tables
+    def hermite_tables(self) -> dict[str, tuple]:
+        """The raw tables, for compiled evaluators (the robot's fast path, ``ocm.robot.fast``).
+
+        ``name -> (lo, step, n, coef)`` for every table (names as in the file format:
+        ``axial_force``, ``strain_inverse``, ``strain_edge_lo``, ...): per axis the first node
+        ``lo``, the node spacing ``step`` and the node count ``n``; ``coef`` (read-only view,
+        not a copy), shape ``(prod(n - 1), 4**d)``, the monomial coefficients of each cell
+        (cells row major, power index ``a*16 + b*4 + c`` in the cell's local coordinates in
+        [0, 1]), as evaluated by the methods of this class. A query's grid coordinates, the
+        normalisations of the inverse tables, clamping and the inside allowance ``_TOL`` are
+        those of the methods above; ``meta["force_limits_N"]`` completes :meth:`strain`.
+        Additive accessor: nothing here changes how the tables are queried.
+        """
+        out = {}
+        for name, t in self._t.items():
+            coef = t.coef.view()
+            coef.flags.writeable = False
+            out[name] = (t.lo, t.step, t.n, coef)
+        return out
+
     # ---------------------------------------------------------------- ranges
     @property
     def strain_range(self) -> tuple[float, float]:

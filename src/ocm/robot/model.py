@@ -10,13 +10,22 @@ FK (eq. 35): the loads depend on the configuration, so the coupled problem
 ``z = G(z, P)`` with ``z = (S, ux, uy)`` per segment is solved by Newton's method:
 ``G`` = loads at z -> column forces (eqs. 27-31) -> strains ``eps = F_A^-1(F, P)`` (eq. 33,
 the LUT) -> column lengths (eq. 34) -> z (eq. 26). The Jacobian ``dG/dz`` is the chain of the
-LUT's exact ``d eps/dF`` and a forward difference of the (cheap, geometric) force map; Newton stops
-when the last step moves no column by more than ``tol`` (default 1e-9 m). Strain limits act as
-hard stops (``saturate=True``) or raise RangeError (default).
+LUT's exact ``d eps/dF`` and the exact derivative of the force map (analytic load geometry,
+backbone force linear in S, OCM bending stiffness frozen per step); Newton stops when the last
+step moves no column by more than ``tol`` (default 1e-9 m). Strain limits act as hard stops
+(``saturate=True``) or raise RangeError (default).
 
 IK (eq. 36): the target fixes the configuration (closed form for one segment), the statics at
 that configuration give the column forces explicitly, and each column's pressure solves the
 monotone scalar equation ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i`` (bracketed Newton).
+
+Two implementations of FK, IK (``ik``, ``pressures_for``) and the payload check share the load
+geometry (:func:`ocm.robot.statics.point_loads`): the compiled one of :mod:`ocm.robot.fast`,
+used when every segment's LUT is an :class:`ocm.lut.ActuatorLUT` with bending tables (the
+project's LUTs; microseconds per query), and a numpy one for any other OCM maps (an object with
+the LUT's ``strain``/``dstrain``/``force``/``moment``/``pressure`` methods). Both give the same
+results to the solver tolerances (tests). ``jacobian``, ``ik_pose``, ``passive`` and
+``column_forces`` use the LUT's methods for every kind of LUT.
 """
 
 from __future__ import annotations
@@ -27,12 +36,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ocm.errors import ConvergenceError, DesignError, RangeError
+from ocm.robot import fast
 from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
 from ocm.robot.config import RobotConfig, load_robot
 
-FD_STEP = 1e-7  # m and rad: forward-difference step of the force map in the Newton Jacobian
-_PSI_MIN = 1e-4  # rad: M_B / psi is evaluated at max(psi, _PSI_MIN) (M_B is linear near 0)
+FD_STEP = 1e-7  # m and rad: central-difference step of the LUT's passive terms in the exact jacobian()
 
 
 def default_lut(design):
@@ -68,7 +77,7 @@ class OCMMaps:
         return np.asarray(self.lut.force(eps, 0.0, clamp=True).value, dtype=float)
 
     def stiffness(self, psi, s):
-        psi = np.maximum(psi, _PSI_MIN)
+        psi = np.maximum(psi, fast.PSI_MIN)
         return np.asarray(self.lut.moment(psi, s, 0.0, clamp=True).value, dtype=float) / psi
 
 
@@ -85,7 +94,7 @@ class FKResult:
     forces: list  # per segment B + (F, 3) column forces (N), push positive
     strains: list  # per segment B + (F, 3) OCM strains
     saturated: np.ndarray  # B bool: some OCM at a strain limit (hard stop)
-    iterations: int
+    iterations: int  # Newton iterations (the most any point of the batch needed)
     step: float  # largest column-length change of the last Newton step (m)
     jacobian_z: np.ndarray = field(repr=False, default=None)  # B + (3K, 3K) dG/dz at the solution
     dG_dP: np.ndarray = field(repr=False, default=None)  # B + (3K, 3K) dG/dP at the solution
@@ -109,6 +118,13 @@ class IKResult:
     strains: list
     reachable: np.ndarray  # B bool
     reason: np.ndarray  # B object: '' or why not reachable
+
+
+def _batched(batch):
+    """Reshape (N, ...) kernel outputs to batch + (...) (an index for a single query)."""
+    if not batch:
+        return lambda a: a[0]
+    return lambda a: a.reshape(batch + a.shape[1:])
 
 
 class Robot:
@@ -147,12 +163,24 @@ class Robot:
         self.p_min, self.p_max = cfg.pressure_min_Pa, cfg.pressure_max_Pa
         self._Lmat = [seg.lengths_matrix() for seg in self.segments]
         self._Bsu = [seg.su_matrix() for seg in self.segments]
+        self._rest = np.array([[seg.floors * (seg.l0 + seg.spacer), 0.0, 0.0] for seg in self.segments])
+        self._rest.flags.writeable = False
+        # packed constants of the compiled kernels (geometry for every robot; LUTs if compiled)
+        self._sg = st.segment_array(self.segments)
+        self._fr = st.frame_array(self.base, self.gravity, self.tool_offset)
+        self._has_tool = bool(np.any(self.tool_offset != 0))
+        self._fast = None
+        luts = list({id(m.lut): m.lut for m in self.maps}.values())
+        if all(fast.usable(t) for t in luts):
+            blob, rows = fast.pack_luts(luts)
+            self._sg[:, st.SG_LUT] = [next(i for i, t in enumerate(luts) if t is m.lut) for m in self.maps]
+            self._fast = (blob, rows)
 
     # ------------------------------------------------------------------ helpers
     @property
     def rest_su(self) -> np.ndarray:
         """(K, 3): every OCM at its rest length, straight."""
-        return np.array([[seg.floors * (seg.l0 + seg.spacer), 0.0, 0.0] for seg in self.segments])
+        return self._rest.copy()
 
     def _payload(self, payload_kg):
         m = self.config.payload_kg if payload_kg is None else payload_kg
@@ -160,6 +188,18 @@ class Robot:
         if not np.all(np.isfinite(m)) or np.any(m < 0):
             raise RangeError(f"payload_kg = {m!r} is not allowed: must be finite and >= 0 kg")
         return m + self.config.tool_mass_kg
+
+    def _payload_scalar(self, payload_kg):
+        """(payload, tool + payload) as floats for a scalar payload (fast path), else None."""
+        if payload_kg is None:
+            m = float(self.config.payload_kg)
+        elif isinstance(payload_kg, (float, int)) and not isinstance(payload_kg, bool):
+            m = float(payload_kg)
+        else:
+            return None
+        if not (0.0 <= m < np.inf):
+            self._payload(m)  # raises the error
+        return m, m + self.config.tool_mass_kg
 
     def check_pressures(self, pressures) -> np.ndarray:
         """Pressures as an array (..., 3K) inside the regulator range, else RangeError naming it."""
@@ -182,9 +222,9 @@ class Robot:
     def su_from_lengths(self, lengths):
         return np.stack([lengths[..., k, :] @ self._Bsu[k].T for k in range(self.K)], axis=-2)
 
-    def _loads(self, su, mass, f_ext=None, m_ext=None):
+    def _loads(self, su, mass, f_ext=None, m_ext=None, jac=False):
         sus = [tuple(su[..., k, c] for c in range(3)) for k in range(self.K)]
-        return st.floor_loads(self.segments, sus, self.base, self.gravity, self.tool_offset, mass, f_ext, m_ext)
+        return st.floor_loads(self.segments, sus, self.base, self.gravity, self.tool_offset, mass, f_ext, m_ext, jac)
 
     def passive(self, su):
         """Per segment (F_bb, dF_bb/dS, kb) at configuration su (..., K, 3): the backbone OCM's force
@@ -211,29 +251,24 @@ class Robot:
             out.append((fbb, dfbb, kb))
         return out
 
-    def column_forces(self, su, mass, f_ext=None, m_ext=None, passive=None, su_ref=None):
+    def column_forces(self, su, mass, f_ext=None, m_ext=None):
         """Column forces per segment, each (..., F, 3) (N), at configuration su (..., K, 3).
 
         Floor loads (statics.floor_loads) minus the backbone's axial force and the bent OCMs'
         moment ``M_ocm = -kb psi w_hat = -(kb/F) (-uy, ux)``, shared by eq. 29 (statics.share).
-        ``passive``/``su_ref``: (F_bb, dF_bb/dS, kb) evaluated at ``su_ref`` and extrapolated to
-        ``su`` linearly in S (backbone) with kb frozen (used for the Newton Jacobian).
         """
         loads = self._loads(su, mass, f_ext, m_ext)
-        if passive is None:
-            passive, su_ref = self.passive(su), su
+        return self._share(su, loads, self.passive(su)), loads
+
+    def _share(self, su, loads, passive):
         out = []
         for k, seg in enumerate(self.segments):
-            S, ux, uy = su[..., k, 0], su[..., k, 1], su[..., k, 2]
-            fbb, dfbb, kb = passive[k]
-            if su_ref is not su:
-                fbb = fbb + dfbb * (S - su_ref[..., k, 0])
-            A = loads.Fz[k] - fbb[..., None]
-            M = loads.M[k]
-            mx = M[..., 0] + (kb * uy / seg.floors)[..., None]
-            my = M[..., 1] - (kb * ux / seg.floors)[..., None]
-            out.append(st.share(A, mx, my, seg.d, seg.gamma1))
-        return out, loads
+            ux, uy = su[..., k, 1], su[..., k, 2]
+            fbb, _, kb = passive[k]
+            mx = loads.M[k][..., 0] + (kb * uy / seg.floors)[..., None]
+            my = loads.M[k][..., 1] - (kb * ux / seg.floors)[..., None]
+            out.append(st.share(loads.Fz[k] - fbb[..., None], mx, my, seg.d, seg.gamma1))
+        return out
 
     def _strains(self, k, F, P):
         """Clipped strains, d eps/dF, d eps/dP, saturated mask for segment k; F (..., F, 3), P (..., 3)."""
@@ -246,50 +281,62 @@ class Robot:
         eP = np.where(hi | lo, 0.0, eP)
         return e, eF, eP, sat
 
-    def _G(self, z, P, mass, f_ext, m_ext, jac=True, central=False):
-        """G(z): configuration from the strains under the loads at z. z (N, K, 3), P (N, K, 3)."""
+    def _G(self, z, P, mass, f_ext, m_ext, jac=True, exact=False):
+        """G(z): configuration from the strains under the loads at z (numpy path). z (N, K, 3), P (N, K, 3).
+
+        ``jac``: also dG/dz and dG/dP. The load geometry's derivatives are exact (statics.point_loads);
+        the LUT's passive terms enter as in the compiled Newton (backbone force linear in S with its
+        exact stiffness, kb frozen) or, ``exact``, by central differences of ``passive`` (step FD_STEP).
+        """
         N, K = z.shape[0], self.K
         n = 3 * K
-        if jac:
-            h = FD_STEP
-            steps = np.eye(n).reshape(n, K, 3) * h
-            if central:
-                zz = np.concatenate([z[:, None], z[:, None] + steps, z[:, None] - steps], axis=1)
-            else:
-                zz = np.concatenate([z[:, None], z[:, None] + steps], axis=1)
-            mm = np.asarray(mass)[..., None] if np.ndim(mass) else mass
-            fe = None if f_ext is None else np.asarray(f_ext)[..., None, :]
-            me = None if m_ext is None else np.asarray(m_ext)[..., None, :]
-            if central:  # exact derivative of every term (jacobian())
-                forces, _ = self.column_forces(zz, mm, fe, me)
-            else:  # Newton: backbone force linear in S, kb frozen at z (one LUT call each per step)
-                passive = [tuple(v[:, None] for v in p) for p in self.passive(z)]
-                forces, _ = self.column_forces(zz, mm, fe, me, passive, z[:, None])
-        else:
-            forces, _ = self.column_forces(z, mass, f_ext, m_ext)
+        loads = self._loads(z, mass, f_ext, m_ext, jac=jac)
+        passive = self.passive(z)
+        forces = self._share(z, loads, passive)
+        if jac and exact:
+            steps = np.eye(n).reshape(n, K, 3) * FD_STEP
+            zz = np.concatenate([z[:, None] + steps, z[:, None] - steps], axis=1)  # (N, 2n, K, 3)
+            dpas = [tuple((v[:, :n] - v[:, n:]) / (2 * FD_STEP) for v in p) for p in self.passive(zz)]
         Gz = np.empty((N, K, 3))
         dG = np.empty((N, n, n)) if jac else None
         dGP = np.zeros((N, n, n)) if jac else None
-        strains, F0s, sat = [], [], np.zeros(N, dtype=bool)
+        strains, sat = [], np.zeros(N, dtype=bool)
         for k, seg in enumerate(self.segments):
             Fk = forces[k]
-            F0 = Fk[:, 0] if jac else Fk
-            e, eF, eP, s = self._strains(k, F0, P[:, k, :])
+            e, eF, eP, s = self._strains(k, Fk, P[:, k, :])
             sat |= s.any(axis=(-1, -2))
             l = (seg.l0 * (1.0 + e) + seg.spacer).sum(axis=-2)  # (N, 3)
             Gz[:, k] = l @ self._Bsu[k].T
             if jac:
-                if central:
-                    dF = (Fk[:, 1:n + 1] - Fk[:, n + 1:]) / (2 * FD_STEP)  # (N, n, F, 3)
+                fbb, dfbb, kb = passive[k]
+                dA = loads.dFz[k].copy()  # (N, F, n)
+                dMx, dMy = loads.dM[k][..., 0, :].copy(), loads.dM[k][..., 1, :].copy()
+                if exact:
+                    dfbb_z, _, dkb_z = dpas[k]  # (N, n)
+                    ux, uy = z[:, k, 1], z[:, k, 2]
+                    dA -= dfbb_z[:, None, :]
+                    dMx += (dkb_z * uy[:, None])[:, None, :] / seg.floors
+                    dMy -= (dkb_z * ux[:, None])[:, None, :] / seg.floors
                 else:
-                    dF = (Fk[:, 1:] - F0[:, None]) / FD_STEP
-                dl = seg.l0 * (eF[:, None] * dF).sum(axis=-2)  # (N, n, 3): d l_i / d z_m
+                    dA[..., 3 * k] -= dfbb[:, None]
+                dMx[..., 3 * k + 2] += (kb / seg.floors)[:, None]
+                dMy[..., 3 * k + 1] -= (kb / seg.floors)[:, None]
+                dF = st.share(dA, dMx, dMy, seg.d, seg.gamma1)  # (N, F, n, 3)
+                dl = seg.l0 * (eF[:, :, None, :] * dF).sum(axis=1)  # (N, n, 3): d l_i / d z_m
                 dG[:, 3 * k:3 * k + 3, :] = np.swapaxes(dl @ self._Bsu[k].T, -1, -2)
                 dlP = seg.l0 * eP.sum(axis=-2)  # (N, 3): d l_i / d P_i
                 dGP[:, 3 * k:3 * k + 3, 3 * k:3 * k + 3] = self._Bsu[k][None] * dlP[:, None, :]
             strains.append(e)
-            F0s.append(F0)
-        return Gz, dG, dGP, F0s, strains, sat
+        return Gz, dG, dGP, forces, strains, sat
+
+    def _external(self, name, value, batch, check=True):
+        """External force/moment as ((1 or N), 3) world rows for the kernels (zeros for None)."""
+        if value is None:
+            return np.zeros((1, 3))
+        a = st.check_shapes(name, value, (3,)) if check else np.asarray(value, dtype=float)
+        if a.ndim == 1:
+            return a.reshape(1, 3)
+        return np.ascontiguousarray(np.broadcast_to(a, batch + (3,)).reshape(-1, 3))
 
     # ------------------------------------------------------------------ FK (eq. 35)
     def fk(self, pressures, payload_kg=None, f_ext=None, m_ext=None, saturate=False, tol=1e-9,
@@ -299,7 +346,70 @@ class Robot:
         ``payload_kg`` (scalar or batch, default the config's) hangs at the tool point with the tool
         mass; ``f_ext`` (N) at the tool point and ``m_ext`` (N m), world frame, (3,) or batch.
         ``saturate``: strain limits as hard stops (reported in ``saturated``) instead of RangeError.
+        ``z0``: start of the Newton iteration ((K, 3) or batch + (K, 3)); default one fixed-point step
+        from the straight rest configuration. Compiled (:mod:`ocm.robot.fast`, on numba's threads for
+        large batches) when every LUT is an ActuatorLUT, else numpy; the same results.
         """
+        if self._fast is None:
+            return self._fk_numpy(pressures, payload_kg, f_ext, m_ext, saturate, tol, max_iter, z0)
+        P = np.asarray(pressures, dtype=float)
+        n = 3 * self.K
+        if P.ndim == 0 or P.shape[-1] != n:
+            self.check_pressures(P)
+        batch = P.shape[:-1]
+        Pf = P.reshape(-1, n)
+        N = Pf.shape[0]
+        try:  # the argument checks of the numpy path, pressures first
+            pm = self._payload_scalar(payload_kg)
+            if pm is None:
+                mass = np.ascontiguousarray(np.broadcast_to(self._payload(payload_kg), batch).reshape(-1))
+                held = mass - self.config.tool_mass_kg
+            else:
+                held, mass = pm[0], np.array([pm[1]])
+            fe = self._external("f_ext", f_ext, batch)
+            me = self._external("m_ext", m_ext, batch)
+        except RangeError:
+            self.check_pressures(P)
+            raise
+        if z0 is None:
+            zs = self._rest.reshape(1, self.K, 3)
+        else:
+            zs = np.asarray(z0, dtype=float)
+            zs = zs.reshape(1, self.K, 3) if zs.ndim == 2 else \
+                np.ascontiguousarray(np.broadcast_to(zs, (N, self.K, 3)))
+        B, LM = self._fast
+        kernel, chunks = fast.fk_batch, 1
+        if N >= fast.PARALLEL_MIN and fast.threads() > 1:
+            kernel, chunks = fast.fk_batch_parallel, 4 * fast.threads()
+        zl, FS, J2, T, quat, sat, code, iters, step, fail, anysat = kernel(
+            np.ascontiguousarray(Pf), mass, fe, me, zs, z0 is None, float(tol), int(max_iter), self._sg, self._fr,
+            B, LM, self.base, float(self.p_min), float(self.p_max), chunks)
+        if code == 1:
+            self.check_pressures(P)
+        self.check_hold(held, None if f_ext is None else fe)
+        if code == 2:
+            raise ConvergenceError(f"FK: Newton did not converge in {max_iter} iterations: last step moved a "
+                                   f"column by {fail:.3g} m (tolerance {tol:.3g} m)")
+        if code == 3:
+            self._chain(zl[:, 1])  # a column length <= 0: kinematics names it
+        if not saturate and anysat:
+            forces = [FS[:, 0, k, :s.floors] for k, s in enumerate(self.segments)]
+            self._raise_saturated(Pf.reshape(N, self.K, 3), forces, sat)
+        it = int(iters) if N else 1
+        if not batch:  # one query: plain indexing (each reshape costs about as much as a Newton step)
+            return FKResult(
+                pressures=P, lengths=zl[0, 1], su=zl[0, 0], transform=T[0], position=T[0, :3, 3], quaternion=quat[0],
+                forces=[FS[0, 0, k, :s.floors] for k, s in enumerate(self.segments)],
+                strains=[FS[0, 1, k, :s.floors] for k, s in enumerate(self.segments)], saturated=sat.reshape(()),
+                iterations=it, step=float(step), jacobian_z=J2[0, 0], dG_dP=J2[0, 1])
+        b = _batched(batch)
+        return FKResult(
+            pressures=P, lengths=b(zl[:, 1]), su=b(zl[:, 0]), transform=b(T), position=b(T[:, :3, 3]),
+            quaternion=b(quat), forces=[b(FS[:, 0, k, :s.floors]) for k, s in enumerate(self.segments)],
+            strains=[b(FS[:, 1, k, :s.floors]) for k, s in enumerate(self.segments)], saturated=b(sat),
+            iterations=it, step=float(step), jacobian_z=b(J2[:, 0]), dG_dP=b(J2[:, 1]))
+
+    def _fk_numpy(self, pressures, payload_kg, f_ext, m_ext, saturate, tol, max_iter, z0) -> FKResult:
         P = self.check_pressures(pressures)
         batch = P.shape[:-1]
         Pf = P.reshape(-1, self.K, 3)
@@ -308,8 +418,10 @@ class Robot:
         fe = None if f_ext is None else np.broadcast_to(st.check_shapes("f_ext", f_ext, (3,)), batch + (3,)).reshape(N, 3)
         me = None if m_ext is None else np.broadcast_to(st.check_shapes("m_ext", m_ext, (3,)), batch + (3,)).reshape(N, 3)
         self.check_hold(mass - self.config.tool_mass_kg, fe)
-        z = np.broadcast_to(self.rest_su if z0 is None else np.asarray(z0, float), (N, self.K, 3)).copy()
-        step_max = np.array([0.02, 0.2, 0.2] * self.K)
+        z = np.broadcast_to(self._rest if z0 is None else np.asarray(z0, float), (N, self.K, 3)).copy()
+        if z0 is None:  # predictor: one fixed-point step from the straight rest configuration
+            z = self._G(z, Pf, mass, fe, me, jac=False)[0]
+        step_max = np.array(fast.STEP_MAX * self.K)
         dl = np.inf
         for it in range(1, max_iter + 1):
             Gz, dG, dGP, F0s, strains, sat = self._G(z, Pf, mass, fe, me, jac=True)
@@ -329,7 +441,7 @@ class Robot:
         # final evaluation at the solution (forces and strains consistent with z)
         Gz, dG, dGP, F0s, strains, sat = self._G(z, Pf, mass, fe, me, jac=True)
         if not saturate and sat.any():
-            self._raise_saturated(Pf, F0s, strains, sat)
+            self._raise_saturated(Pf, F0s, sat)
         lengths = self.lengths_from_su(z)
         T = self._chain(lengths)
         return FKResult(
@@ -346,10 +458,9 @@ class Robot:
         return kin.chain_transform([lengths[:, k] for k in range(self.K)], [s.d for s in self.segments],
                                    [s.gamma1 for s in self.segments], base=self.base, tool=self.tool)
 
-    def _raise_saturated(self, Pf, F0s, strains, sat):
+    def _raise_saturated(self, Pf, F0s, sat):
         n = int(np.argmax(sat))
         for k, seg in enumerate(self.segments):
-            e = strains[k][n]
             raw, _, _, inside = self.maps[k].strain(F0s[k][n], Pf[n, k][None, :])
             bad = (raw > seg.strain_max) | (raw < seg.strain_min) | ~inside
             if bad.any():
@@ -366,34 +477,45 @@ class Robot:
     def check_hold(self, payload_kg, f_ext=None):
         """RangeError if the straight robot cannot hold ``payload_kg`` within the strain limits at any
         pressure of the regulator range (the most loaded floor, nearest the base)."""
-        m = np.atleast_1d(np.asarray(payload_kg, dtype=float)).ravel()
-        worst = np.unique(m)
         if f_ext is None:  # the answer depends on the payload only: remember the ones that passed
             cache = self.__dict__.setdefault("_held", set())
-            worst = np.array([v for v in worst if float(v) not in cache])
+            if isinstance(payload_kg, float) and payload_kg in cache:
+                return
+            m = np.atleast_1d(np.asarray(payload_kg, dtype=float)).ravel()
+            worst = np.array([v for v in np.unique(m) if float(v) not in cache])
             if len(worst) == 0:
                 return
             self._check_hold(worst, None)
             cache.update(float(v) for v in worst)
             return
-        self._check_hold(worst, f_ext)
+        m = np.atleast_1d(np.asarray(payload_kg, dtype=float)).ravel()
+        self._check_hold(np.unique(m), f_ext)
 
     def _check_hold(self, worst, f_ext):
         mass = worst + self.config.tool_mass_kg
-        z = np.broadcast_to(self.rest_su, (len(worst), self.K, 3))
-        forces, _ = self.column_forces(z, mass, None if f_ext is None else np.asarray(f_ext).reshape(-1, 3)[:1])
+        fe = None if f_ext is None else np.asarray(f_ext, dtype=float).reshape(-1, 3)[:1]
+        if self._fast is not None:
+            flags, fmax = fast.hold_batch(mass, np.zeros((1, 3)) if fe is None else fe, self._rest, self._sg,
+                                          self._fr, *self._fast, float(self.p_min), float(self.p_max))
+        else:
+            z = np.broadcast_to(self._rest, (len(worst), self.K, 3))
+            forces, _ = self.column_forces(z, mass, fe)
+            flags = np.zeros((len(worst), self.K, 2), dtype=bool)
+            fmax = np.zeros((len(worst), self.K))
+            for k, seg in enumerate(self.segments):
+                F = forces[k]  # (n, F, 3)
+                flags[:, k, 0] = (self.maps[k].strain(F, np.full(F.shape, self.p_min))[0] > seg.strain_max).any(axis=(1, 2))
+                flags[:, k, 1] = (self.maps[k].strain(F, np.full(F.shape, self.p_max))[0] < seg.strain_min).any(axis=(1, 2))
+                fmax[:, k] = F.max(axis=(1, 2))
         for k, seg in enumerate(self.segments):
-            F = forces[k]  # (n, F, 3)
-            e_lo = self.maps[k].strain(F, np.full(F.shape, self.p_min))[0]
-            e_hi = self.maps[k].strain(F, np.full(F.shape, self.p_max))[0]
-            bad = (e_lo > seg.strain_max) | (e_hi < seg.strain_min)
+            bad = flags[:, k].any(-1)
             if bad.any():
-                n = int(np.argwhere(bad)[0][0])
+                n = int(np.argmax(bad))
                 side = (f"stretches an OCM beyond strain {seg.strain_max:g} even at pressure_min = {self.p_min:g} Pa"
-                        if (e_lo > seg.strain_max)[n].any() else
+                        if flags[n, k, 0] else
                         f"compresses an OCM below strain {seg.strain_min:g} even at pressure_max = {self.p_max:g} Pa")
                 raise RangeError(f"payload {worst[n]:g} kg is beyond what robot {self.config.name!r} can hold: "
-                                 f"segment {k + 1}'s load ({F[n].max():.3g} N per column at most) {side}")
+                                 f"segment {k + 1}'s load ({fmax[n, k]:.3g} N per column at most) {side}")
 
     # ------------------------------------------------------------------ Jacobian w.r.t. pressures
     def jacobian(self, pressures, payload_kg=None, f_ext=None, m_ext=None, exact=True, fk=None):
@@ -402,7 +524,8 @@ class Robot:
         Rows 0-2: tool-point velocity, rows 3-5: angular velocity (as kinematics.chain_jacobian).
         ``exact=True``: the static equilibrium's derivative by the implicit function theorem,
         ``dz/dP = (I - dG/dz)^-1 dG/dP`` (load redistribution as the robot moves included; dG/dz
-        from central differences of the force map). ``exact=False``: ``dl/dP`` at fixed forces.
+        exact in the load geometry, central differences of the LUT's backbone force and bending
+        stiffness). ``exact=False``: ``dl/dP`` at fixed forces.
         """
         if fk is None:
             fk = self.fk(pressures, payload_kg, f_ext, m_ext, saturate=True)
@@ -413,7 +536,7 @@ class Robot:
         mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
         fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
         me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
-        _, dG, dGP, *_ = self._G(z, P, mass, fe, me, jac=True, central=True)
+        _, dG, dGP, *_ = self._G(z, P, mass, fe, me, jac=True, exact=True)
         dz = np.linalg.solve(np.eye(n) - dG, dGP) if exact else dGP
         # lengths from z (block diagonal), then the chain Jacobian w.r.t. lengths
         Lz = np.zeros((n, n))
@@ -437,6 +560,18 @@ class Robot:
         batch = su.shape[:-2]
         z = su.reshape(-1, self.K, 3)
         N = z.shape[0]
+        if self._fast is not None:
+            held, mass = self._held_mass(payload_kg, batch)
+            fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
+            self.check_hold(held, None if f_ext is None else fe)
+            P, FS, info, value, bad = fast.pressures_batch(
+                np.ascontiguousarray(z), mass, fe, me, self._sg, self._fr, *self._fast, float(self.p_min),
+                float(self.p_max), float(tol), int(max_iter))
+            ok, reason = self._reasons(info, value, batch, bad)
+            return (P.reshape(batch + (3 * self.K,)),
+                    [FS[0, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
+                    [FS[1, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
+                    ok, reason)
         mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
         fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
         me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
@@ -477,65 +612,67 @@ class Robot:
             col = low.any(-1) | high.any(-1)
             for n in np.flatnonzero(col & ok):
                 i = int(np.argmax(low[n] | high[n]))
-                side = "below pressure_min" if low[n, i] else "above pressure_max"
-                reason[n] = f"segment {k + 1} column {i + 1} would need a pressure {side} ({self.p_min:g}..{self.p_max:g} Pa)"
+                reason[n] = self._reason(1 if low[n, i] else 2, k, i)
             ok &= ~col
             lim = ((e > seg.strain_max + 1e-12) | (e < seg.strain_min - 1e-12)).any(axis=(-1, -2))
             for n in np.flatnonzero(lim & ok):
                 j, i = (int(v) for v in np.argwhere((e[n] > seg.strain_max + 1e-12) | (e[n] < seg.strain_min - 1e-12))[0])
-                reason[n] = (f"segment {k + 1} column {i + 1} floor {j + 1} would need strain {e[n, j, i]:.4g}, outside "
-                             f"[{seg.strain_min:g}, {seg.strain_max:g}]")
+                reason[n] = self._reason(3, k, i, j, e[n, j, i])
             ok &= ~lim
             unconverged = ~col & (np.abs(r) > 1e3 * tol).any(-1)
             for n in np.flatnonzero(unconverged & ok):
-                reason[n] = f"segment {k + 1}: pressure solve did not converge (residual {np.abs(r[n]).max():.3g} m)"
+                reason[n] = self._reason(4, k, value=np.abs(r[n]).max())
             ok &= ~unconverged
         return (P.reshape(batch + (3 * self.K,)), [f.reshape(batch + f.shape[1:]) for f in forces],
                 [e.reshape(batch + e.shape[1:]) for e in strains], ok.reshape(batch), reason.reshape(batch))
+
+    def _held_mass(self, payload_kg, batch):
+        """(payload for check_hold, tool + payload as (1 or N,) for the kernels)."""
+        pm = self._payload_scalar(payload_kg)
+        if pm is not None:
+            return pm[0], np.array([pm[1]])
+        mass = np.ascontiguousarray(np.broadcast_to(self._payload(payload_kg), batch).reshape(-1))
+        return mass - self.config.tool_mass_kg, mass
+
+    def _reason(self, code, k, i=0, j=0, value=0.0):
+        """Why a configuration is not reachable, from the codes of fast.pressures_point."""
+        if code in (1, 2):
+            side = "below pressure_min" if code == 1 else "above pressure_max"
+            return f"segment {k + 1} column {i + 1} would need a pressure {side} ({self.p_min:g}..{self.p_max:g} Pa)"
+        if code == 3:
+            seg = self.segments[k]
+            return (f"segment {k + 1} column {i + 1} floor {j + 1} would need strain {value:.4g}, outside "
+                    f"[{seg.strain_min:g}, {seg.strain_max:g}]")
+        return f"segment {k + 1}: pressure solve did not converge (residual {value:.3g} m)"
+
+    def _reasons(self, info, value, batch, bad):
+        """(ok, reason) arrays of batch shape from the kernels' failure codes (info[:, 4]: no arc)."""
+        if not bad:
+            if not batch:
+                return np.array(True), np.array("", dtype=object)
+            return np.ones(batch, dtype=bool), np.full(batch, "", dtype=object)
+        ok = (info[:, 0] == 0) & (info[:, 4] == 0)
+        reason = np.full(len(ok), "", dtype=object)
+        for n in np.flatnonzero(~ok):
+            reason[n] = ("no constant-curvature arc of the segment reaches it" if info[n, 4] else
+                         self._reason(*(int(v) for v in info[n, :4]), float(value[n])))
+        return ok.reshape(batch), reason.reshape(batch)
 
     def su_for_position(self, target):
         """Configuration (..., 1, 3) of a one-segment robot whose tool point is at ``target`` (..., 3) (world, m).
 
         Closed form without a tool offset: in the base frame, ``phi = atan2(y, x)``, ``theta = 2
         atan2(r, z)``, ``S = |p| (theta/2)/sin(theta/2)``; with a tool offset, Newton from that.
-        Returns (su, ok, reason).
+        Returns (su, ok) (compiled: fast.su_point).
         """
         if self.K != 1:
             raise RangeError(f"su_for_position: the robot has {self.K} segments; position IK is closed form for one "
                              f"segment only (use ik_pose or pressures_for with a configuration per segment)")
         target = np.asarray(target, dtype=float)
-        R, o = self.base[:3, :3], self.base[:3, 3]
-        pb = (target - o) @ R  # R^T (p - o)
-        su, ok = self._arc_su(pb)
-        if np.any(self.tool_offset != 0):
-            seg = self.segments[0]
-            for _ in range(30):
-                l = np.maximum(su @ self._Lmat[0].T, 1e-6)
-                T = kin.segment_transform_from_lengths(l, seg.d, seg.gamma1)
-                p = T[..., :3, 3] + T[..., :3, :3] @ self.tool_offset
-                err = pb - p
-                if np.max(np.abs(err), initial=0.0) < 1e-13:
-                    break
-                J = kin.chain_jacobian([l], seg.d, seg.gamma1, tool=self.tool)[..., :3, :] @ self._Lmat[0]
-                su = su + np.linalg.lstsq(J, err[..., None], rcond=None)[0][..., 0] if J.ndim == 2 else \
-                    su + np.linalg.solve(J, err[..., None])[..., 0]
-            ok = ok & (np.abs(err).max(-1) < 1e-9)
-        ok = ok & (np.min(su @ self._Lmat[0].T, axis=-1) > 0)
-        return su[..., None, :], ok
-
-    @staticmethod
-    def _arc_su(pb):
-        x, y, zc = pb[..., 0], pb[..., 1], pb[..., 2]
-        r = np.hypot(x, y)
-        theta = 2.0 * np.arctan2(r, zc)
-        phi = np.arctan2(y, x)
-        half = theta / 2
-        sinc = np.where(half < 1e-8, 1.0 - half * half / 6.0, np.sin(half) / np.where(half < 1e-8, 1.0, half))
-        S = np.linalg.norm(pb, axis=-1) / np.maximum(sinc, 1e-300)
-        ok = (zc > 0) | ((r > 0) & (theta < np.pi))
-        ok &= theta < np.pi
-        su = np.stack([S, theta * np.cos(phi), theta * np.sin(phi)], axis=-1)
-        return su, ok
+        batch = target.shape[:-1]
+        su, ok = fast.su_batch(np.ascontiguousarray(target.reshape(-1, 3)), self._sg, self._fr, self.base,
+                               self._has_tool)
+        return su.reshape(batch + (1, 3)), ok.reshape(batch)
 
     def ik(self, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, nearest=True) -> IKResult:
         """Pressures (..., 3) that put the tool point of a one-segment robot at ``target`` (..., 3), world (m).
@@ -544,13 +681,30 @@ class Robot:
         (found by a bounded least squares over the pressures, only on that path); otherwise the
         result's ``reachable``/``reason`` say which targets failed.
         """
-        target = st.check_shapes("target", target, (3,))
-        su, ok_geo = self.su_for_position(target)
-        safe = np.where(ok_geo[..., None, None], su, self.rest_su)
-        P, forces, strains, ok, reason = self.pressures_for(safe, payload_kg, f_ext, m_ext)
-        reason = np.where(ok_geo, reason, "no constant-curvature arc of the segment reaches it")
-        ok = ok & ok_geo
-        if strict and not np.all(ok):
+        a = np.asarray(target, dtype=float)  # (one reduction for finiteness: check_shapes is slow on one target)
+        target = a if a.shape[-1:] == (3,) and math.isfinite(a.sum()) else st.check_shapes("target", target, (3,))
+        if self._fast is None or self.K != 1:
+            su, ok_geo = self.su_for_position(target)
+            safe = np.where(ok_geo[..., None, None], su, self._rest)
+            P, forces, strains, ok, reason = self.pressures_for(safe, payload_kg, f_ext, m_ext)
+            reason = np.where(ok_geo, reason, "no constant-curvature arc of the segment reaches it")
+            ok = ok & ok_geo
+            lengths = self.lengths_from_su(safe)
+            T = self._chain(np.maximum(lengths.reshape(-1, self.K, 3), 1e-9)).reshape(lengths.shape[:-2] + (4, 4))
+            position, quaternion = T[..., :3, 3], kin.rotation_to_quaternion(T[..., :3, :3])
+        else:
+            batch = target.shape[:-1]
+            held, mass = self._held_mass(payload_kg, batch)
+            fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
+            self.check_hold(held, None if f_ext is None else fe)
+            su, lengths, P, forces, strains, position, quaternion, info, value, bad = fast.ik_batch(
+                np.ascontiguousarray(target.reshape(-1, 3)), mass, fe, me, self._rest, self._sg, self._fr, *self._fast,
+                self.base, self._has_tool, float(self.p_min), float(self.p_max), 1e-12, 60)
+            ok, reason = self._reasons(info, value, batch, bad)
+            b = _batched(batch)
+            safe, lengths, P, position, quaternion = b(su), b(lengths), b(P), b(position), b(quaternion)
+            forces, strains = [b(forces)], [b(strains)]
+        if strict and not ok.all():
             n = tuple(int(i) for i in np.argwhere(~np.asarray(ok))[0]) if np.ndim(ok) else ()
             t = target[n]
             msg = f"target {np.round(t, 6).tolist()} m is outside the workspace: {np.asarray(reason)[n]}"
@@ -559,12 +713,8 @@ class Robot:
                 msg += (f"; nearest reachable point {np.round(pt, 6).tolist()} m "
                         f"({np.linalg.norm(pt - t) * 1e3:.2f} mm away) at pressures {np.round(q, 1).tolist()} Pa")
             raise RangeError(msg)
-        lengths = self.lengths_from_su(safe)
-        flat = lengths.reshape(-1, self.K, 3)
-        T = self._chain(np.maximum(flat, 1e-9)).reshape(lengths.shape[:-2] + (4, 4))
-        return IKResult(pressures=P, lengths=lengths, su=safe, position=T[..., :3, 3],
-                        quaternion=kin.rotation_to_quaternion(T[..., :3, :3]), forces=forces, strains=strains,
-                        reachable=np.asarray(ok), reason=np.asarray(reason))
+        return IKResult(pressures=P, lengths=lengths, su=safe, position=position, quaternion=quaternion,
+                        forces=forces, strains=strains, reachable=np.asarray(ok), reason=np.asarray(reason))
 
     def ik_config(self, S, theta, phi, payload_kg=None, f_ext=None, m_ext=None, strict=True):
         """Pressures (..., 3K) for a target configuration per segment: S, theta, phi each (..., K) (eq. 36)."""
@@ -622,12 +772,6 @@ class Robot:
         raise RangeError(f"pose target {np.round(position, 6).tolist()} m not reached within the regulator range "
                          f"after {max_iter} steps: closest tool point {np.round(fk.position, 6).tolist()} m "
                          f"({np.linalg.norm(e) * 1e3:.3f} mm away) at pressures {np.round(P, 1).tolist()} Pa")
-
-    @staticmethod
-    def _config_of(z):
-        S, ux, uy = z[..., 0], z[..., 1], z[..., 2]
-        th = np.hypot(ux, uy)
-        return S, th, np.where(th == 0, 0.0, np.arctan2(uy, ux))
 
     def nearest_reachable(self, target, payload_kg=None, f_ext=None, m_ext=None):
         """(pressures, point): the reachable tool point nearest ``target`` (3,) (bounded least squares
