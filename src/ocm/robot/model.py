@@ -163,8 +163,12 @@ class Robot:
         self.p_min, self.p_max = cfg.pressure_min_Pa, cfg.pressure_max_Pa
         self._Lmat = [seg.lengths_matrix() for seg in self.segments]
         self._Bsu = [seg.su_matrix() for seg in self.segments]
+        # (kernel inputs below stay writable: a read-only array is another numba type, another compilation;
+        # nothing writes them)
         self._rest = np.array([[seg.floors * (seg.l0 + seg.spacer), 0.0, 0.0] for seg in self.segments])
-        self._rest.flags.writeable = False
+        self._rest1 = self._rest.reshape(1, self.K, 3)
+        self._none3 = np.zeros((1, 3))  # f_ext / m_ext absent
+        self._tool_mass = {}  # payload -> (1,) tool + payload, for the kernels
         # packed constants of the compiled kernels (geometry for every robot; LUTs if compiled)
         self._sg = st.segment_array(self.segments)
         self._fr = st.frame_array(self.base, self.gravity, self.tool_offset)
@@ -188,6 +192,15 @@ class Robot:
         if not np.all(np.isfinite(m)) or np.any(m < 0):
             raise RangeError(f"payload_kg = {m!r} is not allowed: must be finite and >= 0 kg")
         return m + self.config.tool_mass_kg
+
+    def _mass1(self, mass):
+        """(1,) array of a tool + payload mass (kg), remembered: a single query's inputs should cost nothing."""
+        a = self._tool_mass.get(mass)
+        if a is None:
+            if len(self._tool_mass) > 64:
+                self._tool_mass.clear()
+            a = self._tool_mass[mass] = np.array([mass])
+        return a
 
     def _payload_scalar(self, payload_kg):
         """(payload, tool + payload) as floats for a scalar payload (fast path), else None."""
@@ -332,7 +345,7 @@ class Robot:
     def _external(self, name, value, batch, check=True):
         """External force/moment as ((1 or N), 3) world rows for the kernels (zeros for None)."""
         if value is None:
-            return np.zeros((1, 3))
+            return self._none3
         a = st.check_shapes(name, value, (3,)) if check else np.asarray(value, dtype=float)
         if a.ndim == 1:
             return a.reshape(1, 3)
@@ -365,14 +378,14 @@ class Robot:
                 mass = np.ascontiguousarray(np.broadcast_to(self._payload(payload_kg), batch).reshape(-1))
                 held = mass - self.config.tool_mass_kg
             else:
-                held, mass = pm[0], np.array([pm[1]])
+                held, mass = pm[0], self._mass1(pm[1])
             fe = self._external("f_ext", f_ext, batch)
             me = self._external("m_ext", m_ext, batch)
         except RangeError:
             self.check_pressures(P)
             raise
         if z0 is None:
-            zs = self._rest.reshape(1, self.K, 3)
+            zs = self._rest1
         else:
             zs = np.asarray(z0, dtype=float)
             zs = zs.reshape(1, self.K, 3) if zs.ndim == 2 else \
@@ -495,7 +508,7 @@ class Robot:
         mass = worst + self.config.tool_mass_kg
         fe = None if f_ext is None else np.asarray(f_ext, dtype=float).reshape(-1, 3)[:1]
         if self._fast is not None:
-            flags, fmax = fast.hold_batch(mass, np.zeros((1, 3)) if fe is None else fe, self._rest, self._sg,
+            flags, fmax = fast.hold_batch(mass, self._none3 if fe is None else fe, self._rest, self._sg,
                                           self._fr, *self._fast, float(self.p_min), float(self.p_max))
         else:
             z = np.broadcast_to(self._rest, (len(worst), self.K, 3))
@@ -630,7 +643,7 @@ class Robot:
         """(payload for check_hold, tool + payload as (1 or N,) for the kernels)."""
         pm = self._payload_scalar(payload_kg)
         if pm is not None:
-            return pm[0], np.array([pm[1]])
+            return pm[0], self._mass1(pm[1])
         mass = np.ascontiguousarray(np.broadcast_to(self._payload(payload_kg), batch).reshape(-1))
         return mass - self.config.tool_mass_kg, mass
 
