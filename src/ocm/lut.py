@@ -22,7 +22,7 @@ All tables are C1 piecewise-cubic tensor products on uniform grids, built from
 Hermite data (values, first and mixed derivatives at the nodes; exact model
 derivatives where the model provides them, cubic-spline derivatives otherwise).
 The inverse tables get their nodal values by solving on the forward table and their
-first derivatives by implicit differentiation. Decisions and accuracy: docs/lut.md.
+first derivatives by implicit differentiation. Decisions and accuracy: docs/model.md section 6.
 
 Every query returns ``Query(value, inside)``. Outside the table ``clamp=False``
 (default) raises :class:`RangeError` naming the query and the table's range;
@@ -73,7 +73,7 @@ FORMAT = "ocm-lut/1"
 #: Forward models a table can be built from.
 MODELS = ("layer", "stack")
 #: Largest default strain for the ``prescribed`` inner mode: its kinematic path is
-#: singular at eps* (dr/dh ~ 1/sqrt(h_max - h)); see docs/lut.md.
+#: singular at eps* (dr/dh ~ 1/sqrt(h_max - h)); see docs/model.md section 6.
 PRESCRIBED_STRAIN_MAX = 1.8
 _REBUILD = "rebuild it with `ocm lut build --design DESIGN --out FILE`"
 
@@ -94,7 +94,7 @@ class AccuracyWarning(UserWarning):
     """The build self-check found table errors above the documented tolerances."""
 
 
-#: Self-check tolerances (table vs model at random points); see docs/lut.md.
+#: Self-check tolerances (table vs model at random points); see docs/model.md section 6.
 TOLERANCES = {"force_err_N": 1e-4, "strain_err": 1e-4, "moment_err_Nm": 1e-5, "phi_err_rad": 1e-4}
 
 
