@@ -6,7 +6,7 @@ Frames and angles are those of :mod:`ocm.robot.kinematics`: column i of a segmen
 phi, sin phi)``. A column force is the compressive load the column carries, push positive, the
 sign of ``F_A`` in :mod:`ocm.actuator`.
 
-Model (docs/robot.md "Statics"):
+Model (docs/model.md section 7, "Statics"):
 
 * A segment with F floors is a constant-curvature arc (PCC) of length S and bending vector u;
   floor j (0-based) spans the arc fractions ``[j/F, (j+1)/F]``: its base plate is at ``j/F``, its
