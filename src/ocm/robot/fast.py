@@ -12,9 +12,11 @@ the numpy path of the model. The algorithms are those of the numpy path, point b
   its exact derivatives, so the Newton Jacobian of the FK is analytic (the backbone force
   linearised in S with its exact stiffness and the OCM bending stiffness frozen per step, as in
   the numpy path);
-* Newton's method per point: each point stops when its own last step moves no column by more
-  than ``tol``; the closed-form configuration of a tool position and its tool-offset Newton;
-  the per-column scalar pressure solve of the IK, with its failure reasons as codes.
+* Newton's method per point, started (without ``z0``) by one fixed-point step from the rest
+  configuration; each point stops when its own last step moves no column by more than ``tol``;
+  batches of at least PARALLEL_MIN points run on numba's threads (identical results);
+* the closed-form configuration of a tool position and its tool-offset Newton; the per-column
+  scalar pressure solve of the IK, with its failure reasons as codes.
 
 Kernels take packed constants: ``SG``/``FR`` of :mod:`ocm.robot.statics`, the LUT blob ``B`` (all
 coefficient arrays, flat) and one row of ``LM`` per LUT (grid parameters and offsets into ``B``,
