@@ -55,19 +55,30 @@ def log_rows(path: Path) -> tuple[list[list[str]], list[str]]:
     return [ln.split(",") for ln in lines[1:] if not ln.startswith("#")], [ln for ln in lines if ln.startswith("#")]
 
 
-def test_killing_the_emulator_mid_run_vents_and_exits_within_200_ms(tmp_path):
-    emulator, rig = start_emulator(tmp_path)
+def start_host_holding(tmp_path, rig, min_rows: int):
+    """`ocm run RIG hold` in a subprocess, returned once its log has ``min_rows`` lines."""
     log = tmp_path / "log.csv"
     host = subprocess.Popen(
         [*OCM, "run", "--rig", str(rig), "hold", "--duration", "60", "--log", str(log), "--out", str(tmp_path)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )
+    deadline = time.monotonic() + SETUP_TIMEOUT_S
+    while not (log.exists() and log.read_text().count("\n") > min_rows):
+        if host.poll() is not None or time.monotonic() >= deadline:
+            host.kill()
+            raise AssertionError(f"the host never started logging: {host.communicate()}")
+        time.sleep(0.01)
+    return host, log
+
+
+def test_killing_the_emulator_mid_run_vents_and_exits_within_200_ms(tmp_path):
+    emulator, rig = start_emulator(tmp_path)
     try:
-        deadline = time.monotonic() + SETUP_TIMEOUT_S
-        while not (log.exists() and log.read_text().count("\n") > 60):
-            assert host.poll() is None, host.communicate()
-            assert time.monotonic() < deadline, "the host never started logging"
-            time.sleep(0.01)
+        host, log = start_host_holding(tmp_path, rig, 60)
+    except AssertionError:
+        stop(emulator)
+        raise
+    try:
         t_kill = time.monotonic()
         os.kill(emulator.pid, signal.SIGKILL)
         rc = host.wait(10)
@@ -111,16 +122,12 @@ def test_ocm_run_completes_and_vents(tmp_path):
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 130)])
 def test_ctrl_c_and_sigterm_vent_the_board(tmp_path, sig, code):
     emulator, rig = start_emulator(tmp_path)
-    log = tmp_path / "log.csv"
-    host = subprocess.Popen(
-        [*OCM, "run", "--rig", str(rig), "hold", "--duration", "60", "--log", str(log), "--out", str(tmp_path)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )
     try:
-        deadline = time.monotonic() + SETUP_TIMEOUT_S
-        while not (log.exists() and log.read_text().count("\n") > 30):
-            assert host.poll() is None and time.monotonic() < deadline, host.communicate()
-            time.sleep(0.01)
+        host, log = start_host_holding(tmp_path, rig, 30)
+    except AssertionError:
+        stop(emulator)
+        raise
+    try:
         host.send_signal(sig)
         rc = host.wait(10)
         emulator.send_signal(signal.SIGTERM)
