@@ -91,32 +91,7 @@ def _same_fk(a, b):
     _close(a.dG_dP, b.dG_dP, 1e-7 * np.abs(b.dG_dP).max())
 
 
-# ----------------------------------------------------------------------------- LUT evaluators
-def test_compiled_lut_queries_equal_the_lut(lut):
-    B, LM = fast.pack_luts([lut])
-    rng = np.random.default_rng(0)
-    lo, hi = lut.force_range(20e3)
-    for F, P in zip(rng.uniform(lo - 1, hi + 1, 300), rng.uniform(-5e3, 45e3, 300)):
-        e, eF, eP, inside = fast.strain(LM, 0, B, F, P)
-        q = lut.strain(np.array([F]), np.array([P]), clamp=True)
-        dF, dP = lut.dstrain(np.array([F]), np.array([P]), clamp=True)
-        assert inside == bool(q.inside[0]) and e == pytest.approx(q.value[0], abs=1e-14)
-        if inside:
-            assert (eF, eP) == pytest.approx((dF[0], dP[0]), rel=1e-12, abs=1e-18)
-        else:
-            assert eF == eP == 0.0
-    for e, P in zip(rng.uniform(-1.2, 2.3, 200), rng.uniform(-5e3, 45e3, 200)):
-        assert fast.force(LM, 0, B, e, P) == pytest.approx(lut.force(np.array([e]), np.array([P]), clamp=True).value[0],
-                                                           rel=1e-13, abs=1e-14)
-    for phi, s in zip(rng.uniform(0, 0.9, 200), rng.uniform(0.01, 0.1, 200)):
-        for P in (0.0, 13e3):
-            ref = lut.moment(np.array([phi]), np.array([s]), np.array([P]), clamp=True).value[0]
-            assert fast.moment(LM, 0, B, phi, s, P) == pytest.approx(ref, rel=1e-12, abs=1e-16)
-    for F, e in zip(rng.uniform(-3, 3, 200), rng.uniform(-0.5, 0.8, 200)):
-        ref = lut.pressure(np.array([F]), np.array([e]), clamp=True).value[0]
-        assert fast.pressure(LM, 0, B, F, e) == pytest.approx(ref, rel=1e-12, abs=1e-9)
-
-
+# ----------------------------------------------------------------------------- LUT tables
 def test_hermite_tables_is_a_read_only_view(lut):
     tables = lut.hermite_tables()
     lo, step, n, coef = tables["strain_inverse"]

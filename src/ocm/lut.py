@@ -27,7 +27,8 @@ first derivatives by implicit differentiation. Decisions and accuracy: docs/mode
 Every query returns ``Query(value, inside)``. Outside the table ``clamp=False``
 (default) raises :class:`RangeError` naming the query and the table's range;
 ``clamp=True`` clamps to the table and reports ``inside=False``. Scalars in give a
-float and a bool out through a pure-Python path (a few microseconds).
+float and a bool out. Every query runs the compiled evaluators of :mod:`ocm.lut_kernels`
+(a few microseconds per scalar call, tens of nanoseconds per query in a batch).
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ import pydantic
 import ocm
 from ocm.config import Frozen
 from ocm.design import Design, make_design
+from ocm import lut_kernels as lk
 from ocm.errors import ConvergenceError, DataError, DesignError, RangeError
 
 __all__ = [
@@ -173,47 +175,6 @@ def _pressure_nodes(lo: float, hi: float, step: float) -> np.ndarray:
 #: [f(0), f'(0), f(1), f'(1)] (unit cell) -> monomial coefficients a_0..a_3
 _HM = np.array([[1.0, 0, 0, 0], [0, 1, 0, 0], [-3, -2, 3, -1], [2, 1, -2, 1]])
 _CHUNK = 1 << 15
-_VCHUNK = 1 << 14
-
-
-def _edges(EE: np.ndarray, cells: int, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two 1-D tables sharing one axis (coefficient rows stacked in EE (8, cells)), at u."""
-    flat = u.ravel()
-    fa, fb = np.empty(flat.size), np.empty(flat.size)
-    for a in range(0, flat.size, _VCHUNK):
-        x = flat[a : a + _VCHUNK]
-        i = x.astype(np.intp)
-        np.minimum(i, cells - 1, out=i)
-        np.maximum(i, 0, out=i)
-        t = x - i
-        C = EE.take(i, axis=1)
-        fa[a : a + _VCHUNK] = _horner(C[:4], [t])
-        fb[a : a + _VCHUNK] = _horner(C[4:], [t])
-    return fa.reshape(u.shape), fb.reshape(u.shape)
-
-
-def _horner(C: np.ndarray, ts: list[np.ndarray], der: int = -1) -> np.ndarray:
-    """sum of C[a*16 + b*4 + c] s^a t^b w^c over gathered coefficient rows C (4^d, n);
-    ``der`` = k: the derivative with respect to the k-th local coordinate instead."""
-    t = ts[0]
-    if len(ts) == 1:
-        rows = [C[0], C[1], C[2], C[3]]
-    else:
-        m = C.shape[0] // 4
-        rows = [_horner(C[q * m : (q + 1) * m], ts[1:], der - 1) for q in range(4)]
-    if der == 0:
-        r = rows[3] * (3.0 * t)
-        r += 2.0 * rows[2]
-        r *= t
-        r += rows[1]
-        return r
-    r = rows[3] * t
-    r += rows[2]
-    r *= t
-    r += rows[1]
-    r *= t
-    r += rows[0]
-    return r
 
 
 def _key(m: tuple[int, ...]) -> str:
@@ -274,9 +235,6 @@ class _Table:
         self.inv = tuple(1.0 / s for s in self.step)
         self.cells = tuple(k - 1 for k in self.n)
         self.coef = self._coefficients()
-        # pure-Python coefficient list of small (1-D, 2-D) tables for the scalar path
-        self.flat: list[float] = self.coef.ravel().tolist() if self.d < 3 else []
-        self._coefT: np.ndarray | None = None
 
     def _coefficients(self) -> np.ndarray:
         d, cells = self.d, self.cells
@@ -333,137 +291,6 @@ class _Table:
         """Vectorised evaluation at physical coordinates (assumed inside)."""
         us = [(np.asarray(v, float) - self.lo[k]) * self.inv[k] for k, v in enumerate(x)]
         return self.eval_u(us, order)
-
-    @property
-    def coefT(self) -> np.ndarray:
-        """Coefficients column-major (4^d, cells): one contiguous row per monomial."""
-        if self._coefT is None:
-            self._coefT = np.ascontiguousarray(self.coef.T)
-        return self._coefT
-
-    def value(self, *us) -> np.ndarray:
-        """Fast vectorised value (Horner on gathered coefficient rows); grid units, inside."""
-        us = [np.asarray(u, float) for u in us]
-        shape = np.broadcast(*us).shape
-        us = [np.broadcast_to(u, shape).ravel() for u in us]
-        n = us[0].size
-        out = np.empty(n)
-        CT = self.coefT
-        cells = self.cells
-        for a in range(0, n, _VCHUNK):
-            k = None
-            ts = []
-            for ax in range(self.d):
-                x = us[ax][a : a + _VCHUNK]
-                i = x.astype(np.intp)
-                np.minimum(i, cells[ax] - 1, out=i)
-                np.maximum(i, 0, out=i)
-                ts.append(x - i)
-                if k is None:
-                    k = i
-                else:
-                    k *= cells[ax]
-                    k += i
-            C = CT.take(k, axis=1)
-            out[a : a + _VCHUNK] = _horner(C, ts)
-        return out.reshape(shape)
-
-    # ---- scalar evaluation (pure Python), grid units, inside
-    def s1(self, u: float) -> float:
-        i = int(u)
-        if i >= self.cells[0]:
-            i = self.cells[0] - 1
-        t = u - i
-        c = self.flat
-        b = 4 * i
-        return c[b] + t * (c[b + 1] + t * (c[b + 2] + t * c[b + 3]))
-
-    def s1d(self, u: float) -> tuple[float, float]:
-        i = int(u)
-        if i >= self.cells[0]:
-            i = self.cells[0] - 1
-        t = u - i
-        c = self.flat
-        b = 4 * i
-        return (c[b] + t * (c[b + 1] + t * (c[b + 2] + t * c[b + 3])),
-                (c[b + 1] + t * (2 * c[b + 2] + 3 * t * c[b + 3])) * self.inv[0])
-
-    def s2(self, u0: float, u1: float) -> float:
-        c0, c1 = self.cells
-        i = int(u0)
-        if i >= c0:
-            i = c0 - 1
-        j = int(u1)
-        if j >= c1:
-            j = c1 - 1
-        s = u0 - i
-        t = u1 - j
-        c = self.flat
-        b = (i * c1 + j) * 16
-        r0 = c[b] + t * (c[b + 1] + t * (c[b + 2] + t * c[b + 3]))
-        r1 = c[b + 4] + t * (c[b + 5] + t * (c[b + 6] + t * c[b + 7]))
-        r2 = c[b + 8] + t * (c[b + 9] + t * (c[b + 10] + t * c[b + 11]))
-        r3 = c[b + 12] + t * (c[b + 13] + t * (c[b + 14] + t * c[b + 15]))
-        return r0 + s * (r1 + s * (r2 + s * r3))
-
-    def s2g(self, u0: float, u1: float) -> tuple[float, float, float]:
-        """Value and physical partial derivatives of a 2-D table at grid units (u0, u1)."""
-        c0, c1 = self.cells
-        i = int(u0)
-        if i >= c0:
-            i = c0 - 1
-        j = int(u1)
-        if j >= c1:
-            j = c1 - 1
-        s = u0 - i
-        t = u1 - j
-        c = self.flat
-        b = (i * c1 + j) * 16
-        r = []
-        dr = []
-        for a in range(4):
-            k = b + 4 * a
-            r.append(c[k] + t * (c[k + 1] + t * (c[k + 2] + t * c[k + 3])))
-            dr.append(c[k + 1] + t * (2 * c[k + 2] + 3 * t * c[k + 3]))
-        v = r[0] + s * (r[1] + s * (r[2] + s * r[3]))
-        dv0 = r[1] + s * (2 * r[2] + 3 * s * r[3])
-        dv1 = dr[0] + s * (dr[1] + s * (dr[2] + s * dr[3]))
-        return v, dv0 * self.inv[0], dv1 * self.inv[1]
-
-    def s3(self, u0: float, u1: float, u2: float) -> float:
-        c0, c1, c2 = self.cells
-        i = int(u0)
-        if i >= c0:
-            i = c0 - 1
-        j = int(u1)
-        if j >= c1:
-            j = c1 - 1
-        k = int(u2)
-        if k >= c2:
-            k = c2 - 1
-        s = u0 - i
-        t = u1 - j
-        w = u2 - k
-        c = self.coef[(i * c1 + j) * c2 + k].tolist()  # the cell's 64 coefficients
-        if w == 0.0:  # on a pressure node (e.g. P = 0): the cubic in P is its constant term
-            r0 = c[0] + t * (c[4] + t * (c[8] + t * c[12]))
-            r1 = c[16] + t * (c[20] + t * (c[24] + t * c[28]))
-            r2 = c[32] + t * (c[36] + t * (c[40] + t * c[44]))
-            r3 = c[48] + t * (c[52] + t * (c[56] + t * c[60]))
-            return r0 + s * (r1 + s * (r2 + s * r3))
-        r0 = (c[0] + w * (c[1] + w * (c[2] + w * c[3]))) + t * (
-            (c[4] + w * (c[5] + w * (c[6] + w * c[7]))) + t * (
-            (c[8] + w * (c[9] + w * (c[10] + w * c[11]))) + t * (c[12] + w * (c[13] + w * (c[14] + w * c[15])))))
-        r1 = (c[16] + w * (c[17] + w * (c[18] + w * c[19]))) + t * (
-            (c[20] + w * (c[21] + w * (c[22] + w * c[23]))) + t * (
-            (c[24] + w * (c[25] + w * (c[26] + w * c[27]))) + t * (c[28] + w * (c[29] + w * (c[30] + w * c[31])))))
-        r2 = (c[32] + w * (c[33] + w * (c[34] + w * c[35]))) + t * (
-            (c[36] + w * (c[37] + w * (c[38] + w * c[39]))) + t * (
-            (c[40] + w * (c[41] + w * (c[42] + w * c[43]))) + t * (c[44] + w * (c[45] + w * (c[46] + w * c[47])))))
-        r3 = (c[48] + w * (c[49] + w * (c[50] + w * c[51]))) + t * (
-            (c[52] + w * (c[53] + w * (c[54] + w * c[55]))) + t * (
-            (c[56] + w * (c[57] + w * (c[58] + w * c[59]))) + t * (c[60] + w * (c[61] + w * (c[62] + w * c[63])))))
-        return r0 + s * (r1 + s * (r2 + s * r3))
 
     # ---- storage
     def arrays(self, name: str) -> dict[str, np.ndarray]:
@@ -647,14 +474,7 @@ def _invert(fwd: _Table, axis: int, n_u: int) -> tuple[_Table, _Table, _Table]:
 # the table object
 # =====================================================================================
 _NUM = (float, int)
-#: Round-off allowance of the inside test, in grid cells (or normalised units): a query
-#: this close to the table's edge counts as inside (evaluated at the edge).
-_TOL = 1e-9
-
-
-def _isscalar(x) -> bool:
-    return isinstance(x, _NUM)
-
+_UNUSED = np.empty(0)  # the derivative outputs of strain_batch when they are not asked for
 
 def _fmt(x: float, unit: str = "") -> str:
     return f"{x:.6g}{' ' + unit if unit else ''}"
@@ -682,58 +502,39 @@ class ActuatorLUT:
         self._e = (fw.lo[0], fw.inv[0], fw.hi[0], fw.n[0] - 1.0)
         self._p = (fw.lo[1], fw.inv[1], fw.hi[1], fw.n[1] - 1.0)
         self._sinv = t["strain_inverse"]
-        self._ea = t["strain_edge_lo"]  # F(strain_min, P)
-        self._eb = t["strain_edge_hi"]  # F(strain_max, P)
-        self._nu1 = self._sinv.n[0] - 1.0
         fr = self.meta.get("force_limits_N", [None, None])
         self._fmin = -math.inf if fr[0] is None else float(fr[0])
         self._fmax = math.inf if fr[1] is None else float(fr[1])
         self._affine = "pressure_inverse" not in t
-        if self._affine:
-            self._pa = t["pressure_edge_lo"]  # F(eps, P_min)
-            self._pA = t["pressure_slope"]  # dF/dP(eps)
-            self._pe = self._e
-        else:
-            pinv = t["pressure_inverse"]
-            self._pinv = pinv
-            self._pa = t["pressure_edge_lo"]
-            self._pb = t["pressure_edge_hi"]
-            self._pe = (pinv.lo[0], pinv.inv[0], pinv.hi[0], pinv.n[0] - 1.0)
-            self._nv1 = pinv.n[1] - 1.0
+        pe = fw if self._affine else t["pressure_inverse"]
+        self._pe = (pe.lo[0], pe.inv[0], pe.hi[0], pe.n[0] - 1.0)
         self._bend = "bend_moment" in t
         if self._bend:
             bm = t["bend_moment"]
             self._bm = bm
-            self._binv = t["bend_inverse"]
-            self._btop = t["bend_edge_hi"]
             self._be = (bm.lo[0], bm.inv[0], bm.hi[0], bm.n[0] - 1.0)
             self._bw = (bm.lo[1], bm.inv[1], bm.hi[1], bm.n[1] - 1.0)
             self._bp = (bm.lo[2], bm.inv[2], bm.hi[2], bm.n[2] - 1.0)
-            self._nmu1 = self._binv.n[1] - 1.0
         self._R = self.design.ring_radius
         self._l0 = self.design.l0_m
-        self._EE = np.vstack([self._ea.coefT, self._eb.coefT])
-        self._EEp = np.vstack([self._pa.coefT, (self._pA if self._affine else self._pb).coefT])
-        self._cv = None if self._affine else self._pinv.cells[1]
-        # scalar fast path of strain(): everything in one tuple
-        self._sk = (self._p[0], self._p[1], self._p[3], self._sinv.cells[1], self._ea.flat, self._eb.flat,
-                    self._sinv.flat, self._nu1, self._sinv.cells[0], self._fmin, self._fmax)
-        self._fk = (self._e[0], self._e[1], self._e[3], self._p[0], self._p[1], self._p[3],
-                    fw.cells[0], fw.cells[1], fw.flat)
+        self._B, row = lk.pack(self)
+        self._LM = row[None]
+
+    @property
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        """(blob, row) of this LUT for the compiled evaluators of :mod:`ocm.lut_kernels`."""
+        return self._B, self._LM[0]
 
     # ---------------------------------------------------------------- raw tables
     def hermite_tables(self) -> dict[str, tuple]:
-        """The raw tables, for compiled evaluators (the robot's fast path, ``ocm.robot.fast``).
+        """The raw tables, for compiled evaluators (:mod:`ocm.lut_kernels`).
 
         ``name -> (lo, step, n, coef)`` for every table (names as in the file format:
         ``axial_force``, ``strain_inverse``, ``strain_edge_lo``, ...): per axis the first node
         ``lo``, the node spacing ``step`` and the node count ``n``; ``coef`` (read-only view,
         not a copy), shape ``(prod(n - 1), 4**d)``, the monomial coefficients of each cell
         (cells row major, power index ``a*16 + b*4 + c`` in the cell's local coordinates in
-        [0, 1]), as evaluated by the methods of this class. A query's grid coordinates, the
-        normalisations of the inverse tables, clamping and the inside allowance ``_TOL`` are
-        those of the methods above; ``meta["force_limits_N"]`` completes :meth:`strain`.
-        Additive accessor: nothing here changes how the tables are queried.
+        [0, 1]).
         """
         out = {}
         for name, t in self._t.items():
@@ -758,13 +559,38 @@ class ActuatorLUT:
 
     def force_range(self, pressure) -> tuple[np.ndarray, np.ndarray]:
         """(lowest, highest) tabulated force (N) at ``pressure`` (Pa)."""
-        u = (np.clip(np.asarray(pressure, float), self._p[0], self._p[2]) - self._p[0]) * self._p[1]
-        fa, fb = self._ea.value(u), self._eb.value(u)
-        return np.minimum(fa, fb), np.maximum(fa, fb)
+        shape, (P,) = lk.flat_args(pressure)
+        fa, fb = np.empty(math.prod(shape)), np.empty(math.prod(shape))
+        lk.strain_edges_batch(self._LM, 0, self._B, P, fa, fb)
+        return np.minimum(fa, fb).reshape(shape), np.maximum(fa, fb).reshape(shape)
 
     def _need_bend(self):
         if not self._bend:
             raise RangeError(f"this LUT has no bending tables (built with bending = false); {_REBUILD}")
+
+    # ---------------------------------------------------------------- evaluation
+    def _scalar(self, kernel, error, clamp, *x):
+        """One scalar query through a compiled evaluator: Query(float, bool)."""
+        value, *_, inside = kernel(self._LM, 0, self._B, *x)
+        if not inside and (not clamp or not all(map(math.isfinite, x))):
+            error(*(np.array(v) for v in x), inside=np.array(False))
+        return Query(value, inside)
+
+    def _batch(self, kernel, error, clamp, *x, grad: bool = False):
+        """A vectorised query through a compiled batch kernel: Query(array, bool array), or with
+        ``grad`` the two derivative arrays of :meth:`dstrain`."""
+        shape, args = lk.flat_args(*x)
+        n = math.prod(shape)
+        out, inside = np.empty(n), np.empty(n, dtype=bool)
+        flags = (grad,) if kernel is lk.strain_batch else ()
+        outputs = (out, inside) + ((np.empty(n), np.empty(n)) if grad else (_UNUSED, _UNUSED) if flags else ())
+        bad = lk.run(kernel, self._LM, 0, self._B, args, flags, outputs)
+        inside = inside.reshape(shape)
+        if bad or (not clamp and not inside.all()):
+            error(*np.broadcast_arrays(*(np.asarray(v, float) for v in x)), inside=inside)
+        if grad:
+            return outputs[2].reshape(shape), outputs[3].reshape(shape)
+        return Query(out.reshape(shape), inside)
 
     # ---------------------------------------------------------------- errors
     @staticmethod
@@ -780,137 +606,22 @@ class ActuatorLUT:
         )
 
     @staticmethod
-    def _finite(name: str, *arrays):
-        for label, a in zip(name.split(","), arrays):
-            if not np.all(np.isfinite(a)):
-                raise RangeError(f"{label.strip()} must be finite; got NaN or inf")
+    def _check_finite(what: str, *arrays):
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            raise RangeError(f"{what}: inputs must be finite; got NaN or inf")
 
     # ---------------------------------------------------------------- eq. 24
     def strain(self, force, pressure, clamp: bool = False) -> Query:
         """eq. 24: strain eps with F_A(eps, P) = force (N) at gauge pressure (Pa)."""
         if isinstance(force, _NUM) and isinstance(pressure, _NUM):
-            F = float(force)
-            P = float(pressure)
-            p0, pi, pn, cP, ca, cb, c, nu1, cU, fmin, fmax = self._sk
-            up = (P - p0) * pi
-            inside = True
-            if not -_TOL <= up <= pn + _TOL:
-                if not clamp or P != P:
-                    self._strain_error(np.array(F), np.array(P))
-                inside = False
-                up = 0.0 if up < 0.0 else pn
-            j = int(up)
-            if j >= cP:
-                j = cP - 1
-            t = up - j
-            b = 4 * j
-            fa = ca[b] + t * (ca[b + 1] + t * (ca[b + 2] + t * ca[b + 3]))
-            fb = cb[b] + t * (cb[b + 1] + t * (cb[b + 2] + t * cb[b + 3]))
-            x = (F - fa) / (fb - fa)
-            if not (-_TOL <= x <= 1.0 + _TOL and fmin <= F <= fmax):
-                if not clamp or F != F:
-                    self._strain_error(np.array(F), np.array(P))
-                inside = False
-                if F < fmin or F > fmax:
-                    F = min(max(F, fmin), fmax)
-                    x = (F - fa) / (fb - fa)
-                x = 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
-            ux = x * nu1
-            i = int(ux)
-            if i >= cU:
-                i = cU - 1
-            s = ux - i
-            b = (i * cP + j) * 16
-            r0 = c[b] + t * (c[b + 1] + t * (c[b + 2] + t * c[b + 3]))
-            r1 = c[b + 4] + t * (c[b + 5] + t * (c[b + 6] + t * c[b + 7]))
-            r2 = c[b + 8] + t * (c[b + 9] + t * (c[b + 10] + t * c[b + 11]))
-            r3 = c[b + 12] + t * (c[b + 13] + t * (c[b + 14] + t * c[b + 15]))
-            return Query(r0 + s * (r1 + s * (r2 + s * r3)), inside)
-        F, P = np.broadcast_arrays(np.asarray(force, float), np.asarray(pressure, float))
-        self._finite("force, pressure", F, P)
-        return self._strain_vec(F, P, clamp)
+            return self._scalar(lk.strain, self._strain_error, clamp, float(force), float(pressure))
+        return self._batch(lk.strain_batch, self._strain_error, clamp, force, pressure)
 
-    def _strain_vec(self, F, P, clamp, grad=False):
-        """Vectorised strain(): per chunk, one pressure cell index for the edges and the
-        inverse table, then one force cell index (all in cache-sized chunks). With
-        ``grad``: (d eps/dF, d eps/dP) of the clamped map instead."""
-        p0, pi, pn, cP, _, _, _, nu1, cU, fmin, fmax = self._sk
-        shape = F.shape
-        Ff, Pf = F.ravel(), P.ravel()
-        out = np.empty(Ff.size)
-        if grad:
-            out2 = np.empty(Ff.size)
-        inside = np.ones(Ff.size, dtype=bool)
-        EE, CT = self._EE, self._sinv.coefT
-        limited = fmin > -math.inf or fmax < math.inf
-        for a in range(0, Ff.size, _VCHUNK):
-            sl = slice(a, a + _VCHUNK)
-            up = Pf[sl] - p0
-            up *= pi
-            okP = None
-            if up.min() < 0.0 or up.max() > pn:
-                okP = (up >= -_TOL) & (up <= pn + _TOL)
-                inside[sl] &= okP
-                np.clip(up, 0.0, pn, out=up)
-            j = up.astype(np.intp)
-            np.minimum(j, cP - 1, out=j)
-            t = up - j
-            E = EE.take(j, axis=1)
-            fa = _horner(E[:4], [t])
-            span = _horner(E[4:], [t])
-            span -= fa
-            Fq = Ff[sl]
-            if limited:
-                Fq = np.clip(Fq, fmin, fmax)
-                inside[sl] &= Fq == Ff[sl]
-            x = Fq - fa
-            x /= span
-            okx = None
-            if x.min() < 0.0 or x.max() > 1.0:
-                okx = (x >= -_TOL) & (x <= 1 + _TOL)
-                inside[sl] &= okx
-                np.clip(x, 0.0, 1.0, out=x)
-            ux = x * nu1
-            i = ux.astype(np.intp)
-            np.minimum(i, cU - 1, out=i)
-            s = ux - i
-            i *= cP
-            i += j
-            C = CT.take(i, axis=1)
-            if not grad:
-                out[sl] = _horner(C, [s, t])
-                continue
-            X_x = _horner(C, [s, t], 0) * nu1  # d eps / dx
-            X_P = _horner(C, [s, t], 1) * pi  # d eps / dP at fixed x
-            dfa = _horner(E[:4], [t], 0) * pi
-            dfb = _horner(E[4:], [t], 0) * pi
-            dxdF = 1.0 / span
-            dxdP = -(dfa + x * (dfb - dfa)) / span
-            if okP is not None:  # clamped in P: constant in P there
-                X_P = np.where(okP, X_P, 0.0)
-                dxdP = np.where(okP, dxdP, 0.0)
-            if okx is not None:  # clamped in force: constant there
-                dxdF = np.where(okx, dxdF, 0.0)
-                dxdP = np.where(okx, dxdP, 0.0)
-            out[sl] = X_x * dxdF
-            out2[sl] = X_x * dxdP + X_P
-        inside = inside.reshape(shape)
-        if not clamp and not inside.all():
-            self._strain_error(F, P)
-        if grad:
-            return out.reshape(shape), out2.reshape(shape)
-        return Query(out.reshape(shape), inside)
-
-    def _strain_error(self, F, P):
-        F, P = np.broadcast_arrays(np.asarray(F, float), np.asarray(P, float))
-        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(P))):
-            raise RangeError("strain query: force and pressure must be finite; got NaN or inf")
-        p0, pi, p1, pn = self._p
-        okP = (P >= p0) & (P <= p1)
-        lo, hi = self.force_range(P)
-        okF = (F >= np.maximum(lo, self._fmin)) & (F <= np.minimum(hi, self._fmax))
-        ok = okP & okF
-        n_bad, (f, p) = self._first_bad(ok, F, P)
+    def _strain_error(self, F, P, inside):
+        what = "strain(force, pressure)"
+        self._check_finite(what, F, P)
+        p0, p1 = self._p[0], self._p[2]
+        n_bad, (f, p) = self._first_bad(inside, F, P)
         point = f"force {_fmt(f, 'N')} at pressure {_fmt(p, 'Pa')}"
         if not (p0 <= p <= p1):
             why = f"the table's pressure range is [{_fmt(p0)}, {_fmt(p1)}] Pa"
@@ -919,240 +630,70 @@ class ActuatorLUT:
             a, b = max(a, self._fmin), min(b, self._fmax)
             why = (f"at that pressure it covers force [{_fmt(a)}, {_fmt(b)}] N (strain "
                    f"[{_fmt(self._e[0])}, {_fmt(self._e[2])}])")
-        self._raise("strain(force, pressure)", n_bad, F.size, point, why)
+        self._raise(what, n_bad, F.size, point, why)
 
     def dstrain(self, force, pressure, clamp: bool = False) -> tuple:
         """(d eps/dF in 1/N, d eps/dP in 1/Pa) of :meth:`strain` at the query (for Jacobians).
 
-        The exact derivatives of the tabulated map (consistent with :meth:`strain`)."""
+        The exact derivatives of the tabulated map (consistent with :meth:`strain`); with
+        ``clamp`` those of the clamped map (a clamped coordinate contributes nothing)."""
         if isinstance(force, _NUM) and isinstance(pressure, _NUM):
-            F = float(force)
-            P = float(pressure)
-            p0, pi, pn, cP, ca, cb, c, nu1, cU, fmin, fmax = self._sk
-            up = (P - p0) * pi
-            inP = -_TOL <= up <= pn + _TOL
-            if not inP:
-                if not clamp or P != P:
-                    self._strain_error(np.array(F), np.array(P))
-                up = 0.0 if up < 0.0 else pn
-            j = int(up)
-            if j >= cP:
-                j = cP - 1
-            t = up - j
-            b = 4 * j
-            fa = ca[b] + t * (ca[b + 1] + t * (ca[b + 2] + t * ca[b + 3]))
-            fb = cb[b] + t * (cb[b + 1] + t * (cb[b + 2] + t * cb[b + 3]))
-            dfa = (ca[b + 1] + t * (2.0 * ca[b + 2] + 3.0 * t * ca[b + 3])) * pi
-            dfb = (cb[b + 1] + t * (2.0 * cb[b + 2] + 3.0 * t * cb[b + 3])) * pi
-            span = fb - fa
-            x = (F - fa) / span
-            inx = -_TOL <= x <= 1.0 + _TOL and fmin <= F <= fmax
-            if not inx:
-                if not clamp or F != F:
-                    self._strain_error(np.array(F), np.array(P))
-                x = 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
-            ux = x * nu1
-            i = int(ux)
-            if i >= cU:
-                i = cU - 1
-            s = ux - i
-            b = (i * cP + j) * 16
-            r = [0.0] * 4
-            dr = [0.0] * 4
-            for a in range(4):
-                k = b + 4 * a
-                r[a] = c[k] + t * (c[k + 1] + t * (c[k + 2] + t * c[k + 3]))
-                dr[a] = c[k + 1] + t * (2.0 * c[k + 2] + 3.0 * t * c[k + 3])
-            X_x = (r[1] + s * (2.0 * r[2] + 3.0 * s * r[3])) * nu1
-            X_P = (dr[0] + s * (dr[1] + s * (dr[2] + s * dr[3]))) * pi
-            dxdF = 1.0 / span
-            dxdP = -(dfa + x * (dfb - dfa)) / span
-            if not inP:  # clamped in pressure: the clamped map is constant in P
-                X_P = dxdP = 0.0
-            if not inx:  # clamped in force: constant in F (and along the clamped edge in P)
-                dxdF = dxdP = 0.0
-            return X_x * dxdF, X_x * dxdP + X_P
-        F, P = np.broadcast_arrays(np.asarray(force, float), np.asarray(pressure, float))
-        self._finite("force, pressure", F, P)
-        return self._strain_vec(F, P, clamp, grad=True)
+            F, P = float(force), float(pressure)
+            _, dF, dP, inside = lk.dstrain(self._LM, 0, self._B, F, P)
+            if not inside and (not clamp or not (math.isfinite(F) and math.isfinite(P))):
+                self._strain_error(np.array(F), np.array(P), inside=np.array(False))
+            return dF, dP
+        return self._batch(lk.strain_batch, self._strain_error, clamp, force, pressure, grad=True)
 
     # ---------------------------------------------------------------- forward F_A
     def force(self, strain, pressure, clamp: bool = False) -> Query:
         """F_A(eps, P) (N, push positive) from the table (cubic Hermite in eps and P)."""
         if isinstance(strain, _NUM) and isinstance(pressure, _NUM):
-            e0, ei, en, p0, pi, pn, c0, c1, c = self._fk
-            ue = (float(strain) - e0) * ei
-            up = (float(pressure) - p0) * pi
-            inside = True
-            if not (-_TOL <= ue <= en + _TOL and -_TOL <= up <= pn + _TOL):
-                if not clamp or ue != ue or up != up:
-                    self._range2_error("force(strain, pressure)", np.array(float(strain)), np.array(float(pressure)))
-                inside = False
-                ue = min(max(ue, 0.0), en)
-                up = min(max(up, 0.0), pn)
-            i = int(ue)
-            if i >= c0:
-                i = c0 - 1
-            j = int(up)
-            if j >= c1:
-                j = c1 - 1
-            s = ue - i
-            t = up - j
-            b = (i * c1 + j) * 16
-            r0 = c[b] + t * (c[b + 1] + t * (c[b + 2] + t * c[b + 3]))
-            r1 = c[b + 4] + t * (c[b + 5] + t * (c[b + 6] + t * c[b + 7]))
-            r2 = c[b + 8] + t * (c[b + 9] + t * (c[b + 10] + t * c[b + 11]))
-            r3 = c[b + 12] + t * (c[b + 13] + t * (c[b + 14] + t * c[b + 15]))
-            return Query(r0 + s * (r1 + s * (r2 + s * r3)), inside)
-        e0, ei, e1, en = self._e
-        p0, pi, p1, pn = self._p
-        E, P = np.broadcast_arrays(np.asarray(strain, float), np.asarray(pressure, float))
-        self._finite("strain, pressure", E, P)
-        ue, up = (E - e0) * ei, (P - p0) * pi
-        inside = (ue >= -_TOL) & (ue <= en + _TOL) & (up >= -_TOL) & (up <= pn + _TOL)
-        if not clamp and not np.all(inside):
-            self._range2_error("force(strain, pressure)", E, P)
-        return Query(self._fw.value(np.clip(ue, 0, en), np.clip(up, 0, pn)), inside)
+            return self._scalar(lk.force, self._force_error, clamp, float(strain), float(pressure))
+        return self._batch(lk.force_batch, self._force_error, clamp, strain, pressure)
 
-    def _range2_error(self, what, E, P, erange=None):
-        E, P = np.broadcast_arrays(E, P)
-        if not (np.all(np.isfinite(E)) and np.all(np.isfinite(P))):
-            raise RangeError(f"{what}: strain and pressure must be finite; got NaN or inf")
-        e0, e1 = erange or (self._e[0], self._e[2])
+    def _force_error(self, E, P, inside):
+        what = "force(strain, pressure)"
+        self._check_finite(what, E, P)
+        e0, e1 = self._e[0], self._e[2]
         p0, p1 = self._p[0], self._p[2]
-        ok = (E >= e0) & (E <= e1) & (P >= p0) & (P <= p1)
-        n_bad, (e, p) = self._first_bad(ok, E, P)
+        n_bad, (e, p) = self._first_bad(inside, E, P)
         self._raise(what, n_bad, E.size, f"strain {_fmt(e)} at pressure {_fmt(p, 'Pa')}",
                     f"it covers strain [{_fmt(e0)}, {_fmt(e1)}] and pressure [{_fmt(p0)}, {_fmt(p1)}] Pa")
 
     # ---------------------------------------------------------------- eq. 36
     def pressure(self, force, strain, clamp: bool = False) -> Query:
         """eq. 36 for one actuator: gauge pressure P (Pa) with F_A(strain, P) = force (N)."""
-        e0, ei, e1, en = self._pe
-        if _isscalar(force) and _isscalar(strain):
-            F, E = float(force), float(strain)
-            ue = (E - e0) * ei
-            inside = True
-            if not -_TOL <= ue <= en + _TOL:
-                if not clamp or E != E:
-                    self._pressure_error(np.array(F), np.array(E))
-                inside = False
-                ue = 0.0 if ue < 0.0 else en
-            if F != F:
-                self._pressure_error(np.array(F), np.array(E))
-            p0, p1 = self._p[0], self._p[2]
-            if self._affine:
-                P = p0 + (F - self._pa.s1(ue)) / self._pA.s1(ue)
-                if not p0 - _TOL * (p1 - p0) <= P <= p1 + _TOL * (p1 - p0):
-                    if not clamp:
-                        self._pressure_error(np.array(F), np.array(E))
-                    inside = False
-                    P = p0 if P < p0 else p1
-                return Query(P, inside)
-            fa = self._pa.s1(ue)
-            fb = self._pb.s1(ue)
-            v = (F - fa) / (fb - fa)
-            if not -_TOL <= v <= 1.0 + _TOL:
-                if not clamp:
-                    self._pressure_error(np.array(F), np.array(E))
-                inside = False
-                v = 0.0 if v < 0.0 else 1.0
-            return Query(min(max(self._pinv.s2(ue, v * self._nv1), p0), p1), inside)  # cubic round-off at the edges
-        F, E = np.broadcast_arrays(np.asarray(force, float), np.asarray(strain, float))
-        self._finite("force, strain", F, E)
-        shape = F.shape
-        Ff, Ef = F.ravel(), E.ravel()
-        out = np.empty(Ff.size)
-        inside = np.ones(Ff.size, dtype=bool)
-        p0, p1 = self._p[0], self._p[2]
-        EE, ce = self._EEp, self._pa.cells[0]
-        for a in range(0, Ff.size, _VCHUNK):
-            sl = slice(a, a + _VCHUNK)
-            ue = Ef[sl] - e0
-            ue *= ei
-            if ue.min() < 0.0 or ue.max() > en:
-                inside[sl] &= (ue >= -_TOL) & (ue <= en + _TOL)
-                np.clip(ue, 0.0, en, out=ue)
-            i = ue.astype(np.intp)
-            np.minimum(i, ce - 1, out=i)
-            t = ue - i
-            C = EE.take(i, axis=1)
-            fa = _horner(C[:4], [t])
-            other = _horner(C[4:], [t])
-            if self._affine:  # P = p0 + (F - F(eps, p0)) / (dF/dP)
-                x = Ff[sl] - fa
-                x /= other
-                x += p0
-                if x.min() < p0 or x.max() > p1:
-                    inside[sl] &= (x >= p0 - _TOL * (p1 - p0)) & (x <= p1 + _TOL * (p1 - p0))
-                    np.clip(x, p0, p1, out=x)
-                out[sl] = x
-                continue
-            other -= fa
-            v = Ff[sl] - fa
-            v /= other
-            if v.min() < 0.0 or v.max() > 1.0:
-                inside[sl] &= (v >= -_TOL) & (v <= 1 + _TOL)
-                np.clip(v, 0.0, 1.0, out=v)
-            v *= self._nv1
-            j = v.astype(np.intp)
-            np.minimum(j, self._cv - 1, out=j)
-            w = v - j
-            i *= self._cv
-            i += j
-            out[sl] = _horner(self._pinv.coefT.take(i, axis=1), [t, w])
-        np.clip(out, p0, p1, out=out)  # cubic round-off at the table's edges
-        inside = inside.reshape(shape)
-        if not clamp and not inside.all():
-            self._pressure_error(F, E)
-        return Query(out.reshape(shape), inside)
+        if isinstance(force, _NUM) and isinstance(strain, _NUM):
+            return self._scalar(lk.pressure, self._pressure_error, clamp, float(force), float(strain))
+        return self._batch(lk.pressure_batch, self._pressure_error, clamp, force, strain)
 
-    def _pressure_error(self, F, E):
-        F, E = np.broadcast_arrays(np.asarray(F, float), np.asarray(E, float))
-        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(E))):
-            raise RangeError("pressure(force, strain): force and strain must be finite; got NaN or inf")
-        e0, ei, e1, en = self._pe
-        okE = (E >= e0) & (E <= e1)
-        ue = np.clip((E - e0) * ei, 0.0, en)
-        fa = self._pa.value(ue)
-        fb = self._pb.value(ue) if not self._affine else fa + (self._p[2] - self._p[0]) * self._pA.value(ue)
-        ok = okE & (F >= np.minimum(fa, fb)) & (F <= np.maximum(fa, fb))
-        n_bad, (f, e) = self._first_bad(ok, F, E)
+    def _pressure_error(self, F, E, inside):
+        what = "pressure(force, strain)"
+        self._check_finite(what, F, E)
+        e0, e1 = self._pe[0], self._pe[2]
+        n_bad, (f, e) = self._first_bad(inside, F, E)
+        a, b = np.empty(1), np.empty(1)
+        lk.pressure_edges_batch(self._LM, 0, self._B, np.array([e]), a, b)
         point = f"force {_fmt(f, 'N')} at strain {_fmt(e)}"
         if not (e0 <= e <= e1):
             why = f"pressure is tabulated for strain [{_fmt(e0)}, {_fmt(e1)}]"
             if (e0, e1) != (self._e[0], self._e[2]):
                 why += " (where the force increases with pressure; see lut.meta['notes'])"
         else:
-            k = int(np.flatnonzero(~ok.ravel())[0])
-            a, b = float(np.ravel(fa)[k]), float(np.ravel(fb)[k])
             why = (f"at that strain pressures [{_fmt(self._p[0])}, {_fmt(self._p[2])}] Pa give "
-                   f"force [{_fmt(min(a, b))}, {_fmt(max(a, b))}] N")
-        self._raise("pressure(force, strain)", n_bad, F.size, point, why)
+                   f"force [{_fmt(a[0])}, {_fmt(b[0])}] N")
+        self._raise(what, n_bad, F.size, point, why)
 
     # ---------------------------------------------------------------- eq. 25
-    def _bend_coords(self, s, P):
-        """Grid coordinates (ue, up) of backbone length s (m) and pressure P (Pa)."""
-        e0, ei, e1, en = self._be
-        p0, pi, p1, pn = self._bp
-        ue = (s / self._l0 - 1.0 - e0) * ei
-        up = (P - p0) * pi
-        inside = (ue >= -_TOL) & (ue <= en + _TOL) & (up >= -_TOL) & (up <= pn + _TOL)
-        return np.clip(ue, 0.0, en), np.clip(up, 0.0, pn), inside
-
-    def _bend_error(self, what, first, S, P, X=None, xname=None):
-        S, P = np.broadcast_arrays(np.asarray(S, float), np.asarray(P, float))
-        arrs = [S, P] + ([np.broadcast_to(np.asarray(X, float), S.shape)] if X is not None else [])
-        if not all(np.all(np.isfinite(a)) for a in arrs):
-            raise RangeError(f"{what}: inputs must be finite; got NaN or inf")
+    def _bend_error(self, what, xname, X, S, P, inside):
+        self._check_finite(what, X, S, P)
+        X, S, P = np.broadcast_arrays(X, S, P)
         e0, e1 = self._be[0], self._be[2]
         p0, p1 = self._bp[0], self._bp[2]
         s0, s1 = self._l0 * (1 + e0), self._l0 * (1 + e1)
-        okS = (S >= s0) & (S <= s1) & (P >= p0) & (P <= p1)
-        ok = okS & first
-        n_bad, vals = self._first_bad(ok, *arrs)
-        s, p = vals[0], vals[1]
-        point = f"{xname} {_fmt(vals[2], 'N m' if xname == 'moment' else 'rad')} at backbone length {_fmt(s, 'm')} and pressure {_fmt(p, 'Pa')}"
+        n_bad, (x, s, p) = self._first_bad(inside, X, S, P)
+        point = f"{xname} {_fmt(x, 'N m' if xname == 'moment' else 'rad')} at backbone length {_fmt(s, 'm')} and pressure {_fmt(p, 'Pa')}"
         if not (s0 <= s <= s1 and p0 <= p <= p1):
             why = (f"it covers backbone length s in [{_fmt(s0)}, {_fmt(s1)}] m (strain "
                    f"[{_fmt(e0)}, {_fmt(e1)}]) and pressure [{_fmt(p0)}, {_fmt(p1)}] Pa")
@@ -1160,102 +701,32 @@ class ActuatorLUT:
             why = (f"at that length it covers phi in [0, {_fmt(self._bw[2] * s / self._R)}] rad "
                    f"({_fmt(self._bw[2])} of phi_max = s/R)")
         else:
-            ue = (s / self._l0 - 1.0 - self._be[0]) * self._be[1]
-            up = (p - p0) * self._bp[1]
-            top = self._btop.s2(ue, up)
-            why = f"at that length and pressure it covers moment [0, {_fmt(top)}] N m"
+            top = np.empty(1)
+            lk.bend_top_batch(self._LM, 0, self._B, np.array([s]), np.array([p]), top)
+            why = f"at that length and pressure it covers moment [0, {_fmt(top[0])}] N m"
         self._raise(what, n_bad, S.size, point, why)
+
+    def _phi_error(self, M, S, P, inside):
+        self._bend_error("phi(moment, s, pressure)", "moment", M, S, P, inside)
+
+    def _moment_error(self, A, S, P, inside):
+        self._bend_error("moment(phi, s, pressure)", "bending angle", A, S, P, inside)
 
     def phi(self, moment, s, pressure=0.0, clamp: bool = False) -> Query:
         """eq. 25: bending angle phi (rad) carrying ``moment`` (N m) at backbone length s (m)."""
         if not self._bend:
             self._need_bend()
         if isinstance(moment, _NUM) and isinstance(s, _NUM) and isinstance(pressure, _NUM):
-            M, S, P = float(moment), float(s), float(pressure)
-            e0, ei, e1, en = self._be
-            p0, pi, p1, pn = self._bp
-            ue = (S / self._l0 - 1.0 - e0) * ei
-            up = (P - p0) * pi
-            inside = True
-            if not (-_TOL <= ue <= en + _TOL and -_TOL <= up <= pn + _TOL):
-                if not clamp or ue != ue or up != up or M != M:
-                    self._bend_error("phi(moment, s, pressure)", np.array(True), S, P, M, "moment")
-                inside = False
-                ue = min(max(ue, 0.0), en)
-                up = min(max(up, 0.0), pn)
-                S = self._l0 * (1.0 + e0 + ue / ei)
-            # M(w_max; eps0, P), inlined bicubic
-            c0, c1 = self._btop.cells
-            i = int(ue)
-            if i >= c0:
-                i = c0 - 1
-            j = int(up)
-            if j >= c1:
-                j = c1 - 1
-            a_ = ue - i
-            t = up - j
-            c = self._btop.flat
-            b = (i * c1 + j) * 16
-            top = ((c[b] + t * (c[b + 1] + t * (c[b + 2] + t * c[b + 3])))
-                   + a_ * ((c[b + 4] + t * (c[b + 5] + t * (c[b + 6] + t * c[b + 7])))
-                   + a_ * ((c[b + 8] + t * (c[b + 9] + t * (c[b + 10] + t * c[b + 11])))
-                   + a_ * (c[b + 12] + t * (c[b + 13] + t * (c[b + 14] + t * c[b + 15]))))))
-            mu = M / top
-            if not -_TOL <= mu <= 1.0 + _TOL:
-                if not clamp or M != M:
-                    self._bend_error("phi(moment, s, pressure)", np.array(False), S, P, M, "moment")
-                inside = False
-                mu = 0.0 if mu < 0.0 else 1.0
-            return Query(self._binv.s3(ue, mu * self._nmu1, up) * S / self._R, inside)
-        M, S, P = np.broadcast_arrays(*(np.asarray(v, float) for v in (moment, s, pressure)))
-        self._finite("moment, s, pressure", M, S, P)
-        ue, up, inside = self._bend_coords(S, P)
-        top = self._btop.value(ue, up)
-        mu = M / top
-        okm = (mu >= -_TOL) & (mu <= 1 + _TOL)
-        inside = inside & okm
-        if not clamp and not np.all(inside):
-            self._bend_error("phi(moment, s, pressure)", okm, S, P, M, "moment")
-        Sq = self._l0 * (1.0 + self._be[0] + ue / self._be[1])
-        w = self._binv.value(ue, np.clip(mu, 0.0, 1.0) * self._nmu1, up)
-        return Query(w * Sq / self._R, inside)
+            return self._scalar(lk.phi, self._phi_error, clamp, float(moment), float(s), float(pressure))
+        return self._batch(lk.phi_batch, self._phi_error, clamp, moment, s, pressure)
 
     def moment(self, phi, s, pressure=0.0, clamp: bool = False) -> Query:
         """F_B(phi, s) (N m) from the table: the moment at bending angle phi and backbone length s."""
         if not self._bend:
             self._need_bend()
-        w0, wi, w1, wn = self._bw
         if isinstance(phi, _NUM) and isinstance(s, _NUM) and isinstance(pressure, _NUM):
-            F, S, P = float(phi), float(s), float(pressure)
-            e0, ei, e1, en = self._be
-            p0, pi, p1, pn = self._bp
-            ue = (S / self._l0 - 1.0 - e0) * ei
-            up = (P - p0) * pi
-            inside = True
-            if not (-_TOL <= ue <= en + _TOL and -_TOL <= up <= pn + _TOL):
-                if not clamp or ue != ue or up != up or F != F:
-                    self._bend_error("moment(phi, s, pressure)", np.array(True), S, P, F, "bending angle")
-                inside = False
-                ue = min(max(ue, 0.0), en)
-                up = min(max(up, 0.0), pn)
-                S = self._l0 * (1.0 + e0 + ue / ei)
-            uw = F * self._R / S * wi
-            if not -_TOL <= uw <= wn + _TOL:
-                if not clamp or F != F:
-                    self._bend_error("moment(phi, s, pressure)", np.array(False), S, P, F, "bending angle")
-                inside = False
-                uw = 0.0 if uw < 0.0 else wn
-            return Query(self._bm.s3(ue, uw, up), inside)
-        A, S, P = np.broadcast_arrays(*(np.asarray(v, float) for v in (phi, s, pressure)))
-        self._finite("phi, s, pressure", A, S, P)
-        ue, up, inside = self._bend_coords(S, P)
-        Sq = self._l0 * (1.0 + self._be[0] + ue / self._be[1])
-        uw = A * self._R / Sq * wi
-        okw = (uw >= -_TOL) & (uw <= wn + _TOL)
-        inside = inside & okw
-        if not clamp and not np.all(inside):
-            self._bend_error("moment(phi, s, pressure)", okw, S, P, A, "bending angle")
-        return Query(self._bm.value(ue, np.clip(uw, 0.0, wn), up), inside)
+            return self._scalar(lk.moment, self._moment_error, clamp, float(phi), float(s), float(pressure))
+        return self._batch(lk.moment_batch, self._moment_error, clamp, phi, s, pressure)
 
     # ---------------------------------------------------------------- info
     def summary(self) -> str:

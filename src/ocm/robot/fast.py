@@ -5,9 +5,8 @@ with bending tables (the project's LUTs); other OCM maps (any object with the LU
 the numpy path of the model. The algorithms are those of the numpy path, point by point:
 
 * the LUT queries the model needs (``strain`` with its exact derivatives, ``force``, ``moment``,
-  ``pressure``, all with ``clamp=True``) evaluate the LUT's piecewise-cubic Hermite cells directly
-  from :meth:`ocm.lut.ActuatorLUT.hermite_tables`, with the same grid coordinates, clamping and
-  inside tests as the LUT's vectorised methods and the same Horner order (equal to rounding);
+  ``pressure``, all with ``clamp=True``) are the compiled evaluators of :mod:`ocm.lut_kernels`,
+  the same ones behind the LUT's own methods;
 * the load geometry is :func:`ocm.robot.statics.point_loads` (one source for both paths) with
   its exact derivatives, so the Newton Jacobian of the FK is analytic (the backbone force
   linearised in S with its exact stiffness and the OCM bending stiffness frozen per step, as in
@@ -18,22 +17,21 @@ the numpy path of the model. The algorithms are those of the numpy path, point b
 * the closed-form configuration of a tool position and its tool-offset Newton; the per-column
   scalar pressure solve of the IK, with its failure reasons as codes.
 
-Kernels take packed constants: ``SG``/``FR`` of :mod:`ocm.robot.statics`, the LUT blob ``B`` (all
-coefficient arrays, flat) and one row of ``LM`` per LUT (grid parameters and offsets into ``B``,
-fields ``L_*``). Batch arguments with a leading dimension 1 broadcast over the batch.
+Kernels take packed constants: ``SG``/``FR`` of :mod:`ocm.robot.statics`, the LUT blob ``B`` and
+the LUT rows ``LM`` of :mod:`ocm.lut_kernels`. Batch arguments with a leading dimension 1 broadcast over the batch.
 """
 
 from __future__ import annotations
 
 import math
 import threading
-import weakref
 
 import numba
 import numpy as np
 from numba import njit, prange
 
-from ocm.lut import _TOL
+from ocm import lut_kernels as lk
+from ocm.lut_kernels import L_P0, L_P1, force, moment, pressure, strain, strain_f, strain_p
 from ocm.robot import statics as st
 from ocm.robot.statics import (SG_BACKBONE, SG_BSU, SG_COS, SG_EMAX, SG_EMIN, SG_F, SG_K2, SG_L0, SG_LMAT,
                                SG_LUT, SG_SIN, SG_SPACER, FR_RB, FR_TOOL, load_work, point_loads, share_terms)
@@ -51,252 +49,15 @@ def threads() -> int:
     return numba.get_num_threads() if threading.current_thread() is threading.main_thread() else 1
 
 
-# ----------------------------------------------------------------------------- LUT rows
-(L_P0, L_PI, L_PN, L_CP, L_NU1, L_CU, L_FMIN, L_FMAX, L_EA, L_EB, L_SINV,
- L_E0, L_EI, L_EN, L_FW0, L_FW1, L_FW,
- L_PE0, L_PEI, L_PEN, L_AFF, L_PA, L_PB, L_CE, L_NV1, L_CV, L_PINV, L_P1,
- L_BE0, L_BEI, L_BEN, L_BWI, L_BWN, L_BP0, L_BPI, L_BPN, L_BM1, L_BM2, L_BM, L_R, L_BL0, L_BM0) = range(42)
-L_SIZE = 42
-
-
+# ----------------------------------------------------------------------------- LUT evaluation
 def usable(lut) -> bool:
     """Whether ``lut`` can be evaluated by the compiled kernels (an ActuatorLUT with bending tables)."""
-    tables = getattr(lut, "hermite_tables", None)
-    return callable(tables) and "bend_moment" in tables()
-
-
-def _axis(table, k):
-    """(lo, 1/step, hi, n - 1) of axis k, as ActuatorLUT._setup derives them."""
-    lo, step, n, _ = table
-    inv = 1.0 / step[k]
-    hi = lo[k] + (n[k] - 1) * step[k]
-    return lo[k], inv, hi, n[k] - 1.0
-
-
-_OFFSETS = (L_EA, L_EB, L_SINV, L_FW, L_PA, L_PB, L_PINV, L_BM)  # fields that index into the blob
-_PACKED = weakref.WeakKeyDictionary()  # LUT -> (blob, row): robots on one LUT share its blob
-
-
-def _pack(lut):
-    """(blob, row): the coefficients of the tables the robot queries, flat, and the LUT's row."""
-    blobs, size = [], 0
-
-    def add(coef):
-        nonlocal size
-        blobs.append(np.ascontiguousarray(coef, dtype=float).ravel())
-        size += blobs[-1].size
-        return size - blobs[-1].size
-
-    T = lut.hermite_tables()
-    L = np.zeros(L_SIZE)
-    fw, sinv = T["axial_force"], T["strain_inverse"]
-    e0, ei, _, en = _axis(fw, 0)
-    p0, pi, p1, pn = _axis(fw, 1)
-    limits = lut.meta.get("force_limits_N", [None, None])
-    L[[L_P0, L_PI, L_PN, L_P1]] = p0, pi, pn, p1
-    L[L_CP], L[L_CU] = sinv[2][1] - 1, sinv[2][0] - 1
-    L[L_NU1] = sinv[2][0] - 1.0
-    L[L_FMIN] = -math.inf if limits[0] is None else float(limits[0])
-    L[L_FMAX] = math.inf if limits[1] is None else float(limits[1])
-    L[L_EA], L[L_EB], L[L_SINV] = add(T["strain_edge_lo"][3]), add(T["strain_edge_hi"][3]), add(sinv[3])
-    L[[L_E0, L_EI, L_EN]] = e0, ei, en
-    L[L_FW0], L[L_FW1], L[L_FW] = fw[2][0] - 1, fw[2][1] - 1, add(fw[3])
-    affine = "pressure_inverse" not in T
-    L[L_AFF] = float(affine)
-    pa = T["pressure_edge_lo"]
-    L[L_PA], L[L_CE] = add(pa[3]), pa[2][0] - 1
-    if affine:
-        L[[L_PE0, L_PEI, L_PEN]] = e0, ei, en
-        L[L_PB] = add(T["pressure_slope"][3])
-    else:
-        pinv = T["pressure_inverse"]
-        pe0, pei, _, pen = _axis(pinv, 0)
-        L[[L_PE0, L_PEI, L_PEN]] = pe0, pei, pen
-        L[L_PB] = add(T["pressure_edge_hi"][3])
-        L[L_NV1], L[L_CV], L[L_PINV] = pinv[2][1] - 1.0, pinv[2][1] - 1, add(pinv[3])
-    bm = T["bend_moment"]
-    be0, bei, _, ben = _axis(bm, 0)
-    _, bwi, _, bwn = _axis(bm, 1)
-    bp0, bpi, _, bpn = _axis(bm, 2)
-    L[[L_BE0, L_BEI, L_BEN, L_BWI, L_BWN, L_BP0, L_BPI, L_BPN]] = be0, bei, ben, bwi, bwn, bp0, bpi, bpn
-    L[L_BM0], L[L_BM1], L[L_BM2] = bm[2][0] - 1, bm[2][1] - 1, bm[2][2] - 1
-    L[L_BM] = add(bm[3])
-    L[L_R], L[L_BL0] = lut.design.ring_radius, lut.design.l0_m
-    blob = np.concatenate(blobs)
-    blob.flags.writeable = False
-    return blob, L
+    return callable(getattr(lut, "hermite_tables", None)) and "bend_moment" in lut.hermite_tables()
 
 
 def pack_luts(luts):
-    """(B, LM): the coefficient blob and one row of grid parameters per LUT (shared per LUT)."""
-    parts = []
-    for lut in luts:
-        if lut not in _PACKED:
-            _PACKED[lut] = _pack(lut)
-        parts.append(_PACKED[lut])
-    if len(parts) == 1:
-        return parts[0][0], parts[0][1][None]
-    rows, start = [], 0
-    for blob, row in parts:
-        row = row.copy()
-        row[list(_OFFSETS)] += start
-        rows.append(row)
-        start += blob.size
-    return np.concatenate([blob for blob, _ in parts]), np.array(rows)
-
-
-# ----------------------------------------------------------------------------- LUT evaluation
-# Every evaluator takes the LUT rows LM, the row li and the blob B. No array views, tuple unpacking
-# of arrays or numba-level inlining of branching functions with array arguments in the hot loops:
-# each costs a reference count increment and decrement (atomic calls), more than the arithmetic.
-@njit(cache=True, inline="always")
-def _cubic(B, b, t):
-    """Cubic with coefficients B[b:b + 4] at t (straight-line: its reference counts are pruned)."""
-    return B[b] + t * (B[b + 1] + t * (B[b + 2] + t * B[b + 3]))
-
-
-@njit(cache=True, inline="always")
-def _dcubic(B, b, t):
-    return (B[b + 3] * (3.0 * t) + 2.0 * B[b + 2]) * t + B[b + 1]
-
-
-@njit(cache=True, inline="always")
-def _cell(u, cells):
-    i = int(u)
-    if i > cells - 1:
-        i = cells - 1
-    if i < 0:
-        i = 0
-    return i
-
-
-@njit(cache=True)
-def strain_p(LM, li, B, P):
-    """The pressure part of :func:`strain` at P, shared by every floor of a column:
-    (cell, t, F at strain_min, F span to strain_max, their P-derivatives, inside in P)."""
-    pn = LM[li, L_PN]
-    pi = LM[li, L_PI]
-    up = (P - LM[li, L_P0]) * pi
-    okP = True
-    if up < 0.0 or up > pn:
-        okP = up >= -_TOL and up <= pn + _TOL
-        up = min(max(up, 0.0), pn)
-    j = _cell(up, int(LM[li, L_CP]))
-    t = up - j
-    ba = int(LM[li, L_EA]) + 4 * j
-    bb = int(LM[li, L_EB]) + 4 * j
-    fa = _cubic(B, ba, t)
-    span = _cubic(B, bb, t)
-    span -= fa
-    return j, t, fa, span, _dcubic(B, ba, t) * pi, _dcubic(B, bb, t) * pi, okP
-
-
-@njit(cache=True)
-def strain_f(LM, li, B, F, j, t, fa, span, dfa, dfb, okP):
-    """:func:`strain` at force F from the pressure part (:func:`strain_p`)."""
-    inside = okP
-    Fq = F
-    fmin, fmax = LM[li, L_FMIN], LM[li, L_FMAX]
-    if fmin > -math.inf or fmax < math.inf:
-        Fq = min(max(F, fmin), fmax)
-        inside = inside and Fq == F
-    x = (Fq - fa) / span
-    if x < 0.0 or x > 1.0:
-        inside = inside and x >= -_TOL and x <= 1.0 + _TOL
-        x = min(max(x, 0.0), 1.0)
-    nu1 = LM[li, L_NU1]
-    ux = x * nu1
-    i = _cell(ux, int(LM[li, L_CU]))
-    s = ux - i
-    b = int(LM[li, L_SINV]) + (i * int(LM[li, L_CP]) + j) * 16
-    r0, r1, r2, r3 = _cubic(B, b, t), _cubic(B, b + 4, t), _cubic(B, b + 8, t), _cubic(B, b + 12, t)
-    e = r0 + s * (r1 + s * (r2 + s * r3))
-    if not inside:
-        return e, 0.0, 0.0, False
-    X_x = ((r3 * (3.0 * s) + 2.0 * r2) * s + r1) * nu1
-    d0, d1, d2, d3 = _dcubic(B, b, t), _dcubic(B, b + 4, t), _dcubic(B, b + 8, t), _dcubic(B, b + 12, t)
-    X_P = (d0 + s * (d1 + s * (d2 + s * d3))) * LM[li, L_PI]
-    dxdF = 1.0 / span
-    dxdP = -(dfa + x * (dfb - dfa)) / span
-    return e, X_x * dxdF, X_x * dxdP + X_P, True
-
-
-@njit(cache=True)
-def strain(LM, li, B, F, P):
-    """``ActuatorLUT.strain(F, P, clamp=True)`` and ``dstrain``: (eps, d eps/dF, d eps/dP, inside),
-    the derivatives zero outside the table (as ``OCMMaps.strain`` of the numpy path)."""
-    j, t, fa, span, dfa, dfb, okP = strain_p(LM, li, B, P)
-    return strain_f(LM, li, B, F, j, t, fa, span, dfa, dfb, okP)
-
-
-@njit(cache=True)
-def force(LM, li, B, e, P):
-    """``ActuatorLUT.force(e, P, clamp=True).value``: F_A (N, push positive)."""
-    ue = min(max((e - LM[li, L_E0]) * LM[li, L_EI], 0.0), LM[li, L_EN])
-    up = min(max((P - LM[li, L_P0]) * LM[li, L_PI], 0.0), LM[li, L_PN])
-    c1 = int(LM[li, L_FW1])
-    i = _cell(ue, int(LM[li, L_FW0]))
-    j = _cell(up, c1)
-    s = ue - i
-    t = up - j
-    b = int(LM[li, L_FW]) + (i * c1 + j) * 16
-    r0, r1, r2, r3 = _cubic(B, b, t), _cubic(B, b + 4, t), _cubic(B, b + 8, t), _cubic(B, b + 12, t)
-    return r0 + s * (r1 + s * (r2 + s * r3))
-
-
-@njit(cache=True)
-def moment(LM, li, B, phi, s_len, P):
-    """``ActuatorLUT.moment(phi, s, P, clamp=True).value``: F_B (N m)."""
-    e0, ei = LM[li, L_BE0], LM[li, L_BEI]
-    l0 = LM[li, L_BL0]
-    ue = min(max((s_len / l0 - 1.0 - e0) * ei, 0.0), LM[li, L_BEN])
-    up = min(max((P - LM[li, L_BP0]) * LM[li, L_BPI], 0.0), LM[li, L_BPN])
-    Sq = l0 * (1.0 + e0 + ue / ei)
-    uw = min(max(phi * LM[li, L_R] / Sq * LM[li, L_BWI], 0.0), LM[li, L_BWN])
-    c1, c2 = int(LM[li, L_BM1]), int(LM[li, L_BM2])
-    i = _cell(ue, int(LM[li, L_BM0]))
-    j = _cell(uw, c1)
-    k = _cell(up, c2)
-    s = ue - i
-    t = uw - j
-    w = up - k
-    b = int(LM[li, L_BM]) + ((i * c1 + j) * c2 + k) * 64
-    if w == 0.0:  # on a pressure node (the robot's P = 0): the cubic in P is its constant term
-        g0 = B[b] + t * (B[b + 4] + t * (B[b + 8] + t * B[b + 12]))
-        g1 = B[b + 16] + t * (B[b + 20] + t * (B[b + 24] + t * B[b + 28]))
-        g2 = B[b + 32] + t * (B[b + 36] + t * (B[b + 40] + t * B[b + 44]))
-        g3 = B[b + 48] + t * (B[b + 52] + t * (B[b + 56] + t * B[b + 60]))
-        return g0 + s * (g1 + s * (g2 + s * g3))
-    val = 0.0
-    for a in range(3, -1, -1):
-        row = 0.0
-        for q in range(3, -1, -1):
-            h = _cubic(B, b + 16 * a + 4 * q, w)
-            row = h if q == 3 else h + t * row
-        val = row if a == 3 else row + s * val
-    return val
-
-
-@njit(cache=True)
-def pressure(LM, li, B, F, e):
-    """``ActuatorLUT.pressure(F, e, clamp=True).value``: P (Pa) with F_A(e, P) = F."""
-    ue = (e - LM[li, L_PE0]) * LM[li, L_PEI]
-    ue = min(max(ue, 0.0), LM[li, L_PEN])
-    i = _cell(ue, int(LM[li, L_CE]))
-    t = ue - i
-    fa = _cubic(B, int(LM[li, L_PA]) + 4 * i, t)
-    other = _cubic(B, int(LM[li, L_PB]) + 4 * i, t)
-    p0, p1 = LM[li, L_P0], LM[li, L_P1]
-    if LM[li, L_AFF] != 0.0:
-        return min(max((F - fa) / other + p0, p0), p1)
-    v = (F - fa) / (other - fa)
-    v = min(max(v, 0.0), 1.0) * LM[li, L_NV1]
-    cv = int(LM[li, L_CV])
-    j = _cell(v, cv)
-    w = v - j
-    b = int(LM[li, L_PINV]) + (i * cv + j) * 16
-    r0, r1, r2, r3 = _cubic(B, b, w), _cubic(B, b + 4, w), _cubic(B, b + 8, w), _cubic(B, b + 12, w)
-    return min(max(r0 + t * (r1 + t * (r2 + t * r3)), p0), p1)  # the cubic's round-off at the table's edges
+    """(B, LM): the coefficient blob and one row of grid parameters per LUT (:mod:`ocm.lut_kernels`)."""
+    return lk.pack_luts([lut.packed for lut in luts])
 
 
 # ----------------------------------------------------------------------------- statics at a point
@@ -311,7 +72,7 @@ def passive(z, k, SG, LM, B):
     fbb = dfbb = 0.0
     bb = SG[k, SG_BACKBONE] != 0.0
     if bb:
-        fbb = force(LM, li, B, s_bb / l0 - 1.0, 0.0)
+        fbb = force(LM, li, B, s_bb / l0 - 1.0, 0.0)[0]
         eF = strain(LM, li, B, fbb, 0.0)[1]
         dfbb = (1.0 / eF if eF != 0.0 else 0.0) / (F * l0)
     psi = max(math.hypot(ux, uy) / F, PSI_MIN)
@@ -319,9 +80,9 @@ def passive(z, k, SG, LM, B):
     for i in range(3):
         b = SG_LMAT + 3 * i
         li_ = S * SG[k, b] + ux * SG[k, b + 1] + uy * SG[k, b + 2]
-        kb += moment(LM, li, B, psi, li_ / F - sp, 0.0) / psi
+        kb += moment(LM, li, B, psi, li_ / F - sp, 0.0)[0] / psi
     if bb:
-        kb += moment(LM, li, B, psi, s_bb, 0.0) / psi
+        kb += moment(LM, li, B, psi, s_bb, 0.0)[0] / psi
     return fbb, dfbb, kb
 
 
@@ -822,7 +583,7 @@ def pressures_point(z, mt, fe, me, SG, FR, B, LM, pmin, pmax, tol, max_iter, W, 
             for j in range(F):
                 fsum += forces[p, k, j, i]
             e_mean = (target / F - sp) / l0 - 1.0
-            P = min(max(pressure(LM, li, B, fsum / F, e_mean), p_lo), p_hi)
+            P = min(max(pressure(LM, li, B, fsum / F, e_mean)[0], p_lo), p_hi)
             r = 0.0
             done = False
             for _it in range(max_iter):
