@@ -26,10 +26,15 @@ def main():
         act = Actuator(PAPER, inner=inner)
         act.force(0.0, 0.0)  # warm caches
         t_f = best_of(lambda: act.force(eps, P))
-        t_m = best_of(lambda: act.bend(0.3, phi, 0.0))
+        s = PAPER.l0_m * 1.3
+        t_m = best_of(lambda: act.moment(phi, s, 0.0))
+        t_b = best_of(lambda: act.bend(0.3, phi, 0.0))
         print(f"[{inner}] F_A 1000 strains x 16 pressures: {t_f * 1e3:.1f} ms = "
               f"{t_f / 1000 * 1e6:.1f} us per strain value ({t_f / 16000 * 1e6:.2f} us per (eps, P) pair)")
-        print(f"[{inner}] M over 1000 bending states: {t_m * 1e3:.1f} ms = {t_m / 1000 * 1e6:.1f} us per state")
+        print(f"[{inner}] M over 1000 bending states (Actuator.moment): {t_m * 1e3:.1f} ms = "
+              f"{t_m / 1000 * 1e6:.1f} us per state")
+        print(f"[{inner}] full bending state with dM/dphi, volume, energy (Actuator.bend): "
+              f"{t_b / 1000 * 1e6:.1f} us per state")
 
 
 if __name__ == "__main__":

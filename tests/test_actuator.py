@@ -10,6 +10,7 @@ from scipy.optimize import minimize
 from ocm import elements as el
 from ocm.actuator import Actuator
 from ocm.design import PAPER
+from ocm import kernels
 from ocm.energy import evaluate
 from ocm.layer import LayerGeometry
 
@@ -267,3 +268,71 @@ def test_pressure_stiffens_bending_at_fixed_backbone(act):
     m0 = act.bend(0.3, 0.8, 0.0).moment
     m3 = act.bend(0.3, 0.8, 3e4).moment
     assert m3 > m0
+
+
+# --- the compiled bending kernel -----------------------------------------------------
+def _bend_kernel(act, mesh, ref, s_layer, psi, P, beta=0.0, order=2):
+    g, d = act.geometry, act.design
+    unit, tau, kind = g._local
+    c, sn = np.cos(beta), np.sin(beta)
+    unit = np.ascontiguousarray(unit[:, :2] @ np.array([[c, sn], [-sn, c]]))
+    r, rho, *_ = act.inner_radii(s_layer, P)
+    n = np.size(psi)
+    full = [np.broadcast_to(np.asarray(a, float), (n,)).copy() for a in (s_layer, psi, r, rho, P)]
+    return kernels.bend_batch(*full, unit, tau, kind.astype(np.int64), d.ring_radius, mesh.bars, mesh.hinges,
+                              mesh.tets, mesh.bar_weight, mesh.hinge_weight, mesh.tet_weight, ref.bar_length,
+                              ref.hinge_angle, ref.volume, d.k_b_N_per_m, d.k_h_N, order)
+
+
+def test_bent_coordinates_of_the_kernel_equal_the_layer_nodes(act):
+    """_bent_state's X equals LayerGeometry.nodes; its D, D2 equal central differences of X
+    along the path h(psi) = s sin(psi/2)/(psi/2) at fixed s."""
+    g, d = act.geometry, act.design
+    unit, tau, kind = g._local
+    s_l, r, rho, beta = 0.0062, 0.0205, 0.0178, 0.3
+    c, sn = np.cos(beta), np.sin(beta)
+    u2 = np.ascontiguousarray(unit[:, :2] @ np.array([[c, sn], [-sn, c]]))
+    npt = len(tau)
+
+    def state(psi):
+        X, D, D2 = np.empty((npt, 3)), np.empty((1, npt, 3)), np.empty((1, 1, npt, 3))
+        cc, dc, d2c = kernels.sinc_half(psi / 2)
+        kernels._bent_state(s_l * cc, s_l * dc / 2, s_l * d2c / 4, r, rho, psi, u2, tau, kind.astype(np.int64),
+                            d.ring_radius, X, D, D2)
+        return s_l * cc, X, D[0], D2[0, 0]
+
+    for psi in (0.0, 0.05, 0.2):
+        h, X, D, D2 = state(psi)
+        np.testing.assert_allclose(X, g.nodes(h, r, rho, psi, beta), rtol=0, atol=1e-15)
+        e = 1e-6
+        (_, Xp, Dp, _), (_, Xm, Dm, _) = state(psi + e), state(psi - e)
+        np.testing.assert_allclose(D, (Xp - Xm) / (2 * e), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(D2, (Dp - Dm) / (2 * e), rtol=0, atol=1e-8)
+
+
+def test_mirror_mesh_equals_the_full_mesh_on_bent_layers(act):
+    mesh, ref = act._mirror
+    g = act.geometry
+    n = g.n
+    assert len(mesh.bars) < len(g.mesh.bars) and mesh.bar_weight.sum() == 10 * n
+    assert mesh.hinge_weight.sum() == 8 * n and mesh.tet_weight.sum() == len(g.mesh.tets)
+    psi = np.array([0.0, 0.02, 0.09, 0.15])
+    for P in (0.0, 2.5e4):
+        a = _bend_kernel(act, mesh, ref, 0.0058, psi, P)
+        b = _bend_kernel(act, g.mesh, act.reference, 0.0058, psi, P)
+        for x, y in zip(a, b):
+            np.testing.assert_allclose(x, y, rtol=1e-11, atol=1e-13 * np.abs(y).max())
+
+
+def test_a_pattern_turned_by_one_sector_bends_like_the_unturned_one(act):
+    """beta = 2 pi/n maps the pattern onto itself: the full-mesh path at that beta equals the
+    mirror-mesh path at beta = 0 (two evaluation routes through Actuator.bend)."""
+    phi = np.array([0.1, 0.5, 0.9])
+    a = act.bend(0.2, phi, 1.5e4)
+    b = act.bend(0.2, phi, 1.5e4, beta=2 * np.pi / act.design.n)
+    np.testing.assert_allclose(b.moment, a.moment, rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(b.dmoment_dphi, a.dmoment_dphi, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(b.energy, a.energy, rtol=1e-10, atol=1e-16)
+    # moment() is the gradient-only route to the same value
+    s = act.design.l0_m * 1.2
+    np.testing.assert_allclose(act.moment(phi, s, 1.5e4), a.moment, rtol=1e-12, atol=1e-16)

@@ -67,20 +67,33 @@ def test_bar_and_tet_derivatives():
     np.testing.assert_allclose(np.array(el.tet_hvp(*y, *v)), hv, rtol=1e-6, atol=1e-9)
 
 
-def test_energy_gradient_and_hessian_along_layer_coordinates():
-    """Full-mesh potential of a bent layer: dPi/dq and d2Pi/dq2 for q = (h, r, rho, psi)."""
+def test_energy_gradient_and_hessian_along_curved_coordinates():
+    """Full-mesh potential of a layer moved along curved coordinates X(q) (second derivatives
+    D2 nonzero): dPi/dq and d2Pi/dq2 against central differences."""
     g = LayerGeometry(PAPER)
-    ref = reference(g.nodes(PAPER.h0, 0.0209, 0.0174), g.mesh)
-    q0 = np.array([0.0052, 0.0212, 0.0180, 0.07])
+    X0 = g.nodes(PAPER.h0, 0.0209, 0.0174)
+    ref = reference(X0, g.mesh)
+    rng = np.random.default_rng(3)
+    A, Bm, C = (1e-3 * rng.normal(size=X0.shape) for _ in range(3))
+    q0 = np.array([0.3, -0.2])
+
+    def coords(q):  # X = X0 + q0 A + q1^2 B + sin(q0 q1) C
+        X = X0 + q[0] * A + q[1] ** 2 * Bm + np.sin(q[0] * q[1]) * C
+        c = np.cos(q[0] * q[1])
+        D = np.stack([A + q[1] * c * C, 2 * q[1] * Bm + q[0] * c * C])
+        s = np.sin(q[0] * q[1])
+        D2 = np.array([[-q[1] ** 2 * s * C, (c - q[0] * q[1] * s) * C],
+                       [(c - q[0] * q[1] * s) * C, 2 * Bm - q[0] ** 2 * s * C]])
+        return X, D, D2
 
     def energy(q, order=0):
-        X, D, D2 = g.directions(q[0], q[1], q[2], q[3])
+        X, D, D2 = coords(q)
         return evaluate(X, g.mesh, ref, 1300.0, 0.1, 2.5e4, D=D, D2=D2, order=order)
 
     E = energy(q0, 2)
-    steps = np.array([1e-7, 1e-7, 1e-7, 1e-6])
-    fd = np.array([(energy(q0 + s * e).total - energy(q0 - s * e).total) / (2 * s) for s, e in zip(steps, np.eye(4))])
-    np.testing.assert_allclose(E.grad, fd, rtol=1e-6, atol=1e-9)
-    fdh = np.array([(energy(q0 + s * e, 1).grad - energy(q0 - s * e, 1).grad) / (2 * s) for s, e in zip(steps, np.eye(4))])
+    h = 1e-6
+    fd = np.array([(energy(q0 + h * e).total - energy(q0 - h * e).total) / (2 * h) for e in np.eye(2)])
+    np.testing.assert_allclose(E.grad, fd, rtol=1e-6, atol=1e-12)
+    fdh = np.array([(energy(q0 + h * e, 1).grad - energy(q0 - h * e, 1).grad) / (2 * h) for e in np.eye(2)])
     np.testing.assert_allclose(E.hess, fdh.T, rtol=1e-5, atol=1e-6 * np.abs(E.hess).max())
     np.testing.assert_allclose(E.hess, E.hess.T, rtol=1e-12, atol=1e-12 * np.abs(E.hess).max())

@@ -24,7 +24,7 @@ import numpy as np
 
 from ocm.design import Design
 from ocm import kernels
-from ocm.energy import evaluate, reference
+from ocm.energy import reference
 from ocm.errors import ConvergenceError, RangeError
 from ocm.layer import LayerGeometry
 
@@ -129,7 +129,7 @@ class Actuator:
     def _kernel_args(self):
         """Constant inputs of the compiled axial kernel: layout, symmetric mesh, reference."""
         g, d = self.geometry, self.design
-        w, _, _, u, _, _ = g.frame_offsets(0.0)
+        w, u = g.frame_offsets(0.0)
         _, _, kind = g._local
         mesh, ref = self._sym
         return (np.ascontiguousarray(w), np.ascontiguousarray(u), kind.astype(np.int64), d.ring_radius,
@@ -248,7 +248,8 @@ class Actuator:
         half = np.asarray(psi, float) / 2
         with np.errstate(divide="ignore", invalid="ignore"):
             radius = np.where(half == 0, np.inf, h / (2 * np.sin(half)))
-        return self.design.ring_radius * np.sin(half), radius, h / _sinc_half(half)[0]
+        c = kernels.sinc_half_batch(np.ascontiguousarray(half, dtype=float).ravel())[0].reshape(half.shape)
+        return self.design.ring_radius * np.sin(half), radius, h / c
 
     def phi_max(self, s) -> np.ndarray:
         """Largest bending angle of the whole OCM at backbone length s (rad): s / R.
@@ -258,14 +259,15 @@ class Actuator:
         """
         return np.asarray(s, float) / self.design.ring_radius
 
-    def bend(self, eps0, phi, P=0.0, beta: float = 0.0) -> BendState:
-        """Bending by angle ``phi`` at constant backbone length s = l0 (1 + eps0).
+    @cached_property
+    def _mirror(self):
+        """Mirror-pair mesh of the bent layer (pattern unrotated) and its reference."""
+        mesh = self.geometry.mirror_mesh
+        return mesh, reference(self.geometry.nodes(self.design.h0, *self.rest_radii), mesh)
 
-        The inner radii stay at the axial equilibrium of the unbent state (s, P) (the
-        paper's "same geometric constraints as in the axial kinematics"); the moment is
-        M = dPi/dphi at fixed s (eqs. 20-21). ``beta`` rotates the pattern relative to
-        the bending direction (0: corner node a1_0 on the inner side).
-        """
+    def _bent(self, eps0, phi, P, beta: float, order: int):
+        """Bent states at constant backbone length: checked inputs, then per state
+        (s, h, total, V, dPi/dpsi, d2Pi/dpsi2, V(0)) of one layer, arrays of the broadcast shape."""
         eps0 = self.check_strain(eps0)
         phi = _check_finite("bending angle phi", phi)
         P = self.check_pressure(P)
@@ -281,21 +283,39 @@ class Actuator:
                 f"{eps0.ravel()[i]:.6g}: delta_l = R sin(phi/2N) must stay below h/2 (eq. 15 text), "
                 f"i.e. phi < s/R"
             )
-        psi = phi / d.N
-        c, dc, d2c = _sinc_half(psi / 2)  # h = (s/N) c(psi/2): chord of the arc
-        h = s / d.N * c
-        r, rho, _, V0, *_ = self._solve(s / d.N, P)  # the unbent state at the same s
-        X, D, D2 = self.geometry.directions(h, r, rho, psi, beta)
-        sel = [0, 3]
-        E = evaluate(
-            X, self.geometry.mesh, self.reference, d.k_b_N_per_m, d.k_h_N, P,
-            D=D[..., sel, :, :], D2=D2[..., sel, :, :, :][..., :, sel, :, :], order=2,
+        # the unbent equilibrium, once per distinct (s, P)
+        key = np.stack([s.ravel() / d.N, P.ravel().astype(float)], 1)
+        uniq, inv = np.unique(key, axis=0, return_inverse=True)
+        r, rho, _, V0, *_ = self._solve(uniq[:, 0], uniq[:, 1])
+        inv = inv.ravel()
+        if beta == 0.0:
+            mesh, ref = self._mirror
+        else:
+            mesh, ref = self.geometry.mesh, self.reference
+        unit, tau, kind = self.geometry._local
+        c, sn = np.cos(beta), np.sin(beta)
+        unit = np.ascontiguousarray(unit[:, :2] @ np.array([[c, sn], [-sn, c]]))  # pattern rotated by -beta
+        out = kernels.bend_batch(
+            np.ascontiguousarray(key[:, 0]), np.ascontiguousarray(phi.ravel() / d.N, dtype=float), r[inv], rho[inv],
+            np.ascontiguousarray(key[:, 1]), unit, tau, kind.astype(np.int64), d.ring_radius, mesh.bars, mesh.hinges,
+            mesh.tets, mesh.bar_weight, mesh.hinge_weight, mesh.tet_weight, ref.bar_length, ref.hinge_angle,
+            ref.volume, d.k_b_N_per_m, d.k_h_N, order,
         )
-        # total derivatives along psi at fixed s: dh/dpsi = (s/N) c'/2, d2h/dpsi2 = (s/N) c''/4
-        h1, h2 = s / d.N * dc / 2, s / d.N * d2c / 4
-        Ph, Pp, H = E.grad[..., 0], E.grad[..., 1], E.hess
-        dPi = Pp + Ph * h1
-        d2Pi = H[..., 1, 1] + 2 * H[..., 0, 1] * h1 + H[..., 0, 0] * h1**2 + Ph * h2
+        return (phi, s) + tuple(a.reshape(phi.shape) for a in out) + (V0[inv].reshape(phi.shape),)
+
+    def bend(self, eps0, phi, P=0.0, beta: float = 0.0) -> BendState:
+        """Bending by angle ``phi`` at constant backbone length s = l0 (1 + eps0).
+
+        The inner radii stay at the axial equilibrium of the unbent state (s, P) (the
+        paper's "same geometric constraints as in the axial kinematics"); the moment is
+        M = dPi/dphi at fixed s (eqs. 20-21), differentiated along the bending path
+        (the chord height h(phi) at fixed s). ``beta`` rotates the pattern relative to
+        the bending direction (0: corner node a1_0 on the inner side; then the bending
+        plane is a mirror plane and one element of each mirror pair is evaluated).
+        """
+        d = self.design
+        phi, s, h, total, V, dPi, d2Pi, V0 = self._bent(eps0, phi, P, beta, 2)
+        psi = phi / d.N
         dl, radius, _ = self.bend_geometry(h, psi)
         return BendState(
             phi=phi,
@@ -305,24 +325,14 @@ class Actuator:
             radius=radius,
             moment=dPi,
             dmoment_dphi=d2Pi / d.N,
-            volume_change=d.N * (E.volume - V0),
-            energy=d.N * E.total,
+            volume_change=d.N * (V - V0),
+            energy=d.N * total,
         )
 
     def moment(self, phi, s, P=0.0) -> np.ndarray:
-        """F_B(phi, s) (N m), eq. 21: the moment at bending angle phi and backbone length s (m)."""
-        return self.bend(np.asarray(s, float) / self.design.l0_m - 1.0, phi, P).moment
-
-
-def _sinc_half(x):
-    """c(x) = sin(x)/x and its first two derivatives, stable at x = 0 (series below 1e-3)."""
-    x = np.asarray(x, float)
-    small = np.abs(x) < 1e-3
-    xs = np.where(small, 1.0, x)
-    c = np.where(small, 1 - x**2 / 6 + x**4 / 120, np.sin(xs) / xs)
-    dc = np.where(small, -x / 3 + x**3 / 30, (xs * np.cos(xs) - np.sin(xs)) / xs**2)
-    d2c = np.where(small, -1 / 3 + x**2 / 10, -np.sin(xs) / xs - 2 * np.cos(xs) / xs**2 + 2 * np.sin(xs) / xs**3)
-    return c, dc, d2c
+        """F_B(phi, s) (N m), eq. 21: the moment at bending angle phi and backbone length s (m)
+        (the gradient only: cheaper than :meth:`bend`)."""
+        return self._bent(np.asarray(s, float) / self.design.l0_m - 1.0, phi, P, 0.0, 1)[5]
 
 
 def surface(act: Actuator, eps0=0.0, phi=0.0, P=0.0):

@@ -234,3 +234,77 @@ def energy_batch(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
         out[b, 0], out[b, 1], out[b, 2], out[b, 3] = E, Ub, Uh, V
         grad[b], hess[b], dvol[b], d2vol[b] = work[0], work[1], work[2], work[3]
     return out, grad, hess, dvol, d2vol
+
+
+@njit(cache=True)
+def sinc_half(x):
+    """c(x) = sin(x)/x and its first two derivatives, stable at x = 0 (series below 1e-3)."""
+    if abs(x) < 1e-3:
+        return 1.0 - x * x / 6.0 + x**4 / 120.0, -x / 3.0 + x**3 / 30.0, -1.0 / 3.0 + x * x / 10.0
+    s, c = np.sin(x), np.cos(x)
+    return s / x, (x * c - s) / (x * x), -s / x - 2.0 * c / (x * x) + 2.0 * s / x**3
+
+
+@njit(cache=True)
+def sinc_half_batch(x):
+    """:func:`sinc_half` over a 1-D array: (c, c', c'')."""
+    c, d1, d2 = np.empty_like(x), np.empty_like(x), np.empty_like(x)
+    for i in range(x.shape[0]):
+        c[i], d1[i], d2[i] = sinc_half(x[i])
+    return c, d1, d2
+
+
+@njit(cache=True)
+def _bent_state(h, h1, h2, r, rho, psi, unit, tau, kind, R, X, D, D2):
+    """Fill X (np, 3) of a layer of chord height h bent by psi, and its first and second
+    derivatives D (1, np, 3), D2 (1, 1, np, 3) along the bending path whose chord height
+    h(psi) has derivatives h1, h2 (fixed backbone length). Layout as ocm.layer: ring centre
+    at h w(psi), in-plane unit vectors rotated about y by tau psi."""
+    sh, ch = np.sin(0.5 * psi), np.cos(0.5 * psi)
+    tq = np.tan(0.25 * psi)
+    sec2 = 1.0 + tq * tq
+    for p in range(X.shape[0]):
+        ta = tau[p]
+        if ta == 1.0:  # top ring: (sin psi/2, 0, cos psi/2)
+            wx, wz, dwx, dwz, d2wx, d2wz = sh, ch, 0.5 * ch, -0.5 * sh, -0.25 * sh, -0.25 * ch
+        elif ta == 0.5:  # middle: (tan(psi/4)/2, 0, 1/2)
+            wx, wz, dwx, dwz, d2wx, d2wz = 0.5 * tq, 0.5, sec2 / 8.0, 0.0, sec2 * tq / 16.0, 0.0
+        else:
+            wx = wz = dwx = dwz = d2wx = d2wz = 0.0
+        k = kind[p]
+        rad = R if k == 0 else (r if k == 1 else (rho if k == 2 else 0.0))
+        ct, st = np.cos(ta * psi), np.sin(ta * psi)
+        ru = rad * unit[p, 0]
+        X[p, 0] = h * wx + ru * ct
+        X[p, 1] = rad * unit[p, 1]
+        X[p, 2] = h * wz - ru * st
+        D[0, p, 0] = h1 * wx + h * dwx - ta * ru * st
+        D[0, p, 1] = 0.0
+        D[0, p, 2] = h1 * wz + h * dwz - ta * ru * ct
+        D2[0, 0, p, 0] = h2 * wx + 2.0 * h1 * dwx + h * d2wx - ta * ta * ru * ct
+        D2[0, 0, p, 1] = 0.0
+        D2[0, 0, p, 2] = h2 * wz + 2.0 * h1 * dwz + h * d2wz + ta * ta * ru * st
+
+
+@njit(cache=True)
+def bend_batch(s_layer, psi, r, rho, P, unit, tau, kind, R, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
+               order):
+    """Bent layers at fixed backbone length: layer arc length s_layer, rotation psi, inner radii
+    (r, rho), pressure P (1-D arrays). The chord height is h = s_layer sin(psi/2)/(psi/2).
+    Returns (h, total, V, dPi/dpsi, d2Pi/dpsi2) per state, the derivatives total along the
+    path (d2 only for order 2)."""
+    n, npt = psi.shape[0], unit.shape[0]
+    X = np.empty((npt, 3))
+    D = np.empty((1, npt, 3))
+    D2 = np.empty((1, 1, npt, 3))
+    work = scratch(1)
+    h, total, vol, g1, g2 = np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    for b in range(n):
+        c, dc, d2c = sinc_half(0.5 * psi[b])
+        h[b] = s_layer[b] * c
+        _bent_state(h[b], 0.5 * s_layer[b] * dc, 0.25 * s_layer[b] * d2c, r[b], rho[b], psi[b], unit, tau, kind, R,
+                    X, D, D2)
+        E, _, _, V = point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P[b], order, True,
+                                  work)
+        total[b], vol[b], g1[b], g2[b] = E, V, work[0][0], work[1][0, 0]
+    return h, total, vol, g1, g2

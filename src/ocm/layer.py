@@ -151,6 +151,40 @@ class LayerGeometry:
         )
 
     @cached_property
+    def mirror_mesh(self) -> Mesh:
+        """One representative per mirror pair of elements of a layer bent in the xz-plane with
+        the pattern unrotated (beta = 0: the bending plane y = 0 is a symmetry plane), weighted
+        by the pair size (2, or 1 for an element that is its own mirror image); equals
+        :attr:`mesh` on such states (tested)."""
+        full = self.mesh
+        r, rho = self.prescribed_radii(self.design.h0)
+        X = self.nodes(self.design.h0, r, rho, psi=0.1)
+        Xm = X * np.array([1.0, -1.0, 1.0])
+        dist = np.linalg.norm(X[:, None, :] - Xm[None, :, :], axis=-1)
+        sigma = np.argmin(dist, axis=1)  # node p mirrors onto node sigma[p]
+        if not np.allclose(dist[np.arange(len(X)), sigma], 0.0, atol=1e-12 * self.design.L_m):
+            raise AssertionError("layer layout is not mirror symmetric about y = 0")
+
+        def reps(elements, key):
+            seen, rows, weights = {}, [], []
+            for i, e in enumerate(elements):
+                k, km = key(e), key(sigma[e])
+                if km in seen:
+                    weights[seen[km]] += 1.0
+                    continue
+                seen[k] = len(rows)
+                rows.append(i)
+                weights.append(1.0)
+            return np.array(rows), np.array(weights)
+
+        b, wb = reps(full.bars, frozenset)
+        h, wh = reps(full.hinges, lambda e: frozenset(e[1:3]))
+        t, wt = reps(full.tets, frozenset)
+        return Mesh(n_nodes=full.n_nodes, bars=full.bars[b], hinges=full.hinges[h], tets=full.tets[t],
+                    bar_weight=wb * full.bar_weight[b], hinge_weight=wh * full.hinge_weight[h],
+                    tet_weight=wt * full.tet_weight[t])
+
+    @cached_property
     def pattern_lengths(self) -> np.ndarray:
         """Bar lengths in the flat crease pattern (m), per bar of :attr:`bars`."""
         d = self.design
@@ -186,36 +220,26 @@ class LayerGeometry:
     def frame_offsets(self, psi, beta: float = 0.0):
         """Arc-frame data of a layer bent by ``psi`` toward +x (beta: pattern rotation).
 
-        Returns per point: ``w`` (..., np, 3) with position of the ring centre = h * w,
-        and the rotated in-plane unit vectors ``u`` (..., np, 3), plus their first and
-        second derivatives with respect to psi.
+        Returns per point ``w`` (..., np, 3), with the position of the ring centre = h * w,
+        and the rotated in-plane unit vectors ``u`` (..., np, 3). (The compiled bending
+        kernel, ``ocm.kernels._bent_state``, builds the same coordinates with their
+        derivatives along the bending path.)
         """
         unit, tau, _ = self._local
         c, s = np.cos(beta), np.sin(beta)
         unit = unit @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # rotate by -beta
         psi = np.asarray(psi, float)[..., None]
-        half, quarter = psi / 2, psi / 4
         is_top, is_mid = tau == 1.0, tau == 0.5
         zeros = np.zeros_like(psi * tau)
         # ring-centre direction w(psi): top (sin psi/2, 0, cos psi/2), middle (tan(psi/4)/2, 0, 1/2)
-        sec2 = 1.0 / np.cos(quarter) ** 2
-        wx = np.where(is_top, np.sin(half), np.where(is_mid, np.tan(quarter) / 2, 0.0)) + zeros
-        wz = np.where(is_top, np.cos(half), np.where(is_mid, 0.5, 0.0)) + zeros
-        dwx = np.where(is_top, np.cos(half) / 2, np.where(is_mid, sec2 / 8, 0.0)) + zeros
-        dwz = np.where(is_top, -np.sin(half) / 2, 0.0) + zeros
-        d2wx = np.where(is_top, -np.sin(half) / 4, np.where(is_mid, sec2 * np.tan(quarter) / 16, 0.0)) + zeros
-        d2wz = np.where(is_top, -np.cos(half) / 4, 0.0) + zeros
+        wx = np.where(is_top, np.sin(psi / 2), np.where(is_mid, np.tan(psi / 4) / 2, 0.0)) + zeros
+        wz = np.where(is_top, np.cos(psi / 2), np.where(is_mid, 0.5, 0.0)) + zeros
         w = np.stack([wx, zeros, wz], -1)
-        dw = np.stack([dwx, zeros, dwz], -1)
-        d2w = np.stack([d2wx, zeros, d2wz], -1)
         # in-plane vectors rotated about y by t = tau psi
         t = tau * psi
-        ct, st = np.cos(t), np.sin(t)
         ux, uy = unit[:, 0], unit[:, 1]
-        u = np.stack([ux * ct, uy + zeros, -ux * st], -1)
-        du = tau[:, None] * np.stack([-ux * st, zeros, -ux * ct], -1)
-        d2u = (tau**2)[:, None] * np.stack([-ux * ct, zeros, ux * st], -1)
-        return w, dw, d2w, u, du, d2u
+        u = np.stack([ux * np.cos(t), uy + zeros, -ux * np.sin(t)], -1)
+        return w, u
 
     def radii(self, r, rho):
         """Radius of every point (..., np): R, r, rho or 0 for the auxiliary points."""
@@ -226,27 +250,8 @@ class LayerGeometry:
 
     def nodes(self, h, r, rho, psi=0.0, beta: float = 0.0):
         """Point coordinates (..., 4n+3, 3) of a layer of chord height h bent by psi."""
-        w, _, _, u, _, _ = self.frame_offsets(psi, beta)
+        w, u = self.frame_offsets(psi, beta)
         return np.asarray(h, float)[..., None, None] * w + self.radii(r, rho)[..., None] * u
-
-    def directions(self, h, r, rho, psi=0.0, beta: float = 0.0):
-        """``X`` and its derivatives for q = (h, r, rho, psi): D (..., 4, np, 3) and the
-        second derivatives D2 (..., 4, 4, np, 3) (nonzero only in psi rows/columns)."""
-        _, _, kind = self._local
-        w, dw, d2w, u, du, d2u = self.frame_offsets(psi, beta)
-        h = np.asarray(h, float)[..., None, None]
-        rad = self.radii(r, rho)[..., None]
-        X = h * w + rad * u
-        is_r = (kind == 1)[:, None].astype(float)
-        is_rho = (kind == 2)[:, None].astype(float)
-        Dpsi = h * dw + rad * du
-        D = np.stack(np.broadcast_arrays(w, is_r * u, is_rho * u, Dpsi), axis=-3)
-        D2 = np.zeros(D.shape[:-3] + (4, 4) + D.shape[-2:])
-        D2[..., 0, 3, :, :] = D2[..., 3, 0, :, :] = dw
-        D2[..., 1, 3, :, :] = D2[..., 3, 1, :, :] = is_r * du
-        D2[..., 2, 3, :, :] = D2[..., 3, 2, :, :] = is_rho * du
-        D2[..., 3, 3, :, :] = h * d2w + rad * d2u
-        return X, D, D2
 
     def prescribed_radii(self, h):
         """The documented kinematic path: diagonals and middle half-edges at their pattern
