@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from ocm import lut_kernels as lk
+from ocm import threads
 from ocm.design import PAPER
 from ocm.lut import LUTGrid, build_lut
 
@@ -148,7 +149,7 @@ def test_threaded_batches_equal_one_thread(lut, monkeypatch):
     F = lut.force(e, P).value
     one = [lut.strain(F, P).value, *lut.dstrain(F, P), lut.moment(0.2, 0.05, P).value]
     monkeypatch.setattr(lk, "PARALLEL_MIN", 16)
-    if lk._threads(1001) == 1:
+    if threads.count(1001, 16) == 1:
         pytest.skip("one CPU")
     many = [lut.strain(F, P).value, *lut.dstrain(F, P), lut.moment(0.2, 0.05, P).value]
     for a, b in zip(one, many):

@@ -23,13 +23,15 @@ from functools import cached_property
 import numpy as np
 
 from ocm.design import Design
-from ocm import kernels
+from ocm import kernels, threads
 from ocm.energy import reference
 from ocm.errors import ConvergenceError, RangeError
 from ocm.layer import LayerGeometry
 
 INNER_MODES = ("relaxed", "prescribed")
 P_MIN = -101_325.0  # Pa: no gauge pressure below absolute vacuum
+#: batches of at least this many axial states are solved split over threads (ocm.threads)
+PARALLEL_MIN = 2048
 
 
 def _check_finite(name: str, value) -> np.ndarray:
@@ -147,9 +149,13 @@ class Actuator:
         flat = [np.broadcast_to(a, shape).astype(float).ravel() for a in (h, r0, rho0, P)]
         order = np.lexsort((flat[0], flat[3]))  # along h at each P, so each solve warm-starts
         flat = [np.ascontiguousarray(a[order]) for a in flat]
-        out = kernels.axial_batch(
-            *flat, *self._kernel_args, self.inner == "relaxed", self.rel_tol, self.design.L_m, self.max_iter
-        )
+        relax = self.inner == "relaxed"
+
+        def part(a, b):
+            return kernels.axial_batch(*(x[a:b] for x in flat), *self._kernel_args, relax, self.rel_tol,
+                                       self.design.L_m, self.max_iter)
+
+        out = [np.concatenate(z) for z in zip(*threads.map_parts(part, order.size, PARALLEL_MIN))]
         inverse = np.empty_like(order)
         inverse[order] = np.arange(order.size)
         r, rho, total, vol, grad, hess, dvol, iters, res, tol = (a[inverse] for a in out)
@@ -295,12 +301,17 @@ class Actuator:
         unit, tau, kind = self.geometry._local
         c, sn = np.cos(beta), np.sin(beta)
         unit = np.ascontiguousarray(unit[:, :2] @ np.array([[c, sn], [-sn, c]]))  # pattern rotated by -beta
-        out = kernels.bend_batch(
-            np.ascontiguousarray(key[:, 0]), np.ascontiguousarray(phi.ravel() / d.N, dtype=float), r[inv], rho[inv],
-            np.ascontiguousarray(key[:, 1]), unit, tau, kind.astype(np.int64), d.ring_radius, mesh.bars, mesh.hinges,
-            mesh.tets, mesh.bar_weight, mesh.hinge_weight, mesh.tet_weight, ref.bar_length, ref.hinge_angle,
-            ref.volume, d.k_b_N_per_m, d.k_h_N, order,
-        )
+        states = (key[:, 0], phi.ravel() / d.N, r[inv], rho[inv], key[:, 1])
+        states = [np.ascontiguousarray(x, dtype=float) for x in states]
+
+        def part(a, b):
+            return kernels.bend_batch(
+                *(x[a:b] for x in states), unit, tau, kind.astype(np.int64), d.ring_radius, mesh.bars, mesh.hinges,
+                mesh.tets, mesh.bar_weight, mesh.hinge_weight, mesh.tet_weight, ref.bar_length, ref.hinge_angle,
+                ref.volume, d.k_b_N_per_m, d.k_h_N, order,
+            )
+
+        out = [np.concatenate(z) for z in zip(*threads.map_parts(part, phi.size, PARALLEL_MIN // 4))]
         return (phi, s) + tuple(a.reshape(phi.shape) for a in out) + (V0[inv].reshape(phi.shape),)
 
     def bend(self, eps0, phi, P=0.0, beta: float = 0.0) -> BendState:

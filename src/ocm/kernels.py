@@ -149,7 +149,7 @@ def _axial_state(h, r, rho, w, u, kind, R, X, D):
             D[2, p, c] = u[p, c] if kind[p] == 2 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def axial_batch(h, r, rho, P, w, u, kind, R, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
                 relax, tol_rel, L, max_iter):
     """Axial states of a batch (1-D arrays h, r, rho, P): optionally relax (r, rho) by damped
@@ -286,7 +286,7 @@ def _bent_state(h, h1, h2, r, rho, psi, unit, tau, kind, R, X, D, D2):
         D2[0, 0, p, 2] = h2 * wz + 2.0 * h1 * dwz + h * d2wz + ta * ta * ru * st
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def bend_batch(s_layer, psi, r, rho, P, unit, tau, kind, R, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
                order):
     """Bent layers at fixed backbone length: layer arc length s_layer, rotation psi, inner radii

@@ -1,8 +1,8 @@
 """Lookup tables for the inverse maps of the OCM model (paper eqs. 24, 25, 36).
 
-The forward model is an equilibrium solve (~150 us per point for the axial force,
-~400 us per bending point); a controller needs the inverse maps many times per
-sample. :func:`build_lut` tabulates the forward maps once on uniform grids and
+The forward model is an equilibrium solve per point (a few microseconds compiled, and
+an inverse would need a root search around it); a controller needs the inverse maps many
+times per sample. :func:`build_lut` tabulates the forward maps once on uniform grids and
 pre-inverts them, so every query is a cell index computed arithmetically plus one
 piecewise-cubic evaluation:
 

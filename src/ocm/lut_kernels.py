@@ -22,19 +22,17 @@ increment and decrement (atomic calls), more than the arithmetic.
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from numba import njit
 
+from ocm import threads
+
 #: Round-off allowance of the inside test, in grid cells (or normalised units): a query
 #: this close to the table's edge counts as inside (evaluated at the edge).
 TOL = 1e-9
-#: batches at least this large run split over threads (MAX_THREADS at most)
+#: batches at least this large run split over threads
 PARALLEL_MIN = 1 << 15
-MAX_THREADS = 4
-_POOL: ThreadPoolExecutor | None = None
 #: floating-point flags of the batch kernels: fused multiply-add only (no reassociation, NaN kept)
 FMA = {"contract"}
 
@@ -452,28 +450,16 @@ def bend_top_batch(LM, li, B, s_len, P, out):
         out[n] = bend_top(LM, li, B, ue, up)
 
 
-def _threads(n: int) -> int:
-    return 1 if n < PARALLEL_MIN else min(len(os.sched_getaffinity(0)), MAX_THREADS)
-
-
 def run(kernel, LM, li, B, inputs, flags, outputs) -> int:
     """``kernel(LM, li, B, *inputs, *flags, *outputs)`` over 1-D batches; a batch of at least
-    PARALLEL_MIN points is split into contiguous parts run on a thread pool (the kernels
-    release the GIL and write disjoint slices). Returns the kernel's count summed over parts."""
-    global _POOL
-    n = outputs[0].shape[0]
-    k = _threads(n)
-    if k == 1:
-        return kernel(LM, li, B, *inputs, *flags, *outputs)
-    if _POOL is None:
-        _POOL = ThreadPoolExecutor(max_workers=MAX_THREADS, thread_name_prefix="ocm-lut")
-    cuts = np.linspace(0, n, k + 1).astype(int)
+    PARALLEL_MIN points is split into contiguous parts run on threads (:mod:`ocm.threads`; the
+    kernels release the GIL and write disjoint slices). Returns the kernel's count summed."""
 
     def part(a, b):
         return kernel(LM, li, B, *(x[a:b] if x.shape[0] > 1 else x for x in inputs), *flags,
                       *(o[a:b] for o in outputs))
 
-    return sum(f.result() for f in [_POOL.submit(part, a, b) for a, b in zip(cuts[:-1], cuts[1:])])
+    return sum(threads.map_parts(part, outputs[0].shape[0], PARALLEL_MIN))
 
 
 def flat_args(*xs) -> tuple[tuple[int, ...], list[np.ndarray]]:

@@ -1,0 +1,48 @@
+"""One thread pool for compiled kernels that release the GIL (numba ``nogil=True``).
+
+A large batch is cut into contiguous parts, one per thread (at most MAX_THREADS, at most
+the CPUs this process may use); each part runs the kernel on its own slice. Parts never
+nest: a part that asks for parts runs serially.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+
+MAX_THREADS = 4
+_POOL: ThreadPoolExecutor | None = None
+_LOCK = threading.Lock()
+_IN_PART = threading.local()
+
+
+def count(n: int, min_size: int) -> int:
+    """Threads a batch of n points gets: 1 below ``min_size`` or inside a part."""
+    if n < min_size or getattr(_IN_PART, "active", False):
+        return 1
+    return max(1, min(len(os.sched_getaffinity(0)), MAX_THREADS))
+
+
+def _run(fn, a, b):
+    _IN_PART.active = True
+    try:
+        return fn(a, b)
+    finally:
+        _IN_PART.active = False
+
+
+def map_parts(fn, n: int, min_size: int) -> list:
+    """[fn(start, stop) for each part] of a batch of n points, the parts run on the pool."""
+    global _POOL
+    k = count(n, min_size)
+    if k == 1:
+        return [fn(0, n)]
+    with _LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=MAX_THREADS, thread_name_prefix="ocm")
+    cuts = np.linspace(0, n, k + 1).astype(int)
+    futures = [_POOL.submit(_run, fn, a, b) for a, b in zip(cuts[:-1], cuts[1:])]
+    return [f.result() for f in futures]

@@ -1,0 +1,36 @@
+"""ocm.threads: parts cover the batch once, in order; parts never nest; threaded solves equal
+the serial ones."""
+
+import numpy as np
+import pytest
+
+import ocm.actuator as actuator_mod
+from ocm import threads
+from ocm.actuator import Actuator
+from ocm.design import PAPER
+
+
+def test_parts_cover_the_batch_in_order_and_never_nest():
+    k = threads.count(1000, 10)
+    parts = threads.map_parts(lambda a, b: (a, b, threads.count(1000, 10)), 1000, 10)
+    assert len(parts) == k and parts[0][0] == 0 and parts[-1][1] == 1000
+    assert all(p[1] == q[0] for p, q in zip(parts, parts[1:]))
+    if k > 1:
+        assert all(p[2] == 1 for p in parts)  # inside a part: serial
+    assert threads.map_parts(lambda a, b: (a, b), 5, 10) == [(0, 5)]
+
+
+def test_threaded_axial_and_bending_batches_equal_serial(monkeypatch):
+    if threads.count(10**6, 1) == 1:
+        pytest.skip("one CPU")
+    act = Actuator(PAPER)
+    eps = np.linspace(-0.5, 0.5, 64)[:, None]
+    P = np.array([0.0, 1e4, 3e4])[None, :]
+    phi = np.linspace(0.0, 1.0, 50)
+    monkeypatch.setattr(actuator_mod, "PARALLEL_MIN", 10**9)
+    one, m_one = act.axial(eps, P), act.moment(phi, 0.05, 2e4)
+    monkeypatch.setattr(actuator_mod, "PARALLEL_MIN", 8)
+    many, m_many = act.axial(eps, P), act.moment(phi, 0.05, 2e4)
+    np.testing.assert_allclose(many.force, one.force, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(many.dforce_dl, one.dforce_dl, rtol=1e-8)
+    np.testing.assert_allclose(m_many, m_one, rtol=1e-12, atol=1e-16)
