@@ -172,14 +172,24 @@ def _tricubic(B, b, s, t, w):
         g2 = B[b + 32] + t * (B[b + 36] + t * (B[b + 40] + t * B[b + 44]))
         g3 = B[b + 48] + t * (B[b + 52] + t * (B[b + 56] + t * B[b + 60]))
         return g0 + s * (g1 + s * (g2 + s * g3))
-    val = 0.0
-    for a in range(3, -1, -1):
-        row = 0.0
-        for q in range(3, -1, -1):
-            h = _cubic(B, b + 16 * a + 4 * q, w)
-            row = h if q == 3 else h + t * row
-        val = row if a == 3 else row + s * val
-    return val
+    return _cells16(B, b, s, t, w)
+
+
+@njit(cache=True, inline="always")
+def _row4(B, b, t, w):
+    """sum_q t^q c_q(w) over the four cubics in w at B[b + 4 q:]: one row of a 3-D cell."""
+    c0 = B[b] + w * (B[b + 1] + w * (B[b + 2] + w * B[b + 3]))
+    c1 = B[b + 4] + w * (B[b + 5] + w * (B[b + 6] + w * B[b + 7]))
+    c2 = B[b + 8] + w * (B[b + 9] + w * (B[b + 10] + w * B[b + 11]))
+    c3 = B[b + 12] + w * (B[b + 13] + w * (B[b + 14] + w * B[b + 15]))
+    return c0 + t * (c1 + t * (c2 + t * c3))
+
+
+@njit(cache=True, inline="always")
+def _cells16(B, b, s, t, w):
+    """The full 3-D cell (64 coefficients), unrolled: four rows combined in s."""
+    r0, r1, r2, r3 = _row4(B, b, t, w), _row4(B, b + 16, t, w), _row4(B, b + 32, t, w), _row4(B, b + 48, t, w)
+    return r0 + s * (r1 + s * (r2 + s * r3))
 
 
 # ----------------------------------------------------------------------------- eq. 24
