@@ -149,8 +149,8 @@ def test_threaded_batches_equal_one_thread(lut, monkeypatch):
     F = lut.force(e, P).value
     one = [lut.strain(F, P).value, *lut.dstrain(F, P), lut.moment(0.2, 0.05, P).value]
     monkeypatch.setattr(lk, "PARALLEL_MIN", 16)
-    if threads.count(1001, 16) == 1:
-        pytest.skip("one CPU")
+    monkeypatch.setattr(threads.os, "sched_getaffinity", lambda pid: {0, 1, 2})  # three parts on any machine
+    assert threads.count(1001, 16) == 3
     many = [lut.strain(F, P).value, *lut.dstrain(F, P), lut.moment(0.2, 0.05, P).value]
     for a, b in zip(one, many):
         assert np.array_equal(a, b)

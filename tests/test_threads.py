@@ -10,19 +10,21 @@ from ocm.actuator import Actuator
 from ocm.design import PAPER
 
 
-def test_parts_cover_the_batch_in_order_and_never_nest():
-    k = threads.count(1000, 10)
+@pytest.fixture
+def three_cpus(monkeypatch):
+    """Three usable CPUs whatever the machine has, so the parts are really exercised."""
+    monkeypatch.setattr(threads.os, "sched_getaffinity", lambda pid: {0, 1, 2})
+
+
+def test_parts_cover_the_batch_in_order_and_never_nest(three_cpus):
+    assert threads.count(1000, 10) == 3 and threads.count(9, 10) == 1
     parts = threads.map_parts(lambda a, b: (a, b, threads.count(1000, 10)), 1000, 10)
-    assert len(parts) == k and parts[0][0] == 0 and parts[-1][1] == 1000
-    assert all(p[1] == q[0] for p, q in zip(parts, parts[1:]))
-    if k > 1:
-        assert all(p[2] == 1 for p in parts)  # inside a part: serial
+    assert [p[:2] for p in parts] == [(0, 333), (333, 666), (666, 1000)]
+    assert all(p[2] == 1 for p in parts)  # inside a part: serial
     assert threads.map_parts(lambda a, b: (a, b), 5, 10) == [(0, 5)]
 
 
-def test_threaded_axial_and_bending_batches_equal_serial(monkeypatch):
-    if threads.count(10**6, 1) == 1:
-        pytest.skip("one CPU")
+def test_threaded_axial_and_bending_batches_equal_serial(monkeypatch, three_cpus):
     act = Actuator(PAPER)
     eps = np.linspace(-0.5, 0.5, 64)[:, None]
     P = np.array([0.0, 1e4, 3e4])[None, :]

@@ -474,7 +474,6 @@ def _invert(fwd: _Table, axis: int, n_u: int) -> tuple[_Table, _Table, _Table]:
 # the table object
 # =====================================================================================
 _NUM = (float, int)
-_UNUSED = np.empty(0)  # the derivative outputs of strain_batch when they are not asked for
 
 def _fmt(x: float, unit: str = "") -> str:
     return f"{x:.6g}{' ' + unit if unit else ''}"
@@ -576,21 +575,19 @@ class ActuatorLUT:
             error(*(np.array(v) for v in x), inside=np.array(False))
         return Query(value, inside)
 
-    def _batch(self, kernel, error, clamp, *x, grad: bool = False):
-        """A vectorised query through a compiled batch kernel: Query(array, bool array), or with
-        ``grad`` the two derivative arrays of :meth:`dstrain`."""
+    def _batch(self, kernel, error, clamp, *x, n_values: int = 1):
+        """A vectorised query through a compiled batch kernel: Query(array, bool array), the
+        value a tuple of ``n_values`` arrays when the kernel gives more than one."""
         shape, args = lk.flat_args(*x)
         n = math.prod(shape)
-        out, inside = np.empty(n), np.empty(n, dtype=bool)
-        flags = (grad,) if kernel is lk.strain_batch else ()
-        outputs = (out, inside) + ((np.empty(n), np.empty(n)) if grad else (_UNUSED, _UNUSED) if flags else ())
-        bad = lk.run(kernel, self._LM, 0, self._B, args, flags, outputs)
+        inside = np.empty(n, dtype=bool)
+        values = [np.empty(n) for _ in range(n_values)]
+        bad = lk.run(kernel, self._LM, 0, self._B, args, (inside, *values))
         inside = inside.reshape(shape)
         if bad or (not clamp and not inside.all()):
             error(*np.broadcast_arrays(*(np.asarray(v, float) for v in x)), inside=inside)
-        if grad:
-            return outputs[2].reshape(shape), outputs[3].reshape(shape)
-        return Query(out.reshape(shape), inside)
+        values = tuple(v.reshape(shape) for v in values)
+        return Query(values[0] if n_values == 1 else values, inside)
 
     # ---------------------------------------------------------------- errors
     @staticmethod
@@ -643,7 +640,7 @@ class ActuatorLUT:
             if not inside and (not clamp or not (math.isfinite(F) and math.isfinite(P))):
                 self._strain_error(np.array(F), np.array(P), inside=np.array(False))
             return dF, dP
-        return self._batch(lk.strain_batch, self._strain_error, clamp, force, pressure, grad=True)
+        return self._batch(lk.dstrain_batch, self._strain_error, clamp, force, pressure, n_values=2).value
 
     # ---------------------------------------------------------------- forward F_A
     def force(self, strain, pressure, clamp: bool = False) -> Query:

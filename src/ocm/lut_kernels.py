@@ -11,8 +11,8 @@ section 6) and the inside allowance ``TOL`` are the ones described in :mod:`ocm.
 Every scalar evaluator returns ``(value, ..., inside)``, the value clamped to the table where
 the query is outside (``clamp=True`` semantics); the caller decides whether outside is an
 error. Non-finite inputs are never inside. The batch kernels (``*_batch``) loop a scalar
-evaluator over 1-D inputs (length n, or 1 to broadcast) and return how many inputs were not
-finite.
+evaluator over 1-D inputs (length n, or 1 to broadcast) into the outputs ``inside`` and the
+value arrays, and return how many inputs were not finite.
 
 Implementation note: no array views, tuple unpacking of arrays or numba-level inlining of
 branching functions with array arguments in the hot code: each costs a reference-count
@@ -376,22 +376,24 @@ def _finite2(a, b):
 
 
 @njit(cache=True, nogil=True, fastmath=FMA)
-def strain_batch(LM, li, B, F, P, grad, out, inside, dF, dP):
-    """:func:`strain` (or, with ``grad``, :func:`dstrain` into dF, dP) over a batch; returns the
-    number of non-finite inputs."""
+def strain_batch(LM, li, B, F, P, inside, out):
+    """:func:`strain` over a batch; returns the number of non-finite inputs."""
     bad = 0
     for n in range(out.shape[0]):
         f, p = _at(F, n), _at(P, n)
-        if not _finite2(f, p):
-            bad += 1
-        if grad:
-            e, a, b, ok = dstrain(LM, li, B, f, p)
-            dF[n], dP[n] = a, b
-        else:
-            j, t, fa, span, dfa, dfb, okP = strain_p(LM, li, B, p)
-            e, X_x, X_P, dxdF, dxdP, okx = strain_parts(LM, li, B, f, j, t, fa, span, dfa, dfb)
-            ok = okP and okx
-        out[n], inside[n] = e, ok
+        bad += not _finite2(f, p)
+        out[n], _, _, inside[n] = strain(LM, li, B, f, p)
+    return bad
+
+
+@njit(cache=True, nogil=True, fastmath=FMA)
+def dstrain_batch(LM, li, B, F, P, inside, dF, dP):
+    """:func:`dstrain` (the derivatives of the clamped map) over a batch."""
+    bad = 0
+    for n in range(dF.shape[0]):
+        f, p = _at(F, n), _at(P, n)
+        bad += not _finite2(f, p)
+        _, dF[n], dP[n], inside[n] = dstrain(LM, li, B, f, p)
     return bad
 
 
@@ -413,7 +415,7 @@ def pressure_edges_batch(LM, li, B, e, lo, hi):
 
 
 @njit(cache=True, nogil=True, fastmath=FMA)
-def force_batch(LM, li, B, e, P, out, inside):
+def force_batch(LM, li, B, e, P, inside, out):
     bad = 0
     for n in range(out.shape[0]):
         a, b = _at(e, n), _at(P, n)
@@ -423,7 +425,7 @@ def force_batch(LM, li, B, e, P, out, inside):
 
 
 @njit(cache=True, nogil=True, fastmath=FMA)
-def pressure_batch(LM, li, B, F, e, out, inside):
+def pressure_batch(LM, li, B, F, e, inside, out):
     bad = 0
     for n in range(out.shape[0]):
         a, b = _at(F, n), _at(e, n)
@@ -433,7 +435,7 @@ def pressure_batch(LM, li, B, F, e, out, inside):
 
 
 @njit(cache=True, nogil=True, fastmath=FMA)
-def moment_batch(LM, li, B, phi_, s_len, P, out, inside):
+def moment_batch(LM, li, B, phi_, s_len, P, inside, out):
     bad = 0
     for n in range(out.shape[0]):
         a, s, p = _at(phi_, n), _at(s_len, n), _at(P, n)
@@ -443,7 +445,7 @@ def moment_batch(LM, li, B, phi_, s_len, P, out, inside):
 
 
 @njit(cache=True, nogil=True, fastmath=FMA)
-def phi_batch(LM, li, B, M, s_len, P, out, inside):
+def phi_batch(LM, li, B, M, s_len, P, inside, out):
     bad = 0
     for n in range(out.shape[0]):
         m, s, p = _at(M, n), _at(s_len, n), _at(P, n)
@@ -460,14 +462,13 @@ def bend_top_batch(LM, li, B, s_len, P, out):
         out[n] = bend_top(LM, li, B, ue, up)
 
 
-def run(kernel, LM, li, B, inputs, flags, outputs) -> int:
-    """``kernel(LM, li, B, *inputs, *flags, *outputs)`` over 1-D batches; a batch of at least
+def run(kernel, LM, li, B, inputs, outputs) -> int:
+    """``kernel(LM, li, B, *inputs, *outputs)`` over 1-D batches; a batch of at least
     PARALLEL_MIN points is split into contiguous parts run on threads (:mod:`ocm.threads`; the
     kernels release the GIL and write disjoint slices). Returns the kernel's count summed."""
 
     def part(a, b):
-        return kernel(LM, li, B, *(x[a:b] if x.shape[0] > 1 else x for x in inputs), *flags,
-                      *(o[a:b] for o in outputs))
+        return kernel(LM, li, B, *(x[a:b] if x.shape[0] > 1 else x for x in inputs), *(o[a:b] for o in outputs))
 
     return sum(threads.map_parts(part, outputs[0].shape[0], PARALLEL_MIN))
 
