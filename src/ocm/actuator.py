@@ -83,6 +83,7 @@ class Actuator:
         self.geometry = LayerGeometry(design)
         self.rel_tol = tol
         self.max_iter = max_iter
+        self._bend_cache: dict[float, tuple] = {}
 
     # --- reference --------------------------------------------------------------------
     @cached_property
@@ -271,6 +272,20 @@ class Actuator:
         mesh = self.geometry.mirror_mesh
         return mesh, reference(self.geometry.nodes(self.design.h0, *self.rest_radii), mesh)
 
+    def _bend_args(self, beta: float) -> tuple:
+        """Constant inputs of the compiled bending kernel at pattern rotation beta (cached):
+        layout rotated by -beta, mesh (the mirror-pair mesh at beta = 0) and reference."""
+        if beta not in self._bend_cache:
+            mesh, ref = self._mirror if beta == 0.0 else (self.geometry.mesh, self.reference)
+            unit, tau, kind = self.geometry._local
+            c, sn = np.cos(beta), np.sin(beta)
+            unit = np.ascontiguousarray(unit[:, :2] @ np.array([[c, sn], [-sn, c]]))
+            d = self.design
+            self._bend_cache[beta] = (unit, tau, kind.astype(np.int64), d.ring_radius, mesh.bars, mesh.hinges,
+                                      mesh.tets, mesh.bar_weight, mesh.hinge_weight, mesh.tet_weight,
+                                      ref.bar_length, ref.hinge_angle, ref.volume, d.k_b_N_per_m, d.k_h_N)
+        return self._bend_cache[beta]
+
     def _bent(self, eps0, phi, P, beta: float, order: int):
         """Bent states at constant backbone length: checked inputs, then per state
         (s, h, total, V, dPi/dpsi, d2Pi/dpsi2, V(0)) of one layer, arrays of the broadcast shape."""
@@ -294,22 +309,12 @@ class Actuator:
         uniq, inv = np.unique(key, axis=0, return_inverse=True)
         r, rho, _, V0, *_ = self._solve(uniq[:, 0], uniq[:, 1])
         inv = inv.ravel()
-        if beta == 0.0:
-            mesh, ref = self._mirror
-        else:
-            mesh, ref = self.geometry.mesh, self.reference
-        unit, tau, kind = self.geometry._local
-        c, sn = np.cos(beta), np.sin(beta)
-        unit = np.ascontiguousarray(unit[:, :2] @ np.array([[c, sn], [-sn, c]]))  # pattern rotated by -beta
         states = (key[:, 0], phi.ravel() / d.N, r[inv], rho[inv], key[:, 1])
         states = [np.ascontiguousarray(x, dtype=float) for x in states]
+        const = self._bend_args(beta)
 
         def part(a, b):
-            return kernels.bend_batch(
-                *(x[a:b] for x in states), unit, tau, kind.astype(np.int64), d.ring_radius, mesh.bars, mesh.hinges,
-                mesh.tets, mesh.bar_weight, mesh.hinge_weight, mesh.tet_weight, ref.bar_length, ref.hinge_angle,
-                ref.volume, d.k_b_N_per_m, d.k_h_N, order,
-            )
+            return kernels.bend_batch(*(x[a:b] for x in states), *const, order)
 
         out = [np.concatenate(z) for z in zip(*threads.map_parts(part, phi.size, PARALLEL_MIN // 4))]
         return (phi, s) + tuple(a.reshape(phi.shape) for a in out) + (V0[inv].reshape(phi.shape),)

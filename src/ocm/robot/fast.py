@@ -52,7 +52,8 @@ def threads() -> int:
 # ----------------------------------------------------------------------------- LUT evaluation
 def usable(lut) -> bool:
     """Whether ``lut`` can be evaluated by the compiled kernels (an ActuatorLUT with bending tables)."""
-    return callable(getattr(lut, "hermite_tables", None)) and "bend_moment" in lut.hermite_tables()
+    packed = getattr(lut, "packed", None)
+    return packed is not None and packed[1][lk.L_HASB] != 0.0
 
 
 def pack_luts(luts):
