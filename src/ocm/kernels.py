@@ -5,6 +5,10 @@ The element math is the one of :mod:`ocm.elements` (the same source, compiled th
 its exact gradient and Hessian along given coordinate directions (as
 :func:`ocm.energy.evaluate`), and the damped Newton solve of the inner radii of axial
 states. Tests check these against the numpy implementation.
+
+Point functions that allocate nothing (``_nrt=False``) are compiled without numba's reference
+counting: with it every call increfs and decrefs each array argument (atomic operations, about
+0.3 us per call of point_energy with its 18 arrays, more than a small mesh's arithmetic).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ def scratch(nq):
     return np.zeros(nq), np.zeros((nq, nq)), np.zeros(nq), np.zeros((nq, nq)), np.zeros(nq), np.zeros(nq)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh, P, order, curved, work):
     """Potential of one state X (np, 3) with gradient/Hessian along D (nq, np, 3) and the
     second derivatives D2 (nq, nq, np, 3) of X (read only when ``curved``; X affine in q
@@ -137,7 +141,7 @@ def point_energy(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
     return total, U_bar, U_hinge, V
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _axial_state(h, r, rho, w, u, kind, R, X, D):
     """Fill X and D (d/dh, d/dr, d/drho) of an axial state in place."""
     for p in range(X.shape[0]):
@@ -254,7 +258,7 @@ def sinc_half_batch(x):
     return c, d1, d2
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _bent_state(h, h1, h2, r, rho, psi, unit, tau, kind, R, X, D, D2):
     """Fill X (np, 3) of a layer of chord height h bent by psi, and its first and second
     derivatives D (1, np, 3), D2 (1, 1, np, 3) along the bending path whose chord height
