@@ -11,7 +11,7 @@ section 6) and the inside allowance ``TOL`` are the ones described in :mod:`ocm.
 Every scalar evaluator returns ``(value, ..., inside)``, the value clamped to the table where
 the query is outside (``clamp=True`` semantics); the caller decides whether outside is an
 error. Non-finite inputs are never inside. The batch kernels (``*_batch``) loop a scalar
-evaluator over 1-D inputs (length n, or 1 to broadcast) into the outputs ``inside`` and the
+evaluator over 1-D inputs of the batch length into the outputs ``inside`` and the
 value arrays, and return how many inputs were not finite.
 
 Implementation note: no array views, tuple unpacking of arrays or numba-level inlining of
@@ -146,13 +146,11 @@ def _cell(u, cells):
 
 @njit(cache=True, inline="always")
 def _clamp(u, hi):
-    """(u clamped to [0, hi], whether u was inside [-TOL, hi + TOL]); NaN is outside."""
-    if u >= 0.0 and u <= hi:
-        return u, True
-    ok = u >= -TOL and u <= hi + TOL
-    if u != u:
-        return 0.0, False
-    return min(max(u, 0.0), hi), ok
+    """(u clamped to [0, hi], whether u was inside [-TOL, hi + TOL]); NaN is outside (and
+    clamped to 0)."""
+    ok = (u >= -TOL) & (u <= hi + TOL)
+    c = min(max(u, 0.0), hi)
+    return (c if c == c else 0.0), ok
 
 
 @njit(cache=True, inline="always")
@@ -366,11 +364,6 @@ def phi(LM, li, B, M, s_len, P):
 
 # ----------------------------------------------------------------------------- batches
 @njit(cache=True, inline="always")
-def _at(x, n):
-    return x[n] if x.shape[0] > 1 else x[0]
-
-
-@njit(cache=True, inline="always")
 def _finite2(a, b):
     return math.isfinite(a) and math.isfinite(b)
 
@@ -380,7 +373,7 @@ def strain_batch(LM, li, B, F, P, inside, out):
     """:func:`strain` over a batch; returns the number of non-finite inputs."""
     bad = 0
     for n in range(out.shape[0]):
-        f, p = _at(F, n), _at(P, n)
+        f, p = F[n], P[n]
         bad += not _finite2(f, p)
         out[n], _, _, inside[n] = strain(LM, li, B, f, p)
     return bad
@@ -391,7 +384,7 @@ def dstrain_batch(LM, li, B, F, P, inside, dF, dP):
     """:func:`dstrain` (the derivatives of the clamped map) over a batch."""
     bad = 0
     for n in range(dF.shape[0]):
-        f, p = _at(F, n), _at(P, n)
+        f, p = F[n], P[n]
         bad += not _finite2(f, p)
         _, dF[n], dP[n], inside[n] = dstrain(LM, li, B, f, p)
     return bad
@@ -401,7 +394,7 @@ def dstrain_batch(LM, li, B, F, P, inside, dF, dP):
 def strain_edges_batch(LM, li, B, P, lo, hi):
     """:func:`strain_edges` over a batch of pressures."""
     for n in range(lo.shape[0]):
-        lo[n], hi[n] = strain_edges(LM, li, B, _at(P, n))
+        lo[n], hi[n] = strain_edges(LM, li, B, P[n])
 
 
 @njit(cache=True, nogil=True, fastmath=FMA)
@@ -409,7 +402,7 @@ def pressure_edges_batch(LM, li, B, e, lo, hi):
     """Force range (N) of :func:`pressure` at a batch of strains (clamped to the table)."""
     span = LM[li, L_P1] - LM[li, L_P0]
     for n in range(lo.shape[0]):
-        _i, _t, fa, other, _ok = pressure_edges(LM, li, B, _at(e, n))
+        _i, _t, fa, other, _ok = pressure_edges(LM, li, B, e[n])
         fb = fa + span * other if LM[li, L_AFF] != 0.0 else other
         lo[n], hi[n] = min(fa, fb), max(fa, fb)
 
@@ -418,7 +411,7 @@ def pressure_edges_batch(LM, li, B, e, lo, hi):
 def force_batch(LM, li, B, e, P, inside, out):
     bad = 0
     for n in range(out.shape[0]):
-        a, b = _at(e, n), _at(P, n)
+        a, b = e[n], P[n]
         bad += not _finite2(a, b)
         out[n], inside[n] = force(LM, li, B, a, b)
     return bad
@@ -428,7 +421,7 @@ def force_batch(LM, li, B, e, P, inside, out):
 def pressure_batch(LM, li, B, F, e, inside, out):
     bad = 0
     for n in range(out.shape[0]):
-        a, b = _at(F, n), _at(e, n)
+        a, b = F[n], e[n]
         bad += not _finite2(a, b)
         out[n], inside[n] = pressure(LM, li, B, a, b)
     return bad
@@ -438,7 +431,7 @@ def pressure_batch(LM, li, B, F, e, inside, out):
 def moment_batch(LM, li, B, phi_, s_len, P, inside, out):
     bad = 0
     for n in range(out.shape[0]):
-        a, s, p = _at(phi_, n), _at(s_len, n), _at(P, n)
+        a, s, p = phi_[n], s_len[n], P[n]
         bad += not (_finite2(a, s) and math.isfinite(p))
         out[n], inside[n] = moment(LM, li, B, a, s, p)
     return bad
@@ -448,7 +441,7 @@ def moment_batch(LM, li, B, phi_, s_len, P, inside, out):
 def phi_batch(LM, li, B, M, s_len, P, inside, out):
     bad = 0
     for n in range(out.shape[0]):
-        m, s, p = _at(M, n), _at(s_len, n), _at(P, n)
+        m, s, p = M[n], s_len[n], P[n]
         bad += not (_finite2(m, s) and math.isfinite(p))
         out[n], inside[n] = phi(LM, li, B, m, s, p)
     return bad
@@ -458,7 +451,7 @@ def phi_batch(LM, li, B, M, s_len, P, inside, out):
 def bend_top_batch(LM, li, B, s_len, P, out):
     """M(w_max) (N m) at a batch of backbone lengths and pressures (clamped to the table)."""
     for n in range(out.shape[0]):
-        ue, up, _S, _ok = _bend_coords(LM, li, _at(s_len, n), _at(P, n))
+        ue, up, _S, _ok = _bend_coords(LM, li, s_len[n], P[n])
         out[n] = bend_top(LM, li, B, ue, up)
 
 
@@ -468,22 +461,14 @@ def run(kernel, LM, li, B, inputs, outputs) -> int:
     kernels release the GIL and write disjoint slices). Returns the kernel's count summed."""
 
     def part(a, b):
-        return kernel(LM, li, B, *(x[a:b] if x.shape[0] > 1 else x for x in inputs), *(o[a:b] for o in outputs))
+        return kernel(LM, li, B, *(x[a:b] for x in inputs), *(o[a:b] for o in outputs))
 
     return sum(threads.map_parts(part, outputs[0].shape[0], PARALLEL_MIN))
 
 
 def flat_args(*xs) -> tuple[tuple[int, ...], list[np.ndarray]]:
-    """(broadcast shape, 1-D float arrays of the batch size or of size 1) for the batch kernels."""
+    """(broadcast shape, contiguous 1-D float arrays of the batch size) for the batch kernels
+    (a broadcast input is written out: cheaper than a branch per query in the kernel)."""
     arrs = [np.asarray(x, dtype=float) for x in xs]
     shape = np.broadcast_shapes(*(a.shape for a in arrs))
-    size = math.prod(shape)
-    out = []
-    for a in arrs:
-        if a.size == size:
-            out.append(np.ascontiguousarray(a).reshape(-1))
-        elif a.size == 1:
-            out.append(a.reshape(1))
-        else:
-            out.append(np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1))
-    return shape, out
+    return shape, [np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in arrs]
