@@ -1,8 +1,9 @@
 // OCM/1 reference board firmware (docs/protocol.md) for Arduino-class boards.
 //
-// Reference only: not built by the Python test-suite. Everything that depends on the
-// board's analog hardware is in the "hardware adaptation" section; the protocol part
-// below it is portable C++ (no heap, no String, no float formatting).
+// Built for an Arduino Uno (ATmega328P, 16 MHz) by `make firmware` and run in simavr by
+// `make test-firmware` (firmware/README.md). Everything that depends on the board's
+// analog hardware is in the "hardware adaptation" section; the protocol part below it
+// is portable C++ (no heap, no String, no float formatting).
 
 #include <Arduino.h>
 #include <string.h>
@@ -17,6 +18,9 @@ static const uint8_t N_PRESSURE = 3;               // 1..9
 static const uint8_t N_HALL = 3;                   // 1..9
 static const uint32_t SAMPLE_PERIOD_US = 10000;    // SENS at 100 Hz
 static const uint32_t WATCHDOG_US = 250000;        // protocol watchdog, 250 ms
+#ifndef OCM_VERSION
+#define OCM_VERSION "OCM/1"                        // the protocol this board speaks
+#endif
 
 // ------------------------------------------------------------------ hardware adaptation
 //
@@ -24,23 +28,31 @@ static const uint32_t WATCHDOG_US = 250000;        // protocol watchdog, 250 ms
 // 0..10 V at the regulator input. Inputs: analogRead over 0..ADC_REF_MV; the 1-5 V
 // monitor and the Hall sensors are wired so that 0..5 V reaches the ADC (dividers on
 // 3.3 V boards: scale INPUT_SCALE_NUM/DEN accordingly).
+//
+// Command pins on the Uno: 3 (OC2B), 9 (OC1A), 10 (OC1B). The core runs timers 1 and 2
+// in phase-correct 8-bit PWM, duty = value / 255, at 490 Hz. Pins 5 and 6 (timer 0) are
+// fast PWM, duty = (value + 1) / 256, so one command would give two different voltages
+// on the two timers; timer 0 also clocks micros().
 
-static const uint8_t CMD_PINS[N_PRESSURE] = {3, 5, 6};
+static const uint8_t CMD_PINS[N_PRESSURE] = {3, 9, 10};
 static const uint8_t MON_PINS[N_PRESSURE] = {A0, A1, A2};
 static const uint8_t HALL_PINS[N_HALL] = {A3, A4, A5};
 static const uint32_t OUT_FULL_SCALE = 255;   // analogWrite range (8-bit PWM on AVR)
-static const uint32_t ADC_FULL_SCALE = 1023;  // analogRead range (10-bit on AVR)
+static const uint32_t ADC_STEPS = 1024;       // analogRead: code = floor(V * 1024 / V_ref)
 static const uint32_t ADC_REF_MV = 5000;      // ADC reference
 static const uint32_t INPUT_SCALE_NUM = 1;    // input divider: volts at the connector =
 static const uint32_t INPUT_SCALE_DEN = 1;    //   volts at the ADC * NUM / DEN
 
+// Nearest PWM step (39 mV at the regulator): 0 and 10000 mV are exact (pin low / high).
 static void writeCommand_mV(uint8_t ch, uint16_t mv) {
-  analogWrite(CMD_PINS[ch], (uint32_t)mv * OUT_FULL_SCALE / 10000u);
+  analogWrite(CMD_PINS[ch], ((uint32_t)mv * OUT_FULL_SCALE + 5000u) / 10000u);
 }
 
+// The middle of the code's voltage interval [code, code + 1) * V_ref / 1024: at most half
+// a step (2.4 mV at 5 V) from the input, where code * V_ref / 1023 is up to 4.9 mV high.
 static uint16_t readInput_mV(uint8_t pin) {
-  uint32_t mv = (uint32_t)analogRead(pin) * ADC_REF_MV * INPUT_SCALE_NUM /
-                (ADC_FULL_SCALE * INPUT_SCALE_DEN);
+  uint32_t mv = ((uint32_t)analogRead(pin) * 2 + 1) * ADC_REF_MV * INPUT_SCALE_NUM /
+                (2 * ADC_STEPS * INPUT_SCALE_DEN);
   return mv > 5000u ? 5000u : (uint16_t)mv;  // the wire range is 0..5000 mV
 }
 
@@ -101,11 +113,20 @@ struct Body {
     while (*s && len < sizeof(text) - 1) text[len++] = *s++;
   }
   void field(const char *s) { put(","); put(s); }
+  // Decimal digits with 32-bit divisions: avr-gcc's 64-bit division is a software loop
+  // of ~1500 cycles, and one per digit made formatting a SENS line take ~2 ms. A value
+  // of 2^32 or more (board time after 71.6 minutes) is split once at 10^9.
   void field(uint64_t v) {
     char digits[21];
     uint8_t i = sizeof(digits) - 1;
     digits[i] = '\0';
-    do { digits[--i] = (char)('0' + v % 10); v /= 10; } while (v);
+    uint32_t high = 0, low = (uint32_t)v;
+    if (v >> 32) {
+      high = (uint32_t)(v / 1000000000u);  // < 10^6 for any board time
+      low = (uint32_t)(v - (uint64_t)high * 1000000000u);
+    }
+    do { digits[--i] = (char)('0' + low % 10); low /= 10; } while (low || (high && i > 11));
+    while (high) { digits[--i] = (char)('0' + high % 10); high /= 10; }
     field(&digits[i]);
   }
   void send() {
@@ -129,19 +150,24 @@ static void sendHeartbeat() {
 }
 
 static void sendHello() {
-  Body b; b.put("HELLO"); b.field("OCM/1");
+  Body b; b.put("HELLO"); b.field(OCM_VERSION);
   b.field((uint64_t)N_PRESSURE); b.field((uint64_t)N_HALL); b.send();
-}
-
-static void sendSample() {
-  Body b; b.put("SENS"); b.field(nowUs()); b.field((uint64_t)sampleSeq++);
-  for (uint8_t i = 0; i < N_HALL; i++) b.field((uint64_t)readInput_mV(HALL_PINS[i]));
-  for (uint8_t i = 0; i < N_PRESSURE; i++) b.field((uint64_t)readInput_mV(MON_PINS[i]));
-  b.send();
 }
 
 static void ventAll() {
   for (uint8_t ch = 0; ch < N_PRESSURE; ch++) writeCommand_mV(ch, 0);
+}
+
+static void service();
+
+// One SENS line. The host lines and the watchdog are served after every conversion: a
+// sample takes ~1.8 ms on a 16 MHz AVR (six 104 us conversions, formatting, CRC), more
+// than the 1 ms in which a VENT or a trip must reach the outputs.
+static void sendSample() {
+  Body b; b.put("SENS"); b.field(nowUs()); b.field((uint64_t)sampleSeq++);
+  for (uint8_t i = 0; i < N_HALL; i++) { b.field((uint64_t)readInput_mV(HALL_PINS[i])); service(); }
+  for (uint8_t i = 0; i < N_PRESSURE; i++) { b.field((uint64_t)readInput_mV(MON_PINS[i])); service(); }
+  b.send();
 }
 
 // ------------------------------------------------------------------ input lines
@@ -262,18 +288,24 @@ void setup() {
   nextSampleUs = nowUs();
 }
 
-void loop() {
-#ifdef __AVR__
-  wdt_reset();
-#endif
+// What must happen within 1 ms (docs/protocol.md section 7): host lines and the
+// protocol watchdog.
+static void service() {
   while (Serial.available() > 0) onByte((char)Serial.read());
-  uint64_t now = nowUs();
-  if (state == ARMED && now - lastValidHostUs > WATCHDOG_US) {
+  if (state == ARMED && nowUs() - lastValidHostUs > WATCHDOG_US) {
     ventAll();
     state = TRIPPED;
     sendError(ERR_WATCHDOG);
     sendHeartbeat();
   }
+}
+
+void loop() {
+#ifdef __AVR__
+  wdt_reset();
+#endif
+  service();
+  uint64_t now = nowUs();
   if (now >= nextSampleUs) {
     sendSample();
     nextSampleUs += SAMPLE_PERIOD_US;
