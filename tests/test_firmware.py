@@ -50,18 +50,17 @@ pytestmark = pytest.mark.firmware
 APPLY_S = 1e-3
 #: Uno limits (boards.txt): flash for the sketch under the bootloader, SRAM.
 UNO_FLASH, UNO_SRAM = 32256, 2048
-#: SRAM kept free for the stack: the deepest call chain (a SENS under construction while
-#: a host line is answered between two conversions) needs ~0.45 kB (avr-gcc -fstack-usage).
+#: SRAM kept free for the stack: the deepest call chain (loop with a SENS under
+#: construction -> service -> an ERR/HB reply -> digit formatting -> Serial.write, plus an
+#: interrupt frame) needs ~0.58 kB by avr-gcc -fstack-usage (153 + 185 + 136 + 44 bytes of
+#: frames, ~60 for the rest and return addresses).
 STACK_RESERVE = 700
 
 
 @pytest.fixture(scope="module")
 def built():
-    """Builds firmware/build (a missing toolchain is a failure, never a skip)."""
-    r = subprocess.run(["make", "-C", str(FIRMWARE), "--no-print-directory"], capture_output=True, text=True)
-    if r.returncode != 0:
-        pytest.fail(f"firmware build failed (`make firmware` installs the AVR toolchain):\n{r.stdout[-3000:]}\n{r.stderr[-3000:]}")
-    return FIRMWARE / "build"
+    """firmware/build, built now: a missing toolchain fails here (never a skip)."""
+    return fwsim.build()
 
 
 class Board:

@@ -28,6 +28,16 @@ MONITOR_ADC = (0, 1, 2)
 HALL_ADC = (3, 4, 5)
 
 
+def build() -> Path:
+    """Build firmware/build (``make -C firmware``); RuntimeError with the output if it fails
+    (the AVR toolchain missing: ``make firmware`` installs it)."""
+    r = subprocess.run(["make", "-C", str(FIRMWARE_DIR), "--no-print-directory"], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"firmware build failed (`make firmware` installs the AVR toolchain):\n"
+                           f"{r.stdout[-3000:]}\n{r.stderr[-3000:]}")
+    return BUILD_DIR
+
+
 @dataclass(frozen=True)
 class Event:
     kind: str  # RX, TX, OUT, T, DROP, END
