@@ -11,6 +11,7 @@ without the toolchain they fail in the build fixture.
 
 from __future__ import annotations
 
+import math
 import random
 import subprocess
 import sys
@@ -48,8 +49,9 @@ pytestmark = pytest.mark.firmware
 
 #: docs/protocol.md section 7: outputs change within 1 ms of a SET / VENT terminator or a trip.
 APPLY_S = 1e-3
-#: Uno limits (boards.txt): flash for the sketch under the bootloader, SRAM.
-UNO_FLASH, UNO_SRAM = 32256, 2048
+#: board -> (flash for the sketch under the bootloader, SRAM (boards.txt), PWM TOP of
+#: the sketch's command outputs: 8-bit analogWrite on the Uno, 14-bit timer 4 on the Mega)
+LIMITS = {"uno": (32256, 2048, 255), "mega": (253952, 8192, 16383)}
 #: SRAM kept free for the stack: the deepest call chain (loop with a SENS under
 #: construction -> service -> an ERR/HB reply -> digit formatting -> Serial.write, plus an
 #: interrupt frame) needs ~0.58 kB by avr-gcc -fstack-usage (153 + 185 + 136 + 44 bytes of
@@ -64,10 +66,12 @@ def built():
 
 
 class Board:
-    """A simulated board and a host port on its pseudo-terminal."""
+    """A simulated board (``uno`` or ``mega``) and a host port on its pseudo-terminal."""
 
-    def __init__(self, elf: Path) -> None:
-        self.sim = fwsim.FirmwareSim(elf)
+    def __init__(self, name: str) -> None:
+        elf, mcu = fwsim.BOARDS[name]
+        self.name, self.top = name, LIMITS[name][2]
+        self.sim = fwsim.FirmwareSim(elf, mcu=mcu)
         self.port = serial.Serial(self.sim.path, 115200, timeout=0)
         self.sim.wait_boot()
 
@@ -96,9 +100,9 @@ class Board:
         self.sim.close()
 
 
-@pytest.fixture
-def board(built):
-    b = Board(built / "ocm_board.elf")
+@pytest.fixture(params=["uno", "mega"])
+def board(built, request):
+    b = Board(request.param)
     yield b
     b.close()
 
@@ -107,24 +111,31 @@ def ms(sim, cycles: int) -> float:
     return 1e3 * sim.seconds(cycles)
 
 
-def expected_out_mV(cmd_mV: int) -> int:
-    """Regulator command of one channel: the nearest 8-bit phase-correct PWM step,
-    duty = OCR / 255, times 10 V full scale."""
-    ocr = round(cmd_mV * 255 / 10000)
-    return round(ocr / 255 * 10000)
+def expected_out_mV(cmd_mV: float, top: int = 255) -> tuple[float, float]:
+    """(value, tolerance) of one regulator command: the nearest step of a phase-correct
+    PWM with TOP ``top`` (duty = OCR / TOP) times 10 V full scale; the harness reports
+    1 uV."""
+    ocr = math.floor(cmd_mV * top / 10000 + 0.5)
+    return ocr / top * 10000, 1.1e-3
+
+
+def outputs_are(values, cmd_mV, top: int = 255) -> bool:
+    return all(abs(v - e) <= tol for v, (e, tol) in zip(values, (expected_out_mV(c, top) for c in cmd_mV)))
 
 
 # --------------------------------------------------------------------------- build
 
 
-def test_binary_fits_the_uno(built):
-    out = subprocess.run(["avr-size", "-A", str(built / "ocm_board.elf")], capture_output=True, text=True, check=True).stdout
+@pytest.mark.parametrize("name", ["uno", "mega"])
+def test_binary_fits_the_board(built, name):
+    flash_max, sram, _ = LIMITS[name]
+    out = subprocess.run(["avr-size", "-A", str(fwsim.BOARDS[name][0])], capture_output=True, text=True, check=True).stdout
     size = {f[0]: int(f[1]) for f in (line.split() for line in out.splitlines()) if len(f) >= 2 and f[0].startswith(".") and f[1].isdigit()}
     flash = size[".text"] + size[".data"]
     ram = size[".data"] + size[".bss"]
-    print(f"flash {flash} B of {UNO_FLASH}, static RAM {ram} B of {UNO_SRAM}")
-    assert flash <= UNO_FLASH
-    assert ram + STACK_RESERVE <= UNO_SRAM
+    print(f"{name}: flash {flash} B of {flash_max}, static RAM {ram} B of {sram}")
+    assert flash <= flash_max
+    assert ram + STACK_RESERVE <= sram
 
 
 # --------------------------------------------------------------------------- stream
@@ -171,7 +182,7 @@ def test_set_drives_the_pwm_within_1ms_and_acks(board):
     for seq, cmd in ((1, (5000, 2500, 0)), (2, (10000, 39, 7777))):
         m = sim.mark()
         rx = board.send(encode_set_pressures(seq, [c / 1e3 for c in cmd]))
-        out = sim.wait_for(lambda e: e.kind == "OUT" and e.values == tuple(expected_out_mV(c) for c in cmd),
+        out = sim.wait_for(lambda e: e.kind == "OUT" and outputs_are(e.values, cmd, board.top),
                            after=m, what=f"outputs {cmd}")
         ack_ev, ack = board.reply(m, Ack, "ACK")
         assert ack == Ack(seq)
@@ -194,7 +205,7 @@ def test_vent_latency_over_the_sample_cycle(board):
         time.sleep(rng.uniform(0.0, 0.012))
         m = sim.mark()
         rx = board.send(encode_vent())
-        out = sim.wait_for(lambda e: e.kind == "OUT" and e.values == (0, 0, 0), after=m, what="outputs at 0 V")
+        out = sim.wait_for(lambda e: e.kind == "OUT" and e.values == (0.0, 0.0, 0.0), after=m, what="outputs at 0 V")
         _, hb = board.reply(m, Heartbeat, "HB after VENT")
         assert hb.state == "VENTED"
         latencies.append(sim.seconds(out.cycle - rx.cycle))
@@ -230,7 +241,7 @@ def test_watchdog_vents_250ms_after_the_last_valid_line_and_trips(board):
         rx_bad = board.send(bad)
         sim.wait_for(lambda e: e.kind == "TX" and e.text.startswith("$ERR,1,checksum*"), after=n, what="ERR,1")
         crc_errors += 1 if rx_bad.cycle > rx_set.cycle else 0
-        trip = [e for e in sim.since(m, "OUT") if e.values == (0, 0, 0)]
+        trip = [e for e in sim.since(m, "OUT") if e.values == (0.0, 0.0, 0.0)]
         if trip:
             crc_errors -= 1 if rx_bad.cycle > trip[0].cycle else 0
             break
@@ -250,7 +261,7 @@ def test_watchdog_vents_250ms_after_the_last_valid_line_and_trips(board):
     assert err == ErrorReport(7, "tripped")
     assert len([e for e in sim.since(n, "TX") if e.text.startswith("$ERR")]) == 1
     board.send(encode_ping())
-    assert sim.outputs_mV() == (0, 0, 0)
+    assert sim.outputs_mV() == (0.0, 0.0, 0.0)
     # HELLO re-arms: the next SET applies
     n = sim.mark()
     board.send(encode_hello_request())
@@ -259,7 +270,7 @@ def test_watchdog_vents_250ms_after_the_last_valid_line_and_trips(board):
     board.send(encode_set_pressures(3, [5.0, 5.0, 5.0]))
     _, ack = board.reply(n, Ack, "ACK after HELLO")
     assert ack == Ack(3)
-    assert sim.outputs_mV() == (expected_out_mV(5000),) * 3
+    assert outputs_are(sim.outputs_mV(), (5000,) * 3, board.top)
 
 
 # --------------------------------------------------------------------------- rejections
@@ -321,7 +332,7 @@ def test_rejections_answer_the_code_the_protocol_parser_gives(board):
             assert isinstance(reply, (Hello, Heartbeat)), (line, reply)
     print("rejections checked:", checked)
     assert {"checksum", "framing", "unknown_type", "field_count", "non_numeric", "range", "overlong", "non_ascii"} <= set(checked)
-    assert sim.outputs_mV() == (0, 0, 0)
+    assert sim.outputs_mV() == (0.0, 0.0, 0.0)
 
 
 # --------------------------------------------------------------------------- host driver
@@ -334,7 +345,7 @@ def _driver(path: str) -> BoardDriver:
 def test_host_refuses_a_board_speaking_another_version(built):
     """The same sketch built as OCM/2: the host's handshake raises DataError naming the
     version, and not one SET reaches the board."""
-    sim = fwsim.FirmwareSim(built / "ocm_board_ocm2.elf")
+    sim = fwsim.FirmwareSim(fwsim.ELF_OCM2)
     drv = _driver(sim.path)
     try:
         drv.open()
@@ -351,14 +362,14 @@ def test_host_refuses_a_board_speaking_another_version(built):
 def test_host_driver_holds_the_real_board_armed(built):
     """The host driver against the real firmware: handshake, SETs, keep-alive PINGs over
     1 s of simulated time without a trip; the board's outputs follow; VENT vents."""
-    sim = fwsim.FirmwareSim(built / "ocm_board.elf")
+    sim = fwsim.FirmwareSim(fwsim.ELF)
     drv = _driver(sim.path)
     try:
         drv.open()
         assert drv.handshake(timeout_s=20.0) == Hello("OCM/1", 3, 3)
         m = sim.mark()
         drv.send_set([2.0, 4.0, 6.0])
-        sim.wait_for(lambda e: e.kind == "OUT" and e.values == tuple(expected_out_mV(c) for c in (2000, 4000, 6000)),
+        sim.wait_for(lambda e: e.kind == "OUT" and outputs_are(e.values, (2000, 4000, 6000)),
                      after=m, what="outputs of the SET")
         start = sim.cycle
         while sim.cycle - start < sim.f_cpu:  # 1 s simulated; no supervisor thread here: keep-alive by hand
@@ -369,7 +380,7 @@ def test_host_driver_holds_the_real_board_armed(built):
         assert drv.n_samples >= 90 and drv.acks == 1
         m = sim.mark()
         drv.vent()
-        sim.wait_for(lambda e: e.kind == "OUT" and e.values == (0, 0, 0), after=m, what="vented outputs")
+        sim.wait_for(lambda e: e.kind == "OUT" and e.values == (0.0, 0.0, 0.0), after=m, what="vented outputs")
     finally:
         drv.close()
         sim.close()

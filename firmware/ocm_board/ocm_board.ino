@@ -29,24 +29,48 @@ static const uint32_t WATCHDOG_US = 250000;        // protocol watchdog, 250 ms
 // monitor and the Hall sensors are wired so that 0..5 V reaches the ADC (dividers on
 // 3.3 V boards: scale INPUT_SCALE_NUM/DEN accordingly).
 //
-// Command pins on the Uno: 3 (OC2B), 9 (OC1A), 10 (OC1B). The core runs timers 1 and 2
-// in phase-correct 8-bit PWM, duty = value / 255, at 490 Hz. Pins 5 and 6 (timer 0) are
-// fast PWM, duty = (value + 1) / 256, so one command would give two different voltages
-// on the two timers; timer 0 also clocks micros().
+#if defined(__AVR_ATmega2560__)
+// Mega 2560: commands on pins 6, 7, 8 (OC4A, OC4B, OC4C), timer 4 as a 14-bit
+// phase-correct PWM (mode 10, TOP = ICR4 = 16383, no prescaler: 488 Hz): steps of
+// 0.61 mV at the regulator, 0.03 kPa on a 0.5 MPa unit.
+static const uint8_t CMD_PINS[N_PRESSURE] = {6, 7, 8};
+static const uint32_t OUT_FULL_SCALE = 16383;
+static volatile uint16_t *const CMD_OCR[N_PRESSURE] = {&OCR4A, &OCR4B, &OCR4C};
 
+static void setupOutputs() {
+  for (uint8_t ch = 0; ch < N_PRESSURE; ch++) { *CMD_OCR[ch] = 0; pinMode(CMD_PINS[ch], OUTPUT); }
+  ICR4 = OUT_FULL_SCALE;
+  TCCR4A = _BV(COM4A1) | _BV(COM4B1) | _BV(COM4C1) | _BV(WGM41);
+  TCCR4B = _BV(WGM43) | _BV(CS40);
+}
+
+static void writeCommand_mV(uint8_t ch, uint16_t mv) {
+  *CMD_OCR[ch] = (uint16_t)(((uint32_t)mv * OUT_FULL_SCALE + 5000u) / 10000u);
+}
+#else
+// Uno: commands on pins 3 (OC2B), 9 (OC1A), 10 (OC1B) through analogWrite. The core
+// runs timers 1 and 2 in phase-correct 8-bit PWM, duty = value / 255, at 490 Hz. Pins 5
+// and 6 (timer 0) are fast PWM, duty = (value + 1) / 256, so one command would give two
+// different voltages on the two timers; timer 0 also clocks micros(). 8 bits are steps
+// of 39 mV, 2 kPa on a 0.5 MPa regulator: too coarse for pressures of a few 10 kPa
+// (docs/hardware.md, "Firmware in the loop"); use the Mega or a DAC there.
 static const uint8_t CMD_PINS[N_PRESSURE] = {3, 9, 10};
+static const uint32_t OUT_FULL_SCALE = 255;   // analogWrite range (8-bit PWM on AVR)
+
+static void setupOutputs() {}
+
+// Nearest PWM step: 0 and 10000 mV are exact (pin low / high).
+static void writeCommand_mV(uint8_t ch, uint16_t mv) {
+  analogWrite(CMD_PINS[ch], ((uint32_t)mv * OUT_FULL_SCALE + 5000u) / 10000u);
+}
+#endif
+
 static const uint8_t MON_PINS[N_PRESSURE] = {A0, A1, A2};
 static const uint8_t HALL_PINS[N_HALL] = {A3, A4, A5};
-static const uint32_t OUT_FULL_SCALE = 255;   // analogWrite range (8-bit PWM on AVR)
 static const uint32_t ADC_STEPS = 1024;       // analogRead: code = floor(V * 1024 / V_ref)
 static const uint32_t ADC_REF_MV = 5000;      // ADC reference
 static const uint32_t INPUT_SCALE_NUM = 1;    // input divider: volts at the connector =
 static const uint32_t INPUT_SCALE_DEN = 1;    //   volts at the ADC * NUM / DEN
-
-// Nearest PWM step (39 mV at the regulator): 0 and 10000 mV are exact (pin low / high).
-static void writeCommand_mV(uint8_t ch, uint16_t mv) {
-  analogWrite(CMD_PINS[ch], ((uint32_t)mv * OUT_FULL_SCALE + 5000u) / 10000u);
-}
 
 // The middle of the code's voltage interval [code, code + 1) * V_ref / 1024: at most half
 // a step (2.4 mV at 5 V) from the input, where code * V_ref / 1023 is up to 4.9 mV high.
@@ -281,6 +305,7 @@ static void onByte(char c) {
 
 void setup() {
   ventAll();  // first thing: hardware must already be at 0 V, make sure of it
+  setupOutputs();
   Serial.begin(BAUD);
 #ifdef __AVR__
   wdt_enable(WDTO_250MS);  // hung firmware -> MCU reset -> outputs back to 0 V

@@ -20,8 +20,11 @@ from pathlib import Path
 FIRMWARE_DIR = Path(__file__).resolve().parents[1]
 BUILD_DIR = FIRMWARE_DIR / "build"
 HARNESS = BUILD_DIR / "ocm_sim"
-ELF = BUILD_DIR / "ocm_board.elf"
-ELF_OCM2 = BUILD_DIR / "ocm_board_ocm2.elf"
+#: board -> (firmware, simavr MCU name)
+BOARDS = {"uno": (BUILD_DIR / "uno" / "ocm_board.elf", "atmega328p"),
+          "mega": (BUILD_DIR / "mega" / "ocm_board.elf", "atmega2560")}
+ELF = BOARDS["uno"][0]
+ELF_OCM2 = BUILD_DIR / "uno" / "ocm_board_ocm2.elf"
 
 #: ADC channels of the reference sketch on the Uno: monitors on A0..A2, Halls on A3..A5.
 MONITOR_ADC = (0, 1, 2)
@@ -45,27 +48,29 @@ class Event:
     text: str  # the line for RX/TX, the values for OUT/DROP, the reason for END
 
     @property
-    def values(self) -> tuple[int, ...]:
-        """OUT: the regulator commands in mV."""
-        return tuple(int(v) for v in self.text.split())
+    def values(self) -> tuple[float, ...]:
+        """OUT: the regulator commands in mV (1 uV resolution)."""
+        return tuple(float(v) for v in self.text.split())
 
 
 class FirmwareSim:
     """One simulated board: ``with FirmwareSim(elf) as sim: open(sim.path) ...``.
 
-    ``speed``: simulated seconds per wall second at most (1: never ahead of a real
-    board; 0: free-running). ``tick_us``: period of the ``T`` events (simulated time).
+    ``mcu``: simavr's name (``atmega328p``: Uno, ``atmega2560``: Mega; the harness then
+    watches the sketch's command pins of that board). ``speed``: simulated seconds per
+    wall second at most (1: never ahead of a real board; 0: free-running). ``tick_us``:
+    period of the ``T`` events (simulated time).
     """
 
-    def __init__(self, elf: Path | str = ELF, *, speed: float = 1.0, tick_us: float = 10_000,
-                 pins: str = "3,9,10", ready_timeout_s: float = 30.0) -> None:
+    def __init__(self, elf: Path | str = ELF, *, mcu: str = "atmega328p", speed: float = 1.0,
+                 tick_us: float = 10_000) -> None:
         for f, what in ((HARNESS, "the harness"), (Path(elf), "the firmware")):
             if not f.exists():
                 raise FileNotFoundError(f"{what} {f} is missing: run `make firmware` first")
         self.elf = Path(elf)
         self._stderr = tempfile.TemporaryFile("w+")  # simavr's own messages, for errors
         self._proc = subprocess.Popen(
-            [str(HARNESS), "--speed", str(speed), "--tick-us", str(tick_us), "--pins", pins, str(self.elf)],
+            [str(HARNESS), "--mcu", mcu, "--speed", str(speed), "--tick-us", str(tick_us), str(self.elf)],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr, text=True, bufsize=1,
         )
         self._cond = threading.Condition()
@@ -148,7 +153,7 @@ class FirmwareSim:
         with self._cond:
             return [e for e in self.events[index:] if kind is None or e.kind == kind]
 
-    def outputs_mV(self) -> tuple[int, ...]:
+    def outputs_mV(self) -> tuple[float, ...]:
         """The latest regulator commands (mV)."""
         with self._cond:
             return next(e.values for e in reversed(self.events) if e.kind == "OUT")

@@ -1,14 +1,15 @@
 // ocm_sim: runs the board firmware (an AVR .elf) in simavr, with its UART on a
 // pseudo-terminal, its ADC inputs fed and its PWM outputs reported over stdin/stdout.
 //
-//   ocm_sim [--mcu atmega328p] [--freq 16000000] [--baud 115200] [--speed 1.0]
-//           [--pins 3,9,10] [--tick-us 10000] [--link PATH] firmware.elf
+//   ocm_sim [--mcu atmega328p|atmega2560] [--freq 16000000] [--baud 115200] [--speed 1.0]
+//           [--pins 3,9,10 (Uno) | 6,7,8 (Mega)] [--tick-us 10000] [--link PATH] firmware.elf
 //
 // stdout (one event per line, times in AVR cycles since reset; F_CPU in READY):
 //   READY <pty path> <f_cpu>       the UART's pseudo-terminal; the AVR is running
 //   RX <cycle> <line>              a host line whose terminator reached the AVR's RX pin
 //   TX <cycle> <line>              a board line whose terminator the AVR wrote to UDR
-//   OUT <cycle> <mV> <mV> ...      the regulator commands changed (PWM duty x full scale)
+//   OUT <cycle> <mV> <mV> ...      the regulator commands changed (PWM duty x full scale,
+//                                  3 decimals; -1: a timer mode not modelled)
 //   T <cycle>                      every --tick-us of simulated time
 //   DROP <cycle> <n>               n bytes to the pty dropped (nobody reads it)
 //   END <cycle> <reason>           the simulation stopped
@@ -29,7 +30,7 @@
 //   it to simavr's ADC (which scales by 1023 / V_ref) with V_ref set to 1023 "mV" so
 //   that its conversion passes the code through unchanged. No noise, no settling.
 // * Outputs are PWM duty cycles computed from the timer registers (phase-correct or
-//   fast 8-bit PWM, non-inverting or inverting, or the plain pin level when the compare
+//   fast PWM, 8-bit or TOP = ICR on 16-bit timers, non-inverting or inverting, or the plain pin level when the compare
 //   output is disconnected) times --full-mV (10 000 mV: the RC filter and the x2 stage
 //   of the reference circuit). No ripple, no filter delay.
 
@@ -63,26 +64,37 @@ static double vref_mV = 5000.0;
 
 // ------------------------------------------------------------------ PWM outputs
 
-// One Arduino Uno PWM pin: its timer's control registers and output-compare unit.
+// One PWM pin: its timer's registers (data-space addresses; 0: the timer has none).
 struct pwm_pin {
   int pin;
-  uint8_t tccra, tccrb, ocr, port, ddr, bit;  // data-space addresses, port bit
-  uint8_t com_shift;                          // COMnA: 6, COMnB: 4
-  int timer;                                  // 0, 1 or 2
+  uint16_t tccra, tccrb, ocr, ocrh, icr, port, ddr;
+  uint8_t bit;        // port bit
+  uint8_t com_shift;  // COMnA: 6, COMnB: 4, COMnC: 2
+  uint8_t wide;       // 16-bit timer (WGM13:12 in TCCRnB bits 4:3)
 };
 
 static const struct pwm_pin UNO_PWM[] = {
-    {3, 0xB0, 0xB1, 0xB4, 0x2B, 0x2A, 3, 4, 2},   // OC2B, PD3
-    {5, 0x44, 0x45, 0x48, 0x2B, 0x2A, 5, 4, 0},   // OC0B, PD5
-    {6, 0x44, 0x45, 0x47, 0x2B, 0x2A, 6, 6, 0},   // OC0A, PD6
-    {9, 0x80, 0x81, 0x88, 0x25, 0x24, 1, 6, 1},   // OC1A, PB1
-    {10, 0x80, 0x81, 0x8A, 0x25, 0x24, 2, 4, 1},  // OC1B, PB2
-    {11, 0xB0, 0xB1, 0xB3, 0x25, 0x24, 3, 6, 2},  // OC2A, PB3
+    {3, 0xB0, 0xB1, 0xB4, 0, 0, 0x2B, 0x2A, 3, 4, 0},         // OC2B, PD3
+    {5, 0x44, 0x45, 0x48, 0, 0, 0x2B, 0x2A, 5, 4, 0},         // OC0B, PD5
+    {6, 0x44, 0x45, 0x47, 0, 0, 0x2B, 0x2A, 6, 6, 0},         // OC0A, PD6
+    {9, 0x80, 0x81, 0x88, 0x89, 0x86, 0x25, 0x24, 1, 6, 1},   // OC1A, PB1
+    {10, 0x80, 0x81, 0x8A, 0x8B, 0x86, 0x25, 0x24, 2, 4, 1},  // OC1B, PB2
+    {11, 0xB0, 0xB1, 0xB3, 0, 0, 0x25, 0x24, 3, 6, 0},        // OC2A, PB3
+};
+
+static const struct pwm_pin MEGA_PWM[] = {
+    {6, 0xA0, 0xA1, 0xA8, 0xA9, 0xA6, 0x102, 0x101, 3, 6, 1},  // OC4A, PH3
+    {7, 0xA0, 0xA1, 0xAA, 0xAB, 0xA6, 0x102, 0x101, 4, 4, 1},  // OC4B, PH4
+    {8, 0xA0, 0xA1, 0xAC, 0xAD, 0xA6, 0x102, 0x101, 5, 2, 1},  // OC4C, PH5
 };
 
 static const struct pwm_pin *out_pins[MAX_OUT];
 static int n_out = 0;
-static long out_mV[MAX_OUT];
+static double out_mV[MAX_OUT];
+
+static unsigned reg16(uint16_t lo) {  // a 16-bit register pair: low byte, high byte above
+  return lo ? avr->data[lo] | (avr->data[lo + 1] << 8) : 0;
+}
 
 // Mean pin level (0..1) of one PWM pin from the registers, or -1 for a timer mode this
 // harness does not model.
@@ -93,50 +105,72 @@ static double pin_duty(const struct pwm_pin *p) {
     if (!(d[p->ddr] & (1 << p->bit))) return 0.0;  // input: pulled down to 0 V
     return (d[p->port] & (1 << p->bit)) ? 1.0 : 0.0;
   }
-  int wgm = (d[p->tccra] & 3);
-  if (p->timer == 1) wgm |= ((d[p->tccrb] >> 3) & 3) << 2;
-  else wgm |= ((d[p->tccrb] >> 3) & 1) << 2;
-  unsigned ocr = d[p->ocr];
+  int wgm = (d[p->tccra] & 3) | (p->wide ? ((d[p->tccrb] >> 3) & 3) << 2 : ((d[p->tccrb] >> 3) & 1) << 2);
+  unsigned ocr = p->ocrh ? reg16(p->ocr) : d[p->ocr], top;
   double duty;
-  if (wgm == 1) duty = ocr / 255.0;                      // phase-correct 8-bit, TOP 0xFF
-  else if ((p->timer != 1 && wgm == 3) || (p->timer == 1 && wgm == 5))
-    duty = (ocr + 1) / 256.0;                            // fast PWM 8-bit, TOP 0xFF
+  if (wgm == 1) duty = (ocr > 255 ? 255 : ocr) / 255.0;           // phase-correct 8-bit
+  else if ((!p->wide && wgm == 3) || (p->wide && wgm == 5))
+    duty = ((ocr > 255 ? 255 : ocr) + 1) / 256.0;                  // fast 8-bit
+  else if (p->wide && wgm == 10 && (top = reg16(p->icr)) > 0)
+    duty = ocr >= top ? 1.0 : ocr / (double)top;                  // phase-correct, TOP = ICR
+  else if (p->wide && wgm == 14 && (top = reg16(p->icr)) > 0)
+    duty = ocr >= top ? 1.0 : (ocr + 1) / (double)(top + 1);      // fast, TOP = ICR
   else return -1.0;
+  if (duty > 1.0) duty = 1.0;
   return com == 3 ? 1.0 - duty : duty;
 }
 
-static uint8_t out_regs[MAX_OUT * 5];  // the registers the outputs were computed from
+#define SNAP 10
+static uint8_t out_regs[MAX_OUT * SNAP];  // the registers the outputs were computed from
 
-// Recomputes the outputs only when one of their registers changed (a byte compare per
-// instruction: cheaper than simavr's single-slot write hooks allow to chain).
+// Recomputes the outputs only when one of their registers changed (a byte compare every
+// microsecond: simavr's few chained write-hook slots cannot watch all these registers). A 16-bit
+// register is written high byte first; the AVR latches both with the low byte (TEMP
+// register), simavr stores the high byte at once: a change of high bytes alone waits one
+// more check for the low byte, so no half-written value is reported.
 static int outputs_changed(void) {
-  int changed = 0;
+  static int deferred = 0;
+  int changed = 0, high_only = 0;
   for (int i = 0; i < n_out; i++) {
     const struct pwm_pin *p = out_pins[i];
-    const uint8_t now[5] = {avr->data[p->tccra], avr->data[p->tccrb], avr->data[p->ocr],
-                            avr->data[p->port], avr->data[p->ddr]};
-    if (memcmp(now, &out_regs[5 * i], 5)) {
-      memcpy(&out_regs[5 * i], now, 5);
-      changed = 1;
-    }
+    const uint16_t at[SNAP] = {p->tccra, p->tccrb, p->ocr, p->ocrh, p->icr, p->icr ? p->icr + 1 : 0, p->port, p->ddr, 0, 0};
+    uint8_t now[SNAP];
+    for (int k = 0; k < SNAP; k++) now[k] = at[k] ? avr->data[at[k]] : 0;
+    const uint8_t *was = &out_regs[SNAP * i];
+    for (int k = 0; k < SNAP; k++)
+      if (now[k] != was[k]) {
+        if (k == 3 || k == 5) high_only = 1;
+        else changed = 1;
+      }
   }
-  return changed;
+  if (!changed && high_only && !deferred) {
+    deferred = 1;
+    return 0;
+  }
+  deferred = 0;
+  if (!changed && !high_only) return 0;
+  for (int i = 0; i < n_out; i++) {
+    const struct pwm_pin *p = out_pins[i];
+    const uint16_t at[SNAP] = {p->tccra, p->tccrb, p->ocr, p->ocrh, p->icr, p->icr ? p->icr + 1 : 0, p->port, p->ddr, 0, 0};
+    for (int k = 0; k < SNAP; k++) out_regs[SNAP * i + k] = at[k] ? avr->data[at[k]] : 0;
+  }
+  return 1;
 }
 
 static void check_outputs(void) {
   if (!outputs_changed()) return;
-  long now[MAX_OUT];
+  double now[MAX_OUT];
   int changed = 0;
   for (int i = 0; i < n_out; i++) {
     double duty = pin_duty(out_pins[i]);
-    now[i] = duty < 0 ? -1 : lround(duty * full_mV);
+    now[i] = duty < 0 ? -1.0 : round(duty * full_mV * 1000.0) / 1000.0;
     if (now[i] != out_mV[i]) changed = 1;
   }
   if (!changed) return;
   fprintf(evt, "OUT %llu", (unsigned long long)avr->cycle);
   for (int i = 0; i < n_out; i++) {
     out_mV[i] = now[i];
-    fprintf(evt, " %ld", now[i]);
+    fprintf(evt, " %.3f", now[i]);
   }
   fputc('\n', evt);
 }
@@ -289,7 +323,7 @@ static void usage(void) {
 }
 
 int main(int argc, char **argv) {
-  const char *mcu = "atmega328p", *elf = NULL, *link = NULL, *pins = "3,9,10";
+  const char *mcu = "atmega328p", *elf = NULL, *link = NULL, *pins = NULL;
   uint32_t baud = 115200;
   double speed = 1.0, tick_us = 10000;
   for (int i = 1; i < argc; i++) {
@@ -305,11 +339,20 @@ int main(int argc, char **argv) {
     else elf = argv[i];
   }
   if (!elf || baud == 0 || f_cpu == 0 || speed < 0 || tick_us <= 0) usage();
+  int mega = !strcmp(mcu, "atmega2560");
+  if (!pins) pins = mega ? "6,7,8" : "3,9,10";  // the sketch's command pins
+  const struct pwm_pin *table = mega ? MEGA_PWM : UNO_PWM;
+  size_t n_table = mega ? sizeof MEGA_PWM / sizeof MEGA_PWM[0] : sizeof UNO_PWM / sizeof UNO_PWM[0];
+  if (!mega && strcmp(mcu, "atmega328p")) { fprintf(stderr, "ocm_sim: --mcu %s: allowed atmega328p, atmega2560\n", mcu); return 2; }
   for (const char *p = pins; *p;) {
     int pin = (int)strtol(p, (char **)&p, 10), found = 0;
-    for (size_t k = 0; k < sizeof UNO_PWM / sizeof UNO_PWM[0]; k++)
-      if (UNO_PWM[k].pin == pin && n_out < MAX_OUT) { out_pins[n_out++] = &UNO_PWM[k]; found = 1; }
-    if (!found) { fprintf(stderr, "ocm_sim: --pins: %d is not a PWM pin of the Uno (3, 5, 6, 9, 10, 11)\n", pin); return 2; }
+    for (size_t k = 0; k < n_table; k++)
+      if (table[k].pin == pin && n_out < MAX_OUT) { out_pins[n_out++] = &table[k]; found = 1; }
+    if (!found) {
+      fprintf(stderr, "ocm_sim: --pins: %d is not a modelled PWM pin of the %s (%s)\n", pin, mcu,
+              mega ? "6, 7, 8" : "3, 5, 6, 9, 10, 11");
+      return 2;
+    }
     if (*p == ',') p++;
     else if (*p) usage();
   }
@@ -354,20 +397,24 @@ int main(int argc, char **argv) {
     unlink(link);
     if (symlink(name, link)) { perror("ocm_sim: --link"); return 2; }
   }
-  for (int i = 0; i < n_out; i++) out_mV[i] = -2;
+  for (int i = 0; i < n_out; i++) out_mV[i] = -2.0;
   memset(out_regs, 0xFF, sizeof out_regs);
   check_outputs();
   fprintf(evt, "READY %s %u\n", name, f_cpu);
 
   const avr_cycle_count_t poll_cycles = f_cpu / 4000;  // host I/O every 250 us of AVR time
   const avr_cycle_count_t tick_cycles = (avr_cycle_count_t)(tick_us * 1e-6 * f_cpu);
-  avr_cycle_count_t next_poll = 0, next_tick = tick_cycles;
+  const avr_cycle_count_t out_cycles = f_cpu / 1000000 ? f_cpu / 1000000 : 1;
+  avr_cycle_count_t next_poll = 0, next_tick = tick_cycles, next_out = 0;
   double t0 = wall_s();
   const char *reason = "quit";
   for (;;) {
     int state = avr_run(avr);
     if (state == cpu_Done || state == cpu_Crashed) { reason = state == cpu_Done ? "done" : "crashed"; break; }
-    check_outputs();
+    if (avr->cycle >= next_out) {  // outputs sampled every microsecond of AVR time
+      check_outputs();
+      next_out = avr->cycle + out_cycles;
+    }
     if (avr->cycle >= next_tick) {
       fprintf(evt, "T %llu\n", (unsigned long long)avr->cycle);
       next_tick += tick_cycles;
