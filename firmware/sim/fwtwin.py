@@ -40,6 +40,8 @@ class FirmwareEmulator(Emulator):
         self._bridge: threading.Thread | None = None
         self._bridge_stop = threading.Event()
         self.outputs_applied = 0
+        #: the (Hall, monitor) voltages last written to the ADC pins, V
+        self.inputs_V: tuple[np.ndarray, np.ndarray] | None = None
 
     def start(self) -> FirmwareEmulator:
         self.sim = fwsim.FirmwareSim(self.elf, mcu=self.mcu)
@@ -75,6 +77,7 @@ class FirmwareEmulator(Emulator):
             self._advance(self.clock())
             hall, monitor = self.model.hall_V(), self.model.monitor_V()
         self.sim.set_inputs_V(hall, monitor)
+        self.inputs_V = (np.array(hall, float), np.array(monitor, float))
 
     def _run_bridge(self) -> None:
         seen = self.sim.mark()

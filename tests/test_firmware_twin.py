@@ -1,0 +1,82 @@
+"""The digital twin behind the real firmware (simavr, Mega build): the host's rig driver
+commands the twin through the AVR's PWM outputs and reads it through the AVR's ADC.
+
+Checked at a steady state, so that the simulation's speed (slower than real time on a
+loaded machine) cannot matter: every command reaches the outputs as the nearest step of
+the 14-bit PWM, and the board's averaged Hall and monitor readings equal the voltages
+the twin put on its ADC pins within the ADC's half step (2.44 mV) and the wire's 1 mV.
+The circle experiment through the firmware is `python firmware/sim/circle.py` (a timing
+comparison, so not a test: docs/hardware.md section 11).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ocm.hardware.emulator import emulated_rig_config, twin_device_model
+from ocm.hardware.rig import SerialRig, load_rig
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "firmware" / "sim"))
+import fwsim  # noqa: E402
+import fwtwin  # noqa: E402
+
+pytestmark = pytest.mark.firmware
+
+MEGA_TOP = 16383  # the sketch's timer-4 PWM TOP on the Mega
+ADC_HALF_STEP_MV = 5000 / 1024 / 2
+N_SAMPLES = 60
+
+
+def test_twin_behind_the_firmware_within_the_board_resolution():
+    fwsim.build()  # a missing toolchain fails here (never a skip)
+    model, calibrations, p_max = twin_device_model(0)
+    em = fwtwin.FirmwareEmulator(model).start()
+    cfg = emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max)
+    cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0}  # a loaded machine
+    rig = SerialRig(load_rig(cfg))
+    try:
+        target = np.array([6e3, 2.5e3, 8e3])
+        t0 = rig.time()
+        while rig.time() - t0 < 1.5:  # through the rate limit to the target, and settle
+            rig.send_pressures(target)
+            rig.wait_new_sample(1.0)
+        fw_hall, fw_mon, pushed_hall, pushed_mon = [], [], [], []
+        while len(fw_hall) < N_SAMPLES:
+            rig.send_pressures(target)
+            m = rig.wait_new_sample(1.0)
+            fw_hall.append(m.hall_V)
+            fw_mon.append(cfg_monitor_V(rig, m.pressure_Pa))
+            pushed_hall.append(em.inputs_V[0])
+            pushed_mon.append(em.inputs_V[1])
+        assert rig.fault is None, rig.fault
+        sets = [e.text for e in em.sim.since(0, "RX") if e.text.startswith("$SET,")]
+        last_mV = [int(v) for v in sets[-1].split("*")[0].split(",")[2:]]
+        out = em.sim.outputs_mV()
+    finally:
+        rig.close()
+        em.stop()
+    assert em.error is None and em.outputs_applied > 3
+    # commands: the nearest PWM step of what the host sent, µV resolution
+    for v, c in zip(out, last_mV):
+        assert v == pytest.approx(math.floor(c * MEGA_TOP / 10000 + 0.5) / MEGA_TOP * 10000, abs=1.1e-3)
+    assert np.allclose(np.array(last_mV) / 1e4 * p_max, target, atol=0.5e-3 * p_max / 10)  # 1 mV = 50 Pa
+    # inputs: board readings against the voltages on the pins (the twin moves a little
+    # between the two moments: its noise averages out over the samples)
+    tol_V = (ADC_HALF_STEP_MV + 1.0) * 1e-3 + 3 * np.std(np.array(pushed_hall), axis=0) / math.sqrt(N_SAMPLES)
+    diff_hall = np.mean(fw_hall, axis=0) - np.mean(pushed_hall, axis=0)
+    print(f"Hall: firmware - pins {1e3 * diff_hall} mV (allowed {1e3 * tol_V} mV)")
+    assert np.all(np.abs(diff_hall) <= tol_V)
+    diff_mon = np.mean(fw_mon, axis=0) - np.mean(pushed_mon, axis=0)
+    tol_mon = (ADC_HALF_STEP_MV + 1.0) * 1e-3 + 3 * np.std(np.array(pushed_mon), axis=0) / math.sqrt(N_SAMPLES)
+    print(f"monitor: firmware - pins {1e3 * diff_mon} mV (allowed {1e3 * tol_mon} mV)")
+    assert np.all(np.abs(diff_mon) <= tol_mon)
+
+
+def cfg_monitor_V(rig, pressure_Pa) -> np.ndarray:
+    """The monitor voltages behind the rig's pressure readings (its regulator scaling)."""
+    return rig.config.regulator.monitor_V(np.asarray(pressure_Pa, float))
