@@ -8,6 +8,7 @@
 #include <Arduino.h>
 #include <string.h>
 #ifdef __AVR__
+#include <avr/sleep.h>
 #include <avr/wdt.h>
 #endif
 
@@ -303,11 +304,32 @@ static void onByte(char c) {
 
 // ------------------------------------------------------------------ main loop
 
+#ifdef __AVR__
+// Idle sleep between events: the loop runs on every interrupt (a received or sent
+// byte, timer 0's overflow and, set up here, its compare match A half a period later),
+// so at least every 0.51 ms. Serving host lines and the watchdog stays within 1 ms, and
+// the CPU (and a simulator of it) idles instead of spinning.
+ISR(TIMER0_COMPA_vect) {}
+
+// A byte arriving between the check and the sleep is served at the next wake-up, at
+// most 0.51 ms later.
+static void idle() {
+  if (Serial.available() == 0) {
+    set_sleep_mode(SLEEP_MODE_IDLE);
+    sleep_mode();
+  }
+}
+#else
+static void idle() {}
+#endif
+
 void setup() {
   ventAll();  // first thing: hardware must already be at 0 V, make sure of it
   setupOutputs();
   Serial.begin(BAUD);
 #ifdef __AVR__
+  OCR0A = 128;             // timer 0 (micros) compare A: a second wake-up per 1.024 ms
+  TIMSK0 |= _BV(OCIE0A);
   wdt_enable(WDTO_250MS);  // hung firmware -> MCU reset -> outputs back to 0 V
 #endif
   nextSampleUs = nowUs();
@@ -329,6 +351,7 @@ void loop() {
 #ifdef __AVR__
   wdt_reset();
 #endif
+  idle();
   service();
   uint64_t now = nowUs();
   if (now >= nextSampleUs) {

@@ -309,6 +309,14 @@ static int read_stdin(void) {
 
 // ------------------------------------------------------------------ main
 
+// simavr's own sleep callback usleep()s the sleeping time, which on Linux overshoots
+// by ~0.1 ms a call and would slow an idling AVR below real time; the cycle count
+// advances over the sleep anyway, and the main loop paces simulated time.
+static void skip_sleep(avr_t *a, avr_cycle_count_t how_long) {
+  (void)a;
+  (void)how_long;
+}
+
 static double wall_s(void) {
   struct timespec ts;
   clock_gettime(CLOCK_MONOTONIC, &ts);
@@ -372,6 +380,7 @@ int main(int argc, char **argv) {
   fw.frequency = f_cpu;
   avr_load_firmware(avr, &fw);
   avr->frequency = f_cpu;
+  avr->sleep = skip_sleep;
   avr->vcc = 5000;
   avr->avcc = 1023;  // see the header: the harness hands the ADC its code directly
   avr->aref = 1023;
