@@ -311,13 +311,16 @@ static void onByte(char c) {
 // the CPU (and a simulator of it) idles instead of spinning.
 ISR(TIMER0_COMPA_vect) {}
 
-// A byte arriving between the check and the sleep is served at the next wake-up, at
-// most 0.51 ms later.
 static void idle() {
+  cli();
   if (Serial.available() == 0) {
     set_sleep_mode(SLEEP_MODE_IDLE);
-    sleep_mode();
+    sleep_enable();
+    sei();  // the instruction after sei runs before any interrupt: no lost wake-up
+    sleep_cpu();
+    sleep_disable();
   }
+  sei();
 }
 #else
 static void idle() {}
