@@ -66,12 +66,12 @@ def main() -> None:
     c = FirmwareCircle(args.board)
     out = {"board": args.board}
     for which in ("closed_loop", "open_loop"):
+        emu, _ = c.run(c.emulated, which)  # first: it also warms up the compiled kernels
+        emu_delay = c.serial_delay()
         fw, msg = c.run(c.firmware, which)
         em = c.last_rig.em
         speed = em.sim.seconds(em.sim.cycle - c.c_start) / (time.monotonic() - c.t_start)
         fw_delay = c.serial_delay()
-        emu, _ = c.run(c.emulated, which)
-        emu_delay = c.serial_delay()
         lo, hi, info = c.direct_band(which, fw_delay if fw is not None else emu_delay)
         mm = (lambda v: None if v is None else round(1e3 * v, 3))
         print(f"{which}: firmware {mm(fw)} mm ({msg}; sensor delay {1e3 * fw_delay:.1f} ms, AVR at "

@@ -59,15 +59,17 @@ class FirmwareSim:
     ``mcu``: simavr's name (``atmega328p``: Uno, ``atmega2560``: Mega; the harness then
     watches the sketch's command pins of that board). ``speed``: simulated seconds per
     wall second at most (1: never ahead of a real board; 0: free-running). ``tick_us``:
-    period of the ``T`` events (simulated time).
+    period of the ``T`` events (simulated time). ``on_event(event)``: called in the
+    reader thread for every event after ``READY``, in order (it must not block).
     """
 
     def __init__(self, elf: Path | str = ELF, *, mcu: str = "atmega328p", speed: float = 1.0,
-                 tick_us: float = 10_000) -> None:
+                 tick_us: float = 10_000, on_event=None) -> None:
         for f, what in ((HARNESS, "the harness"), (Path(elf), "the firmware")):
             if not f.exists():
                 raise FileNotFoundError(f"{what} {f} is missing: run `make firmware` first")
         self.elf = Path(elf)
+        self.on_event = on_event
         self._stderr = tempfile.TemporaryFile("w+")  # simavr's own messages, for errors
         self._proc = subprocess.Popen(
             [str(HARNESS), "--mcu", mcu, "--speed", str(speed), "--tick-us", str(tick_us), str(self.elf)],
@@ -102,9 +104,12 @@ class FirmwareSim:
             kind, _, rest = line.rstrip("\n").partition(" ")
             cycle, _, text = rest.partition(" ")
             try:
-                self._add(Event(kind, int(cycle), text))
+                ev = Event(kind, int(cycle), text)
             except ValueError:
                 continue
+            self._add(ev)
+            if self.on_event is not None:
+                self.on_event(ev)
         with self._cond:
             self.events.append(Event("END", self.cycle, "harness exited"))
             self._cond.notify_all()

@@ -4,12 +4,14 @@ the Mega build (14-bit command outputs; the Uno's 8-bit PWM steps are 2 kPa, a f
 of the twin's 10 kPa working range).
 
 The emulator still advances the device model (``TwinDeviceModel``) in wall-clock time and
-serves the IMU terminals; its own Python board stays silent and unused. A bridge thread:
+serves the IMU terminals; its own Python board stays silent and unused. The harness's
+event thread bridges the two:
 
-* applies every PWM output change of the firmware (``OUT``, mV at the regulator input)
-  to the twin as its command voltages, advancing the twin to that moment first;
-* writes the twin's Hall and monitor voltages to the AVR's ADC pins every
-  ``input_period_s`` (the firmware samples them at its own 100 Hz, on the AVR clock).
+* every PWM output change of the firmware (``OUT``, mV at the regulator input) becomes
+  the twin's command voltages, the twin advanced to that moment first;
+* every ``input_period_s`` of AVR time (the harness's ``T`` events) the twin's Hall and
+  monitor voltages are written to the AVR's ADC pins (the firmware samples them at its
+  own 100 Hz, on the AVR clock).
 
 ``paths()["board"]`` is the firmware's pseudo-terminal, so ``emulated_rig_config`` and
 ``EmulatedTwinRig`` work unchanged. Run as a script it is the firmware counterpart of
@@ -19,7 +21,6 @@ serves the IMU terminals; its own Python board stays silent and unused. A bridge
 from __future__ import annotations
 
 import argparse
-import threading
 import time
 from pathlib import Path
 
@@ -37,20 +38,19 @@ class FirmwareEmulator(Emulator):
         self.elf, self.mcu = fwsim.BOARDS[board]
         self.input_period_s = input_period_s
         self.sim: fwsim.FirmwareSim | None = None
-        self._bridge: threading.Thread | None = None
-        self._bridge_stop = threading.Event()
+        self._bridging = False
         self.outputs_applied = 0
         #: the (Hall, monitor) voltages last written to the ADC pins, V
         self.inputs_V: tuple[np.ndarray, np.ndarray] | None = None
 
     def start(self) -> FirmwareEmulator:
-        self.sim = fwsim.FirmwareSim(self.elf, mcu=self.mcu)
+        self.sim = fwsim.FirmwareSim(self.elf, mcu=self.mcu, tick_us=1e6 * self.input_period_s,
+                                     on_event=self._on_event)
         super().start()
         self.set_silent("board")  # the Python board is not the board here
         self._push_inputs()
+        self._bridging = True
         self.sim.wait_boot()
-        self._bridge = threading.Thread(target=self._run_bridge, name="ocm-fw-bridge", daemon=True)
-        self._bridge.start()
         return self
 
     def paths(self) -> dict[str, str]:
@@ -63,9 +63,7 @@ class FirmwareEmulator(Emulator):
         return self.sim.path
 
     def stop(self) -> None:
-        self._bridge_stop.set()
-        if self._bridge is not None:
-            self._bridge.join(2.0)
+        self._bridging = False
         try:
             super().stop()
         finally:
@@ -79,25 +77,23 @@ class FirmwareEmulator(Emulator):
         self.sim.set_inputs_V(hall, monitor)
         self.inputs_V = (np.array(hall, float), np.array(monitor, float))
 
-    def _run_bridge(self) -> None:
-        seen = self.sim.mark()
-        next_input = self.clock()
-        while not self._bridge_stop.is_set():
-            for ev in self.sim.since(seen, "OUT"):
+    def _on_event(self, ev: fwsim.Event) -> None:
+        """The harness's event thread: OUT -> twin commands, T -> ADC inputs."""
+        if not self._bridging or self.error is not None:
+            return
+        try:
+            if ev.kind == "OUT":
                 if min(ev.values) < 0:
                     self.error = f"firmware output in a timer mode the harness does not model: {ev.text}"
-                    continue
+                    return
                 with self._lock:
                     self._advance(self.clock())  # the new command acts from now on
                     self._apply(np.asarray(ev.values, float) / 1e3)
                 self.outputs_applied += 1
-            seen = self.sim.mark()
-            if self.clock() >= next_input:
+            elif ev.kind == "T":
                 self._push_inputs()
-                next_input += self.input_period_s
-                if next_input < self.clock():
-                    next_input = self.clock() + self.input_period_s
-            time.sleep(0.0005)
+        except Exception as exc:  # the model failed: stop bridging, say why
+            self.error = f"{type(exc).__name__}: {exc}"
 
 
 def main() -> None:
