@@ -160,7 +160,10 @@ def test_stale_sensor_ends_in_a_safe_state(model, calibrations, table, hold_ref)
     tw = DigitalTwin("paper", TwinConfig(faults=SensorFaults(freeze_from_s=1.0)), 0)
     res = run(tw, _pd(model, calibrations, table), hold_ref, SafetyParams(stale_s=0.1))
     assert res.status == "tripped" and res.kind == "stale" and "seq stuck" in res.message
-    assert res.t_trip == pytest.approx(1.125, abs=0.025)  # frozen at 1.0 s, stale limit 0.1 s, 10 ms ticks
+    # frozen at 1.0 s (simulated time); the tick at 1.10 s sees a sample exactly 0.1 s old (not
+    # older than the limit) and runs; the next, 1.11 s, trips
+    assert res.t_trip == pytest.approx(1.11, abs=1e-9) and res.log["t"][-1] == pytest.approx(1.10, abs=1e-9)
+    assert "no new sample for 0.110 s (seq stuck at 101, limit 0.1 s)" in res.message
     held = DigitalTwin("paper", TwinConfig(faults=SensorFaults(freeze_from_s=1.0)), 0)
     res = run(held, _pd(model, calibrations, table), hold_ref, SafetyParams(sensor_fault_action="hold"))
     assert "holding the last good command" in res.message and max(held.setpoint) > 0
@@ -266,17 +269,34 @@ def test_integrator_does_not_wind_up_while_saturated():
     assert free.integral[1] == 0.0
 
 
-def test_deadline_misses_trip_the_loop(model, calibrations, table, hold_ref):
-    import time as _time
+class _ComputeClock:
+    """An injected compute clock: each controller step takes exactly ``steps[k % len]`` s."""
 
-    class Slow(OpenLoopController):
-        def step(self, k, m, ref):
-            _time.sleep(0.012)
-            return super().step(k, m, ref)
+    def __init__(self, *steps: float):
+        self.steps, self.calls = steps, 0
 
-    tw = DigitalTwin("paper", TwinConfig(), 0)
-    res = run(tw, Slow(TwinConfig().limits, 0.01), hold_ref, SafetyParams(max_deadline_misses=3))
-    assert res.kind == "deadline" and "3 consecutive ticks missed the 10.0 ms deadline" in res.message
+    def __call__(self) -> float:
+        self.calls += 1
+        k = (self.calls - 1) // 2
+        return 0.0 if self.calls % 2 else self.steps[k % len(self.steps)]  # (start, end) of step k
+
+
+def test_deadline_misses_trip_the_loop_at_the_exact_tick(model, calibrations, table, hold_ref):
+    """On simulated time (the twin: never late) and an injected compute clock: steps of
+    15.625 ms overrun the 10 ms period, and the third consecutive miss (tick 2, t = 20 ms)
+    trips; steps of exactly 10 ms do not miss; misses broken by an on-time tick never trip."""
+    limits = TwinConfig().limits
+    res = run(DigitalTwin("paper", TwinConfig(), 0), OpenLoopController(limits, 0.01), hold_ref,
+              SafetyParams(max_deadline_misses=3), clock=_ComputeClock(2.0**-6))
+    assert res.kind == "deadline" and res.t_trip == pytest.approx(0.02, abs=1e-12) and res.deadline_misses == 3
+    assert res.message.endswith("3 consecutive ticks missed the 10.0 ms deadline (last: compute 15.62 ms, late 0.00 ms)")
+    assert res.log["t"].size == 2
+    on_time = run(DigitalTwin("paper", TwinConfig(), 0), OpenLoopController(limits, 0.01), hold_ref,
+                  SafetyParams(max_deadline_misses=3), clock=_ComputeClock(0.01))
+    assert on_time.completed and on_time.deadline_misses == 0
+    broken = run(DigitalTwin("paper", TwinConfig(), 0), OpenLoopController(limits, 0.01), hold_ref,
+                 SafetyParams(max_deadline_misses=3), clock=_ComputeClock(0.02, 0.02, 0.005))
+    assert broken.completed and broken.deadline_misses == 200  # 2 of every 3 of the 300 ticks
 
 
 def test_growing_error_is_detected():

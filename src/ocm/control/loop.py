@@ -149,11 +149,12 @@ def _finite(a) -> bool:
     return a is None or bool(np.all(np.isfinite(np.asarray(a, dtype=float))))
 
 
-def run(plant, controller, ref, safety: SafetyParams | None = None) -> RunResult:
+def run(plant, controller, ref, safety: SafetyParams | None = None, *, clock=time.perf_counter) -> RunResult:
     """Run ``controller`` along reference ``ref`` on ``plant`` at the reference's rate.
 
     Ticks at plant time ``t0 + ref.t[k]`` with ``t0`` the plant time at the call. Returns a
     :class:`RunResult`; on a trip the plant has been vented (or holds, see SafetyParams).
+    ``clock`` (s) times each controller step for the deadline check (tests inject one).
     """
     s = safety or SafetyParams()
     dt = ref.dt
@@ -187,16 +188,16 @@ def run(plant, controller, ref, safety: SafetyParams | None = None) -> RunResult
         if m.seq != last_seq:
             last_seq, last_new_t = m.seq, t_tick
         age = max(t_tick - last_new_t, t_tick - m.t)
-        if age > s.stale_s:
+        if age > s.stale_s + 1e-9:  # 1 ns absorbs the rounding of tick times (sums of float periods)
             return trip("stale", f"sensor stale: no new sample for {age:.3f} s (seq stuck at {m.seq}, "
                                  f"limit {s.stale_s:g} s)", t_tick)
-        w0 = time.perf_counter()
+        w0 = clock()
         try:
             cmd = controller.step(k, m, ref)
         except Exception as exc:
             kind = "sensor" if isinstance(exc, DataError) else "error"
             return trip(kind, f"controller {controller.name}: {type(exc).__name__}: {exc}", t_tick)
-        compute = time.perf_counter() - w0
+        compute = clock() - w0
         late = plant.time() - t_tick
         if compute > dt or late > dt:
             misses, total_misses = misses + 1, total_misses + 1
