@@ -33,6 +33,7 @@ from ocm.hardware.emulator import (  # noqa: E402
     twin_device_model,
 )
 from ocm.hardware.rig import SerialRig, load_rig  # noqa: E402
+from ocm.hardware.testrig import EMULATED_WATCHDOG_S, emulated_loop_safety  # noqa: E402
 from ocm.twin.mechanics import LoadSchedule  # noqa: E402
 from ocm.twin.plant import DigitalTwin, TwinConfig  # noqa: E402
 
@@ -40,6 +41,7 @@ SEED = 0
 PERIOD_S = 3.0
 TWIN_PERIOD_S = 0.01  # the twin samples every 10 ms: delays are in these steps
 TIMING_ALLOWANCE_S = 0.001
+BOARD_RATE_HZ = 100.0  # the emulated board's SENS rate
 
 
 class Circle:
@@ -58,8 +60,9 @@ class Circle:
         self.table = common.inverse_table(self.setup, self.ref)
         self.speed = float(np.max(np.linalg.norm(np.diff(xyz, axis=0), axis=1)) / dt)
 
-    def rmse(self, make_plant, which: str) -> float:
-        setup = common.Setup(**{**self.setup.__dict__, "make_plant": make_plant})
+    def rmse(self, make_plant, which: str, safety=None) -> float:
+        setup = common.Setup(**{**self.setup.__dict__, "make_plant": make_plant,
+                                "safety": safety or self.setup.safety})
         (run,) = common.run_controllers(setup, self.ref, LoadSchedule.constant(), which=(which,),
                                         table=self.table).values()
         assert run.result.completed, run.result.message
@@ -85,9 +88,8 @@ class Circle:
 
     def emulated(self, load):
         model, calibrations, p_max = twin_device_model(SEED, load=load)
-        em = Emulator(model).start()
-        cfg = emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max)
-        cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0}  # a loaded CI machine
+        em = Emulator(model, sample_rate_Hz=BOARD_RATE_HZ, watchdog_s=EMULATED_WATCHDOG_S).start()
+        cfg = emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max)  # a test rig's limits
         self.last_rig = EmulatedTwinRig(em, SerialRig(load_rig(cfg)))
         return self.last_rig
 
@@ -102,7 +104,9 @@ def experiment():
 
 @pytest.mark.parametrize("which", ["closed_loop", "open_loop"])
 def test_circle_through_the_emulator_matches_the_direct_twin(experiment, which):
-    serial = experiment.rmse(experiment.emulated, which)
+    # the loop's stale and deadline limits of a test rig (a loaded machine pauses threads)
+    safety = emulated_loop_safety(BOARD_RATE_HZ, experiment.setup.rate_Hz)
+    serial = experiment.rmse(experiment.emulated, which, safety)
     delay = experiment.serial_delay()
     lo, hi, info = experiment.direct_band(which, delay)
     print(f"{which}: serial {serial * 1e3:.3f} mm (mean sensor delay {delay * 1e3:.1f} ms), direct "

@@ -1,8 +1,14 @@
 """Safety of the serial rig through real pseudo-terminals: every fault vents the board,
-latches, and ends the run with a clear SafetyError; exceptions and Ctrl-C vent."""
+latches, and ends the run with a clear SafetyError; exceptions and Ctrl-C vent.
+
+These runs share a loaded machine: the rig gets the limits of a test rig
+(:mod:`ocm.hardware.testrig`: silence limits allow for a 1 s pause), and no verdict depends
+on how fast the host reacted. The exact trip times are tested on injected clocks
+(test_rig_clock.py); the reaction times are measured by benchmarks/reaction.py."""
 
 from __future__ import annotations
 
+import re
 import time
 
 import numpy as np
@@ -10,21 +16,33 @@ import pytest
 
 from ocm.errors import DesignError, SafetyError
 from ocm.hardware.emulator import Emulator, FirstOrderModel, emulated_rig_config
-from ocm.hardware.protocol import encode_error, encode_heartbeat, encode_sensor_sample
+from ocm.hardware.protocol import WATCHDOG_S, encode_error, encode_heartbeat, encode_sensor_sample
 from ocm.hardware.rig import SerialRig, load_rig
 from ocm.hardware.safety import RejectRateMonitor, SafetyLatch, vent_on_exit
+from ocm.hardware.testrig import EMULATED_WATCHDOG_S
+
+#: How long a test waits for something that must happen (not a measurement: the wait ends
+#: as soon as it happens); generous, for a loaded machine.
+PATIENCE_S = 10.0
 
 
 def rig_config(em, **safety):
+    """A test rig's config for ``em`` (emulated_rig_config: test-rig silence limits)."""
     cfg = emulated_rig_config(em)
-    cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0, **safety}
+    cfg["safety"].update(safety)
     return load_rig(cfg)
 
 
 @pytest.fixture()
 def em():
-    with Emulator(FirstOrderModel(seed=4)) as emulator:
+    with Emulator(FirstOrderModel(seed=4), watchdog_s=EMULATED_WATCHDOG_S) as emulator:
         yield emulator
+
+
+def reported_silence(err) -> tuple[float, float]:
+    """(silence, limit) in s from a silence fault's message."""
+    silence, limit = re.search(r"for (\d+\.\d+) s \(limit (\d+(?:\.\d+)?) s\)", str(err)).groups()
+    return float(silence), float(limit)
 
 
 def pressurise(rig, p=20e3, duration=0.3):
@@ -36,7 +54,7 @@ def pressurise(rig, p=20e3, duration=0.3):
         rig.send_pressures(np.full(rig.n_channels, p))
 
 
-def run_until_fault(rig, timeout=3.0, p=20e3):
+def run_until_fault(rig, timeout=PATIENCE_S, p=20e3):
     """Keep the control loop going until a SafetyError; return (error, seconds waited)."""
     t0 = time.monotonic()
     with pytest.raises(SafetyError) as info:
@@ -47,7 +65,7 @@ def run_until_fault(rig, timeout=3.0, p=20e3):
     return info.value, time.monotonic() - t0
 
 
-def wait_for(predicate, timeout=2.0):
+def wait_for(predicate, timeout=PATIENCE_S):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not predicate():
         time.sleep(0.005)
@@ -73,13 +91,15 @@ def assert_latched(rig, words):
 
 
 def test_sensor_silence_vents_and_latches(em):
-    with SerialRig(rig_config(em, sensor_timeout_s=0.25)) as rig:
+    with SerialRig(rig_config(em)) as rig:
+        limit = rig.config.safety.sensor_timeout_s
         pressurise(rig)
         em.set_silent("board")
-        err, waited = run_until_fault(rig)
-        assert "no valid sensor sample" in str(err) and "limit 0.25 s" in str(err)
+        err, _ = run_until_fault(rig)
+        assert "no valid sensor sample" in str(err) and f"limit {limit:g} s" in str(err)
         assert "VENT sent to the board" in str(err)
-        assert 0.2 < waited < 0.25 + 0.25  # fires at the timeout, not long after
+        silence, reported_limit = reported_silence(err)
+        assert reported_limit == limit and silence >= limit  # never before the limit
         assert_vented(em)
         assert_latched(rig, ["no valid sensor sample"])
 
@@ -92,11 +112,13 @@ def test_board_that_answers_but_never_streams(em):
 
 
 def test_imu_silence_vents(em):
-    with SerialRig(rig_config(em, imu_timeout_s=0.2)) as rig:
+    with SerialRig(rig_config(em)) as rig:
         pressurise(rig)
         em.set_silent("imu1")
-        err, waited = run_until_fault(rig)
-        assert "imu[1]" in str(err) and "no valid orientation" in str(err) and waited < 0.6
+        err, _ = run_until_fault(rig)
+        assert "imu[1]" in str(err) and "no valid orientation" in str(err)
+        silence, limit = reported_silence(err)
+        assert limit == rig.config.safety.imu_timeout_s and silence >= limit
         assert_vented(em)
 
 
@@ -104,9 +126,9 @@ def test_imu_that_disappears_vents_the_board(em):
     with SerialRig(rig_config(em)) as rig:
         pressurise(rig)
         em.disconnect("imu1")
-        err, waited = run_until_fault(rig)
+        err, _ = run_until_fault(rig)
+        # the reader thread's read error, not the (1 s) silence limit, found it
         assert "imu[1]" in str(err) and "disappeared" in str(err) and "VENT sent" in str(err)
-        assert waited < 0.2
         assert_vented(em)
 
 
@@ -115,10 +137,10 @@ def test_board_that_disappears_ends_with_a_clear_message(em, tmp_path):
         pressurise(rig)
         n = rig.board.n_samples
         em.disconnect("board")
-        err, waited = run_until_fault(rig)
+        err, _ = run_until_fault(rig)
         msg = str(err)
         assert "board" in msg and "disappeared" in msg and "VENT could not be sent" in msg
-        assert "watchdog vents it" in msg and waited < 0.2
+        assert "watchdog vents it" in msg
     text = (tmp_path / "log.csv").read_text()
     assert "# fault at" in text and text.count("\n") - 2 >= n  # header + fault comment
 
@@ -127,9 +149,8 @@ def test_missing_acks_trip_after_three(em):
     with SerialRig(rig_config(em)) as rig:
         pressurise(rig, duration=0.1)
         em.board.drop_acks = True
-        err, waited = run_until_fault(rig)
+        err, _ = run_until_fault(rig)
         assert "3 consecutive SETs without ACK within 50 ms" in str(err)
-        assert waited < 0.5
         assert_vented(em)
 
 
@@ -159,16 +180,17 @@ def test_ack_deadlines_are_judged_on_the_board_clock():
     assert d.acks_missed == 3
 
 
-def test_board_watchdog_vents_a_silent_host(em):
+def test_board_watchdog_vents_a_silent_host():
     """The last line of defence: a host that stops talking (its supervisor stopped, no
-    SETs) is vented by the board itself within 250 ms; the host then reports it."""
-    with SerialRig(rig_config(em)) as rig:
+    SETs) is vented by the board itself (the firmware's 250 ms watchdog); the host then
+    reports it. The watchdog's exact trip time: test_rig_clock.py."""
+    with Emulator(FirstOrderModel(seed=4), watchdog_s=EMULATED_WATCHDOG_S) as em, SerialRig(rig_config(em)) as rig:
         pressurise(rig)
+        with em._lock:  # the firmware's watchdog from here on (a pause while arming is no fault)
+            em.board.watchdog_s = WATCHDOG_S
         rig._supervisor.stop()
-        t0 = time.monotonic()
-        assert wait_for(lambda: em.board.state == "TRIPPED", 1.0)
-        assert 0.2 < time.monotonic() - t0 < 0.25 + 0.15
-        assert np.all(em.board.command_V == 0.0)
+        assert wait_for(lambda: em.board.state == "TRIPPED")
+        assert em.board.counts["watchdog"] == 1 and np.all(em.board.command_V == 0.0)
         assert wait_for(lambda: rig.fault is not None)
         assert "board watchdog fired" in rig.fault
 
@@ -243,11 +265,15 @@ def test_ctrl_c_vents_and_propagates(em):
 def test_vent_resets_the_ramp(em):
     with SerialRig(rig_config(em)) as rig:
         pressurise(rig, p=30e3, duration=0.4)
+        assert rig.send_pressures(np.full(3, 30e3)).min() == 30e3  # ramped up
+        before_vent = rig.time()
         rig.vent()
         assert wait_for(lambda: em.board.state == "VENTED")
-        time.sleep(0.01)
         applied = rig.send_pressures(np.full(3, 30e3))
-        assert applied.max() < 30e3 / 2  # ramps up again from 0 at the rate limit
+        after = rig.time()
+        # ramps up again from 0 at the rate limit: the limiter's clock readings at the
+        # vent and at this command lie within [before_vent, after]
+        assert np.all(applied <= rig.limits.rate_Pa_per_s * (after - before_vent) + 1e-6)
 
 
 # --------------------------------------------------------------------------- building blocks

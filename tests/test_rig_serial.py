@@ -15,6 +15,7 @@ from ocm.errors import DataError
 from ocm.hardware.emulator import Emulator, FirstOrderModel, ModelPlant, emulated_rig_config
 from ocm.hardware.protocol import encode_sensor_sample
 from ocm.hardware.rig import SerialRig, load_rig, run_pressure_profile
+from ocm.hardware.testrig import EMULATED_WATCHDOG_S
 from ocm.plant import Plant
 
 #: The first-order model's Hall map: V = V0 + K p.
@@ -22,9 +23,10 @@ V0, K = 2.5, -2e-5
 
 
 def rig_config(em: Emulator, patch: dict | None = None, **safety):
-    """A rig config for ``em`` with relaxed timeouts (these tests are not about them)."""
+    """A test rig's config for ``em`` (emulated_rig_config: silence limits that allow for
+    the pauses of a loaded machine; these tests are not about them)."""
     cfg = emulated_rig_config(em)
-    cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0, **safety}
+    cfg["safety"].update(safety)
     for table, values in (patch or {}).items():
         if isinstance(cfg.get(table), list):
             for entry in cfg[table]:
@@ -36,7 +38,7 @@ def rig_config(em: Emulator, patch: dict | None = None, **safety):
 
 @pytest.fixture()
 def em():
-    with Emulator(FirstOrderModel(seed=1)) as emulator:
+    with Emulator(FirstOrderModel(seed=1), watchdog_s=EMULATED_WATCHDOG_S) as emulator:
         yield emulator
 
 
@@ -138,7 +140,8 @@ def test_driver_enforces_limits_and_rate_again(em):
         # ramps at <= 100 kPa/s: the limiter's clock reading of call k is within [before, after]
         max_step = 100e3 * (np.array(after[1:]) - np.array(before[:-1]))
         assert np.all(np.diff(sent[:, 0]) <= max_step + 1e-6)
-        assert sent[5, 0] < 10e3
+        # the first command ramps from 0 too: rig time is 0 at construction, before the reset
+        assert sent[0, 0] <= 100e3 * after[0] + 1e-6
         assert sent[-1, 0] == 30e3 and np.all(sent[:, 2] == 0.0)  # NaN holds the last (0)
         time.sleep(0.05)
         assert em.board.command_V.max() <= 30e3 / 0.5e6 * 10 + 1e-9  # what reached the board
@@ -245,6 +248,14 @@ def _garbage_lines(rng: random.Random, n: int) -> list[bytes]:
     return out
 
 
+def drained(predicate, timeout: float = 10.0) -> bool:
+    """Wait (up to ``timeout`` s, generous for a loaded machine) until ``predicate()``."""
+    deadline = time.monotonic() + timeout
+    while not predicate() and time.monotonic() < deadline:
+        time.sleep(0.002)
+    return predicate()
+
+
 def test_garbage_injected_into_both_streams_is_counted_and_harmless(em):
     rng = random.Random(6)
     cfg = rig_config(em, max_reject_fraction=1.0)  # this test is about counting, not tripping
@@ -260,13 +271,17 @@ def test_garbage_injected_into_both_streams_is_counted_and_harmless(em):
         for k in range(0, 3000, 30):  # injected between real lines while the loop runs
             em.inject("board", b"".join(board_junk[k:k + 30]))
             em.inject("imu1", b"".join(imu_junk[k // 3:k // 3 + 12]))
+            # flow control, as a UART's FIFO gives: the next burst only once the host read
+            # this one (a host paused on a loaded machine would let the terminal overflow)
+            sent = em.port_stats()
+            assert drained(lambda: rig.board.bytes_rx >= sent["board"]["bytes_tx"]
+                           and rig.imus[0].bytes_rx >= sent["imu1"]["bytes_tx"])
             rig.wait_until(t0 + 0.01 * (k // 30 + 1))
             rig.read()
             rig.send_pressures([5e3, 5e3, 5e3])
-        deadline = time.monotonic() + 3.0
         expected = sum(line.count(b"\n") for line in board_junk)
-        while time.monotonic() < deadline and sum(rig.board.parser.stats.values()) - board_rejects0 < expected:
-            time.sleep(0.02)
+        assert drained(lambda: sum(rig.board.parser.stats.values()) - board_rejects0 >= expected)
+        assert all(p["bytes_dropped"] == 0 for p in em.port_stats().values())
         n0 = rig.board.n_samples
         rig.wait_new_sample()
         assert rig.board.n_samples > n0 and rig.fault is None

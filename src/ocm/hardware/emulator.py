@@ -55,6 +55,7 @@ from ocm.hardware.protocol import (
     encode_hello,
     encode_sensor_sample,
 )
+from ocm.hardware.testrig import emulated_safety
 from ocm.plant import Limiter, Measurement, PressureLimits
 
 __all__ = [
@@ -383,6 +384,7 @@ class BoardLogic:
         self.last_valid_host = t0
         self.sample_seq = 0
         self.drop_acks = False
+        self.watchdog_tripped_at: float | None = None  # clock time of the last watchdog trip
         self.counts = {"HELLO": 0, "SET": 0, "VENT": 0, "PING": 0, "ERR": 0, "watchdog": 0}
         self._out = bytearray()
         self._now = t0
@@ -437,6 +439,7 @@ class BoardLogic:
         if self.state == "ARMED" and now - self.last_valid_host > self.watchdog_s:
             self._set_outputs(np.zeros(self.n_pressure))
             self.state = "TRIPPED"
+            self.watchdog_tripped_at = now
             self.counts["watchdog"] += 1
             self._send_error(ErrorCode.WATCHDOG, "watchdog")
             self._out += encode_heartbeat(self._board_time(now), self.state)
@@ -590,7 +593,9 @@ class Emulator:
     symlinks ``board``, ``imu1``, ...). Test hooks: ``inject(device, data)`` writes raw
     bytes into a host-bound stream, ``set_silent(device, True)`` stops its samples,
     ``disconnect(device)`` makes it disappear, ``board.drop_acks`` suppresses ACKs;
-    device names are ``"board"``, ``"imu1"``, ``"imu2"``...
+    device names are ``"board"``, ``"imu1"``, ``"imu2"``... ``watchdog_s``: the board's
+    watchdog (the firmware's 250 ms; tests not about it use
+    :data:`ocm.hardware.testrig.EMULATED_WATCHDOG_S`).
     """
 
     def __init__(
@@ -606,6 +611,7 @@ class Emulator:
         version: str = PROTOCOL_VERSION,
         link_dir: str | Path | None = None,
         seed: int = 0,
+        watchdog_s: float = WATCHDOG_S,
     ) -> None:
         if not (10.0 <= sample_rate_Hz <= 1000.0 and 1.0 <= imu_rate_Hz <= 1000.0):
             raise DesignError(
@@ -624,7 +630,7 @@ class Emulator:
         self.clock = time.monotonic
         self._t0 = self.clock()
         self.board = BoardLogic(
-            model.n_pressure, model.n_hall, self._apply, version=version, t0=self._t0
+            model.n_pressure, model.n_hall, self._apply, version=version, watchdog_s=watchdog_s, t0=self._t0
         )
         self.imus = [ImuLogic(imu_mode, imu_extra_fields) for _ in range(model.n_imu)]
         self._ports: dict[str, _Pty] = {}
@@ -889,7 +895,8 @@ def emulated_rig_config(
     """A rig config (dict, the TOML layout of examples/rig.toml) for an emulator's devices.
 
     ``limits`` default to the model's ``limits`` attribute if it has one (the twin's
-    configured safety limits), else 0..40 kPa at 200 kPa/s."""
+    configured safety limits), else 0..40 kPa at 200 kPa/s. The silence limits are a test
+    rig's (:func:`emulated_safety`), not a real rig's."""
     limits = limits or getattr(em.model, "limits", None) or PressureLimits(0.0, 40e3, 200e3, p_max_Pa)
     paths = em.paths()
     cfg: dict = {
@@ -909,6 +916,7 @@ def emulated_rig_config(
         "regulator": {"p_max_Pa": p_max_Pa},
         "limits": {"min_Pa": float(limits.min_Pa), "max_Pa": float(min(limits.max_Pa, p_max_Pa)),
                    "rate_Pa_per_s": float(limits.rate_Pa_per_s)},
+        "safety": emulated_safety(em.sample_rate_Hz, em.imu_rate_Hz),
     }
     if hall_calibrations:
         cfg["hall"] = [dict(c) for c in hall_calibrations]

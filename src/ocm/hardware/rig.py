@@ -182,6 +182,7 @@ class SafetyConfig(Frozen):
     max_reject_fraction: float = Field(0.1, gt=0.0, le=1.0)
     reject_window_s: float = Field(1.0, gt=0.0, le=60.0)
     supervisor_period_s: float = Field(0.005, gt=0.0, le=0.05)
+    write_timeout_s: float = Field(0.1, gt=0.0, le=5.0)
 
 
 class RigConfig(Frozen):
@@ -343,6 +344,7 @@ class SerialRig:
             max_missed_acks=s.max_missed_acks,
             keepalive_s=s.keepalive_s,
             reject_monitor=RejectRateMonitor(s.max_reject_fraction, s.reject_window_s),
+            write_timeout_s=s.write_timeout_s,
             on_sample=self._on_board_sample,
             what="board",
         )
