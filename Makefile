@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench clean
+.PHONY: demo test bench stress clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -19,6 +19,20 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest
+
+# The suite RUNS times beside two CPU-bound processes (a loaded shared machine, as CI);
+# SELECT narrows it, e.g. make stress RUNS=10 SELECT='-k "serial or emulat or twin"'.
+# Logs: out/stress/run_<n>.log.
+RUNS   ?= 5
+SELECT ?=
+stress: $(STAMP)
+	@mkdir -p out/stress; python3 -c 'while True: pass' & h1=$$!; python3 -c 'while True: pass' & h2=$$!; \
+	trap "kill $$h1 $$h2" EXIT; ok=0; \
+	for i in $$(seq $(RUNS)); do \
+	  t0=$$(date +%s); log=out/stress/run_$$i.log; \
+	  if MPLBACKEND=Agg $(BIN)/python -m pytest -q $(SELECT) >$$log 2>&1; then ok=$$((ok + 1)); r=passed; else r=FAILED; fi; \
+	  echo "run $$i: $$r in $$(( $$(date +%s) - t0 )) s: $$(tail -n 1 $$log)"; \
+	done; echo "stress: $$ok of $(RUNS) runs passed"; test $$ok -eq $(RUNS)
 
 bench: $(STAMP)
 	for b in benchmarks/*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
