@@ -32,6 +32,7 @@ from ocm.hardware.protocol import (
     encode_set_pressures,
     encode_vent,
 )
+from ocm.hardware.testrig import EMULATED_WATCHDOG_S
 from ocm.plant import Plant, PressureLimits
 
 
@@ -159,7 +160,7 @@ def _read_lines(ser, parser, until, timeout=3.0):
 
 
 def test_emulator_streams_and_answers_over_a_pty():
-    with Emulator(FirstOrderModel(seed=1), sample_rate_Hz=200) as em:
+    with Emulator(FirstOrderModel(seed=1), sample_rate_Hz=200, watchdog_s=EMULATED_WATCHDOG_S) as em:
         assert em.board_path.startswith("/dev/")
         with _open(em.board_path) as ser:
             parser = BoardLineParser()

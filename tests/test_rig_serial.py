@@ -102,7 +102,7 @@ def test_closed_loop_through_ptys_matches_the_direct_model_within_the_noise(em):
 
 def test_measurement_channel_map_and_calibration():
     model = FirstOrderModel(seed=2, noise_V=0.0, imu_noise_rad=0.0, tau_s=0.01)
-    with Emulator(model) as em:
+    with Emulator(model, watchdog_s=EMULATED_WATCHDOG_S) as em:
         cfg = rig_config(em, {"channels": {"pressure": [3, 1, 2], "hall": [2, 3, 1]},
                               "limits": {"rate_Pa_per_s": 1e7}})
         with SerialRig(cfg) as rig:
@@ -117,7 +117,11 @@ def test_measurement_channel_map_and_calibration():
             while time.monotonic() < deadline and em.board.command_V[2] == 0:
                 time.sleep(0.01)
             np.testing.assert_allclose(em.board.command_V, [0.4, 0.6, 0.2], atol=1e-3)
-            rig.wait_until(rig.time() + 0.3)
+            # a sample the board took >= 0.3 s (30 time constants) after it applied the
+            # command (board clock), whatever pauses delayed its arrival
+            settled = em.clock() - em.board.t0 + 0.3
+            while rig.board.last_sample.board_time_s < settled:
+                rig.wait_new_sample(timeout=10.0)
             m = rig.read()
             # connector pressures are 20, 30, 10 kPa; hall channel j reads connector hall[j]
             np.testing.assert_allclose(m.pressure_Pa, [10e3, 20e3, 30e3], atol=300)
@@ -296,7 +300,7 @@ def test_imu_frames_and_fast_pressure_conversion():
     from ocm.hardware.protocol import monitor_V_to_pressure
 
     model = FirstOrderModel(noise_V=0.0, imu_noise_rad=0.0)
-    with Emulator(model) as em:
+    with Emulator(model, watchdog_s=EMULATED_WATCHDOG_S) as em:
         s = 0.5**0.5
         cfg = rig_config(em, {"imu": {"world_in_base_wxyz": [s, 0.0, 0.0, s], "mount_wxyz": [s, s, 0.0, 0.0]}})
         with SerialRig(cfg) as rig:
