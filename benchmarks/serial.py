@@ -89,9 +89,11 @@ def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
     from ocm.experiments import common
     from ocm.experiments.trajectories import run_trajectory
     from ocm.hardware.emulator import EmulatedTwinRig, Emulator, SensorDelay, emulated_rig_config, twin_device_model
+    from ocm.hardware.testrig import emulated_loop_safety
     from ocm.twin.plant import DigitalTwin, TwinConfig
 
-    base = common.twin_setup("paper", seed)
+    # an emulated rig: the loop's stale and deadline limits of a test rig (ocm.hardware.testrig)
+    base = common.twin_setup("paper", seed, safety=emulated_loop_safety(100.0, common.RATE_HZ))
     cfg = TwinConfig()
     keys = {"open_loop": "rmse_open_loop_m", "closed_loop": "rmse_closed_loop_m"}
     rigs: list = []
