@@ -27,10 +27,10 @@ RUNS   ?= 5
 SELECT ?=
 stress: $(STAMP)
 	@mkdir -p out/stress; python3 -c 'while True: pass' & h1=$$!; python3 -c 'while True: pass' & h2=$$!; \
-	trap "kill $$h1 $$h2" EXIT; ok=0; \
+	trap "kill $$h1 $$h2" EXIT; trap "exit 130" INT TERM; ok=0; \
 	for i in $$(seq $(RUNS)); do \
 	  t0=$$(date +%s); log=out/stress/run_$$i.log; \
-	  if MPLBACKEND=Agg $(BIN)/python -m pytest -q $(SELECT) >$$log 2>&1; then ok=$$((ok + 1)); r=passed; else r=FAILED; fi; \
+	  if MPLBACKEND=Agg $(BIN)/python -m pytest $(SELECT) >$$log 2>&1; then ok=$$((ok + 1)); r=passed; else r=FAILED; fi; \
 	  echo "run $$i: $$r in $$(( $$(date +%s) - t0 )) s: $$(tail -n 1 $$log)"; \
 	done; echo "stress: $$ok of $(RUNS) runs passed"; test $$ok -eq $(RUNS)
 
