@@ -384,7 +384,6 @@ class BoardLogic:
         self.last_valid_host = t0
         self.sample_seq = 0
         self.drop_acks = False
-        self.watchdog_tripped_at: float | None = None  # clock time of the last watchdog trip
         self.counts = {"HELLO": 0, "SET": 0, "VENT": 0, "PING": 0, "ERR": 0, "watchdog": 0}
         self._out = bytearray()
         self._now = t0
@@ -439,7 +438,6 @@ class BoardLogic:
         if self.state == "ARMED" and now - self.last_valid_host > self.watchdog_s:
             self._set_outputs(np.zeros(self.n_pressure))
             self.state = "TRIPPED"
-            self.watchdog_tripped_at = now
             self.counts["watchdog"] += 1
             self._send_error(ErrorCode.WATCHDOG, "watchdog")
             self._out += encode_heartbeat(self._board_time(now), self.state)
