@@ -16,7 +16,7 @@ import math
 from ocm.hardware.board import BoardDriver, _Pending
 from ocm.hardware.emulator import BoardLogic
 from ocm.hardware.imu import ImuDriver
-from ocm.hardware.protocol import Ack, BoardLineParser, ErrorReport, SensorSample, encode_ping
+from ocm.hardware.protocol import Ack, BoardLineParser, ErrorReport, SensorSample, encode_ping, encode_set_pressures
 from ocm.hardware.safety import SafetyLatch, Supervisor
 
 H = 2.0**-8  # one simulated supervisor period, s
@@ -173,8 +173,6 @@ def test_board_watchdog_trips_exactly_after_250_ms_of_host_silence():
     applied: list = []
     logic = BoardLogic(3, 3, applied.append, t0=0.0)
     parse = BoardLineParser(3, 3)
-    from ocm.hardware.protocol import encode_set_pressures
-
     logic.feed(encode_set_pressures(1, [4.0, 4.0, 4.0]), 1.0)
     assert logic.tick(1.0 + LIMIT) == b"" and logic.state == "ARMED"
     out = parse.feed(logic.tick(AFTER))
