@@ -40,6 +40,7 @@ class ImuDriver:
         on_sample: Callable[[ImuSample], None] | None = None,
         clock: Callable[[], float] = time.monotonic,
         what: str = "imu[1]",
+        write_timeout_s: float = 0.1,
     ) -> None:
         self.port = port
         self.baud = baud
@@ -51,6 +52,7 @@ class ImuDriver:
         self.on_sample = on_sample
         self.clock = clock
         self.what = what
+        self.write_timeout_s = write_timeout_s
         self.parser = EbimuParser(mode, n_fields)
         self._ser = None
         self._reader: threading.Thread | None = None
@@ -65,7 +67,7 @@ class ImuDriver:
 
     def open(self) -> None:
         """Open the port, start the reader, send the configuration commands."""
-        self._ser = open_port(self.port, self.baud, self.what)
+        self._ser = open_port(self.port, self.baud, self.what, self.write_timeout_s)
         self._reader = threading.Thread(target=self._read_loop, name="ocm-imu-rx", daemon=True)
         self._reader.start()
         if self.configure:

@@ -359,6 +359,7 @@ class SerialRig:
                 silence_s=s.imu_timeout_s,
                 reject_monitor=RejectRateMonitor(s.max_reject_fraction, s.reject_window_s),
                 what=f"imu[{i + 1}]",
+                write_timeout_s=s.write_timeout_s,
             )
             for i, c in enumerate(config.imu)
         ]
