@@ -150,7 +150,8 @@ def test_missing_acks_trip_after_three(em):
         pressurise(rig, duration=0.1)
         em.board.drop_acks = True
         err, _ = run_until_fault(rig)
-        assert "3 consecutive SETs without ACK within 50 ms" in str(err)
+        ack_ms = rig.config.safety.ack_timeout_s * 1e3
+        assert f"3 consecutive SETs without ACK within {ack_ms:g} ms" in str(err)
         assert_vented(em)
 
 

@@ -30,13 +30,17 @@ EMULATED_WATCHDOG_S = WATCHDOG_S + EMULATED_PAUSE_S
 def emulated_safety(sample_rate_Hz: float, imu_rate_Hz: float) -> dict:
     """The ``[safety]`` table of an emulated rig: each silence limit (s) is
     :data:`EMULATED_PAUSE_S` plus two periods of its stream (the sample that was due and the
-    phase of the next), the write timeout the pause plus a real rig's 0.1 s; every other key
-    keeps the default of a real rig."""
+    phase of the next), the write timeout the pause plus a real rig's 0.1 s, the ACK
+    deadline the pause (the most ``[safety] ack_timeout_s`` allows); every other key keeps
+    the default of a real rig."""
     return {"sensor_timeout_s": EMULATED_PAUSE_S + 2.0 / sample_rate_Hz,
             "imu_timeout_s": EMULATED_PAUSE_S + 2.0 / imu_rate_Hz,
             # pyserial reports a write as timed out if its thread waited that long for the
             # interpreter lock after the bytes went out: a pause is no lost board here
-            "write_timeout_s": EMULATED_PAUSE_S + 0.1}
+            "write_timeout_s": EMULATED_PAUSE_S + 0.1,
+            # a host paused between stamping a SET and writing it lets the board send
+            # samples "after the deadline"; the config allows at most 1 s (= the pause)
+            "ack_timeout_s": min(EMULATED_PAUSE_S, 1.0)}
 
 
 def emulated_loop_safety(sample_rate_Hz: float, control_rate_Hz: float, **params):
