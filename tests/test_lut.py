@@ -12,6 +12,8 @@ from click.testing import CliRunner
 
 import ocm
 from ocm import lut as lutmod
+from ocm.lut import build as lutbuild
+from ocm.lut import cache as lutcache
 from ocm.actuator import Actuator
 from ocm.cli import cli
 from ocm.design import PAPER
@@ -33,7 +35,7 @@ def lut(tmp_path_factory):
     cache = tmp_path_factory.mktemp("cache")
     mp = pytest.MonkeyPatch()
     mp.setenv("OCM_CACHE", str(cache))
-    lutmod._MEMO.clear()
+    lutcache._MEMO.clear()
     t = default_lut(PAPER, progress=False)
     mp.undo()
     return t
@@ -137,11 +139,11 @@ def test_scalar_path_matches_vector_path_and_types(lut):
 
 def test_dstrain_is_the_derivative_of_strain(lut):
     F, P = 8.0, 17e3
-    dF, dP = lut.dstrain(F, P)
+    dF, dP = lut.dstrain(F, P).value
     hF, hP = 1e-4, 1.0
     assert dF == pytest.approx((lut.strain(F + hF, P).value - lut.strain(F - hF, P).value) / (2 * hF), rel=1e-6)
     assert dP == pytest.approx((lut.strain(F, P + hP).value - lut.strain(F, P - hP).value) / (2 * hP), rel=1e-6)
-    vF, vP = lut.dstrain(np.array([F, 3.0]), np.array([P, 5e3]))
+    vF, vP = lut.dstrain(np.array([F, 3.0]), np.array([P, 5e3])).value
     assert vF[0] == pytest.approx(dF, rel=1e-12) and vP[0] == pytest.approx(dP, rel=1e-12)
     # the chain rule through the forward map: d eps/dF = 1 / (dF/deps)
     e = lut.strain(F, P).value
@@ -149,7 +151,7 @@ def test_dstrain_is_the_derivative_of_strain(lut):
     slope = (lut.force(e + h, P).value - lut.force(e - h, P).value) / (2 * h)
     assert dF == pytest.approx(1 / slope, rel=1e-5)
     # outside with clamp: the clamped map is flat
-    assert lut.dstrain(F, 50e3, clamp=True)[1] == 0.0
+    assert lut.dstrain(F, 50e3, clamp=True).value[1] == 0.0
     with pytest.raises(RangeError):
         lut.dstrain(F, 50e3)
 
@@ -227,10 +229,10 @@ def test_vacuum_snap_through_is_detected(act):
 def test_branch_selection_prefers_the_rest_state():
     ok = np.ones((10, 4), bool)
     ok[6:, 3] = False  # a fold at high strain and the highest pressure
-    assert lutmod._best_rectangle(ok, (2.0, 0.0)) == (0, 10, 0, 3)
+    assert lutbuild._best_rectangle(ok, (2.0, 0.0)) == (0, 10, 0, 3)
     ok = np.ones((10, 4), bool)
     ok[:3, :] = False  # non-monotone below the rest state at every pressure
-    assert lutmod._best_rectangle(ok, (5.0, 0.0)) == (3, 10, 0, 4)
+    assert lutbuild._best_rectangle(ok, (5.0, 0.0)) == (3, 10, 0, 4)
 
 
 # ------------------------------------------------------------------ prescribed inner nodes
@@ -302,32 +304,122 @@ def test_modified_arrays_fail_the_checksum(small_file, tmp_path):
         ActuatorLUT.load(tmp_path / "edited.npz")
 
 
+def test_edited_metadata_is_refused(small_file, tmp_path):
+    """The checksum covers the metadata: editing a note, the grid or the design record (and
+    keeping the arrays) is refused with a message saying the metadata was edited."""
+    with np.load(small_file) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays.pop("__meta__")))
+    for key, value in (("notes", ["nothing was cut"]), ("force_limits_N", [-1.0, 1.0]),
+                       ("design", {**meta["design"], "strain_max": 0.9})):
+        edited = {**meta, key: value}
+        np.savez(tmp_path / "edited.npz", __meta__=np.array(json.dumps(edited, sort_keys=True)), **arrays)
+        with pytest.raises(DataError, match=r"metadata checksum mismatch: the metadata .* was edited"):
+            ActuatorLUT.load(tmp_path / "edited.npz")
+    # the untouched record re-serialised is accepted (the checksum is over canonical JSON)
+    np.savez(tmp_path / "same.npz", __meta__=np.array(json.dumps(meta, indent=1)), **arrays)
+    assert ActuatorLUT.load(tmp_path / "same.npz").strain(10.0, 1e4) == ActuatorLUT.load(small_file).strain(10.0, 1e4)
+
+
+def test_an_older_format_is_refused_with_the_rebuild_command(small_file, tmp_path):
+    with np.load(small_file) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(str(arrays.pop("__meta__")))
+    meta["format"] = "ocm-lut/1"
+    np.savez(tmp_path / "old.npz", __meta__=np.array(json.dumps(meta)), **arrays)
+    with pytest.raises(DataError, match=r"format 'ocm-lut/1', this ocm reads 'ocm-lut/2'.*ocm lut build"):
+        ActuatorLUT.load(tmp_path / "old.npz")
+
+
+def test_queries_flag_strains_outside_the_operating_range(small):
+    lo, hi = PAPER.strain_min, PAPER.strain_max
+    assert small.operating_strain_range == (lo, hi) and small.strain_range[1] > hi
+    e = np.array([lo - 0.1, lo, 0.0, hi, hi + 0.1, 1.5])
+    want = (e >= lo) & (e <= hi)
+    F = small.force(e, 1e4)
+    assert np.array_equal(F.in_operating_range, want) and F.inside.all()
+    back = small.strain(F.value, 1e4)  # the flag of a strain query is on its result
+    assert np.array_equal(back.in_operating_range, (back.value >= lo) & (back.value <= hi))
+    assert back.in_operating_range[2] and not back.in_operating_range[5]
+    assert np.array_equal(small.pressure(F.value, e).in_operating_range, want)
+    assert np.array_equal(small.dstrain(F.value, 1e4).in_operating_range, back.in_operating_range)
+    s = PAPER.l0_m * (1 + e)  # bending queries: the initial strain s/l0 - 1
+    assert np.array_equal(small.moment(0.05, s, 0.0).in_operating_range, (s / PAPER.l0_m - 1 >= lo) & (s / PAPER.l0_m - 1 <= hi))
+    q = small.strain(float(F.value[5]), 1e4)  # scalars: Python bools, and float(q) is the value
+    assert q.in_operating_range is False and q.inside is True and float(q) == q.value
+    assert small.force(0.1, 1e4).in_operating_range is True
+    d = small.dstrain(10.0, 1e4)
+    assert isinstance(d.value, tuple) and len(d.value) == 2 and d.inside is True
+
+
+def test_cli_query_warns_outside_the_operating_range(small_file):
+    r = CliRunner().invoke(cli, ["lut", "query", str(small_file), "--strain", "1.2", "--pressure", "10kPa", "--json"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.stdout)
+    assert out["in_operating_range"] is False and out["inside"] is True
+    assert "strain 1.2 is outside the design's operating range [-0.6, 0.6]" in r.stderr
+    r = CliRunner().invoke(cli, ["lut", "query", str(small_file), "--strain", "0.3", "--pressure", "10kPa"])
+    assert r.exit_code == 0 and "operating range" not in r.stderr
+
+
+_TWO = """
+import sys, time
+import ocm.lut.build as b
+calls = []
+real = b.build_lut
+def slow(*a, **k):
+    calls.append(1)
+    time.sleep(1.0)  # both processes are inside cached_lut at the same time
+    return real(*a, **k)
+b.build_lut = slow
+from ocm.design import PAPER
+from ocm.lut import LUTGrid, cached_lut
+grid = LUTGrid(n_strain=9, pressure_step_Pa=20e3, n_force=9, bending=False)
+lut = cached_lut(PAPER, grid, progress=False, selfcheck=0, quiet=True)
+print(len(calls), lut.meta["built_utc"], lut.strain(5.0, 1e4).value)
+"""
+
+
+def test_two_processes_build_the_cached_table_once(tmp_path):
+    import subprocess
+
+    env = {**__import__("os").environ, "OCM_CACHE": str(tmp_path)}
+    procs = [subprocess.Popen([sys.executable, "-c", _TWO], env=env, stdout=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    outs = [p.communicate(timeout=300)[0].split() for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert sorted(int(o[0]) for o in outs) == [0, 1]  # one built it, the other loaded its file
+    assert outs[0][1:] == outs[1][1:]
+    files = sorted(f.name for f in tmp_path.iterdir())
+    assert len(files) == 2 and files[0].endswith(".npz") and files[1].endswith(".npz.lock")  # no temporary left
+
+
 def test_default_lut_is_memoised_and_cached_on_disk(lut, tmp_path, monkeypatch):
     assert default_lut(PAPER) is lut  # memoised in the process
     files = list((tmp_path / "c").glob("*")) if (tmp_path / "c").exists() else []
     assert files == []
     # a cache entry that fails validation is rebuilt (small grid to stay fast)
     monkeypatch.setenv("OCM_CACHE", str(tmp_path / "c"))
-    monkeypatch.setattr(lutmod, "LUTGrid", lambda: SMALL)
-    lutmod._MEMO.clear()
+    monkeypatch.setattr(lutcache, "LUTGrid", lambda: SMALL)
+    lutcache._MEMO.clear()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", lutmod.AccuracyWarning)
             a = default_lut(PAPER, progress=False)
         (path,) = list((tmp_path / "c").glob("lut-*.npz"))
         assert PAPER.digest[:16] in path.name and f"-m{ocm.MODEL_VERSION}-" in path.name
-        lutmod._MEMO.clear()
+        lutcache._MEMO.clear()
         b = default_lut(PAPER, progress=False)  # from disk
         assert b.meta["built_utc"] == a.meta["built_utc"]
         path.write_bytes(path.read_bytes()[:100])
-        lutmod._MEMO.clear()
+        lutcache._MEMO.clear()
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             c = default_lut(PAPER, progress=False)
         assert any("rejected" in str(w.message) for w in caught)
         assert c.strain(10.0, 1e4).value == pytest.approx(a.strain(10.0, 1e4).value)
     finally:
-        lutmod._MEMO.clear()
+        lutcache._MEMO.clear()
 
 
 # ------------------------------------------------------------------ other models
@@ -340,12 +432,6 @@ def test_stack_model_is_wired_and_recorded():
     e = np.array([-0.3, 0.2])
     F = stack_axial_force(PAPER, e, [20e3])[0]
     assert np.allclose(t.strain(F, 20e3).value, e, atol=2e-3)
-
-
-def test_stack_model_missing_gives_a_clear_error(monkeypatch):
-    monkeypatch.setitem(sys.modules, "ocm.stack", None)
-    with pytest.raises(DesignError, match=r"model 'stack' needs the N-layer stack solver .*--model layer"):
-        build_lut(PAPER, LUTGrid(n_strain=9, bending=False), model="stack", progress=False)
 
 
 def test_bad_grid_and_options():

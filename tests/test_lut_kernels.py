@@ -107,9 +107,9 @@ def test_scalar_batch_and_broadcast_paths_agree(lut):
     eps = lut.strain(F, P[None, :]).value  # the coarse grid's round trip; the default grid's in test_lut
     assert eps.shape == (20, 7) and np.allclose(eps, e[:, None], atol=2e-2)
     assert np.allclose(eps[:, 4], lut.strain(F[:, 4], float(P[4])).value, rtol=1e-14, atol=1e-14)
-    dF, dP = lut.dstrain(F, P[None, :])
+    dF, dP = lut.dstrain(F, P[None, :]).value
     assert dF.shape == (20, 7)
-    assert lut.dstrain(float(F[3, 2]), float(P[2])) == pytest.approx((dF[3, 2], dP[3, 2]), rel=1e-12)
+    assert lut.dstrain(float(F[3, 2]), float(P[2])).value == pytest.approx((dF[3, 2], dP[3, 2]), rel=1e-12)
 
 
 def test_robot_convention_and_clamped_derivatives(lut):
@@ -123,7 +123,7 @@ def test_robot_convention_and_clamped_derivatives(lut):
     assert not inside and eF == eP == 0.0
     e2, dF, dP, inside2 = lk.dstrain(LM, 0, B, F, p1 + 1e3)
     assert not inside2 and e2 == e and dP == 0.0
-    assert dF == pytest.approx(lut.dstrain(F, p1)[0], rel=1e-12) and dF != 0.0
+    assert dF == pytest.approx(lut.dstrain(F, p1).value[0], rel=1e-12) and dF != 0.0
 
 
 def test_non_finite_inputs_are_never_inside(lut):
@@ -147,11 +147,11 @@ def test_threaded_batches_equal_one_thread(lut, monkeypatch):
     e = rng.uniform(*lut.strain_range, 1001)
     P = rng.uniform(*lut.pressure_range, 1001)
     F = lut.force(e, P).value
-    one = [lut.strain(F, P).value, *lut.dstrain(F, P), lut.moment(0.2, 0.05, P).value]
+    one = [lut.strain(F, P).value, *lut.dstrain(F, P).value, lut.moment(0.2, 0.05, P).value]
     monkeypatch.setattr(lk, "PARALLEL_MIN", 16)
     monkeypatch.setattr(threads.os, "sched_getaffinity", lambda pid: {0, 1, 2})  # three parts on any machine
     assert threads.count(1001, 16) == 3
-    many = [lut.strain(F, P).value, *lut.dstrain(F, P), lut.moment(0.2, 0.05, P).value]
+    many = [lut.strain(F, P).value, *lut.dstrain(F, P).value, lut.moment(0.2, 0.05, P).value]
     for a, b in zip(one, many):
         assert np.array_equal(a, b)
     F[500] = np.nan  # a bad point in the second part is still found

@@ -73,9 +73,9 @@ class StandinLUT:
     def dstrain(self, force, pressure):
         F, P = np.broadcast_arrays(np.asarray(force, float), np.asarray(pressure, float))
         Pc = np.clip(P, self.P[0], self.P[-1])
-        e, _ = self._solve_strain(F, Pc)
+        e, inside = self._solve_strain(F, Pc)
         Fe, FP = self._F.ev(e, Pc, dx=1), self._F.ev(e, Pc, dy=1)
-        return 1.0 / Fe, -FP / Fe
+        return Query((1.0 / Fe, -FP / Fe), inside)
 
     def pressure(self, force, strain, clamp=False):
         F, e = np.broadcast_arrays(np.asarray(force, float), np.asarray(strain, float))

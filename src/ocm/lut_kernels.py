@@ -6,7 +6,7 @@ The tables are packed once per LUT (:func:`pack`): ``B``, every coefficient arra
 row major, 4**d monomial coefficients per cell, power index ``a*16 + b*4 + c``), and one row of
 ``LM`` per LUT holding the grid parameters and the offsets of its tables into ``B`` (fields
 ``L_*``). A query's grid coordinates, the normalisations of the inverse tables (docs/model.md
-section 6) and the inside allowance ``TOL`` are the ones described in :mod:`ocm.lut`.
+section 6) and the inside allowance ``TOL`` are the ones described in :mod:`ocm.lut` (docs/model.md section 6).
 
 Every scalar evaluator returns ``(value, ..., inside)``, the value clamped to the table where
 the query is outside (``clamp=True`` semantics); the caller decides whether outside is an
@@ -37,12 +37,14 @@ PARALLEL_MIN = 1 << 15
 FMA = {"contract"}
 
 # ----------------------------------------------------------------------------- LUT rows
-(L_P0, L_PI, L_PN, L_CP, L_NU1, L_CU, L_FMIN, L_FMAX, L_EA, L_EB, L_SINV,
- L_E0, L_EI, L_EN, L_FW0, L_FW1, L_FW,
- L_PE0, L_PEI, L_PEN, L_AFF, L_PA, L_PB, L_CE, L_NV1, L_CV, L_PINV, L_P1,
- L_BE0, L_BEI, L_BEN, L_BWI, L_BWN, L_BP0, L_BPI, L_BPN, L_BM1, L_BM2, L_BM, L_R, L_BL0, L_BM0,
- L_HASB, L_BINV, L_NMU1, L_BI1, L_BTOP) = range(47)
-L_SIZE = 47
+# Per axis: first node (``*0``), 1/step (``*I``) and node count - 1 (``*N``), which is both the
+# largest grid coordinate and the number of cells. Offsets into the blob: L_EA .. L_BTOP.
+(L_P0, L_PI, L_PN, L_P1, L_NU1, L_FMIN, L_FMAX, L_EA, L_EB, L_SINV,
+ L_E0, L_EI, L_EN, L_FW,
+ L_PE0, L_PEI, L_PEN, L_AFF, L_PA, L_PB, L_NV1, L_PINV,
+ L_BE0, L_BEI, L_BEN, L_BWI, L_BWN, L_BP0, L_BPI, L_BPN, L_BM, L_R, L_BL0,
+ L_HASB, L_BINV, L_NMU1, L_BTOP) = range(37)
+L_SIZE = 37
 #: fields that index into the blob (shifted when several LUTs share one blob)
 OFFSETS = (L_EA, L_EB, L_SINV, L_FW, L_PA, L_PB, L_PINV, L_BM, L_BINV, L_BTOP)
 
@@ -72,26 +74,24 @@ def pack(lut) -> tuple[np.ndarray, np.ndarray]:
     p0, pi, p1, pn = _axis(fw, 1)
     limits = lut.meta.get("force_limits_N", [None, None])
     L[[L_P0, L_PI, L_PN, L_P1]] = p0, pi, pn, p1
-    L[L_CP], L[L_CU] = sinv[2][1] - 1, sinv[2][0] - 1
     L[L_NU1] = sinv[2][0] - 1.0
     L[L_FMIN] = -math.inf if limits[0] is None else float(limits[0])
     L[L_FMAX] = math.inf if limits[1] is None else float(limits[1])
     L[L_EA], L[L_EB], L[L_SINV] = add(T["strain_edge_lo"][3]), add(T["strain_edge_hi"][3]), add(sinv[3])
     L[[L_E0, L_EI, L_EN]] = e0, ei, en
-    L[L_FW0], L[L_FW1], L[L_FW] = fw[2][0] - 1, fw[2][1] - 1, add(fw[3])
+    L[L_FW] = add(fw[3])
     affine = "pressure_inverse" not in T
     L[L_AFF] = float(affine)
-    pa = T["pressure_edge_lo"]
-    L[L_PA], L[L_CE] = add(pa[3]), pa[2][0] - 1
+    pa = T["pressure_edge_lo"]  # over the strains where pressure is tabulated (both forms)
+    pe0, pei, _, pen = _axis(pa, 0)
+    L[[L_PE0, L_PEI, L_PEN]] = pe0, pei, pen
+    L[L_PA] = add(pa[3])
     if affine:
-        L[[L_PE0, L_PEI, L_PEN]] = e0, ei, en
         L[L_PB] = add(T["pressure_slope"][3])
     else:
         pinv = T["pressure_inverse"]
-        pe0, pei, _, pen = _axis(pinv, 0)
-        L[[L_PE0, L_PEI, L_PEN]] = pe0, pei, pen
         L[L_PB] = add(T["pressure_edge_hi"][3])
-        L[L_NV1], L[L_CV], L[L_PINV] = pinv[2][1] - 1.0, pinv[2][1] - 1, add(pinv[3])
+        L[L_NV1], L[L_PINV] = pinv[2][1] - 1.0, add(pinv[3])
     L[L_R], L[L_BL0] = lut.design.ring_radius, lut.design.l0_m
     if "bend_moment" in T:
         bm, binv = T["bend_moment"], T["bend_inverse"]
@@ -99,10 +99,9 @@ def pack(lut) -> tuple[np.ndarray, np.ndarray]:
         _, bwi, _, bwn = _axis(bm, 1)
         bp0, bpi, _, bpn = _axis(bm, 2)
         L[[L_BE0, L_BEI, L_BEN, L_BWI, L_BWN, L_BP0, L_BPI, L_BPN]] = be0, bei, ben, bwi, bwn, bp0, bpi, bpn
-        L[L_BM0], L[L_BM1], L[L_BM2] = bm[2][0] - 1, bm[2][1] - 1, bm[2][2] - 1
         L[L_BM] = add(bm[3])
         L[L_HASB] = 1.0
-        L[L_BINV], L[L_NMU1], L[L_BI1] = add(binv[3]), binv[2][1] - 1.0, binv[2][1] - 1
+        L[L_BINV], L[L_NMU1] = add(binv[3]), binv[2][1] - 1.0
         L[L_BTOP] = add(T["bend_edge_hi"][3])
     blob = np.concatenate(blobs)
     blob.flags.writeable = False
@@ -197,7 +196,7 @@ def strain_p(LM, li, B, P):
     (cell, t, F at strain_min, F span to strain_max, their P-derivatives, inside in P)."""
     pi = LM[li, L_PI]
     up, okP = _clamp((P - LM[li, L_P0]) * pi, LM[li, L_PN])
-    j = _cell(up, int(LM[li, L_CP]))
+    j = _cell(up, int(LM[li, L_PN]))
     t = up - j
     ba = int(LM[li, L_EA]) + 4 * j
     bb = int(LM[li, L_EB]) + 4 * j
@@ -220,9 +219,9 @@ def strain_parts(LM, li, B, F, j, t, fa, span, dfa, dfb):
     x, okx = _clamp((Fq - fa) / span, 1.0)
     nu1 = LM[li, L_NU1]
     ux = x * nu1
-    i = _cell(ux, int(LM[li, L_CU]))
+    i = _cell(ux, int(nu1))
     s = ux - i
-    b = int(LM[li, L_SINV]) + (i * int(LM[li, L_CP]) + j) * 16
+    b = int(LM[li, L_SINV]) + (i * int(LM[li, L_PN]) + j) * 16
     r0, r1, r2, r3 = _cubic(B, b, t), _cubic(B, b + 4, t), _cubic(B, b + 8, t), _cubic(B, b + 12, t)
     e = r0 + s * (r1 + s * (r2 + s * r3))
     X_x = ((r3 * (3.0 * s) + 2.0 * r2) * s + r1) * nu1
@@ -277,8 +276,8 @@ def force(LM, li, B, e, P):
     """``ActuatorLUT.force(e, P, clamp=True)``: (F_A in N, push positive; inside)."""
     ue, oke = _clamp((e - LM[li, L_E0]) * LM[li, L_EI], LM[li, L_EN])
     up, okp = _clamp((P - LM[li, L_P0]) * LM[li, L_PI], LM[li, L_PN])
-    c1 = int(LM[li, L_FW1])
-    i = _cell(ue, int(LM[li, L_FW0]))
+    c1 = int(LM[li, L_PN])
+    i = _cell(ue, int(LM[li, L_EN]))
     j = _cell(up, c1)
     return _bicubic(B, int(LM[li, L_FW]) + (i * c1 + j) * 16, ue - i, up - j), oke and okp
 
@@ -289,7 +288,7 @@ def pressure_edges(LM, li, B, e):
     """(grid cell, t, F at the table's lowest pressure, the second edge table at e, inside in e);
     the second is dF/dP where F is affine in P, else F at the highest pressure."""
     ue, oke = _clamp((e - LM[li, L_PE0]) * LM[li, L_PEI], LM[li, L_PEN])
-    i = _cell(ue, int(LM[li, L_CE]))
+    i = _cell(ue, int(LM[li, L_PEN]))
     t = ue - i
     return i, t, _cubic(B, int(LM[li, L_PA]) + 4 * i, t), _cubic(B, int(LM[li, L_PB]) + 4 * i, t), oke
 
@@ -308,7 +307,7 @@ def pressure(LM, li, B, F, e):
         return min(max(P, p0), p1), inside
     v, okv = _clamp((F - fa) / (other - fa), 1.0)
     v *= LM[li, L_NV1]
-    cv = int(LM[li, L_CV])
+    cv = int(LM[li, L_NV1])
     j = _cell(v, cv)
     P = _bicubic(B, int(LM[li, L_PINV]) + (i * cv + j) * 16, t, v - j)
     return min(max(P, p0), p1), inside and okv  # the cubic's round-off at the table's edges
@@ -331,8 +330,8 @@ def moment(LM, li, B, phi, s_len, P):
     """``ActuatorLUT.moment(phi, s, P, clamp=True)``: (F_B in N m; inside)."""
     ue, up, S, inside = _bend_coords(LM, li, s_len, P)
     uw, okw = _clamp(phi * LM[li, L_R] / S * LM[li, L_BWI], LM[li, L_BWN])
-    c1, c2 = int(LM[li, L_BM1]), int(LM[li, L_BM2])
-    i = _cell(ue, int(LM[li, L_BM0]))
+    c1, c2 = int(LM[li, L_BWN]), int(LM[li, L_BPN])
+    i = _cell(ue, int(LM[li, L_BEN]))
     j = _cell(uw, c1)
     k = _cell(up, c2)
     b = int(LM[li, L_BM]) + ((i * c1 + j) * c2 + k) * 64
@@ -342,8 +341,8 @@ def moment(LM, li, B, phi, s_len, P):
 @njit(cache=True, inline="always")
 def bend_top(LM, li, B, ue, up):
     """The largest tabulated moment M(w_max) (N m) at grid coordinates (ue, up), inside."""
-    c2 = int(LM[li, L_BM2])
-    i = _cell(ue, int(LM[li, L_BM0]))
+    c2 = int(LM[li, L_BPN])
+    i = _cell(ue, int(LM[li, L_BEN]))
     k = _cell(up, c2)
     return _bicubic(B, int(LM[li, L_BTOP]) + (i * c2 + k) * 16, ue - i, up - k)
 
@@ -354,8 +353,8 @@ def phi(LM, li, B, M, s_len, P):
     ue, up, S, inside = _bend_coords(LM, li, s_len, P)
     mu, okm = _clamp(M / bend_top(LM, li, B, ue, up), 1.0)
     um = mu * LM[li, L_NMU1]
-    c1, c2 = int(LM[li, L_BI1]), int(LM[li, L_BM2])
-    i = _cell(ue, int(LM[li, L_BM0]))
+    c1, c2 = int(LM[li, L_NMU1]), int(LM[li, L_BPN])
+    i = _cell(ue, int(LM[li, L_BEN]))
     j = _cell(um, c1)
     k = _cell(up, c2)
     b = int(LM[li, L_BINV]) + ((i * c1 + j) * c2 + k) * 64
@@ -380,13 +379,13 @@ def strain_batch(LM, li, B, F, P, inside, out):
 
 
 @njit(cache=True, nogil=True, fastmath=FMA)
-def dstrain_batch(LM, li, B, F, P, inside, dF, dP):
-    """:func:`dstrain` (the derivatives of the clamped map) over a batch."""
+def dstrain_batch(LM, li, B, F, P, inside, out, dF, dP):
+    """:func:`dstrain` (the strain and the derivatives of the clamped map) over a batch."""
     bad = 0
     for n in range(dF.shape[0]):
         f, p = F[n], P[n]
         bad += not _finite2(f, p)
-        _, dF[n], dP[n], inside[n] = dstrain(LM, li, B, f, p)
+        out[n], dF[n], dP[n], inside[n] = dstrain(LM, li, B, f, p)
     return bad
 
 

@@ -170,9 +170,15 @@ def query_cmd(path, force, pressure, strain, moment, length, phi, clamp, design_
             "--moment and --length [--pressure]; --phi and --length [--pressure]"
             + (f" (got: {', '.join('--' + g for g in sorted(given))})" if given else "")
         )
-    value, inside = float(q.value), bool(q.inside)
+    value, inside, operating = float(q.value), bool(q.inside), bool(q.in_operating_range)
+    if not operating:
+        lo, hi = lut.operating_strain_range
+        eps = {"strain": value, "force_N": strain, "pressure_Pa": strain}.get(name)
+        what = f"strain {eps:.6g}" if eps is not None else f"initial strain {length / lut.design.l0_m - 1:.6g} (--length)"
+        click.echo(f"warning: {what} is outside the design's operating range [{lo:g}, {hi:g}] "
+                   f"(design {lut.design.name!r}: strain_min, strain_max); the table extends beyond it", err=True)
     if as_json:
-        click.echo(json.dumps({name: value, "inside": inside}))
+        click.echo(json.dumps({name: value, "inside": inside, "in_operating_range": operating}))
     else:
         click.echo(f"{name.rsplit('_', 1)[0] if unit else name} = {value:.9g}{' ' + unit if unit else ''}"
                    f"{'' if inside else '  (outside the table: clamped)'}")

@@ -65,9 +65,9 @@ class OCMMaps:
     def strain(self, F, P):
         q = self.lut.strain(F, P, clamp=True)
         try:
-            eF, eP = self.lut.dstrain(F, P, clamp=True)
+            eF, eP = self.lut.dstrain(F, P, clamp=True).value
         except TypeError:  # a LUT whose dstrain has no clamp flag
-            eF, eP = self.lut.dstrain(F, P)
+            eF, eP = self.lut.dstrain(F, P).value
         inside = np.asarray(q.inside, dtype=bool)
         eF = np.where(inside, eF, 0.0)
         eP = np.where(inside, eP, 0.0)

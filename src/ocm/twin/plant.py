@@ -17,7 +17,6 @@ reproducible from ``seed``.
 from __future__ import annotations
 
 import bisect
-import hashlib
 import json
 import math
 from collections import deque
@@ -26,7 +25,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ocm.control.estimator import lengths_to_su, su_to_quaternion, tool_position
-from ocm.errors import DataError, DesignError
+from ocm.errors import DesignError
 from ocm.plant import Limiter, Measurement, PressureLimits
 from ocm.twin.equilibrium import EquilibriumTable, saturation_pressure
 from ocm.twin.mechanics import LoadSchedule, MechanicsParams, relax_step
@@ -70,37 +69,13 @@ class TwinConfig:
 
 
 def twin_lut(design):
-    """LUT of the twin's (perturbed) OCM design on :data:`TWIN_LUT_GRID`, cached in memory and on
-    disk next to the default LUTs (:func:`ocm.lut.cache_dir`)."""
-    from ocm.lut import ActuatorLUT, LUTGrid, build_lut, cache_dir
+    """LUT of the twin's (perturbed) OCM design on :data:`TWIN_LUT_GRID`, memoised and cached on
+    disk with the other LUTs (:func:`ocm.lut.cached_lut`)."""
+    from ocm.lut import LUTGrid, cached_lut
 
-    grid = LUTGrid(**TWIN_LUT_GRID)
-    key = hashlib.sha256(json.dumps([design.digest, grid.model_dump()], sort_keys=True).encode()).hexdigest()[:16]
-    if key in _LUTS:
-        return _LUTS[key]
-    path = cache_dir() / f"twin-lut-{key}.npz"
-    lut = None
-    if path.exists():
-        try:
-            lut = ActuatorLUT.load(path, design)
-        except (DataError, OSError):  # a stale or corrupt cache file: rebuild it
-            lut = None
-    if lut is None:
-        import warnings
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            lut = build_lut(design, grid, progress=False, selfcheck=0)
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            lut.save(path)
-        except OSError:
-            pass
-    _LUTS[key] = lut
-    return lut
+    return cached_lut(design, LUTGrid(**TWIN_LUT_GRID), progress=False, selfcheck=0, quiet=True)
 
 
-_LUTS: dict = {}
 _MODELS: dict = {}
 _TABLES: dict = {}  # equilibrium tables shared by twins of one model (they do not depend on the seed)
 

@@ -1,0 +1,114 @@
+"""Cached lookup tables: built once per machine, memoised per process.
+
+One disk cache (``$OCM_CACHE`` or ``~/.cache/ocm``) for every table the project builds on
+its own (the default table of a design, the digital twin's table): the file name carries
+the design digest, model version, file format, model, inner mode and a hash of the grid. A
+build holds an exclusive ``fcntl.flock`` on ``<file>.lock``, so two processes asking for
+the same table build it once (the second waits, then loads); the file is written atomically
+(temporary file and ``os.replace``), so a reader never sees a partial file. A cached file
+that fails validation is rebuilt, with a warning.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import os
+import warnings
+from pathlib import Path
+
+import ocm
+from ocm.design import Design
+from ocm.errors import DataError
+from ocm.lut.io import FORMAT
+from ocm.lut.query import ActuatorLUT
+from ocm.lut.table import LUTGrid
+
+_MEMO: dict[tuple, ActuatorLUT] = {}
+
+
+def cache_dir() -> Path:
+    """Directory of cached LUTs: $OCM_CACHE or ~/.cache/ocm."""
+    env = os.environ.get("OCM_CACHE")
+    return Path(env) if env else Path.home() / ".cache" / "ocm"
+
+
+def cache_path(design: Design, grid: LUTGrid, inner: str = "relaxed", model: str = "layer") -> Path:
+    """The cache file of a table (see the module doc for what its name carries)."""
+    gkey = hashlib.sha256(json.dumps(grid.model_dump(), sort_keys=True).encode()).hexdigest()[:8]
+    tag = FORMAT.rsplit("/", 1)[-1]
+    return cache_dir() / f"lut-{design.digest[:16]}-m{ocm.MODEL_VERSION}-f{tag}-{model}-{inner}-g{gkey}.npz"
+
+
+@contextlib.contextmanager
+def _locked(path: Path):
+    """An exclusive advisory lock on ``<path>.lock`` for the duration (blocks until free)."""
+    with open(path.with_name(path.name + ".lock"), "a") as f:
+        fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+
+def _load_valid(path: Path, design: Design, inner: str, model: str) -> ActuatorLUT | None:
+    if not path.exists():
+        return None
+    try:
+        lut = ActuatorLUT.load(path, design)
+    except DataError as exc:
+        warnings.warn(f"cached LUT {path} rejected ({exc}); rebuilding", stacklevel=4)
+        return None
+    if lut.meta.get("inner") != inner or lut.meta.get("model") != model:
+        return None
+    return lut
+
+
+def cached_lut(design: Design, grid: LUTGrid, inner: str = "relaxed", progress: bool = True,
+               selfcheck: int = 64, quiet: bool = False) -> ActuatorLUT:
+    """The layer-model LUT of ``design`` on ``grid``: memoised, else read from the disk cache,
+    else built (under the cache lock) and cached. ``quiet`` suppresses the build's warnings
+    (monotonicity cuts and the self-check, still recorded in ``meta['notes']``)."""
+    from ocm.lut.build import build_lut
+
+    path = cache_path(design, grid, inner)
+    key = (path.name, design.digest)  # not the folder: memoised whatever $OCM_CACHE says
+    if key in _MEMO:
+        return _MEMO[key]
+    lut = _load_valid(path, design, inner, "layer")
+    if lut is None:
+        with contextlib.ExitStack() as stack:
+            try:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                stack.enter_context(_locked(path))
+                locked = True
+            except OSError as exc:
+                warnings.warn(f"could not use the LUT cache {path.parent}: {exc}; building without it",
+                              stacklevel=2)
+                locked = False
+            if locked:  # another process may have built it while this one waited for the lock
+                lut = _load_valid(path, design, inner, "layer")
+            if lut is None:
+                with warnings.catch_warnings():
+                    if quiet:
+                        warnings.simplefilter("ignore")
+                    lut = build_lut(design, grid, progress=progress, inner=inner, selfcheck=selfcheck)
+                if locked:
+                    try:
+                        lut.save(path)
+                    except OSError as exc:
+                        warnings.warn(f"could not cache the LUT in {path}: {exc}", stacklevel=2)
+    _MEMO[key] = lut
+    return lut
+
+
+def default_lut(design: Design | None = None, inner: str = "relaxed", progress: bool = True) -> ActuatorLUT:
+    """The default-grid LUT of ``design`` (default: the paper design), built once per machine
+    and cached (:func:`cached_lut`)."""
+    if design is None:
+        from ocm.design import PAPER
+
+        design = PAPER
+    return cached_lut(design, LUTGrid(), inner=inner, progress=progress)

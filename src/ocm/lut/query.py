@@ -1,0 +1,366 @@
+"""Queries of a lookup table (paper eqs. 24, 25, 36) and their error messages.
+
+Every query returns ``Query(value, inside, in_operating_range)``. Outside the table
+``clamp=False`` (default) raises :class:`RangeError` naming the query and the table's range;
+``clamp=True`` clamps to the table and reports ``inside=False``. ``in_operating_range`` tells
+whether the query's strain (the result of ``strain``, the strain argument of ``force`` and
+``pressure``, the initial strain s/l0 - 1 of the bending queries) lies inside the design's
+operating limits [strain_min, strain_max], which are narrower than the table. Scalars in give
+Python floats and bools out. Every query runs the compiled evaluators of :mod:`ocm.lut_kernels`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from ocm import lut_kernels as lk
+from ocm.design import Design
+from ocm.errors import RangeError
+from ocm.lut.table import REBUILD, _Table
+from ocm.lut.table import fmt as _fmt
+
+_NUM = (float, int)
+
+
+def _value(value, *x):
+    return value
+
+
+def _first(value, x, *rest):
+    return x
+
+
+def _second(value, x, y, *rest):
+    return y
+
+
+class Query(NamedTuple):
+    """Result of a table query: the value(s), whether each query was inside the table, and
+    whether its strain lies inside the design's operating limits. ``float(q)`` is the value of
+    a scalar query."""
+
+    value: Any  # float for scalar queries, else np.ndarray (dstrain: a pair of them)
+    inside: Any  # bool for scalar queries, else np.ndarray of bool (same shape)
+    in_operating_range: Any = True  # like ``inside``
+
+    def __float__(self) -> float:
+        return float(self.value)
+
+
+class ActuatorLUT:
+    """Lookup tables of one design: axial inverse/forward maps and bending maps.
+
+    Build with :func:`build_lut` (or :func:`default_lut`), store with :meth:`save`,
+    read back with :meth:`load`. ``meta`` holds the provenance (design, digest, model
+    version, model name, inner mode, units, build time, grid, notes).
+    """
+
+    def __init__(self, design: Design, meta: dict, tables: dict[str, _Table]):
+        self.design = design
+        self.meta = meta
+        self._t = tables
+        self._setup()
+
+    # ---------------------------------------------------------------- set-up
+    def _setup(self) -> None:
+        t = self._t
+        fw = t["axial_force"]
+        self._fw = fw
+        self._e = (fw.lo[0], fw.inv[0], fw.hi[0], fw.n[0] - 1.0)
+        self._p = (fw.lo[1], fw.inv[1], fw.hi[1], fw.n[1] - 1.0)
+        self._sinv = t["strain_inverse"]
+        fr = self.meta.get("force_limits_N", [None, None])
+        self._fmin = -math.inf if fr[0] is None else float(fr[0])
+        self._fmax = math.inf if fr[1] is None else float(fr[1])
+        self._affine = "pressure_inverse" not in t
+        pe = t["pressure_edge_lo"]  # over the strains where pressure is tabulated
+        self._pe = (pe.lo[0], pe.inv[0], pe.hi[0], pe.n[0] - 1.0)
+        self._bend = "bend_moment" in t
+        if self._bend:
+            bm = t["bend_moment"]
+            self._bm = bm
+            self._be = (bm.lo[0], bm.inv[0], bm.hi[0], bm.n[0] - 1.0)
+            self._bw = (bm.lo[1], bm.inv[1], bm.hi[1], bm.n[1] - 1.0)
+            self._bp = (bm.lo[2], bm.inv[2], bm.hi[2], bm.n[2] - 1.0)
+        self._R = self.design.ring_radius
+        self._l0 = self.design.l0_m
+        self._B, row = lk.pack(self)
+        self._LM = row[None]
+
+    @property
+    def packed(self) -> tuple[np.ndarray, np.ndarray]:
+        """(blob, row) of this LUT for the compiled evaluators of :mod:`ocm.lut_kernels`."""
+        return self._B, self._LM[0]
+
+    # ---------------------------------------------------------------- raw tables
+    def hermite_tables(self) -> dict[str, tuple]:
+        """The raw tables, for compiled evaluators (:mod:`ocm.lut_kernels`).
+
+        ``name -> (lo, step, n, coef)`` for every table (names as in the file format:
+        ``axial_force``, ``strain_inverse``, ``strain_edge_lo``, ...): per axis the first node
+        ``lo``, the node spacing ``step`` and the node count ``n``; ``coef`` (read-only view,
+        not a copy), shape ``(prod(n - 1), 4**d)``, the monomial coefficients of each cell
+        (cells row major, power index ``a*16 + b*4 + c`` in the cell's local coordinates in
+        [0, 1]).
+        """
+        out = {}
+        for name, t in self._t.items():
+            coef = t.coef.view()
+            coef.flags.writeable = False
+            out[name] = (t.lo, t.step, t.n, coef)
+        return out
+
+    # ---------------------------------------------------------------- ranges
+    @property
+    def strain_range(self) -> tuple[float, float]:
+        return self._e[0], self._e[2]
+
+    @property
+    def pressure_range(self) -> tuple[float, float]:
+        return self._p[0], self._p[2]
+
+    @property
+    def pressure_strain_range(self) -> tuple[float, float]:
+        """Strains at which :meth:`pressure` is tabulated (F increasing in P there)."""
+        return self._pe[0], self._pe[2]
+
+    def force_range(self, pressure) -> tuple[np.ndarray, np.ndarray]:
+        """(lowest, highest) tabulated force (N) at ``pressure`` (Pa)."""
+        shape, (P,) = lk.flat_args(pressure)
+        fa, fb = np.empty(math.prod(shape)), np.empty(math.prod(shape))
+        lk.strain_edges_batch(self._LM, 0, self._B, P, fa, fb)
+        return np.minimum(fa, fb).reshape(shape), np.maximum(fa, fb).reshape(shape)
+
+    def _need_bend(self):
+        if not self._bend:
+            raise RangeError(f"this LUT has no bending tables (built with bending = false); {REBUILD}")
+
+    # ---------------------------------------------------------------- evaluation
+    @property
+    def operating_strain_range(self) -> tuple[float, float]:
+        """The design's operating strain limits (strain_min, strain_max), inside the table."""
+        return self.design.strain_min, self.design.strain_max
+
+    def _operating(self, eps):
+        """Whether strain(s) ``eps`` lie inside the design's operating limits (bool or array)."""
+        lo, hi = self.operating_strain_range
+        ok = (eps >= lo) & (eps <= hi)
+        return bool(ok) if isinstance(eps, float) else ok
+
+    def _scalar(self, kernel, error, clamp, strain_of, *x):
+        """One scalar query through a compiled evaluator: Query(float, bool, bool);
+        ``strain_of(value, *x)`` is the query's strain, for the operating-range flag."""
+        value, *_, inside = kernel(self._LM, 0, self._B, *x)
+        if not inside and (not clamp or not all(map(math.isfinite, x))):
+            error(*(np.array(v) for v in x), inside=np.array(False))
+        return Query(value, inside, self._operating(float(strain_of(value, *x))))
+
+    def _batch(self, kernel, error, clamp, strain_of, *x, n_values: int = 1):
+        """A vectorised query through a compiled batch kernel: Query(array, bool array, bool array),
+        the value a tuple of ``n_values`` arrays when the kernel gives more than one
+        (``strain_of`` then gets that tuple)."""
+        shape, args = lk.flat_args(*x)
+        n = math.prod(shape)
+        inside = np.empty(n, dtype=bool)
+        values = [np.empty(n) for _ in range(n_values)]
+        bad = lk.run(kernel, self._LM, 0, self._B, args, (inside, *values))
+        inside = inside.reshape(shape)
+        if bad or (not clamp and not inside.all()):
+            error(*np.broadcast_arrays(*(np.asarray(v, float) for v in x)), inside=inside)
+        values = tuple(v.reshape(shape) for v in values)
+        value = values[0] if n_values == 1 else values
+        eps = strain_of(value, *(a.reshape(shape) for a in args))
+        return Query(value, inside, self._operating(np.asarray(eps, float)))
+
+    def _bend_strain(self, value, x, s, p):
+        """Initial strain s/l0 - 1 of a bending query at backbone length s."""
+        return s / self._l0 - 1.0
+
+    # ---------------------------------------------------------------- errors
+    @staticmethod
+    def _first_bad(mask, *arrays):
+        i = int(np.flatnonzero(~mask.ravel())[0])
+        return int((~mask).sum()), [float(np.ravel(a)[i]) for a in arrays]
+
+    def _raise(self, what: str, n_bad: int, n_all: int, point: str, why: str):
+        count = "" if n_all == 1 else f"{n_bad} of {n_all} queries outside the table, first: "
+        raise RangeError(
+            f"{what}: {count}{point} is outside the table: {why}. Pass clamp=True to clamp to "
+            f"the table (inside=False reports it), or build a LUT with a larger grid (`ocm lut build --help`)"
+        )
+
+    @staticmethod
+    def _check_finite(what: str, *arrays):
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            raise RangeError(f"{what}: inputs must be finite; got NaN or inf")
+
+    # ---------------------------------------------------------------- eq. 24
+    def strain(self, force, pressure, clamp: bool = False) -> Query:
+        """eq. 24: strain eps with F_A(eps, P) = force (N) at gauge pressure (Pa)."""
+        if isinstance(force, _NUM) and isinstance(pressure, _NUM):
+            return self._scalar(lk.strain, self._strain_error, clamp, _value, float(force), float(pressure))
+        return self._batch(lk.strain_batch, self._strain_error, clamp, _value, force, pressure)
+
+    def _strain_error(self, F, P, inside):
+        what = "strain(force, pressure)"
+        self._check_finite(what, F, P)
+        p0, p1 = self._p[0], self._p[2]
+        n_bad, (f, p) = self._first_bad(inside, F, P)
+        point = f"force {_fmt(f, 'N')} at pressure {_fmt(p, 'Pa')}"
+        if not (p0 <= p <= p1):
+            why = f"the table's pressure range is [{_fmt(p0)}, {_fmt(p1)}] Pa"
+        else:
+            a, b = (float(v) for v in self.force_range(p))
+            a, b = max(a, self._fmin), min(b, self._fmax)
+            why = (f"at that pressure it covers force [{_fmt(a)}, {_fmt(b)}] N (strain "
+                   f"[{_fmt(self._e[0])}, {_fmt(self._e[2])}])")
+        self._raise(what, n_bad, F.size, point, why)
+
+    def dstrain(self, force, pressure, clamp: bool = False) -> Query:
+        """Query((d eps/dF in 1/N, d eps/dP in 1/Pa), inside, in_operating_range) of :meth:`strain`
+        at the query (for Jacobians).
+
+        The exact derivatives of the tabulated map (consistent with :meth:`strain`); with
+        ``clamp`` those of the clamped map (a clamped coordinate contributes nothing)."""
+        if isinstance(force, _NUM) and isinstance(pressure, _NUM):
+            F, P = float(force), float(pressure)
+            e, dF, dP, inside = lk.dstrain(self._LM, 0, self._B, F, P)
+            if not inside and (not clamp or not (math.isfinite(F) and math.isfinite(P))):
+                self._strain_error(np.array(F), np.array(P), inside=np.array(False))
+            return Query((dF, dP), inside, self._operating(e))
+        q = self._batch(lk.dstrain_batch, self._strain_error, clamp, lambda v, F, P: v[0], force, pressure,
+                        n_values=3)
+        return q._replace(value=q.value[1:])
+
+    # ---------------------------------------------------------------- forward F_A
+    def force(self, strain, pressure, clamp: bool = False) -> Query:
+        """F_A(eps, P) (N, push positive) from the table (cubic Hermite in eps and P)."""
+        if isinstance(strain, _NUM) and isinstance(pressure, _NUM):
+            return self._scalar(lk.force, self._force_error, clamp, _first, float(strain), float(pressure))
+        return self._batch(lk.force_batch, self._force_error, clamp, _first, strain, pressure)
+
+    def _force_error(self, E, P, inside):
+        what = "force(strain, pressure)"
+        self._check_finite(what, E, P)
+        e0, e1 = self._e[0], self._e[2]
+        p0, p1 = self._p[0], self._p[2]
+        n_bad, (e, p) = self._first_bad(inside, E, P)
+        self._raise(what, n_bad, E.size, f"strain {_fmt(e)} at pressure {_fmt(p, 'Pa')}",
+                    f"it covers strain [{_fmt(e0)}, {_fmt(e1)}] and pressure [{_fmt(p0)}, {_fmt(p1)}] Pa")
+
+    # ---------------------------------------------------------------- eq. 36
+    def pressure(self, force, strain, clamp: bool = False) -> Query:
+        """eq. 36 for one actuator: gauge pressure P (Pa) with F_A(strain, P) = force (N)."""
+        if isinstance(force, _NUM) and isinstance(strain, _NUM):
+            return self._scalar(lk.pressure, self._pressure_error, clamp, _second, float(force), float(strain))
+        return self._batch(lk.pressure_batch, self._pressure_error, clamp, _second, force, strain)
+
+    def _pressure_error(self, F, E, inside):
+        what = "pressure(force, strain)"
+        self._check_finite(what, F, E)
+        e0, e1 = self._pe[0], self._pe[2]
+        n_bad, (f, e) = self._first_bad(inside, F, E)
+        a, b = np.empty(1), np.empty(1)
+        lk.pressure_edges_batch(self._LM, 0, self._B, np.array([e]), a, b)
+        point = f"force {_fmt(f, 'N')} at strain {_fmt(e)}"
+        if not (e0 <= e <= e1):
+            why = f"pressure is tabulated for strain [{_fmt(e0)}, {_fmt(e1)}]"
+            if (e0, e1) != (self._e[0], self._e[2]):
+                why += " (where the force increases with pressure; see lut.meta['notes'])"
+        else:
+            why = (f"at that strain pressures [{_fmt(self._p[0])}, {_fmt(self._p[2])}] Pa give "
+                   f"force [{_fmt(a[0])}, {_fmt(b[0])}] N")
+        self._raise(what, n_bad, F.size, point, why)
+
+    # ---------------------------------------------------------------- eq. 25
+    def _bend_error(self, what, xname, X, S, P, inside):
+        self._check_finite(what, X, S, P)
+        X, S, P = np.broadcast_arrays(X, S, P)
+        e0, e1 = self._be[0], self._be[2]
+        p0, p1 = self._bp[0], self._bp[2]
+        s0, s1 = self._l0 * (1 + e0), self._l0 * (1 + e1)
+        n_bad, (x, s, p) = self._first_bad(inside, X, S, P)
+        point = f"{xname} {_fmt(x, 'N m' if xname == 'moment' else 'rad')} at backbone length {_fmt(s, 'm')} and pressure {_fmt(p, 'Pa')}"
+        if not (s0 <= s <= s1 and p0 <= p <= p1):
+            why = (f"it covers backbone length s in [{_fmt(s0)}, {_fmt(s1)}] m (strain "
+                   f"[{_fmt(e0)}, {_fmt(e1)}]) and pressure [{_fmt(p0)}, {_fmt(p1)}] Pa")
+        elif xname.startswith("bending angle"):
+            why = (f"at that length it covers phi in [0, {_fmt(self._bw[2] * s / self._R)}] rad "
+                   f"({_fmt(self._bw[2])} of phi_max = s/R)")
+        else:
+            top = np.empty(1)
+            lk.bend_top_batch(self._LM, 0, self._B, np.array([s]), np.array([p]), top)
+            why = f"at that length and pressure it covers moment [0, {_fmt(top[0])}] N m"
+        self._raise(what, n_bad, S.size, point, why)
+
+    def _phi_error(self, M, S, P, inside):
+        self._bend_error("phi(moment, s, pressure)", "moment", M, S, P, inside)
+
+    def _moment_error(self, A, S, P, inside):
+        self._bend_error("moment(phi, s, pressure)", "bending angle", A, S, P, inside)
+
+    def phi(self, moment, s, pressure=0.0, clamp: bool = False) -> Query:
+        """eq. 25: bending angle phi (rad) carrying ``moment`` (N m) at backbone length s (m)."""
+        if not self._bend:
+            self._need_bend()
+        if isinstance(moment, _NUM) and isinstance(s, _NUM) and isinstance(pressure, _NUM):
+            return self._scalar(lk.phi, self._phi_error, clamp, self._bend_strain, float(moment), float(s),
+                                float(pressure))
+        return self._batch(lk.phi_batch, self._phi_error, clamp, self._bend_strain, moment, s, pressure)
+
+    def moment(self, phi, s, pressure=0.0, clamp: bool = False) -> Query:
+        """F_B(phi, s) (N m) from the table: the moment at bending angle phi and backbone length s."""
+        if not self._bend:
+            self._need_bend()
+        if isinstance(phi, _NUM) and isinstance(s, _NUM) and isinstance(pressure, _NUM):
+            return self._scalar(lk.moment, self._moment_error, clamp, self._bend_strain, float(phi), float(s),
+                                float(pressure))
+        return self._batch(lk.moment_batch, self._moment_error, clamp, self._bend_strain, phi, s, pressure)
+
+    # ---------------------------------------------------------------- info
+    def summary(self) -> str:
+        """A few human-readable lines: provenance, ranges, notes."""
+        m = self.meta
+        lines = [
+            f"OCM lookup table ({m.get('format')}) for design {self.design.name!r} "
+            f"(digest {m['design_digest'][:12]}), model {m['model']!r} (inner {m['inner']!r}), "
+            f"model version {m['model_version']}, ocm {m.get('ocm_version')}",
+            f"  built {m.get('built_utc')} in {m.get('build_seconds', float('nan')):.1f} s",
+            f"  axial: strain [{_fmt(self._e[0])}, {_fmt(self._e[2])}] ({self._fw.n[0]} nodes), pressure "
+            f"[{_fmt(self._p[0] / 1e3)}, {_fmt(self._p[2] / 1e3)}] kPa ({self._fw.n[1]} nodes), "
+            f"inverse {self._sinv.n[0]} force nodes",
+            f"  pressure inverse: {'closed form (F affine in P)' if self._affine else 'table'} over strain "
+            f"[{_fmt(self._pe[0])}, {_fmt(self._pe[2])}]",
+        ]
+        if self._bend:
+            lines.append(
+                f"  bending: strain0 [{_fmt(self._be[0])}, {_fmt(self._be[2])}] ({self._bm.n[0]}), phi in "
+                f"[0, {_fmt(self._bw[2])}] s/R ({self._bm.n[1]}), pressure [{_fmt(self._bp[0] / 1e3)}, "
+                f"{_fmt(self._bp[2] / 1e3)}] kPa ({self._bm.n[2]})"
+            )
+        else:
+            lines.append("  bending: not tabulated")
+        chk = m.get("selfcheck", {})
+        if chk:
+            lines.append("  self-check vs the model at random points: " + ", ".join(f"{k} = {v:.2g}" for k, v in chk.items()))
+        for n in m.get("notes", []):
+            lines.append(f"  note: {n}")
+        return "\n".join(lines)
+
+    # ---------------------------------------------------------------- storage
+    def save(self, path) -> None:
+        """Write the LUT file (:func:`ocm.lut.io.save_lut`: .npz, checksummed metadata, atomic)."""
+        from ocm.lut.io import save_lut
+
+        save_lut(self, path)
+
+    @classmethod
+    def load(cls, path, design: Design | None = None) -> "ActuatorLUT":
+        """Read a LUT file (:func:`ocm.lut.io.read_lut`); refuse another design (if given), model
+        version or format, edited metadata or a corrupt file with a :class:`DataError`."""
+        from ocm.lut.io import read_lut
+
+        return cls(*read_lut(path, design))

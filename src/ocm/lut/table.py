@@ -1,0 +1,249 @@
+"""Lookup-table building blocks: the grid schema (:class:`LUTGrid`) and the C1 piecewise-cubic
+tensor-product table on a uniform grid (:class:`_Table`) with its Hermite data (docs/model.md
+section 6)."""
+
+from __future__ import annotations
+
+import math
+from itertools import product
+
+import numpy as np
+import pydantic
+
+from ocm.config import Frozen
+from ocm.design import Design
+from ocm.errors import DataError, DesignError
+
+#: Largest default strain for the ``prescribed`` inner mode: its kinematic path is
+#: singular at eps* (dr/dh ~ 1/sqrt(h_max - h)); see docs/model.md section 6.
+PRESCRIBED_STRAIN_MAX = 1.8
+REBUILD = "rebuild it with `ocm lut build --design DESIGN --out FILE`"
+
+
+def fmt(x: float, unit: str = "") -> str:
+    """A number in 6 significant digits, with an optional unit (for messages)."""
+    return f"{x:.6g}{' ' + unit if unit else ''}"
+
+
+class LUTGrid(Frozen):
+    """Grid of a lookup table (SI). ``None`` picks the documented default.
+
+    Axial tables: uniform in strain (``n_strain`` nodes over [strain_min, strain_max])
+    and pressure (step ``pressure_step_Pa``); the inverted tables have ``n_force``
+    nodes along the normalised force. Bending tables: uniform in initial strain
+    eps0 = s/l0 - 1, in the wedge fraction w = phi R / s (``n_bend_angle`` nodes over
+    [0, bend_angle_fraction_max]) and in pressure (step ``bend_pressure_step_Pa``).
+    """
+
+    strain_min: float | None = pydantic.Field(default=None, gt=-1.0, description="lowest strain (default -0.99)")
+    strain_max: float | None = pydantic.Field(
+        default=None, description="highest strain (default eps* relaxed, 1.8 prescribed)"
+    )
+    n_strain: int = pydantic.Field(default=129, ge=4, le=20001, description="strain nodes of the forward table")
+    pressure_min_Pa: float = pydantic.Field(default=0.0, ge=-101_325.0, description="lowest gauge pressure (Pa)")
+    pressure_max_Pa: float = pydantic.Field(default=40_000.0, description="highest gauge pressure (Pa)")
+    pressure_step_Pa: float = pydantic.Field(default=2_000.0, gt=0, description="pressure step (Pa)")
+    n_force: int = pydantic.Field(default=129, ge=4, le=20001, description="nodes along the normalised force")
+    force_min_N: float | None = pydantic.Field(default=None, description="optional: refuse strain queries below this force")
+    force_max_N: float | None = pydantic.Field(default=None, description="optional: refuse strain queries above this force")
+    bending: bool = pydantic.Field(default=True, description="also build the bending tables")
+    bend_strain_min: float | None = pydantic.Field(default=None, gt=-1.0, description="default: strain_min")
+    bend_strain_max: float | None = pydantic.Field(default=None, description="default: strain_max")
+    n_bend_strain: int = pydantic.Field(default=49, ge=4, le=2001)
+    n_bend_angle: int = pydantic.Field(default=33, ge=4, le=2001)
+    bend_angle_fraction_max: float = pydantic.Field(
+        default=0.98, gt=0, lt=1, description="largest phi as a fraction of phi_max = s/R"
+    )
+    bend_pressure_step_Pa: float = pydantic.Field(default=2_500.0, gt=0)
+    n_bend_moment: int = pydantic.Field(default=33, ge=4, le=2001, description="nodes along the normalised moment")
+
+    @pydantic.model_validator(mode="after")
+    def _order(self) -> "LUTGrid":
+        if self.pressure_max_Pa <= self.pressure_min_Pa:
+            raise ValueError(f"pressure_max_Pa = {self.pressure_max_Pa} must exceed pressure_min_Pa = {self.pressure_min_Pa}")
+        for lo, hi, what in (
+            (self.strain_min, self.strain_max, "strain"),
+            (self.bend_strain_min, self.bend_strain_max, "bend_strain"),
+            (self.force_min_N, self.force_max_N, "force"),
+        ):
+            if lo is not None and hi is not None and hi <= lo:
+                raise ValueError(f"{what}_max = {hi} must exceed {what}_min = {lo}")
+        return self
+
+    def resolve(self, design: Design, inner: str) -> dict:
+        """The concrete ranges for a design (defaults filled in), checked against eps*."""
+        e_lo = -0.99 if self.strain_min is None else self.strain_min
+        if self.strain_max is not None:
+            e_hi = self.strain_max
+        else:
+            e_hi = design.eps_star if inner == "relaxed" else min(PRESCRIBED_STRAIN_MAX, design.eps_star)
+        b_lo = e_lo if self.bend_strain_min is None else self.bend_strain_min
+        b_hi = e_hi if self.bend_strain_max is None else self.bend_strain_max
+        for name, v in (("strain_max", e_hi), ("bend_strain_max", b_hi)):
+            if v > design.eps_star:
+                raise DesignError(f"LUT grid: {name} = {v} exceeds eps* = {design.eps_star:.6g} of design {design.name!r}")
+        for name, lo, hi in (("strain", e_lo, e_hi), ("bend_strain", b_lo, b_hi)):
+            if hi <= lo:
+                raise DesignError(f"LUT grid: {name}_max = {hi:.6g} must exceed {name}_min = {lo:.6g}")
+        return dict(strain=(e_lo, e_hi), bend_strain=(b_lo, b_hi))
+
+
+def _pressure_nodes(lo: float, hi: float, step: float) -> np.ndarray:
+    """Uniform pressure nodes from lo to hi with a step of at most ``step``."""
+    n = max(2, int(math.ceil((hi - lo) / step - 1e-9)) + 1)
+    return np.linspace(lo, hi, max(n, 4))
+
+
+# =====================================================================================
+# piecewise-cubic tensor-product tables on uniform grids
+# =====================================================================================
+#: [f(0), f'(0), f(1), f'(1)] (unit cell) -> monomial coefficients a_0..a_3
+_HM = np.array([[1.0, 0, 0, 0], [0, 1, 0, 0], [-3, -2, 3, -1], [2, 1, -2, 1]])
+_CHUNK = 1 << 15
+
+
+def _key(m: tuple[int, ...]) -> str:
+    return "".join(str(int(k)) for k in m)
+
+
+def _dspline(values: np.ndarray, axis: int, step: float) -> np.ndarray:
+    """Derivative along ``axis`` of the not-a-knot cubic spline through uniform samples."""
+    from scipy.interpolate import make_interp_spline
+
+    n = values.shape[axis]
+    x = np.arange(n) * step
+    spl = make_interp_spline(x, values, k=min(3, n - 1), axis=axis)
+    return spl.derivative()(x)
+
+
+def _complete(values: np.ndarray, steps, exact: dict[int, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+    """Hermite data {multi-index: array}: exact first derivatives where given, spline
+    derivatives otherwise; mixed derivatives as the mean of the spline derivatives of
+    the lower-order data along each of their axes."""
+    d = values.ndim
+    data = {_key((0,) * d): values}
+    exact = exact or {}
+    for k in range(d):
+        m = tuple(int(i == k) for i in range(d))
+        data[_key(m)] = exact[k] if k in exact else _dspline(values, k, steps[k])
+    for order in range(2, d + 1):
+        for m in product((0, 1), repeat=d):
+            if sum(m) != order:
+                continue
+            ests = []
+            for k in range(d):
+                if m[k]:
+                    lower = tuple(m[i] - (i == k) for i in range(d))
+                    ests.append(_dspline(data[_key(lower)], k, steps[k]))
+            data[_key(m)] = np.mean(ests, axis=0)
+    return data
+
+
+class _Table:
+    """A C1 piecewise-cubic tensor-product interpolant on a uniform grid (1-3 axes).
+
+    ``data`` maps a multi-index string ("00", "10", "01", "11" in 2-D) to the nodal
+    derivative of that order (physical units). Coefficients per cell are monomials in
+    the local coordinates t_k in [0, 1]; flat layout a*16 + b*4 + c (3-D).
+    """
+
+    def __init__(self, lo, step, n, data: dict[str, np.ndarray]):
+        self.lo = tuple(float(v) for v in lo)
+        self.step = tuple(float(v) for v in step)
+        self.n = tuple(int(v) for v in n)
+        self.d = len(self.n)
+        self.data = {k: np.ascontiguousarray(v, dtype=float) for k, v in data.items()}
+        for k, v in self.data.items():
+            if v.shape != self.n:
+                raise DataError(f"LUT table data {k!r} has shape {v.shape}, expected {self.n}")
+        self.hi = tuple(lo_ + (n_ - 1) * s for lo_, s, n_ in zip(self.lo, self.step, self.n))
+        self.inv = tuple(1.0 / s for s in self.step)
+        self.cells = tuple(k - 1 for k in self.n)
+        self.coef = self._coefficients()
+
+    def _coefficients(self) -> np.ndarray:
+        d, cells = self.d, self.cells
+        G = np.empty(cells + (4,) * d)
+        for m in product((0, 1), repeat=d):
+            scale = math.prod(self.step[k] for k in range(d) if m[k])
+            A = self.data[_key(m)] * scale
+            for o in product((0, 1), repeat=d):
+                sl = tuple(slice(o[k], o[k] + cells[k]) for k in range(d))
+                p = tuple(2 * o[k] + m[k] for k in range(d))
+                G[(Ellipsis,) + p] = A[sl]
+        # C[..., a, b, c] = sum_pqr HM[a, p] HM[b, q] HM[c, r] G[..., p, q, r]: one axis at a time
+        # (a single d-operand einsum contracts naively, ~1000x slower for the 3-D tables)
+        C = G
+        for k in range(d):
+            ax = C.ndim - d + k
+            C = np.moveaxis(np.tensordot(C, _HM, axes=([ax], [1])), -1, ax)
+        return np.ascontiguousarray(C.reshape(-1, 4**d))
+
+    def nodes(self, k: int) -> np.ndarray:
+        return self.lo[k] + np.arange(self.n[k]) * self.step[k]
+
+    # ---- vectorised evaluation; inputs in grid units u_k = (x_k - lo_k)/step_k, inside
+    def eval_u(self, us, order=None) -> np.ndarray:
+        us = [np.asarray(u, float) for u in us]
+        shape = np.broadcast(*us).shape
+        us = [np.broadcast_to(u, shape).ravel() for u in us]
+        order = order or (0,) * self.d
+        out = np.empty(us[0].size)
+        for a in range(0, out.size, _CHUNK):
+            sl = slice(a, a + _CHUNK)
+            idx = np.zeros(us[0][sl].size, dtype=np.intp)
+            basis = []
+            for k in range(self.d):
+                u = us[k][sl]
+                i = np.minimum(u.astype(np.intp), self.cells[k] - 1)
+                i = np.maximum(i, 0)
+                t = u - i
+                idx = idx * self.cells[k] + i
+                if order[k] == 0:
+                    B = np.stack([np.ones_like(t), t, t * t, t * t * t], -1)
+                else:
+                    B = np.stack([np.zeros_like(t), np.ones_like(t), 2 * t, 3 * t * t], -1) * self.inv[k]
+                basis.append(B)
+            C = self.coef[idx]
+            if self.d == 1:
+                W = basis[0]
+            elif self.d == 2:
+                W = (basis[0][:, :, None] * basis[1][:, None, :]).reshape(-1, 16)
+            else:
+                W = (basis[0][:, :, None, None] * basis[1][:, None, :, None] * basis[2][:, None, None, :]).reshape(-1, 64)
+            out[sl] = np.einsum("nk,nk->n", C, W)
+        return out.reshape(shape)
+
+    def at(self, *x, order=None) -> np.ndarray:
+        """Vectorised evaluation at physical coordinates (assumed inside)."""
+        us = [(np.asarray(v, float) - self.lo[k]) * self.inv[k] for k, v in enumerate(x)]
+        return self.eval_u(us, order)
+
+    # ---- storage
+    def arrays(self, name: str) -> dict[str, np.ndarray]:
+        out = {f"{name}__grid": np.array([self.lo, self.step, self.n], dtype=float)}
+        for k, v in self.data.items():
+            out[f"{name}__d{k}"] = v
+        return out
+
+    @classmethod
+    def from_arrays(cls, name: str, arrays: dict[str, np.ndarray]) -> "_Table":
+        try:
+            g = arrays[f"{name}__grid"]
+            d = g.shape[1]
+            data = {_key(m): arrays[f"{name}__d{_key(m)}"] for m in product((0, 1), repeat=d)}
+        except (KeyError, IndexError) as exc:
+            raise DataError(f"LUT file lacks table {name!r} ({exc}); {REBUILD}") from None
+        return cls(g[0], g[1], g[2].astype(int), data)
+
+    def sub(self, axis: int, i0: int, i1: int) -> "_Table":
+        """The table restricted to nodes i0..i1 (inclusive) along ``axis`` (same data)."""
+        sl = [slice(None)] * self.d
+        sl[axis] = slice(i0, i1 + 1)
+        lo = list(self.lo)
+        lo[axis] = self.lo[axis] + i0 * self.step[axis]
+        n = list(self.n)
+        n[axis] = i1 - i0 + 1
+        return _Table(lo, self.step, n, {k: v[tuple(sl)] for k, v in self.data.items()})
+
+
