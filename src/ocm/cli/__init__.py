@@ -5,6 +5,7 @@ when their command runs, so `ocm <command>` starts without loading the others.""
 from __future__ import annotations
 
 import importlib
+import inspect
 
 import click
 
@@ -26,6 +27,23 @@ COMMANDS = {
 }
 
 
+def one_line_help(cmd: click.Command) -> str:
+    """The first paragraph of a command's help on one line: its entry in a command listing.
+
+    (click's default cuts the help at its first full stop, "(paper eqs." or "Force-strain (Fig.".)"""
+    paragraph = inspect.cleandoc(cmd.help or "").split("\n\n")[0]
+    return " ".join(paragraph.replace("\b", "").split())
+
+
+def _full_short_help(cmd: click.Command) -> click.Command:
+    """Give ``cmd`` and its subcommands their :func:`one_line_help` where no short_help is set."""
+    if cmd.short_help is None and cmd.help:
+        cmd.short_help = one_line_help(cmd)
+    for sub in getattr(cmd, "commands", {}).values():
+        _full_short_help(sub)
+    return cmd
+
+
 class LazyGroup(click.Group):
     """A click group whose subcommands are imported on first use."""
 
@@ -36,7 +54,7 @@ class LazyGroup(click.Group):
         if name not in COMMANDS:
             return None
         module, attr = COMMANDS[name]
-        return getattr(importlib.import_module(f"ocm.cli.{module}"), attr)
+        return _full_short_help(getattr(importlib.import_module(f"ocm.cli.{module}"), attr))
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})

@@ -118,7 +118,10 @@ def curves_cmd(design_src, inner, out):
 @click.option("--pressure", type=float, default=0.0, show_default=True, help="Gauge pressure (Pa).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="PNG file.")
 def show_cmd(design_src, eps0, phi, pressure, out):
-    """A 3-D picture of the folded cylinder. Example: ocm actuator show --strain 0.3 --bend 0.8 --out c.png"""
+    """A 3-D picture of the folded cylinder (PNG).
+
+    Example: ocm actuator show --strain 0.3 --bend 0.8 --out c.png
+    """
     act = Actuator(load_design(design_src))
     points, facets = surface(act, eps0, phi, pressure)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -142,7 +142,10 @@ def info_cmd(path, as_json):
               help="Refuse the LUT unless it was built for this design.")
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SI).")
 def query_cmd(path, force, pressure, strain, moment, length, phi, clamp, design_src, as_json):
-    """Query a LUT. Which inputs you give selects the map:
+    """Query a LUT: strain, pressure or force (eqs. 24, 36), bending angle or moment (eq. 25).
+
+    Which inputs you give selects the map; a warning says when the query's strain is outside
+    the design's operating range (strain_min, strain_max):
 
     \b
       --force F --pressure P   strain (eq. 24)
