@@ -46,3 +46,20 @@ def test_every_command_has_a_full_one_line_help():
         parent_help = " ".join(CliRunner().invoke(cli, [*path[:-1], "--help"]).output.split())
         assert re.search(re.escape(path[-1]) + r"\s+" + re.escape(one_line_help(cmd)), parent_help), path
     assert "The OCM actuator model (paper eqs. 1-23)." in flat
+
+
+def test_a_compile_at_run_time_prints_one_notice(tmp_path):
+    """A kernel compiled at run time (here: a fresh NUMBA_CACHE_DIR) says so on stderr, once."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import numpy as np; from ocm import lut_kernels as lk; "
+            "lk.flat_args(1.0); import ocm.kernels as k; k.sinc_half(0.3); k.sinc_half(0.2)")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path), "OCM_COMPILE_NOTICE": "1"}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.count("ocm: compiling numba kernels for first use") == 1
+    assert "ocm.kernels.sinc_half" in r.stderr
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and "compiling" not in r.stderr  # loaded from the cache: no notice

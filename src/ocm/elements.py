@@ -24,6 +24,10 @@ from __future__ import annotations
 import numpy as np
 from numba.extending import register_jitable
 
+from ocm import compiling
+
+compiling.install()
+
 TWO_PI = 2.0 * np.pi
 
 jitable = register_jitable

@@ -26,7 +26,9 @@ import math
 import numpy as np
 from numba import njit
 
-from ocm import threads
+from ocm import compiling, threads
+
+compiling.install()
 
 #: Round-off allowance of the inside test, in grid cells (or normalised units): a query
 #: this close to the table's edge counts as inside (evaluated at the edge).

@@ -171,12 +171,13 @@ class _Table:
                 sl = tuple(slice(o[k], o[k] + cells[k]) for k in range(d))
                 p = tuple(2 * o[k] + m[k] for k in range(d))
                 G[(Ellipsis,) + p] = A[sl]
-        # C[..., a, b, c] = sum_pqr HM[a, p] HM[b, q] HM[c, r] G[..., p, q, r]: one axis at a time
-        # (a single d-operand einsum contracts naively, ~1000x slower for the 3-D tables)
+        # C[..., a, b, c] = sum_pqr HM[a, p] HM[b, q] HM[c, r] G[..., p, q, r], one axis at a time with
+        # the rows of _HM written out (no BLAS call: under load its threads made this take seconds)
         C = G
         for k in range(d):
             ax = C.ndim - d + k
-            C = np.moveaxis(np.tensordot(C, _HM, axes=([ax], [1])), -1, ax)
+            f0, d0, f1, d1 = (np.take(C, i, axis=ax) for i in range(4))
+            C = np.stack([f0, d0, 3 * (f1 - f0) - 2 * d0 - d1, 2 * (f0 - f1) + d0 + d1], axis=ax)
         return np.ascontiguousarray(C.reshape(-1, 4**d))
 
     def nodes(self, k: int) -> np.ndarray:

@@ -1,0 +1,57 @@
+"""A notice on stderr when numba compiles a kernel (a cache miss), so that a first run that
+compiles for a minute says so instead of looking hung.
+
+numba compiles each kernel on its first call and caches the machine code on disk; ``make``
+(the install step, ``python -m ocm.warm``) fills that cache, so a compile at run time means
+a new signature, a changed source file or a fresh ``NUMBA_CACHE_DIR``. The notice is printed
+once per process, when stderr is a terminal or ``OCM_COMPILE_NOTICE=1`` (never with ``0``).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from numba.core import event
+
+ENV = "OCM_COMPILE_NOTICE"
+
+
+class _Notice(event.Listener):
+    """Prints one line at the first outermost compile of the process."""
+
+    def __init__(self):
+        self.depth = 0
+        self.shown = False
+
+    def on_start(self, ev):
+        if self.depth == 0 and not self.shown and wanted():
+            self.shown = True
+            fn = getattr(ev.data.get("dispatcher"), "py_func", None)
+            name = f"{fn.__module__}.{fn.__qualname__}" if fn is not None else "a kernel"
+            print(f"ocm: compiling numba kernels for first use (starting with {name}); this takes up to a "
+                  f"minute or two once, later runs load them from the cache", file=sys.stderr, flush=True)
+        self.depth += 1
+
+    def on_end(self, ev):
+        self.depth -= 1
+
+
+def wanted() -> bool:
+    """Whether the notice is shown: ``OCM_COMPILE_NOTICE`` 1/0, else when stderr is a terminal."""
+    flag = os.environ.get(ENV, "").strip()
+    if flag in ("0", "1"):
+        return flag == "1"
+    return bool(getattr(sys.stderr, "isatty", lambda: False)())
+
+
+_NOTICE = _Notice()
+_installed = False
+
+
+def install() -> None:
+    """Register the notice with numba (once; every module with kernels calls this)."""
+    global _installed
+    if not _installed:
+        event.register("numba:compile", _NOTICE)
+        _installed = True
