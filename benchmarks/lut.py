@@ -98,7 +98,7 @@ def main() -> None:
     Fq, Pq = F[:k], p[:k]
 
     def solve_all():
-        return [brentq(lambda x: float(act.force(x, pp)) - ff, lo, hi, xtol=1e-12) for ff, pp in zip(Fq, Pq)]
+        return [brentq(lambda x, f=ff, p=pp: float(act.force(x, p)) - f, lo, hi, xtol=1e-12) for ff, pp in zip(Fq, Pq)]
 
     t_root = best(solve_all, number=1, repeat=3) / k
     t_lut = t_scalar["strain(F, P)          eq. 24"]

@@ -57,9 +57,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--no-cold", action="store_true", help="skip the first-run compile measurement")
     args = ap.parse_args()
+    import ocm
     from ocm.lut.cache import cache_path
     from ocm.lut.table import LUTGrid
-    import ocm
 
     lut_file = cache_path(ocm.PAPER, LUTGrid())
     if not lut_file.exists():  # build it (and warm the kernels) first

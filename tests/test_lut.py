@@ -12,13 +12,13 @@ from click.testing import CliRunner
 
 import ocm
 from ocm import lut as lutmod
-from ocm.lut import build as lutbuild
-from ocm.lut import cache as lutcache
 from ocm.actuator import Actuator
 from ocm.cli import cli
 from ocm.design import PAPER
 from ocm.errors import DataError, DesignError, RangeError
 from ocm.lut import ActuatorLUT, LUTGrid, MonotonicityWarning, Query, build_lut, default_lut
+from ocm.lut import build as lutbuild
+from ocm.lut import cache as lutcache
 
 SMALL = LUTGrid(n_strain=33, pressure_step_Pa=10e3, n_force=33, n_bend_strain=9, n_bend_angle=9,
                 bend_pressure_step_Pa=20e3, n_bend_moment=9)
@@ -344,7 +344,8 @@ def test_queries_flag_strains_outside_the_operating_range(small):
     assert np.array_equal(small.pressure(F.value, e).in_operating_range, want)
     assert np.array_equal(small.dstrain(F.value, 1e4).in_operating_range, back.in_operating_range)
     s = PAPER.l0_m * (1 + e)  # bending queries: the initial strain s/l0 - 1
-    assert np.array_equal(small.moment(0.05, s, 0.0).in_operating_range, (s / PAPER.l0_m - 1 >= lo) & (s / PAPER.l0_m - 1 <= hi))
+    e0 = s / PAPER.l0_m - 1
+    assert np.array_equal(small.moment(0.05, s, 0.0).in_operating_range, (e0 >= lo) & (e0 <= hi))
     q = small.strain(float(F.value[5]), 1e4)  # scalars: Python bools, and float(q) is the value
     assert q.in_operating_range is False and q.inside is True and float(q) == q.value
     assert small.force(0.1, 1e4).in_operating_range is True

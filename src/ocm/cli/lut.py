@@ -177,7 +177,10 @@ def query_cmd(path, force, pressure, strain, moment, length, phi, clamp, design_
     if not operating:
         lo, hi = lut.operating_strain_range
         eps = {"strain": value, "force_N": strain, "pressure_Pa": strain}.get(name)
-        what = f"strain {eps:.6g}" if eps is not None else f"initial strain {length / lut.design.l0_m - 1:.6g} (--length)"
+        if eps is None:  # a bending query: the initial strain of --length
+            what = f"initial strain {length / lut.design.l0_m - 1:.6g} (--length)"
+        else:
+            what = f"strain {eps:.6g}"
         click.echo(f"warning: {what} is outside the design's operating range [{lo:g}, {hi:g}] "
                    f"(design {lut.design.name!r}: strain_min, strain_max); the table extends beyond it", err=True)
     if as_json:

@@ -215,7 +215,7 @@ def _evaluate(fn, n_points: int, chunk: int, bar) -> dict[str, np.ndarray]:
         if not out:  # make sure the keys exist even if the first point fails
             try:
                 res = fn(slice(a, a + 1))
-                for k, v in res.items():
+                for k in res:
                     out[k] = np.full(n_points, np.nan)
             except ConvergenceError:
                 pass
@@ -396,14 +396,15 @@ def build_lut(
         # ---------------------------------------------------------- pressure inverse
         affine = model == "layer" and inner == "prescribed"
         if affine:
-            d = fw.data
-            tables["pressure_edge_lo"] = _Table([fw.lo[0]], [fw.step[0]], [fw.n[0]], {"0": d["00"][:, 0], "1": d["10"][:, 0]})
-            tables["pressure_slope"] = _Table([fw.lo[0]], [fw.step[0]], [fw.n[0]], {"0": d["01"][:, 0], "1": d["11"][:, 0]})
+            d, axis0 = fw.data, ([fw.lo[0]], [fw.step[0]], [fw.n[0]])
+            tables["pressure_edge_lo"] = _Table(*axis0, {"0": d["00"][:, 0], "1": d["10"][:, 0]})
+            tables["pressure_slope"] = _Table(*axis0, {"0": d["01"][:, 0], "1": d["11"][:, 0]})
             slope_ok = np.all(d["01"] > 0, axis=1)
             slope_ok = slope_ok[:-1] & slope_ok[1:]
             if not np.all(slope_ok):
                 k0, k1 = _branch(slope_ok, (0.0 - fw.lo[0]) / step_e)
-                msg = (f"pressure inverse: dF/dP = dV/dl <= 0 at strains {fmt(fw.nodes(0)[np.flatnonzero(~slope_ok)[0]])}.."
+                first = fmt(fw.nodes(0)[np.flatnonzero(~slope_ok)[0]])
+                msg = (f"pressure inverse: dF/dP = dV/dl <= 0 at strains {first}.."
                        f"; pressure is tabulated for strain [{fmt(fw.nodes(0)[k0])}, {fmt(fw.nodes(0)[k1])}]")
                 notes.append(msg)
                 warnings.warn(msg, MonotonicityWarning, stacklevel=2)
@@ -413,8 +414,9 @@ def build_lut(
             gp = _monotone(fw, 1, 1.0, (0,))  # F increasing in P, per strain cell
             if not np.all(gp):
                 k0, k1 = _branch(gp, (0.0 - fw.lo[0]) / step_e)
+                bad = np.flatnonzero(~gp)
                 msg = (f"pressure inverse: the force does not increase with pressure at some strain in "
-                       f"[{fmt(fw.nodes(0)[np.flatnonzero(~gp)[0]])}, {fmt(fw.nodes(0)[np.flatnonzero(~gp)[-1] + 1])}]; "
+                       f"[{fmt(fw.nodes(0)[bad[0]])}, {fmt(fw.nodes(0)[bad[-1] + 1])}]; "
                        f"pressure is tabulated for strain [{fmt(fw.nodes(0)[k0])}, {fmt(fw.nodes(0)[k1])}]")
                 notes.append(msg)
                 warnings.warn(msg, MonotonicityWarning, stacklevel=2)
@@ -463,10 +465,12 @@ def build_lut(
 #: Units of the stored tables: value, then one per axis ("" = dimensionless).
 _UNITS = {
     "axial_force": {"value": "force_N", "axes": ["strain", "pressure_Pa"]},
-    "strain_inverse": {"value": "strain", "axes": ["u (normalised force, 0 at strain_min, 1 at strain_max)", "pressure_Pa"]},
+    "strain_inverse": {"value": "strain",
+                       "axes": ["u (normalised force, 0 at strain_min, 1 at strain_max)", "pressure_Pa"]},
     "strain_edge_lo": {"value": "force_N at strain_min", "axes": ["pressure_Pa"]},
     "strain_edge_hi": {"value": "force_N at strain_max", "axes": ["pressure_Pa"]},
-    "pressure_inverse": {"value": "pressure_Pa", "axes": ["strain", "v (normalised force, 0 at pressure_min, 1 at pressure_max)"]},
+    "pressure_inverse": {"value": "pressure_Pa",
+                         "axes": ["strain", "v (normalised force, 0 at pressure_min, 1 at pressure_max)"]},
     "pressure_edge_lo": {"value": "force_N at pressure_min", "axes": ["strain"]},
     "pressure_edge_hi": {"value": "force_N at pressure_max", "axes": ["strain"]},
     "pressure_slope": {"value": "dforce_dpressure_m2", "axes": ["strain"]},

@@ -283,7 +283,8 @@ class ActuatorLUT:
         p0, p1 = self._bp[0], self._bp[2]
         s0, s1 = self._l0 * (1 + e0), self._l0 * (1 + e1)
         n_bad, (x, s, p) = self._first_bad(inside, X, S, P)
-        point = f"{xname} {_fmt(x, 'N m' if xname == 'moment' else 'rad')} at backbone length {_fmt(s, 'm')} and pressure {_fmt(p, 'Pa')}"
+        point = (f"{xname} {_fmt(x, 'N m' if xname == 'moment' else 'rad')} at backbone length {_fmt(s, 'm')} "
+                 f"and pressure {_fmt(p, 'Pa')}")
         if not (s0 <= s <= s1 and p0 <= p <= p1):
             why = (f"it covers backbone length s in [{_fmt(s0)}, {_fmt(s1)}] m (strain "
                    f"[{_fmt(e0)}, {_fmt(e1)}]) and pressure [{_fmt(p0)}, {_fmt(p1)}] Pa")
@@ -345,7 +346,8 @@ class ActuatorLUT:
             lines.append("  bending: not tabulated")
         chk = m.get("selfcheck", {})
         if chk:
-            lines.append("  self-check vs the model at random points: " + ", ".join(f"{k} = {v:.2g}" for k, v in chk.items()))
+            errors = ", ".join(f"{k} = {v:.2g}" for k, v in chk.items())
+            lines.append(f"  self-check vs the model at random points: {errors}")
         for n in m.get("notes", []):
             lines.append(f"  note: {n}")
         return "\n".join(lines)

@@ -44,8 +44,10 @@ class LUTGrid(Frozen):
     pressure_max_Pa: float = pydantic.Field(default=40_000.0, description="highest gauge pressure (Pa)")
     pressure_step_Pa: float = pydantic.Field(default=2_000.0, gt=0, description="pressure step (Pa)")
     n_force: int = pydantic.Field(default=129, ge=4, le=20001, description="nodes along the normalised force")
-    force_min_N: float | None = pydantic.Field(default=None, description="optional: refuse strain queries below this force")
-    force_max_N: float | None = pydantic.Field(default=None, description="optional: refuse strain queries above this force")
+    force_min_N: float | None = pydantic.Field(default=None,
+                                               description="optional: refuse strain queries below this force")
+    force_max_N: float | None = pydantic.Field(default=None,
+                                               description="optional: refuse strain queries above this force")
     bending: bool = pydantic.Field(default=True, description="also build the bending tables")
     bend_strain_min: float | None = pydantic.Field(default=None, gt=-1.0, description="default: strain_min")
     bend_strain_max: float | None = pydantic.Field(default=None, description="default: strain_max")
@@ -60,7 +62,8 @@ class LUTGrid(Frozen):
     @pydantic.model_validator(mode="after")
     def _order(self) -> "LUTGrid":
         if self.pressure_max_Pa <= self.pressure_min_Pa:
-            raise ValueError(f"pressure_max_Pa = {self.pressure_max_Pa} must exceed pressure_min_Pa = {self.pressure_min_Pa}")
+            raise ValueError(f"pressure_max_Pa = {self.pressure_max_Pa} must exceed "
+                             f"pressure_min_Pa = {self.pressure_min_Pa}")
         for lo, hi, what in (
             (self.strain_min, self.strain_max, "strain"),
             (self.bend_strain_min, self.bend_strain_max, "bend_strain"),
@@ -81,7 +84,8 @@ class LUTGrid(Frozen):
         b_hi = e_hi if self.bend_strain_max is None else self.bend_strain_max
         for name, v in (("strain_max", e_hi), ("bend_strain_max", b_hi)):
             if v > design.eps_star:
-                raise DesignError(f"LUT grid: {name} = {v} exceeds eps* = {design.eps_star:.6g} of design {design.name!r}")
+                raise DesignError(f"LUT grid: {name} = {v} exceeds eps* = {design.eps_star:.6g} "
+                                  f"of design {design.name!r}")
         for name, lo, hi in (("strain", e_lo, e_hi), ("bend_strain", b_lo, b_hi)):
             if hi <= lo:
                 raise DesignError(f"LUT grid: {name}_max = {hi:.6g} must exceed {name}_min = {lo:.6g}")
@@ -211,7 +215,8 @@ class _Table:
             elif self.d == 2:
                 W = (basis[0][:, :, None] * basis[1][:, None, :]).reshape(-1, 16)
             else:
-                W = (basis[0][:, :, None, None] * basis[1][:, None, :, None] * basis[2][:, None, None, :]).reshape(-1, 64)
+                W = basis[0][:, :, None, None] * basis[1][:, None, :, None] * basis[2][:, None, None, :]
+                W = W.reshape(-1, 64)
             out[sl] = np.einsum("nk,nk->n", C, W)
         return out.reshape(shape)
 
