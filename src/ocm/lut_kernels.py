@@ -120,7 +120,9 @@ def pack_luts(packed):
         row[list(OFFSETS)] += start
         rows.append(row)
         start += blob.size
-    return np.concatenate([blob for blob, _ in packed]), np.array(rows)
+    blob = np.concatenate([blob for blob, _ in packed])
+    blob.flags.writeable = False  # read-only like a single LUT's blob: one numba type, one compilation
+    return blob, np.array(rows)
 
 
 # ----------------------------------------------------------------------------- cell helpers
@@ -469,7 +471,16 @@ def run(kernel, LM, li, B, inputs, outputs) -> int:
 
 def flat_args(*xs) -> tuple[tuple[int, ...], list[np.ndarray]]:
     """(broadcast shape, contiguous 1-D float arrays of the batch size) for the batch kernels
-    (a broadcast input is written out: cheaper than a branch per query in the kernel)."""
+    (a broadcast input is written out: cheaper than a branch per query in the kernel); read-only."""
     arrs = [np.asarray(x, dtype=float) for x in xs]
     shape = np.broadcast_shapes(*(a.shape for a in arrs))
-    return shape, [np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1) for a in arrs]
+    return shape, [_read_only(np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1)) for a in arrs]
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view: every batch input has one numba type (a read-only array is another type,
+    and broadcast inputs come out read-only), so each batch kernel is compiled once."""
+    if a.flags.writeable:
+        a = a.view()
+        a.flags.writeable = False
+    return a
