@@ -51,7 +51,7 @@ class AxialState:
     dforce_dl: np.ndarray  # dF_A/dl along the equilibrium path (N/m)
     energy: np.ndarray  # Pi of the whole actuator (J)
     volume: np.ndarray  # chamber volume of the whole actuator (m^3)
-    area: np.ndarray  # effective area dV/dl along the equilibrium path (m^2)
+    area: np.ndarray  # effective area dF/dP = a dV/dl along the equilibrium path (m^2)
     r: np.ndarray  # middle-ring radius (m)
     rho: np.ndarray  # mid-node radius (m)
     iterations: int
@@ -147,7 +147,8 @@ class Actuator:
         """
         shape = h.shape
         r0, rho0 = self.geometry.prescribed_radii(h)
-        flat = [np.broadcast_to(a, shape).astype(float).ravel() for a in (h, r0, rho0, P)]
+        a_p = self.design.pressure_area_scale  # eq. 3: the pressure work a P (V - V0)
+        flat = [np.broadcast_to(a, shape).astype(float).ravel() for a in (h, r0, rho0, P * a_p)]
         order = np.lexsort((flat[0], flat[3]))  # along h at each P, so each solve warm-starts
         flat = [np.ascontiguousarray(a[order]) for a in flat]
         relax = self.inner == "relaxed"
@@ -165,7 +166,7 @@ class Actuator:
             i = int(np.argmax(res / tol))
             raise ConvergenceError(
                 f"inner-node equilibrium not reached after {self.max_iter} Newton steps at h = {flat[0][i]:.6g} m, "
-                f"P = {flat[3][i]:.6g} Pa: residual {res[i]:.3g} N (tolerance {tol[i]:.3g} N); "
+                f"P = {flat[3][i] / a_p:.6g} Pa: residual {res[i]:.3g} N (tolerance {tol[i]:.3g} N); "
                 "the pressure may admit no equilibrium"
             )
         return (r.reshape(shape), rho.reshape(shape), total.reshape(shape), vol.reshape(shape),
@@ -191,14 +192,14 @@ class Actuator:
             Hqq, Hqh = H[..., 1:, 1:], H[..., 1:, 0]
             dq_dh = -np.linalg.solve(Hqq, Hqh[..., None])[..., 0]
             d2Pi = H[..., 0, 0] + np.einsum("...i,...i->...", Hqh, dq_dh)
-            area = dV[..., 0] + np.einsum("...i,...i->...", dV[..., 1:], dq_dh)
+            area = d.pressure_area_scale * (dV[..., 0] + np.einsum("...i,...i->...", dV[..., 1:], dq_dh))
             dPi = g[..., 0]
         else:
             dr, drho = self._path_slope(h)
             t = np.stack([np.ones_like(h), dr, drho], -1)
             c2 = np.stack([np.zeros_like(h), *self._path_curvature(h)], -1)
             d2Pi = np.einsum("...i,...ij,...j->...", t, H, t) + np.einsum("...i,...i->...", g, c2)
-            area = np.einsum("...i,...i->...", dV, t)
+            area = d.pressure_area_scale * np.einsum("...i,...i->...", dV, t)
             dPi = np.einsum("...i,...i->...", g, t)
         return AxialState(
             strain=eps,
@@ -309,7 +310,7 @@ class Actuator:
         uniq, inv = np.unique(key, axis=0, return_inverse=True)
         r, rho, _, V0, *_ = self._solve(uniq[:, 0], uniq[:, 1])
         inv = inv.ravel()
-        states = (key[:, 0], phi.ravel() / d.N, r[inv], rho[inv], key[:, 1])
+        states = (key[:, 0], phi.ravel() / d.N, r[inv], rho[inv], key[:, 1] * d.pressure_area_scale)
         states = [np.ascontiguousarray(x, dtype=float) for x in states]
         const = self._bend_args(beta)
 

@@ -27,6 +27,9 @@ class Design(Frozen):
     see docs/model.md for why Table 1's printed "1.3 N/m" is read as 1.3 N/mm.
     ``strain_min``/``strain_max`` are the configured operating limits (the prototype's
     +-60 %), inside the geometric range (-1, eps*].
+    ``pressure_area_scale`` multiplies the pressure work of eq. 3, ``Pi = U - a P (V - V0)``: the
+    film's effective pressure area relative to the model's polyhedron (1 = the model as printed;
+    a fitted constant, see docs/model.md section 7, "Calibrated design").
     """
 
     name: str = "custom"
@@ -40,6 +43,8 @@ class Design(Frozen):
     mass_kg: float = pydantic.Field(default=0.013, ge=0, description="mass of one OCM (kg)")
     strain_min: float = pydantic.Field(default=-0.6, gt=-1, lt=0, description="operating strain limit, lower")
     strain_max: float = pydantic.Field(default=0.6, gt=0, description="operating strain limit, upper")
+    pressure_area_scale: float = pydantic.Field(default=1.0, gt=0, le=100.0,
+                                                description="scale a of the pressure work a P (V - V0), eq. 3")
 
     @pydantic.model_validator(mode="after")
     def _geometry(self) -> "Design":
@@ -92,8 +97,12 @@ class Design(Frozen):
 
     @cached_property
     def digest(self) -> str:
-        """SHA-256 of the canonical JSON of every parameter (for LUT metadata)."""
-        blob = json.dumps(self.model_dump(), sort_keys=True).encode()
+        """SHA-256 of the canonical JSON of every parameter (for LUT metadata); a pressure area
+        scale of 1 is left out, so designs (and their cached LUTs) from before it existed keep theirs."""
+        data = self.model_dump()
+        if data["pressure_area_scale"] == 1.0:
+            del data["pressure_area_scale"]
+        blob = json.dumps(data, sort_keys=True).encode()
         return hashlib.sha256(blob).hexdigest()
 
     def replace(self, **changes) -> "Design":
@@ -121,7 +130,14 @@ PAPER = make_design(
     )
 )
 
-BUILTIN = {"paper": PAPER}
+#: Data file of the calibrated built-ins: written by ``ocm fit robot paper --out ... --design-ref paper_fit``.
+PAPER_FIT_FILE = Path(__file__).parent / "data" / "paper_fit.toml"
+
+#: Table 1 with the stiffness fitted to the paper's robot-level figures (Tables 2-3, Fig. 7A);
+#: docs/model.md section 7, "Calibrated design".
+PAPER_FIT = make_design(read_toml(PAPER_FIT_FILE, "design"))
+
+BUILTIN = {"paper": PAPER, "paper_fit": PAPER_FIT}
 
 
 def load_design(source: str | Path | None = None) -> Design:

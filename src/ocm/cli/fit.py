@@ -22,7 +22,7 @@ _loss = click.option("--loss", type=click.Choice(["soft_l1", "huber", "cauchy", 
 
 @click.group("fit")
 def command() -> None:
-    """Fit model coefficients (k_b, k_h) or a Hall sensor map to measured data."""
+    """Fit model coefficients (k_b, k_h) to measured curves or robot workspace targets, or a Hall map."""
 
 
 def _write(out: str, text: str) -> None:
@@ -90,3 +90,28 @@ def hall_cmd(data, out, degree, loss):
     click.echo("  length_m = " + " + ".join(f"{c:.6g} V^{i}" for i, c in enumerate(cal.coefficients)))
     click.echo(f"  residuals: rms {cal.residual_rms_m * 1e3:.4g} mm, max {cal.residual_max_m * 1e3:.4g} mm")
     _write(out, tomli_w.dumps({"hall": cal.to_dict()}))
+
+
+@command.command("robot")
+@click.argument("targets", metavar="TARGETS.toml|NAME")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
+              help="TOML file to write: the fitted [design], the [robot] using it and a [fit] table.")
+@click.option("--design-ref", default=None, metavar="NAME|FILE",
+              help="Design reference written into the robot's segments (default: the --out file itself).")
+@click.option("--max-nfev", type=int, default=60, show_default=True, help="Most residual evaluations of the fit.")
+def robot_cmd(targets, out, design_ref, max_nfev):
+    """Fit the OCM constants (k_b, k_h together, pressure area, spacer) to workspace targets.
+
+    TARGETS is a TOML file with a [targets] table or the built-in set `paper` (Table 3's
+    160 x 160 x 80 mm box, Table 2's theta_max 0.788 rad, 16 levels 0-30 kPa, <= 5 % of the sweep
+    at a strain stop). The output is loadable by `--design FILE` and `--robot FILE`.
+
+    Example: ocm fit robot paper --out paper_fit.toml
+    """
+    from ocm.calibration.robot_fit import fit_robot
+
+    if max_nfev < 1:
+        raise click.BadParameter("must be at least 1", param_hint="--max-nfev")
+    res = fit_robot(targets, max_nfev=max_nfev)
+    click.echo(res.summary())
+    _write(out, res.to_toml(design_ref or Path(out).name))

@@ -44,7 +44,7 @@ import numpy as np
 import pydantic
 
 from ocm.config import Frozen, build, read_toml
-from ocm.design import Design, load_design
+from ocm.design import PAPER_FIT_FILE, Design, load_design
 from ocm.errors import DesignError
 
 Vec3 = tuple[float, float, float]
@@ -171,6 +171,8 @@ BUILTIN_DATA = {
 }
 
 BUILTIN = {name: make_robot(data) for name, data in BUILTIN_DATA.items()}
+# `paper` with the calibrated OCMs and spacer (``ocm fit robot paper``; design.PAPER_FIT_FILE)
+BUILTIN["paper_fit"] = make_robot(read_toml(PAPER_FIT_FILE, "robot"))
 
 
 def load_robot(source: str | Path | None = None) -> RobotConfig:
