@@ -15,7 +15,7 @@ from ocm.twin.mechanics import LoadSchedule
 
 
 def main():
-    setup = common.twin_setup("paper", seed=0)
+    setup = common.twin_setup("paper_fit", seed=0)
     dt = setup.dt
     t_main = np.arange(int(100.0 / dt)) * dt  # 100 s: ten circles
     su = positions_to_su(setup.model, t_main, circle(t_main))

@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from ocm.experiments import common, run_load_ramp, run_points, run_rom, run_trajectory
+from ocm.experiments import common, run_characterisation, run_load_ramp, run_points, run_rom, run_trajectory
 from ocm.experiments.report import write_report
 
 
 @pytest.fixture(scope="module")
 def setup():
-    return common.twin_setup("paper", seed=0)
+    return common.twin_setup("paper_fit", seed=0)
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +44,11 @@ def test_points_closed_loop_beats_open_loop(setup, out):
 
 def test_load_ramp_holds_the_orientation_and_estimates_the_force(setup, out):
     m = run_load_ramp(setup, out, settle_s=3.0, ramp_s=6.0, hold_s=1.0)
-    assert m["orientation_rmse_closed_loop_rad"] < 0.5 * m["orientation_rmse_open_loop_rad"]
-    assert m["orientation_rmse_closed_loop_rad"] < 0.02
+    # paper_fit is stiff: at fixed pressures the extra 1.05 N tilts the tip by only ~0.01 rad (the model),
+    # so the open loop stays close and the closed loop sits at its sensor floor (IMU bias 0.003 rad + noise)
+    assert 0.003 < m["model_open_loop_drift_rad"] < 0.02
+    assert m["orientation_rmse_open_loop_rad"] < 0.02
+    assert m["orientation_rmse_closed_loop_rad"] < 0.01
     assert m["force_rmse_closed_loop_N"] < 0.3
     assert {"rmse_open_loop_m", "rmse_closed_loop_m"} <= json.loads((out / "load_ramp_metrics.json").read_text()).keys()
     header = (out / "load_ramp_closed_loop.csv").read_text().splitlines()[0]
@@ -54,17 +57,32 @@ def test_load_ramp_holds_the_orientation_and_estimates_the_force(setup, out):
 
 def test_rom_sweep_compares_model_and_sensors(setup, out):
     m = run_rom(setup, out, n_levels=5)
+    np.testing.assert_allclose(m["levels_Pa"], [0.0, 7500.0, 15000.0, 22500.0, 30000.0])  # the paper's 0-30 kPa
     assert m["n_points"] == 125 and m["l_max_m"] > 0.05
     assert 0.5e-3 < m["rmse_position_m"] < 0.02  # the model mismatch shows, within reason
-    assert m["rmse_sensors_vs_truth_m"] < 2e-3  # the sensors see the truth well
+    # the sensors see the truth to 2.6 mm over the whole 0-30 kPa cube, bends up to 0.8 rad (1.95 mm of it
+    # without the twin's 2 % radius mismatch, which the estimator's eq. 26 does not know)
+    assert m["rmse_sensors_vs_truth_m"] < 3e-3
     assert (out / "rom.csv").exists() and (out / "rom.png").exists()
+
+
+def test_characterisation_row_from_the_synthetic_example_data(out):
+    m = run_characterisation(out)
+    assert m["source"] == "synthetic example data"
+    # the example data: the model with k_b = 1500 N/m, k_h = 0.13 N, 5 % hysteresis, 2 % noise
+    assert m["axial"]["parameters"]["k_b_N_per_m"] == pytest.approx(1500.0, rel=0.03)
+    assert m["hysteresis_axial_pct"] == pytest.approx(5.0, abs=0.6)
+    assert m["force_error_pct"] < 3.0 and (out / "ocm_metrics.json").exists()
 
 
 def test_report_has_the_table_and_figures(out):
     path = write_report(out.parent / "report_here", out)
     text = path.read_text()
-    assert "| Metric (Table 2) | Paper (prototype)" in text
-    assert "Triangle tracking RMSE | OL 15.30 mm, CL 7.22 mm" in text
+    assert "| Metric (Table 2) | Paper, open loop / model | Paper, closed loop (PD) |" in text
+    assert "This work, closed loop (PID) |" in text  # ki = 6 by default: integral action
+    assert "| Triangle tracking RMSE | 15.30 mm | 7.22 mm |" in text
+    assert "| OCM force error after the fit (eq. 39) [synthetic example data] | 7.4 % (0.77 N) | - |" in text
+    assert "`paper_fit` multiplies both stiffnesses" in text
     assert "triangle_xy.png" in text
 
 

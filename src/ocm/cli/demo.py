@@ -1,7 +1,9 @@
-"""`ocm demo`: the paper's pipeline on the built-in Table 1 design, into one folder.
+"""`ocm demo`: the paper's pipeline, into one folder.
 
-Actuator model -> lookup tables -> manipulator workspace -> experiments on the digital
-twin -> a Markdown report (``OUT/report.md``) with a Table-2-style comparison and plots.
+Actuator model (the literal Table 1 design ``paper``) -> lookup tables (``paper`` and the
+calibrated ``paper_fit``) -> manipulator workspace and experiments on the digital twin (the
+calibrated ``paper_fit`` robot, in the paper's 0-30 kPa regime) -> a Markdown report
+(``OUT/report.md``) with a Table-2-style comparison and plots.
 """
 
 from __future__ import annotations
@@ -14,14 +16,15 @@ import click
 
 from ocm.actuator import Actuator, info
 from ocm.cli.actuator import write_curves
-from ocm.design import PAPER
+from ocm.design import PAPER, PAPER_FIT
 
 PAPER_ROM = {"extent_mm": [160, 160, 80], "l_max_mm": 157.79, "theta_max_rad": 0.788}
 
 
-def _pipeline_section(act_info: dict, lut_summary: str, rom: dict, t: dict) -> list[str]:
+def _pipeline_section(act_info: dict, fit_info: dict, lut_summary: str, rom: dict, t: dict) -> list[str]:
     """Report lines for the stages before the experiments."""
     bf = act_info["blocked_force"]
+    bff = fit_info["blocked_force"]
     ext = ", ".join(f"{v * 1e3:.1f}" for v in rom["extent_m"])
     return [
         "## Actuator, lookup tables, workspace",
@@ -29,7 +32,10 @@ def _pipeline_section(act_info: dict, lut_summary: str, rom: dict, t: dict) -> l
         f"Design `paper` (Table 1): h_max = {act_info['h_max'] * 1e3:.2f} mm per layer, eps* = {act_info['eps_star']:.3f}, "
         f"rest volume {act_info['rest_volume'] * 1e6:.2f} cm^3, effective area {act_info['effective_area'] * 1e6:.0f} mm^2, "
         f"blocked force {bf['10000']:.1f} / {bf['20000']:.1f} / {bf['30000']:.1f} N at 10 / 20 / 30 kPa "
-        f"({t['actuator']:.1f} s).",
+        f"({t['actuator']:.1f} s). Design `paper_fit` (the same pattern, k_b and k_h fitted to the robot's "
+        f"workspace): axial stiffness at rest {fit_info['axial_stiffness_at_rest']:.0f} N/m (`paper`: "
+        f"{act_info['axial_stiffness_at_rest']:.0f} N/m), blocked force {bff['10000']:.1f} / {bff['20000']:.1f} / "
+        f"{bff['30000']:.1f} N.",
         "",
         "![axial](actuator/axial.png)",
         "![bending](actuator/bending.png)",
@@ -42,11 +48,14 @@ def _pipeline_section(act_info: dict, lut_summary: str, rom: dict, t: dict) -> l
         lut_summary.strip(),
         "```",
         "",
-        f"Workspace over the paper's 16^3 grid (0-30 kPa, 2 kPa steps), no payload ({t['workspace']:.1f} s): "
+        f"Workspace of the `paper_fit` robot over the paper's 16^3 grid (0-30 kPa, 2 kPa steps), no payload, "
+        f"{rom['n_distinct']} distinct tool positions ({t['workspace']:.1f} s): "
         f"extent {ext} mm (paper {' x '.join(map(str, PAPER_ROM['extent_mm']))} mm), "
-        f"l_max = {rom['l_max_m'] * 1e3:.1f} mm (paper {PAPER_ROM['l_max_mm']} mm), "
+        f"l_max = {rom['l_max_m'] * 1e3:.1f} mm (eq. 40; the paper prints {PAPER_ROM['l_max_mm']} mm, eq. 40 on "
+        f"its box gives 240 mm), "
         f"theta_max = {rom['theta_max_rad']:.3f} rad (paper {PAPER_ROM['theta_max_rad']} rad), "
-        f"{rom['saturated_fraction'] * 100:.0f} % of the points at a strain limit (docs/model.md explains).",
+        f"{rom['saturated_fraction'] * 100:.1f} % of the points at a strain limit (docs/model.md section 7 "
+        f"explains the differences).",
         "",
         "![workspace](workspace/workspace.png)",
         "",
@@ -58,12 +67,14 @@ def _pipeline_section(act_info: dict, lut_summary: str, rom: dict, t: dict) -> l
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the digital twin.")
 @click.option("--quick", is_flag=True, help="Shorter experiments (a smoke run).")
 def command(out: Path, seed: int, quick: bool) -> None:
-    """Run the whole pipeline on the paper design and write its outputs and report under OUT.
+    """Run the whole pipeline (Table 1's `paper` OCM, the calibrated `paper_fit` robot) into OUT.
 
     Example: ocm demo --out out
     """
     from ocm.experiments import run_all_experiments
-    from ocm.lut import build_lut
+    import numpy as np
+
+    from ocm.lut import build_lut, default_lut
     from ocm.robot.model import Robot
     from ocm.robot.workspace import sweep, write
 
@@ -72,7 +83,8 @@ def command(out: Path, seed: int, quick: bool) -> None:
     t0 = time.perf_counter()
     act = Actuator(PAPER)
     act_info = info(act)
-    (out / "actuator_info.json").write_text(json.dumps(act_info, indent=2))
+    fit_info = info(Actuator(PAPER_FIT))
+    (out / "actuator_info.json").write_text(json.dumps({"paper": act_info, "paper_fit": fit_info}, indent=2))
     write_curves(act, out / "actuator")
     t["actuator"] = time.perf_counter() - t0
     click.echo(f"[1/4] actuator model: info and curves in {out / 'actuator'} ({t['actuator']:.1f} s)")
@@ -81,11 +93,15 @@ def command(out: Path, seed: int, quick: bool) -> None:
     lut = build_lut(PAPER, progress=False)
     (out / "lut").mkdir(exist_ok=True)
     lut.save(out / "lut" / "paper.npz")
+    lut_fit = default_lut(PAPER_FIT, progress=False)  # cached: the experiments' controller uses it too
+    lut_fit.save(out / "lut" / "paper_fit.npz")
     t["lut"] = time.perf_counter() - t0
-    click.echo(f"[2/4] lookup tables: {out / 'lut' / 'paper.npz'} ({t['lut']:.1f} s)")
+    click.echo(f"[2/4] lookup tables: {out / 'lut'} (paper, paper_fit) ({t['lut']:.1f} s)")
 
     t0 = time.perf_counter()
-    rom = write(sweep(Robot("paper", lut=lut)), out / "workspace")
+    ws = sweep(Robot("paper_fit", lut=lut_fit))
+    rom = write(ws, out / "workspace")
+    rom["n_distinct"] = int(len(np.unique(np.round(ws.position, 7), axis=0)))
     t["workspace"] = time.perf_counter() - t0
     click.echo(f"[3/4] workspace: {out / 'workspace'} ({t['workspace']:.1f} s)")
 
@@ -96,7 +112,8 @@ def command(out: Path, seed: int, quick: bool) -> None:
 
     report = out / "report.md"
     head, _, rest = report.read_text().partition("## Table 2, side by side")
-    section = _pipeline_section(act_info, lut.summary(), rom, t)
-    report.write_text(head + "\n".join(section) + "\n## Table 2, side by side" + rest)
+    rest = "## Table 2, side by side" + rest
+    section = _pipeline_section(act_info, fit_info, lut.summary(), rom, t)
+    report.write_text(head + "\n".join(section) + "\n" + rest)
     (out / "demo_metrics.json").write_text(json.dumps({"timings_s": t, "rom": rom}, indent=2))
     click.echo(f"report: {report} (total {sum(t.values()):.1f} s)")

@@ -17,7 +17,8 @@ def _options(f):
         click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/experiments"),
                      show_default=True, help="Output directory."),
         click.option("--seed", type=int, default=0, show_default=True, help="Twin seed (mismatch, noise, targets)."),
-        click.option("--robot", default="paper", show_default=True, metavar="NAME|FILE", help="Robot config."),
+        click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE",
+                     help="Robot config (built-in name or TOML file)."),
         click.option("--quick", is_flag=True, help="Shorter runs (1 cycle, 4 targets, 8^3 sweep, short ramp)."),
         click.option("--kp", type=float, default=None, help="Proportional gain, all axes (default 0.8)."),
         click.option("--ki", type=float, default=None, help="Integral gain 1/s, all axes (default 6)."),
@@ -75,9 +76,9 @@ def _make(name, doc):
 
 _make("rom", "16^3 pressure sweep: model estimate vs measured tool pose (eqs. 40-43).\n\n"
              "Example: ocm experiment rom --out out/experiments")
-_make("triangle", "Triangle on the z = -245 mm plane, 10 s per cycle, open vs closed loop.\n\n"
+_make("triangle", "Triangle on the z = -220 mm plane, 10 s per cycle, open vs closed loop.\n\n"
                   "Example: ocm experiment triangle --kp 0.8 --ki 6")
-_make("circle", "Circle on the z = -245 mm plane, 10 s per cycle, open vs closed loop.\n\n"
+_make("circle", "Circle on the z = -220 mm plane, 10 s per cycle, open vs closed loop.\n\n"
                 "Example: ocm experiment circle --quick")
 _make("points", "10 random reachable targets with a 250 g payload, 10 s each; rise and settling times.\n\n"
                 "Example: ocm experiment points --seed 3")

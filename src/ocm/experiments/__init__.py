@@ -11,13 +11,14 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from ocm.experiments.characterisation import run_characterisation
 from ocm.experiments.common import Setup, twin_setup
 from ocm.experiments.load_ramp import run_load_ramp
 from ocm.experiments.points import run_points
 from ocm.experiments.rom import run_rom
 from ocm.experiments.trajectories import run_trajectory
 
-__all__ = ["Setup", "twin_setup", "run_rom", "run_trajectory", "run_points", "run_load_ramp", "run_all_experiments",
+__all__ = ["Setup", "twin_setup", "run_characterisation", "run_rom", "run_trajectory", "run_points", "run_load_ramp", "run_all_experiments",
            "EXPERIMENTS"]
 
 #: Experiment name -> (function, output sub-directory).
@@ -37,16 +38,18 @@ def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool 
     raise KeyError(f"unknown experiment {name!r}: one of {', '.join(EXPERIMENTS)}")
 
 
-def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="paper") -> dict:
-    """Every experiment on the digital twin of ``robot`` (``seed``) into ``out_dir/experiments``,
-    then the Markdown report ``out_dir/report.md``. Returns {name: metrics} plus ``runtime_s``."""
+def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="paper_fit") -> dict:
+    """The OCM characterisation (example data), then every experiment on the digital twin of
+    ``robot`` (``seed``) into ``out_dir/experiments``, then the Markdown report ``out_dir/report.md``. Returns {name: metrics} plus ``runtime_s``."""
     from ocm.experiments.report import write_report
 
     t0 = time.perf_counter()
     out = Path(out_dir)
     exp_dir = out / "experiments"
+    t1 = time.perf_counter()
+    results = {"ocm": run_characterisation(exp_dir)}
+    results["ocm"]["runtime_s"] = time.perf_counter() - t1
     setup = twin_setup(robot, seed)
-    results = {}
     for name in EXPERIMENTS:
         t1 = time.perf_counter()
         results[name] = run_experiment(name, setup, exp_dir, seed, quick)

@@ -68,8 +68,8 @@ class Setup:
         return Estimator(self.calibrations, self.model.geometry, self.imu_weight)
 
 
-def twin_setup(robot="paper", seed: int = 0, config=None, **settings) -> Setup:
-    """A :class:`Setup` on digital twins of ``robot`` with ``seed``: the twin's Hall sensors are
+def twin_setup(robot="paper_fit", seed: int = 0, config=None, **settings) -> Setup:
+    """A :class:`Setup` on digital twins of ``robot`` (default the calibrated ``paper_fit``) with ``seed``: the twin's Hall sensors are
     calibrated on the bench first (:meth:`DigitalTwin.hall_calibration_data` -> ``fit_hall``), as
     on the rig. ``settings``: Setup fields (gains, lead_s, imu_weight, safety)."""
     from ocm.twin.plant import DigitalTwin, TwinConfig

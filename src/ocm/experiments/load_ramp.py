@@ -2,7 +2,7 @@
 0.75 N to 1.80 N over 25 s while the controller holds the tip orientation.
 
 The target is a bent configuration (bending angle 0.25 rad toward 30 degrees, backbone length
-245 mm), given as a step from rest at t = 0 under the initial 0.75 N; it is held for
+220 mm, 0.44 of the way down the calibrated robot's stroke), given as a step from rest at t = 0 under the initial 0.75 N; it is held for
 ``settle_s``, then the load ramps and is held for ``hold_s``. Open loop: the inverse model's pressures for the
 initial load, no feedback. Closed loop: PD on the configuration from the Hall sensors and the
 IMU, with the inverse model's feed-forward fed by the external force estimated from the
@@ -29,16 +29,18 @@ from ocm.metrics import normalized_quaternion_error, quaternion_error, step_resp
 from ocm.twin.mechanics import LoadSchedule
 
 F0_N, F1_N, RAMP_S = 0.75, 1.80, 25.0
-TARGET = dict(S_m=0.245, theta_rad=0.25, phi_rad=np.deg2rad(30.0))
+TARGET = dict(S_m=0.220, theta_rad=0.25, phi_rad=np.deg2rad(30.0))
 PAPER = {"orientation_rmse_closed_loop_rad": 0.033, "orientation_rmse_closed_loop_pct": 3.15,
          "rise_time_s": 1.21, "settling_time_s": 2.55, "theta_max_rad": 0.788}
 
 
 def theta_max(model, limits) -> float:
-    """Largest bending angle (rad) of the model with one column at the top of the limits."""
+    """Largest bending angle (rad) of the model with one or two columns at the top of the ROM
+    sweep's levels (the paper's 30 kPa, capped by the limits) or where they saturate."""
+    from ocm.experiments.rom import ROM_MAX_PA
     from ocm.twin.equilibrium import saturation_pressure
 
-    p = saturation_pressure(model, 0.0, limits.max_Pa, 250.0)
+    p = saturation_pressure(model, 0.0, min(limits.max_Pa, ROM_MAX_PA), 250.0)
     eq = model.equilibrium(np.array([[p, 0.0, 0.0], [p, p, 0.0]]))
     return float(np.max(np.hypot(eq.su[:, 1], eq.su[:, 2])))
 
@@ -68,6 +70,10 @@ def run_load_ramp(setup, out_dir, settle_s: float = 5.0, hold_s: float = 5.0, ra
                "status": common.status_of(runs), "load_N": [f0_N, f1_N], "ramp_s": [t_ramp[0], t_ramp[1]],
                "target_su": target, "theta_max_rad": tmax, "paper": PAPER, "gains": setup.gains.__dict__,
                "lead_s": setup.lead_s}
+    # what the open loop must lose: the model's tilt change at the initial load's pressures as the load rises
+    p0, _, _ = model.pressures_for(target[None], 0.0, f0_N * model.down)
+    su1 = model.equilibrium(p0, 0.0, f1_N * model.down).su[0]
+    metrics["model_open_loop_drift_rad"] = float(quaternion_error(quaternions(su1[None]), q_target[None])[0])
     angle, force = {}, {}
     for name, r in runs.items():
         n = r.log["t"].size

@@ -9,9 +9,9 @@ import math
 import os
 from pathlib import Path
 
-FILES = {"rom": "rom_metrics.json", "triangle": "triangle_metrics.json", "circle": "circle_metrics.json",
+FILES = {"ocm": "ocm_metrics.json", "rom": "rom_metrics.json", "triangle": "triangle_metrics.json", "circle": "circle_metrics.json",
          "points": "points_metrics.json", "load_ramp": "load_ramp_metrics.json"}
-FIGURES = {"rom": ["rom.png"], "triangle": ["triangle_xy.png", "triangle_z_pressures.png"],
+FIGURES = {"ocm": [], "rom": ["rom.png"], "triangle": ["triangle_xy.png", "triangle_z_pressures.png"],
            "circle": ["circle_xy.png", "circle_z_pressures.png"], "points": ["points.png"],
            "load_ramp": ["load_ramp.png"]}
 
@@ -34,53 +34,106 @@ def _num(x, unit="", digits=3) -> str:
     return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{digits}g}{unit}"
 
 
+def controller_name(m: dict) -> str:
+    """"PID" if the closed loop ran with integral action (any ki > 0), else "PD" (the paper's)."""
+    for v in m.values():
+        g = v.get("gains") if isinstance(v, dict) else None
+        if g:
+            ki = g.get("ki", 0.0)
+            return "PID" if any(k > 0 for k in (ki if isinstance(ki, (list, tuple)) else [ki])) else "PD"
+    return "PID"
+
+
+def _row(metric, paper_ol, paper_cl, ours_ol, ours_cl) -> str:
+    return f"| {metric} | {paper_ol} | {paper_cl} | {ours_ol} | {ours_cl} |"
+
+
 def table2(m: dict) -> list[str]:
-    """Rows of the Table-2-style comparison."""
-    rows = ["| Metric (Table 2) | Paper (prototype) | This work (open loop) | This work (closed loop) |",
-            "|---|---|---|---|"]
+    """Rows of the Table-2-style comparison: the paper's open- and closed-loop figures and ours in
+    separate cells; figures without a controller (OCM, ROM) in the open-loop cells."""
+    ctrl = controller_name(m)
+    rows = [f"| Metric (Table 2) | Paper, open loop / model | Paper, closed loop (PD) | This work, open loop / model | "
+            f"This work, closed loop ({ctrl}) |", "|---|---|---|---|---|"]
+    c = m.get("ocm")
+    if c:
+        p, tag = c["paper"], f"[{c['source']}]"
+        rows.append(_row(f"OCM force error after the fit (eq. 39) {tag}", f"{p['force_error_pct']} % "
+                         f"({p['force_error_N']} N)", "-", f"{_num(c['force_error_pct'], ' %')} "
+                         f"({_num(c['force_error_N'], ' N')})", "-"))
+        rows.append(_row(f"OCM hysteresis (eq. 37) {tag}", f"{p['hysteresis_pct']} %", "-",
+                         f"{_num(c['hysteresis_axial_pct'], ' %')} (axial), {_num(c['hysteresis_bending_pct'], ' %')} "
+                         "(bending)", "-"))
+        rows.append(_row(f"OCM moment error after the fit (eq. 39) {tag}", f"{p['moment_error_pct']} % "
+                         f"({p['moment_error_Nm']} N m)", "-", f"{_num(c['moment_error_pct'], ' %')} "
+                         f"({_num(c['moment_error_Nm'], ' N m', 2)})", "-"))
     r = m.get("rom")
     if r:
         p = r["paper"]
-        rows.append(f"| ROM size l_max, theta_max (eq. 40) | {_mm(p['l_max_m'])}, {p['theta_max_rad']} rad | "
-                    f"{_mm(r['l_max_m'])}, {_num(r['theta_max_rad'], ' rad')} | - |")
-        rows.append(f"| ROM RMSE(X, X_hat) (eq. 41) | {_mm(p['rmse_position_m'])} ({p['rmse_position_pct']} %) | "
-                    f"{_mm(r['rmse_position_m'])} ({_num(r['rmse_position_pct'], ' %')}); reduced ROM "
-                    f"{_mm(r['reduced_rom']['rmse_position_m'])} | - |")
-        rows.append(f"| ROM RMSE(q, q_hat) (eqs. 42-43) | {p['rmse_quaternion_rad']} rad ({p['rmse_quaternion_pct']} %) | "
-                    f"{_num(r['rmse_quaternion_rad'], ' rad')} ({_num(r['rmse_quaternion_pct'], ' %')}) | - |")
+        rows.append(_row("ROM size l_max (eq. 40; also the eq. 41 normaliser), theta_max",
+                         f"{_mm(p['l_max_m'])} as printed (eq. 40 on Table 3's 160 x 160 x 80 mm: 240 mm), "
+                         f"{p['theta_max_rad']} rad", "-",
+                         f"{_mm(r['l_max_m'])} ({' x '.join(f'{v * 1e3:.1f}' for v in r['extent_m'])} mm), "
+                         f"{_num(r['theta_max_rad'], ' rad')}", "-"))
+        rows.append(_row("ROM RMSE(X, X_hat) (eq. 41)", f"{_mm(p['rmse_position_m'])} ({p['rmse_position_pct']} %)",
+                         "-", f"{_mm(r['rmse_position_m'])} ({_num(r['rmse_position_pct'], ' %')}); reduced ROM "
+                         f"{_mm(r['reduced_rom']['rmse_position_m'])}", "-"))
+        rows.append(_row("ROM RMSE(q, q_hat) (eqs. 42-43)",
+                         f"{p['rmse_quaternion_rad']} rad ({p['rmse_quaternion_pct']} %)", "-",
+                         f"{_num(r['rmse_quaternion_rad'], ' rad')} ({_num(r['rmse_quaternion_pct'], ' %')})", "-"))
     for shape in ("triangle", "circle"):
         t = m.get(shape)
         if t:
             p = t["paper"]
-            rows.append(f"| {shape.capitalize()} tracking RMSE | OL {_mm(p['rmse_open_loop_m'])}, CL "
-                        f"{_mm(p['rmse_closed_loop_m'])} | {_mm(t.get('rmse_open_loop_m'))} | "
-                        f"{_mm(t.get('rmse_closed_loop_m'))} |")
+            rows.append(_row(f"{shape.capitalize()} tracking RMSE", _mm(p["rmse_open_loop_m"]),
+                             _mm(p["rmse_closed_loop_m"]), _mm(t.get("rmse_open_loop_m")),
+                             _mm(t.get("rmse_closed_loop_m"))))
     pt = m.get("points")
     if pt:
         p = pt["paper"]
-        rows.append(f"| 10 random points, 250 g payload, RMSE | OL {_mm(p['rmse_open_loop_m'])}, CL "
-                    f"{_mm(p['rmse_closed_loop_m'])} | {_mm(pt.get('rmse_open_loop_m'))} | "
-                    f"{_mm(pt.get('rmse_closed_loop_m'))} |")
-        rows.append(f"| Points: mean rise / settling time | {p['rise_time_s']} s / {p['settling_time_s']} s | "
-                    f"{_num(pt.get('mean_rise_time_open_loop_s'), ' s')} / "
-                    f"{_num(pt.get('mean_settling_time_open_loop_s'), ' s')} | "
-                    f"{_num(pt.get('mean_rise_time_closed_loop_s'), ' s')} / "
-                    f"{_num(pt.get('mean_settling_time_closed_loop_s'), ' s')} |")
+        rows.append(_row("10 random points, 250 g payload, RMSE", _mm(p["rmse_open_loop_m"]),
+                         _mm(p["rmse_closed_loop_m"]), _mm(pt.get("rmse_open_loop_m")),
+                         _mm(pt.get("rmse_closed_loop_m"))))
+        rows.append(_row("Points: mean rise / settling time", "-", f"{p['rise_time_s']} s / {p['settling_time_s']} s",
+                         f"{_num(pt.get('mean_rise_time_open_loop_s'), ' s')} / "
+                         f"{_num(pt.get('mean_settling_time_open_loop_s'), ' s')}",
+                         f"{_num(pt.get('mean_rise_time_closed_loop_s'), ' s')} / "
+                         f"{_num(pt.get('mean_settling_time_closed_loop_s'), ' s')}"))
     lr = m.get("load_ramp")
     if lr:
         p = lr["paper"]
-        rows.append(f"| Orientation under a 0.75 -> 1.80 N ramp, RMSE(q) (eqs. 42-43) | "
-                    f"{p['orientation_rmse_closed_loop_rad']} rad ({p['orientation_rmse_closed_loop_pct']} %) | "
-                    f"{_num(lr.get('orientation_rmse_open_loop_rad'), ' rad')} "
-                    f"({_num(lr.get('orientation_rmse_open_loop_pct'), ' %')}) | "
-                    f"{_num(lr.get('orientation_rmse_closed_loop_rad'), ' rad')} "
-                    f"({_num(lr.get('orientation_rmse_closed_loop_pct'), ' %')}) |")
-        rows.append(f"| Orientation task: rise / settling time | {p['rise_time_s']} s / {p['settling_time_s']} s | "
-                    f"{_num(lr.get('rise_time_open_loop_s'), ' s')} / {_num(lr.get('settling_time_open_loop_s'), ' s')} | "
-                    f"{_num(lr.get('rise_time_closed_loop_s'), ' s')} / {_num(lr.get('settling_time_closed_loop_s'), ' s')} |")
-        rows.append(f"| External force estimate (eqs. 22-23), RMSE vs true | not reported | "
-                    f"{_num(lr.get('force_rmse_open_loop_N'), ' N')} | {_num(lr.get('force_rmse_closed_loop_N'), ' N')} |")
+        rows.append(_row("Orientation under a 0.75 -> 1.80 N ramp, RMSE(q) (eqs. 42-43)", "-",
+                         f"{p['orientation_rmse_closed_loop_rad']} rad ({p['orientation_rmse_closed_loop_pct']} %)",
+                         f"{_num(lr.get('orientation_rmse_open_loop_rad'), ' rad')} "
+                         f"({_num(lr.get('orientation_rmse_open_loop_pct'), ' %')})",
+                         f"{_num(lr.get('orientation_rmse_closed_loop_rad'), ' rad')} "
+                         f"({_num(lr.get('orientation_rmse_closed_loop_pct'), ' %')})"))
+        rows.append(_row("Orientation task: rise / settling time", "-", f"{p['rise_time_s']} s / {p['settling_time_s']} s",
+                         f"{_num(lr.get('rise_time_open_loop_s'), ' s')} / {_num(lr.get('settling_time_open_loop_s'), ' s')}",
+                         f"{_num(lr.get('rise_time_closed_loop_s'), ' s')} / "
+                         f"{_num(lr.get('settling_time_closed_loop_s'), ' s')}"))
+        rows.append(_row("External force estimate (eqs. 22-23), RMSE vs true", "not reported", "not reported",
+                         _num(lr.get("force_rmse_open_loop_N"), " N"), _num(lr.get("force_rmse_closed_loop_N"), " N")))
     return rows
+
+
+def designs_section() -> list[str]:
+    """The two built-in designs and why both exist (two sentences)."""
+    import tomllib
+
+    from ocm.design import PAPER, PAPER_FIT, PAPER_FIT_FILE
+    from ocm.robot.config import load_robot
+
+    fit = tomllib.loads(PAPER_FIT_FILE.read_text())["fit"]
+    s = fit["parameters"].get("stiffness_scale", 1.0)
+    spacer = load_robot("paper_fit").segments[0].spacer_m
+    return ["## Designs", "",
+            f"`paper` is Table 1 read as printed (k_b = {PAPER.k_b_N_per_m:g} N/m, k_h = {PAPER.k_h_N:g} N) and gives "
+            f"the actuator-level results, but with it a hanging OCM reaches its +0.6 strain stop at 4-5 kPa, so "
+            f"99 % of the paper's 0-30 kPa workspace sweep sits at the stops. `paper_fit` multiplies both "
+            f"stiffnesses by {s:.3g} (k_b = {PAPER_FIT.k_b_N_per_m:.4g} N/m, k_h = {PAPER_FIT.k_h_N:.4g} N) and sets "
+            f"the caps' rigid length to {spacer * 1e3:.1f} mm per floor, fitted by `ocm fit robot paper` to Table 3's "
+            "workspace and Table 2's theta_max over 0-30 kPa, and runs every robot-level step and experiment here "
+            "(docs/model.md section 7, \"Calibrated design\").", ""]
 
 
 def _status(mm: dict) -> str:
@@ -104,6 +157,7 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
              "mismatch and sensor noise (docs/model.md section 8). Lengths in mm, angles in rad.", ""]
     if results and "runtime_s" in results:
         lines += [f"Total runtime of the experiments: {results['runtime_s']:.1f} s.", ""]
+    lines += designs_section()
     lines += ["## Table 2, side by side", ""] + table2(m) + [""]
     rel = os.path.relpath(exp_dir, out)
     for name, mm in m.items():
@@ -112,7 +166,8 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
         if s:
             lines += [s, ""]
         keys = [k for k in sorted(mm) if k.startswith(("rmse", "orientation", "force", "mean_", "max_", "l_max",
-                                                        "theta_max", "deadline"))]
+                                                        "theta_max", "deadline", "hysteresis",
+                                                        "moment"))]
         for k in keys:
             v = mm[k]
             if isinstance(v, (int, float)) and v is not None:

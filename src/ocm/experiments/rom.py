@@ -8,8 +8,8 @@ then the Hall sensors and the IMU are read and estimated (:mod:`ocm.control.esti
 X, q is the forward model (eq. 35) at the applied pressures. Reported: the position RMSE and
 its ROM-normalised value (eqs. 40-41), the quaternion error (eqs. 42-43) with theta_max the
 largest measured bending angle, over the whole sweep and over the reduced ROM (|x|, |y| <=
-50 mm, as the paper). The 16 levels span 0 .. the pressure at which a column of the model
-reaches its strain limit (the paper's 0-30 kPa in 2 kPa steps spans its prototype's range).
+50 mm, as the paper). The 16 levels are the paper's 0-30 kPa in 2 kPa steps (capped by the
+plant's limits).
 """
 
 from __future__ import annotations
@@ -20,19 +20,19 @@ import numpy as np
 
 from ocm.experiments import common, plots
 from ocm.metrics import normalized_position_error, normalized_quaternion_error, quaternion_error, rom_size
-from ocm.twin.equilibrium import saturation_pressure
 from ocm.twin.mechanics import LoadSchedule
 
 PAPER = {"rmse_position_m": 3.45e-3, "rmse_position_pct": 2.15, "rmse_quaternion_rad": 0.028,
          "rmse_quaternion_pct": 2.67, "l_max_m": 0.15779, "theta_max_rad": 0.788}
 REDUCED_XY_M = 0.050
+ROM_MAX_PA = 30e3  # Fig. 7A: 16 levels 0-30 kPa
 
 
-def pressure_levels(setup, n: int = 16) -> np.ndarray:
-    """``n`` pressure levels (Pa) from 0 to the model's saturation pressure (within the limits)."""
+def pressure_levels(setup, n: int = 16, top_Pa: float = ROM_MAX_PA) -> np.ndarray:
+    """``n`` pressure levels (Pa) from the lower limit to ``top_Pa`` (the paper's 30 kPa), capped by
+    the plant's upper limit."""
     lim = setup.limits
-    top = saturation_pressure(setup.model, 0.0, lim.max_Pa, 250.0)
-    return np.linspace(lim.min_Pa, min(top, lim.max_Pa), n)
+    return np.linspace(lim.min_Pa, min(top_Pa, lim.max_Pa), n)
 
 
 def sweep(setup, levels, settle_s: float = 2.0):

@@ -2,11 +2,13 @@
 plane, 10 s per cycle, open loop (inverse model only) against closed loop (PD on the sensors).
 
 The paper's plane is "z = -100 mm" in its prototype's frame, whose origin it does not give;
-its reduced range of motion spans z = 70..140 mm. Our model's tool point hangs 216..282 mm
-below the base, so the plane sits at the same relative depth of the stroke, z = -245 mm in the
-world (base) frame (docs/model.md section 8). Shapes are centred on the axis: a circle of radius
-40 mm and an equilateral triangle of circumradius 45 mm, one corner on +y, both traversed at
-constant speed. The robot first moves from rest to the start point (2 s) and holds (1 s);
+its reduced range of motion spans z = 70..140 mm, so the plane lies 0.43 of the way down that
+range. The calibrated robot's (``paper_fit``) tool point hangs 191..257 mm below the base over
+0-30 kPa, so the plane sits at the same relative depth, z = -220 mm in the world (base) frame,
+next to the depth where the reachable section is widest (a 52 mm circle fits inside 0.5-29 kPa;
+docs/model.md section 8). Shapes are centred on the axis: a circle of radius 40 mm and an
+equilateral triangle of circumradius 45 mm, one corner on +y (about half the 160 mm workspace
+across, as in Fig. 7B/C), both traversed at constant speed. The robot first moves from rest to the start point (2 s) and holds (1 s);
 the RMSE is over the cycles only.
 """
 
@@ -21,7 +23,7 @@ from ocm.experiments import common, plots
 from ocm.metrics import rmse
 from ocm.twin.mechanics import LoadSchedule
 
-PLANE_Z_M = -0.245
+PLANE_Z_M = -0.220
 CIRCLE_RADIUS_M = 0.040
 TRIANGLE_RADIUS_M = 0.045
 PERIOD_S = 10.0

@@ -43,7 +43,8 @@ TWIN_LUT_GRID = dict(n_strain=65, pressure_step_Pa=2500.0, n_force=65, n_bend_st
 class TwinConfig:
     """Everything that defines a twin besides its robot and seed (SI)."""
 
-    limits: PressureLimits = field(default_factory=lambda: PressureLimits(max_Pa=10e3))
+    # the paper's 0-30 kPa workspace plus room for the closed loop's corrections
+    limits: PressureLimits = field(default_factory=lambda: PressureLimits(max_Pa=35e3))
     regulator: RegulatorParams = field(default_factory=RegulatorParams)
     mechanics: MechanicsParams = field(default_factory=MechanicsParams)
     mismatch: MismatchParams = field(default_factory=MismatchParams)
@@ -52,7 +53,7 @@ class TwinConfig:
     faults: SensorFaults = field(default_factory=SensorFaults)
     substeps: int = 2
     latency_s: float = 0.005
-    table_step_Pa: float = 500.0
+    table_step_Pa: float = 1000.0
     monitor_noise_Pa: float = 50.0
     monitor_quantum_Pa: float = 0.5e6 / 4096
 
