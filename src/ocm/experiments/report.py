@@ -72,8 +72,9 @@ def table2(m: dict) -> list[str]:
         rows.append(_row("ROM size l_max (eq. 40; also the eq. 41 normaliser), theta_max",
                          f"{_mm(p['l_max_m'])} as printed (eq. 40 on Table 3's 160 x 160 x 80 mm: 240 mm), "
                          f"{p['theta_max_rad']} rad", "-",
-                         f"{_mm(r['l_max_m'])} ({' x '.join(f'{v * 1e3:.1f}' for v in r['extent_m'])} mm), "
-                         f"{_num(r['theta_max_rad'], ' rad')}", "-"))
+                         f"{_mm(r['l_max_m'])} (model cloud {' x '.join(f'{v * 1e3:.1f}' for v in r['extent_m'])} "
+                         f"mm; measured {_mm(r.get('l_max_measured_m'))}), {_num(r['theta_max_rad'], ' rad')} "
+                         "(measured)", "-"))
         rows.append(_row("ROM RMSE(X, X_hat) (eq. 41)", f"{_mm(p['rmse_position_m'])} ({p['rmse_position_pct']} %)",
                          "-", f"{_mm(r['rmse_position_m'])} ({_num(r['rmse_position_pct'], ' %')}); reduced ROM "
                          f"{_mm(r['reduced_rom']['rmse_position_m'])}", "-"))
@@ -149,7 +150,7 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
     out, exp_dir = Path(out_dir), Path(exp_dir)
     out.mkdir(parents=True, exist_ok=True)
     m = {k: v for k, v in (results or load_metrics(exp_dir)).items() if isinstance(v, dict)}
-    src = next((v.get("source") for v in m.values() if v.get("source")), "plant")
+    src = next((v.get("source") for k, v in m.items() if k != "ocm" and v.get("source")), "plant")
     lines = ["# OCM manipulator: the paper's experiments on our plant", "",
              f"Plant: **{src}**. Positions evaluated on: "
              f"{next((v.get('position_source') for v in m.values() if v.get('position_source')), 'n/a')}. "

@@ -6,8 +6,9 @@ equilibrium, :meth:`ocm.twin.plant.DigitalTwin.settle`; any other plant waits ``
 then the Hall sensors and the IMU are read and estimated (:mod:`ocm.control.estimator`): the
 "measured" tool position and orientation X_hat, q_hat, as in the paper. The model's estimate
 X, q is the forward model (eq. 35) at the applied pressures. Reported: the position RMSE and
-its ROM-normalised value (eqs. 40-41), the quaternion error (eqs. 42-43) with theta_max the
-largest measured bending angle, over the whole sweep and over the reduced ROM (|x|, |y| <=
+its ROM-normalised value (eqs. 40-41; l_max of the model's cloud, the figure `ocm robot
+workspace` gives, so one l_max throughout; the measured cloud's l_max beside it), the
+quaternion error (eqs. 42-43) with theta_max the largest measured bending angle, over the whole sweep and over the reduced ROM (|x|, |y| <=
 50 mm, as the paper). The 16 levels are the paper's 0-30 kPa in 2 kPa steps (capped by the
 plant's limits).
 """
@@ -67,7 +68,8 @@ def run_rom(setup, out_dir, n_levels: int = 16) -> dict:
     P, X_hat, q_hat, X_true = sweep(setup, levels)
     eq = setup.model.equilibrium(P)
     X, q = eq.position, eq.quat_base
-    rom = rom_size(X_hat)
+    rom = rom_size(X)  # eq. 40 on the model's cloud: the same l_max as `ocm robot workspace`, used in eq. 41
+    rom_measured = rom_size(X_hat)
     theta = 2 * np.arctan2(np.linalg.norm(q_hat[:, 1:], axis=1), np.abs(q_hat[:, 0]))
     tmax = float(theta.max())
     err = np.linalg.norm(X - X_hat, axis=1)
@@ -84,7 +86,8 @@ def run_rom(setup, out_dir, n_levels: int = 16) -> dict:
 
     allp = np.ones(len(err), dtype=bool)
     metrics = {"experiment": "rom", "source": setup.source, "levels_Pa": levels, "l_max_m": rom.l_max,
-               "extent_m": rom.extents, "theta_max_rad": tmax, "paper": PAPER, **block(allp),
+               "extent_m": rom.extents, "l_max_measured_m": rom_measured.l_max,
+               "extent_measured_m": rom_measured.extents, "theta_max_rad": tmax, "paper": PAPER, **block(allp),
                "reduced_rom": block(reduced), "saturated_points": int(eq.saturated.sum())}
     if X_true is not None:
         metrics["rmse_model_vs_truth_m"] = float(np.sqrt(np.mean(np.sum((X - X_true) ** 2, axis=1))))
