@@ -164,6 +164,19 @@ def test_twin_without_mismatch_settles_at_the_model_equilibrium(twin_factory):
     assert np.allclose(tw.truth.position[-1], eq.position, atol=5e-4)
 
 
+def test_paper_fit_twin_covers_the_paper_range_and_settles_at_the_model_equilibrium():
+    """The default limit and equilibrium grid reach the paper's 30 kPa regime of paper_fit."""
+    from ocm.control.model import RobotModel
+
+    assert TwinConfig().limits.max_Pa >= 30e3
+    tw = DigitalTwin("paper_fit", TwinConfig(mismatch=MismatchParams.none()), 0)
+    assert tw.table.p_top >= 30e3  # no saturation below the limit without mismatch
+    _run(tw, [28e3, 12e3, 2e3], 3.0)
+    eq = RobotModel("paper_fit").equilibrium(tw.truth.pressure[-1])
+    assert not eq.saturated and np.allclose(tw.truth.lengths[-1], eq.lengths, atol=2e-4)
+    assert np.allclose(tw.truth.position[-1], eq.position, atol=5e-4)
+
+
 def test_twin_mismatch_moves_the_equilibrium(twin_factory):
     from ocm.control.model import RobotModel
 
