@@ -106,6 +106,12 @@ def robot_cmd(targets, out, design_ref, max_nfev):
     160 x 160 x 80 mm box, Table 2's theta_max 0.788 rad, 16 levels 0-30 kPa, <= 5 % of the sweep
     at a strain stop). The output is loadable by `--design FILE` and `--robot FILE`.
 
+    [targets] keys (SI): robot, payload_kg, levels, pressure_min_Pa, pressure_max_Pa, extent_m = [dx, dy,
+    dz], extent_rel_sigma, theta_max_rad, theta_rel_sigma, saturated_fraction_max, positions_csv
+    (columns p1_Pa, p2_Pa, p3_Pa, x_m, y_m, z_m, as workspace.csv), position_sigma_m, free (of
+    stiffness_scale, area_scale, spacer_m), start = {name = value}, fitted_name (docs/model.md
+    section 7, "Calibrated design").
+
     Example: ocm fit robot paper --out paper_fit.toml
     """
     from ocm.calibration.robot_fit import fit_robot
