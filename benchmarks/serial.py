@@ -97,7 +97,8 @@ def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
     rigs: list = []
 
     def metrics(make_plant, folder):
-        m = run_trajectory(dataclasses.replace(base, make_plant=make_plant), "circle", folder, cycles=cycles)
+        m = run_trajectory(dataclasses.replace(base, make_plant=make_plant), "circle", folder, cycles=cycles,
+                           plane_z_m=-0.245)  # the `paper` robot's plane
         return {name: m[key] for name, key in keys.items()}
 
     def emulated(load):

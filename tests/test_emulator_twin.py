@@ -24,7 +24,7 @@ pytest.importorskip("ocm.experiments.common")
 
 from ocm.control.reference import positions_to_su  # noqa: E402
 from ocm.experiments import common  # noqa: E402
-from ocm.experiments.trajectories import CIRCLE_RADIUS_M, PLANE_Z_M, circle  # noqa: E402
+from ocm.experiments.trajectories import CIRCLE_RADIUS_M, circle  # noqa: E402
 from ocm.hardware.emulator import (  # noqa: E402
     EmulatedTwinRig,
     Emulator,
@@ -40,6 +40,7 @@ SEED = 0
 PERIOD_S = 3.0
 TWIN_PERIOD_S = 0.01  # the twin samples every 10 ms: delays are in these steps
 TIMING_ALLOWANCE_S = 0.001
+PLANE_Z_M = -0.245  # the `paper` robot's circle plane (its 0-5 kPa regime; the experiments now run on paper_fit)
 
 
 class Circle:
