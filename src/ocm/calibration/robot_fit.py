@@ -340,8 +340,7 @@ def fit_robot(targets: RobotTargets | str | Path, max_nfev: int = 60) -> RobotFi
         return np.array([r["normalised"] for r in evaluate(x)[0]])
 
     x0 = np.array([_encode(k, values0[k]) for k in tg.free])
-    lo = np.array([_encode(k, PARAMETERS[k][1]) if PARAMETERS[k][3] else PARAMETERS[k][1] / _SPACER_STEP
-                   for k in tg.free])
+    lo = np.array([_encode(k, PARAMETERS[k][1]) for k in tg.free])
     hi = np.array([_encode(k, PARAMETERS[k][2]) for k in tg.free])
     res = least_squares(fun, x0, bounds=(lo, hi), method="trf", diff_step=1e-4, x_scale=1.0,
                         max_nfev=max_nfev, xtol=1e-10, ftol=1e-10)
