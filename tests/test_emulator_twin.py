@@ -40,6 +40,7 @@ from ocm.twin.mechanics import LoadSchedule  # noqa: E402
 from ocm.twin.plant import TwinConfig  # noqa: E402
 
 SEED = 0
+ROBOT = "paper_fit"  # the experiments' robot
 PERIOD_S = 3.0
 BOARD_RATE_HZ = 100.0  # the emulated board's SENS rate
 
@@ -48,7 +49,7 @@ BOARD_RATE_HZ = 100.0  # the emulated board's SENS rate
 def runs():
     """Open and closed loop along the circle's approach through the emulated twin:
     ({name: (Run, EmulatedTwinRig)}, reference)."""
-    setup = common.twin_setup("paper", SEED)
+    setup = common.twin_setup(ROBOT, SEED)
     dt = setup.dt
     t_main = np.arange(int(round(PERIOD_S / dt))) * dt
     xyz = circle(t_main, CIRCLE_RADIUS_M, PLANE_Z_M, period=PERIOD_S)
@@ -58,7 +59,7 @@ def runs():
     rigs = []
 
     def emulated(load):
-        model, calibrations, p_max = twin_device_model(SEED, load=load)
+        model, calibrations, p_max = twin_device_model(SEED, robot=ROBOT, load=load)
         em = Emulator(model, sample_rate_Hz=BOARD_RATE_HZ, watchdog_s=EMULATED_WATCHDOG_S).start()
         cfg = emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max)  # a test rig's limits
         rigs.append(EmulatedTwinRig(em, SerialRig(load_rig(cfg))))
@@ -86,7 +87,7 @@ def test_approach_runs_through_the_emulator_on_every_tick(runs):
 
 
 def test_emulated_twin_rig_config_carries_the_twin_settings():
-    model, calibrations, p_max = twin_device_model(SEED)
+    model, calibrations, p_max = twin_device_model(SEED, robot=ROBOT)
     with Emulator(model) as em:
         cfg = load_rig(emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max))
     twin_limits = TwinConfig().limits
