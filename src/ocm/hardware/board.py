@@ -254,11 +254,18 @@ class BoardDriver:
 
     # ------------------------------------------------------------------ writing
 
-    def _write(self, line: bytes, what: str) -> None:
-        """Write one line; a failure trips the latch (device lost) and raises SafetyError."""
+    def _write(self, line: bytes, what: str, armed: bool = False) -> None:
+        """Write one line; a failure trips the latch (device lost) and raises SafetyError.
+
+        ``armed`` (a SET): refused with SafetyError if a trip has started, tested under
+        the same lock as the write, so a SET computed before a trip is either on the wire
+        before the trip's VENT or never sent.
+        """
         ser = self._ser
         try:
             with self._wlock:
+                if armed and self.latch.tripped:
+                    raise SafetyError(f"{self.latch.message} (SET not sent)")
                 if ser is None or self._stopping:
                     raise serial.SerialException("port closed")
                 ser.write(line)
@@ -282,7 +289,7 @@ class BoardDriver:
         with self._cond:
             self._pending.append(_Pending(self._seq, self.clock()))
         self.armed = True
-        self._write(line, "SET")
+        self._write(line, "SET", armed=True)
         return self._seq
 
     def vent(self) -> bool:

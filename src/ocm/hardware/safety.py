@@ -30,9 +30,14 @@ from ocm.errors import SafetyError
 class SafetyLatch:
     """The first fault wins and stays. ``trip`` may be called from any thread.
 
-    ``on_trip`` (set by the owner) is called once, in the tripping thread, before the
-    latch is visible as tripped to waiters, and returns a short note on what it did
-    (e.g. whether VENT reached the board); the note ends the fault message.
+    A trip is visible at once: :attr:`tripped` is True from the first instruction of
+    :meth:`trip` on, before ``on_trip`` (set by the owner) runs, so that nothing a
+    control thread sends can overtake the vent (a writer that tests :attr:`tripped`
+    under its write lock, as :meth:`ocm.hardware.board.BoardDriver.send_set` does, is
+    either written before ``on_trip``'s VENT or refused). ``on_trip`` is called once,
+    in the tripping thread, and returns a short note on what it did (e.g. whether VENT
+    reached the board); the note ends the fault message. :meth:`wait` and other
+    threads' :meth:`check` wake when the message is complete.
     """
 
     def __init__(self, on_trip: Callable[[str], str] | None = None) -> None:
@@ -40,16 +45,20 @@ class SafetyLatch:
         self._lock = threading.Lock()
         self._event = threading.Event()
         self._message: str | None = None
+        self._reason: str | None = None
         self._tripping = False
+        self._owner: int | None = None
         self.trip_time: float | None = None
 
     @property
     def tripped(self) -> bool:
-        return self._event.is_set()
+        """True from the moment a trip starts (also while ``on_trip`` is still venting)."""
+        return self._tripping
 
     @property
     def message(self) -> str | None:
-        return self._message
+        """The fault message: the reason alone while ``on_trip`` runs, then with its note."""
+        return self._message if self._event.is_set() else self._reason
 
     def trip(self, reason: str) -> bool:
         """Latch ``reason`` (True) unless a fault is already latched (False).
@@ -60,13 +69,14 @@ class SafetyLatch:
         with self._lock:
             tripping = self._tripping
             if not tripping:
-                self._tripping = True
+                self._reason = reason
                 self._owner = threading.get_ident()
+                self.trip_time = time.monotonic()
+                self._tripping = True
         if tripping:
-            if getattr(self, "_owner", None) != threading.get_ident():
+            if self._owner != threading.get_ident():
                 self._event.wait(1.0)
             return False
-        self.trip_time = time.monotonic()
         note = ""
         if self.on_trip is not None:
             try:
@@ -78,9 +88,13 @@ class SafetyLatch:
         return True
 
     def check(self) -> None:
-        """Raise the latched fault as SafetyError, if any."""
-        if self._event.is_set():
-            raise SafetyError(self._message)
+        """Raise the fault as SafetyError, if a trip started. Another thread's trip in
+        progress is waited for (up to 1 s) so that the message says what ``on_trip`` did."""
+        if not self._tripping:
+            return
+        if self._owner != threading.get_ident():
+            self._event.wait(1.0)
+        raise SafetyError(self.message)
 
     def wait(self, timeout: float) -> bool:
         """Sleep up to ``timeout`` s, waking early (True) when a fault latches."""

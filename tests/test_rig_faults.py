@@ -1,0 +1,131 @@
+"""Fault paths of the serial rig on an in-memory transport: what bytes leave the host once a
+fault starts, where the first command ramps from, which sample the log keeps when one trips,
+and what a full disk does to the log and the message."""
+
+from __future__ import annotations
+
+import errno
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from ocm.errors import SafetyError
+from ocm.hardware import board as board_module
+from ocm.hardware.protocol import encode_ack, encode_hello, encode_sensor_sample
+from ocm.hardware.rig import SerialRig, load_rig
+
+
+class FakePort:
+    """A serial port in memory: records every byte the host writes, answers ``HELLO`` and
+    ``SET`` like a board (``ack=False``: no ACKs), and lets the test push board lines."""
+
+    instances: list[FakePort] = []
+
+    def __init__(self, *args, n_pressure=3, n_hall=3, ack=True, **kwargs):  # noqa: ARG002
+        self.written = bytearray()
+        self._rx = bytearray()
+        self._cond = threading.Condition()
+        self.n_pressure, self.n_hall, self.ack = n_pressure, n_hall, ack
+        self.closed = False
+        FakePort.instances.append(self)
+
+    # the pyserial surface the drivers use
+    @property
+    def in_waiting(self) -> int:
+        return len(self._rx)
+
+    def reset_input_buffer(self) -> None:
+        with self._cond:
+            self._rx.clear()
+
+    def write(self, data: bytes) -> int:
+        with self._cond:
+            self.written += data
+        if data.startswith(b"$HELLO"):
+            self.push(encode_hello(self.n_pressure, self.n_hall))
+        elif data.startswith(b"$SET") and self.ack:
+            self.push(encode_ack(int(data.split(b",")[1])))
+        return len(data)
+
+    def read(self, n: int = 1) -> bytes:
+        with self._cond:
+            if not self._rx and not self.closed:
+                self._cond.wait(0.02)
+            out = bytes(self._rx[:n])
+            del self._rx[:n]
+            return out
+
+    def close(self) -> None:
+        with self._cond:
+            self.closed = True
+            self._cond.notify_all()
+
+    # test side
+    def push(self, line: bytes) -> None:
+        with self._cond:
+            self._rx += line
+            self._cond.notify_all()
+
+    def lines(self) -> list[bytes]:
+        with self._cond:
+            return bytes(self.written).splitlines()
+
+
+@pytest.fixture()
+def fake_port(monkeypatch):
+    FakePort.instances.clear()
+    monkeypatch.setattr(board_module.serial, "Serial", FakePort)
+    return FakePort
+
+
+def rig_config(**limits):
+    return load_rig({
+        "board": {"port": "fake", "sample_rate_Hz": 100.0},
+        "limits": {"max_Pa": 40e3, **limits},
+        "safety": {"sensor_timeout_s": 5.0},
+    })
+
+
+def sens(k: int, monitor_V=(1.0, 1.0, 1.0), hall_V=(2.0, 2.0, 2.0)) -> bytes:
+    return encode_sensor_sample(0.01 * k, k, hall_V, monitor_V)
+
+
+# --------------------------------------------------------------------------- no SET after a trip
+
+
+def test_no_set_leaves_the_host_once_a_trip_starts(fake_port):
+    """A control thread sends as fast as it can while another thread trips the latch; over
+    10^3 trips the bytes on the wire never hold a SET after the trip's VENT, and the fault
+    handler (which exits the process in `ocm run`) runs with no SET after it either."""
+    config = rig_config()
+    late = []
+    for trial in range(1000):
+        marks: list[int] = []
+        rig = SerialRig(config, on_fault=lambda message: (marks.append(len(port.written)), time.sleep(2e-4)))
+        port = fake_port.instances[-1]
+        stop = threading.Event()
+
+        def control():
+            while not stop.is_set():
+                try:
+                    rig.send_pressures(np.full(3, 20e3))
+                except SafetyError:
+                    return
+
+        worker = threading.Thread(target=control)
+        worker.start()
+        while port.written.count(b"$SET") < 1 + trial % 7:
+            time.sleep(0)
+        rig._latch.trip("test trip")
+        worker.join(2.0)
+        stop.set()
+        rig.close()
+        lines = port.lines()
+        vent = next(i for i, line in enumerate(lines) if line.startswith(b"$VENT"))
+        after = [line for line in lines[vent:] if line.startswith(b"$SET")]
+        after_mark = bytes(port.written[marks[0]:]).count(b"$SET")
+        if after or after_mark:
+            late.append((trial, len(after), after_mark))
+    assert late == []
