@@ -129,3 +129,50 @@ def test_no_set_leaves_the_host_once_a_trip_starts(fake_port):
         if after or after_mark:
             late.append((trial, len(after), after_mark))
     assert late == []
+
+
+# --------------------------------------------------------------------------- limits start from the plant
+
+
+def test_limiter_ramps_from_vented_up_to_min_pa():
+    """From 0 Pa the output climbs to min_Pa by rate * dt per step (commands below min_Pa
+    included), then stays in min_Pa..max_Pa."""
+    from ocm.plant import Limiter, PressureLimits
+
+    lim = Limiter(PressureLimits(min_Pa=5e3, max_Pa=20e3, rate_Pa_per_s=1e5), 2, t0=0.0)
+    out = np.array([lim([0.0, 20e3], 0.01 * (k + 1)) for k in range(12)])
+    np.testing.assert_allclose(out[:5, 0], [1e3, 2e3, 3e3, 4e3, 5e3])
+    np.testing.assert_allclose(out[:5, 1], [1e3, 2e3, 3e3, 4e3, 5e3])
+    assert np.all(out[5:, 0] == 5e3)  # 0 commanded, held at the floor once reached
+    np.testing.assert_allclose(out[5:, 1], 1e3 * np.arange(6, 13))
+
+
+def _set_mV(line: bytes) -> list[int]:
+    return [int(x) for x in line.split(b"*")[0].split(b",")[2:]]
+
+
+def test_first_set_after_handshake_and_after_vent_is_rate_limited(fake_port):
+    """On the rig with min_Pa = 10 kPa, the first SET after the handshake and the first after
+    a vent are rate * elapsed above 0 V, not a jump to min_Pa (200 mV at 0.5 MPa, 10 V)."""
+    config = rig_config(min_Pa=10e3, rate_Pa_per_s=200e3)
+    with SerialRig(config) as rig:
+        port = fake_port.instances[-1]
+        first = rig.send_pressures(np.full(3, 20e3))
+        bound = 200e3 * rig.time() + 1.0  # the limiter restarted after time 0
+        assert np.all(first <= bound) and bound < 10e3
+        t1 = rig.time()
+        rig.vent()
+        again = rig.send_pressures(np.full(3, 20e3))
+        assert np.all(again <= 200e3 * (rig.time() - t1) + 1.0)
+        sets = [_set_mV(line) for line in port.lines() if line.startswith(b"$SET")]
+        assert len(sets) == 2 and max(max(s) for s in sets) < 200
+
+
+def test_twin_first_commands_ramp_to_min_pa():
+    """The twin starts vented: the first applied command with min_Pa = 5 kPa is rate * dt."""
+    from ocm.plant import PressureLimits
+    from ocm.twin.plant import DigitalTwin, TwinConfig
+
+    tw = DigitalTwin("paper", TwinConfig(limits=PressureLimits(min_Pa=5e3, max_Pa=10e3, rate_Pa_per_s=1e5)))
+    tw.wait_until(0.01)
+    np.testing.assert_allclose(tw.send_pressures(np.zeros(3)), 1e3)

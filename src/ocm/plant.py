@@ -61,9 +61,14 @@ class Limiter:
     :meth:`step` with their fixed period, plant backends call the limiter with their clock.
     Pure Python over a few channels, fast enough for a 50 us control step.
 
-    ``start``: the command to start from (default every channel at ``min_Pa``); ``t0``: the
-    plant time it holds from (None: the first call's time, so the first call is held at
-    ``start``: the very first command is rate limited too).
+    ``start``: the plant's actual pressures to start from (default every channel at 0 Pa:
+    vented); ``t0``: the plant time it holds from (None: the first call's time, so the first
+    call is held at ``start``: the very first command is rate limited too).
+
+    Below ``min_Pa`` (a vented plant, before its first commands) the output ramps up to
+    ``min_Pa`` at the rate limit, whatever is commanded, never jumps to it: ``min_Pa`` is a
+    floor the commands reach at the rate limit and then never leave (docs/hardware.md,
+    "Pressure limits").
     """
 
     def __init__(self, limits: PressureLimits, n: int, start=None, t0: float | None = None):
@@ -72,9 +77,10 @@ class Limiter:
         self.reset(start, t0)
 
     def reset(self, start=None, t: float | None = None) -> None:
-        """Restart from ``start`` (clamped to the limits) at plant time ``t``."""
-        lo, hi = self.limits.min_Pa, self.limits.max_Pa
-        self.last = [lo] * self.n if start is None else [min(max(float(p), lo), hi) for p in start]
+        """Restart from the plant's pressures ``start`` (default 0 Pa; clamped to 0..max_Pa,
+        not up to ``min_Pa``: the ramp to it is rate limited too) at plant time ``t``."""
+        hi = self.limits.max_Pa
+        self.last = [0.0] * self.n if start is None else [min(max(float(p), 0.0), hi) for p in start]
         self.last_t = t
 
     def step(self, p, dt_s: float) -> tuple[tuple, bool]:
@@ -87,7 +93,7 @@ class Limiter:
         out, clipped = [], False
         for x, prev in zip(p, self.last):
             y = x if x == x else prev
-            lo, hi = max(lo0, prev - rate_step), min(hi0, prev + rate_step)
+            lo, hi = min(max(lo0, prev - rate_step), prev + rate_step), min(hi0, prev + rate_step)
             y = lo if y < lo else (hi if y > hi else y)
             clipped |= y != x
             out.append(y)
