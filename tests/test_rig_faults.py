@@ -176,3 +176,61 @@ def test_twin_first_commands_ramp_to_min_pa():
     tw = DigitalTwin("paper", TwinConfig(limits=PressureLimits(min_Pa=5e3, max_Pa=10e3, rate_Pa_per_s=1e5)))
     tw.wait_until(0.01)
     np.testing.assert_allclose(tw.send_pressures(np.zeros(3)), 1e3)
+
+
+# --------------------------------------------------------------------------- the tripping sample is logged
+
+
+def _wait(predicate, timeout=3.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and not predicate():
+        time.sleep(0.002)
+    return predicate()
+
+
+def _rows_and_fault(text: str) -> tuple[list[int], int | None]:
+    """(board_seq of each data row, index among the lines of the `# fault` line)."""
+    lines = text.splitlines()
+    col = lines[0].split(",").index("board_seq")
+    seqs = [int(line.split(",")[col]) for line in lines[1:] if line and not line.startswith("#")]
+    fault = next((i for i, line in enumerate(lines) if line.startswith("# fault")), None)
+    return seqs, fault
+
+
+def _tripping_sample_case(fake_port, tmp_path, case: str, exit_mode: bool):
+    log = tmp_path / f"{case}.csv"
+    seen: list[str] = []  # the log as it is when on_fault runs (`ocm run` exits there)
+    hook = (lambda message: seen.append(log.read_text())) if exit_mode else None
+    rig = SerialRig(rig_config(), log=log, on_fault=hook)
+    port = fake_port.instances[-1]
+    port.ack = case != "ack"
+    port.push(sens(1))
+    assert _wait(lambda: rig.board.n_samples == 1)
+    if case == "ack":
+        for _ in range(3):
+            rig.send_pressures(np.full(3, 5e3))
+        time.sleep(0.1)
+        port.push(encode_sensor_sample(0.01 + 0.3, 2, (2.0, 2.0, 2.0), (1.0, 1.0, 1.0)))
+    else:
+        port.push(sens(2, monitor_V=(1.0, 0.0, 1.0)))
+    assert _wait(lambda: rig.fault is not None and rig._latch._event.is_set())
+    rig.close()
+    text = seen[0] if exit_mode else log.read_text()
+    seqs, fault = _rows_and_fault(text)
+    assert seqs == [1, 2], (case, exit_mode, text)
+    assert fault is not None and fault == len(text.splitlines()) - 1
+    return text, rig.fault
+
+
+@pytest.mark.parametrize("exit_mode", [True, False])
+@pytest.mark.parametrize("case", ["ack", "monitor"])
+def test_the_sample_that_trips_is_logged(fake_port, tmp_path, case, exit_mode):
+    """The sample on which a missed ACK or a monitor at 0 V is detected is the last row of the
+    log, before the `# fault` line, both when on_fault ends the process (the log as it is at
+    that moment) and when the run finishes."""
+    text, fault = _tripping_sample_case(fake_port, tmp_path, case, exit_mode)
+    assert ("without ACK" if case == "ack" else "connector 2 reads 0.000 V") in fault
+    if case == "monitor":  # the out-of-range monitor has no pressure: an empty cell, not a clamped value
+        lines = [line for line in text.splitlines() if line and not line.startswith("#")]
+        header = lines[0].split(",")
+        assert lines[-1].split(",")[header.index("pressure2_Pa")] == ""

@@ -405,9 +405,12 @@ class BoardDriver:
                 self._hello_event.set()
 
     def _on_sample(self, s: SensorSample, now: float) -> None:
+        """Book-keeping of one SENS; ``on_sample`` (the log row) runs before a fault this
+        sample reveals is tripped, so the sample that trips is in the log."""
+        reset = None
         if self._last_board_t is not None and s.board_time_s < self._last_board_t:
             if self.connected:
-                self.latch.trip(
+                reset = (
                     f"{self.what} {self.port} was reset (board time went back from "
                     f"{self._last_board_t:.6f} s to {s.board_time_s:.6f} s)"
                 )
@@ -431,10 +434,10 @@ class BoardDriver:
             self.n_samples += 1
             fault = self._expire_acks(sent_host_t, now)
             self._cond.notify_all()
-        if fault:
-            self.latch.trip(fault)
         if self.on_sample is not None:
             self.on_sample(s, now)
+        if reset or fault:
+            self.latch.trip(reset or fault)
 
     def _expire_acks(self, sent_host_t: float, now: float) -> str | None:
         """SETs whose ACK should precede this sample in the stream are missed.

@@ -402,29 +402,32 @@ class SerialRig:
     # ------------------------------------------------------------------ reader-thread callbacks
 
     def _on_board_sample(self, s: SensorSample, now: float) -> None:
-        """Reader thread, once per SENS: range-check the monitors, keep, log. Kept cheap
-        (plain floats): at 1 kHz it runs a thousand times a second beside the controller."""
+        """Reader thread, once per SENS: range-check the monitors, log, keep. Kept cheap
+        (plain floats): at 1 kHz it runs a thousand times a second beside the controller.
+        A sample with a monitor out of range is logged (that pressure cell empty), never
+        kept for the controller, and then trips."""
         reg = self.config.regulator
         lo, hi = reg.monitor_V_lo - reg.monitor_tol_V, reg.monitor_V_hi + reg.monitor_tol_V
         monitor = [s.monitor_V[c] for c in self._pmap_list]
-        if not all(lo <= v <= hi for v in monitor):
-            bad = [f"connector {c + 1} reads {v:.3f} V" for c, v in zip(self._pmap_list, monitor) if not lo <= v <= hi]
+        ok = [lo <= v <= hi for v in monitor]
+        t = now - self._t0
+        count = self.board.n_samples
+        if self._log is not None:
+            hall = [s.hall_V[c] for c in self._hmap_list]
+            row: list[object] = [t, s.board_time_s, count, s.seq, *hall]
+            row += [p if good else None for p, good in zip(self._monitor_to_Pa(monitor), ok)]
+            row += [float(c) for c in self._last_cmd]
+            for q in self._quats():
+                row += [float(c) for c in q] if q is not None else [None] * 4
+            self._log.write(row)
+        if not all(ok):
+            bad = [f"connector {c + 1} reads {v:.3f} V" for c, v, good in zip(self._pmap_list, monitor, ok) if not good]
             self._latch.trip(
                 f"regulator monitor {', '.join(bad)}, outside {reg.monitor_V_lo:g}-{reg.monitor_V_hi:g} V: "
                 f"regulator unpowered or monitor wire broken"
             )
             return
-        t = now - self._t0
-        count = self.board.n_samples
         self._latest = (t, count, s)
-        if self._log is not None:
-            hall = [s.hall_V[c] for c in self._hmap_list]
-            row: list[object] = [t, s.board_time_s, count, s.seq, *hall]
-            row += self._monitor_to_Pa(monitor)
-            row += [float(c) for c in self._last_cmd]
-            for q in self._quats():
-                row += [float(c) for c in q] if q is not None else [None] * 4
-            self._log.write(row)
 
     def _monitor_to_Pa(self, monitor: list[float]) -> list[float]:
         """:func:`ocm.hardware.protocol.monitor_V_to_pressure` for in-range readings, on plain
