@@ -234,3 +234,73 @@ def test_the_sample_that_trips_is_logged(fake_port, tmp_path, case, exit_mode):
         lines = [line for line in text.splitlines() if line and not line.startswith("#")]
         header = lines[0].split(",")
         assert lines[-1].split(",")[header.index("pressure2_Pa")] == ""
+
+
+# --------------------------------------------------------------------------- a full disk
+
+
+class FullDisk:
+    """A binary file on a disk with room for ``capacity`` bytes: a write past it stores what
+    fits and returns the count, the next raises OSError(ENOSPC), like a real full disk;
+    truncating frees the space again, and ``freed`` more bytes become free after the first
+    ENOSPC (another program deleting a file)."""
+
+    def __init__(self, path, capacity: int, freed: int = 0):
+        self._f = open(path, "wb", buffering=0)  # noqa: SIM115
+        self.capacity, self.freed = capacity, freed
+
+    def write(self, data) -> int:
+        room = self.capacity - self._f.tell()
+        if room <= 0:
+            self.capacity, self.freed = self.capacity + self.freed, 0
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return self._f.write(bytes(data[:room]))
+
+    def truncate(self, n: int) -> int:
+        return self._f.truncate(n)
+
+    def seek(self, n: int) -> int:
+        return self._f.seek(n)
+
+    @property
+    def closed(self) -> bool:
+        return self._f.closed
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def test_full_disk_leaves_a_parseable_log_and_says_what_reached_the_board(fake_port, tmp_path, monkeypatch):
+    """For disk capacities ending anywhere in the 3rd..5th row, with or without space freed
+    after the failure: the log holds only complete rows (read_table parses it), ends with a
+    `# fault` line or the message says the fault line could not be written, and the message
+    says VENT reached the board."""
+    from ocm.datafiles import read_table
+    from ocm.hardware import rig as rig_module
+    from ocm.hardware.log import SampleLog
+
+    outcomes = set()
+    for capacity, freed in [(c, f) for c in range(230, 360, 11) for f in (0, 400)]:  # header 151 B, rows ~40 B
+        path = tmp_path / f"log{capacity}_{freed}.csv"
+        monkeypatch.setattr(rig_module, "SampleLog",
+                            lambda p, cols, _c=capacity, _f=freed, _p=path: SampleLog(p, cols, file=FullDisk(_p, _c, _f)))
+        messages: list[str] = []
+        rig = SerialRig(rig_config(), log=path, on_fault=messages.append)
+        port = fake_port.instances[-1]
+        for k in range(1, 12):
+            port.push(sens(k))
+        assert _wait(lambda: rig.fault is not None and rig._latch._event.is_set())
+        rig.close()
+        text = path.read_text()
+        assert text.endswith("\n") and text.count("\n") >= 1
+        rows = [line for line in text.splitlines()[1:] if not line.startswith("#")]
+        table = read_table(path, {"board_seq": ""})
+        np.testing.assert_array_equal(table["board_seq"], np.arange(1, len(rows) + 1))
+        message = messages[0]
+        assert "No space left on device" in message and "VENT sent to the board" in message
+        if text.splitlines()[-1].startswith("# fault"):
+            outcomes.add("fault line")
+        else:
+            assert "the fault line could not be written" in message
+            outcomes.add("no room for it")
+    assert outcomes == {"fault line", "no room for it"}

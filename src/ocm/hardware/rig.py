@@ -419,7 +419,9 @@ class SerialRig:
             row += [float(c) for c in self._last_cmd]
             for q in self._quats():
                 row += [float(c) for c in q] if q is not None else [None] * 4
-            self._log.write(row)
+            if not self._log.write(row) and self._log.failed and not self._latch.tripped:
+                self._latch.trip(f"sample log {self._log.path}: {self._log.error}: the run is no longer recorded")
+                return
         if not all(ok):
             bad = [f"connector {c + 1} reads {v:.3f} V" for c, v, good in zip(self._pmap_list, monitor, ok) if not good]
             self._latch.trip(
@@ -456,20 +458,28 @@ class SerialRig:
         return out
 
     def _on_trip(self, reason: str) -> str:
-        """The latch's action, in the detecting thread: VENT, log, tell ``on_fault``."""
+        """The latch's action, in the detecting thread: VENT, log, tell ``on_fault``. The note
+        says what reached the board and, if the log could not take the fault line, so."""
         try:
             delivered = self.board.vent() if self.board.connected else False
-            self._limiter.reset([0.0] * self.n_channels, self._limiter.last_t)
             note = (
                 "VENT sent to the board"
                 if delivered
                 else f"VENT could not be sent ({self.board.port_error or 'board not connected'}); "
                 f"the board's own {WATCHDOG_S * 1e3:.0f} ms watchdog vents it"
             )
-            if self._log is not None:
-                self._log.comment(f"fault at time_s={self.time():.6f}: {reason}; {note}")
         except Exception as exc:  # never skip on_fault: it may be what ends the process
-            note = f"venting or logging failed ({type(exc).__name__}: {exc})"
+            note = f"venting failed ({type(exc).__name__}: {exc})"
+        try:
+            self._limiter.reset([0.0] * self.n_channels, self._limiter.last_t)
+            log = self._log
+            if log is not None and not log.comment(f"fault at time_s={self.time():.6f}: {reason}; {note}"):
+                note += (
+                    f"; the fault line could not be written to the log ({log.error}): {log.path} "
+                    f"ends after {log.n_rows} complete rows"
+                )
+        except Exception as exc:
+            note += f"; logging the fault failed ({type(exc).__name__}: {exc})"
         if self.on_fault is not None:
             self.on_fault(f"{reason}; {note}")
         return note
