@@ -23,11 +23,15 @@ class FakePort:
 
     instances: list[FakePort] = []
 
+    stream = False  # True: a SENS after the HELLO reply and after each SET's ACK
+
     def __init__(self, *args, n_pressure=3, n_hall=3, ack=True, **kwargs):  # noqa: ARG002
         self.written = bytearray()
         self._rx = bytearray()
         self._cond = threading.Condition()
         self.n_pressure, self.n_hall, self.ack = n_pressure, n_hall, ack
+        self._k = 0
+        self._t0 = time.monotonic()
         self.closed = False
         FakePort.instances.append(self)
 
@@ -47,6 +51,12 @@ class FakePort:
             self.push(encode_hello(self.n_pressure, self.n_hall))
         elif data.startswith(b"$SET") and self.ack:
             self.push(encode_ack(int(data.split(b",")[1])))
+        else:
+            return len(data)
+        if self.stream:
+            self._k += 1
+            self.push(encode_sensor_sample(time.monotonic() - self._t0, self._k, (2.0,) * self.n_hall,
+                                           (1.0,) * self.n_pressure))
         return len(data)
 
     def read(self, n: int = 1) -> bytes:
@@ -76,6 +86,7 @@ class FakePort:
 @pytest.fixture()
 def fake_port(monkeypatch):
     FakePort.instances.clear()
+    monkeypatch.setattr(FakePort, "stream", False)
     monkeypatch.setattr(board_module.serial, "Serial", FakePort)
     return FakePort
 
@@ -304,3 +315,56 @@ def test_full_disk_leaves_a_parseable_log_and_says_what_reached_the_board(fake_p
             assert "the fault line could not be written" in message
             outcomes.add("no room for it")
     assert outcomes == {"fault line", "no room for it"}
+
+
+# --------------------------------------------------------------------------- sequence and time stamps
+
+
+def test_stuck_sens_sequence_is_not_reported_as_lost_samples(fake_port):
+    """Five samples with seq stuck at 7, then 8, 10: 4 repeats, 1 lost (not 4 x 65535)."""
+    with SerialRig(rig_config()) as rig:
+        port = fake_port.instances[-1]
+        for k, seq in enumerate([7, 7, 7, 7, 7, 8, 10]):
+            port.push(encode_sensor_sample(0.01 * (k + 1), seq, (2.0,) * 3, (1.0,) * 3))
+        assert _wait(lambda: rig.board.n_samples == 7)
+        stats = rig.stats()["board"]
+        assert (stats["repeated_seq"], stats["lost_samples"]) == (4, 1)
+
+
+def test_sample_stamped_in_the_future_is_dropped_not_taken_for_a_reset(fake_port):
+    """A sample 1000 s ahead of the board clock is counted and dropped; the next normal
+    sample is accepted (no 'board was reset' fault)."""
+    with SerialRig(rig_config()) as rig:
+        port = fake_port.instances[-1]
+        port.push(sens(1))
+        port.push(sens(2))
+        assert _wait(lambda: rig.board.n_samples == 2)
+        port.push(encode_sensor_sample(1000.0, 3, (2.0,) * 3, (1.0,) * 3))
+        port.push(sens(4))
+        assert _wait(lambda: rig.board.n_samples == 3)
+        time.sleep(0.02)
+        assert rig.fault is None and rig.board.future_samples == 1
+        assert rig.read().seq == 3 and rig.board.last_sample.seq == 4
+
+
+def test_control_loop_refuses_a_measurement_from_the_future():
+    """A plant whose measurement is stamped 1 s after its clock: a sensor fault, vented."""
+    import dataclasses
+
+    from ocm.control.loop import run
+    from ocm.control.openloop import OpenLoopController
+    from ocm.control.reference import configuration_reference
+    from ocm.twin.plant import DigitalTwin
+
+    class Ahead(DigitalTwin):
+        def read(self):
+            m = super().read()
+            return dataclasses.replace(m, t=m.t + 1.0) if self.t > 0.05 else m
+
+    tw = Ahead()
+    t = np.arange(20) * 0.01
+    rest = tw.model.equilibrium(np.zeros(3)).su
+    ref = configuration_reference(tw.model, t, np.tile(rest, (len(t), 1)), limits=tw.limits)
+    res = run(tw, OpenLoopController(tw.limits, 0.01), ref)
+    assert res.status == "tripped" and res.kind == "sensor" and "stamped in the future" in res.message
+    assert res.t_trip == pytest.approx(0.06)

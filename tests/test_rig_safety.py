@@ -179,15 +179,15 @@ def test_board_watchdog_vents_a_silent_host(em):
         (encode_error(8, "brown-out"), ["reports a fault: brown-out"]),
         (encode_error(5, "range"), ["host/board channel mismatch or host bug"]),
         (encode_heartbeat(1.0, "TRIPPED"), ["reports state TRIPPED"]),
-        (encode_sensor_sample(1000.0, 1, [2.5] * 3, [1.0, 0.2, 1.0]),
-         ["connector 2 reads 0.200 V", "monitor wire broken"]),
+        (lambda em: encode_sensor_sample(em.board._board_time(em.clock()) + 0.002, 1, [2.5] * 3, [1.0, 0.2, 1.0]),
+         ["connector 2 reads 0.200 V", "monitor wire broken"]),  # stamped now: a later stamp is refused
         (encode_sensor_sample(1e-6, 5, [2.5] * 3, [1.0] * 3), ["was reset"]),
     ],
 )
 def test_board_reports_and_bad_readings_vent(em, line, words):
     with SerialRig(rig_config(em)) as rig:
         pressurise(rig, duration=0.1)
-        em.inject("board", line)
+        em.inject("board", line(em) if callable(line) else line)
         err, _ = run_until_fault(rig)
         for w in words:
             assert w in str(err)

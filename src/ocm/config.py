@@ -9,6 +9,7 @@ and what is allowed.
 from __future__ import annotations
 
 import tomllib
+import typing
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -20,9 +21,25 @@ M = TypeVar("M", bound=pydantic.BaseModel)
 
 
 class Frozen(pydantic.BaseModel):
-    """Base for configuration models: immutable, unknown keys rejected, NaN and inf refused."""
+    """Base for configuration models: immutable, unknown keys rejected, NaN and inf refused,
+    and strict types (pydantic strict mode): a bool or a string is never read as a number
+    (``N = true``, ``N = "10"``, ``max_Pa = true`` are refused), a float is not an integer
+    (``N = 10.0`` is refused; an integer is a valid float). Tuple-valued keys take TOML
+    arrays (strict mode alone takes only Python tuples; :meth:`_arrays_to_tuples`)."""
 
-    model_config = pydantic.ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
+    model_config = pydantic.ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False, strict=True)
+
+    @pydantic.model_validator(mode="before")
+    @classmethod
+    def _arrays_to_tuples(cls, data: Any) -> Any:
+        """A list given for a tuple-typed key becomes a tuple (its items stay strict)."""
+        if not isinstance(data, dict):
+            return data
+        out = dict(data)
+        for name, info in cls.model_fields.items():
+            if isinstance(out.get(name), list) and typing.get_origin(info.annotation) is tuple:
+                out[name] = tuple(out[name])
+        return out
 
 
 def format_validation_error(exc: pydantic.ValidationError, what: str) -> str:
@@ -55,9 +72,18 @@ def read_toml(path: str | Path, section: str | None = None) -> dict[str, Any]:
     """Read a TOML file (optionally one table of it) with a clear error if unreadable."""
     path = Path(path)
     try:
-        data = tomllib.loads(path.read_text())
+        data = tomllib.loads(path.read_bytes().decode("utf-8"))
     except FileNotFoundError:
         raise DesignError(f"{path}: file not found") from None
+    except IsADirectoryError:
+        raise DesignError(f"{path}: is a directory, not a TOML file") from None
+    except OSError as exc:
+        raise DesignError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    except UnicodeDecodeError as exc:
+        raise DesignError(
+            f"{path}: not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+            f"TOML files must be UTF-8"
+        ) from None
     except tomllib.TOMLDecodeError as exc:
         raise DesignError(f"{path}: not valid TOML ({exc})") from None
     if section is not None:

@@ -81,6 +81,11 @@ UNIT_FACTORS: dict[str, tuple[str, float]] = {
 
 _MAX_SHOWN = 5
 
+#: A number as the tables write it: ASCII digits, optional sign, point and exponent. Python's
+#: float() also takes "1_000" and full-width or other Unicode digits ("１２"): refused here.
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?", re.ASCII)
+_INFINITY = re.compile(r"[+-]?inf(?:inity)?", re.IGNORECASE)
+
 
 def _norm_unit(u: str) -> str:
     """``'N_mm'``, ``'N.m'``, ``'N-m'``, ``'N·m'`` -> ``'Nmm'``, ``'Nm'``..."""
@@ -126,6 +131,15 @@ def _conversion_hint(found: str, found_unit: str, wanted: str, wanted_unit: str,
     )
 
 
+def _ascii_float(cell: str) -> bool:
+    """True if Python's float() reads ``cell`` (which the table format does not)."""
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
 def _lines_text(lines: list[int]) -> str:
     shown = ", ".join(str(n) for n in lines[:_MAX_SHOWN])
     more = f" and {len(lines) - _MAX_SHOWN} more" if len(lines) > _MAX_SHOWN else ""
@@ -138,6 +152,7 @@ def read_table(
     optional: Mapping[str, str] | None = None,
     *,
     require_direction: bool = False,
+    ranges: Mapping[str, tuple[float, float, str]] | None = None,
 ) -> dict[str, np.ndarray]:
     """Read a measured CSV table into float arrays, checking columns and units.
 
@@ -152,6 +167,9 @@ def read_table(
         Same for columns that may be absent; they are returned only if present.
     require_direction
         Also require the ``direction`` column.
+    ranges
+        Column -> (lo, hi, why): the physically plausible values (SI); a value outside is
+        refused with its line numbers (a column in another unit, e.g. mV in ``voltage_V``).
 
     Returns
     -------
@@ -169,8 +187,9 @@ def read_table(
         data rows, missing required columns (with the columns found), a column
         with a wrong unit suffix (with the expected unit and the conversion
         factor), duplicate columns, rows with a wrong number of cells,
-        non-numeric cells, empty/NaN/inf cells (line numbers, at most 5 shown),
-        unknown direction values.
+        non-numeric cells (also '_' separators and non-ASCII digits), empty/NaN/inf
+        cells (line numbers, at most 5 shown), unknown direction values, values
+        outside ``ranges``.
     """
     optional = dict(optional or {})
     required = dict(required)
@@ -286,10 +305,12 @@ def read_table(
                     empty_detail.append(f"line {line} column '{name}'")
                 values[name][r] = np.nan
                 continue
-            try:
+            if _NUMBER.fullmatch(cell) or _INFINITY.fullmatch(cell):
                 v = float(cell)
-            except ValueError:
-                hint = " (decimal comma? use '.')" if re.fullmatch(r"[-+]?\d+,\d+", cell) else ""
+            else:
+                hint = (" (decimal comma? use '.')" if re.fullmatch(r"[-+]?\d+,\d+", cell) else
+                        " (only ASCII digits, sign, '.' and exponent; no '_' separators or full-width digits)"
+                        if _ascii_float(cell) else "")
                 nonnum.append(f"line {line}, column '{name}': '{cell}' is not a number{hint}")
                 continue
             if not math.isfinite(v):
@@ -316,6 +337,19 @@ def read_table(
             f"{where}: {len(empty_lines)} row(s) with empty or NaN/inf values at line(s) "
             f"{_lines_text(empty_lines)} ({'; '.join(empty_detail)})"
         )
+
+    for name, (lo, hi, why) in (ranges or {}).items():
+        if name not in values:
+            continue
+        bad = [(line, v) for (line, _), v in zip(rows, values[name]) if not lo <= v <= hi]
+        if bad:
+            _, unit = _split(name)
+            shown = "; ".join(f"line {line}: {v:g}" for line, v in bad[:_MAX_SHOWN])
+            raise DataError(
+                f"{where}: column '{name}' has {len(bad)} value(s) outside {lo:g}..{hi:g} {unit} ({why}) at "
+                f"line(s) {_lines_text([line for line, _ in bad])} ({shown}): values in another unit "
+                f"(e.g. m{unit} in a {unit} column)? convert them"
+            )
 
     out: dict[str, np.ndarray] = {n: values[n] for n in cols}
     if loading is not None:

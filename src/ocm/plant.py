@@ -74,6 +74,7 @@ class Limiter:
     def __init__(self, limits: PressureLimits, n: int, start=None, t0: float | None = None):
         self.limits, self.n = limits, n
         self.clipped = 0  # number of commands changed by the limits
+        self.last_clip: tuple[tuple, tuple] | None = None  # (commanded, limited) of the latest
         self.reset(start, t0)
 
     def reset(self, start=None, t: float | None = None) -> None:
@@ -98,7 +99,9 @@ class Limiter:
             clipped |= y != x
             out.append(y)
         self.last = out
-        self.clipped += clipped
+        if clipped:
+            self.clipped += 1
+            self.last_clip = (tuple(p), tuple(out))
         return tuple(out), clipped
 
     def __call__(self, p_Pa, t: float) -> np.ndarray:

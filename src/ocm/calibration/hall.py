@@ -24,12 +24,21 @@ from numpy.polynomial import polynomial as P
 
 from ocm.errors import DataError, DesignError, RangeError
 
-__all__ = ["HallCalibration", "fit_hall", "fit_hall_file", "HALL_COLUMNS", "RANGE_MARGIN", "ROBUST_LOSSES"]
+__all__ = ["HallCalibration", "fit_hall", "fit_hall_file", "HALL_COLUMNS", "HALL_RANGES", "RANGE_MARGIN",
+           "ROBUST_LOSSES"]
 
 #: Columns of a Hall calibration CSV (see :func:`ocm.datafiles.read_table`).
 HALL_COLUMNS = {
     "voltage_V": "Hall sensor output voltage",
     "length_m": "reference OCM length (e.g. from the tensile tester)",
+}
+
+#: Plausible values of a calibration table (SI): a Hall voltage the board's ADC can read
+#: (0..5 V, docs/protocol.md), an OCM column length between 0 and 1 m. A table outside them
+#: is in another unit (mV, mm) and is refused, not fitted.
+HALL_RANGES = {
+    "voltage_V": (0.0, 5.0, "the board's Hall ADC input range"),
+    "length_m": (1e-4, 1.0, "a plausible OCM length"),
 }
 
 #: Inputs may lie outside the calibrated range by this fraction of its span
@@ -291,6 +300,13 @@ def fit_hall(
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
             raise DataError(f"fit_hall: non-finite {name} at index(es) {bad[:5].tolist()}")
+        lo_ok, hi_ok, why = HALL_RANGES[name]
+        bad = np.flatnonzero((a < lo_ok) | (a > hi_ok))
+        if bad.size:
+            raise DataError(
+                f"fit_hall: {bad.size} {name} value(s) outside {lo_ok:g}..{hi_ok:g} ({why}) at index(es) "
+                f"{bad[:5].tolist()} (e.g. {a[bad[0]]:g}): another unit (mV, mm)? convert them"
+            )
     n_distinct = np.unique(v).size
     if n_distinct < degree + 1:
         raise DataError(
@@ -339,5 +355,5 @@ def fit_hall_file(path: str | Path, degree: int = 1, **kwargs: Any) -> HallCalib
     """Read a ``voltage_V,length_m`` CSV (:func:`ocm.datafiles.read_table`) and :func:`fit_hall` it."""
     from ocm.datafiles import read_table
 
-    t = read_table(path, HALL_COLUMNS)
+    t = read_table(path, HALL_COLUMNS, ranges=HALL_RANGES)
     return fit_hall(t["voltage_V"], t["length_m"], degree, **kwargs)

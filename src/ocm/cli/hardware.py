@@ -4,6 +4,7 @@ experiment on a rig described by a rig config file (docs/hardware.md)."""
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import sys
@@ -71,6 +72,8 @@ def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, vers
     """
     from ocm.hardware.emulator import Emulator, emulated_rig_config
 
+    if duration is not None and not 0 < duration < math.inf:
+        raise DesignError(f"--duration {duration:g}: must be a finite number of seconds > 0 (or left out: until Ctrl-C)")
     model, hall, p_max = _make_model(kind, seed, n, robot)
     em = Emulator(model, sample_rate_Hz=rate, imu_rate_Hz=imu_rate, board_baud=baud, imu_baud=imu_baud,
                   imu_mode=imu_mode, version=version, link_dir=link_dir, seed=seed)
@@ -156,6 +159,8 @@ def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate,
     name = experiment.replace("-", "_")
     if name not in BUILTIN_EXPERIMENTS:
         _check_experiment(name, experiment)
+    else:
+        _check_builtin(config, rig_path, duration, pressure, rate)
     out.mkdir(parents=True, exist_ok=True)
     exit_now = _fast_exit if on_fault == "exit" and FAST_EXIT_ON_FAULT else None
     with sigterm_raises():
@@ -190,17 +195,54 @@ def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate,
             faults = [r.fault for r in rigs if r.fault]
             if faults:
                 raise SafetyError(f"{faults[0]} [partial results in {out}]")
-    summary = {"experiment": name, "result": result, "stats": [r.stats() for r in rigs]}
-    (out / "run_summary.json").write_text(json.dumps(summary, indent=2, default=_plain))
-    click.echo(f"done: {json.dumps(result, default=_plain)}; vented; outputs in {out}")
+    summary = _json_ready({"experiment": name, "result": result, "stats": [r.stats() for r in rigs]})
+    (out / "run_summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False))
+    click.echo(f"done: {json.dumps(summary['result'], allow_nan=False)}; vented; outputs in {out}")
+    for r in rigs:
+        clamped = r.clamped_note()
+        if clamped:
+            click.echo(f"note: {clamped}", err=True)
 
 
-def _plain(x):
-    """JSON fallback for numpy values in results."""
-    try:
-        return x.item() if np.ndim(x) == 0 else np.asarray(x).tolist()
-    except Exception:
-        return str(x)
+def _check_builtin(config, rig_path, duration: float, pressure: float, rate: float) -> None:
+    """DesignError unless the built-in check's values fit the rig: finite, pressure within
+    the rig limits, rate within what the serial link carries (checked before anything runs)."""
+    from ocm.hardware.rig_config import LINK_BUDGET, command_rate_limit_Hz
+
+    lim, board = config.limits, config.board
+    if not 0 < duration < math.inf:
+        raise DesignError(f"--duration {duration:g}: must be a finite number of seconds > 0")
+    if not lim.min_Pa <= pressure <= lim.max_Pa:
+        raise DesignError(
+            f"--pressure {pressure:g}: outside the rig limits {lim.min_Pa:g}..{lim.max_Pa:g} Pa "
+            f"([limits] min_Pa, max_Pa in {rig_path})"
+        )
+    top = command_rate_limit_Hz(board)
+    if not 0 < rate <= top:
+        raise DesignError(
+            f"--rate-hz {rate:g}: must be > 0 and at most {math.floor(top)} Hz, the SET rate the link carries "
+            f"at board.baud = {board.baud} with {board.n_pressure} + {board.n_hall} channels at "
+            f"board.sample_rate_Hz = {board.sample_rate_Hz:g} (one SET and its ACK per tick, within "
+            f"{LINK_BUDGET:.0%} of the link)"
+        )
+
+
+def _json_ready(x):
+    """Results and stats as plain JSON values: numpy scalars and arrays as numbers and lists,
+    NaN and infinities as null (JSON has no NaN; ``allow_nan=False`` then guards it)."""
+    if isinstance(x, dict):
+        return {str(k): _json_ready(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_ready(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _json_ready(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if x is None or isinstance(x, (bool, int, float, str)):
+        return x
+    return str(x)
 
 
 def _samples(holder: list) -> int:

@@ -4,8 +4,8 @@ Each tick ``k`` of the reference (period ``ref.dt``): wait for plant time ``t0 +
 the measurement, run the controller, send the pressures, log. Whatever goes wrong ends in a
 safe state with a message, never in an exception:
 
-* NaN / non-finite measurement, or a sensor reading the estimator rejects (out of its
-  calibrated range) -> sensor fault;
+* NaN / non-finite measurement, a measurement stamped after the plant's present, or a
+  sensor reading the estimator rejects (out of its calibrated range) -> sensor fault;
 * stale sensor: no new ``seq`` (or a measurement older than ``stale_s``) for ``stale_s``;
 * instability: the configuration error beyond ``error_bound`` for longer than
   ``bound_grace_s``; the error's RMS growing by ``growth_factor`` in each of three
@@ -185,6 +185,10 @@ def run(plant, controller, ref, safety: SafetyParams | None = None, *, clock=tim
         if not (_finite(m.hall_V) and _finite(m.quat_wxyz) and _finite(m.pressure_Pa) and math.isfinite(m.t)):
             return trip("sensor", f"non-finite measurement (seq {m.seq}): hall_V = {m.hall_V}, "
                                   f"quat_wxyz = {m.quat_wxyz}", t_tick)
+        now = plant.time()
+        if m.t > now + 1e-9:
+            return trip("sensor", f"measurement stamped in the future (seq {m.seq}: t = {m.t - t0:.6f} s, "
+                                  f"plant time {now - t0:.6f} s)", t_tick)
         if m.seq != last_seq:
             last_seq, last_new_t = m.seq, t_tick
         age = max(t_tick - last_new_t, t_tick - m.t)

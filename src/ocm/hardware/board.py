@@ -47,6 +47,9 @@ from ocm.hardware.safety import RejectRateMonitor, SafetyLatch
 #: Allowance for the board crystal's drift against the host clock when estimating the
 #: board -> host clock offset (200 ppm, four times a common crystal's tolerance).
 CLOCK_DRIFT = 2e-4
+#: A sample stamped this much (s) later than its arrival allows (board time mapped to host
+#: time by the running offset) is stamped in the future (a buggy board clock) and dropped.
+MAX_BOARD_AHEAD_S = 0.05
 #: Unknown-type ERR reports tolerated before calling it a version mismatch.
 MAX_UNKNOWN_TYPE_ERRORS = 3
 #: Errors that mean "serial port gone" when raised by pyserial on read/write (termios
@@ -147,6 +150,8 @@ class BoardDriver:
         self.lines_tx = 0
         self.n_samples = 0
         self.lost_samples = 0
+        self.repeated_seq = 0  # samples whose seq repeats the previous one's
+        self.future_samples = 0  # samples stamped ahead of the host clock, dropped
         self.acks = 0
         self.acks_missed = 0
         self.acks_unknown = 0
@@ -328,6 +333,7 @@ class BoardDriver:
             return (
                 f"{self.what} {self.port}: no valid sensor sample for {now - last:.3f} s "
                 f"(limit {self.silence_s:g} s) after {self.n_samples} samples"
+                + (f"; {self.future_samples} samples stamped in the future were dropped" if self.future_samples else "")
             )
         if self.rejects.degraded(now):
             frac, total = self.rejects.fraction(now)
@@ -415,8 +421,18 @@ class BoardDriver:
                     f"{self._last_board_t:.6f} s to {s.board_time_s:.6f} s)"
                 )
             self._offset = None
+        if reset is None and self._offset is not None:
+            # Every sample arrives after it was sent: host time - board time never falls below
+            # the running minimum (plus drift); one far below was stamped in the future.
+            floor = self._offset + CLOCK_DRIFT * (now - self._offset_t)
+            if now - s.board_time_s < floor - MAX_BOARD_AHEAD_S:
+                self.future_samples += 1
+                return
         if self._last_board_seq is not None:
-            self.lost_samples += (s.seq - self._last_board_seq - 1) % (SEQ_MAX + 1)
+            if s.seq == self._last_board_seq:
+                self.repeated_seq += 1  # a stuck counter, not 65535 lost samples
+            else:
+                self.lost_samples += (s.seq - self._last_board_seq - 1) % (SEQ_MAX + 1)
         self._last_board_seq = s.seq
         self._last_board_t = s.board_time_s
         # Running minimum of (host receive time - board time): the board's send time in
@@ -504,6 +520,8 @@ class BoardDriver:
             "port": self.port,
             "samples": self.n_samples,
             "lost_samples": self.lost_samples,
+            "repeated_seq": self.repeated_seq,
+            "future_samples": self.future_samples,
             "bytes_rx": self.bytes_rx,
             "lines_tx": self.lines_tx,
             "rejected": self.reject_stats(),
