@@ -43,6 +43,16 @@ def test_hall_fit_refuses_lengths_in_mm():
         fit_hall([1.0, 2.0, 3.0], [60.0, 50.0, 40.0])
 
 
+def test_rig_hall_calibration_with_a_millivolt_range_is_refused():
+    """A [[hall]] table fitted on mV (v_range 1000..4000) would widen the sensor-fault window."""
+    from ocm.hardware.rig import load_rig
+
+    hall = {"coefficients": [0.07, -1e-5], "degree": 1, "v_range": [1000.0, 4000.0], "residual_rms_m": 1e-4,
+            "residual_max_m": 2e-4, "n_points": 10}
+    with pytest.raises(DesignError, match=r"hall = .*\[1\]: HallCalibration: v_range .* outside 0..5 V"):
+        load_rig({"board": {"port": "x", "n_hall": 1}, "channels": {"hall": [1]}, "hall": [hall]})
+
+
 @pytest.mark.parametrize("cell", ["1_000", "\uff11\uff12", "1\u0662", "\u0661.5"])
 def test_csv_numbers_must_be_ascii_without_separators(tmp_path, cell):
     """float() reads '1_000', full-width and Arabic-Indic digits; the table format does not."""

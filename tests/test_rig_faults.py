@@ -215,13 +215,14 @@ def _tripping_sample_case(fake_port, tmp_path, case: str, exit_mode: bool):
     rig = SerialRig(rig_config(), log=log, on_fault=hook)
     port = fake_port.instances[-1]
     port.ack = case != "ack"
+    t1 = time.monotonic()
     port.push(sens(1))
     assert _wait(lambda: rig.board.n_samples == 1)
     if case == "ack":
         for _ in range(3):
             rig.send_pressures(np.full(3, 5e3))
-        time.sleep(0.1)
-        port.push(encode_sensor_sample(0.01 + 0.3, 2, (2.0, 2.0, 2.0), (1.0, 1.0, 1.0)))
+        time.sleep(0.1)  # the board sends its next sample 0.1 s later, with no ACK before it
+        port.push(encode_sensor_sample(0.01 + time.monotonic() - t1, 2, (2.0, 2.0, 2.0), (1.0, 1.0, 1.0)))
     else:
         port.push(sens(2, monitor_V=(1.0, 0.0, 1.0)))
     assert _wait(lambda: rig.fault is not None and rig._latch._event.is_set())

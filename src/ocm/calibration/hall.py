@@ -107,6 +107,12 @@ class HallCalibration:
                 f"HallCalibration: the map {self._formula()} is not monotone over the calibrated "
                 f"range {lo:.4g}..{hi:.4g} V, so lengths could not be read back unambiguously"
             )
+        v_lo, v_hi, why = HALL_RANGES["voltage_V"]
+        if lo < v_lo or hi > v_hi:
+            raise DataError(
+                f"HallCalibration: v_range {self.v_range} V lies outside {v_lo:g}..{v_hi:g} V ({why}): "
+                f"calibrated on voltages in another unit (mV)?"
+            )
 
     # ------------------------------------------------------------------ helpers
     def _formula(self) -> str:

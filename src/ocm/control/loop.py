@@ -21,6 +21,7 @@ The safe state is latched: the loop vents the plant (or, for sensor faults with
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from collections import deque
@@ -28,11 +29,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ocm.control.records import Records
 from ocm.errors import DataError, DesignError
 
 #: Log columns and their widths (0: one value per tick).
 LOG_FIELDS = {"t": 0, "seq": 0, "p_cmd": 3, "p_applied": 3, "p_meas": 3, "lengths_est": 3, "su_est": 3,
               "position_est": 3, "quat_est": 4, "saturated": 0, "compute_s": 0}
+_NAN3, _NAN13 = (math.nan,) * 3, (math.nan,) * 13  # p_meas; lengths, su, position, quat estimates
 
 
 @dataclass(frozen=True)
@@ -66,7 +69,8 @@ class SafetyParams:
 class RunResult:
     """Outcome of :func:`run`: ``status`` "completed" or "tripped", the safe-state ``kind``
     ("sensor", "stale", "instability", "deadline", "error") and ``message``, the trip time, the
-    log (arrays over the ticks run, SI) and the count of deadline misses."""
+    log (arrays over the ticks run, SI; with ``log_window`` only the latest that many), the
+    count of deadline misses, the ticks run, and the longest controller step (s)."""
 
     controller: str
     status: str
@@ -75,6 +79,8 @@ class RunResult:
     t_trip: float | None
     log: dict = field(repr=False)
     deadline_misses: int = 0
+    ticks: int = 0
+    compute_max_s: float = 0.0
 
     @property
     def completed(self) -> bool:
@@ -149,17 +155,35 @@ def _finite(a) -> bool:
     return a is None or bool(np.all(np.isfinite(np.asarray(a, dtype=float))))
 
 
-def run(plant, controller, ref, safety: SafetyParams | None = None, *, clock=time.perf_counter) -> RunResult:
+def run(plant, controller, ref, safety: SafetyParams | None = None, *, clock=time.perf_counter,
+        log_window: int | None = None, log_path=None) -> RunResult:
     """Run ``controller`` along reference ``ref`` on ``plant`` at the reference's rate.
 
     Ticks at plant time ``t0 + ref.t[k]`` with ``t0`` the plant time at the call. Returns a
     :class:`RunResult`; on a trip the plant has been vented (or holds, see SafetyParams).
     ``clock`` (s) times each controller step for the deadline check (tests inject one).
+    ``log_window``: keep only the latest that many ticks in memory (None: all; a run of any
+    length then needs fixed memory); ``log_path``: also stream every tick's log row to this
+    CSV file, flushed per tick (:class:`ocm.control.records.Records`).
+
+    The objects that exist when the loop starts are frozen out of the cyclic garbage
+    collector for the loop's duration (``gc.freeze``, undone at the end): a full collection
+    then walks only what the loop itself created, so its pause does not grow with the
+    models, tables and modules loaded before (docs/hardware.md section 8, "Long runs").
     """
-    s = safety or SafetyParams()
+    records = Records(LOG_FIELDS, log_window, log_path)
+    gc.freeze()
+    try:
+        return _loop(plant, controller, ref, safety or SafetyParams(), clock, records)
+    finally:
+        gc.unfreeze()
+        records.close()
+
+
+def _loop(plant, controller, ref, s: SafetyParams, clock, records: Records) -> RunResult:
     dt = ref.dt
     watch = _Watch(s, plant.limits, dt)
-    rows = {name: [] for name in LOG_FIELDS}
+    compute_max = 0.0
     t0 = plant.time()
     last_seq, last_new_t, last_good = None, t0, None
     misses, total_misses = 0, 0
@@ -173,7 +197,7 @@ def run(plant, controller, ref, safety: SafetyParams | None = None, *, clock=tim
         except Exception as exc:  # the plant is gone too: nothing more we can do here
             action = f"venting failed too ({type(exc).__name__}: {exc})"
         return RunResult(controller.name, "tripped", f"safe state ({action}) at t = {t - t0:.3f} s: {message}", kind,
-                         t - t0, _arrays(rows), total_misses)
+                         t - t0, records.arrays(), total_misses, records.total, compute_max)
 
     for k in range(len(ref)):
         t_tick = t0 + float(ref.t[k] - ref.t[0])
@@ -202,6 +226,7 @@ def run(plant, controller, ref, safety: SafetyParams | None = None, *, clock=tim
             kind = "sensor" if isinstance(exc, DataError) else "error"
             return trip(kind, f"controller {controller.name}: {type(exc).__name__}: {exc}", t_tick)
         compute = clock() - w0
+        compute_max = max(compute_max, compute)
         late = plant.time() - t_tick
         if compute > dt or late > dt:
             misses, total_misses = misses + 1, total_misses + 1
@@ -220,22 +245,9 @@ def run(plant, controller, ref, safety: SafetyParams | None = None, *, clock=tim
         except Exception as exc:
             return trip("error", f"plant rejected the command: {type(exc).__name__}: {exc}", t_tick)
         last_good = cmd.pressures
-        nan3, nan4 = (math.nan,) * 3, (math.nan,) * 4
-        rows["t"].append(t_tick - t0)
-        rows["seq"].append(m.seq)
-        rows["p_cmd"].append(cmd.pressures)
-        rows["p_applied"].append(tuple(np.asarray(applied, dtype=float)))
-        rows["p_meas"].append(nan3 if m.pressure_Pa is None else tuple(m.pressure_Pa))
-        rows["lengths_est"].append(nan3 if est is None else est.lengths)
-        rows["su_est"].append(nan3 if est is None else est.su)
-        rows["position_est"].append(nan3 if est is None else est.position)
-        rows["quat_est"].append(nan4 if est is None else est.quat_base)
-        rows["saturated"].append(cmd.saturated)
-        rows["compute_s"].append(compute)
-    return RunResult(controller.name, "completed", "completed", None, None, _arrays(rows), total_misses)
-
-
-def _arrays(rows: dict) -> dict:
-    """The log as float arrays, (N,) or (N, width), also when no tick ran."""
-    return {k: np.asarray(v, dtype=float).reshape((-1, LOG_FIELDS[k]) if LOG_FIELDS[k] else -1)
-            for k, v in rows.items()}
+        pm = _NAN3 if m.pressure_Pa is None else m.pressure_Pa
+        records.append([t_tick - t0, m.seq, *cmd.pressures, *applied, *pm,
+                        *(_NAN13 if est is None else (*est.lengths, *est.su, *est.position, *est.quat_base)),
+                        cmd.saturated, compute])
+    return RunResult(controller.name, "completed", "completed", None, None, records.arrays(), total_misses,
+                     records.total, compute_max)

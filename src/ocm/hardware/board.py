@@ -276,6 +276,7 @@ class BoardDriver:
                 ser.write(line)
                 self.last_tx_t = self.clock()
                 self.lines_tx += 1
+                self.armed = self.armed or armed
         except _PORT_ERRORS as exc:
             reason = f"{self.what} {self.port} disappeared (writing {what} failed: {port_error_text(exc)})"
             self.port_error = self.port_error or port_error_text(exc)
@@ -293,7 +294,6 @@ class BoardDriver:
         line = encode_set_pressures(self._seq, command_V)
         with self._cond:
             self._pending.append(_Pending(self._seq, self.clock()))
-        self.armed = True
         self._write(line, "SET", armed=True)
         return self._seq
 

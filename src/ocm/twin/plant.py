@@ -26,6 +26,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ocm.control.estimator import lengths_to_su, su_to_quaternion, tool_position
+from ocm.control.records import Records
 from ocm.errors import DataError, DesignError
 from ocm.plant import Limiter, Measurement, PressureLimits
 from ocm.twin.equilibrium import EquilibriumTable, saturation_pressure
@@ -123,30 +124,41 @@ def twin_model(robot, mismatch: MismatchParams):
 class TruthLog:
     """Ground truth at the sensor instants (arrays, SI): ``t``, ``lengths`` (N, 3), ``su`` (N, 3),
     ``position`` (N, 3) world, ``quat_base`` (N, 4), ``pressure`` (N, 3) regulator outputs,
-    ``setpoint`` (N, 3) as the regulators took them, ``tool_load_N`` (N,) along gravity."""
+    ``setpoint`` (N, 3) as the regulators took them, ``tool_load_N`` (N,) along gravity.
 
-    FIELDS = ("t", "lengths", "su", "position", "quat_base", "pressure", "setpoint", "tool_load_N")
+    ``window``: keep only the latest that many records in memory (None: all); ``path``: also
+    stream every record to this CSV file, flushed per record (:class:`ocm.control.records.Records`).
+    """
 
-    def __init__(self):
-        self._rows = {k: [] for k in self.FIELDS}
+    FIELDS = {"t": 0, "lengths": 3, "su": 3, "position": 3, "quat_base": 4, "pressure": 3, "setpoint": 3,
+              "tool_load_N": 0}
 
-    def append(self, **values):
-        for k, v in values.items():
-            self._rows[k].append(v)
+    def __init__(self, window: int | None = None, path=None):
+        self._records = Records(self.FIELDS, window, path)
+
+    def append(self, row) -> None:
+        """One record: the flat values of :attr:`FIELDS` in order (20 floats)."""
+        self._records.append(row)
+
+    def __len__(self) -> int:
+        return len(self._records)
 
     def __getattr__(self, name):
-        rows = self.__dict__.get("_rows", {})
-        if name in rows:
-            return np.asarray(rows[name], dtype=float)
+        if name in TruthLog.FIELDS:
+            return self.__dict__["_records"].arrays()[name]
         raise AttributeError(name)
+
+    def close(self) -> None:
+        self._records.close()
 
     def at(self, t) -> dict:
         """Truth linearly interpolated at times ``t`` (s): dict of arrays."""
-        tt = self.t
+        rec = self._records.arrays()
+        tt = rec["t"]
         t = np.asarray(t, dtype=float)
         out = {}
-        for k in self.FIELDS[1:]:
-            a = getattr(self, k)
+        for k in list(self.FIELDS)[1:]:
+            a = rec[k]
             a2 = a.reshape(len(tt), -1)
             out[k] = np.stack([np.interp(t, tt, a2[:, c]) for c in range(a2.shape[1])], -1).reshape(t.shape + a.shape[1:])
         return out
@@ -157,12 +169,15 @@ class DigitalTwin:
 
     ``robot``: robot config or built-in name (default ``paper``); ``config``: :class:`TwinConfig`;
     ``seed``: every random draw (mismatch, sensors, noise) follows from it; ``load``: the tool
-    load against time (:class:`LoadSchedule`; loads along gravity only).
+    load against time (:class:`LoadSchedule`; loads along gravity only). ``truth_window``,
+    ``truth_path``: of the :class:`TruthLog` (bounded memory and a CSV record for long runs).
     """
 
     def __init__(self, robot="paper", config: TwinConfig | None = None, seed: int = 0,
-                 load: LoadSchedule | None = None):
+                 load: LoadSchedule | None = None, truth_window: int | None = None, truth_path=None):
         self.config = cfg = config or TwinConfig()
+        self.truth_window, self.truth_path = truth_window, truth_path
+        self._truth = None
         self.load = load or LoadSchedule.constant()
         self.model = twin_model(robot, cfg.mismatch)
         m = self.model
@@ -226,7 +241,9 @@ class DigitalTwin:
         self.z = [0.0, 0.0, 0.0]
         self.l = list(self._x_eq)
         self.v = [0.0, 0.0, 0.0]
-        self._truth = TruthLog()
+        if self._truth is not None:
+            self._truth.close()
+        self._truth = TruthLog(self.truth_window, self.truth_path)
         self._frozen = None
         self._sample()
 
@@ -271,6 +288,7 @@ class DigitalTwin:
 
     def close(self) -> None:
         self.vent()
+        self._truth.close()
 
     def settle(self, duration_s: float) -> None:
         """Quasi-static shortcut (twin only): let ``duration_s`` pass with the regulators at their
@@ -332,8 +350,7 @@ class DigitalTwin:
         su = lengths_to_su(self.l, self._dirs, g.d)
         q = su_to_quaternion(su)
         pos = tool_position(su, g)
-        self._truth.append(t=self.t, lengths=tuple(self.l), su=su, position=pos, quat_base=q,
-                           pressure=tuple(self.p), setpoint=tuple(self.setpoint), tool_load_N=self._tool_load(self.t))
+        self._truth.append([self.t, *self.l, *su, *pos, *q, *self.p, *self.setpoint, self._tool_load(self.t)])
         hall, quat = self.sensors.sample(self.l, q)
         qm = cfg.monitor_quantum_Pa
         noise = (cfg.monitor_noise_Pa * self._rng_noise.standard_normal(3)).tolist()
