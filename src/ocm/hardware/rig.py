@@ -120,6 +120,7 @@ class SerialRig:
             max_missed_acks=s.max_missed_acks,
             keepalive_s=s.keepalive_s,
             reject_monitor=RejectRateMonitor(s.max_reject_fraction, s.reject_window_s),
+            write_timeout_s=s.write_timeout_s,
             on_sample=self._on_board_sample,
             what="board",
         )
@@ -134,6 +135,7 @@ class SerialRig:
                 silence_s=s.imu_timeout_s,
                 reject_monitor=RejectRateMonitor(s.max_reject_fraction, s.reject_window_s),
                 what=f"imu[{i + 1}]",
+                write_timeout_s=s.write_timeout_s,
             )
             for i, c in enumerate(config.imu)
         ]
