@@ -286,9 +286,14 @@ class SerialRig:
     def read(self) -> Measurement:
         """The latest measurement (waits up to 1 s for the first one)."""
         self._check_open()
-        if self._latest is None and not self.board.wait_sample(0, 1.0):
+        deadline = time.monotonic() + 1.0
+        while self._latest is None:  # the reader counts a sample just before it keeps it
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                self._latch.check()
+                raise SafetyError(f"board {self.board.port}: no sensor sample within 1 s of the handshake")
+            self.board.wait_sample(self.board.n_samples, min(remaining, 0.005))
             self._latch.check()
-            raise SafetyError(f"board {self.board.port}: no sensor sample within 1 s of the handshake")
         t, count, sample = self._latest
         hall = np.array([sample.hall_V[c] for c in self._hmap_list])
         pressure = self.config.regulator.pressure_Pa(np.array([sample.monitor_V[c] for c in self._pmap_list]))
