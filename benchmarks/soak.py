@@ -114,6 +114,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ticks", type=int, default=1_000_000, help="control ticks (default 10^6)")
     ap.add_argument("--window", type=int, default=1000, help="ticks kept in memory (log and truth)")
+    ap.add_argument("--no-files", action="store_true", help="do not stream the log and truth to CSV files")
     args = ap.parse_args()
     n = args.ticks
 
@@ -129,7 +130,8 @@ def main() -> None:
     ctrl = PDController(setup.estimator(), table, setup.gains, setup.limits, dt)
 
     with tempfile.TemporaryDirectory(prefix="ocm-soak-") as folder:
-        twin = DigitalTwin("paper", seed=0, truth_window=args.window, truth_path=Path(folder) / "truth.csv")
+        files = None if args.no_files else Path(folder)
+        twin = DigitalTwin("paper", seed=0, truth_window=args.window, truth_path=files and files / "truth.csv")
         plant = TimedPlant(twin, n)
         pauses, started = [], []
 
@@ -143,7 +145,7 @@ def main() -> None:
         rss0 = rss_MB()
         gc.callbacks.append(on_gc)
         w0 = time.perf_counter()
-        res = run(plant, ctrl, ref, setup.safety, log_window=args.window, log_path=Path(folder) / "loop.csv")
+        res = run(plant, ctrl, ref, setup.safety, log_window=args.window, log_path=files and files / "loop.csv")
         wall = time.perf_counter() - w0
         gc.callbacks.remove(on_gc)
         rss1 = rss_MB()
