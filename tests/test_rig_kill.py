@@ -23,7 +23,7 @@ from ocm.cli import cli
 from ocm.hardware.emulator import Emulator, FirstOrderModel, emulated_rig_config
 
 OCM = [sys.executable, "-c", "from ocm.cli import main; main()"]
-SETUP_TIMEOUT_S = 30.0  # process start-up on a loaded 2-core machine; not what is tested
+SETUP_TIMEOUT_S = 30.0  # process start-up and exit on a loaded 2-core machine; waits, not what is tested
 
 
 def start_emulator(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, Path]:
@@ -84,7 +84,7 @@ def test_killing_the_emulator_mid_run_vents_and_exits_with_a_clear_message(tmp_p
     try:
         t_kill = time.monotonic()
         os.kill(emulator.pid, signal.SIGKILL)
-        rc = host.wait(10)
+        rc = host.wait(SETUP_TIMEOUT_S)
         reaction = time.monotonic() - t_kill
         out, err = host.communicate()
     finally:
@@ -132,9 +132,9 @@ def test_ctrl_c_and_sigterm_vent_the_board(tmp_path, sig, code):
         raise
     try:
         host.send_signal(sig)
-        rc = host.wait(10)
+        rc = host.wait(SETUP_TIMEOUT_S)
         emulator.send_signal(signal.SIGTERM)
-        summary = emulator.communicate(timeout=10)[0]
+        summary = emulator.communicate(timeout=SETUP_TIMEOUT_S)[0]
     finally:
         stop(host)
         stop(emulator)
