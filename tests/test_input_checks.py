@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from ocm.errors import DataError, DesignError
 
-from test_rig_faults import FakePort, fake_port, sens  # noqa: F401  (fixture)
+from test_rig_faults import FakePort, fake_port  # noqa: F401  (fake_port: a fixture)
 
 
 # --------------------------------------------------------------------------- sensor tables
