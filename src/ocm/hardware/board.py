@@ -47,6 +47,9 @@ from ocm.hardware.safety import RejectRateMonitor, SafetyLatch
 #: Allowance for the board crystal's drift against the host clock when estimating the
 #: board -> host clock offset (200 ppm, four times a common crystal's tolerance).
 CLOCK_DRIFT = 2e-4
+#: A sample stamped this much (s) later than its arrival allows (board time mapped to host
+#: time by the running offset) is stamped in the future (a buggy board clock) and dropped.
+MAX_BOARD_AHEAD_S = 0.05
 #: Unknown-type ERR reports tolerated before calling it a version mismatch.
 MAX_UNKNOWN_TYPE_ERRORS = 3
 #: Errors that mean "serial port gone" when raised by pyserial on read/write (termios
@@ -147,6 +150,8 @@ class BoardDriver:
         self.lines_tx = 0
         self.n_samples = 0
         self.lost_samples = 0
+        self.repeated_seq = 0  # samples whose seq repeats the previous one's
+        self.future_samples = 0  # samples stamped ahead of the host clock, dropped
         self.acks = 0
         self.acks_missed = 0
         self.acks_unknown = 0
@@ -254,16 +259,24 @@ class BoardDriver:
 
     # ------------------------------------------------------------------ writing
 
-    def _write(self, line: bytes, what: str) -> None:
-        """Write one line; a failure trips the latch (device lost) and raises SafetyError."""
+    def _write(self, line: bytes, what: str, armed: bool = False) -> None:
+        """Write one line; a failure trips the latch (device lost) and raises SafetyError.
+
+        ``armed`` (a SET): refused with SafetyError if a trip has started, tested under
+        the same lock as the write, so a SET computed before a trip is either on the wire
+        before the trip's VENT or never sent.
+        """
         ser = self._ser
         try:
             with self._wlock:
+                if armed and self.latch.tripped:
+                    raise SafetyError(f"{self.latch.message} (SET not sent)")
                 if ser is None or self._stopping:
                     raise serial.SerialException("port closed")
                 ser.write(line)
                 self.last_tx_t = self.clock()
                 self.lines_tx += 1
+                self.armed = self.armed or armed
         except _PORT_ERRORS as exc:
             reason = f"{self.what} {self.port} disappeared (writing {what} failed: {port_error_text(exc)})"
             self.port_error = self.port_error or port_error_text(exc)
@@ -281,8 +294,7 @@ class BoardDriver:
         line = encode_set_pressures(self._seq, command_V)
         with self._cond:
             self._pending.append(_Pending(self._seq, self.clock()))
-        self.armed = True
-        self._write(line, "SET")
+        self._write(line, "SET", armed=True)
         return self._seq
 
     def vent(self) -> bool:
@@ -321,6 +333,7 @@ class BoardDriver:
             return (
                 f"{self.what} {self.port}: no valid sensor sample for {now - last:.3f} s "
                 f"(limit {self.silence_s:g} s) after {self.n_samples} samples"
+                + (f"; {self.future_samples} samples stamped in the future were dropped" if self.future_samples else "")
             )
         if self.rejects.degraded(now):
             frac, total = self.rejects.fraction(now)
@@ -398,15 +411,28 @@ class BoardDriver:
                 self._hello_event.set()
 
     def _on_sample(self, s: SensorSample, now: float) -> None:
+        """Book-keeping of one SENS; ``on_sample`` (the log row) runs before a fault this
+        sample reveals is tripped, so the sample that trips is in the log."""
+        reset = None
         if self._last_board_t is not None and s.board_time_s < self._last_board_t:
             if self.connected:
-                self.latch.trip(
+                reset = (
                     f"{self.what} {self.port} was reset (board time went back from "
                     f"{self._last_board_t:.6f} s to {s.board_time_s:.6f} s)"
                 )
             self._offset = None
+        if reset is None and self._offset is not None:
+            # Every sample arrives after it was sent: host time - board time never falls below
+            # the running minimum (plus drift); one far below was stamped in the future.
+            floor = self._offset + CLOCK_DRIFT * (now - self._offset_t)
+            if now - s.board_time_s < floor - MAX_BOARD_AHEAD_S:
+                self.future_samples += 1
+                return
         if self._last_board_seq is not None:
-            self.lost_samples += (s.seq - self._last_board_seq - 1) % (SEQ_MAX + 1)
+            if s.seq == self._last_board_seq:
+                self.repeated_seq += 1  # a stuck counter, not 65535 lost samples
+            else:
+                self.lost_samples += (s.seq - self._last_board_seq - 1) % (SEQ_MAX + 1)
         self._last_board_seq = s.seq
         self._last_board_t = s.board_time_s
         # Running minimum of (host receive time - board time): the board's send time in
@@ -424,10 +450,10 @@ class BoardDriver:
             self.n_samples += 1
             fault = self._expire_acks(sent_host_t, now)
             self._cond.notify_all()
-        if fault:
-            self.latch.trip(fault)
         if self.on_sample is not None:
             self.on_sample(s, now)
+        if reset or fault:
+            self.latch.trip(reset or fault)
 
     def _expire_acks(self, sent_host_t: float, now: float) -> str | None:
         """SETs whose ACK should precede this sample in the stream are missed.
@@ -494,6 +520,8 @@ class BoardDriver:
             "port": self.port,
             "samples": self.n_samples,
             "lost_samples": self.lost_samples,
+            "repeated_seq": self.repeated_seq,
+            "future_samples": self.future_samples,
             "bytes_rx": self.bytes_rx,
             "lines_tx": self.lines_tx,
             "rejected": self.reject_stats(),
