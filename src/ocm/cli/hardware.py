@@ -49,7 +49,7 @@ def _make_model(kind: str, seed: int, n: int, robot: str):
 @click.option("--model", "kind", type=click.Choice(["auto", "twin", "first-order"]), default="auto",
               show_default=True, help="Device model behind the terminals (auto: the twin if available).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the model (twin: mismatch and noise).")
-@click.option("--robot", default="paper", show_default=True, metavar="NAME|FILE", help="Robot of the twin.")
+@click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE", help="Robot of the twin.")
 @click.option("--channels", "n", type=click.IntRange(1, 9), default=3, show_default=True,
               help="Channels of the first-order model.")
 @click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True, help="Board SENS rate (Hz).")
@@ -142,7 +142,7 @@ def _builtin(name: str, rig, duration: float, pressure: float, rate: float):
 @click.option("--duration", type=float, default=5.0, show_default=True, help="Duration of a built-in check (s).")
 @click.option("--pressure", type=float, default=20e3, show_default=True, help="Pressure of hold / peak of sine (Pa).")
 @click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True, help="Control rate of a built-in check.")
-@click.option("--robot", default="paper", show_default=True, metavar="NAME|FILE", help="Robot model of the controllers.")
+@click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE", help="Robot model of the controllers.")
 @click.option("--quick", is_flag=True, help="Shorter experiments (as `ocm experiment --quick`).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of an experiment's random targets.")
 def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate, robot, quick, seed):

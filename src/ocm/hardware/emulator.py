@@ -785,7 +785,7 @@ class Emulator:
 # --------------------------------------------------------------------------- helpers for the CLI
 
 
-def twin_device_model(seed: int = 0, robot="paper", config=None, load=None):
+def twin_device_model(seed: int = 0, robot="paper_fit", config=None, load=None):
     """(TwinDeviceModel, Hall calibration dicts, p_max_Pa) of a digital twin for emulation.
 
     The twin is built as the experiments build theirs (``robot``, ``config`` =

@@ -431,7 +431,7 @@ def run_pressure_profile(
 
 def rig_setup(
     config: RigConfig,
-    robot="paper",
+    robot="paper_fit",
     *,
     log_dir: str | Path | None = None,
     on_load: Callable[[object], None] | None = None,
