@@ -37,6 +37,7 @@ import numpy as np
 
 from ocm.errors import ConvergenceError, DesignError, RangeError
 from ocm.robot import fast
+from ocm.robot import inverse as inv
 from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
 from ocm.robot.config import RobotConfig, load_robot
@@ -467,6 +468,11 @@ class Robot:
             jacobian_z=dG.reshape(batch + dG.shape[1:]), dG_dP=dGP.reshape(batch + dGP.shape[1:]),
         )
 
+    def chain_jacobian(self, lengths):
+        """``kinematics.chain_jacobian`` (..., 6, 3K) of this robot (world frame) at column lengths (..., K, 3)."""
+        return kin.chain_jacobian([lengths[..., k, :] for k in range(self.K)], [s.d for s in self.segments],
+                                  [s.gamma1 for s in self.segments], base=self.base, tool=self.tool)
+
     def _chain(self, lengths):
         return kin.chain_transform([lengths[:, k] for k in range(self.K)], [s.d for s in self.segments],
                                    [s.gamma1 for s in self.segments], base=self.base, tool=self.tool)
@@ -555,20 +561,26 @@ class Robot:
         Lz = np.zeros((n, n))
         for k in range(self.K):
             Lz[3 * k:3 * k + 3, 3 * k:3 * k + 3] = self._Lmat[k]
-        lengths = self.lengths_from_su(z)
-        Jl = kin.chain_jacobian([lengths[:, k] for k in range(self.K)], [s.d for s in self.segments],
-                                [s.gamma1 for s in self.segments], base=self.base, tool=self.tool)
+        Jl = self.chain_jacobian(self.lengths_from_su(z))
         return (Jl @ (Lz @ dz)).reshape(batch + (6, n))
 
     # ------------------------------------------------------------------ IK (eq. 36)
-    def pressures_for(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=60):
+    def pressures_for(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=100):
         """Pressures (..., 3K) that hold configuration ``su`` (..., K, 3) under the loads (eq. 36).
 
         Returns (P, forces, strains, ok, reason): the statics at the known configuration give the
-        column forces; each column's pressure solves ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i``
-        (monotone in P; Newton from the LUT's pressure for the mean strain, bounded by the table). ``ok`` is False where the pressure
-        falls outside the regulator range or an OCM outside its strain limits.
+        column forces; each column's pressure is the **least** pressure in the regulator range with
+        ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i``, strains clipped at the stops as in the FK
+        (the length is nondecreasing in P and flat where every floor is at a stop: the solutions
+        form an interval, its lower end is returned). A column length beyond its range by at most
+        ``inverse.REACH_TOL`` is clamped to it. ``ok`` is False where a column would need a pressure
+        outside the regulator range or a strain beyond a stop.
         """
+        P, forces, strains, ok, reason, _ = self._pressures(su, payload_kg, f_ext, m_ext, tol, max_iter)
+        return P, forces, strains, ok, reason
+
+    def _pressures(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=100):
+        """:meth:`pressures_for` and the largest column-length clamp per configuration (m)."""
         su = np.asarray(su, dtype=float)
         batch = su.shape[:-2]
         z = su.reshape(-1, self.K, 3)
@@ -577,14 +589,14 @@ class Robot:
             held, mass = self._held_mass(payload_kg, batch)
             fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
             self.check_hold(held, None if f_ext is None else fe)
-            P, FS, info, value, bad = fast.pressures_batch(
+            P, FS, info, value, gap, bad = fast.pressures_batch(
                 np.ascontiguousarray(z), mass, fe, me, self._sg, self._fr, *self._fast, float(self.p_min),
-                float(self.p_max), float(tol), int(max_iter))
+                float(self.p_max), float(tol), inv.REACH_TOL, int(max_iter))
             ok, reason = self._reasons(info, value, batch, bad)
             return (P.reshape(batch + (3 * self.K,)),
                     [FS[0, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
                     [FS[1, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
-                    ok, reason)
+                    ok, reason, gap.reshape(batch))
         mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
         fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
         me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
@@ -593,51 +605,25 @@ class Robot:
         forces, _ = self.column_forces(z, mass, fe, me)
         P = np.empty((N, self.K, 3))
         strains, ok, reason = [], np.ones(N, dtype=bool), np.full(N, "", dtype=object)
+        gap_max = np.zeros(N)
         for k, seg in enumerate(self.segments):
-            # Newton may leave the regulator range (up to the table's) to tell how far off a target is
-            p_lo, p_hi = self.maps[k].lut.pressure_range if hasattr(self.maps[k].lut, "pressure_range") \
-                else (self.p_min, self.p_max)
-            p_lo, p_hi = min(p_lo, self.p_min), max(p_hi, self.p_max)
             F = forces[k]  # (N, F, 3)
             target = lengths[:, k]  # (N, 3)
-            maps = self.maps[k]
-
-            def g(p):
-                e, _, eP, inside = maps.strain(F, p[:, None, :])
-                return (seg.l0 * (1 + e) + seg.spacer).sum(-2) - target, seg.l0 * eP.sum(-2), e
-
             # start: the pressure that gives every floor the column's mean strain at its mean force
             e_mean = (target / seg.floors - seg.spacer) / seg.l0 - 1.0
-            p = np.asarray(maps.lut.pressure(F.mean(axis=-2), e_mean, clamp=True).value, dtype=float)
-            p = np.clip(p, p_lo, p_hi)
-            for _ in range(max_iter):
-                r, dr, e = g(p)
-                done = np.abs(r) < tol
-                p_new = np.clip(p - r / np.where(dr > 0, dr, np.inf), p_lo, p_hi)
-                stuck = p_new == p  # at a bound of the table (no root inside) or converged
-                if np.all(done | stuck):
-                    break
-                p = np.where(done, p, p_new)
+            p0 = np.asarray(self.maps[k].lut.pressure(F.mean(axis=-2), e_mean, clamp=True).value, dtype=float)
+            P[:, k], code, gap, resid, e = inv.least_pressures(seg, self.maps[k], F, target, p0, self.p_min,
+                                                               self.p_max, tol, inv.REACH_TOL, max_iter)
             strains.append(e)
-            P[:, k] = p
-            low = (~done & (r > 0) & (p <= p_lo)) | (p < self.p_min)  # too long even at the lowest pressure
-            high = (~done & (r < 0) & (p >= p_hi)) | (p > self.p_max)  # too short even at the highest
-            col = low.any(-1) | high.any(-1)
-            for n in np.flatnonzero(col & ok):
-                i = int(np.argmax(low[n] | high[n]))
-                reason[n] = self._reason(1 if low[n, i] else 2, k, i)
-            ok &= ~col
-            lim = ((e > seg.strain_max + 1e-12) | (e < seg.strain_min - 1e-12)).any(axis=(-1, -2))
-            for n in np.flatnonzero(lim & ok):
-                j, i = (int(v) for v in np.argwhere((e[n] > seg.strain_max + 1e-12) | (e[n] < seg.strain_min - 1e-12))[0])
-                reason[n] = self._reason(3, k, i, j, e[n, j, i])
-            ok &= ~lim
-            unconverged = ~col & (np.abs(r) > 1e3 * tol).any(-1)
-            for n in np.flatnonzero(unconverged & ok):
-                reason[n] = self._reason(4, k, value=np.abs(r[n]).max())
-            ok &= ~unconverged
+            gap_max = np.maximum(gap_max, np.where(code == 0, gap, 0.0).max(-1))
+            for n in np.flatnonzero(ok & (code != 0).any(-1)):
+                i = int(np.argmax(code[n] != 0))
+                c = abs(int(code[n, i]))
+                reason[n] = self._reason(c, k, i, 0, e_mean[n, i] if c == 3 else resid[n, i])
+            ok &= ~(code != 0).any(-1)
         return (P.reshape(batch + (3 * self.K,)), [f.reshape(batch + f.shape[1:]) for f in forces],
-                [e.reshape(batch + e.shape[1:]) for e in strains], ok.reshape(batch), reason.reshape(batch))
+                [e.reshape(batch + e.shape[1:]) for e in strains], ok.reshape(batch), reason.reshape(batch),
+                gap_max.reshape(batch))
 
     def _held_mass(self, payload_kg, batch):
         """(payload for check_hold, tool + payload as (1 or N,) for the kernels)."""
@@ -654,8 +640,8 @@ class Robot:
             return f"segment {k + 1} column {i + 1} would need a pressure {side} ({self.p_min:g}..{self.p_max:g} Pa)"
         if code == 3:
             seg = self.segments[k]
-            return (f"segment {k + 1} column {i + 1} floor {j + 1} would need strain {value:.4g}, outside "
-                    f"[{seg.strain_min:g}, {seg.strain_max:g}]")
+            return (f"segment {k + 1} column {i + 1} would need a mean strain of {value:.4g} per floor, beyond "
+                    f"the stops [{seg.strain_min:g}, {seg.strain_max:g}] of its OCMs")
         return f"segment {k + 1}: pressure solve did not converge (residual {value:.3g} m)"
 
     def _reasons(self, info, value, batch, bad):
@@ -688,46 +674,67 @@ class Robot:
         return su.reshape(batch + (1, 3)), ok.reshape(batch)
 
     def ik(self, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, nearest=True) -> IKResult:
-        """Pressures (..., 3) that put the tool point of a one-segment robot at ``target`` (..., 3), world (m).
+        """Pressures (..., 3K) that put the tool point at ``target`` (..., 3), world (m) (eq. 36).
 
+        One segment: the closed-form configuration, then per column the least pressure that holds
+        it (:meth:`pressures_for`). Several segments: damped least squares on the pressures
+        (:func:`ocm.robot.inverse.ik_redundant`), then the least pressures of the configuration found.
+        A target within ``inverse.REACH_TOL`` (1e-6 m) of the reachable set is reachable: where a
+        column length had to be clamped to its range the FK of the pressures decides.
         ``strict``: an unreachable target raises RangeError naming the nearest reachable point
-        (found by a bounded least squares over the pressures, only on that path); otherwise the
-        result's ``reachable``/``reason`` say which targets failed.
+        (:meth:`nearest_reachable`, only on that path); otherwise the result's
+        ``reachable``/``reason`` say which targets failed.
         """
         a = np.asarray(target, dtype=float)  # (one reduction for finiteness: check_shapes is slow on one target)
         target = a if a.shape[-1:] == (3,) and math.isfinite(a.sum()) else st.check_shapes("target", target, (3,))
-        if self._fast is None or self.K != 1:
+        if self.K != 1:
+            res = inv.ik_redundant(self, target, payload_kg, f_ext, m_ext)
+        elif self._fast is None:
             su, ok_geo = self.su_for_position(target)
             safe = np.where(ok_geo[..., None, None], su, self._rest)
-            P, forces, strains, ok, reason = self.pressures_for(safe, payload_kg, f_ext, m_ext)
+            P, forces, strains, ok, reason, gap = self._pressures(safe, payload_kg, f_ext, m_ext)
             reason = np.where(ok_geo, reason, "no constant-curvature arc of the segment reaches it")
             ok = ok & ok_geo
             lengths = self.lengths_from_su(safe)
             T = self._chain(np.maximum(lengths.reshape(-1, self.K, 3), 1e-9)).reshape(lengths.shape[:-2] + (4, 4))
             position, quaternion = T[..., :3, 3], kin.rotation_to_quaternion(T[..., :3, :3])
+            res = IKResult(pressures=P, lengths=lengths, su=safe, position=position, quaternion=quaternion,
+                           forces=forces, strains=strains, reachable=np.asarray(ok), reason=np.asarray(reason))
         else:
             batch = target.shape[:-1]
             held, mass = self._held_mass(payload_kg, batch)
             fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
             self.check_hold(held, None if f_ext is None else fe)
-            su, lengths, P, forces, strains, position, quaternion, info, value, bad = fast.ik_batch(
+            su, lengths, P, forces, strains, position, quaternion, info, value, gap, bad = fast.ik_batch(
                 np.ascontiguousarray(target.reshape(-1, 3)), mass, fe, me, self._rest, self._sg, self._fr, *self._fast,
-                self.base, self._has_tool, float(self.p_min), float(self.p_max), 1e-12, 60)
+                self.base, self._has_tool, float(self.p_min), float(self.p_max), 1e-12, inv.REACH_TOL, 100)
             ok, reason = self._reasons(info, value, batch, bad)
             b = _batched(batch)
-            safe, lengths, P, position, quaternion = b(su), b(lengths), b(P), b(position), b(quaternion)
-            forces, strains = [b(forces)], [b(strains)]
-        if strict and not ok.all():
-            n = tuple(int(i) for i in np.argwhere(~np.asarray(ok))[0]) if np.ndim(ok) else ()
-            t = target[n]
-            msg = f"target {np.round(t, 6).tolist()} m is outside the workspace: {np.asarray(reason)[n]}"
-            if nearest:
-                q, pt = self.nearest_reachable(t, payload_kg, f_ext, m_ext)
-                msg += (f"; nearest reachable point {np.round(pt, 6).tolist()} m "
-                        f"({np.linalg.norm(pt - t) * 1e3:.2f} mm away) at pressures {np.round(q, 1).tolist()} Pa")
-            raise RangeError(msg)
-        return IKResult(pressures=P, lengths=lengths, su=safe, position=position, quaternion=quaternion,
-                        forces=forces, strains=strains, reachable=np.asarray(ok), reason=np.asarray(reason))
+            res = IKResult(pressures=b(P), lengths=b(lengths), su=b(su), position=b(position),
+                           quaternion=b(quaternion), forces=[b(forces)], strains=[b(strains)], reachable=ok,
+                           reason=reason)
+            gap = b(gap)
+        if self.K == 1:
+            clamped = np.asarray(ok) & (gap > inv.CLAMP_CHECK)
+            if clamped.any():
+                inv.check_clamped(self, res, target, clamped, payload_kg, f_ext, m_ext)
+        if strict and not np.all(res.reachable):
+            batch = np.shape(res.reachable)
+            args = inv._flat_args(self, batch, payload_kg, f_ext, m_ext)
+            for r in np.flatnonzero(~np.reshape(res.reachable, -1)):
+                t = target.reshape(-1, 3)[r]
+                why = np.reshape(res.reason, -1)[r]
+                if not nearest:
+                    raise RangeError(f"target {np.round(t, 6).tolist()} m is outside the workspace: {why}")
+                q, pt = self.nearest_reachable(t, *inv._select(args, [r]))
+                dist = float(np.linalg.norm(pt - t))
+                if dist <= inv.REACH_TOL:  # within the tolerance of the reachable set: reachable
+                    inv.fill_rows(self, res, [r], q[None], args)
+                    continue
+                raise RangeError(f"target {np.round(t, 6).tolist()} m is outside the workspace: {why}; "
+                                 f"nearest reachable point {np.round(pt, 6).tolist()} m ({inv.format_mm(dist)} "
+                                 f"away) at pressures {np.round(q, 1).tolist()} Pa")
+        return res
 
     def ik_config(self, S, theta, phi, payload_kg=None, f_ext=None, m_ext=None, strict=True):
         """Pressures (..., 3K) for a target configuration per segment: S, theta, phi each (..., K) (eq. 36)."""
@@ -787,24 +794,7 @@ class Robot:
                          f"({np.linalg.norm(e) * 1e3:.3f} mm away) at pressures {np.round(P, 1).tolist()} Pa")
 
     def nearest_reachable(self, target, payload_kg=None, f_ext=None, m_ext=None):
-        """(pressures, point): the reachable tool point nearest ``target`` (3,) (bounded least squares
-        over the pressures on the saturating FK; for error messages, slow)."""
-        from scipy.optimize import least_squares
-
-        target = np.asarray(target, dtype=float).reshape(3)
-        n = 3 * self.K
-        # start from the best of a coarse grid
-        levels = np.linspace(self.p_min, self.p_max, 5)
-        grid = np.stack(np.meshgrid(*([levels] * min(n, 3)), indexing="ij"), -1).reshape(-1, min(n, 3))
-        if n > 3:
-            grid = np.concatenate([grid, np.full((len(grid), n - 3), self.p_min)], axis=1)
-        fk = self.fk(grid, payload_kg, f_ext, m_ext, saturate=True)
-        x0 = grid[np.argmin(np.linalg.norm(fk.position - target, axis=-1))]
-        scale = self.p_max - self.p_min
-
-        def res(x):
-            return self.fk(self.p_min + x * scale, payload_kg, f_ext, m_ext, saturate=True).position - target
-
-        sol = least_squares(res, (x0 - self.p_min) / scale, bounds=(0.0, 1.0), diff_step=1e-6, xtol=1e-10)
-        P = np.clip(self.p_min + sol.x * scale, self.p_min, self.p_max)
-        return P, self.fk(P, payload_kg, f_ext, m_ext, saturate=True).position
+        """(pressures, point): the reachable tool point nearest ``target`` (3,), world (m)
+        (:func:`ocm.robot.inverse.nearest_reachable`: a pressure grid, then projected damped least
+        squares from its nearest points; for error messages)."""
+        return inv.nearest_reachable(self, target, payload_kg, f_ext, m_ext)

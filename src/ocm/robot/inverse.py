@@ -1,0 +1,302 @@
+"""Inverse kinematics helpers of :class:`ocm.robot.model.Robot` (eq. 36): the numpy column solve,
+the redundant (multi-segment) position IK, and the nearest reachable point of a refused target.
+
+Conventions as :mod:`ocm.robot.model`: pressures gauge Pa (..., 3K), positions of the tool point
+in the world frame (m). The compiled counterpart of :func:`least_pressures` is
+:func:`ocm.robot.fast.least_pressure`; both return the least pressure of the solution interval.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: m: a target this close to the reachable set counts as reachable (column lengths clamped to their
+#: range by at most this, then the tool point checked by the FK)
+REACH_TOL = 1e-6
+PRESSURE_TOL = 1e-7  # Pa: width of the bracket at which the least-pressure search stops
+
+
+def column_lengths(seg, maps, F, P):
+    """Column lengths (N, 3) at pressures P (N, 3) under floor forces F (N, floors, 3), strains clipped
+    at the stops (eq. 34): (length, d length/dP, every floor at a stop, strains)."""
+    e, _, eP, _ = maps.strain(F, P[:, None, :])
+    at = (e >= seg.strain_max) | (e <= seg.strain_min)
+    e = np.clip(e, seg.strain_min, seg.strain_max)
+    eP = np.where(at, 0.0, eP)
+    return (seg.l0 * (1.0 + e) + seg.spacer).sum(-2), seg.l0 * eP.sum(-2), at.all(-2), e
+
+
+def least_pressures(seg, maps, F, target, P0, pmin, pmax, tol=1e-12, reach=REACH_TOL, max_iter=100):
+    """Per column the least pressure in [pmin, pmax] giving length ``target`` (N, 3) (m) under floor
+    forces F (N, floors, 3): the numpy form of :func:`ocm.robot.fast.least_pressure`, same algorithm.
+
+    Returns P, code, gap, residual (N, 3) and the strains (N, floors, 3); codes 0 reached (gap: how
+    far the target length was clamped to the column's range), 1/2 below pressure_min / above
+    pressure_max, 3/-3 beyond a stop (too short / too long with every floor at its stop), 4 not converged.
+    """
+    N = target.shape[0]
+    lo, dlo, stop_lo, _ = column_lengths(seg, maps, F, np.full((N, 3), pmin))
+    hi, _, stop_hi, _ = column_lengths(seg, maps, F, np.full((N, 3), pmax))
+    r_lo, r_hi = lo - target, hi - target
+    P = np.full((N, 3), pmin)
+    code = np.zeros((N, 3), dtype=np.int64)
+    gap = np.zeros((N, 3))
+    resid = r_lo.copy()
+    at_min = r_lo >= -tol
+    gap[at_min] = np.where(r_lo[at_min] <= tol, 0.0, r_lo[at_min])
+    code[at_min & (r_lo > reach)] = np.where(stop_lo, -3, 1)[at_min & (r_lo > reach)]
+    short = ~at_min & (r_hi < -tol)
+    fail_hi = short & (-r_hi > reach)
+    P[fail_hi], gap[fail_hi], resid[fail_hi] = pmax, -r_hi[fail_hi], r_hi[fail_hi]
+    code[fail_hi] = np.where(stop_hi, 3, 2)[fail_hi]
+    shift = np.where(short & ~fail_hi, -r_hi, 0.0)
+    gap = np.where(short & ~fail_hi, shift, gap)
+    goal = target - shift
+    done = at_min | fail_hi
+    a, ra, dra = np.full((N, 3), pmin), lo - goal, dlo
+    b = np.full((N, 3), pmax)
+    x = np.clip(P0, pmin, pmax)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for _ in range(max_iter):
+            if done.all():
+                break
+            length, dr, _, _ = column_lengths(seg, maps, F, x)
+            r = length - goal
+            live = ~done
+            below = live & (r < -tol)
+            a, ra, dra = np.where(below, x, a), np.where(below, r, ra), np.where(below, dr, dra)
+            b = np.where(live & ~below, x, b)
+            conv = live & ~below & (r <= tol) & (dr > 0)
+            P[conv], resid[conv] = x[conv], r[conv]
+            done |= conv
+            narrow = ~done & (b - a <= PRESSURE_TOL)
+            P[narrow] = b[narrow]
+            done |= narrow
+            nxt = np.where(dr > 0, x - r / dr, np.nan)
+            bad = ~((a < nxt) & (nxt < b))
+            nxt = np.where(bad, np.where(dra > 0, a - ra / dra, np.nan), nxt)
+            bad2 = bad & (~((a < nxt) & (nxt < b)) | (nxt == x))
+            x = np.where(done, x, np.where(bad2, 0.5 * (a + b), nxt))
+    P[~done], code[~done] = x[~done], 4
+    length, _, _, strains = column_lengths(seg, maps, F, P)
+    resid = np.where(code == 0, length - goal, resid)
+    return P, code, gap, resid, strains
+
+
+#: m: a column length clamped to its range by more than this is checked by the FK of the pressures
+#: (a smaller clamp moves the tool point by far less than REACH_TOL)
+CLAMP_CHECK = 1e-8
+
+
+def format_mm(dist_m) -> str:
+    """A distance (m) as mm with four significant digits (never "0.00 mm" for a refusal)."""
+    return f"{dist_m * 1e3:.4g} mm"
+
+
+def _flat_args(robot, batch, payload_kg, f_ext, m_ext):
+    """payload, f_ext, m_ext flattened to the N = prod(batch) targets where they are per target."""
+    N = int(np.prod(batch, dtype=int))
+    m = robot.config.payload_kg if payload_kg is None else payload_kg
+    m = float(m) if np.ndim(m) == 0 else np.broadcast_to(np.asarray(m, float), batch).reshape(N)
+    out = [m]
+    for v in (f_ext, m_ext):
+        if v is None or np.ndim(v) <= 1:
+            out.append(v)
+        else:
+            out.append(np.broadcast_to(np.asarray(v, float), batch + (3,)).reshape(N, 3))
+    return out
+
+
+def _select(args, rows):
+    """The per-target arguments of _flat_args at the flat indices ``rows``."""
+    return [v[rows] if isinstance(v, np.ndarray) and v.ndim >= 1 and not (v.ndim == 1 and v.shape == (3,))
+            else v for v in args]
+
+
+def fill_rows(robot, res, rows, P, args, fk=None):
+    """Set the IK result ``res`` at the flat target indices ``rows`` to the FK of pressures P (m, 3K)."""
+    if fk is None:
+        fk = robot.fk(P, *_select(args, rows), saturate=True)
+    shape = np.shape(res.reachable)
+
+    def put(a, v, tail):
+        a = np.array(a, copy=True).reshape((-1,) + tail)
+        a[rows] = v
+        return a.reshape(shape + tail)
+
+    K = robot.K
+    res.pressures = put(res.pressures, P, (3 * K,))
+    res.su = put(res.su, fk.su, (K, 3))
+    res.lengths = put(res.lengths, fk.lengths, (K, 3))
+    res.position = put(res.position, fk.position, (3,))
+    res.quaternion = put(res.quaternion, fk.quaternion, (4,))
+    res.forces = [put(f, g, f.shape[len(shape):]) for f, g in zip(res.forces, fk.forces)]
+    res.strains = [put(f, g, f.shape[len(shape):]) for f, g in zip(res.strains, fk.strains)]
+    res.reachable = put(res.reachable, True, ())
+    res.reason = put(res.reason, "", ())
+
+
+def check_clamped(robot, res, target, clamped, payload_kg, f_ext, m_ext):
+    """Targets whose column lengths were clamped to their range (``clamped``, batch bool): reachable if
+    the FK of the IK's pressures is within REACH_TOL of the target; the result then holds that FK."""
+    batch = np.shape(clamped)
+    rows = np.flatnonzero(np.reshape(clamped, -1))
+    args = _flat_args(robot, batch, payload_kg, f_ext, m_ext)
+    P = np.reshape(res.pressures, (-1, 3 * robot.K))[rows]
+    fk = robot.fk(P, *_select(args, rows), saturate=True)
+    dist = np.linalg.norm(fk.position - np.reshape(target, (-1, 3))[rows], axis=-1)
+    good = dist <= REACH_TOL
+    fill_rows(robot, res, rows[good], P[good], args, _Rows(fk, good))
+    reachable, reason = np.array(res.reachable).reshape(-1), np.array(res.reason, dtype=object).reshape(-1)
+    for r, d in zip(rows[~good], dist[~good]):
+        reachable[r] = False
+        reason[r] = (f"its column lengths are within {REACH_TOL:g} m of their ranges, but the tool point of those "
+                     f"pressures misses it by {format_mm(d)}")
+    res.reachable, res.reason = reachable.reshape(batch), reason.reshape(batch)
+
+
+def pressure_jacobian(robot, fk):
+    """Tool-point Jacobian (N, 3, 3K) w.r.t. the pressures (m/Pa) at a batch FK (N,): the implicit
+    function theorem on the FK's own Newton Jacobian, ``dz/dP = (I - dG/dz)^-1 dG/dP`` (the OCM bending
+    stiffness frozen as in the FK's Newton steps), then the chain Jacobian w.r.t. the lengths."""
+    n = 3 * robot.K
+    dz = np.linalg.solve(np.eye(n) - fk.jacobian_z, fk.dG_dP)
+    Lz = np.zeros((n, n))
+    for k in range(robot.K):
+        Lz[3 * k:3 * k + 3, 3 * k:3 * k + 3] = robot._Lmat[k]
+    Jl = robot.chain_jacobian(fk.lengths)[:, :3]
+    return Jl @ (Lz @ dz)
+
+
+def descend(robot, target, P, args, tol=1e-10, max_iter=80, damping=1e-4, movable=None):
+    """Projected damped least squares on the pressures: from P (N, 3K) toward the tool-point targets
+    (N, 3), every iterate inside the regulator range, a step kept only where it brings the point
+    closer (else halved). Columns at a bound that the step would push out, columns at a stop (no
+    slope) and columns not ``movable`` ((3K,) bool) do not move. ``args``: payload, f_ext, m_ext as
+    :func:`_flat_args`. Returns
+    (P, tool points (N, 3), configurations (N, K, 3), distance (N,) m)."""
+    lo, hi = robot.p_min, robot.p_max
+    scale = hi - lo
+    P = np.array(P, dtype=float)
+    fk = robot.fk(P, *args, saturate=True, tol=1e-12)
+    pos, su = fk.position.copy(), fk.su.copy()
+    err = np.linalg.norm(target - pos, axis=-1)
+    trust = np.ones(len(P))
+    rows_fk = np.arange(len(P))  # the rows fk holds
+    for _ in range(max_iter):
+        live = np.flatnonzero((err > tol) & (trust > 1e-6))
+        if not len(live):
+            break
+        sub = _select(args, live)
+        if fk is not None and np.isin(live, rows_fk).all():
+            fk = _Rows(fk, np.searchsorted(rows_fk, live))
+        else:
+            fk = robot.fk(P[live], *sub, saturate=True, tol=1e-12)
+        e = target[live] - fk.position
+        J = pressure_jacobian(robot, fk) * scale
+        g = np.einsum("nij,ni->nj", J, e)
+        Pl = P[live]
+        free = ~(((Pl <= lo) & (g < 0)) | ((Pl >= hi) & (g > 0)))
+        if movable is not None:
+            free &= movable
+        for _pass in range(P.shape[1]):  # active set: a column the step would push past a bound stays
+            Jf = J * free[:, None, :]
+            A = Jf @ np.swapaxes(Jf, -1, -2) + damping ** 2 * np.eye(3)
+            dx = np.einsum("nij,ni->nj", Jf, np.linalg.solve(A, e[..., None])[..., 0])
+            dx *= (np.minimum(1.0, 0.1 / np.maximum(np.abs(dx).max(-1), 1e-300)) * trust[live])[:, None]
+            cross = free & (((Pl + dx * scale < lo) & (Pl <= lo)) | ((Pl + dx * scale > hi) & (Pl >= hi)))
+            if not cross.any():
+                break
+            free &= ~cross
+        Pn = np.clip(Pl + dx * scale, lo, hi)
+        fkn = robot.fk(Pn, *sub, saturate=True, tol=1e-12)
+        errn = np.linalg.norm(target[live] - fkn.position, axis=-1)
+        better = errn < err[live]
+        rows = live[better]
+        P[rows], pos[rows], su[rows], err[rows] = Pn[better], fkn.position[better], fkn.su[better], errn[better]
+        trust[live] = np.where(better, np.minimum(2 * trust[live], 1.0), 0.5 * trust[live])
+        fk, rows_fk = (fkn, live) if better.all() else (None, None)
+    return P, pos, su, err
+
+
+class _Rows:
+    """The rows ``sel`` of an FKResult's fields (for :func:`descend` and :func:`fill_rows`)."""
+
+    def __init__(self, fk, sel):
+        for name in ("su", "lengths", "position", "quaternion", "jacobian_z", "dG_dP"):
+            setattr(self, name, getattr(fk, name)[sel])
+        self.forces = [f[sel] for f in fk.forces]
+        self.strains = [e[sel] for e in fk.strains]
+
+
+def ik_redundant(robot, target, payload_kg=None, f_ext=None, m_ext=None):
+    """Position IK of a robot with several segments (3K > 3 pressures), by :func:`descend`: first
+    the base segment's three pressures alone, the others at pressure_min (a square problem: the
+    form of the workspace sweep); where that misses, every pressure free from there; where that
+    misses too, from the nearest point of a 5-level pressure grid. Then the least pressures that
+    hold the configuration found (``Robot.pressures_for``), kept where their FK reaches the target
+    too. Returns an IKResult; reachable where the tool point is within REACH_TOL of the target."""
+    from ocm.robot.model import IKResult
+
+    batch = target.shape[:-1]
+    x = target.reshape(-1, 3)
+    N, n = len(x), 3 * robot.K
+    args = _flat_args(robot, batch, payload_kg, f_ext, m_ext)
+    robot.check_hold(np.atleast_1d(args[0]), None if f_ext is None else np.reshape(f_ext, (-1, 3))[:1])
+    base_only = np.arange(n) < 3
+    P, _, su, err = descend(robot, x, np.full((N, n), robot.p_min), args, movable=base_only)
+    miss = np.flatnonzero(err > REACH_TOL)
+    if len(miss):  # every column free, from there
+        P2, _, su2, err2 = descend(robot, x[miss], P[miss], _select(args, miss))
+        P[miss], su[miss], err[miss] = P2, su2, err2
+    miss = np.flatnonzero(err > REACH_TOL)
+    if len(miss):  # restart from the nearest points of a pressure grid
+        grid = pressure_levels(robot, 5)
+        fkg = robot.fk(grid, *_select(args, [0]), saturate=True) if np.ndim(args[0]) else robot.fk(
+            grid, *args, saturate=True)
+        start = grid[np.argmin(((fkg.position[None] - x[miss, None]) ** 2).sum(-1), axis=1)]
+        P2, _, su2, err2 = descend(robot, x[miss], start, _select(args, miss))
+        better = err2 < err[miss]
+        P[miss[better]], su[miss[better]], err[miss[better]] = P2[better], su2[better], err2[better]
+    Pl, _, _, okl, _, _ = robot._pressures(su, *args)
+    fkl = robot.fk(np.clip(Pl, robot.p_min, robot.p_max), *args, saturate=True)
+    errl = np.linalg.norm(x - fkl.position, axis=-1)
+    use = okl & (errl <= np.maximum(err, REACH_TOL))
+    fk = robot.fk(P, *args, saturate=True) if not use.all() else fkl
+    res = IKResult(pressures=P, lengths=fk.lengths, su=fk.su, position=fk.position, quaternion=fk.quaternion,
+                   forces=fk.forces, strains=fk.strains, reachable=np.ones(N, dtype=bool),
+                   reason=np.full(N, "", dtype=object))
+    fill_rows(robot, res, np.flatnonzero(use), Pl[use], args, _Rows(fkl, use))
+    dist = np.where(use, errl, err)
+    ok = dist <= REACH_TOL
+    reason = np.array(res.reason, dtype=object)
+    for r in np.flatnonzero(~ok):
+        reason[r] = (f"the pressures within the regulator range come no closer than {format_mm(dist[r])} "
+                     f"(damped least squares from pressure_min)")
+    b = (lambda a: a[0]) if not batch else (lambda a: a.reshape(batch + a.shape[1:]))
+    return IKResult(pressures=b(res.pressures), lengths=b(res.lengths), su=b(res.su), position=b(res.position),
+                    quaternion=b(res.quaternion), forces=[b(f) for f in res.forces],
+                    strains=[b(e) for e in res.strains], reachable=b(ok), reason=b(reason))
+
+
+def pressure_levels(robot, levels):
+    """Every combination (levels^3K, 3K) of ``levels`` equally spaced pressures over the regulator range (Pa)."""
+    n = 3 * robot.K
+    axis = np.linspace(robot.p_min, robot.p_max, levels)
+    return np.stack(np.meshgrid(*([axis] * n), indexing="ij"), -1).reshape(-1, n)
+
+
+def nearest_reachable(robot, target, payload_kg=None, f_ext=None, m_ext=None, levels=None, starts=8):
+    """(pressures (3K,), tool point (3,)): the reachable tool point nearest ``target`` (3,) (world, m).
+
+    The FK of a pressure grid (``levels`` per actuator: 17 for one segment, 5 for more) gives the
+    ``starts`` nearest grid points; :func:`descend` from each (projected damped least squares on
+    the distance, inside the regulator range) and the closest result is returned."""
+    target = np.asarray(target, dtype=float).reshape(3)
+    grid = pressure_levels(robot, levels or (17 if robot.K == 1 else 5))
+    args = [payload_kg, f_ext, m_ext]
+    fk = robot.fk(grid, *args, saturate=True)
+    best = np.argsort(np.linalg.norm(fk.position - target, axis=-1))[:starts]
+    P, pos, _, err = descend(robot, np.broadcast_to(target, (len(best), 3)), grid[best], args, max_iter=60)
+    i = int(np.argmin(err))
+    return P[i], pos[i]

@@ -1,0 +1,153 @@
+"""IK on the whole reachable set: every workspace row solves, least pressures at a stop, the reach
+tolerance, and the nearest reachable point of a refused target against brute force.
+
+Three robots cover both regimes: the built-in ``paper`` (one segment) and ``two_segment_gripper``
+(99 % of their 16^3 workspace at a strain stop), and the paper robot on OCMs with k_b and k_h six
+times stiffer (``stiff``: almost no row at a stop), each with and without a 250 g payload. LUTs are
+coarse (built in about a second): the checks are identities of the robot model on whatever tables
+it is given (FK of the IK's pressures reaches the target), not of the tables' accuracy.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from ocm.design import PAPER, design_to_toml
+from ocm.errors import RangeError
+from ocm.lut import LUTGrid, build_lut
+from ocm.robot import inverse as inv
+from ocm.robot.config import BUILTIN
+from ocm.robot.model import Robot
+from ocm.robot.workspace import pressure_grid
+
+GRID = LUTGrid(n_strain=33, pressure_step_Pa=10e3, n_force=33, n_bend_strain=9, n_bend_angle=9,
+               bend_pressure_step_Pa=20e3, n_bend_moment=9)
+STIFF = PAPER.replace(k_b_N_per_m=6 * PAPER.k_b_N_per_m, k_h_N=6 * PAPER.k_h_N, name="stiff6")
+
+
+def _lut(design):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # the coarse grid trips the accuracy self-check
+        return build_lut(design, GRID, progress=False)
+
+
+@pytest.fixture(scope="module")
+def robots(tmp_path_factory):
+    """name -> Robot: paper, two_segment_gripper, stiff (paper robot, OCMs 6x stiffer), stiff_two."""
+    path = tmp_path_factory.mktemp("design") / "stiff6.toml"
+    path.write_text(design_to_toml(STIFF))
+    soft, stiff = _lut(PAPER), _lut(STIFF)
+    out = {}
+    for name, base in (("paper", "paper"), ("two_segment_gripper", "two_segment_gripper"),
+                       ("stiff", "paper"), ("stiff_two", "two_segment_gripper")):
+        cfg = BUILTIN[base]
+        if name.startswith("stiff"):
+            cfg = cfg.replace(segments=[dict(s.model_dump(), design=str(path)) for s in cfg.segments], name=name)
+        out[name] = Robot(cfg, lut=stiff if name.startswith("stiff") else soft)
+    return out
+
+
+def _rows(robot, payload):
+    """The workspace sweep's pressures and tool points, the points rounded as workspace.csv writes them."""
+    grid = pressure_grid(robot.K)
+    fk = robot.fk(grid, payload_kg=payload, saturate=True)
+    return grid, np.array([[float(f"{v:.9g}") for v in x] for x in fk.position]), fk.saturated
+
+
+@pytest.mark.parametrize("payload", [0.0, 0.25])
+@pytest.mark.parametrize("name", ["paper", "two_segment_gripper", "stiff", "stiff_two"])
+def test_every_workspace_row_solves(robots, name, payload):
+    robot = robots[name]
+    grid, x, saturated = _rows(robot, payload)
+    if name.startswith("stiff"):
+        assert saturated.mean() < 0.05  # the unsaturated regime
+    else:
+        assert saturated.mean() > 0.95  # the saturated regime
+    ik = robot.ik(x, payload_kg=payload, strict=False)
+    assert ik.reachable.all(), ik.reason[~ik.reachable][:3]
+    back = robot.fk(ik.pressures, payload_kg=payload, saturate=True)
+    assert np.linalg.norm(back.position - x, axis=-1).max() < 1e-6
+    assert np.all((ik.pressures >= robot.p_min) & (ik.pressures <= robot.p_max))
+    if robot.K == 1:  # unique configuration: the least pressures, equal to the grid's where no floor is at a stop
+        assert np.all(ik.pressures <= grid + 1e-3)
+        free = ~saturated
+        assert np.abs(ik.pressures[free] - grid[free]).max() < 1e-3
+
+
+@pytest.mark.parametrize("name", ["paper", "two_segment_gripper"])
+def test_pressures_at_a_stop_are_the_least(robots, name):
+    """Lowering any column's pressure by 5 Pa (where above pressure_min) moves the tool point: none
+    of the IK's pressures lies inside the flat part of a stop."""
+    robot = robots[name]
+    grid, x, saturated = _rows(robot, 0.0)
+    rows = np.flatnonzero(saturated)[::40]
+    ik = robot.ik(x[rows], strict=False)
+    assert ik.reachable.all()
+    for i in range(3 * robot.K):
+        lower = ik.pressures.copy()
+        movable = lower[:, i] > robot.p_min + 5.0
+        lower[:, i] -= 5.0
+        moved = np.linalg.norm(robot.fk(lower[movable], saturate=True).position - x[rows][movable], axis=-1)
+        assert np.all(moved > 1e-7), (i, moved.min())
+    if robot.K == 1:  # and the grid's own pressures are at least as high at every column
+        assert np.all(ik.pressures <= grid[rows] + 1e-3)
+        assert (ik.pressures < grid[rows] - 100.0).any()  # at a stop the grid pressure was more than needed
+
+
+def test_ik_of_fk_at_a_pressure_minimum(robots):
+    robot = robots["paper"]
+    for P in ([0.0, 2000.0, 4000.0], [0.0, 0.0, 0.0], [0.0, 0.0, 30000.0]):
+        x = robot.fk(P, saturate=True).position
+        ik = robot.ik(x)
+        assert ik.reachable and np.linalg.norm(robot.fk(ik.pressures, saturate=True).position - x) < 1e-6
+        assert ik.pressures[0] == robot.p_min
+
+
+def test_reach_tolerance_at_a_stop(robots):
+    """A target beyond the stop by less than REACH_TOL is reachable; by 0.1 mm it is refused, and the
+    refusal names a nearest point at a printed distance that is not 0.00 mm."""
+    robot = robots["paper"]
+    P = np.array([0.0, 30000.0, 30000.0])  # two columns at the +0.6 stop
+    fk = robot.fk(P, saturate=True)
+    assert fk.saturated
+    down = fk.position - robot.fk([0.0, 0.0, 0.0], saturate=True).position
+    out = down / np.linalg.norm(down)  # away from the rest point: out of the workspace here
+    near = fk.position + 0.5 * inv.REACH_TOL * out
+    ik = robot.ik(near)
+    assert ik.reachable and np.linalg.norm(robot.fk(ik.pressures, saturate=True).position - near) <= inv.REACH_TOL
+    far = fk.position + 1e-4 * out
+    assert not robot.ik(far, strict=False).reachable
+    with pytest.raises(RangeError, match="nearest reachable point") as exc:
+        robot.ik(far)
+    text = str(exc.value)
+    assert "(0.00 mm away)" not in text and " mm away" in text
+    dist_mm = float(text.split("m (")[1].split(" mm away")[0])
+    assert 0.0 < dist_mm <= 0.1 + 1e-6
+
+
+def _brute_force_nearest(robot, target, levels):
+    axis = np.linspace(robot.p_min, robot.p_max, levels)
+    grid = np.stack(np.meshgrid(*([axis] * (3 * robot.K)), indexing="ij"), -1).reshape(-1, 3 * robot.K)
+    pos = robot.fk(grid, saturate=True).position
+    return float(np.linalg.norm(pos - target, axis=-1).min())
+
+
+@pytest.mark.parametrize("name", ["paper", "stiff"])
+def test_nearest_point_against_brute_force(robots, name):
+    """Refused targets around the workspace: the nearest point named is reachable (the FK of the
+    pressures named) and no farther than the best of a fine pressure grid's FK plus 0.5 mm."""
+    robot = robots[name]
+    rng = np.random.default_rng(11)
+    rest = robot.fk(np.zeros(3 * robot.K), saturate=True).position
+    targets = rest + rng.normal(size=(12, 3)) * [0.1, 0.1, 0.06]
+    refused = ~robot.ik(targets, strict=False).reachable
+    assert refused.sum() >= 4
+    levels = 61 if robot.K == 1 else 7
+    for t in targets[refused][:4]:
+        P, pt = robot.nearest_reachable(t)
+        assert np.linalg.norm(robot.fk(P, saturate=True).position - pt) < 1e-9
+        d, d_bf = float(np.linalg.norm(pt - t)), _brute_force_nearest(robot, t, levels)
+        assert inv.REACH_TOL < d <= d_bf + 0.5e-3, (t, d, d_bf)
