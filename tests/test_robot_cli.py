@@ -28,14 +28,16 @@ def test_fk_ik_json_round_trip():
     res = _run("robot", "fk", "--pressures", "2000,0,1000", "--payload", "0.1", "--json")
     assert res.exit_code == 0, res.output
     fk = json.loads(res.output)
-    assert set(fk) >= {"position_m", "quaternion_wxyz", "pressures_Pa", "lengths_m"}
+    assert set(fk) >= {"position_world_m", "quaternion_world_wxyz", "quaternion_base_wxyz", "pressures_Pa",
+                       "lengths_m"}
     assert fk["pressures_Pa"] == [2000.0, 0.0, 1000.0] and len(fk["lengths_m"][0]) == 3
-    target = ",".join(repr(v) for v in fk["position_m"])
+    target = ",".join(repr(v) for v in fk["position_world_m"])
     res = _run("robot", "ik", "--target", target, "--payload", "0.1", "--json")
     assert res.exit_code == 0, res.output
     ik = json.loads(res.output)
     assert np.allclose(ik["pressures_Pa"], [2000.0, 0.0, 1000.0], atol=1e-3)
-    assert np.allclose(ik["position_m"], fk["position_m"], atol=1e-12)
+    assert np.allclose(ik["position_world_m"], fk["position_world_m"], atol=1e-12)
+    assert ik["clamped"] is False
 
 
 def test_fk_bad_pressure_and_ik_unreachable_messages():
@@ -45,6 +47,23 @@ def test_fk_bad_pressure_and_ik_unreachable_messages():
     assert res.exit_code != 0 and "nearest reachable point" in str(res.exception)
     res = _run("robot", "fk", "--pressures", "1,2")
     assert res.exit_code != 0 and "expected 3" in res.output
+    res = _run("robot", "fk")
+    assert res.exit_code != 0 and "--pressures-file" in res.output
+    res = _run("robot", "ik", "--targets", "missing.csv")
+    assert res.exit_code != 0 and "--out" in res.output
+
+
+def test_fk_theta_agrees_with_its_quaternion():
+    """theta of the JSON (per segment, its own base frame) is 2 acos|w| of the tip quaternion in the
+    robot's base frame; the world quaternion is that rotation after the base's (hanging: pi about x)."""
+    for P in ("2000,0,1000", "0,3000,500", "0,0,0"):
+        fk = json.loads(_run("robot", "fk", "--pressures", P, "--json").output)
+        qb = np.array(fk["quaternion_base_wxyz"])
+        assert 2 * np.arccos(min(abs(qb[0]), 1.0)) == pytest.approx(fk["theta_rad"][0], abs=1e-7)
+        assert fk["tilt_base_rad"] == pytest.approx(fk["theta_rad"][0], abs=1e-7)
+        qw = np.array(fk["quaternion_world_wxyz"])  # (0, 1, 0, 0) qb
+        assert np.allclose(qw, [-qb[1], qb[0], -qb[3], qb[2]], atol=1e-12) or \
+            np.allclose(qw, [qb[1], -qb[0], qb[3], -qb[2]], atol=1e-12)
 
 
 def test_help_states_units():
@@ -59,10 +78,14 @@ def test_workspace_files(tmp_path):
     res = _run("robot", "workspace", "--out", str(out), "--max-pressure", "6000", "--step", "2000")
     assert res.exit_code == 0, res.output
     rows = list(csv.reader((out / "workspace.csv").open()))
-    assert rows[0] == ["p1_Pa", "p2_Pa", "p3_Pa", "x_m", "y_m", "z_m", "qw", "qx", "qy", "qz"]
+    assert rows[0] == ["p1_Pa", "p2_Pa", "p3_Pa", "x_world_m", "y_world_m", "z_world_m", "qw_world", "qx_world",
+                       "qy_world", "qz_world", "tilt_base_rad", "saturated"]
     assert len(rows) == 1 + 4 ** 3
     data = np.array(rows[1:], dtype=float)
-    assert np.allclose(np.linalg.norm(data[:, 6:], axis=1), 1.0)
+    assert np.allclose(np.linalg.norm(data[:, 6:10], axis=1), 1.0)
+    # the tilt column is the rotation from the hanging base (quaternion (0, 1, 0, 0) in the world)
+    q_base_tip = np.stack([data[:, 7], -data[:, 6], data[:, 9], -data[:, 8]], -1)  # q_base^-1 q, w first
+    assert np.allclose(data[:, 10], 2 * np.arccos(np.clip(np.abs(q_base_tip[:, 0]), 0, 1)), atol=1e-7)
     rom = json.loads((out / "rom.json").read_text())
     ext = data[:, 3:6].max(0) - data[:, 3:6].min(0)
     assert np.allclose(rom["extent_m"], ext, atol=1e-8)

@@ -151,3 +151,70 @@ def test_nearest_point_against_brute_force(robots, name):
         assert np.linalg.norm(robot.fk(P, saturate=True).position - pt) < 1e-9
         d, d_bf = float(np.linalg.norm(pt - t)), _brute_force_nearest(robot, t, levels)
         assert inv.REACH_TOL < d <= d_bf + 0.5e-3, (t, d, d_bf)
+
+
+@pytest.mark.parametrize("name", ["paper", "two_segment_gripper"])
+def test_batch_cli_on_the_workspace_output(robots, name, tmp_path, monkeypatch):
+    """As a user would: `ocm robot workspace`, then its workspace.csv fed to `ocm robot ik --targets`
+    and `ocm robot fk --pressures-file`: every row ok, the FK of the IK's pressures at the row's point,
+    and the batch FK reproduces the workspace's poses."""
+    import csv
+
+    from click.testing import CliRunner
+
+    import ocm.robot.model as model
+    from ocm.cli import cli
+
+    lut = robots[name].maps[0].lut
+    monkeypatch.setattr(model, "default_lut", lambda design: lut)
+    run = CliRunner().invoke
+    res = run(cli, ["robot", "workspace", "--robot", name, "--out", str(tmp_path), "--no-plot"])
+    assert res.exit_code == 0, res.output
+    ws = list(csv.DictReader((tmp_path / "workspace.csv").open()))
+    assert len(ws) == 4096
+    res = run(cli, ["robot", "ik", "--robot", name, "--targets", str(tmp_path / "workspace.csv"),
+                    "--out", str(tmp_path / "ik.csv")])
+    assert res.exit_code == 0, res.output
+    ik = list(csv.DictReader((tmp_path / "ik.csv").open()))
+    assert len(ik) == 4096 and all(r["ok"] == "1" and r["error"] == "" for r in ik)
+    K = robots[name].K
+    P = np.array([[float(r[f"p{i + 1}_Pa"]) for i in range(3 * K)] for r in ik])
+    x = np.array([[float(r[c]) for c in ("x_world_m", "y_world_m", "z_world_m")] for r in ws])
+    back = robots[name].fk(P, saturate=True).position
+    assert np.linalg.norm(back - x, axis=-1).max() < 1e-6
+    res = run(cli, ["robot", "fk", "--robot", name, "--pressures-file", str(tmp_path / "workspace.csv"),
+                    "--out", str(tmp_path / "fk.csv"), "--saturate"])
+    assert res.exit_code == 0, res.output
+    fk = list(csv.DictReader((tmp_path / "fk.csv").open()))
+    assert all(r["ok"] == "1" for r in fk)
+    for col in ("x_world_m", "z_world_m", "qw_world", "tilt_base_rad", "saturated"):
+        assert np.allclose([float(r[col]) for r in fk], [float(r[col]) for r in ws], atol=1e-8)
+    # without --saturate the rows at a stop are errors that say which flag to use
+    res = run(cli, ["robot", "fk", "--robot", name, "--pressures-file", str(tmp_path / "workspace.csv"),
+                    "--out", str(tmp_path / "fk2.csv")])
+    rows = list(csv.DictReader((tmp_path / "fk2.csv").open()))
+    sat = [r for r, w in zip(rows, ws) if w["saturated"] == "1"]
+    assert sat and all(r["ok"] == "0" and "--saturate" in r["error"] for r in sat)
+
+
+def test_batch_ik_reports_unreachable_rows_and_bad_files(robots, tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    import ocm.robot.model as model
+    from ocm.cli import cli
+
+    lut = robots["paper"].maps[0].lut
+    monkeypatch.setattr(model, "default_lut", lambda design: lut)
+    x = robots["paper"].fk([1000.0, 0.0, 2000.0]).position
+    (tmp_path / "t.csv").write_text("x_m,y_m,z_m\n" + ",".join(repr(float(v)) for v in x) + "\n0.5,0,-0.1\n")
+    res = CliRunner().invoke(cli, ["robot", "ik", "--targets", str(tmp_path / "t.csv"), "--out",
+                                   str(tmp_path / "o.csv")])
+    assert res.exit_code == 0 and "1 ok, 1 with an error" in res.output
+    lines = (tmp_path / "o.csv").read_text().splitlines()
+    assert lines[0] == "x_world_m,y_world_m,z_world_m,p1_Pa,p2_Pa,p3_Pa,ok,error,clamp_distance_m"
+    assert [float(v) for v in lines[1].split(",")[3:6]] == pytest.approx([1000.0, 0.0, 2000.0], abs=1e-3)
+    assert lines[2].split(",")[3:7] == ["", "", "", "0"] and "strain" in lines[2]
+    (tmp_path / "bad.csv").write_text("a,b\n1,2\n")
+    res = CliRunner().invoke(cli, ["robot", "ik", "--targets", str(tmp_path / "bad.csv"), "--out",
+                                   str(tmp_path / "o.csv")])
+    assert res.exit_code != 0 and "--targets" in res.output and "x_m or x_world_m" in res.output

@@ -37,30 +37,47 @@ def _robot(src):
     return Robot(src)
 
 
-def _report(fk_or_ik, pressures, extra: dict, as_json: bool):
-    r = fk_or_ik
-    S, theta, phi = _config(r.su)
-    data = {
-        "position_m": [float(v) for v in np.ravel(r.position)],
-        "quaternion_wxyz": [float(v) for v in np.ravel(r.quaternion)],
-        "pressures_Pa": [float(v) for v in np.ravel(pressures)],
-        "lengths_m": [[float(v) for v in row] for row in np.reshape(r.lengths, (-1, 3))],
+def _pose(robot, position, quaternion, su):
+    """The pose keys of the JSON output, each naming its frame (SI)."""
+    from ocm.robot import kinematics as kin
+    from ocm.robot.workspace import tilt_from_base
+
+    q = np.asarray(quaternion, dtype=float)
+    q_base = kin.quaternion_multiply(kin.quaternion_conjugate(kin.rotation_to_quaternion(robot.base[:3, :3])), q)
+    S, theta, phi = _config(su)
+    return {
+        "position_world_m": [float(v) for v in np.ravel(position)],
+        "quaternion_world_wxyz": [float(v) for v in np.ravel(q)],
+        "quaternion_base_wxyz": [float(v) for v in np.ravel(q_base)],
+        "tilt_base_rad": float(tilt_from_base(robot, q)),
         "S_m": [float(v) for v in np.ravel(S)],
         "theta_rad": [float(v) for v in np.ravel(theta)],
         "phi_rad": [float(v) for v in np.ravel(phi)],
-        **extra,
     }
+
+
+def _report(robot, r, pressures, extra: dict, as_json: bool):
+    data = {**_pose(robot, r.position, r.quaternion, r.su),
+            "pressures_Pa": [float(v) for v in np.ravel(pressures)],
+            "lengths_m": [[float(v) for v in row] for row in np.reshape(r.lengths, (-1, 3))],
+            "frames": {"world": "the robot file's world frame (gravity, base_position_m, base_rpy_rad)",
+                       "base": "the robot's base frame (segment 1's base); theta_rad and phi_rad: each segment "
+                               "in its own base frame"},
+            **extra}
     if as_json:
         click.echo(json.dumps(data, indent=2))
         return
-    x = data["position_m"]
-    click.echo(f"position  = ({x[0] * 1e3:.3f}, {x[1] * 1e3:.3f}, {x[2] * 1e3:.3f}) mm (world)")
-    click.echo("quaternion (w, x, y, z) = (" + ", ".join(f"{v:.6f}" for v in data["quaternion_wxyz"]) + ")")
+    x = data["position_world_m"]
+    click.echo(f"position (world) = ({x[0] * 1e3:.3f}, {x[1] * 1e3:.3f}, {x[2] * 1e3:.3f}) mm")
+    click.echo("quaternion (world, w x y z) = (" + ", ".join(f"{v:.6f}" for v in data["quaternion_world_wxyz"]) + ")")
+    click.echo("quaternion (base frame, w x y z) = ("
+               + ", ".join(f"{v:.6f}" for v in data["quaternion_base_wxyz"]) + ")")
+    click.echo(f"tilt from the base frame = {data['tilt_base_rad']:.4f} rad")
     click.echo("pressures = " + ", ".join(f"{v:.1f}" for v in data["pressures_Pa"]) + " Pa")
     for k, row in enumerate(data["lengths_m"]):
         click.echo(f"segment {k + 1}: lengths = " + ", ".join(f"{v * 1e3:.3f}" for v in row) + " mm, "
                    f"S = {data['S_m'][k] * 1e3:.3f} mm, theta = {data['theta_rad'][k]:.4f} rad, "
-                   f"phi = {data['phi_rad'][k]:.4f} rad")
+                   f"phi = {data['phi_rad'][k]:.4f} rad (segment base frame)")
     for key, value in extra.items():
         click.echo(f"{key} = {value}")
 
@@ -69,6 +86,49 @@ def _config(su):
     su = np.reshape(su, (-1, 3))
     theta = np.hypot(su[:, 1], su[:, 2])
     return su[:, 0], theta, np.where(theta == 0, 0.0, np.arctan2(su[:, 2], su[:, 1]))
+
+
+def _read_csv(path, flag, columns):
+    """Rows (N, len(columns)) of the named columns of a CSV file, else a UsageError naming ``flag``.
+    ``columns``: a list of alternatives per column (the first name present is used)."""
+    import csv
+
+    try:
+        with open(path, newline="") as fh:
+            rows = list(csv.reader(fh))
+    except OSError as exc:
+        raise click.UsageError(f"{flag} {path}: cannot read it ({exc.strerror})") from None
+    if not rows:
+        raise click.UsageError(f"{flag} {path}: the file is empty (expected a header row)")
+    header = [h.strip() for h in rows[0]]
+    idx = []
+    for names in columns:
+        hit = [header.index(n) for n in names if n in header]
+        if not hit:
+            raise click.UsageError(f"{flag} {path}: no column {' or '.join(names)} (the header has "
+                                   f"{', '.join(header)})")
+        idx.append(hit[0])
+    out = np.empty((len(rows) - 1, len(idx)))
+    for n, row in enumerate(rows[1:]):
+        try:
+            out[n] = [float(row[i]) for i in idx]
+        except (ValueError, IndexError):
+            raise click.UsageError(f"{flag} {path}: row {n + 2} has no number in column "
+                                   f"{', '.join(columns[0])} .. {', '.join(columns[-1])}") from None
+    return out
+
+
+def _write_csv(path, header, rows):
+    import csv
+
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(header)
+        w.writerows(rows)
+
+
+def _num(v, fmt=".9g"):
+    return format(float(v), fmt)
 
 
 @click.group("robot")
@@ -80,38 +140,120 @@ def command() -> None:
 
 
 @command.command("fk")
-@click.option("--pressures", required=True, metavar="P1,P2,P3",
+@click.option("--pressures", default=None, metavar="P1,P2,P3",
               help="Actuator pressures in Pa (gauge), three per segment, base segment first.")
+@click.option("--pressures-file", "pressures_file", default=None, type=click.Path(dir_okay=False), metavar="CSV",
+              help="Batch form: a CSV with columns p1_Pa .. p3K_Pa (e.g. workspace.csv); needs --out.")
+@click.option("--out", "out_file", default=None, type=click.Path(dir_okay=False), metavar="CSV",
+              help="Batch output CSV: the pressures, the pose (world frame), saturated, ok, error per row.")
 @robot_option
 @payload_option
 @click.option("--saturate", is_flag=True, help="Treat the OCM strain limits as hard stops instead of an error.")
 @json_option
-def fk_cmd(pressures, robot_src, payload, saturate, as_json):
+def fk_cmd(pressures, pressures_file, out_file, robot_src, payload, saturate, as_json):
     """Tip pose from pressures, with gravity and payload (paper eq 35).
 
+    Positions and quaternions in the world frame, also the tip quaternion in the robot's base frame
+    and its rotation angle tilt_base_rad = 2 acos|w| (= theta for one segment).
     Example: ocm robot fk --pressures 2000,0,1000 --payload 0.1 --json
     """
+    if (pressures is None) == (pressures_file is None):
+        raise click.UsageError("give one of --pressures P1,P2,P3 or --pressures-file CSV")
     robot = _robot(robot_src)
+    if pressures_file is not None:
+        return _fk_batch(robot, pressures_file, out_file, payload, saturate)
+    if out_file is not None:
+        raise click.UsageError("--out goes with --pressures-file (the batch form)")
     P = _floats(pressures, 3 * robot.K, "--pressures")
     r = robot.fk(P, payload_kg=payload, saturate=saturate)
-    _report(r, P, {"iterations": int(r.iterations), "saturated": bool(r.saturated)}, as_json)
+    _report(robot, r, P, {"iterations": int(r.iterations), "saturated": bool(r.saturated)}, as_json)
+
+
+def _fk_batch(robot, path, out_file, payload, saturate):
+    from ocm.robot.workspace import POSE_COLUMNS, pressure_columns, tilt_from_base
+
+    if out_file is None:
+        raise click.UsageError("--pressures-file needs --out FILE.csv")
+    names = pressure_columns(robot.K)
+    P = _read_csv(path, "--pressures-file", [[n] for n in names])
+    inside = np.all(np.isfinite(P) & (P >= robot.p_min) & (P <= robot.p_max), axis=-1)
+    fk = robot.fk(np.where(inside[:, None], P, robot.p_min), payload_kg=payload, saturate=True)
+    tilt = tilt_from_base(robot, fk.quaternion)
+    rows = []
+    for n in range(len(P)):
+        error = ""
+        if not inside[n]:
+            error = (f"a pressure outside the regulator range [{robot.p_min:g}, {robot.p_max:g}] Pa "
+                     f"(pressure_min_Pa, pressure_max_Pa of --robot)")
+        elif fk.saturated[n] and not saturate:
+            error = "an OCM at a strain limit (use --saturate to treat the limits as hard stops)"
+        pose = [""] * len(POSE_COLUMNS) if error else (
+            [_num(v) for v in fk.position[n]] + [_num(v) for v in fk.quaternion[n]] + [_num(tilt[n])])
+        rows.append([_num(v, ".6g") for v in P[n]] + pose + [int(fk.saturated[n]) if not error else "",
+                                                             0 if error else 1, error])
+    _write_csv(out_file, names + POSE_COLUMNS + ["saturated", "ok", "error"], rows)
+    bad = sum(r[-2] == 0 for r in rows)
+    click.echo(f"{len(rows)} rows -> {out_file}: {len(rows) - bad} ok, {bad} with an error")
 
 
 @command.command("ik")
-@click.option("--target", required=True, metavar="X,Y,Z", help="Tool-point target in m, world frame.")
+@click.option("--target", default=None, metavar="X,Y,Z", help="Tool-point target in m, world frame.")
+@click.option("--targets", "targets_file", default=None, type=click.Path(dir_okay=False), metavar="CSV",
+              help="Batch form: a CSV with columns x_m,y_m,z_m (or x_world_m,y_world_m,z_world_m as in "
+                   "workspace.csv), world frame; needs --out.")
+@click.option("--out", "out_file", default=None, type=click.Path(dir_okay=False), metavar="CSV",
+              help="Batch output CSV: the target, p1_Pa .. p3K_Pa, ok and error per row.")
 @robot_option
 @payload_option
 @json_option
-def ik_cmd(target, robot_src, payload, as_json):
-    """Pressures for a tool-point target, with gravity and payload (paper eq 36; one segment).
+def ik_cmd(target, targets_file, out_file, robot_src, payload, as_json):
+    """Pressures for a tool-point target, with gravity and payload (paper eq 36).
 
-    An unreachable target is an error naming the nearest reachable point.
+    At a strain stop the least pressures that reach the target. A target within 1e-6 m of the
+    reachable set is reached (with a warning saying where); an unreachable target is an error
+    naming the nearest reachable point.
     Example: ocm robot ik --target 0.02,0.0,-0.22 --json
     """
+    if (target is None) == (targets_file is None):
+        raise click.UsageError("give one of --target X,Y,Z or --targets CSV")
     robot = _robot(robot_src)
+    if targets_file is not None:
+        return _ik_batch(robot, targets_file, out_file, payload)
+    if out_file is not None:
+        raise click.UsageError("--out goes with --targets (the batch form)")
     x = _floats(target, 3, "--target")
     r = robot.ik(x, payload_kg=payload)
-    _report(r, r.pressures, {}, as_json)
+    miss = float(r.clamp_distance)
+    if r.clamped:
+        click.echo(f"warning: --target is {miss * 1e3:.4g} mm off the reachable set (within the 1e-6 m "
+                   f"tolerance): clamped to ({', '.join(f'{v * 1e3:.6f}' for v in r.position)}) mm (world)", err=True)
+    _report(robot, r, r.pressures, {"clamped": bool(r.clamped), "clamp_distance_m": miss}, as_json)
+
+
+def _ik_batch(robot, path, out_file, payload):
+    from ocm.robot.workspace import pressure_columns
+
+    if out_file is None:
+        raise click.UsageError("--targets needs --out FILE.csv")
+    x = _read_csv(path, "--targets", [["x_m", "x_world_m"], ["y_m", "y_world_m"], ["z_m", "z_world_m"]])
+    good = np.all(np.isfinite(x), axis=-1)
+    r = robot.ik(np.where(good[:, None], x, 0.0), payload_kg=payload, strict=False)
+    ok = np.asarray(r.reachable) & good
+    miss = r.clamp_distance
+    rows = []
+    for n in range(len(x)):
+        error = "" if ok[n] else ("a coordinate is not a finite number" if not good[n] else str(r.reason[n]))
+        p = [_num(v, ".10g") for v in r.pressures[n]] if ok[n] else [""] * (3 * robot.K)
+        rows.append([_num(v) for v in x[n]] + p + [1 if ok[n] else 0, error,
+                                                   _num(miss[n], ".3g") if ok[n] else ""])
+    _write_csv(out_file, ["x_world_m", "y_world_m", "z_world_m"] + pressure_columns(robot.K)
+               + ["ok", "error", "clamp_distance_m"], rows)
+    clamped = int(np.sum(ok & r.clamped))
+    click.echo(f"{len(rows)} targets -> {out_file}: {int(ok.sum())} ok, {len(rows) - int(ok.sum())} with an error")
+    if clamped:
+        click.echo(f"warning: {clamped} --targets rows were off the reachable set by at most "
+                   f"{miss[ok].max() * 1e3:.4g} mm (within the 1e-6 m tolerance) and were clamped to it: "
+                   f"column clamp_distance_m of --out", err=True)
 
 
 @command.command("workspace")
@@ -126,12 +268,17 @@ def ik_cmd(target, robot_src, payload, as_json):
 def workspace_cmd(robot_src, payload, out_dir, p_max, step, no_plot):
     """All pressure combinations -> tip poses, like Fig 7A: DIR/workspace.csv, rom.json, workspace.png.
 
-    CSV columns p1_Pa,p2_Pa,p3_Pa,x_m,y_m,z_m,qw,qx,qy,qz (world frame); rom.json holds l_max_m
+    CSV columns p1_Pa .. p3K_Pa, x_world_m, y_world_m, z_world_m, qw_world .. qz_world (world frame),
+    tilt_base_rad (tip rotation relative to the base frame), saturated; rom.json holds l_max_m
     (eq. 40), theta_max_rad and extent_m = [dx, dy, dz]. Strain limits act as hard stops.
     """
     from ocm.robot import workspace as ws
 
     robot = _robot(robot_src)
+    if p_max > robot.p_max:
+        click.echo(f"warning: --max-pressure {p_max:g} Pa is above the robot's pressure_max_Pa = {robot.p_max:g} Pa: "
+                   f"clamped, the levels stop at {robot.p_max:g} Pa", err=True)
+        p_max = robot.p_max
     grid = ws.pressure_grid(robot.K, robot.p_min, p_max, step)
     result = ws.sweep(robot, grid, payload_kg=payload)
     rom = ws.write(result, out_dir, plot=not no_plot)

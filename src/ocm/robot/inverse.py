@@ -291,12 +291,16 @@ def nearest_reachable(robot, target, payload_kg=None, f_ext=None, m_ext=None, le
 
     The FK of a pressure grid (``levels`` per actuator: 17 for one segment, 5 for more) gives the
     ``starts`` nearest grid points; :func:`descend` from each (projected damped least squares on
-    the distance, inside the regulator range) and the closest result is returned."""
+    the distance, inside the regulator range); the closest result is returned with the least
+    pressures that hold its configuration."""
     target = np.asarray(target, dtype=float).reshape(3)
     grid = pressure_levels(robot, levels or (17 if robot.K == 1 else 5))
     args = [payload_kg, f_ext, m_ext]
     fk = robot.fk(grid, *args, saturate=True)
     best = np.argsort(np.linalg.norm(fk.position - target, axis=-1))[:starts]
-    P, pos, _, err = descend(robot, np.broadcast_to(target, (len(best), 3)), grid[best], args, max_iter=60)
+    P, pos, su, err = descend(robot, np.broadcast_to(target, (len(best), 3)), grid[best], args, max_iter=60)
     i = int(np.argmin(err))
+    least, _, _, ok, _, _ = robot._pressures(su[i], *args)  # the least pressures of that configuration
+    if ok and np.linalg.norm(robot.fk(least, *args, saturate=True).position - pos[i]) < 1e-9:
+        return least, pos[i]
     return P[i], pos[i]

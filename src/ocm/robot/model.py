@@ -119,6 +119,18 @@ class IKResult:
     strains: list
     reachable: np.ndarray  # B bool
     reason: np.ndarray  # B object: '' or why not reachable
+    target: np.ndarray = None  # B + (3,) the targets asked for (m)
+
+    @property
+    def clamp_distance(self) -> np.ndarray:
+        """B (m): how far the reached tool point is from the target. Above 1e-9 m the target was off the
+        reachable set (by at most ``inverse.REACH_TOL``) and was clamped to it."""
+        return np.linalg.norm(self.position - self.target, axis=-1)
+
+    @property
+    def clamped(self) -> np.ndarray:
+        """B bool: the target was clamped to the reachable set (``clamp_distance`` > 1e-9 m)."""
+        return self.clamp_distance > 1e-9
 
 
 def _batched(batch):
@@ -734,6 +746,7 @@ class Robot:
                 raise RangeError(f"target {np.round(t, 6).tolist()} m is outside the workspace: {why}; "
                                  f"nearest reachable point {np.round(pt, 6).tolist()} m ({inv.format_mm(dist)} "
                                  f"away) at pressures {np.round(q, 1).tolist()} Pa")
+        res.target = target
         return res
 
     def ik_config(self, S, theta, phi, payload_kg=None, f_ext=None, m_ext=None, strict=True):

@@ -18,7 +18,21 @@ import numpy as np
 from ocm.metrics import rom_size
 from ocm.robot import kinematics as kin
 
-CSV_HEADER = ["p1_Pa", "p2_Pa", "p3_Pa", "x_m", "y_m", "z_m", "qw", "qx", "qy", "qz"]
+#: pose columns of every pose CSV of the robot: tool point and tip orientation in the world frame, the
+#: tip's rotation angle relative to the robot's base frame
+POSE_COLUMNS = ["x_world_m", "y_world_m", "z_world_m", "qw_world", "qx_world", "qy_world", "qz_world",
+                "tilt_base_rad"]
+
+
+def pressure_columns(n_segments):
+    """CSV column names of the pressures: p1_Pa .. p{3K}_Pa, base segment first."""
+    return [f"p{i + 1}_Pa" for i in range(3 * n_segments)]
+
+
+def tilt_from_base(robot, quaternion):
+    """Rotation angle (rad) of the tip orientation ``quaternion`` (..., 4) (world) relative to the
+    robot's base frame: ``2 acos |w|`` of ``q_base^-1 q`` (the bending angle theta for one segment)."""
+    return kin.quaternion_angle_error(quaternion, kin.rotation_to_quaternion(robot.base[:3, :3]))
 
 
 def pressure_grid(n_segments=1, p_min=0.0, p_max=30e3, step=2e3) -> np.ndarray:
@@ -58,21 +72,24 @@ def sweep(robot, pressures=None, payload_kg=None, f_ext=None) -> Workspace:
     """FK of every pressure combination (default: the paper's 16^3 grid), strain limits as stops."""
     P = pressure_grid(robot.K) if pressures is None else np.asarray(pressures, dtype=float)
     fk = robot.fk(P, payload_kg=payload_kg, f_ext=f_ext, saturate=True)
-    q_base = kin.rotation_to_quaternion(robot.base[:3, :3])
-    tilt = kin.quaternion_angle_error(fk.quaternion, q_base)
+    tilt = tilt_from_base(robot, fk.quaternion)
     m = robot.config.payload_kg if payload_kg is None else float(payload_kg)
     return Workspace(P, fk.position, fk.quaternion, tilt, fk.saturated, m, fk.iterations)
 
 
 def write(ws: Workspace, out_dir, plot=True) -> dict:
-    """Write ``workspace.csv``, ``rom.json`` and (``plot``) ``workspace.png`` into ``out_dir``."""
+    """Write ``workspace.csv``, ``rom.json`` and (``plot``) ``workspace.png`` into ``out_dir``.
+
+    CSV columns: every pressure ``p1_Pa .. p{3K}_Pa``, then :data:`POSE_COLUMNS` (world frame; the tilt
+    relative to the base frame) and ``saturated`` (1: an OCM at a strain stop)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     with (out / "workspace.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
-        w.writerow(CSV_HEADER)
-        for p, x, q in zip(ws.pressures[:, :3], ws.position, ws.quaternion):
-            w.writerow([f"{v:.6g}" for v in p] + [f"{v:.9g}" for v in x] + [f"{v:.9g}" for v in q])
+        w.writerow(pressure_columns(ws.pressures.shape[1] // 3) + POSE_COLUMNS + ["saturated"])
+        for p, x, q, t, s in zip(ws.pressures, ws.position, ws.quaternion, ws.tilt, ws.saturated):
+            w.writerow([f"{v:.6g}" for v in p] + [f"{v:.9g}" for v in x] + [f"{v:.9g}" for v in q]
+                       + [f"{t:.9g}", int(s)])
     rom = ws.rom()
     (out / "rom.json").write_text(json.dumps(rom, indent=2) + "\n")
     if plot:
