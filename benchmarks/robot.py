@@ -1,13 +1,16 @@
 """Benchmark of ocm.robot.model on the built-in paper robot with the default LUT.
 
 Prints: the 16^3 workspace sweep with a 250 g payload (target <= 20 ms; on numba's threads, and on
-one thread for comparison), one FK and one IK query (targets <= 50 us), and the IK speed-up against
-scipy.optimize.least_squares on the same FK (target >= 100x). Every figure is the best of several
+one thread for comparison), one FK and one IK query (targets <= 50 us), the IK speed-up against
+scipy.optimize.least_squares on the same FK (target >= 100x), and the IK of all 4096 rows of that
+workspace as workspace.csv writes them (target <= 50 ms; every row reachable, FK of the IK within
+1e-6 m). The last line is one JSON object with every figure. Every figure is the best of several
 repeats (the development machine is a loaded 2-core box: the median is up to 2x slower). The
 compiled kernels (ocm.robot.fast) are built or loaded from numba's cache before timing.
 Run: .venv/bin/python benchmarks/robot.py
 """
 
+import json
 import time
 import timeit
 
@@ -64,6 +67,18 @@ def main():
     print(f"{t_gen * 1e6:10.1f} us  IK by scipy least_squares on the same FK ({sol.nfev + 3 * sol.njev} FK calls; "
           f"|dP| vs ours {np.abs(sol.x - robot.ik(target, payload_kg=payload).pressures).max():.2g} Pa)")
     print(f"{t_gen / t_ik:10.0f} x   speed-up of the explicit IK (target >= 100x)")
+    rows = np.array([[float(f"{v:.9g}") for v in x] for x in fk.position])  # the points of workspace.csv
+    ik = robot.ik(rows, payload_kg=payload, strict=False)
+    back = robot.fk(ik.pressures, payload_kg=payload, saturate=True).position
+    err = float(np.linalg.norm(back - rows, axis=-1).max())
+    t_batch = best(lambda: robot.ik(rows, payload_kg=payload, strict=False), number=1)
+    print(f"{t_batch * 1e3:10.1f} ms  IK of the 4096 workspace rows, payload {payload} kg: "
+          f"{int(ik.reachable.sum())}/4096 reachable, FK(IK) within {err:.2g} m, "
+          f"{100 * fk.saturated.mean():.1f} % at a strain stop (target <= 50 ms)")
+    print(json.dumps({"workspace_ms": t_ws * 1e3, "workspace_one_thread_ms": t_ws1 * 1e3, "fk_us": t_fk * 1e6,
+                      "ik_us": t_ik * 1e6, "scipy_ik_us": t_gen * 1e6, "ik_speedup": t_gen / t_ik,
+                      "ik_4096_ms": t_batch * 1e3, "ik_4096_reachable": int(ik.reachable.sum()),
+                      "ik_4096_fk_error_m": err, "threads": threads}))
 
 
 if __name__ == "__main__":

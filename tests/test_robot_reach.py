@@ -10,6 +10,7 @@ it is given (FK of the IK's pressures reaches the target), not of the tables' ac
 
 from __future__ import annotations
 
+import json
 import warnings
 
 import numpy as np
@@ -118,6 +119,10 @@ def test_reach_tolerance_at_a_stop(robots):
     near = fk.position + 0.5 * inv.REACH_TOL * out
     ik = robot.ik(near)
     assert ik.reachable and np.linalg.norm(robot.fk(ik.pressures, saturate=True).position - near) <= inv.REACH_TOL
+    # flagged as clamped, and to what: the reached point is the FK of the pressures returned
+    assert ik.clamped and 0.1 * inv.REACH_TOL < ik.clamp_distance <= inv.REACH_TOL
+    assert np.allclose(ik.position, robot.fk(ik.pressures, saturate=True).position, atol=1e-12)
+    assert not robot.ik(fk.position).clamped
     far = fk.position + 1e-4 * out
     assert not robot.ik(far, strict=False).reachable
     with pytest.raises(RangeError, match="nearest reachable point") as exc:
@@ -218,3 +223,46 @@ def test_batch_ik_reports_unreachable_rows_and_bad_files(robots, tmp_path, monke
     res = CliRunner().invoke(cli, ["robot", "ik", "--targets", str(tmp_path / "bad.csv"), "--out",
                                    str(tmp_path / "o.csv")])
     assert res.exit_code != 0 and "--targets" in res.output and "x_m or x_world_m" in res.output
+
+
+def test_compiled_and_numpy_least_pressures_agree(robots):
+    """The compiled column solve (fast.least_pressure) and its numpy twin (inverse.least_pressures)
+    on rows at a stop, at a pressure minimum and refused, with and without payload."""
+    from test_robot_fast import Proxy
+
+    fast_robot = robots["paper"]
+    numpy_robot = Robot(BUILTIN["paper"], lut=Proxy(fast_robot.maps[0].lut))
+    assert numpy_robot._fast is None
+    grid, x, saturated = _rows(fast_robot, 0.25)
+    pick = np.concatenate([np.flatnonzero(saturated)[::97], np.flatnonzero(~saturated)])
+    targets = np.concatenate([x[pick], [[0.3, 0.0, -0.2], [0.0, 0.0, -0.35]]])
+    a = fast_robot.ik(targets, payload_kg=0.25, strict=False)
+    b = numpy_robot.ik(targets, payload_kg=0.25, strict=False)
+    assert a.reachable.tolist() == b.reachable.tolist() and a.reason.tolist() == b.reason.tolist()
+    assert a.reachable[:-2].all() and not a.reachable[-2:].any()
+    assert np.abs(a.pressures - b.pressures).max() < 1e-5
+    assert np.abs(a.position - b.position).max() < 1e-9
+
+
+def test_cli_warns_when_a_command_is_clamped(robots, tmp_path, monkeypatch):
+    from click.testing import CliRunner
+
+    import ocm.robot.model as model
+    from ocm.cli import cli
+
+    robot = robots["paper"]
+    monkeypatch.setattr(model, "default_lut", lambda design: robot.maps[0].lut)
+    fk = robot.fk([0.0, 30000.0, 30000.0], saturate=True)
+    out = fk.position - robot.fk([0.0, 0.0, 0.0]).position
+    near = fk.position + 0.5e-6 * out / np.linalg.norm(out)
+    res = CliRunner().invoke(cli, ["robot", "ik", "--target", ",".join(repr(float(v)) for v in near), "--json"])
+    assert res.exit_code == 0, res.output
+    assert "warning: --target is" in res.output and "clamped to (" in res.output
+    data = json.loads(res.output[res.output.index("{"):])
+    assert data["clamped"] is True and 1e-9 < data["clamp_distance_m"] <= 1e-6
+    res = CliRunner().invoke(cli, ["robot", "workspace", "--out", str(tmp_path), "--no-plot", "--max-pressure",
+                                   "50000", "--step", "20000"])
+    assert res.exit_code == 0, res.output
+    assert "--max-pressure 50000 Pa is above the robot's pressure_max_Pa = 40000 Pa: clamped" in res.output
+    levels = {float(r.split(",")[0]) for r in (tmp_path / "workspace.csv").read_text().splitlines()[1:]}
+    assert levels == {0.0, 20000.0, 40000.0}

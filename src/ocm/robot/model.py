@@ -724,7 +724,9 @@ class Robot:
             b = _batched(batch)
             res = IKResult(pressures=b(P), lengths=b(lengths), su=b(su), position=b(position),
                            quaternion=b(quaternion), forces=[b(forces)], strains=[b(strains)], reachable=ok,
-                           reason=reason)
+                           reason=reason, target=target)
+            if not bad and gap.max(initial=0.0) <= inv.CLAMP_CHECK:  # every target reached exactly
+                return res
             gap = b(gap)
         if self.K == 1:
             clamped = np.asarray(ok) & (gap > inv.CLAMP_CHECK)
