@@ -140,7 +140,7 @@ def _brute_force_nearest(robot, target, levels):
     return float(np.linalg.norm(pos - target, axis=-1).min())
 
 
-@pytest.mark.parametrize("name", ["paper", "stiff"])
+@pytest.mark.parametrize("name", ["paper", "stiff", "two_segment_gripper"])
 def test_nearest_point_against_brute_force(robots, name):
     """Refused targets around the workspace: the nearest point named is reachable (the FK of the
     pressures named) and no farther than the best of a fine pressure grid's FK plus 0.5 mm."""
@@ -226,7 +226,7 @@ def test_batch_ik_reports_unreachable_rows_and_bad_files(robots, tmp_path, monke
 
 
 def test_compiled_and_numpy_least_pressures_agree(robots):
-    """The compiled column solve (fast.least_pressure) and its numpy twin (inverse.least_pressures)
+    """The compiled column solve (fast_ik.least_pressure) and its numpy twin (inverse.least_pressures)
     on rows at a stop, at a pressure minimum and refused, with and without payload."""
     from test_robot_fast import Proxy
 

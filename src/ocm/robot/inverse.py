@@ -3,12 +3,19 @@ the redundant (multi-segment) position IK, and the nearest reachable point of a 
 
 Conventions as :mod:`ocm.robot.model`: pressures gauge Pa (..., 3K), positions of the tool point
 in the world frame (m). The compiled counterpart of :func:`least_pressures` is
-:func:`ocm.robot.fast.least_pressure`; both return the least pressure of the solution interval.
+:func:`ocm.robot.fast_ik.least_pressure`; both return the least pressure of the solution interval.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from ocm.errors import RangeError
+from ocm.robot import fast_ik
+from ocm.robot import kinematics as kin
+from ocm.robot import statics as st
 
 #: m: a target this close to the reachable set counts as reachable (column lengths clamped to their
 #: range by at most this, then the tool point checked by the FK)
@@ -28,7 +35,7 @@ def column_lengths(seg, maps, F, P):
 
 def least_pressures(seg, maps, F, target, P0, pmin, pmax, tol=1e-12, reach=REACH_TOL, max_iter=100):
     """Per column the least pressure in [pmin, pmax] giving length ``target`` (N, 3) (m) under floor
-    forces F (N, floors, 3): the numpy form of :func:`ocm.robot.fast.least_pressure`, same algorithm.
+    forces F (N, floors, 3): the numpy form of :func:`ocm.robot.fast_ik.least_pressure`, same algorithm.
 
     Returns P, code, gap, residual (N, 3) and the strains (N, floors, 3); codes 0 reached (gap: how
     far the target length was clamped to the column's range), 1/2 below pressure_min / above
@@ -168,12 +175,14 @@ def pressure_jacobian(robot, fk):
     return Jl @ (Lz @ dz)
 
 
-def descend(robot, target, P, args, tol=1e-10, max_iter=80, damping=1e-4, movable=None):
+def descend(robot, target, P, args, tol=1e-10, max_iter=80, damping=1e-4, movable=None, least=False):
     """Projected damped least squares on the pressures: from P (N, 3K) toward the tool-point targets
     (N, 3), every iterate inside the regulator range, a step kept only where it brings the point
     closer (else halved). Columns at a bound that the step would push out, columns at a stop (no
     slope) and columns not ``movable`` ((3K,) bool) do not move. ``args``: payload, f_ext, m_ext as
-    :func:`_flat_args`. Returns
+    :func:`_flat_args`. ``least``: after each step the pressures move down to the least that hold the
+    configuration reached (``Robot.pressures_for``): a column is then at the onset of its stop, where
+    it still has a slope, instead of inside the flat part (for the nearest-point search). Returns
     (P, tool points (N, 3), configurations (N, K, 3), distance (N,) m)."""
     lo, hi = robot.p_min, robot.p_max
     scale = hi - lo
@@ -212,10 +221,17 @@ def descend(robot, target, P, args, tol=1e-10, max_iter=80, damping=1e-4, movabl
         fkn = robot.fk(Pn, *sub, saturate=True, tol=1e-12)
         errn = np.linalg.norm(target[live] - fkn.position, axis=-1)
         better = errn < err[live]
+        trust[live[better & (err[live] - errn < 1e-10)]] = 0.0  # no real progress: a (local) nearest point
         rows = live[better]
         P[rows], pos[rows], su[rows], err[rows] = Pn[better], fkn.position[better], fkn.su[better], errn[better]
-        trust[live] = np.where(better, np.minimum(2 * trust[live], 1.0), 0.5 * trust[live])
+        trust[live] = np.where(better, np.minimum(2 * trust[live], 1.0) * (trust[live] > 0), 0.5 * trust[live])
         fk, rows_fk = (fkn, live) if better.all() else (None, None)
+        if least and len(rows):
+            sr = _select(args, rows)
+            Pq, _, _, okq, _, _ = robot._pressures(su[rows], *sr)
+            same = okq & (np.linalg.norm(robot.fk(Pq, *sr, saturate=True).position - pos[rows], axis=-1) < 1e-9)
+            P[rows[same]] = Pq[same]
+            fk = None
     return P, pos, su, err
 
 
@@ -298,9 +314,162 @@ def nearest_reachable(robot, target, payload_kg=None, f_ext=None, m_ext=None, le
     args = [payload_kg, f_ext, m_ext]
     fk = robot.fk(grid, *args, saturate=True)
     best = np.argsort(np.linalg.norm(fk.position - target, axis=-1))[:starts]
-    P, pos, su, err = descend(robot, np.broadcast_to(target, (len(best), 3)), grid[best], args, max_iter=60)
+    P, pos, su, err = descend(robot, np.broadcast_to(target, (len(best), 3)), grid[best], args, max_iter=60,
+                              least=True)
     i = int(np.argmin(err))
     least, _, _, ok, _, _ = robot._pressures(su[i], *args)  # the least pressures of that configuration
     if ok and np.linalg.norm(robot.fk(least, *args, saturate=True).position - pos[i]) < 1e-9:
         return least, pos[i]
     return P[i], pos[i]
+
+
+def ik_pose(robot, position, quaternion=None, payload_kg=None, f_ext=None, m_ext=None, p0=None, damping=1e-4,
+            tol=1e-9, max_iter=100, orientation_weight=0.05):
+    """``Robot.ik_pose``: damped least squares on the pressures toward a tool position and tip quaternion."""
+    position = st.check_shapes("position", position, (3,)).reshape(3)
+    n = 3 * robot.K
+    P = np.full(n, robot.p_min + 0.02 * (robot.p_max - robot.p_min)) if p0 is None else \
+        np.asarray(p0, dtype=float).reshape(n).copy()
+    scale = robot.p_max - robot.p_min
+    for it in range(max_iter):
+        fk = robot.fk(P, payload_kg, f_ext, m_ext, saturate=True, tol=1e-12)
+        e = position - fk.position
+        if quaternion is not None:
+            qe = kin.quaternion_multiply(quaternion, kin.quaternion_conjugate(fk.quaternion))
+            qe = qe if qe[0] >= 0 else -qe
+            rot = 2.0 * qe[1:] * (np.arctan2(np.linalg.norm(qe[1:]), qe[0]) / max(np.linalg.norm(qe[1:]), 1e-300)) \
+                if np.linalg.norm(qe[1:]) > 0 else np.zeros(3)
+            err = np.concatenate([e, orientation_weight * rot])
+        else:
+            err = e
+        if np.linalg.norm(err) < tol:
+            return P, fk
+        J = robot.jacobian(P, payload_kg, f_ext, m_ext, fk=fk) * scale  # per unit of the range
+        A = J[:3] if quaternion is None else np.concatenate([J[:3], orientation_weight * J[3:]])
+        free = ~(((P <= robot.p_min) & ((A.T @ err) < 0)) | ((P >= robot.p_max) & ((A.T @ err) > 0)))
+        Af = A[:, free]
+        dx = Af.T @ np.linalg.solve(Af @ Af.T + damping ** 2 * np.eye(len(Af)), err)
+        dx = dx / max(1.0, np.abs(dx).max() / 0.1)
+        P[free] = np.clip(P[free] + dx * scale, robot.p_min, robot.p_max)
+    raise RangeError(f"pose target {np.round(position, 6).tolist()} m not reached within the regulator range "
+                     f"after {max_iter} steps: closest tool point {np.round(fk.position, 6).tolist()} m "
+                     f"({np.linalg.norm(e) * 1e3:.3f} mm away) at pressures {np.round(P, 1).tolist()} Pa")
+
+
+def pressures_numpy(robot, z, batch, payload_kg, f_ext, m_ext, tol, max_iter):
+    """``Robot.pressures_for`` on the numpy path (any OCM maps): configurations z (N, K, 3) of batch shape
+    ``batch``; returns (P, forces, strains, ok, reason, largest clamp (m)) as ``Robot._pressures``."""
+    N = z.shape[0]
+    mass = np.broadcast_to(robot._payload(payload_kg), batch).reshape(N)
+    fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
+    me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
+    robot.check_hold(mass - robot.config.tool_mass_kg, fe)
+    lengths = robot.lengths_from_su(z)
+    forces, _ = robot.column_forces(z, mass, fe, me)
+    P = np.empty((N, robot.K, 3))
+    strains, ok, reason = [], np.ones(N, dtype=bool), np.full(N, "", dtype=object)
+    gap_max = np.zeros(N)
+    for k, seg in enumerate(robot.segments):
+        F = forces[k]  # (N, F, 3)
+        target = lengths[:, k]  # (N, 3)
+        # start: the pressure that gives every floor the column's mean strain at its mean force
+        e_mean = (target / seg.floors - seg.spacer) / seg.l0 - 1.0
+        p0 = np.asarray(robot.maps[k].lut.pressure(F.mean(axis=-2), e_mean, clamp=True).value, dtype=float)
+        P[:, k], code, gap, resid, e = least_pressures(seg, robot.maps[k], F, target, p0, robot.p_min,
+                                                       robot.p_max, tol, REACH_TOL, max_iter)
+        strains.append(e)
+        gap_max = np.maximum(gap_max, np.where(code == 0, gap, 0.0).max(-1))
+        for n in np.flatnonzero(ok & (code != 0).any(-1)):
+            i = int(np.argmax(code[n] != 0))
+            c = abs(int(code[n, i]))
+            reason[n] = reason_text(robot, c, k, i, 0, e_mean[n, i] if c == 3 else resid[n, i])
+        ok &= ~(code != 0).any(-1)
+    return (P.reshape(batch + (3 * robot.K,)), [f.reshape(batch + f.shape[1:]) for f in forces],
+            [e.reshape(batch + e.shape[1:]) for e in strains], ok.reshape(batch), reason.reshape(batch),
+            gap_max.reshape(batch))
+
+
+def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, nearest=True):
+    """``Robot.ik`` (its docstring): the one-segment closed form (compiled or numpy), several segments
+    by :func:`ik_redundant`; the clamped targets checked by the FK; strict: the nearest point."""
+    from ocm.robot.model import IKResult, _batched
+
+    a = np.asarray(target, dtype=float)  # (one reduction for finiteness: check_shapes is slow on one target)
+    target = a if a.shape[-1:] == (3,) and math.isfinite(a.sum()) else st.check_shapes("target", target, (3,))
+    if robot.K != 1:
+        res = ik_redundant(robot, target, payload_kg, f_ext, m_ext)
+    elif robot._fast is None:
+        su, ok_geo = robot.su_for_position(target)
+        safe = np.where(ok_geo[..., None, None], su, robot._rest)
+        P, forces, strains, ok, reason, gap = robot._pressures(safe, payload_kg, f_ext, m_ext)
+        reason = np.where(ok_geo, reason, "no constant-curvature arc of the segment reaches it")
+        ok = ok & ok_geo
+        lengths = robot.lengths_from_su(safe)
+        T = robot._chain(np.maximum(lengths.reshape(-1, robot.K, 3), 1e-9)).reshape(lengths.shape[:-2] + (4, 4))
+        position, quaternion = T[..., :3, 3], kin.rotation_to_quaternion(T[..., :3, :3])
+        res = IKResult(pressures=P, lengths=lengths, su=safe, position=position, quaternion=quaternion,
+                       forces=forces, strains=strains, reachable=np.asarray(ok), reason=np.asarray(reason))
+    else:
+        batch = target.shape[:-1]
+        held, mass = robot._held_mass(payload_kg, batch)
+        fe, me = robot._external("f_ext", f_ext, batch, False), robot._external("m_ext", m_ext, batch, False)
+        robot.check_hold(held, None if f_ext is None else fe)
+        su, lengths, P, forces, strains, position, quaternion, info, value, gap, bad = fast_ik.ik_batch(
+            np.ascontiguousarray(target.reshape(-1, 3)), mass, fe, me, robot._rest, robot._sg, robot._fr, *robot._fast,
+            robot.base, robot._has_tool, float(robot.p_min), float(robot.p_max), 1e-12, REACH_TOL, 100)
+        ok, reason = reasons(robot, info, value, batch, bad)
+        b = _batched(batch)
+        res = IKResult(pressures=b(P), lengths=b(lengths), su=b(su), position=b(position),
+                       quaternion=b(quaternion), forces=[b(forces)], strains=[b(strains)], reachable=ok,
+                       reason=reason, target=target)
+        if not bad and gap.max(initial=0.0) <= CLAMP_CHECK:  # every target reached exactly
+            return res
+        gap = b(gap)
+    if robot.K == 1:
+        clamped = np.asarray(ok) & (gap > CLAMP_CHECK)
+        if clamped.any():
+            check_clamped(robot, res, target, clamped, payload_kg, f_ext, m_ext)
+    if strict and not np.all(res.reachable):
+        batch = np.shape(res.reachable)
+        args = _flat_args(robot, batch, payload_kg, f_ext, m_ext)
+        for r in np.flatnonzero(~np.reshape(res.reachable, -1)):
+            t = target.reshape(-1, 3)[r]
+            why = np.reshape(res.reason, -1)[r]
+            if not nearest:
+                raise RangeError(f"target {np.round(t, 6).tolist()} m is outside the workspace: {why}")
+            q, pt = robot.nearest_reachable(t, *_select(args, [r]))
+            dist = float(np.linalg.norm(pt - t))
+            if dist <= REACH_TOL:  # within the tolerance of the reachable set: reachable
+                fill_rows(robot, res, [r], q[None], args)
+                continue
+            raise RangeError(f"target {np.round(t, 6).tolist()} m is outside the workspace: {why}; "
+                             f"nearest reachable point {np.round(pt, 6).tolist()} m ({format_mm(dist)} "
+                             f"away) at pressures {np.round(q, 1).tolist()} Pa")
+    res.target = target
+    return res
+
+
+def reason_text(robot, code, k, i=0, j=0, value=0.0):
+    """Why a configuration is not reachable, from the codes of fast_ik.pressures_point."""
+    if code in (1, 2):
+        side = "below pressure_min" if code == 1 else "above pressure_max"
+        return f"segment {k + 1} column {i + 1} would need a pressure {side} ({robot.p_min:g}..{robot.p_max:g} Pa)"
+    if code == 3:
+        seg = robot.segments[k]
+        return (f"segment {k + 1} column {i + 1} would need a mean strain of {value:.4g} per floor, beyond "
+                f"the stops [{seg.strain_min:g}, {seg.strain_max:g}] of its OCMs")
+    return f"segment {k + 1}: pressure solve did not converge (residual {value:.3g} m)"
+
+
+def reasons(robot, info, value, batch, bad):
+    """(ok, reason) arrays of batch shape from the kernels' failure codes (info[:, 4]: no arc)."""
+    if not bad:
+        if not batch:
+            return np.array(True), np.array("", dtype=object)
+        return np.ones(batch, dtype=bool), np.full(batch, "", dtype=object)
+    ok = (info[:, 0] == 0) & (info[:, 4] == 0)
+    reason = np.full(len(ok), "", dtype=object)
+    for n in np.flatnonzero(~ok):
+        reason[n] = ("no constant-curvature arc of the segment reaches it" if info[n, 4] else
+                     reason_text(robot, *(int(v) for v in info[n, :4]), float(value[n])))
+    return ok.reshape(batch), reason.reshape(batch)

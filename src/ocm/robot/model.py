@@ -15,28 +15,24 @@ backbone force linear in S, OCM bending stiffness frozen per step); Newton stops
 step moves no column by more than ``tol`` (default 1e-9 m). Strain limits act as hard stops
 (``saturate=True``) or raise RangeError (default).
 
-IK (eq. 36): the target fixes the configuration (closed form for one segment), the statics at
-that configuration give the column forces explicitly, and each column's pressure solves the
-monotone scalar equation ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i`` (bracketed Newton).
+IK (eq. 36, :mod:`ocm.robot.inverse`): the target fixes the configuration (closed form for one
+segment; damped least squares on the pressures for more), the statics there give the column forces,
+and each column gets the least pressure that gives its length (strains clipped at the stops).
 
-Two implementations of FK, IK (``ik``, ``pressures_for``) and the payload check share the load
-geometry (:func:`ocm.robot.statics.point_loads`): the compiled one of :mod:`ocm.robot.fast`,
-used when every segment's LUT is an :class:`ocm.lut.ActuatorLUT` with bending tables (the
-project's LUTs; microseconds per query), and a numpy one for any other OCM maps (an object with
-the LUT's ``strain``/``dstrain``/``force``/``moment``/``pressure`` methods). Both give the same
-results to the solver tolerances (tests). ``jacobian``, ``ik_pose``, ``passive`` and
-``column_forces`` use the LUT's methods for every kind of LUT.
+Two implementations of FK, IK and the payload check share the load geometry
+(:func:`ocm.robot.statics.point_loads`): the compiled one of :mod:`ocm.robot.fast` when every LUT
+is an :class:`ocm.lut.ActuatorLUT` with bending tables, and a numpy one for any other OCM maps (an
+object with the LUT's query methods); the same results to the solver tolerances (tests).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ocm.errors import ConvergenceError, DesignError, RangeError
-from ocm.robot import fast
+from ocm.robot import fast, fast_ik
 from ocm.robot import inverse as inv
 from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
@@ -596,46 +592,19 @@ class Robot:
         su = np.asarray(su, dtype=float)
         batch = su.shape[:-2]
         z = su.reshape(-1, self.K, 3)
-        N = z.shape[0]
         if self._fast is not None:
             held, mass = self._held_mass(payload_kg, batch)
             fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
             self.check_hold(held, None if f_ext is None else fe)
-            P, FS, info, value, gap, bad = fast.pressures_batch(
+            P, FS, info, value, gap, bad = fast_ik.pressures_batch(
                 np.ascontiguousarray(z), mass, fe, me, self._sg, self._fr, *self._fast, float(self.p_min),
                 float(self.p_max), float(tol), inv.REACH_TOL, int(max_iter))
-            ok, reason = self._reasons(info, value, batch, bad)
+            ok, reason = inv.reasons(self, info, value, batch, bad)
             return (P.reshape(batch + (3 * self.K,)),
                     [FS[0, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
                     [FS[1, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
                     ok, reason, gap.reshape(batch))
-        mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
-        fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
-        me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
-        self.check_hold(mass - self.config.tool_mass_kg, fe)
-        lengths = self.lengths_from_su(z)
-        forces, _ = self.column_forces(z, mass, fe, me)
-        P = np.empty((N, self.K, 3))
-        strains, ok, reason = [], np.ones(N, dtype=bool), np.full(N, "", dtype=object)
-        gap_max = np.zeros(N)
-        for k, seg in enumerate(self.segments):
-            F = forces[k]  # (N, F, 3)
-            target = lengths[:, k]  # (N, 3)
-            # start: the pressure that gives every floor the column's mean strain at its mean force
-            e_mean = (target / seg.floors - seg.spacer) / seg.l0 - 1.0
-            p0 = np.asarray(self.maps[k].lut.pressure(F.mean(axis=-2), e_mean, clamp=True).value, dtype=float)
-            P[:, k], code, gap, resid, e = inv.least_pressures(seg, self.maps[k], F, target, p0, self.p_min,
-                                                               self.p_max, tol, inv.REACH_TOL, max_iter)
-            strains.append(e)
-            gap_max = np.maximum(gap_max, np.where(code == 0, gap, 0.0).max(-1))
-            for n in np.flatnonzero(ok & (code != 0).any(-1)):
-                i = int(np.argmax(code[n] != 0))
-                c = abs(int(code[n, i]))
-                reason[n] = self._reason(c, k, i, 0, e_mean[n, i] if c == 3 else resid[n, i])
-            ok &= ~(code != 0).any(-1)
-        return (P.reshape(batch + (3 * self.K,)), [f.reshape(batch + f.shape[1:]) for f in forces],
-                [e.reshape(batch + e.shape[1:]) for e in strains], ok.reshape(batch), reason.reshape(batch),
-                gap_max.reshape(batch))
+        return inv.pressures_numpy(self, z, batch, payload_kg, f_ext, m_ext, tol, max_iter)
 
     def _held_mass(self, payload_kg, batch):
         """(payload for check_hold, tool + payload as (1 or N,) for the kernels)."""
@@ -645,43 +614,19 @@ class Robot:
         mass = np.ascontiguousarray(np.broadcast_to(self._payload(payload_kg), batch).reshape(-1))
         return mass - self.config.tool_mass_kg, mass
 
-    def _reason(self, code, k, i=0, j=0, value=0.0):
-        """Why a configuration is not reachable, from the codes of fast.pressures_point."""
-        if code in (1, 2):
-            side = "below pressure_min" if code == 1 else "above pressure_max"
-            return f"segment {k + 1} column {i + 1} would need a pressure {side} ({self.p_min:g}..{self.p_max:g} Pa)"
-        if code == 3:
-            seg = self.segments[k]
-            return (f"segment {k + 1} column {i + 1} would need a mean strain of {value:.4g} per floor, beyond "
-                    f"the stops [{seg.strain_min:g}, {seg.strain_max:g}] of its OCMs")
-        return f"segment {k + 1}: pressure solve did not converge (residual {value:.3g} m)"
-
-    def _reasons(self, info, value, batch, bad):
-        """(ok, reason) arrays of batch shape from the kernels' failure codes (info[:, 4]: no arc)."""
-        if not bad:
-            if not batch:
-                return np.array(True), np.array("", dtype=object)
-            return np.ones(batch, dtype=bool), np.full(batch, "", dtype=object)
-        ok = (info[:, 0] == 0) & (info[:, 4] == 0)
-        reason = np.full(len(ok), "", dtype=object)
-        for n in np.flatnonzero(~ok):
-            reason[n] = ("no constant-curvature arc of the segment reaches it" if info[n, 4] else
-                         self._reason(*(int(v) for v in info[n, :4]), float(value[n])))
-        return ok.reshape(batch), reason.reshape(batch)
-
     def su_for_position(self, target):
         """Configuration (..., 1, 3) of a one-segment robot whose tool point is at ``target`` (..., 3) (world, m).
 
         Closed form without a tool offset: in the base frame, ``phi = atan2(y, x)``, ``theta = 2
         atan2(r, z)``, ``S = |p| (theta/2)/sin(theta/2)``; with a tool offset, Newton from that.
-        Returns (su, ok) (compiled: fast.su_point).
+        Returns (su, ok) (compiled: fast_ik.su_point).
         """
         if self.K != 1:
             raise RangeError(f"su_for_position: the robot has {self.K} segments; position IK is closed form for one "
                              f"segment only (use ik_pose or pressures_for with a configuration per segment)")
         target = np.asarray(target, dtype=float)
         batch = target.shape[:-1]
-        su, ok = fast.su_batch(np.ascontiguousarray(target.reshape(-1, 3)), self._sg, self._fr, self.base,
+        su, ok = fast_ik.su_batch(np.ascontiguousarray(target.reshape(-1, 3)), self._sg, self._fr, self.base,
                                self._has_tool)
         return su.reshape(batch + (1, 3)), ok.reshape(batch)
 
@@ -697,59 +642,7 @@ class Robot:
         (:meth:`nearest_reachable`, only on that path); otherwise the result's
         ``reachable``/``reason`` say which targets failed.
         """
-        a = np.asarray(target, dtype=float)  # (one reduction for finiteness: check_shapes is slow on one target)
-        target = a if a.shape[-1:] == (3,) and math.isfinite(a.sum()) else st.check_shapes("target", target, (3,))
-        if self.K != 1:
-            res = inv.ik_redundant(self, target, payload_kg, f_ext, m_ext)
-        elif self._fast is None:
-            su, ok_geo = self.su_for_position(target)
-            safe = np.where(ok_geo[..., None, None], su, self._rest)
-            P, forces, strains, ok, reason, gap = self._pressures(safe, payload_kg, f_ext, m_ext)
-            reason = np.where(ok_geo, reason, "no constant-curvature arc of the segment reaches it")
-            ok = ok & ok_geo
-            lengths = self.lengths_from_su(safe)
-            T = self._chain(np.maximum(lengths.reshape(-1, self.K, 3), 1e-9)).reshape(lengths.shape[:-2] + (4, 4))
-            position, quaternion = T[..., :3, 3], kin.rotation_to_quaternion(T[..., :3, :3])
-            res = IKResult(pressures=P, lengths=lengths, su=safe, position=position, quaternion=quaternion,
-                           forces=forces, strains=strains, reachable=np.asarray(ok), reason=np.asarray(reason))
-        else:
-            batch = target.shape[:-1]
-            held, mass = self._held_mass(payload_kg, batch)
-            fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
-            self.check_hold(held, None if f_ext is None else fe)
-            su, lengths, P, forces, strains, position, quaternion, info, value, gap, bad = fast.ik_batch(
-                np.ascontiguousarray(target.reshape(-1, 3)), mass, fe, me, self._rest, self._sg, self._fr, *self._fast,
-                self.base, self._has_tool, float(self.p_min), float(self.p_max), 1e-12, inv.REACH_TOL, 100)
-            ok, reason = self._reasons(info, value, batch, bad)
-            b = _batched(batch)
-            res = IKResult(pressures=b(P), lengths=b(lengths), su=b(su), position=b(position),
-                           quaternion=b(quaternion), forces=[b(forces)], strains=[b(strains)], reachable=ok,
-                           reason=reason, target=target)
-            if not bad and gap.max(initial=0.0) <= inv.CLAMP_CHECK:  # every target reached exactly
-                return res
-            gap = b(gap)
-        if self.K == 1:
-            clamped = np.asarray(ok) & (gap > inv.CLAMP_CHECK)
-            if clamped.any():
-                inv.check_clamped(self, res, target, clamped, payload_kg, f_ext, m_ext)
-        if strict and not np.all(res.reachable):
-            batch = np.shape(res.reachable)
-            args = inv._flat_args(self, batch, payload_kg, f_ext, m_ext)
-            for r in np.flatnonzero(~np.reshape(res.reachable, -1)):
-                t = target.reshape(-1, 3)[r]
-                why = np.reshape(res.reason, -1)[r]
-                if not nearest:
-                    raise RangeError(f"target {np.round(t, 6).tolist()} m is outside the workspace: {why}")
-                q, pt = self.nearest_reachable(t, *inv._select(args, [r]))
-                dist = float(np.linalg.norm(pt - t))
-                if dist <= inv.REACH_TOL:  # within the tolerance of the reachable set: reachable
-                    inv.fill_rows(self, res, [r], q[None], args)
-                    continue
-                raise RangeError(f"target {np.round(t, 6).tolist()} m is outside the workspace: {why}; "
-                                 f"nearest reachable point {np.round(pt, 6).tolist()} m ({inv.format_mm(dist)} "
-                                 f"away) at pressures {np.round(q, 1).tolist()} Pa")
-        res.target = target
-        return res
+        return inv.ik(self, target, payload_kg, f_ext, m_ext, strict, nearest)
 
     def ik_config(self, S, theta, phi, payload_kg=None, f_ext=None, m_ext=None, strict=True):
         """Pressures (..., 3K) for a target configuration per segment: S, theta, phi each (..., K) (eq. 36)."""
@@ -779,34 +672,8 @@ class Robot:
         (default: 2 % of the range above pressure_min, inside the strain limits). Returns (P, FKResult); RangeError
         if the pose is not reached to ``tol`` (m, and tol/orientation_weight rad).
         """
-        position = st.check_shapes("position", position, (3,)).reshape(3)
-        n = 3 * self.K
-        P = np.full(n, self.p_min + 0.02 * (self.p_max - self.p_min)) if p0 is None else \
-            np.asarray(p0, dtype=float).reshape(n).copy()
-        scale = self.p_max - self.p_min
-        for it in range(max_iter):
-            fk = self.fk(P, payload_kg, f_ext, m_ext, saturate=True, tol=1e-12)
-            e = position - fk.position
-            if quaternion is not None:
-                qe = kin.quaternion_multiply(quaternion, kin.quaternion_conjugate(fk.quaternion))
-                qe = qe if qe[0] >= 0 else -qe
-                rot = 2.0 * qe[1:] * (np.arctan2(np.linalg.norm(qe[1:]), qe[0]) / max(np.linalg.norm(qe[1:]), 1e-300)) \
-                    if np.linalg.norm(qe[1:]) > 0 else np.zeros(3)
-                err = np.concatenate([e, orientation_weight * rot])
-            else:
-                err = e
-            if np.linalg.norm(err) < tol:
-                return P, fk
-            J = self.jacobian(P, payload_kg, f_ext, m_ext, fk=fk) * scale  # per unit of the range
-            A = J[:3] if quaternion is None else np.concatenate([J[:3], orientation_weight * J[3:]])
-            free = ~(((P <= self.p_min) & ((A.T @ err) < 0)) | ((P >= self.p_max) & ((A.T @ err) > 0)))
-            Af = A[:, free]
-            dx = Af.T @ np.linalg.solve(Af @ Af.T + damping ** 2 * np.eye(len(Af)), err)
-            dx = dx / max(1.0, np.abs(dx).max() / 0.1)
-            P[free] = np.clip(P[free] + dx * scale, self.p_min, self.p_max)
-        raise RangeError(f"pose target {np.round(position, 6).tolist()} m not reached within the regulator range "
-                         f"after {max_iter} steps: closest tool point {np.round(fk.position, 6).tolist()} m "
-                         f"({np.linalg.norm(e) * 1e3:.3f} mm away) at pressures {np.round(P, 1).tolist()} Pa")
+        return inv.ik_pose(self, position, quaternion, payload_kg, f_ext, m_ext, p0, damping, tol, max_iter,
+                           orientation_weight)
 
     def nearest_reachable(self, target, payload_kg=None, f_ext=None, m_ext=None):
         """(pressures, point): the reachable tool point nearest ``target`` (3,), world (m)
