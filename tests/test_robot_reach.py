@@ -266,3 +266,16 @@ def test_cli_warns_when_a_command_is_clamped(robots, tmp_path, monkeypatch):
     assert "--max-pressure 50000 Pa is above the robot's pressure_max_Pa = 40000 Pa: clamped" in res.output
     levels = {float(r.split(",")[0]) for r in (tmp_path / "workspace.csv").read_text().splitlines()[1:]}
     assert levels == {0.0, 20000.0, 40000.0}
+
+
+def test_threaded_ik_equals_serial(robots):
+    from ocm.robot import fast_ik
+
+    robot = robots["paper"]
+    _, x, _ = _rows(robot, 0.25)
+    x = np.concatenate([x, [[0.3, 0.0, -0.2], [0.0, 0.0, 0.3]]])  # two refused: a pressure, no arc
+    args = (x, np.array([0.25 + robot.config.tool_mass_kg]), np.zeros((1, 3)), np.zeros((1, 3)), robot._rest,
+            robot._sg, robot._fr, *robot._fast, robot.base, robot._has_tool, 0.0, 40e3, 1e-12, inv.REACH_TOL, 100)
+    serial, threaded = fast_ik.ik_batch(*args, 1), fast_ik.ik_batch_parallel(*args, 7)
+    assert all(np.array_equal(a, b) for a, b in zip(serial, threaded))
+    assert serial[-1] == 2 and serial[7][-1, 4] == 1 and serial[7][-2, 0] != 0

@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ocm.lut_kernels import pressure, strain_f, strain_p
 from ocm.robot import statics as st
@@ -237,16 +237,11 @@ def pressures_batch(z, mt, fe, me, SG, FR, B, LM, pmin, pmax, tol, reach, max_it
 
 
 @njit(cache=True)
-def ik_batch(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter):
-    """IK of tool targets (N, 3) for a one-segment robot (``Robot.ik``): configuration (su_point,
-    the rest configuration where no arc reaches the target), pressures (pressures_point), pose.
-
-    Returns su, lengths (N, 1, 3), P (N, 3), forces, strains (N, F, 3), tool position (N, 3),
-    quaternion (N, 4), info (N, 5) as pressures_batch with info[:, 4] = 1 where no arc reaches the
-    target, value and gap (N,) as pressures_batch, and the number of unreachable targets."""
-    N = target.shape[0]
-    F = int(SG[0, SG_F])
-    buf = np.zeros(N * (23 + 6 * F + 16) + 59)
+def ik_outputs(N, F):
+    """Output arrays of :func:`ik_points` for N targets of a one-segment robot with F floors (one allocation):
+    su, lengths (N, 1, 3), P (N, 3), pos (N, 3), quat (N, 4), value, gap (N,), forces, strains (N, 1, F, 3),
+    T (N, 4, 4), info (N, 5)."""
+    buf = np.zeros(N * (18 + 6 * F + 16))
     su = buf[:3 * N].reshape((N, 1, 3))
     lengths = buf[3 * N:6 * N].reshape((N, 1, 3))
     P = buf[6 * N:9 * N].reshape((N, 3))
@@ -259,19 +254,27 @@ def ik_batch(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax
     strains = buf[o + 3 * F * N:o + 6 * F * N].reshape((N, 1, F, 3))
     o += 6 * F * N
     T = buf[o:o + 16 * N].reshape((N, 4, 4))
-    o += 16 * N
-    Ms = buf[o:o + 12].reshape((3, 4))
-    zc = buf[o + 12:o + 15].reshape((1, 3))
-    zero = buf[o + 15:o + 18]
-    A = buf[o + 18:o + 34].reshape((4, 4))
-    Tw = buf[o + 34:o + 50].reshape((4, 4))
-    feb, meb = buf[o + 50:o + 53], buf[o + 53:o + 56]
-    zp = buf[o + 56:o + 59].reshape((1, 3))
-    info = np.zeros((N, 5), dtype=np.int64)
+    return su, lengths, P, pos, quat, value, gap, forces, strains, T, np.zeros((N, 5), dtype=np.int64)
+
+
+@njit(cache=True)
+def ik_points(p0, p1, target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter,
+              su, lengths, P, pos, quat, value, gap, forces, strains, T, info):
+    """IK of the targets p0..p1-1 into the arrays of :func:`ik_outputs` (own scratch: one thread per
+    call). Returns the number of unreachable targets among them."""
+    F = int(SG[0, SG_F])
+    buf = np.zeros(59)
+    Ms = buf[0:12].reshape((3, 4))
+    zc = buf[12:15].reshape((1, 3))
+    zero = buf[15:18]
+    A = buf[18:34].reshape((4, 4))
+    Tw = buf[34:50].reshape((4, 4))
+    feb, meb = buf[50:53], buf[53:56]
+    zp = buf[56:59].reshape((1, 3))
     W = st.load_work(1, F)
     lw, dlw, fb = W[6], W[7], W[10]
     bad = 0
-    for p in range(N):
+    for p in range(p0, p1):
         ok = su_point(target, p, SG, FR, base, has_tool, W, su, Ms, zc, zero)
         if not ok:
             for c in range(3):
@@ -295,6 +298,34 @@ def ik_batch(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax
         pose(zp, SG, base, FR, T, quat, p, A, Tw)
         for c in range(3):
             pos[p, c] = T[p, c, 3]
+    return bad
+
+
+@njit(cache=True)
+def ik_batch(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter, chunks):
+    """IK of tool targets (N, 3) for a one-segment robot (``Robot.ik``): configuration (su_point,
+    the rest configuration where no arc reaches the target), pressures (pressures_point), pose.
+
+    Returns su, lengths (N, 1, 3), P (N, 3), forces, strains (N, F, 3), tool position (N, 3),
+    quaternion (N, 4), info (N, 5) as pressures_batch with info[:, 4] = 1 where no arc reaches the
+    target, value and gap (N,) as pressures_batch, and the number of unreachable targets. ``chunks``
+    is ignored (the signature of :func:`ik_batch_parallel`)."""
+    N = target.shape[0]
+    su, lengths, P, pos, quat, value, gap, forces, strains, T, info = ik_outputs(N, int(SG[0, SG_F]))
+    bad = ik_points(0, N, target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter,
+                    su, lengths, P, pos, quat, value, gap, forces, strains, T, info)
     return su, lengths, P, forces[:, 0], strains[:, 0], pos, quat, info, value, gap, bad
 
 
+@njit(cache=True, parallel=True)
+def ik_batch_parallel(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter,
+                      chunks):
+    """:func:`ik_batch` on numba's threads, the batch in ``chunks`` contiguous pieces (identical results)."""
+    N = target.shape[0]
+    su, lengths, P, pos, quat, value, gap, forces, strains, T, info = ik_outputs(N, int(SG[0, SG_F]))
+    bads = np.zeros(chunks, dtype=np.int64)
+    for c in prange(chunks):
+        bads[c] = ik_points(c * N // chunks, (c + 1) * N // chunks, target, mt, fe, me, rest, SG, FR, B, LM, base,
+                            has_tool, pmin, pmax, tol, reach, max_iter, su, lengths, P, pos, quat, value, gap, forces,
+                            strains, T, info)
+    return su, lengths, P, forces[:, 0], strains[:, 0], pos, quat, info, value, gap, bads.sum()
