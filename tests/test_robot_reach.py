@@ -279,3 +279,16 @@ def test_threaded_ik_equals_serial(robots):
     serial, threaded = fast_ik.ik_batch(*args, 1), fast_ik.ik_batch_parallel(*args, 7)
     assert all(np.array_equal(a, b) for a, b in zip(serial, threaded))
     assert serial[-1] == 2 and serial[7][-1, 4] == 1 and serial[7][-2, 0] != 0
+
+
+def test_pressures_for_keeps_the_controllers_contract_at_a_stop(robots):
+    """pressures_for refuses a configuration with an OCM at a stop unless at_stops=True (the IK's
+    case); with it, the least pressures hold the configuration (their FK reproduces it)."""
+    robot = robots["paper"]
+    fk = robot.fk(np.array([[0.0, 30000.0, 30000.0], [1000.0, 500.0, 1500.0]]), saturate=True)
+    assert fk.saturated.tolist() == [True, False]
+    P, _, _, ok, reason = robot.pressures_for(fk.su)
+    assert ok.tolist() == [False, True] and "strain stop" in reason[0] and "at_stops=True" in reason[0]
+    P, _, _, ok, _ = robot.pressures_for(fk.su, at_stops=True)
+    assert ok.all() and P[0, 1] < 30000.0 - 100.0
+    assert np.abs(robot.fk(P, saturate=True).su - fk.su).max() < 1e-9

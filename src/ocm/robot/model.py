@@ -573,7 +573,7 @@ class Robot:
         return (Jl @ (Lz @ dz)).reshape(batch + (6, n))
 
     # ------------------------------------------------------------------ IK (eq. 36)
-    def pressures_for(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=100):
+    def pressures_for(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=100, at_stops=False):
         """Pressures (..., 3K) that hold configuration ``su`` (..., K, 3) under the loads (eq. 36).
 
         Returns (P, forces, strains, ok, reason): the statics at the known configuration give the
@@ -582,9 +582,21 @@ class Robot:
         (the length is nondecreasing in P and flat where every floor is at a stop: the solutions
         form an interval, its lower end is returned). A column length beyond its range by at most
         ``inverse.REACH_TOL`` is clamped to it. ``ok`` is False where a column would need a pressure
-        outside the regulator range or a strain beyond a stop.
+        outside the regulator range or a strain beyond a stop, and, unless ``at_stops``, where an OCM
+        would sit at a stop (the controllers' contract: every OCM inside its operating range; the IK
+        allows the stops).
         """
         P, forces, strains, ok, reason, _ = self._pressures(su, payload_kg, f_ext, m_ext, tol, max_iter)
+        if not at_stops:
+            ok, reason = np.array(ok, copy=True), np.array(reason, dtype=object, copy=True)
+            for k, seg in enumerate(self.segments):
+                e = np.asarray(strains[k])
+                stop = ((e >= seg.strain_max) | (e <= seg.strain_min)).any(axis=(-1, -2)) & ok
+                for n in zip(*np.nonzero(stop)) if stop.ndim else ([()] if stop else []):
+                    j, i = (int(v) for v in np.argwhere((e[n] >= seg.strain_max) | (e[n] <= seg.strain_min))[0])
+                    reason[n] = (f"segment {k + 1} column {i + 1} floor {j + 1} would sit at its strain stop "
+                                 f"({float(e[n][j, i]):g}; at_stops=True allows it)")
+                ok = ok & ~stop
         return P, forces, strains, ok, reason
 
     def _pressures(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=100):
