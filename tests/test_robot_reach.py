@@ -292,3 +292,17 @@ def test_pressures_for_keeps_the_controllers_contract_at_a_stop(robots):
     P, _, _, ok, _ = robot.pressures_for(fk.su, at_stops=True)
     assert ok.all() and P[0, 1] < 30000.0 - 100.0
     assert np.abs(robot.fk(P, saturate=True).su - fk.su).max() < 1e-9
+
+
+@pytest.mark.parametrize("name", ["paper", "two_segment_gripper"])
+def test_per_target_payloads_and_a_refusal_among_them(robots, name):
+    robot = robots[name]
+    m = np.array([0.1, 0.2, 0.0])
+    P = np.array([[1000.0, 0.0, 2000.0], [0.0, 500.0, 800.0], [300.0, 300.0, 300.0]])
+    P = np.concatenate([P, np.zeros((3, 3 * robot.K - 3))], axis=1)
+    x = robot.fk(P, payload_kg=m).position
+    ik = robot.ik(x, payload_kg=m)
+    assert ik.reachable.all() and np.abs(robot.fk(ik.pressures, payload_kg=m).position - x).max() < 1e-6
+    x[1] += [0.3, 0.0, 0.0]
+    with pytest.raises(RangeError, match=r"target \[.*nearest reachable point .* mm away\) at pressures"):
+        robot.ik(x, payload_kg=m, f_ext=np.zeros((3, 3)))

@@ -115,9 +115,9 @@ def _flat_args(robot, batch, payload_kg, f_ext, m_ext):
 
 
 def _select(args, rows):
-    """The per-target arguments of _flat_args at the flat indices ``rows``."""
-    return [v[rows] if isinstance(v, np.ndarray) and v.ndim >= 1 and not (v.ndim == 1 and v.shape == (3,))
-            else v for v in args]
+    """The per-target arguments of _flat_args (payload (N,), f_ext and m_ext (N, 3)) at the flat indices ``rows``."""
+    m, fe, me = args
+    return [m[rows] if np.ndim(m) else m] + [v[rows] if v is not None and np.ndim(v) == 2 else v for v in (fe, me)]
 
 
 def fill_rows(robot, res, rows, P, args, fk=None):
@@ -311,7 +311,8 @@ def nearest_reachable(robot, target, payload_kg=None, f_ext=None, m_ext=None, le
     pressures that hold its configuration."""
     target = np.asarray(target, dtype=float).reshape(3)
     grid = pressure_levels(robot, levels or (17 if robot.K == 1 else 5))
-    args = [payload_kg, f_ext, m_ext]
+    one = [None if v is None else np.asarray(v, float).reshape(-1)[:3] for v in (f_ext, m_ext)]  # one target's
+    args = [float(np.ravel(robot.config.payload_kg if payload_kg is None else payload_kg)[0])] + one
     fk = robot.fk(grid, *args, saturate=True)
     best = np.argsort(np.linalg.norm(fk.position - target, axis=-1))[:starts]
     P, pos, su, err = descend(robot, np.broadcast_to(target, (len(best), 3)), grid[best], args, max_iter=60,
