@@ -15,28 +15,25 @@ backbone force linear in S, OCM bending stiffness frozen per step); Newton stops
 step moves no column by more than ``tol`` (default 1e-9 m). Strain limits act as hard stops
 (``saturate=True``) or raise RangeError (default).
 
-IK (eq. 36): the target fixes the configuration (closed form for one segment), the statics at
-that configuration give the column forces explicitly, and each column's pressure solves the
-monotone scalar equation ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i`` (bracketed Newton).
+IK (eq. 36, :mod:`ocm.robot.inverse`): the target fixes the configuration (closed form for one
+segment; damped least squares on the pressures for more), the statics there give the column forces,
+and each column gets the least pressure that gives its length (strains clipped at the stops).
 
-Two implementations of FK, IK (``ik``, ``pressures_for``) and the payload check share the load
-geometry (:func:`ocm.robot.statics.point_loads`): the compiled one of :mod:`ocm.robot.fast`,
-used when every segment's LUT is an :class:`ocm.lut.ActuatorLUT` with bending tables (the
-project's LUTs; microseconds per query), and a numpy one for any other OCM maps (an object with
-the LUT's ``strain``/``dstrain``/``force``/``moment``/``pressure`` methods). Both give the same
-results to the solver tolerances (tests). ``jacobian``, ``ik_pose``, ``passive`` and
-``column_forces`` use the LUT's methods for every kind of LUT.
+Two implementations of FK, IK and the payload check share the load geometry
+(:func:`ocm.robot.statics.point_loads`): the compiled one of :mod:`ocm.robot.fast` when every LUT
+is an :class:`ocm.lut.ActuatorLUT` with bending tables, and a numpy one for any other OCM maps (an
+object with the LUT's query methods); the same results to the solver tolerances (tests).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from ocm.errors import ConvergenceError, DesignError, RangeError
-from ocm.robot import fast
+from ocm.robot import fast, fast_ik
+from ocm.robot import inverse as inv
 from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
 from ocm.robot.config import RobotConfig, load_robot
@@ -118,6 +115,18 @@ class IKResult:
     strains: list
     reachable: np.ndarray  # B bool
     reason: np.ndarray  # B object: '' or why not reachable
+    target: np.ndarray = None  # B + (3,) the targets asked for (m)
+
+    @property
+    def clamp_distance(self) -> np.ndarray:
+        """B (m): how far the reached tool point is from the target. Above 1e-9 m the target was off the
+        reachable set (by at most ``inverse.REACH_TOL``) and was clamped to it."""
+        return np.linalg.norm(self.position - self.target, axis=-1)
+
+    @property
+    def clamped(self) -> np.ndarray:
+        """B bool: the target was clamped to the reachable set (``clamp_distance`` > 1e-9 m)."""
+        return self.clamp_distance > 1e-9
 
 
 def _batched(batch):
@@ -467,6 +476,11 @@ class Robot:
             jacobian_z=dG.reshape(batch + dG.shape[1:]), dG_dP=dGP.reshape(batch + dGP.shape[1:]),
         )
 
+    def chain_jacobian(self, lengths):
+        """``kinematics.chain_jacobian`` (..., 6, 3K) of this robot (world frame) at column lengths (..., K, 3)."""
+        return kin.chain_jacobian([lengths[..., k, :] for k in range(self.K)], [s.d for s in self.segments],
+                                  [s.gamma1 for s in self.segments], base=self.base, tool=self.tool)
+
     def _chain(self, lengths):
         return kin.chain_transform([lengths[:, k] for k in range(self.K)], [s.d for s in self.segments],
                                    [s.gamma1 for s in self.segments], base=self.base, tool=self.tool)
@@ -555,89 +569,54 @@ class Robot:
         Lz = np.zeros((n, n))
         for k in range(self.K):
             Lz[3 * k:3 * k + 3, 3 * k:3 * k + 3] = self._Lmat[k]
-        lengths = self.lengths_from_su(z)
-        Jl = kin.chain_jacobian([lengths[:, k] for k in range(self.K)], [s.d for s in self.segments],
-                                [s.gamma1 for s in self.segments], base=self.base, tool=self.tool)
+        Jl = self.chain_jacobian(self.lengths_from_su(z))
         return (Jl @ (Lz @ dz)).reshape(batch + (6, n))
 
     # ------------------------------------------------------------------ IK (eq. 36)
-    def pressures_for(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=60):
+    def pressures_for(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=100, at_stops=False):
         """Pressures (..., 3K) that hold configuration ``su`` (..., K, 3) under the loads (eq. 36).
 
         Returns (P, forces, strains, ok, reason): the statics at the known configuration give the
-        column forces; each column's pressure solves ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i``
-        (monotone in P; Newton from the LUT's pressure for the mean strain, bounded by the table). ``ok`` is False where the pressure
-        falls outside the regulator range or an OCM outside its strain limits.
+        column forces; each column's pressure is the **least** pressure in the regulator range with
+        ``sum_j l0 (1 + eps(F_ij, P)) + F spacer = l_i``, strains clipped at the stops as in the FK
+        (the length is nondecreasing in P and flat where every floor is at a stop: the solutions
+        form an interval, its lower end is returned). A column length beyond its range by at most
+        ``inverse.REACH_TOL`` is clamped to it. ``ok`` is False where a column would need a pressure
+        outside the regulator range or a strain beyond a stop, and, unless ``at_stops``, where an OCM
+        would sit at a stop (the controllers' contract: every OCM inside its operating range; the IK
+        allows the stops).
         """
+        P, forces, strains, ok, reason, _ = self._pressures(su, payload_kg, f_ext, m_ext, tol, max_iter)
+        if not at_stops:
+            ok, reason = np.array(ok, copy=True), np.array(reason, dtype=object, copy=True)
+            for k, seg in enumerate(self.segments):
+                e = np.asarray(strains[k])
+                stop = ((e >= seg.strain_max) | (e <= seg.strain_min)).any(axis=(-1, -2)) & ok
+                for n in zip(*np.nonzero(stop)) if stop.ndim else ([()] if stop else []):
+                    j, i = (int(v) for v in np.argwhere((e[n] >= seg.strain_max) | (e[n] <= seg.strain_min))[0])
+                    reason[n] = (f"segment {k + 1} column {i + 1} floor {j + 1} would sit at its strain stop "
+                                 f"({float(e[n][j, i]):g}; at_stops=True allows it)")
+                ok = ok & ~stop
+        return P, forces, strains, ok, reason
+
+    def _pressures(self, su, payload_kg=None, f_ext=None, m_ext=None, tol=1e-12, max_iter=100):
+        """:meth:`pressures_for` and the largest column-length clamp per configuration (m)."""
         su = np.asarray(su, dtype=float)
         batch = su.shape[:-2]
         z = su.reshape(-1, self.K, 3)
-        N = z.shape[0]
         if self._fast is not None:
             held, mass = self._held_mass(payload_kg, batch)
             fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
             self.check_hold(held, None if f_ext is None else fe)
-            P, FS, info, value, bad = fast.pressures_batch(
+            P, FS, info, value, gap, bad = fast_ik.pressures_batch(
                 np.ascontiguousarray(z), mass, fe, me, self._sg, self._fr, *self._fast, float(self.p_min),
-                float(self.p_max), float(tol), int(max_iter))
-            ok, reason = self._reasons(info, value, batch, bad)
+                float(self.p_max), float(tol), inv.REACH_TOL, int(max_iter))
+            ok, reason = inv.reasons(self, info, value, batch, bad)
             return (P.reshape(batch + (3 * self.K,)),
                     [FS[0, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
                     [FS[1, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
-                    ok, reason)
-        mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
-        fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
-        me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
-        self.check_hold(mass - self.config.tool_mass_kg, fe)
-        lengths = self.lengths_from_su(z)
-        forces, _ = self.column_forces(z, mass, fe, me)
-        P = np.empty((N, self.K, 3))
-        strains, ok, reason = [], np.ones(N, dtype=bool), np.full(N, "", dtype=object)
-        for k, seg in enumerate(self.segments):
-            # Newton may leave the regulator range (up to the table's) to tell how far off a target is
-            p_lo, p_hi = self.maps[k].lut.pressure_range if hasattr(self.maps[k].lut, "pressure_range") \
-                else (self.p_min, self.p_max)
-            p_lo, p_hi = min(p_lo, self.p_min), max(p_hi, self.p_max)
-            F = forces[k]  # (N, F, 3)
-            target = lengths[:, k]  # (N, 3)
-            maps = self.maps[k]
-
-            def g(p):
-                e, _, eP, inside = maps.strain(F, p[:, None, :])
-                return (seg.l0 * (1 + e) + seg.spacer).sum(-2) - target, seg.l0 * eP.sum(-2), e
-
-            # start: the pressure that gives every floor the column's mean strain at its mean force
-            e_mean = (target / seg.floors - seg.spacer) / seg.l0 - 1.0
-            p = np.asarray(maps.lut.pressure(F.mean(axis=-2), e_mean, clamp=True).value, dtype=float)
-            p = np.clip(p, p_lo, p_hi)
-            for _ in range(max_iter):
-                r, dr, e = g(p)
-                done = np.abs(r) < tol
-                p_new = np.clip(p - r / np.where(dr > 0, dr, np.inf), p_lo, p_hi)
-                stuck = p_new == p  # at a bound of the table (no root inside) or converged
-                if np.all(done | stuck):
-                    break
-                p = np.where(done, p, p_new)
-            strains.append(e)
-            P[:, k] = p
-            low = (~done & (r > 0) & (p <= p_lo)) | (p < self.p_min)  # too long even at the lowest pressure
-            high = (~done & (r < 0) & (p >= p_hi)) | (p > self.p_max)  # too short even at the highest
-            col = low.any(-1) | high.any(-1)
-            for n in np.flatnonzero(col & ok):
-                i = int(np.argmax(low[n] | high[n]))
-                reason[n] = self._reason(1 if low[n, i] else 2, k, i)
-            ok &= ~col
-            lim = ((e > seg.strain_max + 1e-12) | (e < seg.strain_min - 1e-12)).any(axis=(-1, -2))
-            for n in np.flatnonzero(lim & ok):
-                j, i = (int(v) for v in np.argwhere((e[n] > seg.strain_max + 1e-12) | (e[n] < seg.strain_min - 1e-12))[0])
-                reason[n] = self._reason(3, k, i, j, e[n, j, i])
-            ok &= ~lim
-            unconverged = ~col & (np.abs(r) > 1e3 * tol).any(-1)
-            for n in np.flatnonzero(unconverged & ok):
-                reason[n] = self._reason(4, k, value=np.abs(r[n]).max())
-            ok &= ~unconverged
-        return (P.reshape(batch + (3 * self.K,)), [f.reshape(batch + f.shape[1:]) for f in forces],
-                [e.reshape(batch + e.shape[1:]) for e in strains], ok.reshape(batch), reason.reshape(batch))
+                    ok, reason, gap.reshape(batch))
+        return inv.pressures_numpy(self, z, batch, payload_kg, f_ext, m_ext, tol, max_iter)
 
     def _held_mass(self, payload_kg, batch):
         """(payload for check_hold, tool + payload as (1 or N,) for the kernels)."""
@@ -647,87 +626,35 @@ class Robot:
         mass = np.ascontiguousarray(np.broadcast_to(self._payload(payload_kg), batch).reshape(-1))
         return mass - self.config.tool_mass_kg, mass
 
-    def _reason(self, code, k, i=0, j=0, value=0.0):
-        """Why a configuration is not reachable, from the codes of fast.pressures_point."""
-        if code in (1, 2):
-            side = "below pressure_min" if code == 1 else "above pressure_max"
-            return f"segment {k + 1} column {i + 1} would need a pressure {side} ({self.p_min:g}..{self.p_max:g} Pa)"
-        if code == 3:
-            seg = self.segments[k]
-            return (f"segment {k + 1} column {i + 1} floor {j + 1} would need strain {value:.4g}, outside "
-                    f"[{seg.strain_min:g}, {seg.strain_max:g}]")
-        return f"segment {k + 1}: pressure solve did not converge (residual {value:.3g} m)"
-
-    def _reasons(self, info, value, batch, bad):
-        """(ok, reason) arrays of batch shape from the kernels' failure codes (info[:, 4]: no arc)."""
-        if not bad:
-            if not batch:
-                return np.array(True), np.array("", dtype=object)
-            return np.ones(batch, dtype=bool), np.full(batch, "", dtype=object)
-        ok = (info[:, 0] == 0) & (info[:, 4] == 0)
-        reason = np.full(len(ok), "", dtype=object)
-        for n in np.flatnonzero(~ok):
-            reason[n] = ("no constant-curvature arc of the segment reaches it" if info[n, 4] else
-                         self._reason(*(int(v) for v in info[n, :4]), float(value[n])))
-        return ok.reshape(batch), reason.reshape(batch)
-
     def su_for_position(self, target):
         """Configuration (..., 1, 3) of a one-segment robot whose tool point is at ``target`` (..., 3) (world, m).
 
         Closed form without a tool offset: in the base frame, ``phi = atan2(y, x)``, ``theta = 2
         atan2(r, z)``, ``S = |p| (theta/2)/sin(theta/2)``; with a tool offset, Newton from that.
-        Returns (su, ok) (compiled: fast.su_point).
+        Returns (su, ok) (compiled: fast_ik.su_point).
         """
         if self.K != 1:
             raise RangeError(f"su_for_position: the robot has {self.K} segments; position IK is closed form for one "
                              f"segment only (use ik_pose or pressures_for with a configuration per segment)")
         target = np.asarray(target, dtype=float)
         batch = target.shape[:-1]
-        su, ok = fast.su_batch(np.ascontiguousarray(target.reshape(-1, 3)), self._sg, self._fr, self.base,
+        su, ok = fast_ik.su_batch(np.ascontiguousarray(target.reshape(-1, 3)), self._sg, self._fr, self.base,
                                self._has_tool)
         return su.reshape(batch + (1, 3)), ok.reshape(batch)
 
     def ik(self, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, nearest=True) -> IKResult:
-        """Pressures (..., 3) that put the tool point of a one-segment robot at ``target`` (..., 3), world (m).
+        """Pressures (..., 3K) that put the tool point at ``target`` (..., 3), world (m) (eq. 36).
 
+        One segment: the closed-form configuration, then per column the least pressure that holds
+        it (:meth:`pressures_for`). Several segments: damped least squares on the pressures
+        (:func:`ocm.robot.inverse.ik_redundant`), then the least pressures of the configuration found.
+        A target within ``inverse.REACH_TOL`` (1e-6 m) of the reachable set is reachable: where a
+        column length had to be clamped to its range the FK of the pressures decides.
         ``strict``: an unreachable target raises RangeError naming the nearest reachable point
-        (found by a bounded least squares over the pressures, only on that path); otherwise the
-        result's ``reachable``/``reason`` say which targets failed.
+        (:meth:`nearest_reachable`, only on that path); otherwise the result's
+        ``reachable``/``reason`` say which targets failed.
         """
-        a = np.asarray(target, dtype=float)  # (one reduction for finiteness: check_shapes is slow on one target)
-        target = a if a.shape[-1:] == (3,) and math.isfinite(a.sum()) else st.check_shapes("target", target, (3,))
-        if self._fast is None or self.K != 1:
-            su, ok_geo = self.su_for_position(target)
-            safe = np.where(ok_geo[..., None, None], su, self._rest)
-            P, forces, strains, ok, reason = self.pressures_for(safe, payload_kg, f_ext, m_ext)
-            reason = np.where(ok_geo, reason, "no constant-curvature arc of the segment reaches it")
-            ok = ok & ok_geo
-            lengths = self.lengths_from_su(safe)
-            T = self._chain(np.maximum(lengths.reshape(-1, self.K, 3), 1e-9)).reshape(lengths.shape[:-2] + (4, 4))
-            position, quaternion = T[..., :3, 3], kin.rotation_to_quaternion(T[..., :3, :3])
-        else:
-            batch = target.shape[:-1]
-            held, mass = self._held_mass(payload_kg, batch)
-            fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
-            self.check_hold(held, None if f_ext is None else fe)
-            su, lengths, P, forces, strains, position, quaternion, info, value, bad = fast.ik_batch(
-                np.ascontiguousarray(target.reshape(-1, 3)), mass, fe, me, self._rest, self._sg, self._fr, *self._fast,
-                self.base, self._has_tool, float(self.p_min), float(self.p_max), 1e-12, 60)
-            ok, reason = self._reasons(info, value, batch, bad)
-            b = _batched(batch)
-            safe, lengths, P, position, quaternion = b(su), b(lengths), b(P), b(position), b(quaternion)
-            forces, strains = [b(forces)], [b(strains)]
-        if strict and not ok.all():
-            n = tuple(int(i) for i in np.argwhere(~np.asarray(ok))[0]) if np.ndim(ok) else ()
-            t = target[n]
-            msg = f"target {np.round(t, 6).tolist()} m is outside the workspace: {np.asarray(reason)[n]}"
-            if nearest:
-                q, pt = self.nearest_reachable(t, payload_kg, f_ext, m_ext)
-                msg += (f"; nearest reachable point {np.round(pt, 6).tolist()} m "
-                        f"({np.linalg.norm(pt - t) * 1e3:.2f} mm away) at pressures {np.round(q, 1).tolist()} Pa")
-            raise RangeError(msg)
-        return IKResult(pressures=P, lengths=lengths, su=safe, position=position, quaternion=quaternion,
-                        forces=forces, strains=strains, reachable=np.asarray(ok), reason=np.asarray(reason))
+        return inv.ik(self, target, payload_kg, f_ext, m_ext, strict, nearest)
 
     def ik_config(self, S, theta, phi, payload_kg=None, f_ext=None, m_ext=None, strict=True):
         """Pressures (..., 3K) for a target configuration per segment: S, theta, phi each (..., K) (eq. 36)."""
@@ -757,54 +684,11 @@ class Robot:
         (default: 2 % of the range above pressure_min, inside the strain limits). Returns (P, FKResult); RangeError
         if the pose is not reached to ``tol`` (m, and tol/orientation_weight rad).
         """
-        position = st.check_shapes("position", position, (3,)).reshape(3)
-        n = 3 * self.K
-        P = np.full(n, self.p_min + 0.02 * (self.p_max - self.p_min)) if p0 is None else \
-            np.asarray(p0, dtype=float).reshape(n).copy()
-        scale = self.p_max - self.p_min
-        for it in range(max_iter):
-            fk = self.fk(P, payload_kg, f_ext, m_ext, saturate=True, tol=1e-12)
-            e = position - fk.position
-            if quaternion is not None:
-                qe = kin.quaternion_multiply(quaternion, kin.quaternion_conjugate(fk.quaternion))
-                qe = qe if qe[0] >= 0 else -qe
-                rot = 2.0 * qe[1:] * (np.arctan2(np.linalg.norm(qe[1:]), qe[0]) / max(np.linalg.norm(qe[1:]), 1e-300)) \
-                    if np.linalg.norm(qe[1:]) > 0 else np.zeros(3)
-                err = np.concatenate([e, orientation_weight * rot])
-            else:
-                err = e
-            if np.linalg.norm(err) < tol:
-                return P, fk
-            J = self.jacobian(P, payload_kg, f_ext, m_ext, fk=fk) * scale  # per unit of the range
-            A = J[:3] if quaternion is None else np.concatenate([J[:3], orientation_weight * J[3:]])
-            free = ~(((P <= self.p_min) & ((A.T @ err) < 0)) | ((P >= self.p_max) & ((A.T @ err) > 0)))
-            Af = A[:, free]
-            dx = Af.T @ np.linalg.solve(Af @ Af.T + damping ** 2 * np.eye(len(Af)), err)
-            dx = dx / max(1.0, np.abs(dx).max() / 0.1)
-            P[free] = np.clip(P[free] + dx * scale, self.p_min, self.p_max)
-        raise RangeError(f"pose target {np.round(position, 6).tolist()} m not reached within the regulator range "
-                         f"after {max_iter} steps: closest tool point {np.round(fk.position, 6).tolist()} m "
-                         f"({np.linalg.norm(e) * 1e3:.3f} mm away) at pressures {np.round(P, 1).tolist()} Pa")
+        return inv.ik_pose(self, position, quaternion, payload_kg, f_ext, m_ext, p0, damping, tol, max_iter,
+                           orientation_weight)
 
     def nearest_reachable(self, target, payload_kg=None, f_ext=None, m_ext=None):
-        """(pressures, point): the reachable tool point nearest ``target`` (3,) (bounded least squares
-        over the pressures on the saturating FK; for error messages, slow)."""
-        from scipy.optimize import least_squares
-
-        target = np.asarray(target, dtype=float).reshape(3)
-        n = 3 * self.K
-        # start from the best of a coarse grid
-        levels = np.linspace(self.p_min, self.p_max, 5)
-        grid = np.stack(np.meshgrid(*([levels] * min(n, 3)), indexing="ij"), -1).reshape(-1, min(n, 3))
-        if n > 3:
-            grid = np.concatenate([grid, np.full((len(grid), n - 3), self.p_min)], axis=1)
-        fk = self.fk(grid, payload_kg, f_ext, m_ext, saturate=True)
-        x0 = grid[np.argmin(np.linalg.norm(fk.position - target, axis=-1))]
-        scale = self.p_max - self.p_min
-
-        def res(x):
-            return self.fk(self.p_min + x * scale, payload_kg, f_ext, m_ext, saturate=True).position - target
-
-        sol = least_squares(res, (x0 - self.p_min) / scale, bounds=(0.0, 1.0), diff_step=1e-6, xtol=1e-10)
-        P = np.clip(self.p_min + sol.x * scale, self.p_min, self.p_max)
-        return P, self.fk(P, payload_kg, f_ext, m_ext, saturate=True).position
+        """(pressures, point): the reachable tool point nearest ``target`` (3,), world (m)
+        (:func:`ocm.robot.inverse.nearest_reachable`: a pressure grid, then projected damped least
+        squares from its nearest points; for error messages)."""
+        return inv.nearest_reachable(self, target, payload_kg, f_ext, m_ext)
