@@ -58,12 +58,18 @@ def log_rows(path: Path) -> tuple[list[list[str]], list[str]]:
     return [ln.split(",") for ln in lines[1:] if not ln.startswith("#")], [ln for ln in lines if ln.startswith("#")]
 
 
+def _default_sigint() -> None:
+    """In the child before exec: Ctrl-C's default action, as in a terminal's foreground job
+    (a suite started as a background job inherits SIGINT ignored, and so would the host)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_host_holding(tmp_path, rig, min_rows: int):
     """`ocm run RIG hold` in a subprocess, returned once its log has ``min_rows`` lines."""
     log = tmp_path / "log.csv"
     host = subprocess.Popen(
         [*OCM, "run", "--rig", str(rig), "hold", "--duration", "60", "--log", str(log), "--out", str(tmp_path)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_sigint,
     )
     deadline = time.monotonic() + SETUP_TIMEOUT_S
     while not (log.exists() and log.read_text().count("\n") > min_rows):
