@@ -25,10 +25,10 @@ def main():
     for inner in ("relaxed", "prescribed"):
         act = Actuator(PAPER, inner=inner)
         act.force(0.0, 0.0)  # warm caches
-        t_f = best_of(lambda: act.force(eps, P))
+        t_f = best_of(lambda act=act: act.force(eps, P))
         s = PAPER.l0_m * 1.3
-        t_m = best_of(lambda: act.moment(phi, s, 0.0))
-        t_b = best_of(lambda: act.bend(0.3, phi, 0.0))
+        t_m = best_of(lambda act=act, s=s: act.moment(phi, s, 0.0))
+        t_b = best_of(lambda act=act: act.bend(0.3, phi, 0.0))
         print(f"[{inner}] F_A 1000 strains x 16 pressures: {t_f * 1e3:.1f} ms = "
               f"{t_f / 1000 * 1e6:.1f} us per strain value ({t_f / 16000 * 1e6:.2f} us per (eps, P) pair)")
         print(f"[{inner}] M over 1000 bending states (Actuator.moment): {t_m * 1e3:.1f} ms = "

@@ -8,9 +8,9 @@ import numpy as np
 
 from ocm.control.loop import run
 from ocm.control.pd import PDController
+from ocm.control.reference import positions_to_su
 from ocm.experiments import common
 from ocm.experiments.trajectories import circle
-from ocm.control.reference import positions_to_su
 from ocm.twin.mechanics import LoadSchedule
 
 

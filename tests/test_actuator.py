@@ -8,9 +8,9 @@ import pytest
 from scipy.optimize import minimize
 
 from ocm import elements as el
+from ocm import kernels
 from ocm.actuator import Actuator
 from ocm.design import PAPER
-from ocm import kernels
 from ocm.energy import evaluate
 from ocm.layer import LayerGeometry
 

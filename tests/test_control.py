@@ -9,8 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ocm.calibration.hall import fit_hall
-from ocm.control.estimator import (Estimator, bending_from_quaternion, lengths_to_su, su_to_quaternion,
-                                   tool_position)
+from ocm.control.estimator import Estimator, bending_from_quaternion, lengths_to_su, su_to_quaternion, tool_position
 from ocm.control.force_estimation import tool_force
 from ocm.control.inverse import Box, InverseTable
 from ocm.control.loop import SafetyParams, run

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from ocm.actuator import Actuator
 from ocm.calibration.fit import (
     fit_axial,
     fit_bending,
@@ -18,7 +19,6 @@ from ocm.calibration.fit import (
 from ocm.cli import cli
 from ocm.design import PAPER, load_design
 from ocm.errors import DataError
-from ocm.actuator import Actuator
 
 TRUE = PAPER.replace(k_b_N_per_m=1500.0, k_h_N=0.13)
 DATA = __import__("pathlib").Path(__file__).resolve().parents[1] / "src" / "ocm" / "data"

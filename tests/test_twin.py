@@ -14,7 +14,6 @@ from ocm.twin.plant import DigitalTwin, TwinConfig
 from ocm.twin.regulator import RegulatorParams, quantise, regulator_step
 from ocm.twin.sensors import HallParams, ImuParams, SensorSuite, hall_calibration_data, hall_voltage, imu_quaternion
 
-
 # ----------------------------------------------------------------------------- regulator
 
 def test_regulator_quantises_and_clips():
@@ -193,7 +192,7 @@ def test_twin_enforces_limits_and_vents(twin_factory):
     _run(tw, [8e3, 8e3, 8e3], 1.0)
     assert np.all(tw.truth.pressure[-1] <= 8e3 + 1e-9)
     tw.vent()
-    for k in range(1, 101):
+    for _ in range(1, 101):
         tw.wait_until(tw.time() + 0.01)
     assert np.all(tw.truth.pressure[-1] < 50.0)
 

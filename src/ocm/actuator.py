@@ -22,8 +22,8 @@ from functools import cached_property
 
 import numpy as np
 
-from ocm.design import Design
 from ocm import kernels, threads
+from ocm.design import Design
 from ocm.energy import reference
 from ocm.errors import ConvergenceError, RangeError
 from ocm.layer import LayerGeometry

@@ -199,7 +199,8 @@ def _check_finite(arrs: dict[str, np.ndarray], n: int) -> None:
             raise DataError(f"data column {k!r} has shape {a.shape}, expected ({n},)")
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
-            raise DataError(f"data column {k!r}: {bad.size} non-finite value(s), first at data row(s) {(bad[:5] + 1).tolist()}")
+            rows = (bad[:5] + 1).tolist()
+            raise DataError(f"data column {k!r}: {bad.size} non-finite value(s), first at data row(s) {rows}")
 
 
 # ------------------------------------------------------------------------- result
@@ -488,12 +489,14 @@ def fit_bending(
         raise DataError(f"bending data: {e0.size} row(s) are too few to fit 2 parameters")
     bad = np.flatnonzero((e0 <= -1.0) | (e0 > design.eps_star))
     if bad.size:
-        raise DataError(f"bending data: strain0 outside (-1, {design.eps_star:.6g}] at data row(s) {(bad[:5] + 1).tolist()}")
+        rows = (bad[:5] + 1).tolist()
+        raise DataError(f"bending data: strain0 outside (-1, {design.eps_star:.6g}] at data row(s) {rows}")
     pmax = design.l0_m * (1 + e0) / design.ring_radius
     bad = np.flatnonzero(np.abs(phi) >= pmax)
     if bad.size:
         raise DataError(
-            f"bending data: |phi| reaches phi_max = s/R at data row(s) {(bad[:5] + 1).tolist()} (e.g. phi = {phi[bad[0]]:.6g} "
+            f"bending data: |phi| reaches phi_max = s/R at data row(s) {(bad[:5] + 1).tolist()} "
+            f"(e.g. phi = {phi[bad[0]]:.6g} "
             f"rad at strain0 = {e0[bad[0]]:.6g}, phi_max = {pmax[bad[0]]:.6g} rad); is the column in radians?"
         )
     tols = {"strain0": strain_tol, "pressure_Pa": pressure_tol_Pa}
@@ -548,9 +551,14 @@ def _loop(x: np.ndarray) -> np.ndarray:
     return b / b.mean()
 
 
+#: default sample points of the synthetic data sets: strains, and bending angles as fractions of phi_max
+SYNTHETIC_STRAINS = tuple(np.linspace(-0.6, 1.5, 22))
+SYNTHETIC_FRACTIONS = tuple(np.linspace(0.0, 0.8, 17))
+
+
 def synthetic_axial(
     design: Design,
-    strains=np.linspace(-0.6, 1.5, 22),
+    strains=SYNTHETIC_STRAINS,
     pressures=(0.0, 10e3, 20e3, 30e3),
     noise: float = 0.02,
     hysteresis: float = 0.05,
@@ -589,7 +597,7 @@ def synthetic_axial(
 def synthetic_bending(
     design: Design,
     strains0=(-0.3, 0.0, 0.3),
-    fractions=np.linspace(0.0, 0.8, 17),
+    fractions=SYNTHETIC_FRACTIONS,
     pressures=(0.0,),
     noise: float = 0.02,
     hysteresis: float = 0.05,

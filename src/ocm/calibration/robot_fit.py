@@ -230,7 +230,8 @@ class RobotFit:
                          f"{r['normalised']:+.3f}")
         lines.append(f"  sweep: l_max = {self.rom['l_max_m'] * 1e3:.2f} mm, saturated fraction "
                      f"{self.rom['saturated_fraction']:.4f}")
-        lines.append("  singular values of the normalised Jacobian: " + ", ".join(f"{v:.3g}" for v in self.singular_values))
+        values = ", ".join(f"{v:.3g}" for v in self.singular_values)
+        lines.append(f"  singular values of the normalised Jacobian: {values}")
         for k, v in self.correlations.items():
             lines.append(f"  correlation {k}: {v:+.3f}")
         for note in self.not_identified:

@@ -29,8 +29,10 @@ def _pipeline_section(act_info: dict, fit_info: dict, lut_summary: str, rom: dic
     return [
         "## Actuator, lookup tables, workspace",
         "",
-        f"Design `paper` (Table 1): h_max = {act_info['h_max'] * 1e3:.2f} mm per layer, eps* = {act_info['eps_star']:.3f}, "
-        f"rest volume {act_info['rest_volume'] * 1e6:.2f} cm^3, effective area {act_info['effective_area'] * 1e6:.0f} mm^2, "
+        f"Design `paper` (Table 1): h_max = {act_info['h_max'] * 1e3:.2f} mm per layer, "
+        f"eps* = {act_info['eps_star']:.3f}, "
+        f"rest volume {act_info['rest_volume'] * 1e6:.2f} cm^3, "
+        f"effective area {act_info['effective_area'] * 1e6:.0f} mm^2, "
         f"blocked force {bf['10000']:.1f} / {bf['20000']:.1f} / {bf['30000']:.1f} N at 10 / 20 / 30 kPa "
         f"({t['actuator']:.1f} s). Design `paper_fit` (the same pattern, k_b and k_h fitted to the robot's "
         f"workspace): axial stiffness at rest {fit_info['axial_stiffness_at_rest']:.0f} N/m (`paper`: "
@@ -71,9 +73,9 @@ def command(out: Path, seed: int, quick: bool) -> None:
 
     Example: ocm demo --out out
     """
-    from ocm.experiments import run_all_experiments
     import numpy as np
 
+    from ocm.experiments import run_all_experiments
     from ocm.lut import build_lut, default_lut
     from ocm.robot.model import Robot
     from ocm.robot.workspace import sweep, write

@@ -33,8 +33,24 @@ from numba import njit, prange
 from ocm import lut_kernels as lk
 from ocm.lut_kernels import force, moment, strain, strain_f, strain_p
 from ocm.robot import statics as st
-from ocm.robot.statics import (SG_BACKBONE, SG_BSU, SG_COS, SG_EMAX, SG_EMIN, SG_F, SG_K2, SG_L0, SG_LMAT,
-                               SG_LUT, SG_SIN, SG_SPACER, FR_RB, FR_TOOL, load_work, point_loads, share_terms)
+from ocm.robot.statics import (
+    FR_RB,
+    FR_TOOL,
+    SG_BACKBONE,
+    SG_BSU,
+    SG_COS,
+    SG_EMAX,
+    SG_EMIN,
+    SG_F,
+    SG_K2,
+    SG_L0,
+    SG_LMAT,
+    SG_LUT,
+    SG_SIN,
+    SG_SPACER,
+    point_loads,
+    share_terms,
+)
 
 PSI_MIN = 1e-4  # rad: M_B / psi is evaluated at max(psi, PSI_MIN) (M_B is linear near 0)
 STEP_MAX = (0.02, 0.2, 0.2)  # FK Newton step limits per segment coordinate (S, ux, uy): m, rad, rad

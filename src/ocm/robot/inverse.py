@@ -332,7 +332,7 @@ def ik_pose(robot, position, quaternion=None, payload_kg=None, f_ext=None, m_ext
     P = np.full(n, robot.p_min + 0.02 * (robot.p_max - robot.p_min)) if p0 is None else \
         np.asarray(p0, dtype=float).reshape(n).copy()
     scale = robot.p_max - robot.p_min
-    for it in range(max_iter):
+    for _ in range(max_iter):
         fk = robot.fk(P, payload_kg, f_ext, m_ext, saturate=True, tol=1e-12)
         e = position - fk.position
         if quaternion is not None:

@@ -437,15 +437,17 @@ class Robot:
         Pf = P.reshape(-1, self.K, 3)
         N = Pf.shape[0]
         mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
-        fe = None if f_ext is None else np.broadcast_to(st.check_shapes("f_ext", f_ext, (3,)), batch + (3,)).reshape(N, 3)
-        me = None if m_ext is None else np.broadcast_to(st.check_shapes("m_ext", m_ext, (3,)), batch + (3,)).reshape(N, 3)
+        def per_point(name, v):
+            return None if v is None else np.broadcast_to(st.check_shapes(name, v, (3,)), batch + (3,)).reshape(N, 3)
+
+        fe, me = per_point("f_ext", f_ext), per_point("m_ext", m_ext)
         self.check_hold(mass - self.config.tool_mass_kg, fe)
         z = np.broadcast_to(self._rest if z0 is None else np.asarray(z0, float), (N, self.K, 3)).copy()
         if z0 is None:  # predictor: one fixed-point step from the straight rest configuration
             z = self._G(z, Pf, mass, fe, me, jac=False)[0]
         step_max = np.array(fast.STEP_MAX * self.K)
         dl = np.inf
-        for it in range(1, max_iter + 1):
+        for it in range(1, max_iter + 1):  # noqa: B007 (it: the iterations, reported after the loop)
             Gz, dG, dGP, F0s, strains, sat = self._G(z, Pf, mass, fe, me, jac=True)
             r = (Gz - z).reshape(N, -1)
             J = dG - np.eye(3 * self.K)
@@ -531,8 +533,10 @@ class Robot:
             fmax = np.zeros((len(worst), self.K))
             for k, seg in enumerate(self.segments):
                 F = forces[k]  # (n, F, 3)
-                flags[:, k, 0] = (self.maps[k].strain(F, np.full(F.shape, self.p_min))[0] > seg.strain_max).any(axis=(1, 2))
-                flags[:, k, 1] = (self.maps[k].strain(F, np.full(F.shape, self.p_max))[0] < seg.strain_min).any(axis=(1, 2))
+                eps_lo = self.maps[k].strain(F, np.full(F.shape, self.p_min))[0]
+                eps_hi = self.maps[k].strain(F, np.full(F.shape, self.p_max))[0]
+                flags[:, k, 0] = (eps_lo > seg.strain_max).any(axis=(1, 2))
+                flags[:, k, 1] = (eps_hi < seg.strain_min).any(axis=(1, 2))
                 fmax[:, k] = F.max(axis=(1, 2))
         for k, seg in enumerate(self.segments):
             bad = flags[:, k].any(-1)

@@ -45,7 +45,6 @@ from numba.extending import register_jitable
 
 from ocm.errors import RangeError
 
-
 # ----------------------------------------------------------------------------- eqs. 27-29
 
 def column_directions(gamma1: float) -> tuple[np.ndarray, np.ndarray]:
@@ -371,7 +370,8 @@ def _arcs_jac(z, SG, W):
             for q in range(3 * k):
                 for i in range(3):
                     for l in range(3):
-                        drots[k, j, i, l, q] = (drots[k - 1, Fp, i, 0, q] * Rl[0, l] + drots[k - 1, Fp, i, 1, q] * Rl[1, l]
+                        drots[k, j, i, l, q] = (drots[k - 1, Fp, i, 0, q] * Rl[0, l]
+                                                + drots[k - 1, Fp, i, 1, q] * Rl[1, l]
                                                 + drots[k - 1, Fp, i, 2, q] * Rl[2, l])
             for q in range(3 * k + 3, n):
                 for i in range(3):

@@ -31,7 +31,6 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
-
 from numba import njit
 
 from ocm import elements as el
@@ -175,8 +174,9 @@ def dihedral_hessian(xi, xj, xk, xl, gi, gl) -> np.ndarray:
     Hi = m[:, :, None] * wi[:, None, :] + (el_ / m2)[:, None, None] * Jm
     Hl = -(n[:, :, None] * wl[:, None, :] + (el_ / n2)[:, None, None] * Jn)
     ie2 = (1.0 / e2)[:, None]
-    dA = np.concatenate([e * ie2, (2.0 * A[:, None] * e - e - rij) * ie2, (rij - 2.0 * A[:, None] * e) * ie2, z], axis=1)
-    dB = np.concatenate([z, (2.0 * B[:, None] * e - rkl) * ie2, (e + rkl - 2.0 * B[:, None] * e) * ie2, -e * ie2], axis=1)
+    Ae, Be = A[:, None] * e, B[:, None] * e
+    dA = np.concatenate([e * ie2, (2.0 * Ae - e - rij) * ie2, (rij - 2.0 * Ae) * ie2, z], axis=1)
+    dB = np.concatenate([z, (2.0 * Be - rkl) * ie2, (e + rkl - 2.0 * Be) * ie2, -e * ie2], axis=1)
     giA = gi[:, :, None] * dA[:, None, :]
     glB = gl[:, :, None] * dB[:, None, :]
     Hj = giA + (A - 1.0)[:, None, None] * Hi - glB - B[:, None, None] * Hl
@@ -325,7 +325,8 @@ class StackModel:
             cols.append(np.tile(dofs, (1, m)).ravel())
             vals.append(k.ravel())
         nc = self.n_coords
-        return sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(nc, nc)).tocsr()
+        ij = (np.concatenate(rows), np.concatenate(cols))
+        return sp.coo_matrix((np.concatenate(vals), ij), shape=(nc, nc)).tocsr()
 
     def gradient_parts(self, X, P: float = 0.0) -> dict[str, np.ndarray]:
         """Gradient (n_nodes, 3) of each part of the potential: bars, the creases inside

@@ -27,7 +27,6 @@ from ocm.design import Design
 from ocm.layer import END_RING_BARS, LayerGeometry, hinges_from_facets
 
 
-
 @dataclass(frozen=True)
 class StackMesh:
     """Connectivity and rest shape of an N-layer stack of one design."""

@@ -124,8 +124,8 @@ def comparison(design, out_dir, pressures=(0.0, 10e3, 20e3, 30e3)) -> dict:
             profiles.append((f"l = {s.length * 1e3:.0f} mm, {P / 1e3:.0f} kPa", s.heights))
     layer_profiles(profiles, out_dir / "stack_layer_heights.png", "layer heights, full model (plates at both ends)")
     numbers["height_ratio_end_to_middle"] = {
-        str(P): {f"{eps[j]:+.2f}": float(states[(key_full, P)][j].heights[0] / states[(key_full, P)][j].heights[design.N // 2])
-                 for j in (0, 6, 18, 24)} for P in pressures
+        str(P): {f"{eps[j]:+.2f}": float(h[0] / h[design.N // 2])
+                 for j in (0, 6, 18, 24) for h in [states[(key_full, P)][j].heights]} for P in pressures
     }
     # force carried by the shared-ring creases, stability
     numbers["ring_crease_share"] = {
