@@ -41,8 +41,6 @@ from ocm.hardware.protocol import (
     encode_sensor_sample,
     encode_set_pressures,
     encode_vent,
-    monitor_V_to_pressure,
-    pressure_to_command_V,
 )
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "protocol.md"
@@ -550,43 +548,3 @@ def test_fuzz_mutations_reach_every_rejection_reason():
         parser.feed(mutate(rng, board_line(rng)[0].rstrip(b"\n")) + b"\n")
     assert all(parser.stats[r] > 0 for r in REJECT_REASONS), parser.stats
 
-
-# --------------------------------------------------------------------------- regulator scaling
-
-
-def test_pressure_to_command_voltage():
-    assert pressure_to_command_V(0.25e6) == pytest.approx(5.0)
-    assert pressure_to_command_V(0.0) == 0.0
-    assert pressure_to_command_V(0.5e6) == pytest.approx(10.0)
-    assert pressure_to_command_V(0.45e6, p_max_Pa=0.9e6, v_max=5.0) == pytest.approx(2.5)
-    assert np.allclose(pressure_to_command_V(np.array([0.1e6, 0.2e6])), [2.0, 4.0])
-
-
-@pytest.mark.parametrize("p_Pa", [-1.0, 0.5e6 + 1.0, math.nan, math.inf, np.array([0.1e6, 0.6e6])])
-def test_pressure_outside_the_regulator_range_is_refused(p_Pa):
-    with pytest.raises(RangeError, match="0..500000 Pa"):
-        pressure_to_command_V(p_Pa)
-
-
-def test_monitor_voltage_to_pressure():
-    assert monitor_V_to_pressure(3.0) == pytest.approx(0.25e6)
-    assert monitor_V_to_pressure(1.0) == 0.0
-    assert monitor_V_to_pressure(5.0) == pytest.approx(0.5e6)
-    assert monitor_V_to_pressure(0.95) == 0.0  # inside the 0.1 V tolerance: clipped
-    assert monitor_V_to_pressure(5.05) == pytest.approx(0.5e6)
-    assert np.allclose(monitor_V_to_pressure(np.array([2.0, 4.0])), [0.125e6, 0.375e6])
-
-
-@pytest.mark.parametrize("v", [0.0, 0.85, 5.2, -1.0, math.nan, np.array([3.0, 0.0])])
-def test_monitor_voltage_outside_1_to_5_V_is_refused(v):
-    with pytest.raises(RangeError, match="1..5 V"):
-        monitor_V_to_pressure(v)
-
-
-def test_scaling_parameters_are_checked():
-    with pytest.raises(DesignError):
-        pressure_to_command_V(0.1e6, p_max_Pa=0.0)
-    with pytest.raises(DesignError):
-        monitor_V_to_pressure(3.0, v_lo=5.0, v_hi=1.0)
-    with pytest.raises(DesignError):
-        monitor_V_to_pressure(3.0, tol_V=-0.1)

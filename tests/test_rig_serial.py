@@ -297,7 +297,7 @@ def test_garbage_injected_into_both_streams_is_counted_and_harmless(em):
 
 
 def test_imu_frames_and_fast_pressure_conversion():
-    from ocm.hardware.protocol import monitor_V_to_pressure
+    from ocm.hardware.regulator import monitor_V_to_pressure
 
     model = FirstOrderModel(noise_V=0.0, imu_noise_rad=0.0)
     with Emulator(model, watchdog_s=EMULATED_WATCHDOG_S) as em:
@@ -308,4 +308,5 @@ def test_imu_frames_and_fast_pressure_conversion():
             # world_in_base * identity * conj(mount): 90 deg about z, then -90 deg about x
             np.testing.assert_allclose(q, [0.5, -0.5, -0.5, 0.5], atol=1e-3)
             monitor = list(np.random.default_rng(0).uniform(0.9, 5.1, 50))
-            np.testing.assert_allclose(rig._monitor_to_Pa(monitor), monitor_V_to_pressure(np.array(monitor)))
+            fast = rig.config.regulator.pressure_Pa_floats(monitor)
+            np.testing.assert_allclose(fast, monitor_V_to_pressure(np.array(monitor)))

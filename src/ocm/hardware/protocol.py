@@ -1,4 +1,4 @@
-"""OCM/1, the host <-> board line protocol: encoders, stream parsers, regulator scaling.
+"""OCM/1, the host <-> board line protocol: encoders and stream parsers.
 
 The specification is ``docs/protocol.md``; this module is its executable form. Nothing
 here opens a port or reads a clock, so every function can be fuzzed. One line is::
@@ -7,7 +7,8 @@ here opens a port or reads a clock, so every function can be fuzzed. One line is
 
 Units on the wire are integers: millivolts (command, Hall and monitor voltages) and
 microseconds (board time). The message objects carry volts (labelled ``_V``) and
-seconds; pressures live in Pa on the host and never travel on the wire.
+seconds; pressures live in Pa on the host and never travel on the wire (the volts <-> Pa
+scaling is :mod:`ocm.hardware.regulator`).
 """
 
 from __future__ import annotations
@@ -508,51 +509,3 @@ class HostLineParser(LineParser):
         seq = _int_field(fields[0], 0, SEQ_MAX)
         return SetPressures(seq, _volts_fields(fields[1:], COMMAND_MV_MAX))
 
-
-# --------------------------------------------------------------------------- regulator scaling
-
-
-def _check_positive(**values: float) -> None:
-    """Scaling parameters must be finite and > 0, else DesignError."""
-    for name, value in values.items():
-        if not (math.isfinite(value) and value > 0):
-            raise DesignError(f"{name} = {value!r}: must be a finite number > 0")
-
-
-def pressure_to_command_V(
-    p_Pa: float | np.ndarray, p_max_Pa: float = 0.5e6, v_max: float = 10.0
-) -> float | np.ndarray:
-    """Regulator command voltage (V) for a gauge set-point (Pa): linear 0..p_max_Pa -> 0..v_max.
-
-    Raises RangeError if any set-point is outside 0..p_max_Pa or not finite.
-    """
-    _check_positive(p_max_Pa=p_max_Pa, v_max=v_max)
-    p = np.asarray(p_Pa, dtype=float)
-    if not np.all(np.isfinite(p) & (p >= 0.0) & (p <= p_max_Pa)):
-        raise RangeError(f"pressure set-point {p_Pa!r} Pa: must be in 0..{p_max_Pa:g} Pa")
-    return (p / p_max_Pa * v_max)[()]
-
-
-def monitor_V_to_pressure(
-    v: float | np.ndarray,
-    p_max_Pa: float = 0.5e6,
-    v_lo: float = 1.0,
-    v_hi: float = 5.0,
-    tol_V: float = 0.1,
-) -> float | np.ndarray:
-    """Gauge pressure (Pa) from the regulator's monitor voltage (V): v_lo..v_hi -> 0..p_max_Pa.
-
-    Readings up to ``tol_V`` outside v_lo..v_hi (offset and ADC error) are clipped to the
-    end of the range; anything further out, e.g. ~0 V from a broken monitor wire, or a
-    non-finite value, raises RangeError.
-    """
-    _check_positive(p_max_Pa=p_max_Pa, span_V=v_hi - v_lo)
-    if not (math.isfinite(tol_V) and tol_V >= 0):
-        raise DesignError(f"tol_V = {tol_V!r}: must be a finite number >= 0")
-    volts = np.asarray(v, dtype=float)
-    if not np.all(np.isfinite(volts) & (volts >= v_lo - tol_V) & (volts <= v_hi + tol_V)):
-        raise RangeError(
-            f"monitor voltage {v!r} V: must be in {v_lo:g}..{v_hi:g} V (+-{tol_V:g} V tolerance)"
-        )
-    fraction = (np.clip(volts, v_lo, v_hi) - v_lo) / (v_hi - v_lo)
-    return (fraction * p_max_Pa)[()]

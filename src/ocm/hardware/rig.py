@@ -194,7 +194,7 @@ class SerialRig:
         if self._log is not None:
             hall = [s.hall_V[c] for c in self._hmap_list]
             row: list[object] = [t, s.board_time_s, count, s.seq, *hall]
-            row += [p if good else None for p, good in zip(self._monitor_to_Pa(monitor), ok)]
+            row += [p if good else None for p, good in zip(reg.pressure_Pa_floats(monitor), ok)]
             row += [float(c) for c in self._last_cmd]
             for q in self._quats():
                 row += [float(c) for c in q] if q is not None else [None] * 4
@@ -209,16 +209,6 @@ class SerialRig:
             )
             return
         self._latest = (t, count, s)
-
-    def _monitor_to_Pa(self, monitor: list[float]) -> list[float]:
-        """:func:`ocm.hardware.protocol.monitor_V_to_pressure` for in-range readings, on plain
-        floats (tests check it equals the spec function)."""
-        reg = self.config.regulator
-        span = reg.monitor_V_hi - reg.monitor_V_lo
-        return [
-            (min(max(v, reg.monitor_V_lo), reg.monitor_V_hi) - reg.monitor_V_lo) / span * reg.p_max_Pa
-            for v in monitor
-        ]
 
     def _quats(self) -> list[tuple[float, ...] | None]:
         """Latest orientation of each IMU in the base frame (w >= 0), None before the first."""

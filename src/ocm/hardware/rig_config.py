@@ -13,7 +13,6 @@ import math
 from pathlib import Path
 from typing import Any, Literal
 
-import numpy as np
 import pydantic
 from pydantic import Field, field_validator, model_validator
 from pydantic_core import PydanticCustomError
@@ -33,9 +32,8 @@ from ocm.hardware.protocol import (
     encode_ack,
     encode_sensor_sample,
     encode_set_pressures,
-    monitor_V_to_pressure,
-    pressure_to_command_V,
 )
+from ocm.hardware.regulator import RegulatorConfig
 from ocm.plant import PressureLimits
 
 #: Share of the link a board's SENS stream may use (docs/protocol.md §1).
@@ -99,36 +97,6 @@ class ImuConfig(Frozen):
             if not all(math.isfinite(c) for c in q) or abs(math.hypot(*q) - 1.0) > 1e-3:
                 raise _fail(f"{name} = {q}: must be a unit quaternion (w, x, y, z)")
         return self
-
-
-class RegulatorConfig(Frozen):
-    """``[regulator]``: ITV2030-class scaling, shared by every channel (docs/protocol.md §10)."""
-
-    p_max_Pa: float = Field(0.5e6, gt=0.0, le=2e6)
-    command_V_max: float = Field(10.0, gt=0.0, le=COMMAND_MV_MAX / 1000)
-    monitor_V_lo: float = Field(1.0, ge=0.0, le=5.0)
-    monitor_V_hi: float = Field(5.0, ge=0.0, le=5.0)
-    monitor_tol_V: float = Field(0.1, ge=0.0, le=1.0)
-
-    @model_validator(mode="after")
-    def _span(self) -> RegulatorConfig:
-        if not self.monitor_V_hi > self.monitor_V_lo:
-            raise _fail(f"monitor_V_hi = {self.monitor_V_hi} must be above monitor_V_lo = {self.monitor_V_lo}")
-        return self
-
-    def command_V(self, p_Pa: np.ndarray) -> np.ndarray:
-        return np.asarray(pressure_to_command_V(p_Pa, self.p_max_Pa, self.command_V_max), dtype=float)
-
-    def pressure_Pa(self, monitor_V: np.ndarray) -> np.ndarray:
-        return np.asarray(
-            monitor_V_to_pressure(monitor_V, self.p_max_Pa, self.monitor_V_lo, self.monitor_V_hi, self.monitor_tol_V),
-            dtype=float,
-        )
-
-    def monitor_V(self, p_Pa: np.ndarray) -> np.ndarray:
-        """The monitor voltage a regulator at ``p_Pa`` outputs (for emulators)."""
-        p = np.asarray(p_Pa, dtype=float)
-        return self.monitor_V_lo + np.clip(p / self.p_max_Pa, 0.0, 1.0) * (self.monitor_V_hi - self.monitor_V_lo)
 
 
 class ChannelMap(Frozen):
