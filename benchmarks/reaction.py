@@ -8,7 +8,7 @@ is measured here:
 * pauses: the longest wake-up delay of a thread sleeping 5 ms (scheduler and interpreter
   lock) over ``--seconds``, with an emulator and a rig running in the same process, and the
   emulator's and the supervisor's longest loop gaps. These are what the limits of an
-  emulated (test) rig allow for (``ocm.hardware.emulator.EMULATED_PAUSE_S``);
+  emulated (test) rig allow for (``ocm.hardware.testrig.EMULATED_PAUSE_S``);
 * silence: time from the board going silent to the SafetyError, minus the 0.25 s limit
   (real rig limits, examples/rig.toml);
 * disappear: time from an IMU vanishing to the SafetyError;
@@ -40,8 +40,10 @@ import time  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ocm.errors import SafetyError  # noqa: E402
-from ocm.hardware.emulator import Emulator, FirstOrderModel, emulated_rig_config  # noqa: E402
+from ocm.hardware.devices import FirstOrderModel  # noqa: E402
+from ocm.hardware.emulator import Emulator  # noqa: E402
 from ocm.hardware.rig import SerialRig, load_rig  # noqa: E402
+from ocm.hardware.testrig import emulated_rig_config  # noqa: E402
 
 OCM = [sys.executable, "-c", "from ocm.cli import main; main()"]
 

@@ -88,8 +88,10 @@ def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
 
     from ocm.experiments import common
     from ocm.experiments.trajectories import run_trajectory
-    from ocm.hardware.emulator import EmulatedTwinRig, Emulator, SensorDelay, emulated_rig_config, twin_device_model
-    from ocm.hardware.testrig import emulated_loop_safety
+    from ocm.hardware.devices import twin_device_model
+    from ocm.hardware.emulator import Emulator
+    from ocm.hardware.reference import SensorDelay
+    from ocm.hardware.testrig import EmulatedTwinRig, emulated_loop_safety, emulated_rig_config
     from ocm.twin.plant import DigitalTwin, TwinConfig
 
     # an emulated rig: the loop's stale and deadline limits of a test rig (ocm.hardware.testrig)
@@ -104,10 +106,9 @@ def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
         return {name: m[key] for name, key in keys.items()}
 
     def emulated(load):
-        model, cals, p_max = twin_device_model(seed, load=load)
+        model, cals = twin_device_model(seed, load=load)
         em = Emulator(model).start()
-        rigs.append(EmulatedTwinRig(em, SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=cals,
-                                                                                p_max_Pa=p_max)))))
+        rigs.append(EmulatedTwinRig(em, SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=cals)))))
         return rigs[-1]
 
     def noisy(load, k, delay):

@@ -7,18 +7,13 @@ import time
 
 import numpy as np
 import pytest
-import serial
 
+import serial
 from ocm.errors import DesignError
+from ocm.hardware.device_logic import BoardLogic, ImuLogic
+from ocm.hardware.devices import DeviceModel, FirstOrderModel
 from ocm.hardware.ebimu import EbimuParser
-from ocm.hardware.emulator import (
-    BoardLogic,
-    DeviceModel,
-    Emulator,
-    FirstOrderModel,
-    ImuLogic,
-    ModelPlant,
-)
+from ocm.hardware.emulator import Emulator
 from ocm.hardware.protocol import (
     Ack,
     BoardLineParser,
@@ -32,6 +27,7 @@ from ocm.hardware.protocol import (
     encode_set_pressures,
     encode_vent,
 )
+from ocm.hardware.reference import ModelPlant
 from ocm.hardware.testrig import EMULATED_WATCHDOG_S
 from ocm.plant import Plant, PressureLimits
 

@@ -28,14 +28,15 @@ pytest.importorskip("ocm.experiments.common")
 from ocm.control.reference import positions_to_su  # noqa: E402
 from ocm.experiments import common  # noqa: E402
 from ocm.experiments.trajectories import CIRCLE_RADIUS_M, PLANE_Z_M, circle  # noqa: E402
-from ocm.hardware.emulator import (  # noqa: E402
-    EmulatedTwinRig,
-    Emulator,
-    emulated_rig_config,
-    twin_device_model,
-)
+from ocm.hardware.devices import twin_device_model  # noqa: E402
+from ocm.hardware.emulator import Emulator  # noqa: E402
 from ocm.hardware.rig import SerialRig, load_rig  # noqa: E402
-from ocm.hardware.testrig import EMULATED_WATCHDOG_S, emulated_loop_safety  # noqa: E402
+from ocm.hardware.testrig import (  # noqa: E402
+    EMULATED_WATCHDOG_S,
+    EmulatedTwinRig,
+    emulated_loop_safety,
+    emulated_rig_config,
+)
 from ocm.twin.mechanics import LoadSchedule  # noqa: E402
 from ocm.twin.plant import TwinConfig  # noqa: E402
 
@@ -59,9 +60,9 @@ def runs():
     rigs = []
 
     def emulated(load):
-        model, calibrations, p_max = twin_device_model(SEED, robot=ROBOT, load=load)
+        model, calibrations = twin_device_model(SEED, robot=ROBOT, load=load)
         em = Emulator(model, sample_rate_Hz=BOARD_RATE_HZ, watchdog_s=EMULATED_WATCHDOG_S).start()
-        cfg = emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max)  # a test rig's limits
+        cfg = emulated_rig_config(em, hall_calibrations=calibrations)  # a test rig's limits
         rigs.append(EmulatedTwinRig(em, SerialRig(load_rig(cfg))))
         return rigs[-1]
 
@@ -87,9 +88,9 @@ def test_approach_runs_through_the_emulator_on_every_tick(runs):
 
 
 def test_emulated_twin_rig_config_carries_the_twin_settings():
-    model, calibrations, p_max = twin_device_model(SEED, robot=ROBOT)
+    model, calibrations = twin_device_model(SEED, robot=ROBOT)
     with Emulator(model) as em:
-        cfg = load_rig(emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max))
+        cfg = load_rig(emulated_rig_config(em, hall_calibrations=calibrations))
     twin_limits = TwinConfig().limits
     assert cfg.limits.max_Pa == twin_limits.max_Pa and cfg.limits.rate_Pa_per_s == twin_limits.rate_Pa_per_s
     assert len(cfg.hall_calibrations()) == 3 and cfg.imu[0].mode == "quaternion"

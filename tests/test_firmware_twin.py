@@ -18,8 +18,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ocm.hardware.emulator import emulated_rig_config, twin_device_model
+from ocm.hardware.devices import twin_device_model
 from ocm.hardware.rig import SerialRig, load_rig
+from ocm.hardware.testrig import emulated_rig_config
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "firmware" / "sim"))
 import fwsim  # noqa: E402
@@ -34,9 +35,10 @@ N_SAMPLES = 60
 
 def test_twin_behind_the_firmware_within_the_board_resolution():
     fwsim.build()  # a missing toolchain fails here (never a skip)
-    model, calibrations, p_max = twin_device_model(0)
+    model, calibrations = twin_device_model(0)
+    p_max = model.regulator.p_max_Pa
     em = fwtwin.FirmwareEmulator(model).start()
-    cfg = emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max)
+    cfg = emulated_rig_config(em, hall_calibrations=calibrations)
     cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0}  # a loaded machine
     rig = SerialRig(load_rig(cfg))
     try:

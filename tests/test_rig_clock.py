@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 
 from ocm.hardware.board import BoardDriver, _Pending
-from ocm.hardware.emulator import BoardLogic
+from ocm.hardware.device_logic import BoardLogic
 from ocm.hardware.imu import ImuDriver
 from ocm.hardware.protocol import Ack, BoardLineParser, ErrorReport, SensorSample, encode_ping, encode_set_pressures
 from ocm.hardware.safety import SafetyLatch, Supervisor

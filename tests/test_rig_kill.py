@@ -20,7 +20,9 @@ import pytest
 from click.testing import CliRunner
 
 from ocm.cli import cli
-from ocm.hardware.emulator import Emulator, FirstOrderModel, emulated_rig_config
+from ocm.hardware.devices import FirstOrderModel
+from ocm.hardware.emulator import Emulator
+from ocm.hardware.testrig import emulated_rig_config
 
 OCM = [sys.executable, "-c", "from ocm.cli import main; main()"]
 SETUP_TIMEOUT_S = 30.0  # process start-up and exit on a loaded 2-core machine; waits, not what is tested

@@ -15,11 +15,12 @@ import numpy as np
 import pytest
 
 from ocm.errors import DesignError, SafetyError
-from ocm.hardware.emulator import Emulator, FirstOrderModel, emulated_rig_config
+from ocm.hardware.devices import FirstOrderModel
+from ocm.hardware.emulator import Emulator
 from ocm.hardware.protocol import WATCHDOG_S, encode_error, encode_heartbeat, encode_sensor_sample
 from ocm.hardware.rig import SerialRig, load_rig
 from ocm.hardware.safety import RejectRateMonitor, SafetyLatch, vent_on_exit
-from ocm.hardware.testrig import EMULATED_WATCHDOG_S
+from ocm.hardware.testrig import EMULATED_WATCHDOG_S, emulated_rig_config
 
 #: How long a test waits for something that must happen (not a measurement: the wait ends
 #: as soon as it happens); generous, for a loaded machine.
@@ -187,7 +188,7 @@ def test_board_watchdog_vents_a_silent_host():
     reports it. The watchdog's exact trip time: test_rig_clock.py."""
     with Emulator(FirstOrderModel(seed=4), watchdog_s=EMULATED_WATCHDOG_S) as em, SerialRig(rig_config(em)) as rig:
         pressurise(rig)
-        with em._lock:  # the firmware's watchdog from here on (a pause while arming is no fault)
+        with em.lock:  # the firmware's watchdog from here on (a pause while arming is no fault)
             em.board.watchdog_s = WATCHDOG_S
         rig._supervisor.stop()
         assert wait_for(lambda: em.board.state == "TRIPPED")

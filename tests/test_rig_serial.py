@@ -12,10 +12,12 @@ import numpy as np
 import pytest
 
 from ocm.errors import DataError
-from ocm.hardware.emulator import Emulator, FirstOrderModel, ModelPlant, emulated_rig_config
+from ocm.hardware.devices import FirstOrderModel
+from ocm.hardware.emulator import Emulator
 from ocm.hardware.protocol import encode_sensor_sample
+from ocm.hardware.reference import ModelPlant
 from ocm.hardware.rig import SerialRig, load_rig, run_pressure_profile
-from ocm.hardware.testrig import EMULATED_WATCHDOG_S
+from ocm.hardware.testrig import EMULATED_WATCHDOG_S, emulated_rig_config
 from ocm.plant import Plant
 
 #: The first-order model's Hall map: V = V0 + K p.
@@ -310,3 +312,35 @@ def test_imu_frames_and_fast_pressure_conversion():
             monitor = list(np.random.default_rng(0).uniform(0.9, 5.1, 50))
             fast = rig.config.regulator.pressure_Pa_floats(monitor)
             np.testing.assert_allclose(fast, monitor_V_to_pressure(np.array(monitor)))
+
+
+def test_a_non_default_regulator_scaling_reaches_the_emulator_and_the_rig():
+    """A 0.2 MPa regulator with a 0-10 V command and a 0.5-4.5 V monitor: the device model
+    and the rig config emulated_rig_config writes share that scaling, so the board sees
+    p / p_max * 10 V and the rig reads back the pressures the model holds (a 1-5 V monitor
+    on either side would read 25 kPa off). Wire resolution 1 mV: 20 Pa of command, 50 Pa
+    of monitor here."""
+    from ocm.hardware.regulator import RegulatorConfig
+
+    reg = RegulatorConfig(p_max_Pa=0.2e6, command_V_max=10.0, monitor_V_lo=0.5, monitor_V_hi=4.5)
+    target = np.array([10e3, 20e3, 30e3])
+    model = FirstOrderModel(regulator=reg, tau_s=0.02, noise_V=0.0, imu_noise_rad=0.0)
+    with Emulator(model, watchdog_s=EMULATED_WATCHDOG_S) as em:
+        cfg = rig_config(em)
+        assert cfg.regulator == reg
+        with SerialRig(cfg) as rig:
+            t0 = rig.time()
+            while rig.time() - t0 < 0.6:  # 200 kPa/s: at the target after 0.15 s, then 20 tau
+                rig.send_pressures(target)
+                rig.wait_new_sample(1.0)
+            m = rig.wait_new_sample(1.0)
+            assert rig.fault is None, rig.fault
+            np.testing.assert_allclose(em.board.command_V, target / 0.2e6 * 10.0, atol=0.5e-3)
+            np.testing.assert_allclose(model.monitor_V(), 0.5 + target / 0.2e6 * 4.0, atol=0.5e-3)
+            np.testing.assert_allclose(m.pressure_Pa, target, atol=10.0 + 25.0)
+    # the direct reference plant scales with the same model's regulator
+    plant = ModelPlant(FirstOrderModel(regulator=reg, tau_s=0.02, noise_V=0.0))
+    for k in range(60):
+        plant.send_pressures(target)
+        plant.wait_until(0.01 * (k + 1))
+    np.testing.assert_allclose(plant.read().pressure_Pa, target, rtol=1e-6)

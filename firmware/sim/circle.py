@@ -25,9 +25,10 @@ import fwsim  # noqa: E402
 import fwtwin  # noqa: E402
 from ocm.control.loop import SafetyParams  # noqa: E402
 from ocm.experiments import common  # noqa: E402
-from ocm.hardware.emulator import EmulatedTwinRig, emulated_rig_config, twin_device_model  # noqa: E402
+from ocm.hardware.devices import twin_device_model  # noqa: E402
 from ocm.hardware.protocol import BOARD_SILENCE_S  # noqa: E402
 from ocm.hardware.rig import SerialRig, load_rig  # noqa: E402
+from ocm.hardware.testrig import EmulatedTwinRig, emulated_rig_config  # noqa: E402
 from ocm.twin.mechanics import LoadSchedule  # noqa: E402
 from test_emulator_twin import SEED, Circle  # noqa: E402
 
@@ -42,9 +43,9 @@ class FirmwareCircle(Circle):
         self.setup = dataclasses.replace(self.setup, safety=SafetyParams(stale_s=BOARD_SILENCE_S))
 
     def firmware(self, load):
-        model, calibrations, p_max = twin_device_model(SEED, load=load)
+        model, calibrations = twin_device_model(SEED, load=load)
         em = fwtwin.FirmwareEmulator(model, self.board).start()
-        cfg = emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max)
+        cfg = emulated_rig_config(em, hall_calibrations=calibrations)
         cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0}
         self.last_rig = EmulatedTwinRig(em, SerialRig(load_rig(cfg)))
         self.t_start, self.c_start = time.monotonic(), em.sim.cycle

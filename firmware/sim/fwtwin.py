@@ -24,10 +24,12 @@ import argparse
 import time
 from pathlib import Path
 
+import fwsim
 import numpy as np
 
-import fwsim
-from ocm.hardware.emulator import Emulator, emulated_rig_config, twin_device_model
+from ocm.hardware.devices import twin_device_model
+from ocm.hardware.emulator import Emulator
+from ocm.hardware.testrig import emulated_rig_config
 
 
 class FirmwareEmulator(Emulator):
@@ -71,7 +73,7 @@ class FirmwareEmulator(Emulator):
                 self.sim.close()
 
     def _push_inputs(self) -> None:
-        with self._lock:
+        with self.lock:
             self._advance(self.clock())
             hall, monitor = self.model.hall_V(), self.model.monitor_V()
         self.sim.set_inputs_V(hall, monitor)
@@ -86,7 +88,7 @@ class FirmwareEmulator(Emulator):
                 if min(ev.values) < 0:
                     self.error = f"firmware output in a timer mode the harness does not model: {ev.text}"
                     return
-                with self._lock:
+                with self.lock:
                     self._advance(self.clock())  # the new command acts from now on
                     self._apply(np.asarray(ev.values, float) / 1e3)
                 self.outputs_applied += 1
@@ -106,7 +108,7 @@ def main() -> None:
     args = ap.parse_args()
     import tomli_w
 
-    model, calibrations, p_max = twin_device_model(args.seed)
+    model, calibrations = twin_device_model(args.seed)
     em = FirmwareEmulator(model, args.board, seed=args.seed).start()
     try:
         print(f"board: {em.board_path} (firmware {em.elf}, simavr {em.mcu})")
@@ -114,7 +116,7 @@ def main() -> None:
             if name != "board":
                 print(f"{name}: {path}")
         if args.write_rig is not None:
-            cfg = emulated_rig_config(em, hall_calibrations=calibrations, p_max_Pa=p_max, name="firmware twin")
+            cfg = emulated_rig_config(em, hall_calibrations=calibrations, name="firmware twin")
             args.write_rig.write_text(tomli_w.dumps(cfg))
             print(f"rig config: {args.write_rig}")
         print("ready (Ctrl-C to stop)", flush=True)

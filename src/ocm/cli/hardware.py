@@ -30,19 +30,18 @@ FAST_EXIT_ON_FAULT = True
 
 
 def _make_model(kind: str, seed: int, n: int, robot: str):
-    """(device model, hall calibration dicts or [], p_max) for `ocm emulate --model`."""
-    from ocm.hardware import emulator
+    """(device model, hall calibration dicts or []) for `ocm emulate --model`."""
+    from ocm.hardware import devices
 
     if kind in ("twin", "auto"):
         try:
-            twin_model = emulator.twin_device_model(seed=seed, robot=robot)
+            twin_model = devices.twin_device_model(seed=seed, robot=robot)
         except ImportError as exc:
             if kind == "twin":
                 raise DesignError(f"--model twin: the digital twin is not available ({exc})") from None
         else:
             return twin_model
-    model = emulator.FirstOrderModel(n, seed=seed)
-    return model, [], model.p_max_Pa
+    return devices.FirstOrderModel(n, seed=seed), []
 
 
 @click.command("emulate")
@@ -70,11 +69,12 @@ def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, vers
     Example: ocm emulate --write-rig /tmp/rig.toml   then, elsewhere:
     ocm run --rig /tmp/rig.toml circle --quick
     """
-    from ocm.hardware.emulator import Emulator, emulated_rig_config
+    from ocm.hardware.emulator import Emulator
+    from ocm.hardware.testrig import emulated_rig_config
 
     if duration is not None and not 0 < duration < math.inf:
         raise DesignError(f"--duration {duration:g}: must be a finite number of seconds > 0 (or left out: until Ctrl-C)")
-    model, hall, p_max = _make_model(kind, seed, n, robot)
+    model, hall = _make_model(kind, seed, n, robot)
     em = Emulator(model, sample_rate_Hz=rate, imu_rate_Hz=imu_rate, board_baud=baud, imu_baud=imu_baud,
                   imu_mode=imu_mode, version=version, link_dir=link_dir, seed=seed)
     stop = threading.Event()
@@ -94,7 +94,7 @@ def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, vers
         if write_rig is not None:
             import tomli_w
 
-            cfg = emulated_rig_config(em, hall_calibrations=hall, p_max_Pa=p_max)
+            cfg = emulated_rig_config(em, hall_calibrations=hall)
             write_rig.parent.mkdir(parents=True, exist_ok=True)
             write_rig.write_text(tomli_w.dumps(cfg))
             click.echo(f"rig config: {write_rig}")

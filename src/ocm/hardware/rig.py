@@ -259,6 +259,11 @@ class SerialRig:
         return self._clock() - self._t0
 
     @property
+    def t0(self) -> float:
+        """The host monotonic clock's reading at construction (s): ``time()`` counts from it."""
+        return self._t0
+
+    @property
     def fault(self) -> str | None:
         """The latched fault message, or None."""
         return self._latch.message if self._latch.tripped else None
