@@ -6,9 +6,10 @@ to an in-process emulated twin together with that twin's ground truth
 (:class:`TruthOnRigClock`), for evaluating the serial path.
 
 An emulated rig is a test rig: host and emulator share a loaded machine -- CI runs on two
-shared cores beside other processes -- where any thread can be paused (scheduler, interpreter lock) for far longer than real hardware ever waits.
-Its silence, stale and deadline limits therefore allow for a pause of
-:data:`EMULATED_PAUSE_S` on top of the sample periods. Real rigs keep the limits of their
+shared cores beside other processes -- where any thread can be paused (scheduler,
+interpreter lock) for far longer than real hardware ever waits. Its silence, stale and
+deadline limits therefore allow for a pause of :data:`EMULATED_PAUSE_S` on top of the
+sample periods. Real rigs keep the limits of their
 configuration (``examples/rig.toml``: 0.25 s silence, the control loop's 0.1 s stale limit);
 docs/hardware.md, "Test rigs and real rigs", says which is which.
 """
