@@ -70,22 +70,16 @@ ULP_RTOL = 4 * np.finfo(float).eps
 
 
 @pytest.mark.parametrize("reg", [ITV2030, OTHER], ids=["ITV2030", "other"])
+@pytest.mark.parametrize("forward, inverse", [("command_V", "setpoint_Pa"), ("monitor_V", "pressure_Pa")],
+                         ids=["command", "monitor"])
 @given(fraction=st.floats(0.0, 1.0))
-def test_command_and_setpoint_invert_each_other(reg, fraction):
+def test_each_pair_inverts_the_other(reg, forward, inverse, fraction):
+    """Pa -> V -> Pa and V -> Pa -> V return what went in, to a few ulps, on the whole range."""
+    to_V, to_Pa = getattr(reg, forward), getattr(reg, inverse)
     p = fraction * reg.p_max_Pa
-    v = reg.command_V(np.array([p]))
-    np.testing.assert_allclose(reg.setpoint_Pa(v), [p], rtol=ULP_RTOL, atol=1e-9)
-    np.testing.assert_allclose(reg.command_V(reg.setpoint_Pa(v)), v, rtol=ULP_RTOL, atol=1e-15)
-
-
-@pytest.mark.parametrize("reg", [ITV2030, OTHER], ids=["ITV2030", "other"])
-@given(fraction=st.floats(0.0, 1.0))
-def test_monitor_and_pressure_invert_each_other(reg, fraction):
-    p = fraction * reg.p_max_Pa
-    v = reg.monitor_V(np.array([p]))
-    np.testing.assert_allclose(reg.pressure_Pa(v), [p], rtol=ULP_RTOL, atol=1e-9)
-    np.testing.assert_allclose(reg.monitor_V(reg.pressure_Pa(v)), v, rtol=ULP_RTOL)
-    assert reg.pressure_Pa_floats([float(v[0])]) == [pytest.approx(p, rel=ULP_RTOL, abs=1e-9)]
+    v = to_V(np.array([p]))
+    np.testing.assert_allclose(to_Pa(v), [p], rtol=ULP_RTOL, atol=1e-9)
+    np.testing.assert_allclose(to_V(to_Pa(v)), v, rtol=ULP_RTOL, atol=1e-15)
 
 
 def test_non_default_scaling_end_points_and_midpoint():
@@ -115,6 +109,7 @@ def test_float_path_equals_the_array_path_with_clipping():
     monitor = [0.45, 0.49, 4.51, 4.55] + [float(v) for v in np.random.default_rng(1).uniform(0.5, 4.5, 40)]
     floats = [monitor_V_to_pressure_float(v, 0.9e6, 0.5, 4.5) for v in monitor]
     np.testing.assert_array_equal(floats, monitor_V_to_pressure(np.array(monitor), 0.9e6, 0.5, 4.5))
+    assert OTHER.pressure_Pa_floats(monitor) == floats
     assert min(floats) == 0.0 and max(floats) == 0.9e6
 
 
