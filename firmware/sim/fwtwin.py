@@ -74,7 +74,7 @@ class FirmwareEmulator(Emulator):
 
     def _push_inputs(self) -> None:
         with self.lock:
-            self._advance(self.clock())
+            self.advance_to(self.clock())
             hall, monitor = self.model.hall_V(), self.model.monitor_V()
         self.sim.set_inputs_V(hall, monitor)
         self.inputs_V = (np.array(hall, float), np.array(monitor, float))
@@ -89,8 +89,8 @@ class FirmwareEmulator(Emulator):
                     self.error = f"firmware output in a timer mode the harness does not model: {ev.text}"
                     return
                 with self.lock:
-                    self._advance(self.clock())  # the new command acts from now on
-                    self._apply(np.asarray(ev.values, float) / 1e3)
+                    self.advance_to(self.clock())  # the new command acts from now on
+                    self.model.apply_command_V(np.asarray(ev.values, float) / 1e3)
                 self.outputs_applied += 1
             elif ev.kind == "T":
                 self._push_inputs()

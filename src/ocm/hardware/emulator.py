@@ -162,7 +162,7 @@ class Emulator:
         #: the clock's reading at construction, s: the device model's time zero
         self.t0 = self.clock()
         self.board = BoardLogic(
-            model.n_pressure, model.n_hall, self._apply, version=version, watchdog_s=watchdog_s, t0=self.t0
+            model.n_pressure, model.n_hall, model.apply_command_V, version=version, watchdog_s=watchdog_s, t0=self.t0
         )
         self.imus = [ImuLogic(imu_mode, imu_extra_fields) for _ in range(model.n_imu)]
         self._ports: dict[str, _Pty] = {}
@@ -253,10 +253,10 @@ class Emulator:
 
     # ------------------------------------------------------------------ loop
 
-    def _apply(self, v: np.ndarray) -> None:
-        self.model.apply_command_V(v)
-
-    def _advance(self, now: float) -> None:
+    def advance_to(self, now: float) -> None:
+        """Step the device model to clock time ``now`` (s, ``clock``); the caller holds
+        ``lock``. Public for a board other than :class:`BoardLogic` driving the model
+        (``firmware/sim``)."""
         dt = now - self._t_model
         if dt > 0:
             self.model.step(dt)
@@ -285,7 +285,7 @@ class Emulator:
                     if board.open and board.master in readable:
                         data = board.read()
                         if data:
-                            self._advance(now)  # the new command acts from now on
+                            self.advance_to(now)  # the new command acts from now on
                             board.write(self.board.feed(data, now))
                     for port, logic in zip(imu_ports, self.imus):
                         if port.open and port.master in readable:
@@ -293,7 +293,7 @@ class Emulator:
                     if board.open:
                         board.write(self.board.tick(now))
                     if now >= next_sample:
-                        self._advance(now)
+                        self.advance_to(now)
                         if board.open and not board.silent:
                             board.write(self.board.sample(now, self.model.hall_V(), self.model.monitor_V()))
                             self.samples_sent += 1
@@ -301,7 +301,7 @@ class Emulator:
                         if next_sample < now:
                             next_sample = now + period  # fell behind: skip, as the firmware does
                     if imu_ports and now >= next_imu:
-                        self._advance(now)
+                        self.advance_to(now)
                         quats = self.model.imu_quat()
                         for port, logic, q in zip(imu_ports, self.imus, quats):
                             if port.open and not port.silent:
