@@ -87,9 +87,9 @@ def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
     import dataclasses
 
     from ocm.experiments import common
+    from ocm.experiments.rig import emulated_loop_safety
     from ocm.experiments.trajectories import run_trajectory
     from ocm.hardware.emulator import EmulatedTwinRig, Emulator, SensorDelay, emulated_rig_config, twin_device_model
-    from ocm.hardware.testrig import emulated_loop_safety
     from ocm.twin.plant import DigitalTwin, TwinConfig
 
     # an emulated rig: the loop's stale and deadline limits of a test rig (ocm.hardware.testrig)

@@ -9,18 +9,17 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from ocm.calibration.hall import fit_hall
-from ocm.control.estimator import (Estimator, bending_from_quaternion, lengths_to_su, su_to_quaternion,
-                                   tool_position)
+from ocm.control.estimator import Estimator
 from ocm.control.force_estimation import tool_force
 from ocm.control.inverse import Box, InverseTable
 from ocm.control.loop import SafetyParams, run
-from ocm.control.model import RobotModel
 from ocm.control.openloop import OpenLoopController
 from ocm.control.pd import Gains, PDController
 from ocm.control.reference import configuration_reference, position_reference
 from ocm.errors import DataError, RangeError
 from ocm.plant import Limiter, Measurement, PressureLimits
 from ocm.robot import kinematics as kin
+from ocm.robot.segment import RobotModel, bending_from_quaternion, lengths_to_su, su_to_quaternion, tool_position
 from ocm.twin.plant import DigitalTwin, TwinConfig
 from ocm.twin.sensors import SensorFaults
 

@@ -27,6 +27,7 @@ pytest.importorskip("ocm.experiments.common")
 
 from ocm.control.reference import positions_to_su  # noqa: E402
 from ocm.experiments import common  # noqa: E402
+from ocm.experiments.rig import emulated_loop_safety  # noqa: E402
 from ocm.experiments.trajectories import CIRCLE_RADIUS_M, PLANE_Z_M, circle  # noqa: E402
 from ocm.hardware.emulator import (  # noqa: E402
     EmulatedTwinRig,
@@ -35,7 +36,7 @@ from ocm.hardware.emulator import (  # noqa: E402
     twin_device_model,
 )
 from ocm.hardware.rig import SerialRig, load_rig  # noqa: E402
-from ocm.hardware.testrig import EMULATED_WATCHDOG_S, emulated_loop_safety  # noqa: E402
+from ocm.hardware.testrig import EMULATED_WATCHDOG_S  # noqa: E402
 from ocm.twin.mechanics import LoadSchedule  # noqa: E402
 from ocm.twin.plant import TwinConfig  # noqa: E402
 

@@ -6,8 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ocm.control.records import BLOCK_ROWS, Records
 from ocm.errors import DesignError
+from ocm.records import BLOCK_ROWS, Records
 
 
 def _rows(n):

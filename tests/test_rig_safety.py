@@ -310,7 +310,7 @@ def test_experiment_setup_on_a_rig_stops_after_a_fault(em):
     import tomllib
     from pathlib import Path
 
-    from ocm.hardware.rig import rig_setup
+    from ocm.experiments.rig import rig_setup
 
     cfg = emulated_rig_config(em)
     cfg["hall"] = tomllib.loads((Path(__file__).parents[1] / "examples" / "rig.toml").read_text())["hall"]

@@ -155,7 +155,7 @@ def test_twin_is_a_plant_and_reproducible(twin_factory):
 
 
 def test_twin_without_mismatch_settles_at_the_model_equilibrium(twin_factory):
-    from ocm.control.model import RobotModel
+    from ocm.robot.segment import RobotModel
 
     tw = twin_factory(mismatch=MismatchParams.none())
     _run(tw, [3e3, 1e3, 0.5e3], 3.0)
@@ -166,7 +166,7 @@ def test_twin_without_mismatch_settles_at_the_model_equilibrium(twin_factory):
 
 def test_paper_fit_twin_covers_the_paper_range_and_settles_at_the_model_equilibrium():
     """The default limit and equilibrium grid reach the paper's 30 kPa regime of paper_fit."""
-    from ocm.control.model import RobotModel
+    from ocm.robot.segment import RobotModel
 
     assert TwinConfig().limits.max_Pa >= 30e3
     tw = DigitalTwin("paper_fit", TwinConfig(mismatch=MismatchParams.none()), 0)
@@ -178,7 +178,7 @@ def test_paper_fit_twin_covers_the_paper_range_and_settles_at_the_model_equilibr
 
 
 def test_twin_mismatch_moves_the_equilibrium(twin_factory):
-    from ocm.control.model import RobotModel
+    from ocm.robot.segment import RobotModel
 
     tw = twin_factory()
     _run(tw, [3e3, 1e3, 0.5e3], 3.0)

@@ -152,7 +152,8 @@ def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate,
 
     Example: ocm run --rig examples/rig.toml sine --duration 10
     """
-    from ocm.hardware.rig import SerialRig, load_rig, rig_setup
+    from ocm.experiments.rig import rig_setup
+    from ocm.hardware.rig import SerialRig, load_rig
     from ocm.hardware.safety import sigterm_raises, vent_on_exit
 
     config = load_rig(rig_path)

@@ -10,37 +10,19 @@ has none of, is dropped). The two measurements of ``u`` are fused with a fixed w
 "the IMU and the Hall-effect sensors ... the orientation of {S} and the length of the backbone").
 
 Everything here is scalar pure Python on floats: one estimate is a few microseconds, fit for
-the control loop. Frames and conventions: :mod:`ocm.robot.kinematics`.
+the control loop. The kinematics (eq. 26, scalar): :mod:`ocm.robot.segment`; frames and
+conventions: :mod:`ocm.robot.kinematics`.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from ocm.calibration.hall import HallCalibration
 from ocm.errors import DataError, DesignError
-from ocm.robot.kinematics import _f
-
-
-@dataclass(frozen=True)
-class Geometry:
-    """What the estimator needs of a one-segment robot (SI): column radius ``d`` (m), angle of
-    column 1 ``gamma1`` (rad), world pose of the base ``base`` (4, 4), tool point in the tip frame
-    ``tool_offset`` (3,) (m)."""
-
-    d: float
-    gamma1: float
-    base: tuple
-    tool_offset: tuple
-
-    @property
-    def directions(self) -> tuple[tuple[float, float], ...]:
-        """(cos gamma_i, sin gamma_i) of the three columns."""
-        return tuple((math.cos(self.gamma1 + i * 2 * math.pi / 3), math.sin(self.gamma1 + i * 2 * math.pi / 3))
-                     for i in range(3))
+from ocm.robot.segment import Geometry, bending_from_quaternion, lengths_to_su, su_to_quaternion, tool_position
 
 
 @dataclass(frozen=True)
@@ -54,58 +36,6 @@ class Estimate:
     su: tuple
     position: tuple
     quat_base: tuple
-
-
-def lengths_to_su(l, dirs, d) -> tuple[float, float, float]:
-    """(S, ux, uy) from three column lengths (m) (eq. 26): S the mean, u = -(2/(3d)) sum l_i e_i."""
-    l1, l2, l3 = l
-    (c1, s1), (c2, s2), (c3, s3) = dirs
-    k = -2.0 / (3.0 * d)
-    # on the differences to l1: exact for equal lengths (the directions sum to zero)
-    a, b = l2 - l1, l3 - l1
-    return l1 + (a + b) / 3.0, k * (a * c2 + b * c3), k * (a * s2 + b * s3)
-
-
-def su_to_lengths(su, dirs, d) -> tuple[float, float, float]:
-    """Column lengths (m) from (S, ux, uy) (eq. 26): l_i = S - d (ux cos g_i + uy sin g_i)."""
-    S, ux, uy = su
-    return tuple(S - d * (ux * c + uy * s) for c, s in dirs)
-
-
-def bending_from_quaternion(q) -> tuple[float, float]:
-    """Bending vector (ux, uy) (rad) of a constant-curvature tip orientation ``q`` (w, x, y, z)
-    in the segment base frame: the rotation vector ``w = (-uy, ux, w_z)``; ``w_z`` is dropped."""
-    w, x, y, z = q
-    n = math.sqrt(x * x + y * y + z * z)
-    if w < 0:
-        w, x, y, n = -w, -x, -y, n
-    k = 2.0 * math.atan2(n, w) / n if n > 1e-12 else 2.0
-    return k * y, -k * x
-
-
-def su_to_quaternion(su) -> tuple[float, float, float, float]:
-    """Tip orientation (w, x, y, z) in the segment base frame of configuration (S, ux, uy)."""
-    _, ux, uy = su
-    theta = math.hypot(ux, uy)
-    half = 0.5 * theta
-    s = math.sin(half) / theta if theta > 1e-12 else 0.5
-    return math.cos(half), -uy * s, ux * s, 0.0
-
-
-def tool_position(su, geometry: Geometry) -> tuple[float, float, float]:
-    """Tool point in the world (m) for configuration (S, ux, uy) (constant-curvature transform,
-    :func:`ocm.robot.kinematics.segment_transform`, then the base pose)."""
-    S, ux, uy = su
-    t = ux * ux + uy * uy
-    f1, f2 = _f(1, t), _f(2, t)
-    gx, gy = f2 * ux, f2 * uy
-    ox, oy, oz = geometry.tool_offset
-    # tip-frame rotation rows applied to the tool offset, plus the tip position
-    px = (1.0 - gx * ux) * ox - gx * uy * oy + f1 * ux * oz + S * gx
-    py = -gx * uy * ox + (1.0 - gy * uy) * oy + f1 * uy * oz + S * gy
-    pz = -f1 * ux * ox - f1 * uy * oy + (1.0 - f2 * t) * oz + S * f1
-    B = geometry.base
-    return tuple(B[i][0] * px + B[i][1] * py + B[i][2] * pz + B[i][3] for i in range(3))
 
 
 class Estimator:

@@ -1,6 +1,6 @@
 """The inverse model in the control loop: eq. 36 tabulated over configuration space.
 
-The exact inverse (:meth:`ocm.control.model.RobotModel.pressures_for`: statics at the target
+The exact inverse (:meth:`ocm.robot.segment.RobotModel.pressures_for`: statics at the target
 configuration, then one monotone pressure solve per column) costs about a millisecond per
 query; the loop has 50 microseconds. So, as the paper does with its LUTs, the controller
 tabulates it once, over a box of configurations ``(S, ux, uy)`` around the reference, at a
@@ -41,7 +41,7 @@ class Box:
 class InverseTable:
     """Trilinear table of the inverse model (see the module docstring).
 
-    ``model``: :class:`ocm.control.model.RobotModel`; ``payload_kg``: the payload the table
+    ``model``: :class:`ocm.robot.segment.RobotModel`; ``payload_kg``: the payload the table
     assumes; ``w0_N``, ``dw_N``: reference tool force along gravity and its finite-difference step.
     """
 

@@ -29,8 +29,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ocm.control.records import Records
 from ocm.errors import DataError, DesignError
+from ocm.records import Records
 
 #: Log columns and their widths (0: one value per tick).
 LOG_FIELDS = {"t": 0, "seq": 0, "p_cmd": 3, "p_applied": 3, "p_meas": 3, "lengths_est": 3, "su_est": 3,
@@ -164,7 +164,7 @@ def run(plant, controller, ref, safety: SafetyParams | None = None, *, clock=tim
     ``clock`` (s) times each controller step for the deadline check (tests inject one).
     ``log_window``: keep only the latest that many ticks in memory (None: all; a run of any
     length then needs fixed memory); ``log_path``: also stream every tick's log row to this
-    CSV file, flushed per tick (:class:`ocm.control.records.Records`).
+    CSV file, flushed per tick (:class:`ocm.records.Records`).
 
     The objects that exist when the loop starts are frozen out of the cyclic garbage
     collector for the loop's duration (``gc.freeze``, undone at the end): a full collection

@@ -1,7 +1,7 @@
 """Open-loop control: the pressures of the inverse model (eqs. 35-36) along the reference.
 
 No feedback: at tick ``k`` the command is ``ref.pressures[k]``, the exact inverse model
-(:meth:`ocm.control.model.RobotModel.pressures_for`) evaluated when the reference was built,
+(:meth:`ocm.robot.segment.RobotModel.pressures_for`) evaluated when the reference was built,
 ``lead_s`` ahead, under the load the reference assumes. The sensors are still read and
 estimated (when an estimator is given) so that open and closed loop are logged alike.
 """

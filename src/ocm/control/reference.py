@@ -15,8 +15,8 @@ from functools import cached_property
 
 import numpy as np
 
-from ocm.control.estimator import su_to_quaternion, tool_position
 from ocm.errors import DesignError, RangeError
+from ocm.robot.segment import su_to_quaternion, tool_position
 
 
 @dataclass(frozen=True)

@@ -24,11 +24,11 @@ from ocm.calibration.hall import fit_hall
 from ocm.control.estimator import Estimator
 from ocm.control.inverse import Box, InverseTable
 from ocm.control.loop import RunResult, SafetyParams, run
-from ocm.control.model import RobotModel
 from ocm.control.openloop import OpenLoopController
 from ocm.control.pd import Gains, PDController
 from ocm.control.reference import Reference, configuration_reference
 from ocm.plant import PressureLimits
+from ocm.robot.segment import RobotModel
 from ocm.twin.mechanics import LoadSchedule
 
 #: Control rate of every experiment (Hz), the paper's sensor rate.

@@ -47,7 +47,6 @@ __all__ = [
     "command_rate_limit_Hz",
     "SerialRig",
     "run_pressure_profile",
-    "rig_setup",
 ]
 
 _IDENTITY = (1.0, 0.0, 0.0, 0.0)
@@ -427,59 +426,3 @@ def run_pressure_profile(
         "period_p99_s": float(np.percentile(periods, 99)),
         "late_steps": int(late),
     }
-
-
-def rig_setup(
-    config: RigConfig,
-    robot="paper_fit",
-    *,
-    log_dir: str | Path | None = None,
-    on_load: Callable[[object], None] | None = None,
-    on_fault: Callable[[str], None] | None = None,
-    **settings,
-):
-    """An experiment :class:`ocm.experiments.common.Setup` on the rig ``config``.
-
-    Every run gets a freshly opened :class:`SerialRig` (a new handshake), logging to
-    ``log_dir/rig_log_<n>.csv``. The controller's model is ``robot``; the Hall
-    calibrations are the rig config's ``[[hall]]`` tables (required). A rig cannot apply
-    an experiment's tool load: ``on_load(load)`` is told each run's
-    :class:`~ocm.twin.mechanics.LoadSchedule` (the operator applies it). Once a run ended
-    in a fault, no further run is started: the next ``make_plant`` raises that fault.
-    ``on_fault``: passed to every :class:`SerialRig`. ``settings``: further Setup fields
-    (gains, lead_s, ...).
-    """
-    from ocm.control.model import RobotModel
-    from ocm.experiments.common import Setup
-
-    calibrations = config.hall_calibrations()
-    if calibrations is None or len(calibrations) != 3 or config.n_channels != 3:
-        raise DesignError(
-            f"rig config {config.name!r}: the experiments need 3 pressure channels and one [[hall]] "
-            f"calibration per column (ocm fit hall), got {config.n_channels} channels and "
-            f"{0 if calibrations is None else len(calibrations)} calibrations"
-        )
-    folder = Path(log_dir) if log_dir is not None else None
-    rigs: list[SerialRig] = []
-
-    def make_plant(load):
-        for previous in rigs:
-            if previous.fault is not None:
-                raise SafetyError(f"not starting another run: the previous one faulted ({previous.fault})")
-        if on_load is not None:
-            on_load(load)
-        log = folder / f"rig_log_{len(rigs) + 1}.csv" if folder is not None else None
-        rig = SerialRig(config, log=log, on_fault=on_fault)
-        rigs.append(rig)
-        return rig
-
-    setup = Setup(
-        model=RobotModel(robot),
-        make_plant=make_plant,
-        calibrations=list(calibrations),
-        limits=config.pressure_limits(),
-        source=f"rig {config.name}",
-        **settings,
-    )
-    setup.rigs = rigs  # the runs' rigs, for their stats and faults
-    return setup

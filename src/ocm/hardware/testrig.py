@@ -11,11 +11,9 @@ docs/hardware.md, "Test rigs and real rigs", says which is which.
 
 from __future__ import annotations
 
-import math
-
 from ocm.hardware.protocol import WATCHDOG_S
 
-__all__ = ["EMULATED_PAUSE_S", "EMULATED_WATCHDOG_S", "emulated_safety", "emulated_loop_safety"]
+__all__ = ["EMULATED_PAUSE_S", "EMULATED_WATCHDOG_S", "emulated_safety"]
 
 #: The longest pause (s) of a thread that the limits of an emulated rig allow for.
 #: benchmarks/reaction.py measured pauses of up to ~35 ms under two CPU-bound processes;
@@ -41,17 +39,3 @@ def emulated_safety(sample_rate_Hz: float, imu_rate_Hz: float) -> dict:
             # a host paused between stamping a SET and writing it lets the board send
             # samples "after the deadline"; the config allows at most 1 s (= the pause)
             "ack_timeout_s": min(EMULATED_PAUSE_S, 1.0)}
-
-
-def emulated_loop_safety(sample_rate_Hz: float, control_rate_Hz: float, **params):
-    """:class:`ocm.control.loop.SafetyParams` of a control loop on an emulated rig.
-
-    The stale limit is the rig's sensor timeout (:func:`emulated_safety`). After a pause of
-    :data:`EMULATED_PAUSE_S` the loop runs the ticks it owes back to back, each late by more
-    than a period: the deadline allows that many consecutive misses (pause x control rate)
-    plus two. ``params``: further SafetyParams fields.
-    """
-    from ocm.control.loop import SafetyParams
-
-    return SafetyParams(stale_s=EMULATED_PAUSE_S + 2.0 / sample_rate_Hz,
-                        max_deadline_misses=math.ceil(EMULATED_PAUSE_S * control_rate_Hz) + 2, **params)

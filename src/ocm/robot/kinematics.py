@@ -157,7 +157,7 @@ def _closed(n, t):
     return np.sin(theta) / theta if n == 1 else (1.0 - np.cos(theta)) / t
 
 
-def _f(n, t):
+def bending_function(n, t):
     """Bending function f_n = sum_k (-t)^k / (2k + n)! of t = theta^2 (rad^2); see the module docstring."""
     scalar = isinstance(t, float)
     if scalar and t >= _THETA2_SERIES:
@@ -197,7 +197,7 @@ def segment_transform(S, ux, uy):
     _require(finite(ux), "ux", ux, "finite (rad)")
     _require(finite(uy), "uy", uy, "finite (rad)")
     t = ux * ux + uy * uy
-    f1, f2 = _f(1, t), _f(2, t)
+    f1, f2 = bending_function(1, t), bending_function(2, t)
     gx, gy = f2 * ux, f2 * uy
     return _matrix(((1.0 - gx * ux, -gx * uy, f1 * ux, S * gx),
                     (-gx * uy, 1.0 - gy * uy, f1 * uy, S * gy),
@@ -268,7 +268,7 @@ def pose_jacobian(l, d, gamma1=0.0):
     S, ux, uy = lengths_to_su(l, d, gamma1)
     B = -2.0 / (3.0 * d) * _column_directions(gamma1)
     t = ux * ux + uy * uy
-    f1, f2, f3, f4 = (_f(n, t) for n in (1, 2, 3, 4))
+    f1, f2, f3, f4 = (bending_function(n, t) for n in (1, 2, 3, 4))
     s1, g1 = f3 - f2, 2.0 * f4 - f3
     shape = np.shape(S)
     dp_dS = _matrix(((f2 * ux,), (f2 * uy,), (f1,)), shape)

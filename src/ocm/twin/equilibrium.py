@@ -1,6 +1,6 @@
 """The twin's static equilibrium: its robot model (eq. 35) tabulated over pressures and load.
 
-The twin's model is the manipulator model (:class:`ocm.control.model.RobotModel`) built on
+The twin's model is the manipulator model (:class:`ocm.robot.segment.RobotModel`) built on
 the twin's own OCM force maps (the perturbed design, see :mod:`ocm.twin.mismatch`). One FK
 solve costs milliseconds, the twin needs one per simulation step, so the equilibrium column
 lengths are computed once, vectorised, on a grid of pressures (``step_Pa`` apart, from 0 to

@@ -24,10 +24,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ocm.control.estimator import lengths_to_su, su_to_quaternion, tool_position
-from ocm.control.records import Records
 from ocm.errors import DesignError
 from ocm.plant import Limiter, Measurement, PressureLimits
+from ocm.records import Records
+from ocm.robot.segment import lengths_to_su, su_to_quaternion, tool_position
 from ocm.twin.equilibrium import EquilibriumTable, saturation_pressure
 from ocm.twin.mechanics import LoadSchedule, MechanicsParams, relax_step
 from ocm.twin.mismatch import MismatchParams, draw, play_step, true_design, true_robot
@@ -85,8 +85,8 @@ _TABLES: dict = {}  # equilibrium tables shared by twins of one model (they do n
 def twin_model(robot, mismatch: MismatchParams):
     """The twin's manipulator model: the robot's masses, its geometry with the column radius
     off by ``d_scale``, and the twin's OCM force maps (``k_b``, ``k_h`` scaled). Cached."""
-    from ocm.control.model import RobotModel
     from ocm.robot.config import RobotConfig, load_robot
+    from ocm.robot.segment import RobotModel
 
     config = true_robot(robot if isinstance(robot, RobotConfig) else load_robot(robot), mismatch)
     design = true_design(config.designs[0], mismatch)
@@ -103,7 +103,7 @@ class TruthLog:
     ``setpoint`` (N, 3) as the regulators took them, ``tool_load_N`` (N,) along gravity.
 
     ``window``: keep only the latest that many records in memory (None: all); ``path``: also
-    stream every record to this CSV file, flushed per record (:class:`ocm.control.records.Records`).
+    stream every record to this CSV file, flushed per record (:class:`ocm.records.Records`).
     """
 
     FIELDS = {"t": 0, "lengths": 3, "su": 3, "position": 3, "quat_base": 4, "pressure": 3, "setpoint": 3,
