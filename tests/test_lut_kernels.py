@@ -1,5 +1,5 @@
 """The compiled LUT evaluators (ocm.lut_kernels) against the tables' independent numpy
-evaluation (``_Table.at``, the build path: einsum over the cell's power basis), their inside
+evaluation (``HermiteTable.at``, the build path: einsum over the cell's power basis), their inside
 tests against the table ranges, and the scalar, batch and robot entry points against each other."""
 
 from __future__ import annotations

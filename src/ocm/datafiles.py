@@ -87,7 +87,7 @@ _NUMBER = re.compile(r"[+-]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)(?:[eE][+-]?[0-9]+)?
 _INFINITY = re.compile(r"[+-]?inf(?:inity)?", re.IGNORECASE)
 
 
-def _norm_unit(u: str) -> str:
+def norm_unit(u: str) -> str:
     """``'N_mm'``, ``'N.m'``, ``'N-m'``, ``'N·m'`` -> ``'Nmm'``, ``'Nm'``..."""
     return re.sub(r"[_.\-·* ]", "", u)
 
@@ -108,8 +108,8 @@ def _conversion_hint(found: str, found_unit: str, wanted: str, wanted_unit: str,
     """A sentence saying which unit ``wanted`` expects and how to convert ``found``."""
     what = f"'{wanted}' ({desc})" if desc else f"'{wanted}'"
     exp = f"in {wanted_unit}" if wanted_unit else "as a plain fraction (no unit suffix)"
-    fu = UNIT_FACTORS.get(_norm_unit(found_unit)) if found_unit else None
-    wu = UNIT_FACTORS.get(_norm_unit(wanted_unit)) if wanted_unit else ("", 1.0)
+    fu = UNIT_FACTORS.get(norm_unit(found_unit)) if found_unit else None
+    wu = UNIT_FACTORS.get(norm_unit(wanted_unit)) if wanted_unit else ("", 1.0)
     head = (
         f"column '{found}' has unit '{found_unit}'" if found_unit else f"column '{found}' has no unit suffix"
     )
@@ -255,7 +255,7 @@ def read_table(
                 unit_problems.append(_conversion_hint(col, "", name, unit, desc))
             elif col.lower().startswith(base.lower() + "_"):
                 col_unit = col[len(base) + 1 :]
-                if _norm_unit(col_unit) in UNIT_FACTORS:
+                if norm_unit(col_unit) in UNIT_FACTORS:
                     unit_problems.append(_conversion_hint(col, col_unit, name, unit, desc))
         if name in required:
             missing.append(name)

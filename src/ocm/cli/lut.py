@@ -27,7 +27,7 @@ class Quantity(click.ParamType):
     def convert(self, value, param, ctx):
         if isinstance(value, float):
             return value
-        from ocm.datafiles import UNIT_FACTORS, _norm_unit
+        from ocm.datafiles import UNIT_FACTORS, norm_unit
 
         m = _NUMBER.match(str(value))
         if not m:
@@ -37,7 +37,7 @@ class Quantity(click.ParamType):
             return x
         if unit == "%":
             unit = "pct"
-        u = UNIT_FACTORS.get(_norm_unit(unit))
+        u = UNIT_FACTORS.get(norm_unit(unit))
         if u is None or u[0] != self.si:
             want = self.si or "a dimensionless fraction (or %)"
             self.fail(f"{value!r}: unit {unit!r} is not a unit of {self.what} (expected {want})", param, ctx)

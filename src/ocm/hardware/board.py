@@ -54,7 +54,7 @@ MAX_BOARD_AHEAD_S = 0.05
 MAX_UNKNOWN_TYPE_ERRORS = 3
 #: Errors that mean "serial port gone" when raised by pyserial on read/write (termios
 #: raises its own error type, not an OSError, e.g. from tcdrain on a hung-up line).
-_PORT_ERRORS = (serial.SerialException, OSError, TypeError, AttributeError, ValueError, termios.error)
+PORT_ERRORS = (serial.SerialException, OSError, TypeError, AttributeError, ValueError, termios.error)
 
 
 def port_error_text(exc: BaseException) -> str:
@@ -81,7 +81,7 @@ def open_port(port: str, baud: int, what: str, write_timeout_s: float = 0.1) -> 
         raise DesignError(f"{what}.port = {port!r}: cannot open it at {baud} baud ({cause}); {hint}") from None
     try:
         ser.reset_input_buffer()
-    except _PORT_ERRORS:
+    except PORT_ERRORS:
         pass
     return ser
 
@@ -186,14 +186,14 @@ class BoardDriver:
         if ser is not None:
             try:
                 ser.cancel_read()
-            except _PORT_ERRORS:
+            except PORT_ERRORS:
                 pass
         if self._reader is not None and self._reader is not threading.current_thread():
             self._reader.join(1.0)
         if ser is not None:
             try:
                 ser.close()
-            except _PORT_ERRORS:
+            except PORT_ERRORS:
                 pass
         with self._cond:
             self._cond.notify_all()
@@ -277,7 +277,7 @@ class BoardDriver:
                 self.last_tx_t = self.clock()
                 self.lines_tx += 1
                 self.armed = self.armed or armed
-        except _PORT_ERRORS as exc:
+        except PORT_ERRORS as exc:
             reason = f"{self.what} {self.port} disappeared (writing {what} failed: {port_error_text(exc)})"
             self.port_error = self.port_error or port_error_text(exc)
             if self.connected:
@@ -366,7 +366,7 @@ class BoardDriver:
         while not self._stopping:
             try:
                 data = ser.read(ser.in_waiting or 1)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 if not self._stopping:
                     self._port_lost(exc)
                 return

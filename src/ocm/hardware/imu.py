@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 
 from ocm.errors import DataError
-from ocm.hardware.board import _PORT_ERRORS, open_port, port_error_text
+from ocm.hardware.board import PORT_ERRORS, open_port, port_error_text
 from ocm.hardware.ebimu import EBIMU_BAUD, EbimuParser, ImuSample, ebimu_command
 from ocm.hardware.safety import RejectRateMonitor, SafetyLatch
 
@@ -74,7 +74,7 @@ class ImuDriver:
             try:
                 for command in (ebimu_command("ascii"), ebimu_command(self.mode)):
                     self._ser.write(command)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 raise DataError(f"{self.what} {self.port}: writing the configuration failed ({exc})") from None
 
     def wait_first(self, timeout_s: float = 2.0) -> ImuSample:
@@ -112,14 +112,14 @@ class ImuDriver:
         if ser is not None:
             try:
                 ser.cancel_read()
-            except _PORT_ERRORS:
+            except PORT_ERRORS:
                 pass
         if self._reader is not None and self._reader is not threading.current_thread():
             self._reader.join(1.0)
         if ser is not None:
             try:
                 ser.close()
-            except _PORT_ERRORS:
+            except PORT_ERRORS:
                 pass
 
     def check(self, now: float) -> str | None:
@@ -147,7 +147,7 @@ class ImuDriver:
         while not self._stopping:
             try:
                 data = ser.read(ser.in_waiting or 1)
-            except _PORT_ERRORS as exc:
+            except PORT_ERRORS as exc:
                 if not self._stopping:
                     self.port_error = port_error_text(exc)
                     if self.connected:

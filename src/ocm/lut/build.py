@@ -15,7 +15,7 @@ from ocm.design import Design
 from ocm.errors import ConvergenceError, DesignError, RangeError
 from ocm.lut.io import FORMAT
 from ocm.lut.query import ActuatorLUT
-from ocm.lut.table import LUTGrid, _complete, _key, _pressure_nodes, _Table, fmt
+from ocm.lut.table import HermiteTable, LUTGrid, fmt, hermite_data, index_key, pressure_nodes
 
 #: Forward models a table can be built from.
 MODELS = ("layer", "stack")
@@ -56,7 +56,7 @@ def _branch(good_cells: np.ndarray, rest_u: float) -> tuple[int, int]:
     return min(runs, key=lambda r: (_gap(r[0], r[1], rest_u), r[0] - r[1]))
 
 
-def _monotone(tab: _Table, axis: int, sign: float, keep: tuple[int, ...], samples: int = 9) -> np.ndarray:
+def _monotone(tab: HermiteTable, axis: int, sign: float, keep: tuple[int, ...], samples: int = 9) -> np.ndarray:
     """Per cell of the axes in ``keep`` (a boolean array over those cells): is
     sign * d tab / d axis > 0 at every sample in it?
 
@@ -83,12 +83,12 @@ def _monotone(tab: _Table, axis: int, sign: float, keep: tuple[int, ...], sample
     return ok.all(axis=drop) if drop else ok
 
 
-def _solve_column(tab: _Table, axis: int, fixed: tuple, target: np.ndarray) -> np.ndarray:
+def _solve_column(tab: HermiteTable, axis: int, fixed: tuple, target: np.ndarray) -> np.ndarray:
     """Solve tab(x, fixed) = target for x along ``axis`` (monotone), other axes at the
     node indices ``fixed`` (tuple with None at ``axis``); vectorised over ``target``."""
     sl = tuple(slice(None) if k == axis else fixed[k] for k in range(tab.d))
-    f = tab.data[_key((0,) * tab.d)][sl]
-    df = tab.data[_key(tuple(int(k == axis) for k in range(tab.d)))][sl]
+    f = tab.data[index_key((0,) * tab.d)][sl]
+    df = tab.data[index_key(tuple(int(k == axis) for k in range(tab.d)))][sl]
     h = tab.step[axis]
     inc = f[-1] > f[0]
     fs = f if inc else -f
@@ -116,7 +116,7 @@ def _solve_column(tab: _Table, axis: int, fixed: tuple, target: np.ndarray) -> n
     return tab.lo[axis] + (i + t) * h
 
 
-def _invert(fwd: _Table, axis: int, n_u: int) -> tuple[_Table, _Table, _Table]:
+def _invert(fwd: HermiteTable, axis: int, n_u: int) -> tuple[HermiteTable, HermiteTable, HermiteTable]:
     """Pre-invert a table monotone along ``axis``: returns (inverse, edge_lo, edge_hi).
 
     The inverse has the normalised value u = (f - f_lo)/(f_hi - f_lo) in place of
@@ -134,8 +134,9 @@ def _invert(fwd: _Table, axis: int, n_u: int) -> tuple[_Table, _Table, _Table]:
             for kk, mm in zip(others, m):
                 full[kk] = mm
             sl = tuple(idx if k == axis else slice(None) for k in range(d))
-            data[_key(m)] = fwd.data[_key(tuple(full))][sl]
-        return _Table([fwd.lo[k] for k in others], [fwd.step[k] for k in others], [fwd.n[k] for k in others], data)
+            data[index_key(m)] = fwd.data[index_key(tuple(full))][sl]
+        return HermiteTable([fwd.lo[k] for k in others], [fwd.step[k] for k in others], [fwd.n[k] for k in others],
+                            data)
 
     e0, e1 = face(0), face(fwd.n[axis] - 1)
     u = np.linspace(0.0, 1.0, n_u)
@@ -143,8 +144,8 @@ def _invert(fwd: _Table, axis: int, n_u: int) -> tuple[_Table, _Table, _Table]:
     shape[axis] = n_u
     X = np.empty(shape)
     ranges = [range(fwd.n[k]) for k in others]
-    v0 = e0.data[_key((0,) * (d - 1))]
-    v1 = e1.data[_key((0,) * (d - 1))]
+    v0 = e0.data[index_key((0,) * (d - 1))]
+    v1 = e1.data[index_key((0,) * (d - 1))]
     for idx in product(*ranges):
         fixed = [None] * d
         for kk, ii in zip(others, idx):
@@ -174,16 +175,16 @@ def _invert(fwd: _Table, axis: int, n_u: int) -> tuple[_Table, _Table, _Table]:
     exact = {axis: np.broadcast_to(np.expand_dims(v1 - v0, axis), X.shape) / f_x}
     for j, k in enumerate(others):
         m_face = tuple(int(i == j) for i in range(d - 1))
-        g0 = np.expand_dims(e0.data[_key(m_face)], axis)
-        g1 = np.expand_dims(e1.data[_key(m_face)], axis)
+        g0 = np.expand_dims(e0.data[index_key(m_face)], axis)
+        g1 = np.expand_dims(e1.data[index_key(m_face)], axis)
         f_k = fwd.at(*coords, order=tuple(int(i == k) for i in range(d)))
         exact[k] = (g0 + uu * (g1 - g0) - f_k) / f_x
     steps = list(fwd.step)
     steps[axis] = 1.0 / (n_u - 1)
-    data = _complete(X, steps, exact)
+    data = hermite_data(X, steps, exact)
     lo = list(fwd.lo)
     lo[axis] = 0.0
-    return _Table(lo, steps, shape, data), e0, e1
+    return HermiteTable(lo, steps, shape, data), e0, e1
 
 
 
@@ -296,7 +297,7 @@ def _best_rectangle(cell_ok: np.ndarray, rest: tuple[float, float]) -> tuple[int
     return best
 
 
-def _axial_table(raw: dict, eps: np.ndarray, P: np.ndarray, notes: list[str]) -> _Table:
+def _axial_table(raw: dict, eps: np.ndarray, P: np.ndarray, notes: list[str]) -> HermiteTable:
     """The forward axial table on the largest rectangle of the grid where the model
     converged and the force decreases with strain, containing the rest state."""
     step_e, step_p = eps[1] - eps[0], P[1] - P[0]
@@ -328,7 +329,8 @@ def _axial_table(raw: dict, eps: np.ndarray, P: np.ndarray, notes: list[str]) ->
         i0, i1, j0, j1 = _best_rectangle(cell_ok, rest)
         vals = {k: v[i0 : i1 + 1, j0 : j1 + 1] for k, v in raw.items()}
         exact = {0: vals["Fe"], 1: vals["FP"]} if "Fe" in vals else {}
-        fw = _Table([eps[i0], P[j0]], [step_e, step_p], vals["F"].shape, _complete(vals["F"], [step_e, step_p], exact))
+        fw = HermiteTable([eps[i0], P[j0]], [step_e, step_p], vals["F"].shape,
+                          hermite_data(vals["F"], [step_e, step_p], exact))
         mono = _monotone(fw, 0, -1.0, (0, 1))  # dF/deps < 0
         if mono.all():
             break
@@ -377,11 +379,11 @@ def build_lut(
     notes: list[str] = []
     e_lo, e_hi = rng_["strain"]
     eps = np.linspace(e_lo, e_hi, grid.n_strain)
-    P = _pressure_nodes(grid.pressure_min_Pa, grid.pressure_max_Pa, grid.pressure_step_Pa)
+    P = pressure_nodes(grid.pressure_min_Pa, grid.pressure_max_Pa, grid.pressure_step_Pa)
     n_axial = eps.size * P.size
     n_bend = 0
     if grid.bending:
-        bP = _pressure_nodes(grid.pressure_min_Pa, grid.pressure_max_Pa, grid.bend_pressure_step_Pa)
+        bP = pressure_nodes(grid.pressure_min_Pa, grid.pressure_max_Pa, grid.bend_pressure_step_Pa)
         n_bend = grid.n_bend_strain * grid.n_bend_angle * bP.size
     bar = tqdm(total=n_axial + n_bend, desc="ocm LUT", unit="pt", disable=not progress, leave=False)
     try:
@@ -390,15 +392,15 @@ def build_lut(
         raw = _axial_forward(design, inner, model, model_options, eps, P, bar, notes)
         step_e = eps[1] - eps[0]
         fw = _axial_table(raw, eps, P, notes)
-        tables: dict[str, _Table] = {"axial_force": fw}
+        tables: dict[str, HermiteTable] = {"axial_force": fw}
         sinv, ea, eb = _invert(fw, 0, grid.n_force)
         tables.update(strain_inverse=sinv, strain_edge_lo=ea, strain_edge_hi=eb)
         # ---------------------------------------------------------- pressure inverse
         affine = model == "layer" and inner == "prescribed"
         if affine:
             d, axis0 = fw.data, ([fw.lo[0]], [fw.step[0]], [fw.n[0]])
-            tables["pressure_edge_lo"] = _Table(*axis0, {"0": d["00"][:, 0], "1": d["10"][:, 0]})
-            tables["pressure_slope"] = _Table(*axis0, {"0": d["01"][:, 0], "1": d["11"][:, 0]})
+            tables["pressure_edge_lo"] = HermiteTable(*axis0, {"0": d["00"][:, 0], "1": d["10"][:, 0]})
+            tables["pressure_slope"] = HermiteTable(*axis0, {"0": d["01"][:, 0], "1": d["11"][:, 0]})
             slope_ok = np.all(d["01"] > 0, axis=1)
             slope_ok = slope_ok[:-1] & slope_ok[1:]
             if not np.all(slope_ok):
@@ -482,7 +484,7 @@ _UNITS = {
 }
 
 
-def _bending_tables(design, inner, grid, erange, bP, bar, notes) -> dict[str, _Table]:
+def _bending_tables(design, inner, grid, erange, bP, bar, notes) -> dict[str, HermiteTable]:
     from ocm.actuator import Actuator
 
     act = Actuator(design, inner=inner)
@@ -518,7 +520,7 @@ def _bending_tables(design, inner, grid, erange, bP, bar, notes) -> dict[str, _T
         notes.append(msg)
         warnings.warn(msg, MonotonicityWarning, stacklevel=3)
         M, Mw = M[:, : j1 + 1], Mw[:, : j1 + 1]
-    bm = _Table([e0[i0], 0.0, bP[0]], steps, M.shape, _complete(M, steps, {1: Mw}))
+    bm = HermiteTable([e0[i0], 0.0, bP[0]], steps, M.shape, hermite_data(M, steps, {1: Mw}))
     good = _monotone(bm, 1, 1.0, (1,))
     if not np.all(good):
         j0, j1 = _branch(good, 0.0)

@@ -22,7 +22,7 @@ import numpy as np
 import ocm
 from ocm.design import Design, make_design
 from ocm.errors import DataError, DesignError
-from ocm.lut.table import REBUILD, _Table
+from ocm.lut.table import REBUILD, HermiteTable
 
 #: File format tag stored in every LUT file (2: the checksum covers the metadata).
 FORMAT = "ocm-lut/2"
@@ -82,7 +82,7 @@ def save_lut(lut, path) -> None:
     lut.meta = meta
 
 
-def read_lut(path, design: Design | None = None) -> tuple[Design, dict, dict[str, _Table]]:
+def read_lut(path, design: Design | None = None) -> tuple[Design, dict, dict[str, HermiteTable]]:
     """(design, meta, tables) of a LUT file; refuse another design (if given), model version or
     format, edited metadata or arrays, or a corrupt file with a :class:`DataError` saying what
     is wrong and how to rebuild."""
@@ -138,7 +138,7 @@ def read_lut(path, design: Design | None = None) -> tuple[Design, dict, dict[str
             f"Rebuild it with `ocm lut build --design YOUR_DESIGN.toml --out {path}`"
         )
     names = sorted({k.split("__")[0] for k in arrays})
-    tables = {n: _Table.from_arrays(n, arrays) for n in names}
+    tables = {n: HermiteTable.from_arrays(n, arrays) for n in names}
     for need in REQUIRED:
         if need not in tables:
             raise DataError(f"{path}: LUT lacks table {need!r}; {REBUILD}")

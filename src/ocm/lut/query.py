@@ -19,7 +19,7 @@ import numpy as np
 from ocm import lut_kernels as lk
 from ocm.design import Design
 from ocm.errors import RangeError
-from ocm.lut.table import REBUILD, _Table
+from ocm.lut.table import REBUILD, HermiteTable
 from ocm.lut.table import fmt as _fmt
 
 _NUM = (float, int)
@@ -58,7 +58,7 @@ class ActuatorLUT:
     version, model name, inner mode, units, build time, grid, notes).
     """
 
-    def __init__(self, design: Design, meta: dict, tables: dict[str, _Table]):
+    def __init__(self, design: Design, meta: dict, tables: dict[str, HermiteTable]):
         self.design = design
         self.meta = meta
         self._t = tables

@@ -1,5 +1,5 @@
 """Lookup-table building blocks: the grid schema (:class:`LUTGrid`) and the C1 piecewise-cubic
-tensor-product table on a uniform grid (:class:`_Table`) with its Hermite data (docs/model.md
+tensor-product table on a uniform grid (:class:`HermiteTable`) with its Hermite data (docs/model.md
 section 6)."""
 
 from __future__ import annotations
@@ -92,7 +92,7 @@ class LUTGrid(Frozen):
         return dict(strain=(e_lo, e_hi), bend_strain=(b_lo, b_hi))
 
 
-def _pressure_nodes(lo: float, hi: float, step: float) -> np.ndarray:
+def pressure_nodes(lo: float, hi: float, step: float) -> np.ndarray:
     """Uniform pressure nodes from lo to hi with a step of at most ``step``."""
     n = max(2, int(math.ceil((hi - lo) / step - 1e-9)) + 1)
     return np.linspace(lo, hi, max(n, 4))
@@ -106,7 +106,7 @@ _HM = np.array([[1.0, 0, 0, 0], [0, 1, 0, 0], [-3, -2, 3, -1], [2, 1, -2, 1]])
 _CHUNK = 1 << 15
 
 
-def _key(m: tuple[int, ...]) -> str:
+def index_key(m: tuple[int, ...]) -> str:
     return "".join(str(int(k)) for k in m)
 
 
@@ -120,16 +120,16 @@ def _dspline(values: np.ndarray, axis: int, step: float) -> np.ndarray:
     return spl.derivative()(x)
 
 
-def _complete(values: np.ndarray, steps, exact: dict[int, np.ndarray] | None = None) -> dict[str, np.ndarray]:
+def hermite_data(values: np.ndarray, steps, exact: dict[int, np.ndarray] | None = None) -> dict[str, np.ndarray]:
     """Hermite data {multi-index: array}: exact first derivatives where given, spline
     derivatives otherwise; mixed derivatives as the mean of the spline derivatives of
     the lower-order data along each of their axes."""
     d = values.ndim
-    data = {_key((0,) * d): values}
+    data = {index_key((0,) * d): values}
     exact = exact or {}
     for k in range(d):
         m = tuple(int(i == k) for i in range(d))
-        data[_key(m)] = exact[k] if k in exact else _dspline(values, k, steps[k])
+        data[index_key(m)] = exact[k] if k in exact else _dspline(values, k, steps[k])
     for order in range(2, d + 1):
         for m in product((0, 1), repeat=d):
             if sum(m) != order:
@@ -138,12 +138,12 @@ def _complete(values: np.ndarray, steps, exact: dict[int, np.ndarray] | None = N
             for k in range(d):
                 if m[k]:
                     lower = tuple(m[i] - (i == k) for i in range(d))
-                    ests.append(_dspline(data[_key(lower)], k, steps[k]))
-            data[_key(m)] = np.mean(ests, axis=0)
+                    ests.append(_dspline(data[index_key(lower)], k, steps[k]))
+            data[index_key(m)] = np.mean(ests, axis=0)
     return data
 
 
-class _Table:
+class HermiteTable:
     """A C1 piecewise-cubic tensor-product interpolant on a uniform grid (1-3 axes).
 
     ``data`` maps a multi-index string ("00", "10", "01", "11" in 2-D) to the nodal
@@ -170,7 +170,7 @@ class _Table:
         G = np.empty(cells + (4,) * d)
         for m in product((0, 1), repeat=d):
             scale = math.prod(self.step[k] for k in range(d) if m[k])
-            A = self.data[_key(m)] * scale
+            A = self.data[index_key(m)] * scale
             for o in product((0, 1), repeat=d):
                 sl = tuple(slice(o[k], o[k] + cells[k]) for k in range(d))
                 p = tuple(2 * o[k] + m[k] for k in range(d))
@@ -233,16 +233,16 @@ class _Table:
         return out
 
     @classmethod
-    def from_arrays(cls, name: str, arrays: dict[str, np.ndarray]) -> "_Table":
+    def from_arrays(cls, name: str, arrays: dict[str, np.ndarray]) -> "HermiteTable":
         try:
             g = arrays[f"{name}__grid"]
             d = g.shape[1]
-            data = {_key(m): arrays[f"{name}__d{_key(m)}"] for m in product((0, 1), repeat=d)}
+            data = {index_key(m): arrays[f"{name}__d{index_key(m)}"] for m in product((0, 1), repeat=d)}
         except (KeyError, IndexError) as exc:
             raise DataError(f"LUT file lacks table {name!r} ({exc}); {REBUILD}") from None
         return cls(g[0], g[1], g[2].astype(int), data)
 
-    def sub(self, axis: int, i0: int, i1: int) -> "_Table":
+    def sub(self, axis: int, i0: int, i1: int) -> "HermiteTable":
         """The table restricted to nodes i0..i1 (inclusive) along ``axis`` (same data)."""
         sl = [slice(None)] * self.d
         sl[axis] = slice(i0, i1 + 1)
@@ -250,6 +250,6 @@ class _Table:
         lo[axis] = self.lo[axis] + i0 * self.step[axis]
         n = list(self.n)
         n[axis] = i1 - i0 + 1
-        return _Table(lo, self.step, n, {k: v[tuple(sl)] for k, v in self.data.items()})
+        return HermiteTable(lo, self.step, n, {k: v[tuple(sl)] for k, v in self.data.items()})
 
 

@@ -228,7 +228,7 @@ def evaluate(z, SG, B, LM, jac, out, dout, PP, G, J2, FS, dl):
 
 
 @njit(cache=True)
-def _solve(M, n):
+def solve_in_place(M, n):
     """Solve the n x n system in M[:, :n] with right-hand side M[:, n] in place (partial pivoting);
     the solution ends in M[:, n]. Returns False if singular."""
     for c in range(n):
@@ -307,7 +307,7 @@ def pose(z, SG, base, FR, T, quat, p, A, Tw):
 
 
 @njit(cache=True)
-def _rotate(fe, me, p, FR, feb, meb):
+def rotate_to_base(fe, me, p, FR, feb, meb):
     """World force and moment of point p (rows broadcast) into the robot base frame (``f @ R``)."""
     pf = p if fe.shape[0] > 1 else 0
     pm = p if me.shape[0] > 1 else 0
@@ -342,7 +342,7 @@ def fk_points(p0, p1, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, 
         if bad:
             info[p, 0] = 1
             continue
-        _rotate(fe, me, p, FR, feb, meb)
+        rotate_to_base(fe, me, p, FR, feb, meb)
         m = mt[p if mt.shape[0] > 1 else 0]
         pz = p if z0.shape[0] > 1 else 0
         for k in range(K):
@@ -373,7 +373,7 @@ def fk_points(p0, p1, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, 
                 for c in range(n):
                     M[r, c] = J2w[0, r, c] - (1.0 if r == c else 0.0)
                 M[r, n] = -(G[r // 3, r % 3] - zp[r // 3, r % 3])
-            if not _solve(M, n):
+            if not solve_in_place(M, n):
                 info[p, 0] = 2
                 break
             scale = 0.0
@@ -506,7 +506,7 @@ def hold_batch(masses, fe, rest, SG, FR, B, LM, pmin, pmax):
     out, dout, fb = W[6], W[7], W[10]
     feb = np.zeros(3)
     meb = np.zeros(3)
-    _rotate(fe, np.zeros((1, 3)), 0, FR, feb, meb)
+    rotate_to_base(fe, np.zeros((1, 3)), 0, FR, feb, meb)
     for p in range(N):
         forces_at(rest, masses[p], feb, meb, SG, FR, B, LM, W, out, dout, fb, forces)
         for k in range(K):

@@ -19,7 +19,7 @@ from numba import njit, prange
 
 from ocm.lut_kernels import pressure, strain_f, strain_p
 from ocm.robot import statics as st
-from ocm.robot.fast import _rotate, _solve, forces_at, pose
+from ocm.robot.fast import forces_at, pose, rotate_to_base, solve_in_place
 from ocm.robot.statics import SG_BSU, SG_EMAX, SG_EMIN, SG_F, SG_L0, SG_LMAT, SG_LUT, SG_SPACER, point_loads
 
 
@@ -62,7 +62,7 @@ def su_point(target, p, SG, FR, base, has_tool, W, su, M, zc, zero):
                 for c in range(3):
                     M[i, c] = dpt[i, c]
             M[0, 3], M[1, 3], M[2, 3] = e0, e1, e2
-            if not _solve(M, 3):
+            if not solve_in_place(M, 3):
                 break
             for c in range(3):
                 su[p, 0, c] += M[c, 3]
@@ -226,7 +226,7 @@ def pressures_batch(z, mt, fe, me, SG, FR, B, LM, pmin, pmax, tol, reach, max_it
     zp = np.empty((K, 3))
     bad = 0
     for p in range(N):
-        _rotate(fe, me, p, FR, feb, meb)
+        rotate_to_base(fe, me, p, FR, feb, meb)
         for k in range(K):
             for c in range(3):
                 zp[k, c] = z[p, k, c]
@@ -281,7 +281,7 @@ def ik_points(p0, p1, target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, p
                 su[p, 0, c] = rest[0, c]
         for c in range(3):
             zp[0, c] = su[p, 0, c]
-        _rotate(fe, me, p, FR, feb, meb)
+        rotate_to_base(fe, me, p, FR, feb, meb)
         value[p], gap[p] = pressures_point(zp, mt[p if mt.shape[0] > 1 else 0], feb, meb, SG, FR, B, LM, pmin, pmax,
                                            tol, reach, max_iter, W, lw, dlw, fb, forces, strains, P, info, p)
         info[p, 4] = 0 if ok else 1

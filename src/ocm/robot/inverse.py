@@ -393,7 +393,7 @@ def pressures_numpy(robot, z, batch, payload_kg, f_ext, m_ext, tol, max_iter):
 def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, nearest=True):
     """``Robot.ik`` (its docstring): the one-segment closed form (compiled or numpy), several segments
     by :func:`ik_redundant`; the clamped targets checked by the FK; strict: the nearest point."""
-    from ocm.robot.model import IKResult, _batched
+    from ocm.robot.model import IKResult, batched
 
     a = np.asarray(target, dtype=float)  # (one reduction for finiteness: check_shapes is slow on one target)
     target = a if a.shape[-1:] == (3,) and math.isfinite(a.sum()) else st.check_shapes("target", target, (3,))
@@ -423,7 +423,7 @@ def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, near
             x, mass, fe, me, robot._rest, robot._sg, robot._fr, *robot._fast, robot.base, robot._has_tool,
             float(robot.p_min), float(robot.p_max), 1e-12, REACH_TOL, 100, chunks)
         ok, reason = reasons(robot, info, value, batch, bad)
-        b = _batched(batch)
+        b = batched(batch)
         res = IKResult(pressures=b(P), lengths=b(lengths), su=b(su), position=b(position),
                        quaternion=b(quaternion), forces=[b(forces)], strains=[b(strains)], reachable=ok,
                        reason=reason, target=target)

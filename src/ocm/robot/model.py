@@ -129,7 +129,7 @@ class IKResult:
         return self.clamp_distance > 1e-9
 
 
-def _batched(batch):
+def batched(batch):
     """Reshape (N, ...) kernel outputs to batch + (...) (an index for a single query)."""
     if not batch:
         return lambda a: a[0]
@@ -424,7 +424,7 @@ class Robot:
                 forces=[FS[0, 0, k, :s.floors] for k, s in enumerate(self.segments)],
                 strains=[FS[0, 1, k, :s.floors] for k, s in enumerate(self.segments)], saturated=sat.reshape(()),
                 iterations=it, step=float(step), jacobian_z=J2[0, 0], dG_dP=J2[0, 1])
-        b = _batched(batch)
+        b = batched(batch)
         return FKResult(
             pressures=P, lengths=b(zl[:, 1]), su=b(zl[:, 0]), transform=b(T), position=b(T[:, :3, 3]),
             quaternion=b(quat), forces=[b(FS[:, 0, k, :s.floors]) for k, s in enumerate(self.segments)],
