@@ -17,9 +17,13 @@ Conventions
 * Tetrahedron ``(o, a, b, c)``: signed volume ``(a - o) . ((b - o) x (c - o)) / 6``;
   summed over an outward-oriented closed surface with any common ``o`` it is the
   enclosed volume (divergence theorem; the "tetrahedral decomposition" of eq. 7).
+* :class:`Mesh`: which nodes each bar, hinge and tetrahedron joins, and their weights: the
+  connectivity that :mod:`ocm.energy` sums the elements over.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from numba.extending import register_jitable
@@ -185,3 +189,19 @@ def tet(xo, xa, xb, xc):
 def tet_hvp(xo, xa, xb, xc, vo, va, vb, vc):
     """Directional derivatives of the tetrahedron's gradient blocks (exact, bilinear)."""
     return tuple(_join(b) for b in tet_hvp_c(*(_split(x) for x in (xo, xa, xb, xc, vo, va, vb, vc))))
+
+
+# --- connectivity ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class Mesh:
+    """Connectivity of a truss. Node indices refer to rows of ``X``; rows at and after
+    ``n_nodes`` are auxiliary points (ring centres, a volume origin) that only the
+    volume tetrahedra use."""
+
+    n_nodes: int
+    bars: np.ndarray  # (nb, 2)
+    hinges: np.ndarray  # (nh, 4) crease j-k, wings i and l
+    tets: np.ndarray  # (nt, 4) origin o and an outward-oriented surface triangle a, b, c
+    bar_weight: np.ndarray
+    hinge_weight: np.ndarray
+    tet_weight: np.ndarray

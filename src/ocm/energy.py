@@ -21,21 +21,7 @@ import numpy as np
 
 from ocm import elements as el
 from ocm import kernels
-
-
-@dataclass(frozen=True)
-class Mesh:
-    """Connectivity of a truss. Node indices refer to rows of ``X``; rows at and after
-    ``n_nodes`` are auxiliary points (ring centres, a volume origin) that only the
-    volume tetrahedra use."""
-
-    n_nodes: int
-    bars: np.ndarray  # (nb, 2)
-    hinges: np.ndarray  # (nh, 4) crease j-k, wings i and l
-    tets: np.ndarray  # (nt, 4) origin o and an outward-oriented surface triangle a, b, c
-    bar_weight: np.ndarray
-    hinge_weight: np.ndarray
-    tet_weight: np.ndarray
+from ocm.elements import Mesh
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from functools import cached_property
 import numpy as np
 
 from ocm.design import Design
-from ocm.energy import Mesh
+from ocm.elements import Mesh
 
 # facet and bar templates of sector k, as (ring, offset) node references
 _A1, _A2, _A3, _M = 0, 1, 2, 3
