@@ -1,7 +1,7 @@
 """A one-segment robot as the control loop and the digital twin use it (SI units).
 
 Scalar kinematics on plain floats (eq. 26; a few microseconds per call, fit for the control
-loop): column lengths <-> configuration ``(S, ux, uy)``, the tip orientation, the tool-point
+loop): column lengths -> configuration ``(S, ux, uy)``, the tip orientation, the tool-point
 position, and the bending vector of a measured orientation. Frames and conventions:
 :mod:`ocm.robot.kinematics`, whose bending functions they use.
 
@@ -51,12 +51,6 @@ def lengths_to_su(l, dirs, d) -> tuple[float, float, float]:
     # on the differences to l1: exact for equal lengths (the directions sum to zero)
     a, b = l2 - l1, l3 - l1
     return l1 + (a + b) / 3.0, k * (a * c2 + b * c3), k * (a * s2 + b * s3)
-
-
-def su_to_lengths(su, dirs, d) -> tuple[float, float, float]:
-    """Column lengths (m) from (S, ux, uy) (eq. 26): l_i = S - d (ux cos g_i + uy sin g_i)."""
-    S, ux, uy = su
-    return tuple(S - d * (ux * c + uy * s) for c, s in dirs)
 
 
 def bending_from_quaternion(q) -> tuple[float, float]:
