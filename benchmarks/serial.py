@@ -87,11 +87,12 @@ def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
     import dataclasses
 
     from ocm.experiments import common
+    from ocm.experiments.rig import emulated_loop_safety
     from ocm.experiments.trajectories import run_trajectory
     from ocm.hardware.devices import twin_device_model
     from ocm.hardware.emulator import Emulator
     from ocm.hardware.reference import SensorDelay
-    from ocm.hardware.testrig import EmulatedTwinRig, emulated_loop_safety, emulated_rig_config
+    from ocm.hardware.testrig import EmulatedTwinRig, emulated_rig_config
     from ocm.twin.plant import DigitalTwin, TwinConfig
 
     # an emulated rig: the loop's stale and deadline limits of a test rig (ocm.hardware.testrig)

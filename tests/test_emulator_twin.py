@@ -27,16 +27,12 @@ pytest.importorskip("ocm.experiments.common")
 
 from ocm.control.reference import positions_to_su  # noqa: E402
 from ocm.experiments import common  # noqa: E402
+from ocm.experiments.rig import emulated_loop_safety  # noqa: E402
 from ocm.experiments.trajectories import CIRCLE_RADIUS_M, PLANE_Z_M, circle  # noqa: E402
 from ocm.hardware.devices import twin_device_model  # noqa: E402
 from ocm.hardware.emulator import Emulator  # noqa: E402
 from ocm.hardware.rig import SerialRig, load_rig  # noqa: E402
-from ocm.hardware.testrig import (  # noqa: E402
-    EMULATED_WATCHDOG_S,
-    EmulatedTwinRig,
-    emulated_loop_safety,
-    emulated_rig_config,
-)
+from ocm.hardware.testrig import EMULATED_WATCHDOG_S, EmulatedTwinRig, emulated_rig_config  # noqa: E402
 from ocm.twin.mechanics import LoadSchedule  # noqa: E402
 from ocm.twin.plant import TwinConfig  # noqa: E402
 

@@ -16,7 +16,6 @@ docs/hardware.md, "Test rigs and real rigs", says which is which.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
@@ -33,7 +32,6 @@ __all__ = [
     "EMULATED_PAUSE_S",
     "EMULATED_WATCHDOG_S",
     "emulated_safety",
-    "emulated_loop_safety",
     "emulated_rig_config",
     "TruthOnRigClock",
     "EmulatedTwinRig",
@@ -63,20 +61,6 @@ def emulated_safety(sample_rate_Hz: float, imu_rate_Hz: float) -> dict:
             # a host paused between stamping a SET and writing it lets the board send
             # samples "after the deadline"; the config allows at most 1 s (= the pause)
             "ack_timeout_s": min(EMULATED_PAUSE_S, 1.0)}
-
-
-def emulated_loop_safety(sample_rate_Hz: float, control_rate_Hz: float, **params):
-    """:class:`ocm.control.loop.SafetyParams` of a control loop on an emulated rig.
-
-    The stale limit is the rig's sensor timeout (:func:`emulated_safety`). After a pause of
-    :data:`EMULATED_PAUSE_S` the loop runs the ticks it owes back to back, each late by more
-    than a period: the deadline allows that many consecutive misses (pause x control rate)
-    plus two. ``params``: further SafetyParams fields.
-    """
-    from ocm.control.loop import SafetyParams
-
-    return SafetyParams(stale_s=EMULATED_PAUSE_S + 2.0 / sample_rate_Hz,
-                        max_deadline_misses=math.ceil(EMULATED_PAUSE_S * control_rate_Hz) + 2, **params)
 
 
 class TruthOnRigClock:
