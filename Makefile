@@ -21,6 +21,7 @@ demo: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/ocm demo --out out
 
 test: $(STAMP)
+	$(BIN)/ruff check src tests benchmarks firmware
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
 # The suite RUNS times beside two CPU-bound processes (a loaded shared machine, as CI);

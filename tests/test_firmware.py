@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 import pytest
-import serial
 
+import serial
 from ocm.errors import DataError
 from ocm.hardware.board import BoardDriver
 from ocm.hardware.protocol import (

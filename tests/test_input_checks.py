@@ -13,9 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 from ocm.errors import DataError, DesignError
-
 from test_rig_faults import FakePort, fake_port  # noqa: F401  (fake_port: a fixture)
-
 
 # --------------------------------------------------------------------------- sensor tables
 

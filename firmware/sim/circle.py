@@ -23,6 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import fwsim  # noqa: E402
 import fwtwin  # noqa: E402
+
 from ocm.control.loop import SafetyParams  # noqa: E402
 from ocm.experiments import common  # noqa: E402
 from ocm.hardware.devices import twin_device_model  # noqa: E402
@@ -74,13 +75,17 @@ def main() -> None:
         speed = em.sim.seconds(em.sim.cycle - c.c_start) / (time.monotonic() - c.t_start)
         fw_delay = c.serial_delay()
         lo, hi, info = c.direct_band(which, fw_delay if fw is not None else emu_delay)
-        mm = (lambda v: None if v is None else round(1e3 * v, 3))
+
+        def mm(v):
+            return None if v is None else round(1e3 * v, 3)
+
         print(f"{which}: firmware {mm(fw)} mm ({msg}; sensor delay {1e3 * fw_delay:.1f} ms, AVR at "
               f"{speed:.2f}x real time), Python emulator {mm(emu)} mm (delay {1e3 * emu_delay:.1f} ms), "
               f"direct twin {[mm(v) for v in info['by_delay']]} mm at {info['delays']} s, band "
               f"{mm(lo)}..{mm(hi)} mm")
         out[which] = {"firmware_mm": mm(fw), "firmware_status": msg, "firmware_delay_ms": round(1e3 * fw_delay, 1),
-                      "avr_speed": round(speed, 2), "emulator_mm": mm(emu), "emulator_delay_ms": round(1e3 * emu_delay, 1),
+                      "avr_speed": round(speed, 2), "emulator_mm": mm(emu),
+                      "emulator_delay_ms": round(1e3 * emu_delay, 1),
                       "band_mm": [mm(lo), mm(hi)],
                       "firmware_in_band": fw is not None and lo <= fw <= hi}
     print(json.dumps(out))

@@ -9,8 +9,6 @@ from pathlib import Path
 
 import click
 
-from ocm.control.pd import Gains
-
 
 def _options(f):
     for opt in reversed([

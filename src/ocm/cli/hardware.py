@@ -53,7 +53,8 @@ def _make_model(kind: str, seed: int, n: int, robot: str):
               help="Channels of the first-order model.")
 @click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True, help="Board SENS rate (Hz).")
 @click.option("--imu-rate-hz", "imu_rate", type=float, default=100.0, show_default=True, help="IMU line rate (Hz).")
-@click.option("--baud", type=int, default=115200, show_default=True, help="Board baud rate (a host at another rate reads garbage).")
+@click.option("--baud", type=int, default=115200, show_default=True,
+              help="Board baud rate (a host at another rate reads garbage).")
 @click.option("--imu-baud", type=int, default=115200, show_default=True, help="IMU baud rate.")
 @click.option("--imu-mode", type=click.Choice(["quaternion", "euler"]), default="quaternion", show_default=True)
 @click.option("--firmware-version", "version", default="OCM/1", show_default=True,
@@ -73,7 +74,8 @@ def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, vers
     from ocm.hardware.testrig import emulated_rig_config
 
     if duration is not None and not 0 < duration < math.inf:
-        raise DesignError(f"--duration {duration:g}: must be a finite number of seconds > 0 (or left out: until Ctrl-C)")
+        raise DesignError(f"--duration {duration:g}: must be a finite number of seconds > 0 "
+                          "(or left out: until Ctrl-C)")
     model, hall = _make_model(kind, seed, n, robot)
     em = Emulator(model, sample_rate_Hz=rate, imu_rate_Hz=imu_rate, board_baud=baud, imu_baud=imu_baud,
                   imu_mode=imu_mode, version=version, link_dir=link_dir, seed=seed)
@@ -141,8 +143,10 @@ def _builtin(name: str, rig, duration: float, pressure: float, rate: float):
                    "write its partial results, then exit 2.")
 @click.option("--duration", type=float, default=5.0, show_default=True, help="Duration of a built-in check (s).")
 @click.option("--pressure", type=float, default=20e3, show_default=True, help="Pressure of hold / peak of sine (Pa).")
-@click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True, help="Control rate of a built-in check.")
-@click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE", help="Robot model of the controllers.")
+@click.option("--rate-hz", "rate", type=float, default=100.0, show_default=True,
+              help="Control rate of a built-in check.")
+@click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE",
+              help="Robot model of the controllers.")
 @click.option("--quick", is_flag=True, help="Shorter experiments (as `ocm experiment --quick`).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of an experiment's random targets.")
 def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate, robot, quick, seed):

@@ -18,8 +18,8 @@ from ocm.experiments.points import run_points
 from ocm.experiments.rom import run_rom
 from ocm.experiments.trajectories import run_trajectory
 
-__all__ = ["Setup", "twin_setup", "run_characterisation", "run_rom", "run_trajectory", "run_points", "run_load_ramp", "run_all_experiments",
-           "EXPERIMENTS"]
+__all__ = ["Setup", "twin_setup", "run_characterisation", "run_rom", "run_trajectory", "run_points", "run_load_ramp",
+           "run_all_experiments", "EXPERIMENTS"]
 
 #: Experiment name -> (function, output sub-directory).
 EXPERIMENTS = ("rom", "triangle", "circle", "points", "load_ramp")
@@ -40,7 +40,8 @@ def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool 
 
 def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="paper_fit") -> dict:
     """The OCM characterisation (example data), then every experiment on the digital twin of
-    ``robot`` (``seed``) into ``out_dir/experiments``, then the Markdown report ``out_dir/report.md``. Returns {name: metrics} plus ``runtime_s``."""
+    ``robot`` (``seed``) into ``out_dir/experiments``, then the Markdown report ``out_dir/report.md``.
+    Returns {name: metrics} plus ``runtime_s``."""
     from ocm.experiments.report import write_report
 
     t0 = time.perf_counter()

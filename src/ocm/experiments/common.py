@@ -69,9 +69,10 @@ class Setup:
 
 
 def twin_setup(robot="paper_fit", seed: int = 0, config=None, **settings) -> Setup:
-    """A :class:`Setup` on digital twins of ``robot`` (default the calibrated ``paper_fit``) with ``seed``: the twin's Hall sensors are
-    calibrated on the bench first (:meth:`DigitalTwin.hall_calibration_data` -> ``fit_hall``), as
-    on the rig. ``settings``: Setup fields (gains, lead_s, imu_weight, safety)."""
+    """A :class:`Setup` on digital twins of ``robot`` (default the calibrated ``paper_fit``) with ``seed``:
+    the twin's Hall sensors are calibrated on the bench first
+    (:meth:`DigitalTwin.hall_calibration_data` -> ``fit_hall``), as on the rig. ``settings``: Setup
+    fields (gains, lead_s, imu_weight, safety)."""
     from ocm.twin.plant import DigitalTwin, TwinConfig
 
     cfg = config or TwinConfig()

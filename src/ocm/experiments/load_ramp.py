@@ -2,10 +2,11 @@
 0.75 N to 1.80 N over 25 s while the controller holds the tip orientation.
 
 The target is a bent configuration (bending angle 0.25 rad toward 30 degrees, backbone length
-220 mm, 0.44 of the way down the calibrated robot's stroke), given as a step from rest at t = 0 under the initial 0.75 N; it is held for
-``settle_s``, then the load ramps and is held for ``hold_s``. Open loop: the inverse model's pressures for the
-initial load, no feedback. Closed loop: PD on the configuration from the Hall sensors and the
-IMU, with the inverse model's feed-forward fed by the external force estimated from the
+220 mm, 0.44 of the way down the calibrated robot's stroke), given as a step from rest at t = 0
+under the initial 0.75 N; it is held for ``settle_s``, then the load ramps and is held for
+``hold_s``. Open loop: the inverse model's pressures for the initial load, no feedback.
+Closed loop: PD on the configuration from the Hall sensors and the IMU, with the inverse model's
+feed-forward fed by the external force estimated from the
 measured lengths and pressures (:mod:`ocm.control.force_estimation`, eqs. 22-23).
 
 Metrics: the quaternion angle error (eq. 42) of the tip orientation against the target over
@@ -93,7 +94,8 @@ def run_load_ramp(setup, out_dir, settle_s: float = 5.0, hold_s: float = 5.0, ra
         angle[name] = e_q
         sel = span[:n]
         metrics[f"orientation_rmse_{name}_rad"] = float(np.sqrt(np.mean(e_q[sel] ** 2)))
-        metrics[f"orientation_rmse_{name}_pct"] = normalized_quaternion_error(metrics[f"orientation_rmse_{name}_rad"], tmax)
+        rmse_rad = metrics[f"orientation_rmse_{name}_rad"]
+        metrics[f"orientation_rmse_{name}_pct"] = normalized_quaternion_error(rmse_rad, tmax)
         metrics[f"orientation_max_{name}_rad"] = float(np.max(e_q[sel]))
         ep = r.position[sel] - ref.position[:n][sel]
         metrics[f"rmse_{name}_m"] = float(np.sqrt(np.mean(np.sum(ep * ep, axis=1))))

@@ -7,7 +7,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 STYLE = {"open_loop": dict(color="tab:orange", label="open loop (OL)"),
          "closed_loop": dict(color="tab:blue", label="closed loop (CL)")}

@@ -70,7 +70,6 @@ def run_points(setup, out_dir, n_targets: int = 10, seed: int = 0, window_s: flo
                "lead_s": setup.lead_s}
     steady = int(round(STEADY_S / dt))
     for name, r in runs.items():
-        n = r.log["t"].size
         common.write_log(out / f"points_{name}.csv", r, ref)
         metrics[f"deadline_misses_{name}"] = r.result.deadline_misses
         if not r.result.completed:
@@ -81,7 +80,7 @@ def run_points(setup, out_dir, n_targets: int = 10, seed: int = 0, window_s: flo
         metrics[f"rmse_{name}_m"] = float(np.sqrt(np.mean(np.sum(e * e, axis=1))))
         metrics[f"axis_error_{name}_m"] = np.sqrt(np.mean(e * e, axis=0))
         rise, settle = [], []
-        for k, w in enumerate(windows):
+        for w in windows:
             y = r.position[w:w + per]
             start = r.position[w - 1] if w > 0 else r.position[0]
             st = step_response_times(r.log["t"][w:w + per], y, start, y[-steady:].mean(axis=0))
@@ -89,8 +88,8 @@ def run_points(setup, out_dir, n_targets: int = 10, seed: int = 0, window_s: flo
             settle.append(st.settling_time)
         metrics[f"rise_time_{name}_s"] = rise
         metrics[f"settling_time_{name}_s"] = settle
-        metrics[f"mean_rise_time_{name}_s"] = float(np.nanmean(rise)) if np.isfinite(rise).any() else float("nan")
-        metrics[f"mean_settling_time_{name}_s"] = float(np.nanmean(settle)) if np.isfinite(settle).any() else float("nan")
+        for key, v in (("rise", rise), ("settling", settle)):
+            metrics[f"mean_{key}_time_{name}_s"] = float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
         metrics[f"settled_targets_{name}"] = int(np.isfinite(settle).sum())
     common.write_metrics(out / "points_metrics.json", metrics)
     plots.points(out / "points.png", ref, runs, targets, windows)

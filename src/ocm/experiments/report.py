@@ -9,8 +9,8 @@ import math
 import os
 from pathlib import Path
 
-FILES = {"ocm": "ocm_metrics.json", "rom": "rom_metrics.json", "triangle": "triangle_metrics.json", "circle": "circle_metrics.json",
-         "points": "points_metrics.json", "load_ramp": "load_ramp_metrics.json"}
+FILES = {"ocm": "ocm_metrics.json", "rom": "rom_metrics.json", "triangle": "triangle_metrics.json",
+         "circle": "circle_metrics.json", "points": "points_metrics.json", "load_ramp": "load_ramp_metrics.json"}
 FIGURES = {"ocm": [], "rom": ["rom.png"], "triangle": ["triangle_xy.png", "triangle_z_pressures.png"],
            "circle": ["circle_xy.png", "circle_z_pressures.png"], "points": ["points.png"],
            "load_ramp": ["load_ramp.png"]}
@@ -108,8 +108,10 @@ def table2(m: dict) -> list[str]:
                          f"({_num(lr.get('orientation_rmse_open_loop_pct'), ' %')})",
                          f"{_num(lr.get('orientation_rmse_closed_loop_rad'), ' rad')} "
                          f"({_num(lr.get('orientation_rmse_closed_loop_pct'), ' %')})"))
-        rows.append(_row("Orientation task: rise / settling time", "-", f"{p['rise_time_s']} s / {p['settling_time_s']} s",
-                         f"{_num(lr.get('rise_time_open_loop_s'), ' s')} / {_num(lr.get('settling_time_open_loop_s'), ' s')}",
+        rows.append(_row("Orientation task: rise / settling time", "-",
+                         f"{p['rise_time_s']} s / {p['settling_time_s']} s",
+                         f"{_num(lr.get('rise_time_open_loop_s'), ' s')} / "
+                         f"{_num(lr.get('settling_time_open_loop_s'), ' s')}",
                          f"{_num(lr.get('rise_time_closed_loop_s'), ' s')} / "
                          f"{_num(lr.get('settling_time_closed_loop_s'), ' s')}"))
         rows.append(_row("External force estimate (eqs. 22-23), RMSE vs true", "not reported", "not reported",

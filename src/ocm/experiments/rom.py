@@ -8,9 +8,9 @@ then the Hall sensors and the IMU are read and estimated (:mod:`ocm.control.esti
 X, q is the forward model (eq. 35) at the applied pressures. Reported: the position RMSE and
 its ROM-normalised value (eqs. 40-41; l_max of the model's cloud, the figure `ocm robot
 workspace` gives, so one l_max throughout; the measured cloud's l_max beside it), the
-quaternion error (eqs. 42-43) with theta_max the largest measured bending angle, over the whole sweep and over the reduced ROM (|x|, |y| <=
-50 mm, as the paper). The 16 levels are the paper's 0-30 kPa in 2 kPa steps (capped by the
-plant's limits).
+quaternion error (eqs. 42-43) with theta_max the largest measured bending angle, over the whole
+sweep and over the reduced ROM (|x|, |y| <= 50 mm, as the paper). The 16 levels are the paper's
+0-30 kPa in 2 kPa steps (capped by the plant's limits).
 """
 
 from __future__ import annotations
@@ -80,7 +80,8 @@ def run_rom(setup, out_dir, n_levels: int = 16) -> dict:
         r = float(np.sqrt(np.mean(err[sel] ** 2)))
         rq = float(np.sqrt(np.mean(e_q[sel] ** 2)))
         e_n = normalized_position_error(X[sel], X_hat[sel], rom.l_max)  # eq. 41, per point
-        return {"n_points": int(sel.sum()), "rmse_position_m": r, "rmse_position_pct": float(np.sqrt(np.mean(e_n ** 2))),
+        return {"n_points": int(sel.sum()), "rmse_position_m": r,
+                "rmse_position_pct": float(np.sqrt(np.mean(e_n ** 2))),
                 "max_position_error_m": float(err[sel].max()), "rmse_quaternion_rad": rq,
                 "rmse_quaternion_pct": normalized_quaternion_error(rq, tmax)}
 

@@ -8,8 +8,8 @@ range. The calibrated robot's (``paper_fit``) tool point hangs 191..257 mm below
 next to the depth where the reachable section is widest (a 52 mm circle fits inside 0.5-29 kPa;
 docs/model.md section 8). Shapes are centred on the axis: a circle of radius 40 mm and an
 equilateral triangle of circumradius 45 mm, one corner on +y (about half the 160 mm workspace
-across, as in Fig. 7B/C), both traversed at constant speed. The robot first moves from rest to the start point (2 s) and holds (1 s);
-the RMSE is over the cycles only.
+across, as in Fig. 7B/C), both traversed at constant speed. The robot first moves from rest to
+the start point (2 s) and holds (1 s); the RMSE is over the cycles only.
 """
 
 from __future__ import annotations
@@ -76,7 +76,8 @@ def run_trajectory(setup, shape: str, out_dir, cycles: int = 3, plane_z_m: float
         n = r.log["t"].size
         if r.result.completed:
             metrics[f"rmse_z_{name}_m"] = rmse(r.position[start:n, 2], ref.position[start:n, 2])
-            metrics[f"max_error_{name}_m"] = float(np.max(np.linalg.norm(r.position[start:n] - ref.position[start:n], axis=1)))
+            err = np.linalg.norm(r.position[start:n] - ref.position[start:n], axis=1)
+            metrics[f"max_error_{name}_m"] = float(np.max(err))
         metrics[f"deadline_misses_{name}"] = r.result.deadline_misses
         common.write_log(out / f"{shape}_{name}.csv", r, ref)
     common.write_metrics(out / f"{shape}_metrics.json", metrics)

@@ -22,7 +22,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import serial
-
 from ocm.errors import DataError, DesignError, SafetyError
 from ocm.hardware.protocol import (
     BOARD_SILENCE_S,
@@ -503,7 +502,8 @@ class BoardDriver:
                 self.latch.trip(f"{where} rejected {self.errors[code]} host lines as unknown type: protocol mismatch")
             return
         if code in (ErrorCode.FIELD_COUNT, ErrorCode.RANGE):
-            self.latch.trip(f"{where} rejected a host line (ERR {code}, {err.text}): host/board channel mismatch or host bug")
+            self.latch.trip(f"{where} rejected a host line (ERR {code}, {err.text}): "
+                            "host/board channel mismatch or host bug")
         elif code == ErrorCode.WATCHDOG:
             self.latch.trip(f"{where}: board watchdog fired (no valid host line for 250 ms), the board vented itself")
         elif code == ErrorCode.TRIPPED:

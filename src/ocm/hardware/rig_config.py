@@ -91,7 +91,8 @@ class ImuConfig(Frozen):
     @model_validator(mode="after")
     def _fields(self) -> ImuConfig:
         if self.n_fields is not None and self.n_fields < MODE_FIELDS[self.mode]:
-            raise _fail(f"n_fields = {self.n_fields} is fewer than the {MODE_FIELDS[self.mode]} orientation fields of mode {self.mode!r}")
+            raise _fail(f"n_fields = {self.n_fields} is fewer than the {MODE_FIELDS[self.mode]} orientation fields "
+                        f"of mode {self.mode!r}")
         for name in ("world_in_base_wxyz", "mount_wxyz"):
             q = getattr(self, name)
             if not all(math.isfinite(c) for c in q) or abs(math.hypot(*q) - 1.0) > 1e-3:
@@ -187,7 +188,8 @@ class RigConfig(Frozen):
                 raise _fail(f"[{i + 1}]: {exc}") from None
         channels = info.data.get("channels")
         if v and channels is not None and len(v) != len(channels.hall):
-            raise _fail(f"{len(v)} calibrations for {len(channels.hall)} Hall channels (channels.hall): give one per channel or none")
+            raise _fail(f"{len(v)} calibrations for {len(channels.hall)} Hall channels (channels.hall): "
+                        "give one per channel or none")
         return v
 
     @model_validator(mode="after")
@@ -207,7 +209,8 @@ class RigConfig(Frozen):
         return len(self.channels.pressure)
 
     def pressure_limits(self) -> PressureLimits:
-        return PressureLimits(self.limits.min_Pa, self.limits.max_Pa, self.limits.rate_Pa_per_s, self.regulator.p_max_Pa)
+        lim = self.limits
+        return PressureLimits(lim.min_Pa, lim.max_Pa, lim.rate_Pa_per_s, self.regulator.p_max_Pa)
 
     def hall_calibrations(self) -> tuple[HallCalibration, ...] | None:
         """One calibration per Hall channel (plant order), or None if the file has none."""

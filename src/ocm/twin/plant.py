@@ -136,7 +136,8 @@ class TruthLog:
         for k in list(self.FIELDS)[1:]:
             a = rec[k]
             a2 = a.reshape(len(tt), -1)
-            out[k] = np.stack([np.interp(t, tt, a2[:, c]) for c in range(a2.shape[1])], -1).reshape(t.shape + a.shape[1:])
+            cols = [np.interp(t, tt, a2[:, c]) for c in range(a2.shape[1])]
+            out[k] = np.stack(cols, -1).reshape(t.shape + a.shape[1:])
         return out
 
 
