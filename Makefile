@@ -1,7 +1,7 @@
 # Two entry points that set themselves up on a fresh machine:
-#   make demo   the paper's pipeline on the built-in Table 1 design -> out/
+#   make demo   the paper's pipeline (Table 1 actuator, calibrated paper_fit robot) -> out/
 #   make test   the test suite
-PYTHON ?= python3
+#   make test   ruff, then the test suite
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
