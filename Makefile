@@ -1,7 +1,7 @@
 # Two entry points that set themselves up on a fresh machine:
 #   make demo   the paper's pipeline (Table 1 actuator, calibrated paper_fit robot) -> out/
-#   make test   the test suite
 #   make test   ruff, then the test suite
+PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
