@@ -119,6 +119,7 @@ def plot_workspace(ws: Workspace, path, title=None):
         axp.set_ylabel(f"{lb} (mm)")
         axp.set_aspect("equal", adjustable="datalim")
         axp.grid(alpha=0.3)
+    fig.subplots_adjust(left=0.07, right=0.84, wspace=0.45, hspace=0.3)  # the 3-D z label clear of its neighbour
     fig.colorbar(sc, ax=fig.axes, shrink=0.6, label="tip tilt (deg)")
     rom = ws.rom()
     fig.suptitle(title or (f"workspace, {len(x)} pressure combinations, payload {ws.payload_kg:g} kg: "
