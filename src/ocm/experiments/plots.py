@@ -105,7 +105,9 @@ def rom(path, model_xyz, measured_xyz, error):
     sc = ax.scatter(measured_xyz[:, 0] * 1e3, measured_xyz[:, 1] * 1e3, measured_xyz[:, 2] * 1e3, c=error * 1e3,
                     s=3, cmap="viridis")
     ax.set(xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)", title="measured tool points (Fig. 7A)")
-    fig.colorbar(sc, ax=ax, shrink=0.6, label="|X - X_hat| (mm)")
+    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # fewer ticks: the labels of a 3-D panel crowd
+        axis.set_major_locator(plt.MaxNLocator(5))
+    fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.15, label="|X - X_hat| (mm)")  # clear of the z ticks
     ax2 = fig.add_subplot(1, 2, 2)
     ax2.scatter(model_xyz[:, 0] * 1e3, model_xyz[:, 2] * 1e3, s=2, color="0.6", label="model FK (X)")
     ax2.scatter(measured_xyz[:, 0] * 1e3, measured_xyz[:, 2] * 1e3, s=2, color="tab:blue", label="measured (X_hat)")
