@@ -264,7 +264,10 @@ def drained(predicate, timeout: float = 10.0) -> bool:
 
 def test_garbage_injected_into_both_streams_is_counted_and_harmless(em):
     rng = random.Random(6)
-    cfg = rig_config(em, max_reject_fraction=1.0)  # this test is about counting, not tripping
+    # this test is about counting, not tripping: no reject-rate trip, and the config's longest
+    # write timeout (5 s), because parsing the flood starves the host's other threads of the
+    # interpreter on a loaded machine (a PING write once outlived the test rig's 1.1 s)
+    cfg = rig_config(em, max_reject_fraction=1.0, write_timeout_s=5.0)
     with SerialRig(cfg) as rig:
         rig.read()
         board_rejects0 = sum(rig.board.parser.stats.values())
