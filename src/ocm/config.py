@@ -91,3 +91,14 @@ def read_toml(path: str | Path, section: str | None = None) -> dict[str, Any]:
             raise DesignError(f"{path}: missing table [{section}] (found: {', '.join(data) or 'none'})")
         data = data[section]
     return data
+
+
+def builtin_or_path(source: str | Path, builtins: dict[str, Any], what: str) -> Any:
+    """``builtins[source]`` if ``source`` names a built-in, else ``source`` as an existing
+    :class:`Path`; a DesignError naming both choices otherwise (``what``: "design", "robot", ...)."""
+    if str(source) in builtins:
+        return builtins[str(source)]
+    path = Path(source)
+    if not path.exists():
+        raise DesignError(f"{what} {source!r}: neither a built-in ({', '.join(builtins)}) nor an existing file")
+    return path

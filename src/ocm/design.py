@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pydantic
 
-from ocm.config import Frozen, build, read_toml
-from ocm.errors import DesignError
+from ocm.config import Frozen, build, builtin_or_path, read_toml
 
 
 class Design(Frozen):
@@ -144,12 +143,8 @@ def load_design(source: str | Path | None = None) -> Design:
     """A built-in design by name (default ``paper``) or a TOML file with a ``[design]`` table."""
     if source is None:
         return PAPER
-    if str(source) in BUILTIN:
-        return BUILTIN[str(source)]
-    path = Path(source)
-    if not path.exists():
-        raise DesignError(f"design {source!r}: neither a built-in ({', '.join(BUILTIN)}) nor an existing file")
-    return make_design(read_toml(path, "design"))
+    found = builtin_or_path(source, BUILTIN, "design")
+    return found if isinstance(found, Design) else make_design(read_toml(found, "design"))
 
 
 def design_to_toml(design: Design) -> str:

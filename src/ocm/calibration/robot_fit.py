@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 import pydantic
 
-from ocm.config import Frozen, build, read_toml
+from ocm.config import Frozen, build, builtin_or_path, read_toml
 from ocm.design import design_to_toml
 from ocm.errors import DataError, DesignError
 from ocm.robot import kinematics as kin
@@ -113,11 +113,9 @@ BUILTIN_TARGETS = {
 def load_targets(source: str | Path) -> RobotTargets:
     """A built-in target set by name or a TOML file with a ``[targets]`` table (a relative
     ``positions_csv`` or ``robot`` path is relative to the file)."""
-    if str(source) in BUILTIN_TARGETS:
-        return BUILTIN_TARGETS[str(source)]
-    path = Path(source)
-    if not path.exists():
-        raise DesignError(f"targets {source!r}: neither a built-in ({', '.join(BUILTIN_TARGETS)}) nor an existing file")
+    path = builtin_or_path(source, BUILTIN_TARGETS, "targets")
+    if isinstance(path, RobotTargets):
+        return path
     data = read_toml(path, "targets")
     for key in ("positions_csv", "robot"):
         v = data.get(key)

@@ -43,7 +43,7 @@ from pathlib import Path
 import numpy as np
 import pydantic
 
-from ocm.config import Frozen, build, read_toml
+from ocm.config import Frozen, build, builtin_or_path, read_toml
 from ocm.design import PAPER_FIT_FILE, Design, load_design
 from ocm.errors import DesignError
 
@@ -179,11 +179,9 @@ def load_robot(source: str | Path | None = None) -> RobotConfig:
     """A built-in robot by name (default ``paper``) or a TOML file with a ``[robot]`` table."""
     if source is None:
         return BUILTIN["paper"]
-    if str(source) in BUILTIN:
-        return BUILTIN[str(source)]
-    path = Path(source)
-    if not path.exists():
-        raise DesignError(f"robot {source!r}: neither a built-in ({', '.join(BUILTIN)}) nor an existing file")
+    path = builtin_or_path(source, BUILTIN, "robot")
+    if isinstance(path, RobotConfig):
+        return path
     data = read_toml(path, "robot")
     # a relative design path is relative to the robot file
     for seg in data.get("segments", []) if isinstance(data.get("segments"), list) else []:
