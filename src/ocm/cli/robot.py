@@ -12,7 +12,8 @@ import numpy as np
 
 robot_option = click.option(
     "--robot", "robot_src", default=None, metavar="FILE|NAME",
-    help="Robot TOML file with a [robot] table, or a built-in (paper, two_segment_gripper). Default: paper.",
+    help="Robot TOML file with a [robot] table, or a built-in (paper, paper_fit, two_segment_gripper). "
+    "Default: paper (Table 1 as printed).",
 )
 payload_option = click.option(
     "--payload", "payload", type=float, default=None, metavar="KG",
