@@ -28,7 +28,7 @@ pytest.importorskip("ocm.experiments.common")
 from ocm.control.reference import positions_to_su  # noqa: E402
 from ocm.experiments import common  # noqa: E402
 from ocm.experiments.rig import emulated_loop_safety  # noqa: E402
-from ocm.experiments.trajectories import CIRCLE_RADIUS_M, PLANE_Z_M, circle  # noqa: E402
+from ocm.experiments.trajectories import CIRCLE_RADIUS_M, circle  # noqa: E402
 from ocm.hardware.devices import twin_device_model  # noqa: E402
 from ocm.hardware.emulator import Emulator  # noqa: E402
 from ocm.hardware.rig import SerialRig, load_rig  # noqa: E402
@@ -37,7 +37,12 @@ from ocm.twin.mechanics import LoadSchedule  # noqa: E402
 from ocm.twin.plant import TwinConfig  # noqa: E402
 
 SEED = 0
-ROBOT = "paper_fit"  # the experiments' robot
+# The Table 1 robot on its own circle plane: this test is about the pipeline through the
+# emulator on every tick. On a loaded machine the paper_fit closed loop, fed samples delayed
+# by the pauses, once tripped its oscillation check (6 reversals of 3.5 kPa): a real-time
+# verdict, which benchmarks/serial.py --circle reports; paper's commands are a few kPa.
+ROBOT = "paper"
+PLANE_Z_M = -0.245  # the paper robot's plane (docs/model.md section 8); paper_fit's is -0.220
 PERIOD_S = 3.0
 BOARD_RATE_HZ = 100.0  # the emulated board's SENS rate
 
