@@ -15,7 +15,15 @@ With ``--circle``: the full circle experiment (``ocm.experiments.trajectories``,
 pseudo-terminals, same seed, evaluated on the twin's ground truth; prints both metrics
 and the direct band they are compared with (docs/hardware.md, "Emulator comparison").
 
-Run: .venv/bin/python benchmarks/serial.py [--seconds 5] [--rate-hz 250] [--circle]
+With ``--pi``: a 100 Hz PI loop tracking a 0.5 Hz pressure sine through an in-process
+emulator (first-order model) against the same loop on the direct model
+(``ModelPlant``) at the fixed sensor delays bracketing the serial run's measured sample
+ages (10th / 90th percentile, in the model's 10 ms sample steps), widened by 4 sigma of
+5 noise seeds; prints the serial RMSE, the band and the verdict.
+
+The last line is one JSON object with the figures.
+
+Run: .venv/bin/python benchmarks/serial.py [--seconds 5] [--rate-hz 250] [--circle] [--pi RUNS]
 """
 
 from __future__ import annotations
@@ -27,6 +35,7 @@ from pathlib import Path
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 import argparse  # noqa: E402
+import json  # noqa: E402
 import signal  # noqa: E402
 import subprocess  # noqa: E402
 import tempfile  # noqa: E402
@@ -65,7 +74,43 @@ def controller():
     return step
 
 
-def summarise(name: str, starts: list[float], ages: list[float], period: float | None, acks) -> None:
+def pi_band(runs: int = 1) -> dict:
+    """Serial vs direct PI tracking RMSE (Pa), the comparison rule above."""
+    from ocm.hardware.devices import FirstOrderModel
+    from ocm.hardware.emulator import Emulator
+    from ocm.hardware.reference import ModelPlant, pi_pressure_loop
+    from ocm.hardware.testrig import EMULATED_WATCHDOG_S, emulated_rig_config
+
+    phases = np.array([0.0, 2.1, 4.2])
+    ref = lambda t: 20e3 + 10e3 * np.sin(2 * np.pi * 0.5 * t + phases)  # noqa: E731
+    hall = lambda m: (m.hall_V - V0) / K  # noqa: E731
+
+    def rmse(run):
+        return float(np.sqrt(np.mean(np.square(run["error_Pa"][run["t"] > 0.5]))))
+
+    results = []
+    for k in range(runs):
+        with Emulator(FirstOrderModel(seed=1), watchdog_s=EMULATED_WATCHDOG_S) as em:
+            with SerialRig(load_rig(emulated_rig_config(em))) as rig:
+                run = pi_pressure_loop(rig, ref, hall)
+        ages = run["age_s"]
+        k_lo = int(np.floor(np.percentile(ages, 10) / 0.01))
+        k_hi = max(int(np.ceil(np.percentile(ages, 90) / 0.01)), k_lo + 1)
+        direct = {d: [rmse(pi_pressure_loop(ModelPlant(FirstOrderModel(seed=s), sensor_delay_s=d), ref, hall))
+                      for s in range(5)] for d in (0.01 * k_lo, 0.01 * k_hi)}
+        sigma = max(float(np.std(v, ddof=1)) for v in direct.values())
+        lo = min(min(v) for v in direct.values()) - 4 * sigma
+        hi = max(max(v) for v in direct.values()) + 4 * sigma
+        serial = rmse(run)
+        inside = bool(lo <= serial <= hi)
+        print(f"PI tracking run {k + 1}: serial RMSE {serial:.0f} Pa (sample age p10/p90 "
+              f"{np.percentile(ages, 10) * 1e3:.1f}/{np.percentile(ages, 90) * 1e3:.1f} ms); direct at "
+              f"{k_lo * 10}/{k_hi * 10} ms, band {lo:.0f}..{hi:.0f} Pa: {'inside' if inside else 'OUTSIDE'}")
+        results.append({"serial_rmse_Pa": serial, "band_Pa": [lo, hi], "inside": inside})
+    return {"pi_runs": results, "pi_inside": sum(r["inside"] for r in results)}
+
+
+def summarise(name: str, starts: list[float], ages: list[float], period: float | None, acks) -> dict:
     starts = np.asarray(starts)
     d = np.diff(starts)
     rate = (len(starts) - 1) / (starts[-1] - starts[0])
@@ -78,6 +123,9 @@ def summarise(name: str, starts: list[float], ages: list[float], period: float |
     print(f"  sample age p50/p99 {np.percentile(ages, 50) * 1e3:8.3f} / {np.percentile(ages, 99) * 1e3:.3f} ms")
     if ack.size:
         print(f"  SET->ACK p50/p99   {np.percentile(ack, 50) * 1e3:8.3f} / {np.percentile(ack, 99) * 1e3:.3f} ms")
+    return {"rate_Hz": float(rate), "period_p99_ms": float(np.percentile(d, 99) * 1e3), "late": late,
+            "age_p99_ms": float(np.percentile(ages, 99) * 1e3),
+            "ack_p99_ms": float(np.percentile(ack, 99) * 1e3) if ack.size else None}
 
 
 def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
@@ -146,9 +194,13 @@ def main() -> None:
     ap.add_argument("--rate-hz", type=float, default=250.0, help="fixed control rate")
     ap.add_argument("--board-hz", type=float, default=1000.0, help="emulated board SENS rate")
     ap.add_argument("--circle", action="store_true", help="also compare the full circle experiment")
+    ap.add_argument("--pi", type=int, default=0, metavar="RUNS", help="also RUNS PI tracking comparisons")
     args = ap.parse_args()
+    figures: dict = {}
     if args.circle:
         circle_comparison()
+    if args.pi:
+        figures.update(pi_band(args.pi))
     with tempfile.TemporaryDirectory() as tmp:
         emulator, rig_file = start_emulator(Path(tmp), args.board_hz)
         try:
@@ -167,8 +219,8 @@ def main() -> None:
                     m = rig.read()
                     ages.append(now - m.t)
                     rig.send_pressures(step(m, now - t0))
-                summarise(f"fixed-rate loop, target {args.rate_hz:g} Hz (board SENS {args.board_hz:g} Hz)",
-                          starts, ages, period, list(rig.board.ack_latency_s))
+                name = f"fixed-rate loop, target {args.rate_hz:g} Hz (board SENS {args.board_hz:g} Hz)"
+                figures["fixed_rate"] = summarise(name, starts, ages, period, list(rig.board.ack_latency_s))
                 # sample-synchronous loop
                 starts, ages = [], []
                 rig.board.ack_latency_s.clear()
@@ -179,8 +231,8 @@ def main() -> None:
                     starts.append(now)
                     ages.append(now - m.t)
                     rig.send_pressures(step(m, now))
-                summarise("sample-synchronous loop (one SET per board sample)", starts, ages, None,
-                          list(rig.board.ack_latency_s))
+                name = "sample-synchronous loop (one SET per board sample)"
+                figures["sample_synchronous"] = summarise(name, starts, ages, None, list(rig.board.ack_latency_s))
                 s = rig.stats()
                 b = s["board"]
                 print(f"  board: {b['samples']} samples, {b['lost_samples']} lost, rejected {b['rejected']}, "
@@ -188,6 +240,7 @@ def main() -> None:
         finally:
             emulator.send_signal(signal.SIGTERM)
             emulator.wait(5)
+    print(json.dumps(figures))
 
 
 if __name__ == "__main__":

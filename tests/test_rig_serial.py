@@ -1,5 +1,5 @@
-"""SerialRig end to end through real pseudo-terminals: a controller-like loop matches the
-direct model within the noise, the rig's calibration and channel map, limits enforced
+"""SerialRig end to end through real pseudo-terminals: a controller-like loop closes
+through the wire (its integral removes a model gain error), the rig's calibration and channel map, limits enforced
 again at the driver, a complete log, bad input with clear messages, and garbage in the
 streams counted without disturbing the loop."""
 
@@ -15,7 +15,7 @@ from ocm.errors import DataError
 from ocm.hardware.devices import FirstOrderModel
 from ocm.hardware.emulator import Emulator
 from ocm.hardware.protocol import encode_sensor_sample
-from ocm.hardware.reference import ModelPlant
+from ocm.hardware.reference import ModelPlant, pi_pressure_loop
 from ocm.hardware.rig import SerialRig, load_rig, run_pressure_profile
 from ocm.hardware.testrig import EMULATED_WATCHDOG_S, emulated_rig_config
 from ocm.plant import Plant
@@ -47,56 +47,49 @@ def em():
 # --------------------------------------------------------------------------- closed loop
 
 
-def pi_tracking_rmse(plant, duration_s: float = 2.5, rate_Hz: float = 100.0, timing: list | None = None) -> float:
-    """A controller-like loop: read the Hall voltages, PI on the pressure they stand for,
-    command pressures at ``rate_Hz``; returns the tracking RMSE (Pa) after 0.5 s.
-    ``timing`` collects (sample age + lateness of the tick) per tick, s."""
-    phases = np.array([0.0, 2.1, 4.2])
-    ref = lambda t: 20e3 + 10e3 * np.sin(2 * np.pi * 0.5 * t + phases)  # noqa: E731
-    kp, ki = 0.5, 10.0
-    integral = np.zeros(3)
-    errors = []
-    t0 = plant.time()
-    for k in range(int(duration_s * rate_Hz)):
-        tick = t0 + k / rate_Hz
-        plant.wait_until(tick)
-        m = plant.read()
-        now = plant.time()
-        if timing is not None:
-            timing.append(now - m.t + now - tick)
-        t = now - t0
-        e = ref(t) - (m.hall_V - V0) / K
-        integral += e / rate_Hz
-        plant.send_pressures(ref(t) + kp * e + ki * integral)
-        if t > 0.5:
-            errors.append(e)
-    return float(np.sqrt(np.mean(np.square(errors))))
+#: The loop's set-points (Pa): one per channel, held.
+SETPOINT_PA = np.array([15e3, 20e3, 25e3])
 
 
-def test_closed_loop_through_ptys_matches_the_direct_model_within_the_noise(em):
-    """Comparison rule (docs/hardware.md): the serial run acts on sensor data whose age
-    (measured per tick: sample age at read + tick lateness; the board samples
-    asynchronously, so ~5 ms, more and more spread on a loaded machine) varies. The
-    direct model runs with the fixed sensor delays of its 10 ms sample grid at the
-    bottom (10th percentile, rounded down) and top (90th percentile, rounded up) of the
-    measured ages; the serial metric must lie within [min, max] of those, widened by 4
-    standard deviations of the direct metric over 5 noise seeds."""
-    timing: list[float] = []
+def hall_pressure(m) -> np.ndarray:
+    """The pressure (Pa) the first-order model's Hall voltages stand for."""
+    return (m.hall_V - V0) / K
+
+
+def test_feedforward_gain_error_leaves_the_closed_form_offset_on_the_direct_model():
+    """The reference the serial test is judged against: with no feedback, a controller
+    whose model gain is 0.9 leaves the plant 10 % short of its set-point once the
+    first-order lag (tau 0.05 s) has settled; the mean error is 0.1 r within the noise."""
+    run = pi_pressure_loop(ModelPlant(FirstOrderModel(seed=3)), lambda t: SETPOINT_PA, hall_pressure,
+                           duration_s=1.0, kp=0.0, ki=0.0, feedforward_gain=0.9)
+    settled = run["error_Pa"][run["t"] > 0.5]
+    np.testing.assert_allclose(settled.mean(axis=0), 0.1 * SETPOINT_PA, atol=4 * 100 / np.sqrt(len(settled)))
+
+
+def test_closed_loop_through_ptys_removes_the_gain_error_on_every_tick(em):
+    """A PI loop with a 10 % model gain error, through the pseudo-terminals: every tick
+    runs and is ACKed, and the integral removes the offset, so the pressure the board
+    reports and the command it applies both settle at the set-point, not at the
+    feed-forward's 0.9 r. Scheduler-proof: the settled value of a stable loop does not
+    depend on how late its samples were (the loop converges within ~0.3 s; a test rig
+    trips on pauses beyond its allowance). How closely the serial path tracks a moving
+    reference against the direct model at the measured sample ages is a real-time figure:
+    ``benchmarks/serial.py --pi``."""
     with SerialRig(rig_config(em)) as rig:
         assert isinstance(rig, Plant)
-        serial_rmse = pi_tracking_rmse(rig, timing=timing)
+        run = pi_pressure_loop(rig, lambda t: SETPOINT_PA, hall_pressure, duration_s=3.0, feedforward_gain=0.9)
         stats = rig.stats()
-    mu = float(np.mean(timing))
-    k_lo = int(np.floor(np.percentile(timing, 10) / 0.01))
-    k_hi = max(int(np.ceil(np.percentile(timing, 90) / 0.01)), k_lo + 1)
-    direct = {d: [pi_tracking_rmse(ModelPlant(FirstOrderModel(seed=s), sensor_delay_s=d)) for s in range(5)]
-              for d in (0.01 * k_lo, 0.01 * k_hi)}
-    sigma = max(np.std(v, ddof=1) for v in direct.values())
-    lo = min(min(v) for v in direct.values()) - 4 * sigma
-    hi = max(max(v) for v in direct.values()) + 4 * sigma
-    assert lo <= serial_rmse <= hi, (serial_rmse, mu, direct, sigma)
+        applied_V = em.board.command_V.copy()
+    n = len(run["t"])
+    assert n == 300 and np.all(np.diff(run["t"]) >= 0)
     assert stats["fault"] is None and stats["board"]["lost_samples"] == 0
-    assert stats["board"]["acks"] >= 240 and stats["board"]["rejected"].keys() <= {"framing"}
+    assert stats["board"]["acks"] >= n - 10 and stats["board"]["rejected"].keys() <= {"framing"}
+    # the last 50 ticks: noise 100 Pa per sample, so the mean is within 4 sigma of 0,
+    # against the 1.5-2.5 kPa the feed-forward alone leaves
+    settled = run["error_Pa"][-50:]
+    np.testing.assert_allclose(settled.mean(axis=0), 0.0, atol=4 * 100 / np.sqrt(50) + 10)
+    # what reached the board: r (10 kPa = 0.2 V), give or take kp times a 4-sigma noise sample
+    np.testing.assert_allclose(applied_V, SETPOINT_PA / 0.5e6 * 10, atol=(0.5 * 400 + 50) / 0.5e6 * 10)
 
 
 # --------------------------------------------------------------------------- measurement, channels, limits

@@ -4,7 +4,8 @@
 :class:`ocm.plant.Plant` in simulated time, with the rig's limits and the model's
 regulator scaling; :class:`SensorDelay` delays another plant's measurements. Together they
 are the reference a run through the emulator is compared with (docs/hardware.md,
-"Emulator comparison").
+"Emulator comparison"). :func:`pi_pressure_loop` is the small pressure controller both
+paths run in that comparison.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from ocm.errors import DesignError
 from ocm.hardware.devices import DeviceModel
 from ocm.plant import Limiter, Measurement, PressureLimits
 
-__all__ = ["ModelPlant", "SensorDelay"]
+__all__ = ["ModelPlant", "SensorDelay", "pi_pressure_loop"]
 
 
 class ModelPlant:
@@ -155,3 +156,45 @@ class SensorDelay:
 
     def close(self) -> None:
         self.plant.close()
+
+
+def pi_pressure_loop(
+    plant,
+    reference,
+    pressure_of,
+    *,
+    duration_s: float = 2.5,
+    rate_Hz: float = 100.0,
+    kp: float = 0.5,
+    ki: float = 10.0,
+    feedforward_gain: float = 1.0,
+) -> dict[str, np.ndarray]:
+    """A fixed-rate PI loop on measured pressure, for any :class:`ocm.plant.Plant`.
+
+    Each tick ``k`` waits until ``t0 + k / rate_Hz``, reads, and commands
+    ``feedforward_gain * r(t) + kp e + ki * integral(e)`` with ``r = reference(t)`` (Pa,
+    ``t`` s since start) and ``e = r - pressure_of(measurement)`` (Pa). Returns per tick:
+    ``t`` (s), ``error_Pa`` (ticks x channels), ``age_s`` (sample age at the read plus the
+    tick's lateness, s) and ``applied_Pa`` (what ``send_pressures`` returned).
+    A ``feedforward_gain`` other than 1 stands for a controller model with a gain error,
+    which only the integral removes.
+    """
+    n = int(round(duration_s * rate_Hz))
+    integral = 0.0
+    out = {"t": np.empty(n), "age_s": np.empty(n), "error_Pa": [], "applied_Pa": []}
+    t0 = plant.time()
+    for k in range(n):
+        tick = t0 + k / rate_Hz
+        plant.wait_until(tick)
+        m = plant.read()
+        now = plant.time()
+        t = now - t0
+        r = np.asarray(reference(t), dtype=float)
+        e = r - pressure_of(m)
+        integral = integral + e / rate_Hz
+        out["applied_Pa"].append(plant.send_pressures(feedforward_gain * r + kp * e + ki * integral))
+        out["t"][k], out["age_s"][k] = t, (now - m.t) + (now - tick)
+        out["error_Pa"].append(e)
+    out["error_Pa"] = np.array(out["error_Pa"])
+    out["applied_Pa"] = np.array(out["applied_Pa"])
+    return out
