@@ -78,12 +78,13 @@ def test_closed_loop_through_ptys_removes_the_gain_error_on_every_tick(em):
     with SerialRig(rig_config(em)) as rig:
         assert isinstance(rig, Plant)
         run = pi_pressure_loop(rig, lambda t: SETPOINT_PA, hall_pressure, duration_s=3.0, feedforward_gain=0.9)
+        n = len(run["t"])  # one SET per tick: wait for the reader thread to see every answer
+        assert drained(lambda: rig.board.acks + rig.board.acks_missed >= n)
         stats = rig.stats()
         applied_V = em.board.command_V.copy()
-    n = len(run["t"])
     assert n == 300 and np.all(np.diff(run["t"]) >= 0)
-    assert stats["fault"] is None and stats["board"]["lost_samples"] == 0
-    assert stats["board"]["acks"] >= n - 10 and stats["board"]["rejected"].keys() <= {"framing"}
+    assert stats["fault"] is None and stats["board"]["lost_samples"] == 0, stats
+    assert stats["board"]["acks"] == n and stats["board"]["rejected"].keys() <= {"framing"}, stats
     # the last 50 ticks: noise 100 Pa per sample, so the mean is within 4 sigma of 0,
     # against the 1.5-2.5 kPa the feed-forward alone leaves
     settled = run["error_Pa"][-50:]
@@ -291,7 +292,7 @@ def test_garbage_injected_into_both_streams_is_counted_and_harmless(em):
         imu_rejected = sum(rig.imus[0].parser.stats.values()) - imu_rejects0
         assert imu_rejected >= 0.98 * len(imu_junk)
         assert rig.board.parser.pending_bytes <= 130 and rig.imus[0].parser.pending_bytes <= 258
-        assert rig.board.lost_samples == 0 and rig.board.acks_missed == 0
+        assert rig.board.lost_samples == 0 and rig.board.acks_missed == 0, rig.board.stats()
 
 
 def test_imu_frames_and_fast_pressure_conversion():
