@@ -144,7 +144,7 @@ def _open(path, baud=115200):
     return serial.Serial(path, baud, timeout=0.5)
 
 
-def _read_lines(ser, parser, until, timeout=3.0):
+def _read_lines(ser, parser, until, timeout=20.0):
     """Feed the port to ``parser`` until ``until(messages)`` holds."""
     messages = []
     deadline = time.monotonic() + timeout

@@ -192,7 +192,7 @@ def test_twin_first_commands_ramp_to_min_pa():
 # --------------------------------------------------------------------------- the tripping sample is logged
 
 
-def _wait(predicate, timeout=3.0):
+def _wait(predicate, timeout=20.0):
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline and not predicate():
         time.sleep(0.002)

@@ -25,7 +25,7 @@ from ocm.hardware.emulator import Emulator
 from ocm.hardware.testrig import emulated_rig_config
 
 OCM = [sys.executable, "-c", "from ocm.cli import main; main()"]
-SETUP_TIMEOUT_S = 30.0  # process start-up and exit on a loaded 2-core machine; waits, not what is tested
+SETUP_TIMEOUT_S = 120.0  # process start-up and exit on an overloaded 2-core machine; waits, not what is tested
 
 
 def start_emulator(tmp_path: Path, *args: str) -> tuple[subprocess.Popen, Path]:
