@@ -6,7 +6,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test bench stress clean firmware test-firmware firmware-deps
+.PHONY: demo test bench stress clean firmware test-firmware firmware-deps browser
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -20,7 +20,13 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	MPLBACKEND=Agg $(BIN)/ocm demo --out out
 
-test: $(STAMP)
+# Debian's chromium for the viewer's browser tests (tests/test_viewer_browser.py), as root through
+# apt-get when missing; playwright drives it (it never downloads a browser of its own).
+browser:
+	@test -x /usr/bin/chromium || { echo "installing chromium"; apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; }
+
+test: $(STAMP) browser
 	$(BIN)/ruff check src tests benchmarks firmware
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 

@@ -46,6 +46,7 @@ LAYERS: list[list[tuple[str, ...]]] = [
     [("ocm.plant",)],
     [("ocm.control",), ("ocm.twin", "ocm.hardware")],
     [("ocm.experiments",)],
+    [("ocm.viewer",)],
     [("ocm.cli", "ocm.warm")],
 ]
 

@@ -1,0 +1,87 @@
+"""`ocm view`: the manipulator in 3-D in the browser, served on localhost, or exported to one HTML file.
+
+Units at this edge as in `ocm robot`: pressures in Pa (gauge), payload in kg, positions in m; the page
+shows mm, kPa and g, labelled.
+"""
+
+from __future__ import annotations
+
+import time
+
+import click
+
+from ocm.cli.robot import payload_option
+
+
+def _pressures(text: str, n: int) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated numbers (Pa), got {text!r}",
+                                 param_hint="--pressures") from None
+    if len(values) != n:
+        raise click.BadParameter(f"expected {n} comma-separated pressures (Pa), got {len(values)}",
+                                 param_hint="--pressures")
+    return values
+
+
+@click.command("view")
+@click.option("--robot", "robot_src", default="paper_fit", show_default=True, metavar="FILE|NAME",
+              help="Robot TOML file with a [robot] table, or a built-in (paper, paper_fit, two_segment_gripper).")
+@click.option("--pressures", default=None, metavar="P1,P2,...",
+              help="Channel pressures in Pa (three per segment, base segment first) of the pose shown. Default: "
+                   "all at the regulator minimum.")
+@payload_option
+@click.option("--log", "log_dir", default=None, type=click.Path(), metavar="DIR",
+              help="Replay the run logs of an `ocm experiment` output directory (timeline, paths, plots).")
+@click.option("--workspace", "with_workspace", is_flag=True,
+              help="Show the workspace cloud (a pressure sweep) from the start.")
+@click.option("--export", "export_file", default=None, type=click.Path(dir_okay=False), metavar="FILE.html",
+              help="Write a self-contained HTML file (no server, no network) and exit.")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to bind the server to (the default serves this machine only).")
+@click.option("--port", default=8765, show_default=True, type=click.IntRange(0, 65535),
+              help="Port of the server (0: any free port).")
+@click.option("--duration", default=None, type=click.FloatRange(min=0, min_open=True), metavar="S",
+              help="Stop the server after this many seconds (default: until Ctrl-C).")
+def command(robot_src, pressures, payload, log_dir, with_workspace, export_file, host, port, duration):
+    """3-D viewer in the browser: the manipulator with pressure and payload sliders (live FK), a
+    draggable IK target (refusals shown), the workspace cloud; `--log DIR` replays an experiment;
+    `--export FILE.html` writes one self-contained file of the pose or the replay."""
+    from ocm.robot.model import Robot
+    from ocm.viewer import page, replay, scene, server
+
+    robot = Robot(robot_src)
+    n = 3 * robot.K
+    P = _pressures(pressures, n) if pressures else [robot.p_min] * n
+    if pressures:
+        try:
+            robot.check_pressures(P)
+        except Exception as exc:
+            raise click.BadParameter(str(exc), param_hint="--pressures") from None
+    if payload is not None and not payload >= 0:
+        raise click.BadParameter(f"{payload} kg: must be >= 0", param_hint="--payload")
+    data = {"robot": scene.robot_info(robot), "pose": scene.pose(robot, P, payload)}
+    if log_dir is not None:
+        data.update(mode="replay", replay=replay.replay(robot, log_dir), title=f"ocm view: replay of {log_dir}")
+        data.pop("pose")
+    else:
+        data.update(mode="pose" if export_file else "interactive", title=f"ocm view: {robot.config.name}")
+    if with_workspace:
+        data["workspace"] = scene.workspace_cloud(robot, payload)
+    if export_file:
+        out = page.export(export_file, data)
+        click.echo(f"wrote {out} (self-contained: open it in a browser, no server needed)")
+        return
+    httpd = server.serve(server.Viewer(robot, data), host, port)
+    click.echo(f"ocm view: {server.url(httpd)} (Ctrl-C to stop)")
+    try:
+        if duration is None:
+            while True:
+                time.sleep(3600)
+        time.sleep(duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        httpd.shutdown()
+        httpd.server_close()

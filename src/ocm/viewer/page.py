@@ -1,0 +1,64 @@
+"""The viewer's one HTML page: served (assets by URL) or exported (everything inlined, no network).
+
+The page is ``static/viewer.html`` with the scene data as JSON in a ``<script type="application/json">``
+block, three.js (vendored, ``static/three.min.js``: three r187 and its OrbitControls bundled into one
+file, see ``static/VENDOR.md``) and ``static/viewer.js``. An exported file has no URL in it at all: it
+opens from disk with no server and no network.
+"""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+from pathlib import Path
+
+from ocm.errors import RangeError
+
+#: the files the server may send, by URL name (nothing else under static/ or anywhere is served)
+ASSETS = {"three.min.js": "text/javascript", "viewer.js": "text/javascript", "viewer.css": "text/css"}
+
+
+def asset(name: str) -> bytes:
+    """The bytes of one of :data:`ASSETS` (KeyError for any other name)."""
+    if name not in ASSETS:
+        raise KeyError(name)
+    return resources.files("ocm.viewer").joinpath("static", name).read_bytes()
+
+
+def _json_in_html(data: dict) -> str:
+    """JSON safe inside a <script> block (no '</' can close it; no NaN: JSON has none)."""
+    return json.dumps(data, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
+
+
+def _js_in_html(code: str) -> str:
+    if "</script" in code.lower():
+        raise RangeError("a script to inline contains '</script': it cannot be embedded in the page")
+    return code
+
+
+def html(data: dict, inline: bool) -> str:
+    """The page for ``data`` (``scene``/``replay`` output with a ``mode``); ``inline``: self-contained."""
+    template = resources.files("ocm.viewer").joinpath("static", "viewer.html").read_text(encoding="utf-8")
+    if inline:
+        style = f"<style>{asset('viewer.css').decode()}</style>"
+        three = f"<script>{_js_in_html(asset('three.min.js').decode())}</script>"
+        viewer = f"<script>{_js_in_html(asset('viewer.js').decode())}</script>"
+    else:
+        style = '<link rel="stylesheet" href="assets/viewer.css">'
+        three = '<script src="assets/three.min.js"></script>'
+        viewer = '<script src="assets/viewer.js"></script>'
+    title = data.get("title", "ocm view")
+    return (template.replace("{{STYLE}}", style).replace("{{THREE}}", three).replace("{{VIEWER}}", viewer)
+            .replace("{{TITLE}}", title.replace("<", "&lt;")).replace("{{DATA}}", _json_in_html(data)))
+
+
+def export(path, data: dict) -> Path:
+    """Write the self-contained page of ``data`` to ``path`` (.html); returns the path."""
+    out = Path(path)
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise RangeError(f"--export {out}: the file name must end in .html")
+    if out.is_dir():
+        raise RangeError(f"--export {out} is a directory: give a file name ending in .html")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(html(data, inline=True), encoding="utf-8")
+    return out

@@ -1,0 +1,185 @@
+"""The viewer in a real headless browser: Debian's chromium, driven by playwright (one browser per module).
+
+`make test` installs chromium (`make browser`); without it these tests fail and say so.
+The pixel probe: the tool is drawn as an unlit magenta sphere on top of everything; the centroid of
+the magenta pixels of a screenshot must be where the Python FK's tool point projects with the page's
+own camera matrices (read from the page), within a few pixels.
+"""
+
+from __future__ import annotations
+
+import io
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ocm.robot import kinematics as kin
+from ocm.robot.model import Robot
+from ocm.viewer import page, replay, scene
+
+CHROMIUM = "/usr/bin/chromium"
+PROBE_PX = 3.0  # allowed distance (px) between the magenta centroid and the projected FK tool point
+ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
+        "--disable-quic"]
+
+
+@pytest.fixture(scope="module")
+def browser():
+    path = shutil.which("chromium") or (CHROMIUM if Path(CHROMIUM).exists() else None)
+    assert path, "Debian's chromium is missing: run `make browser` (apt-get install chromium) as root"
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=path, args=ARGS)
+        yield b
+        b.close()
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return Robot("paper_fit")
+
+
+class Page:
+    """One page with its console errors and page errors collected."""
+
+    def __init__(self, browser, url):
+        self.page = browser.new_page(viewport={"width": 960, "height": 640}, device_scale_factor=1)
+        self.errors = []
+        self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
+        self.page.on("pageerror", lambda e: self.errors.append(str(e)))
+        self.page.goto(url)
+        self.page.wait_for_selector("body[data-ready='1']", timeout=20_000)
+
+    def settle(self):
+        self.page.wait_for_function("!window.ocmViewer.busy()", timeout=20_000)
+        self.page.evaluate("window.ocmViewer.render()")
+
+    def probe(self):
+        """(centroid of the magenta pixels, FK tool point projected by the page's camera), in px."""
+        from PIL import Image
+
+        cam = self.page.evaluate("window.ocmViewer.camera()")
+        shot = self.page.locator("#scene").screenshot()
+        img = np.asarray(Image.open(io.BytesIO(shot)).convert("RGB")).astype(int)
+        mask = (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] > 200)
+        assert mask.sum() > 20, "no magenta tool in the screenshot"
+        ys, xs = np.nonzero(mask)
+        return np.array([xs.mean() + 0.5, ys.mean() + 0.5]), cam, img
+
+    def close(self):
+        self.page.close()
+
+
+def project(cam, x):
+    """Pixel (x right, y down) of world point x (m) by the camera's projection and view matrices
+    (three.js column-major elements) on a canvas of cam['width'] x cam['height'] px."""
+    P = np.array(cam["projection"]).reshape(4, 4).T
+    V = np.array(cam["view"]).reshape(4, 4).T
+    clip = P @ V @ np.append(x, 1.0)
+    ndc = clip[:3] / clip[3]
+    return np.array([(ndc[0] + 1) / 2 * cam["width"], (1 - ndc[1]) / 2 * cam["height"]])
+
+
+def _pose_data(robot, P, payload=0.0):
+    return {"mode": "pose", "robot": scene.robot_info(robot), "pose": scene.pose(robot, P, payload), "title": "t"}
+
+
+def test_exported_pose_loads_offline_with_its_meshes_and_the_tool_where_fk_puts_it(browser, robot, tmp_path):
+    """Two poses exported to self-contained files, opened from disk with the network blocked."""
+    for P, payload in (([0.0, 0.0, 0.0], 0.0), ([30e3, 5e3, 0.0], 0.25)):
+        f = page.export(tmp_path / "pose.html", _pose_data(robot, P, payload))
+        text = f.read_text()
+        assert "http://" not in text.split("<script>")[0] and 'src="' not in text
+        pg = Page(browser, f.as_uri())
+        requests = []
+        pg.page.on("request", lambda r: requests.append(r.url))
+        pg.page.reload()
+        pg.page.wait_for_selector("body[data-ready='1']")
+        pg.settle()
+        assert pg.errors == []
+        assert [u for u in requests if not u.startswith("file:")] == []
+        assert pg.page.evaluate("window.ocmViewer.meshCount()") == scene.mesh_count(robot, payload)
+        got, cam, _ = pg.probe()
+        want = project(cam, robot.fk(np.array(P), payload_kg=payload, saturate=True).position)
+        assert np.linalg.norm(got - want) < PROBE_PX, (got, want)
+        pg.close()
+
+
+def test_exported_two_segment_pose_has_its_meshes(browser, tmp_path):
+    two = Robot("two_segment_gripper")
+    P = [10e3, 0.0, 0.0, 0.0, 10e3, 0.0]
+    pg = Page(browser, page.export(tmp_path / "two.html", _pose_data(two, P)).as_uri())
+    pg.settle()
+    assert pg.errors == []
+    assert pg.page.evaluate("window.ocmViewer.meshCount()") == scene.mesh_count(two, 0.0)
+    got, cam, _ = pg.probe()
+    assert np.linalg.norm(got - project(cam, two.fk(np.array(P), saturate=True).position)) < PROBE_PX
+    pg.close()
+
+
+def _log(robot, path, n=60, dt=0.05):
+    """A run log in `ocm experiment`'s format: a bending sweep; the estimate, reference and truth from
+    eq. 26 by the kinematics (not by the viewer's geometry), the estimate offset from the reference."""
+    t = np.arange(n) * dt
+    S = np.full(n, robot.rest_su[0, 0] * 0.97)
+    su_ref = np.column_stack([S, 0.15 * np.cos(t), 0.15 * np.sin(t)])
+    su_est = su_ref + [0.0, 0.01, 0.0]
+
+    def tool(su):
+        return np.array([(robot.base @ kin.segment_transform(*s) @ robot.tool)[:3, 3] for s in su])
+
+    cols = {"t_s": t}
+    for pre, su in (("ref", su_ref), ("est", su_est)):
+        for j, a in enumerate("xyz"):
+            cols[f"{pre}_{a}_m"] = tool(su)[:, j]
+        for j, a in enumerate(("S_m", "ux_rad", "uy_rad")):
+            cols[f"{pre}_{a}"] = su[:, j]
+    for j, a in enumerate("xyz"):
+        cols[f"true_{a}_m"] = tool(su_ref)[:, j] + 0.002
+    for j in range(3):
+        cols[f"p{j + 1}_cmd_Pa"] = 10e3 + 5e3 * np.sin(t + j)
+        cols[f"p{j + 1}_meas_Pa"] = 10e3 + 5e3 * np.sin(t + j - 0.1)
+    path.mkdir(parents=True, exist_ok=True)
+    names = list(cols)
+    np.savetxt(path / "circle_closed_loop.csv", np.column_stack([cols[k] for k in names]), delimiter=",",
+               header=",".join(names), comments="", fmt="%.9g")
+    return tool(su_est)
+
+
+def test_exported_replay_seeks_plays_and_draws_the_estimated_tool(browser, robot, tmp_path):
+    est = _log(robot, tmp_path / "run")
+    data = {"mode": "replay", "robot": scene.robot_info(robot), "replay": replay.replay(robot, tmp_path / "run"),
+            "title": "replay"}
+    pg = Page(browser, page.export(tmp_path / "replay.html", data).as_uri())
+    pg.settle()
+    assert pg.errors == []
+    assert pg.page.evaluate("window.ocmViewer.meshCount()") == scene.mesh_count(robot, robot.config.payload_kg)
+    frame_t = data["replay"]["runs"][0]["frame_t"]
+    for frame in (5, 40):
+        pg.page.fill("#timeline", str(frame))
+        pg.page.dispatch_event("#timeline", "input")
+        pg.settle()
+        i = int(round(frame_t[frame] / 0.05))
+        got, cam, _ = pg.probe()
+        assert np.linalg.norm(got - project(cam, est[i])) < PROBE_PX, (frame, got)
+    assert "t = 2.00 s" in pg.page.inner_text("#time")
+    pg.page.fill("#timeline", "0")
+    pg.page.dispatch_event("#timeline", "input")
+    pg.page.click("#play")
+    pg.page.wait_for_function("window.ocmViewer.state.frame > 3", timeout=20_000)  # the timeline moves
+    toggle = """() => { const was = ocmViewer.state.playing; document.getElementById('play').click();
+                        return [was, ocmViewer.state.playing, document.getElementById('play').textContent]; }"""
+    was, now, label = pg.page.evaluate(toggle)  # one JS turn: no race with the animation
+    assert now == (not was) and label == ("pause" if now else "play")
+    if now:
+        pg.page.evaluate(toggle)
+    # the linked plots: a click on the error plot seeks the timeline to that time
+    box = pg.page.locator("#plot-error").bounding_box()
+    pg.page.mouse.click(box["x"] + box["width"] - 9, box["y"] + box["height"] / 2)
+    assert pg.page.evaluate("window.ocmViewer.state.frame") >= len(frame_t) - 2
+    pg.page.screenshot(path=str(tmp_path / "replay.png"))
+    pg.close()
