@@ -17,7 +17,7 @@ import pytest
 
 from ocm.robot import kinematics as kin
 from ocm.robot.model import Robot
-from ocm.viewer import page, replay, scene
+from ocm.viewer import page, replay, scene, server
 
 CHROMIUM = "/usr/bin/chromium"
 PROBE_PX = 3.0  # allowed distance (px) between the magenta centroid and the projected FK tool point
@@ -182,4 +182,61 @@ def test_exported_replay_seeks_plays_and_draws_the_estimated_tool(browser, robot
     pg.page.mouse.click(box["x"] + box["width"] - 9, box["y"] + box["height"] / 2)
     assert pg.page.evaluate("window.ocmViewer.state.frame") >= len(frame_t) - 2
     pg.page.screenshot(path=str(tmp_path / "replay.png"))
+    pg.close()
+
+
+@pytest.fixture(scope="module")
+def served(robot):
+    data = {"mode": "interactive", "robot": scene.robot_info(robot), "pose": scene.pose(robot, [0.0] * 3, 0.0),
+            "title": "served"}
+    httpd = server.serve(server.Viewer(robot, data))
+    yield server.url(httpd)
+    httpd.shutdown()
+    httpd.server_close()
+
+
+def _slide(pg, sel, value):
+    pg.page.fill(sel, str(value))
+    pg.page.dispatch_event(sel, "input")
+    pg.settle()
+
+
+def test_served_sliders_run_fk_and_the_dragged_ik_target_is_refused_off_the_workspace(browser, robot, served):
+    pg = Page(browser, served)
+    pg.settle()
+    assert pg.page.evaluate("window.ocmViewer.meshCount()") == scene.mesh_count(robot, 0.0, ik_target=True)
+    start, cam, _ = pg.probe()
+    _slide(pg, "#p1", 30)  # kPa
+    _slide(pg, "#payload", 200)  # g: the payload box appears
+    got, cam, _ = pg.probe()
+    want = project(cam, robot.fk(np.array([30e3, 0, 0]), payload_kg=0.2, saturate=True).position)
+    assert np.linalg.norm(got - want) < PROBE_PX and np.linalg.norm(got - start) > 20
+    assert pg.page.evaluate("window.ocmViewer.meshCount()") == scene.mesh_count(robot, 0.2, ik_target=True)
+    # drag the target from where it is drawn to 150 px higher on the screen: above the base, unreachable
+    t0 = np.array(pg.page.evaluate("window.ocmViewer.target()"))
+    rect = cam["rect"]
+    x, y = project(cam, t0) + [rect["x"], rect["y"]]
+    pg.page.mouse.move(x, y)
+    pg.page.mouse.down()
+    pg.page.mouse.move(x, y - 75, steps=4)
+    pg.page.mouse.move(x, y - 150, steps=4)
+    pg.page.mouse.up()
+    pg.settle()
+    t1 = np.array(pg.page.evaluate("window.ocmViewer.target()"))
+    assert t1[2] > t0[2] + 0.05  # the target moved up the world z
+    assert "refused" in pg.page.get_attribute("#refusal", "class")
+    assert "target refused" in pg.page.inner_text("#refusal")
+    # a reachable target typed in: the tool goes there and the refusal is cleared
+    goal = robot.fk(np.array([5e3, 20e3, 12e3]), payload_kg=0.2).position
+    for a, v in zip(("#tx", "#ty", "#tz"), goal):
+        pg.page.fill(a, f"{v * 1e3:.1f}")
+    pg.page.click("#solve")
+    pg.settle()
+    assert pg.page.inner_text("#refusal") == ""
+    got, cam, _ = pg.probe()
+    assert np.linalg.norm(got - project(cam, np.round(goal, 4))) < PROBE_PX
+    pg.page.click("#workspace")
+    pg.page.wait_for_function("window.ocmViewer.cloudPoints() > 0", timeout=60_000)
+    assert pg.page.evaluate("window.ocmViewer.cloudPoints()") == 6 ** 3
+    assert pg.errors == []
     pg.close()

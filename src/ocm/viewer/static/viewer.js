@@ -110,6 +110,7 @@
       `pressures (kPa): ${p.pressures_Pa.map((v) => (v / 1000).toFixed(1)).join(", ")}`,
       `payload (g): ${(1000 * p.payload_kg).toFixed(0)}`];
     if (p.saturated) lines.push("an OCM is at a strain stop");
+    lines.push("OCM colour: strain, blue (short) to orange (long)");
     el.textContent = lines.join("\n");
   }
 
@@ -190,8 +191,8 @@
       request(`api/fk?p_kPa=${p}&payload_g=${payload.value}`);
     }
     const ik = document.createElement("div");
-    ik.innerHTML = `<div class="row"><span>IK target (mm)</span>
-      <input id="tx" type="number" step="1"><input id="ty" type="number" step="1"><input id="tz" type="number" step="1">
+    ik.innerHTML = `<div class="heading">IK target (mm, world): drag the green sphere or type</div>
+      <div class="row">x<input id="tx" type="number" step="1">y<input id="ty" type="number" step="1">z<input id="tz" type="number" step="1">
       <button id="solve">solve</button></div>`;
     panel.appendChild(ik);
     const t0 = state.pose.tool;
@@ -427,6 +428,8 @@
   window.ocmViewer = {
     state,
     meshCount() { let n = 0; scene.traverse((o) => { if (o.isMesh) n += 1; }); return n; },
+    cloudPoints() { return cloud && cloud.parent ? cloud.geometry.attributes.position.count : 0; },
+    target() { return target ? target.position.toArray() : null; },
     camera() {
       camera.updateMatrixWorld();
       return { projection: camera.projectionMatrix.elements.slice(), view: camera.matrixWorldInverse.elements.slice(),
