@@ -125,3 +125,21 @@ def test_quaternion_helper_is_what_the_page_is_built_on(robot):
     g = scene.geometry(robot, fk.su)
     S, ux, uy = fk.su[0]
     assert np.allclose(g["plates"][-1], robot.base @ kin.segment_transform(S, ux, uy), atol=2e-6)
+
+
+def test_ocm_scene_full_model_has_the_asked_length_and_the_per_layer_force():
+    from ocm.design import PAPER
+    from ocm.viewer.ocm_scene import OCMScene
+
+    oc = OCMScene(PAPER)
+    s = oc.state(-0.25, 15e3, 0.0)
+    z = np.array(s["full"]["points"])[:, 2]
+    assert abs((z.max() - z.min()) - PAPER.l0_m * 0.75) < 2e-6  # plates at both ends, length control
+    assert abs(sum(np.array(s["full"]["layer_strain"]) + 1) * PAPER.l0_m / PAPER.N - PAPER.l0_m * 0.75) < 1e-7  # rounded to 1e-6
+    assert s["layer"]["force_N"] == pytest.approx(float(oc.actuator.force(-0.25, 15e3)), rel=1e-12)
+    assert len(s["full"]["facet_strain"]) == len(s["full"]["facets"])
+    assert np.ptp(s["full"]["layer_strain"]) > 1e-3  # the end layers differ: the full model is not uniform
+    bent = oc.state(-0.25, 15e3, 0.1)
+    assert bent["full"]["moment_Nm"] > 0 and bent["layer"]["moment_Nm"] > 0
+    with pytest.raises(RangeError, match="strain 0.9 is outside"):
+        oc.state(0.9, 0.0)

@@ -240,3 +240,28 @@ def test_served_sliders_run_fk_and_the_dragged_ik_target_is_refused_off_the_work
     assert pg.page.evaluate("window.ocmViewer.cloudPoints()") == 6 ** 3
     assert pg.errors == []
     pg.close()
+
+
+def test_served_ocm_view_shows_both_models_and_the_strain_slider_moves_them(browser):
+    from ocm.design import PAPER
+    from ocm.viewer.ocm_scene import OCMScene
+
+    oc = OCMScene(PAPER)
+    data = {"mode": "ocm", "ocm": oc.info(), "ocm_state": oc.state(-0.2, 20e3, 0.0), "robot": None, "title": "ocm"}
+    httpd = server.serve(server.Viewer(None, data, ocm=oc))
+    try:
+        pg = Page(browser, server.url(httpd))
+        pg.settle()
+        assert pg.page.evaluate("window.ocmViewer.meshCount()") == 2  # the full model and the per-layer model
+        _slide(pg, "#strain", -0.3)
+        _slide(pg, "#bend", 5)
+        got = pg.page.evaluate("window.ocmViewer.state.ocm")
+        want = oc.state(-0.3, 20e3, np.radians(5))
+        assert got["strain"] == pytest.approx(-0.3) and got["full"]["force_N"] == pytest.approx(want["full"]["force_N"])
+        assert got["layer"]["moment_Nm"] == pytest.approx(want["layer"]["moment_Nm"]) and want["layer"]["moment_Nm"] > 0
+        assert "fold margin" in pg.page.inner_text("#readout")
+        assert pg.errors == []
+        pg.close()
+    finally:
+        httpd.shutdown()
+        httpd.server_close()

@@ -34,6 +34,10 @@ def _pressures(text: str, n: int) -> list[float]:
 @payload_option
 @click.option("--log", "log_dir", default=None, type=click.Path(), metavar="DIR",
               help="Replay the run logs of an `ocm experiment` output directory (timeline, paths, plots).")
+@click.option("--ocm", "ocm_design", default=None, metavar="NAME|FILE",
+              help="Show one OCM of this design (built-in paper, paper_fit, or a design TOML) instead: the full "
+                   "N-layer model beside the per-layer model, sliders for strain, pressure and bending "
+                   "(first state: strain -0.2, 20 kPa, straight).")
 @click.option("--workspace", "with_workspace", is_flag=True,
               help="Show the workspace cloud (a pressure sweep) from the start.")
 @click.option("--export", "export_file", default=None, type=click.Path(dir_okay=False), metavar="FILE.html",
@@ -44,13 +48,16 @@ def _pressures(text: str, n: int) -> list[float]:
               help="Port of the server (0: any free port).")
 @click.option("--duration", default=None, type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Stop the server after this many seconds (default: until Ctrl-C).")
-def command(robot_src, pressures, payload, log_dir, with_workspace, export_file, host, port, duration):
+def command(robot_src, pressures, payload, log_dir, ocm_design, with_workspace, export_file, host, port,
+            duration):
     """3-D viewer in the browser: the manipulator with pressure and payload sliders (live FK), a
     draggable IK target (refusals shown), the workspace cloud; `--log DIR` replays an experiment;
     `--export FILE.html` writes one self-contained file of the pose or the replay."""
     from ocm.robot.model import Robot
     from ocm.viewer import page, replay, scene, server
 
+    if ocm_design is not None:
+        return _ocm(ocm_design, export_file, host, port, duration)
     robot = Robot(robot_src)
     n = 3 * robot.K
     P = _pressures(pressures, n) if pressures else [robot.p_min] * n
@@ -73,7 +80,28 @@ def command(robot_src, pressures, payload, log_dir, with_workspace, export_file,
         out = page.export(export_file, data)
         click.echo(f"wrote {out} (self-contained: open it in a browser, no server needed)")
         return
-    httpd = server.serve(server.Viewer(robot, data), host, port)
+    _serve(server.Viewer(robot, data), host, port, duration)
+
+
+def _ocm(design_src, export_file, host, port, duration):
+    from ocm.design import load_design
+    from ocm.viewer import ocm_scene, page, server
+
+    design = load_design(design_src)
+    oc = ocm_scene.OCMScene(design)
+    data = {"ocm": oc.info(), "ocm_state": oc.state(-0.2, 20e3, 0.0), "robot": None,
+            "title": f"ocm view: OCM {design.name}", "mode": "ocm_pose" if export_file else "ocm"}
+    if export_file:
+        out = page.export(export_file, data)
+        click.echo(f"wrote {out} (self-contained: open it in a browser, no server needed)")
+        return
+    _serve(server.Viewer(None, data, ocm=oc), host, port, duration)
+
+
+def _serve(viewer, host, port, duration):
+    from ocm.viewer import server
+
+    httpd = server.serve(viewer, host, port)
     click.echo(f"ocm view: {server.url(httpd)} (Ctrl-C to stop)")
     try:
         if duration is None:

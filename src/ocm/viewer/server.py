@@ -3,7 +3,7 @@
 Binds to 127.0.0.1 by default. It serves exactly: ``/`` (the page, with the data it was started
 with: a pose, a replay of the log directory it was asked to show, or a live stream), ``/assets/<name>``
 for the names of :data:`ocm.viewer.page.ASSETS`, and the JSON endpoints ``/api/fk``, ``/api/ik``,
-``/api/workspace`` and (live) ``/stream``. Any other path, a ``..`` or an encoded one included, is a 404:
+``/api/workspace``, ``/api/ocm`` and (live) ``/stream``. Any other path, a ``..`` or an encoded one included, is a 404:
 no file is looked up by a name taken from the request.
 
 Query units at this edge: kPa, g, mm (labelled in the parameter names); SI inside.
@@ -15,6 +15,8 @@ import json
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from urllib.parse import parse_qs, urlsplit
+
+import numpy as np
 
 from ocm.errors import OcmError, RangeError
 from ocm.viewer import page, scene
@@ -34,10 +36,11 @@ def _floats(query, name, n=None):
 class Viewer:
     """The state a server answers from: the robot, the page data, a lock around the model."""
 
-    def __init__(self, robot, data: dict, live=None):
+    def __init__(self, robot, data: dict, live=None, ocm=None):
         self.robot = robot
         self.data = data
         self.live = live
+        self.ocm = ocm  # an OCMScene for the OCM view, or None
         self.lock = threading.Lock()  # one model query at a time (the model is not thread-safe)
         self._cloud = None
 
@@ -53,6 +56,15 @@ class Viewer:
         with self.lock:
             return scene.ik(self.robot, x, payload)
 
+    def ocm_state(self, query) -> dict:
+        if self.ocm is None:
+            raise RangeError("this viewer shows no OCM: start it with `ocm view --ocm`")
+        strain = _floats(query, "strain", 1)[0]
+        p = _floats(query, "p_kPa", 1)[0] * 1e3
+        bend = _floats(query, "bend_deg", 1)[0] * np.pi / 180 if "bend_deg" in query else 0.0
+        with self.lock:
+            return self.ocm.state(strain, p, bend)
+
     def workspace(self, query) -> dict:
         with self.lock:
             if self._cloud is None:
@@ -62,7 +74,7 @@ class Viewer:
 
 def handler(viewer: Viewer):
     """A request handler class bound to ``viewer``."""
-    api = {"/api/fk": viewer.fk, "/api/ik": viewer.ik, "/api/workspace": viewer.workspace}
+    api = {"/api/fk": viewer.fk, "/api/ik": viewer.ik, "/api/workspace": viewer.workspace, "/api/ocm": viewer.ocm_state}
 
     class Handler(BaseHTTPRequestHandler):
         server_version = "ocm-view"

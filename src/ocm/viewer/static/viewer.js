@@ -114,13 +114,14 @@
     el.textContent = lines.join("\n");
   }
 
-  function frameCamera(points) {
+  function frameCamera(points, front) {
     const box = new THREE.Box3();
     points.forEach((p) => box.expandByPoint(v3(p)));
     const c = box.getCenter(new THREE.Vector3());
     const r = Math.max(0.05, box.getSize(new THREE.Vector3()).length());
     controls.target.copy(c);
-    camera.position.set(c.x + 1.1 * r, c.y - 1.6 * r, c.z + 0.5 * r);
+    if (front) camera.position.set(c.x, c.y - 1.6 * r, c.z + 0.4 * r); // side by side along x, seen from -y
+    else camera.position.set(c.x + 1.1 * r, c.y - 1.6 * r, c.z + 0.5 * r);
     camera.near = r / 100;
     camera.far = r * 20;
     camera.updateProjectionMatrix();
@@ -157,6 +158,7 @@
     return input;
   }
   let pending = null, busy = false;
+  let onResult = (res) => { drawRobot(res); if (res.target) showIK(res); };
   function request(path) { // the newest request wins; at most one in flight
     pending = path;
     if (busy) return;
@@ -168,8 +170,7 @@
         try {
           const res = await call(p);
           showError("");
-          drawRobot(res);
-          if (res.target) showIK(res);
+          onResult(res);
         } catch (e) {
           showError(String(e.message || e));
         }
@@ -389,6 +390,60 @@
     };
   }
 
+  // ------------------------------------------------------------------ the OCM: full N-layer model beside the per-layer model
+  function facetMesh(points, facets, colors, offset) {
+    const pos = new Float32Array(facets.length * 9), col = new Float32Array(facets.length * 9);
+    facets.forEach((f, i) => {
+      for (let v = 0; v < 3; v++) {
+        const p = points[f[v]];
+        pos.set([p[0] + offset, p[1], p[2]], 9 * i + 3 * v);
+        col.set(colors(i), 9 * i + 3 * v);
+      }
+    });
+    const g = new THREE.BufferGeometry();
+    g.setAttribute("position", new THREE.BufferAttribute(pos, 3));
+    g.setAttribute("color", new THREE.BufferAttribute(col, 3));
+    g.computeVertexNormals();
+    return new THREE.Mesh(g, new THREE.MeshStandardMaterial({ vertexColors: true, side: THREE.DoubleSide, flatShading: true, roughness: 0.7 }));
+  }
+  function drawOCM(s) {
+    clearGroup(robotGroup);
+    // colour: a layer's strain minus the applied strain, on a scale of the largest such difference
+    const dev = Math.max(1e-3, ...s.full.layer_strain.map((e) => Math.abs(e - s.strain)));
+    const range = [s.strain - dev, s.strain + dev];
+    const full = facetMesh(s.full.points, s.full.facets, (i) => strainColor(s.full.facet_strain[i], range).toArray(), 0);
+    full.name = "full";
+    const layer = facetMesh(s.layer.points, s.layer.facets, () => strainColor(s.strain, range).toArray(), 3 * OCM.radius_m);
+    layer.name = "per-layer";
+    robotGroup.add(full, layer);
+    const f = s.full, l = s.layer, ls = f.layer_strain;
+    const el = document.getElementById("readout");
+    el.innerHTML = "";
+    const text = [`OCM ${OCM.name}: N = ${OCM.N} layers, l0 = ${mm(OCM.l0_m)} mm`,
+      `strain ${s.strain.toFixed(3)}, pressure ${(s.pressure_Pa / 1000).toFixed(1)} kPa, bend ${(s.bend_rad * 180 / Math.PI).toFixed(1)} deg`,
+      `left, full N-layer model: F = ${f.force_N.toFixed(3)} N, M = ${(1000 * f.moment_Nm).toFixed(2)} N mm`,
+      `  layer strain ${Math.min(...ls).toFixed(3)} .. ${Math.max(...ls).toFixed(3)} (end layers held by the plates)`,
+      `right, per-layer model: F = ${l.force_N.toFixed(3)} N, M = ${(1000 * l.moment_Nm).toFixed(2)} N mm`,
+      `colour: layer strain - applied strain, blue ${(-dev).toFixed(3)} to orange +${dev.toFixed(3)}`];
+    el.textContent = text.join("\n");
+    const margin = document.createElement("div");
+    margin.id = "fold-margin";
+    margin.textContent = `fold margin ${f.fold_margin_rad.toFixed(3)} rad`;
+    margin.className = f.fold_margin_rad < 0.1 ? "refused" : "";
+    el.appendChild(margin);
+    state.ocm = s;
+    render();
+  }
+  function setupOCM() {
+    const panel = document.getElementById("controls");
+    const s0 = DATA.ocm_state;
+    const strain = slider(panel, "strain", "strain", OCM.strain_min, OCM.strain_max, 0.01, s0.strain.toFixed(2), now);
+    const pressure = slider(panel, "pressure", "pressure (kPa)", 0, 40, 1, (s0.pressure_Pa / 1000).toFixed(0), now);
+    const bend = slider(panel, "bend", "bend (deg)", 0, 30, 1, (s0.bend_rad * 180 / Math.PI).toFixed(0), now);
+    function now() { request(`api/ocm?strain=${strain.value}&p_kPa=${pressure.value}&bend_deg=${bend.value}`); }
+    onResult = drawOCM;
+  }
+
   // ------------------------------------------------------------------ live: frames pushed by the server
   function setupLive() {
     const trail = { ref: [], est: [] };
@@ -414,10 +469,19 @@
 
   // ------------------------------------------------------------------ start
   window.addEventListener("resize", resize);
-  const first = DATA.pose || (DATA.replay && DATA.replay.runs[0].frames[0]) || DATA.live_pose;
-  frameCamera(posePoints(first));
-  resize();
-  drawRobot(first);
+  const OCM = DATA.ocm;
+  if (OCM) {
+    const s0 = DATA.ocm_state;
+    frameCamera(s0.full.points.concat(s0.layer.points.map((p) => [p[0] + 3 * OCM.radius_m, p[1], p[2]])), true);
+    resize();
+    drawOCM(s0);
+    if (DATA.mode === "ocm") setupOCM(); // served: sliders; an exported OCM is one state
+  } else {
+    const first = DATA.pose || (DATA.replay && DATA.replay.runs[0].frames[0]) || DATA.live_pose;
+    frameCamera(posePoints(first));
+    resize();
+    drawRobot(first);
+  }
   if (DATA.mode === "interactive") setupInteractive();
   if (DATA.mode === "replay") setupReplay(DATA.replay.runs);
   if (DATA.mode === "live") setupLive();
