@@ -48,7 +48,8 @@ class Page:
 
     def __init__(self, browser, url):
         self.page = browser.new_page(viewport={"width": 960, "height": 640}, device_scale_factor=1)
-        self.errors = []
+        self.errors, self.requests = [], []
+        self.page.on("request", lambda r: self.requests.append(r.url))
         self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
         self.page.on("pageerror", lambda e: self.errors.append(str(e)))
         self.page.goto(url)
@@ -95,13 +96,9 @@ def test_exported_pose_loads_offline_with_its_meshes_and_the_tool_where_fk_puts_
         text = f.read_text()
         assert "http://" not in text.split("<script>")[0] and 'src="' not in text
         pg = Page(browser, f.as_uri())
-        requests = []
-        pg.page.on("request", lambda r: requests.append(r.url))
-        pg.page.reload()
-        pg.page.wait_for_selector("body[data-ready='1']")
         pg.settle()
         assert pg.errors == []
-        assert [u for u in requests if not u.startswith("file:")] == []
+        assert pg.requests == [f.as_uri()]  # the file itself and nothing else: no network
         assert pg.page.evaluate("window.ocmViewer.meshCount()") == scene.mesh_count(robot, payload)
         got, cam, _ = pg.probe()
         want = project(cam, robot.fk(np.array(P), payload_kg=payload, saturate=True).position)
@@ -263,5 +260,33 @@ def test_served_ocm_view_shows_both_models_and_the_strain_slider_moves_them(brow
         assert pg.errors == []
         pg.close()
     finally:
+        httpd.shutdown()
+        httpd.server_close()
+
+
+def test_live_page_draws_the_streamed_frames(browser, robot):
+    from ocm.viewer import live
+
+    hub = live.Hub(robot)
+    data = {"mode": "live", "robot": scene.robot_info(robot), "live_pose": scene.pose(robot, [0.0] * 3),
+            "title": "live"}
+    httpd = server.serve(server.Viewer(robot, data, live=hub))
+    stream = live.Stream(hub.port, start=False)
+    try:
+        pg = Page(browser, server.url(httpd))
+        for n, P in enumerate(([10e3, 0.0, 0.0], [25e3, 25e3, 0.0]), start=1):
+            stream.offer(0.5 * n, P, None)
+            assert stream.send_now()
+            pg.page.wait_for_function(f"window.ocmViewer.state.liveFrames >= {n}", timeout=30_000)
+        pg.settle()
+        got, cam, _ = pg.probe()
+        assert np.linalg.norm(got - project(cam, robot.fk(np.array([25e3, 25e3, 0.0]), saturate=True).position)) \
+            < PROBE_PX
+        assert "t = 1.00 s" in pg.page.inner_text("#time")
+        assert pg.errors == []
+        pg.close()
+    finally:
+        stream.close()
+        hub.close()
         httpd.shutdown()
         httpd.server_close()

@@ -23,6 +23,7 @@ def _options(f):
         click.option("--kd", type=float, default=None, help="Derivative gain s, all axes (default 0.1)."),
         click.option("--lead", type=float, default=None, help="Feed-forward lead in s (default 0.2)."),
         click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON."),
+        click.option("--view", is_flag=True, help="Stream the running loop to a 3-D viewer on 127.0.0.1:8765."),
     ]):
         f = opt(f)
     return f
@@ -63,11 +64,21 @@ def command() -> None:
 def _make(name, doc):
     @command.command(name.replace("_", "-"), help=doc)
     @_options
-    def cmd(out, seed, robot, quick, kp, ki, kd, lead, as_json):
+    def cmd(out, seed, robot, quick, kp, ki, kd, lead, as_json, view):
         from ocm.experiments import run_experiment
 
         setup = _setup(seed, robot, kp, ki, kd, lead)
-        _print(name, run_experiment(name, setup, out, seed, quick), out, as_json)
+        if view:
+            from ocm.viewer import live
+
+            proc, stream, url = live.start_viewer(robot)
+            click.echo(f"live view: {url}")
+            setup.make_plant = live.viewed(setup.make_plant, stream)
+        try:
+            _print(name, run_experiment(name, setup, out, seed, quick), out, as_json)
+        finally:
+            if view:
+                live.stop_viewer(proc, stream)
 
     return cmd
 

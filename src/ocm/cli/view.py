@@ -38,6 +38,9 @@ def _pressures(text: str, n: int) -> list[float]:
               help="Show one OCM of this design (built-in paper, paper_fit, or a design TOML) instead: the full "
                    "N-layer model beside the per-layer model, sliders for strain, pressure and bending "
                    "(first state: strain -0.2, 20 kPa, straight).")
+@click.option("--live-port", "live_port", default=None, type=click.IntRange(1, 65535), metavar="UDP",
+              help="Show a running loop live: receive its frames on this UDP port of 127.0.0.1 (what "
+                   "`ocm experiment ... --view` starts).")
 @click.option("--workspace", "with_workspace", is_flag=True,
               help="Show the workspace cloud (a pressure sweep) from the start.")
 @click.option("--export", "export_file", default=None, type=click.Path(dir_okay=False), metavar="FILE.html",
@@ -48,8 +51,8 @@ def _pressures(text: str, n: int) -> list[float]:
               help="Port of the server (0: any free port).")
 @click.option("--duration", default=None, type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Stop the server after this many seconds (default: until Ctrl-C).")
-def command(robot_src, pressures, payload, log_dir, ocm_design, with_workspace, export_file, host, port,
-            duration):
+def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_workspace, export_file, host,
+            port, duration):
     """3-D viewer in the browser: the manipulator with pressure and payload sliders (live FK), a
     draggable IK target (refusals shown), the workspace cloud; `--log DIR` replays an experiment;
     `--export FILE.html` writes one self-contained file of the pose or the replay."""
@@ -69,6 +72,14 @@ def command(robot_src, pressures, payload, log_dir, ocm_design, with_workspace, 
     if payload is not None and not payload >= 0:
         raise click.BadParameter(f"{payload} kg: must be >= 0", param_hint="--payload")
     data = {"robot": scene.robot_info(robot), "pose": scene.pose(robot, P, payload)}
+    if live_port is not None:
+        from ocm.viewer import live
+
+        if export_file or log_dir:
+            raise click.UsageError("--live-port shows a running loop: it cannot go with --export or --log")
+        hub = live.Hub(robot, live_port)
+        data.update(mode="live", live_pose=data.pop("pose"), title=f"ocm view: live, {robot.config.name}")
+        return _serve(server.Viewer(robot, data, live=hub), host, port, duration)
     if log_dir is not None:
         data.update(mode="replay", replay=replay.replay(robot, log_dir), title=f"ocm view: replay of {log_dir}")
         data.pop("pose")
