@@ -149,7 +149,8 @@ def _builtin(name: str, rig, duration: float, pressure: float, rate: float):
               help="Robot model of the controllers.")
 @click.option("--quick", is_flag=True, help="Shorter experiments (as `ocm experiment --quick`).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of an experiment's random targets.")
-def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate, robot, quick, seed):
+@click.option("--view", is_flag=True, help="Stream an experiment's loop to a 3-D viewer on 127.0.0.1:8765.")
+def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate, robot, quick, seed, view):
     """Run EXPERIMENT on the rig RIG: a built-in bring-up check (hold, sine: open-loop
     pressures) or one of the experiments of `ocm experiment` (rom, triangle, circle,
     points, load-ramp). Vents on every exit; a fault exits with code 2.
@@ -192,11 +193,19 @@ def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate,
             holder.append(setup)
             rigs = setup.rigs
             click.echo(f"rig {config.name}: {name} on {config.board.port}; outputs in {out}")
+            if view:  # the viewer runs in its own process; the loop only stores each tick for it
+                from ocm.viewer import live
+
+                viewer = live.start_viewer(robot)
+                click.echo(f"live view: {viewer[2]}")
+                setup.make_plant = live.viewed(setup.make_plant, viewer[1])
             try:
                 result = run_experiment(name, setup, out, seed=seed, quick=quick)
             finally:
                 for r in rigs:
                     r.close()
+                if view:
+                    live.stop_viewer(*viewer[:2])
             faults = [r.fault for r in rigs if r.fault]
             if faults:
                 raise SafetyError(f"{faults[0]} [partial results in {out}]")
