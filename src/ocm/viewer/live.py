@@ -7,16 +7,17 @@ a second and sends the newest slot, if it changed, as one UDP datagram to 127.0.
 a full socket buffer or an absent viewer drops the frame and counts it). Frames between two sends
 are skipped, never queued, so the loop's memory and time do not depend on the viewer.
 
-The viewer's side (:class:`Hub`), in the `ocm view --live-port` process: a thread receives the
-datagrams, draws the robot at the FK of the measured pressures (the commanded ones where the plant
-reports none) and pushes each frame to the browsers on ``/stream`` (server-sent events). The FK runs
-in that process, not in the loop's.
+The viewer's side (:class:`Hub`), in the `ocm view --live-port` process (started niced): a thread
+receives the datagrams, draws the robot at the FK of the measured pressures (the commanded ones
+where the plant reports none) while a browser watches, and pushes each frame to the browsers on
+``/stream`` (server-sent events). The FK runs in that process, not in the loop's.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import socket
 import subprocess
 import sys
@@ -117,6 +118,7 @@ class Hub:
         self.port = self.sock.getsockname()[1]
         self.frame = None  # the newest frame (JSON text)
         self.frames = 0
+        self.clients = 0  # browsers on /stream
         self.cond = threading.Condition()
         self._stop = threading.Event()
         threading.Thread(target=self._receive, name="ocm-view-hub", daemon=True).start()
@@ -139,6 +141,8 @@ class Hub:
                 continue
             except OSError:
                 return
+            if not self.clients and self.frame is not None:
+                continue  # nobody watches: no FK (the first frame is kept for the page)
             try:
                 frame = self.frame_of(json.loads(data))
             except (ValueError, KeyError, TypeError):
@@ -157,6 +161,7 @@ class Hub:
         handler.send_header("Cache-Control", "no-store")
         handler.end_headers()
         seen = -1
+        self.clients += 1
         try:
             while not self._stop.is_set():
                 with self.cond:
@@ -170,6 +175,8 @@ class Hub:
                 handler.wfile.flush()
         except (BrokenPipeError, ConnectionResetError):
             return
+        finally:
+            self.clients -= 1
 
     def close(self):
         self._stop.set()
@@ -187,7 +194,8 @@ def start_viewer(robot_src: str, http_port: int = 8765):
     probe.close()
     cmd = [sys.executable, "-c", "from ocm.cli import main; main()", "view", "--robot", str(robot_src),
            "--live-port", str(udp), "--port", str(http_port)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    # niced: on a busy machine the drawing yields the processor to the loop (and to an emulated rig)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True, preexec_fn=lambda: os.nice(10))
     line = proc.stdout.readline()  # "ocm view: URL (Ctrl-C to stop)" once it serves
     if not line.startswith("ocm view: "):
         proc.wait(timeout=10)
