@@ -47,7 +47,7 @@ class Page:
     """One page with its console errors and page errors collected."""
 
     def __init__(self, browser, url):
-        self.page = browser.new_page(viewport={"width": 960, "height": 640}, device_scale_factor=1)
+        self.page = browser.new_page(viewport={"width": 800, "height": 520}, device_scale_factor=1)
         self.errors, self.requests = [], []
         self.page.on("request", lambda r: self.requests.append(r.url))
         self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)

@@ -114,7 +114,7 @@ def run_data(robot, path, fps: float = 20.0) -> dict:
         frames.append(g)
     idx = _thin(len(t), MAX_POINTS)
     measured = true if true is not None else est
-    pressure = [{"name": f"p{j} cmd", "t": _series(t[idx]), "y": _series(cols[f"p{j}_cmd_Pa"][idx] / 1e3),
+    pressure = [{"name": f"p{j}", "t": _series(t[idx]), "y": _series(cols[f"p{j}_cmd_Pa"][idx] / 1e3),
                  "color": CHANNEL_COLORS[j - 1]} for j in (1, 2, 3)]
     pressure += [{"name": "", "t": _series(t[idx]),
                   "y": _series(cols[f"p{j}_meas_Pa"][idx] / 1e3), "dash": True, "color": CHANNEL_COLORS[j - 1]}

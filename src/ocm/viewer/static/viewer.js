@@ -208,6 +208,7 @@
     ws.className = "row";
     ws.innerHTML = `<span>workspace cloud</span><input id="workspace" type="checkbox">`;
     panel.appendChild(ws);
+    ws.querySelector("input").checked = Boolean(DATA.workspace);
     ws.querySelector("input").addEventListener("change", (ev) => toggleWorkspace(ev.target.checked));
     function ikAt(x) {
       target.position.set(x[0], x[1], x[2]);
@@ -332,7 +333,7 @@
       if (i !== state.frame || !state.playing) seek(i);
       requestAnimationFrame(tick);
     }
-    const plots = [plot2d("plot-pressure", "pressure (kPa; measured dashed)", (r) => r.series.pressure), plot2d("plot-error", "error (mm)", (r) => r.series.error)];
+    const plots = [plot2d("plot-pressure", "pressure (kPa), meas dashed:", (r) => r.series.pressure), plot2d("plot-error", "error (mm):", (r) => r.series.error)];
     plots.forEach((pl) => pl.onseek((t) => { let i = 0; while (i < run.frame_t.length - 1 && run.frame_t[i] < t) i++; seek(i); }));
     state.seek = seek;
     choose(0);
@@ -366,7 +367,7 @@
         ctx.fillText(ylabel, x0 + 4, y1 - 4);
         ctx.fillText(hi.toFixed(1), 2, y1 + 10); ctx.fillText(lo.toFixed(1), 2, y0);
         ctx.fillText(`${t0.toFixed(1)} s`, x0, H - 4); ctx.fillText(`${t1.toFixed(1)} s`, x1 - 40, H - 4);
-        let lx = x0 + 4 + ctx.measureText(ylabel).width + 16;
+        let lx = x0 + 4 + ctx.measureText(ylabel).width + 8;
         lines.forEach((l, n) => {
           ctx.strokeStyle = l.color || colors[n % colors.length]; ctx.setLineDash(l.dash ? [4, 3] : []);
           ctx.beginPath();
