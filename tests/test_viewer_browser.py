@@ -15,15 +15,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from ocm.errors import RangeError
 from ocm.robot import kinematics as kin
 from ocm.robot.model import Robot
 from ocm.viewer import page, replay, scene, server
 
 CHROMIUM = "/usr/bin/chromium"
 PROBE_PX = 3.0  # allowed distance (px) between the magenta centroid and the projected FK tool point
-ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run",
-        "--disable-quic"]
+ARGS = list(page.CHROMIUM_FLAGS)
 
 
 @pytest.fixture(scope="module")
@@ -290,3 +289,17 @@ def test_live_page_draws_the_streamed_frames(browser, robot):
         hub.close()
         httpd.shutdown()
         httpd.server_close()
+
+
+def test_still_image_of_an_exported_pose(robot, tmp_path):
+    from PIL import Image
+
+    f = page.export(tmp_path / "pose.html", _pose_data(robot, [20e3, 0.0, 10e3]))
+    png = page.still(f, tmp_path / "pose.png", size=(800, 520))
+    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    assert img.shape == (520, 800, 3)
+    tool = (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] > 200)
+    assert tool.sum() > 20  # the scene was drawn (the magenta tool is in the picture)
+    with pytest.raises(RangeError, match=r"\.png"):
+        page.still(f, tmp_path / "pose.jpg")
+

@@ -45,22 +45,26 @@ def _pressures(text: str, n: int) -> list[float]:
               help="Show the workspace cloud (a pressure sweep) from the start.")
 @click.option("--export", "export_file", default=None, type=click.Path(dir_okay=False), metavar="FILE.html",
               help="Write a self-contained HTML file (no server, no network) and exit.")
+@click.option("--still", "still_file", default=None, type=click.Path(dir_okay=False), metavar="FILE.png",
+              help="With --export: also a still image of the exported page (headless chromium).")
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to bind the server to (the default serves this machine only).")
 @click.option("--port", default=8765, show_default=True, type=click.IntRange(0, 65535),
               help="Port of the server (0: any free port).")
 @click.option("--duration", default=None, type=click.FloatRange(min=0, min_open=True), metavar="S",
               help="Stop the server after this many seconds (default: until Ctrl-C).")
-def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_workspace, export_file, host,
-            port, duration):
+def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_workspace, export_file, still_file,
+            host, port, duration):
     """3-D viewer in the browser: the manipulator with pressure and payload sliders (live FK), a
     draggable IK target (refusals shown), the workspace cloud; `--log DIR` replays an experiment;
     `--export FILE.html` writes one self-contained file of the pose or the replay."""
     from ocm.robot.model import Robot
-    from ocm.viewer import page, replay, scene, server
+    from ocm.viewer import replay, scene, server
 
+    if still_file and not export_file:
+        raise click.UsageError("--still goes with --export FILE.html (it is a picture of that file)")
     if ocm_design is not None:
-        return _ocm(ocm_design, export_file, host, port, duration)
+        return _ocm(ocm_design, export_file, still_file, host, port, duration)
     robot = Robot(robot_src)
     n = 3 * robot.K
     P = _pressures(pressures, n) if pressures else [robot.p_min] * n
@@ -88,25 +92,30 @@ def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_
     if with_workspace:
         data["workspace"] = scene.workspace_cloud(robot, payload)
     if export_file:
-        out = page.export(export_file, data)
-        click.echo(f"wrote {out} (self-contained: open it in a browser, no server needed)")
-        return
+        return _export(export_file, still_file, data)
     _serve(server.Viewer(robot, data), host, port, duration)
 
 
-def _ocm(design_src, export_file, host, port, duration):
+def _ocm(design_src, export_file, still_file, host, port, duration):
     from ocm.design import load_design
-    from ocm.viewer import ocm_scene, page, server
+    from ocm.viewer import ocm_scene, server
 
     design = load_design(design_src)
     oc = ocm_scene.OCMScene(design)
     data = {"ocm": oc.info(), "ocm_state": oc.state(-0.2, 20e3, 0.0), "robot": None,
             "title": f"ocm view: OCM {design.name}", "mode": "ocm_pose" if export_file else "ocm"}
     if export_file:
-        out = page.export(export_file, data)
-        click.echo(f"wrote {out} (self-contained: open it in a browser, no server needed)")
-        return
+        return _export(export_file, still_file, data)
     _serve(server.Viewer(None, data, ocm=oc), host, port, duration)
+
+
+def _export(export_file, still_file, data):
+    from ocm.viewer import page
+
+    out = page.export(export_file, data)
+    click.echo(f"wrote {out} (self-contained: open it in a browser, no server needed)")
+    if still_file:
+        click.echo(f"wrote {page.still(out, still_file)}")
 
 
 def _serve(viewer, host, port, duration):

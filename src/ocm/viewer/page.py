@@ -62,3 +62,31 @@ def export(path, data: dict) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(html(data, inline=True), encoding="utf-8")
     return out
+
+
+CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+                  "--enable-unsafe-swiftshader", "--disable-background-networking", "--disable-component-update",
+                  "--disable-sync", "--no-first-run", "--disable-quic", "--hide-scrollbars")
+
+
+def still(html_file, png_file, size=(960, 640), chromium: str | None = None, timeout_s: float = 120.0) -> Path:
+    """A still image (PNG) of an exported page, taken by headless chromium from the file (no server)."""
+    import shutil
+    import subprocess
+    import tempfile
+
+    exe = chromium or shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        raise RangeError("--still needs chromium (Debian package chromium: `make browser` installs it)")
+    png = Path(png_file).resolve()
+    if png.suffix.lower() != ".png":
+        raise RangeError(f"--still {png_file}: the file name must end in .png")
+    png.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as profile:
+        cmd = [exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
+               "--virtual-time-budget=5000", f"--screenshot={png}", Path(html_file).resolve().as_uri()]
+        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+    if done.returncode != 0 or not png.exists():
+        raise RangeError(f"chromium could not take the still of {html_file} (exit code {done.returncode}): "
+                         f"{done.stderr.strip()[-300:]}")
+    return png
