@@ -41,8 +41,13 @@ def get(url):
         return exc.code, exc.read()
 
 
-def test_geometry_puts_the_tool_where_fk_does_and_columns_at_d_on_every_plate(robot):
-    for rob, P in ((robot, [25e3, 3e3, 10e3]), (Robot("two_segment_gripper"), [20e3, 0, 0, 0, 0, 15e3])):
+@pytest.fixture(scope="module")
+def two():
+    return Robot("two_segment_gripper")
+
+
+def test_geometry_puts_the_tool_where_fk_does_and_columns_at_d_on_every_plate(robot, two):
+    for rob, P in ((robot, [25e3, 3e3, 10e3]), (Robot(), [10e3, 20e3, 0.0]), (two, [20e3, 0, 0, 0, 0, 15e3])):
         fk = rob.fk(np.array(P), saturate=True)
         g = scene.geometry(rob, fk.su)
         assert np.allclose(g["tool"], fk.position, atol=2e-6)
@@ -143,3 +148,24 @@ def test_ocm_scene_full_model_has_the_asked_length_and_the_per_layer_force():
     assert bent["full"]["moment_Nm"] > 0 and bent["layer"]["moment_Nm"] > 0
     with pytest.raises(RangeError, match="strain 0.9 is outside"):
         oc.state(0.9, 0.0)
+
+
+def test_two_segment_robot_through_the_viewer_endpoints(two):
+    v = server.Viewer(two, {})
+    got = v.fk({"p_kPa": ["10,0,0,0,5,20"], "payload_g": ["50"]})
+    assert np.allclose(got["tool"], two.fk(np.array([10e3, 0, 0, 0, 5e3, 20e3]), payload_kg=0.05,
+                                           saturate=True).position, atol=1e-6)
+    assert len(got["columns"]) == 3 * sum(s.floors for s in two.segments)
+    with pytest.raises(RangeError, match="p_kPa: expected 6"):
+        v.fk({"p_kPa": ["10,0,0"]})
+    goal = two.fk(np.full(6, 20e3), saturate=True).position
+    res = v.ik({"x_mm": [str(goal[0] * 1e3)], "y_mm": [str(goal[1] * 1e3)], "z_mm": [str(goal[2] * 1e3)]})
+    assert res["reachable"] and res["distance_m"] < 1e-6
+
+
+def test_a_robot_file_that_does_not_load_is_named(tmp_path):
+    bad = tmp_path / "robot.toml"
+    bad.write_text("[robot]\nsegments = 3\n")
+    r = CliRunner().invoke(cli, ["view", "--robot", str(bad), "--export", str(tmp_path / "a.html")])
+    assert r.exit_code != 0 and "segments" in str(r.exception)
+
