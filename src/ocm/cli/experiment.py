@@ -23,7 +23,9 @@ def _options(f):
         click.option("--kd", type=float, default=None, help="Derivative gain s, all axes (default 0.1)."),
         click.option("--lead", type=float, default=None, help="Feed-forward lead in s (default 0.2)."),
         click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON."),
-        click.option("--view", is_flag=True, help="Stream the running loop to a 3-D viewer on 127.0.0.1:8765."),
+        click.option("--view", is_flag=True,
+                     help="Stream the running loop to a 3-D viewer on 127.0.0.1:8765 (its newest tick, 30 times a "
+                          "second of wall time: the twin runs faster than real time)."),
     ]):
         f = opt(f)
     return f
