@@ -215,7 +215,6 @@
       request(`api/ik?x_mm=${mm(x[0])}&y_mm=${mm(x[1])}&z_mm=${mm(x[2])}&payload_g=${payload.value}`);
     }
     state.ikAt = ikAt;
-    state.fkNow = fkNow;
   }
   let target = null, cloud = null;
   function showIK(res) {
@@ -335,7 +334,6 @@
     }
     const plots = [plot2d("plot-pressure", "pressure (kPa), meas dashed:", (r) => r.series.pressure), plot2d("plot-error", "error (mm):", (r) => r.series.error)];
     plots.forEach((pl) => pl.onseek((t) => { let i = 0; while (i < run.frame_t.length - 1 && run.frame_t[i] < t) i++; seek(i); }));
-    state.seek = seek;
     choose(0);
   }
   // A small 2-D plot on a canvas: lines of {name, t, y, dash}, a cursor at the replay time, click to seek.
