@@ -42,7 +42,7 @@ LAYERS: list[list[tuple[str, ...]]] = [
     [("ocm.actuator", "ocm.plots", "ocm.stack")],
     [("ocm.lut", "ocm.lut_kernels")],
     [("ocm.robot",)],
-    [("ocm.calibration",)],
+    [("ocm.calibration",), ("ocm.dynamics",)],
     [("ocm.plant",)],
     [("ocm.control",), ("ocm.twin", "ocm.hardware")],
     [("ocm.experiments",)],

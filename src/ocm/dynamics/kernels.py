@@ -1,0 +1,238 @@
+"""Compiled kernels of the dynamic model: body positions, the potential and one integration step.
+
+Generalised coordinates: the three column lengths ``l`` (m) of one segment; ``z = (S, ux, uy) =
+B l`` (eq. 26, ``B`` the segment's ``su_matrix``). Every body is a point mass on the
+constant-curvature arc (as in the statics, :mod:`ocm.robot.statics`) at arc fraction ``alpha``
+with an offset ``o`` in its frame (the tool point). The potential ``W(l)`` (docs/model.md section
+10, "Potential") is the sum of the columns' OCM energy and pressure part (isothermal gas in a
+chamber of fixed content, or a held gauge pressure), the backbone's OCM energy, the OCMs' bending
+energy, the strain stops and gravity. The step is the discrete-gradient (Gonzalez) midpoint rule
+(section 10, "Integration"). Packed constants: ``prm`` (indices ``P_*``), the OCM map table ``T``
+(:mod:`ocm.dynamics.maps`), bodies ``bod`` (rows: alpha, o_x, o_y, o_z, mass). SI units.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ocm.dynamics.maps import map_eval
+from ocm.robot.statics import bending_derivatives, bending_functions
+
+# ----------------------------------------------------------------------------- packed constants
+P_F, P_L0, P_SPACER, P_BACKBONE, P_KBEND, P_KSTOP, P_EMIN, P_EMAX = range(8)
+P_B = 8  # su_matrix, 9 values row major
+P_G = 17  # gravity in the base frame (3)
+P_SCALE = 20  # per-column rest-length scale (3)
+P_GAIN = 23  # per-column pressure-area gain (3)
+P_VREST, P_VDEAD, P_PATM = 26, 27, 28
+P_LO, P_STEP = 29, 30  # the map table's strain grid
+P_SIZE = 31
+
+
+@njit(cache=True)
+def arc_point(alpha, ox, oy, oz, z, out, J):
+    """Position (base frame, m) of the point at arc fraction ``alpha`` with offset ``o`` in its
+    frame, for configuration ``z = (S, ux, uy)``, into ``out`` (3,); its Jacobian d/dz into ``J`` (3, 3).
+
+    The sub-arc ``(alpha S, alpha u)`` ends at ``alpha S (f2 alpha ux, f2 alpha uy, f1)``, rotated
+    by ``R = I + f1 [w]x + f2 [w]x^2``, ``w = alpha (-uy, ux, 0)`` (:func:`ocm.robot.segment.tool_position`)."""
+    S, ux, uy = z[0], z[1], z[2]
+    a = alpha
+    t = a * a * (ux * ux + uy * uy)
+    f1, f2 = bending_functions(t)
+    d1, d2 = bending_derivatives(t, f1, f2)
+    wx, wy = -a * uy, a * ux
+    # w x o and w x (w x o), w = (wx, wy, 0)
+    c1 = (wy * oz, -wx * oz, wx * oy - wy * ox)
+    c2 = (wy * c1[2], -wx * c1[2], wx * c1[1] - wy * c1[0])
+    out[0] = a * S * f2 * a * ux + ox + f1 * c1[0] + f2 * c2[0]
+    out[1] = a * S * f2 * a * uy + oy + f1 * c1[1] + f2 * c2[1]
+    out[2] = a * S * f1 + oz + f1 * c1[2] + f2 * c2[2]
+    for k in range(3):
+        dS = 1.0 if k == 0 else 0.0
+        dux = 1.0 if k == 1 else 0.0
+        duy = 1.0 if k == 2 else 0.0
+        dt = 2.0 * a * a * (ux * dux + uy * duy)
+        df1, df2 = d1 * dt, d2 * dt
+        dwx, dwy = -a * duy, a * dux
+        e1 = (dwy * oz, -dwx * oz, dwx * oy - dwy * ox)  # dw x o
+        # d(w x (w x o)) = dw x c1 + w x e1
+        e2 = (dwy * c1[2] + wy * e1[2], -dwx * c1[2] - wx * e1[2],
+              dwx * c1[1] - dwy * c1[0] + wx * e1[1] - wy * e1[0])
+        J[0, k] = (a * dS * f2 * a * ux + a * S * (df2 * a * ux + f2 * a * dux)
+                   + df1 * c1[0] + f1 * e1[0] + df2 * c2[0] + f2 * e2[0])
+        J[1, k] = (a * dS * f2 * a * uy + a * S * (df2 * a * uy + f2 * a * duy)
+                   + df1 * c1[1] + f1 * e1[1] + df2 * c2[1] + f2 * e2[1])
+        J[2, k] = a * dS * f1 + a * S * df1 + df1 * c1[2] + f1 * e1[2] + df2 * c2[2] + f2 * e2[2]
+
+
+@njit(cache=True)
+def potential(l, p, gas, prm, T, bod, grad):
+    """Potential ``W(l)`` (J) at column lengths ``l`` (3,) and its gradient into ``grad`` (3,) (N).
+
+    ``gas``: ``p`` holds the chambers' gas contents ``c = P_abs V`` (Pa m^3, isothermal, valves
+    shut during the evaluation); else ``p`` holds held gauge pressures (Pa). Returns W."""
+    F, l0, sp = prm[P_F], prm[P_L0], prm[P_SPACER]
+    lo, step = prm[P_LO], prm[P_STEP]
+    W = 0.0
+    for i in range(3):
+        s = prm[P_SCALE + i]
+        g = prm[P_GAIN + i]
+        eps = (l[i] / F - sp) / (l0 * s) - 1.0
+        f0, _, i0 = map_eval(T, lo, step, eps, 0)
+        a, _, ia = map_eval(T, lo, step, eps, 1)
+        dV = g * F * s * l0 * ia
+        W += -F * s * l0 * i0
+        if gas:
+            Vref = prm[P_VDEAD] + F * prm[P_VREST]
+            V = Vref + dV
+            c = p[i]
+            W += -c * math.log(V / Vref) + prm[P_PATM] * dV
+            P = c / V - prm[P_PATM]
+        else:
+            P = p[i]
+            W -= P * dV
+        grad[i] = -f0 - P * g * a
+        lim_hi = F * (l0 * s * (1.0 + prm[P_EMAX]) + sp)
+        lim_lo = F * (l0 * s * (1.0 + prm[P_EMIN]) + sp)
+        k = prm[P_KSTOP]
+        if l[i] > lim_hi:
+            W += 0.5 * k * (l[i] - lim_hi) ** 2
+            grad[i] += k * (l[i] - lim_hi)
+        elif l[i] < lim_lo:
+            W += 0.5 * k * (l[i] - lim_lo) ** 2
+            grad[i] += k * (l[i] - lim_lo)
+    z = np.zeros(3)
+    for r in range(3):
+        z[r] = prm[P_B + 3 * r] * l[0] + prm[P_B + 3 * r + 1] * l[1] + prm[P_B + 3 * r + 2] * l[2]
+    gz = np.zeros(3)
+    if prm[P_BACKBONE] > 0.0:
+        eb = (z[0] / F - sp) / l0 - 1.0
+        fb, _, ib = map_eval(T, lo, step, eb, 0)
+        W += -F * l0 * ib
+        gz[0] += -fb
+    kb = prm[P_KBEND]
+    W += 0.5 * kb * (z[1] * z[1] + z[2] * z[2])
+    gz[1] += kb * z[1]
+    gz[2] += kb * z[2]
+    pos = np.zeros(3)
+    J = np.zeros((3, 3))
+    gx, gy, gzz = prm[P_G], prm[P_G + 1], prm[P_G + 2]
+    for b in range(bod.shape[0]):
+        m = bod[b, 4]
+        arc_point(bod[b, 0], bod[b, 1], bod[b, 2], bod[b, 3], z, pos, J)
+        W -= m * (gx * pos[0] + gy * pos[1] + gzz * pos[2])
+        for k in range(3):
+            gz[k] -= m * (gx * J[0, k] + gy * J[1, k] + gzz * J[2, k])
+    for i in range(3):
+        grad[i] += prm[P_B + i] * gz[0] + prm[P_B + 3 + i] * gz[1] + prm[P_B + 6 + i] * gz[2]
+    return W
+
+
+@njit(cache=True)
+def generalised_force(l, f_base, prm, tool, Q):
+    """Generalised force (N) on ``l`` of a force ``f_base`` (3,) in the base frame at the tool
+    point (``tool`` = (alpha, o_x, o_y, o_z)): ``Q = B^T J^T f``, into ``Q`` (3,)."""
+    z = np.zeros(3)
+    for r in range(3):
+        z[r] = prm[P_B + 3 * r] * l[0] + prm[P_B + 3 * r + 1] * l[1] + prm[P_B + 3 * r + 2] * l[2]
+    pos = np.zeros(3)
+    J = np.zeros((3, 3))
+    arc_point(tool[0], tool[1], tool[2], tool[3], z, pos, J)
+    for i in range(3):
+        acc = 0.0
+        for k in range(3):
+            jk = J[0, k] * f_base[0] + J[1, k] * f_base[1] + J[2, k] * f_base[2]
+            acc += prm[P_B + 3 * k + i] * jk
+        Q[i] = acc
+
+
+@njit(cache=True)
+def column_stiffness(l, p, gas, prm, T, out):
+    """Diagonal column stiffness d(grad W)_i/dl_i (N/m) without gravity and backbone (the
+    integration's Newton matrix), into ``out`` (3,)."""
+    F, l0, sp = prm[P_F], prm[P_L0], prm[P_SPACER]
+    for i in range(3):
+        s, g = prm[P_SCALE + i], prm[P_GAIN + i]
+        deps = 1.0 / (F * l0 * s)
+        eps = (l[i] / F - sp) / (l0 * s) - 1.0
+        _, df0, _ = map_eval(T, prm[P_LO], prm[P_STEP], eps, 0)
+        a, da, ia = map_eval(T, prm[P_LO], prm[P_STEP], eps, 1)
+        if gas:
+            V = prm[P_VDEAD] + F * prm[P_VREST] + g * F * s * l0 * ia
+            P = p[i] / V - prm[P_PATM]
+            k = -(df0 + P * g * da) * deps + (p[i] / (V * V)) * (g * a) ** 2
+        else:
+            k = -(df0 + p[i] * g * da) * deps
+        lim_hi = F * (l0 * s * (1.0 + prm[P_EMAX]) + sp)
+        lim_lo = F * (l0 * s * (1.0 + prm[P_EMIN]) + sp)
+        if l[i] > lim_hi or l[i] < lim_lo:
+            k += prm[P_KSTOP]
+        out[i] = max(k, 0.0)
+
+
+@njit(cache=True)
+def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter):
+    """One discrete-gradient step of ``M l'' + D l' + grad W(l) = Q``: updates ``l``, ``v`` (3,) in
+    place; returns the Newton iterations used (``max_iter + 1`` if not converged).
+
+    ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar - dt D (v0 + v1)/2 + dt Q(mid)`` with the
+    Gonzalez discrete gradient ``gbar = grad W(mid) + (W(l1) - W(l0) - grad W(mid) . dl) dl / |dl|^2``,
+    so that with ``D = 0, Q = 0`` the energy ``v.M v/2 + W`` is conserved exactly (section 10)."""
+    g0 = np.zeros(3)
+    gm = np.zeros(3)
+    g1 = np.zeros(3)
+    Q = np.zeros(3)
+    kd = np.zeros(3)
+    mid = np.zeros(3)
+    l1 = np.zeros(3)
+    W0 = potential(l, p, gas, prm, T, bod, g0)
+    # predictor: explicit acceleration at l0
+    rhs0 = np.zeros(3)
+    generalised_force(l, f_base, prm, tool, Q)
+    for i in range(3):
+        rhs0[i] = Q[i] - g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
+    a0 = np.linalg.solve(M, rhs0)
+    for i in range(3):
+        l1[i] = l[i] + dt * v[i] + 0.5 * dt * dt * a0[i]
+    it = 0
+    A = np.zeros((3, 3))
+    R = np.zeros(3)
+    while it < max_iter:
+        it += 1
+        dl0, dl1, dl2 = l1[0] - l[0], l1[1] - l[1], l1[2] - l[2]
+        for i in range(3):
+            mid[i] = 0.5 * (l[i] + l1[i])
+        potential(mid, p, gas, prm, T, bod, gm)
+        W1 = potential(l1, p, gas, prm, T, bod, g1)
+        nn = dl0 * dl0 + dl1 * dl1 + dl2 * dl2
+        corr = 0.0
+        if nn > 1e-30:
+            corr = (W1 - W0 - (gm[0] * dl0 + gm[1] * dl1 + gm[2] * dl2)) / nn
+        dl = (dl0, dl1, dl2)
+        generalised_force(mid, f_base, prm, tool, Q)
+        column_stiffness(mid, p, gas, prm, T, kd)
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                vj = 2.0 * dl[j] / dt - v[j]
+                acc += M[i, j] * (vj - v[j]) + dt * D[i, j] * 0.5 * (vj + v[j])
+                A[i, j] = 2.0 * M[i, j] / dt + D[i, j]
+            A[i, i] += 0.5 * dt * kd[i]
+            R[i] = acc + dt * (gm[i] + corr * dl[i]) - dt * Q[i]
+        delta = np.linalg.solve(A, R)
+        step = 0.0
+        for i in range(3):
+            l1[i] -= delta[i]
+            step = max(step, abs(delta[i]))
+        if step < tol:
+            break
+    else:
+        it = max_iter + 1
+    for i in range(3):
+        v[i] = 2.0 * (l1[i] - l[i]) / dt - v[i]
+        l[i] = l1[i]
+    return it

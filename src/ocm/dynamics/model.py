@@ -1,0 +1,212 @@
+"""The dynamic model of a one-segment OCM manipulator (docs/model.md section 10).
+
+``M l'' + D l' + grad W(l; chambers) = Q_tool(t)`` in the three column lengths ``l`` (m):
+
+* ``M`` (3, 3): the kinetic energy of the statics' point masses (each floor's OCMs at its centre,
+  the plates, tool and payload at the tool point; :mod:`ocm.robot.statics`) on the
+  constant-curvature arc, ``M = B^T (sum_b m_b J_b^T J_b) B`` with ``J_b = dx_b/dz`` taken at the
+  straight state at rest length (a constant mass matrix: no Coriolis terms);
+* ``W``: the potential of :func:`ocm.dynamics.kernels.potential` from the OCM maps
+  (:mod:`ocm.dynamics.maps`), gravity in the base frame (any base orientation);
+* ``D``: a viscous dashpot per column (``column_damping_Ns_per_m``);
+* ``Q_tool``: a force at the tool point (the loads of a :class:`ocm.twin.LoadSchedule`).
+
+The chambers are either held at gauge pressures (``gas=False``: an ideal pressure source) or
+closed volumes of isothermal air with content ``c = P_abs V`` (``gas=True``), whose pressure
+follows the volume the columns' OCMs enclose (:mod:`ocm.dynamics.pneumatics` fills them).
+:meth:`DynamicModel.static` solves ``grad W = Q`` (Newton), :meth:`DynamicModel.modes` gives the
+small-oscillation frequencies (eigenvalues of ``M^-1 K``, ``K`` the Hessian of ``W``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ocm.dynamics import kernels as kn
+from ocm.dynamics.maps import AxialMaps, axial_maps
+from ocm.errors import DesignError
+
+#: atmospheric pressure (Pa): gauge pressures are against it
+P_ATM = 101_325.0
+
+
+@dataclass(frozen=True)
+class DynamicsParams:
+    """Mechanical parameters of the dynamic model (SI).
+
+    ``column_damping_Ns_per_m``: viscous damping of each column's OCM film; ``stop_stiffness_N_per_m``:
+    the strain stops (tether and end caps) as stiff one-sided springs; ``dt_s``: the integration
+    step; ``tol_m``: Newton tolerance of a step; ``dead_volume_m3``: tube and fitting volume added
+    to each channel's chambers."""
+
+    column_damping_Ns_per_m: float = 3.0
+    stop_stiffness_N_per_m: float = 5e4
+    dt_s: float = 1e-3
+    tol_m: float = 1e-13
+    max_iter: int = 50
+    dead_volume_m3: float = 8e-6
+
+    def __post_init__(self):
+        for name in ("stop_stiffness_N_per_m", "dt_s", "tol_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise DesignError(f"dynamics: {name} = {v!r} must be a finite number > 0")
+        for name in ("column_damping_Ns_per_m", "dead_volume_m3"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise DesignError(f"dynamics: {name} = {v!r} must be a finite number >= 0")
+        if not (1 <= self.max_iter <= 1000):
+            raise DesignError(f"dynamics: max_iter = {self.max_iter!r} must be in 1..1000")
+
+
+class DynamicModel:
+    """The model of the module docstring for the one segment of ``model``
+    (:class:`ocm.robot.segment.RobotModel`).
+
+    ``payload_kg``: mass at the tool point besides the tool; ``area_gain``, ``l0_scale`` (3,): per
+    column factors on the OCMs' pressure area and rest length (a twin's manufacturing spread);
+    ``maps``: the OCM maps (default from the model's LUT)."""
+
+    def __init__(self, model, params: DynamicsParams | None = None, payload_kg: float = 0.0,
+                 area_gain=(1.0, 1.0, 1.0), l0_scale=(1.0, 1.0, 1.0), maps: AxialMaps | None = None):
+        self.model = model
+        self.params = pr = params or DynamicsParams()
+        self.maps = mp = maps or axial_maps(model.lut)
+        seg = model.segment
+        self.floors = F = int(seg.floors)
+        self.B = seg.su_matrix()
+        prm = np.zeros(kn.P_SIZE)
+        prm[kn.P_F], prm[kn.P_L0], prm[kn.P_SPACER] = F, seg.l0, seg.spacer
+        prm[kn.P_BACKBONE] = float(seg.backbone)
+        prm[kn.P_KBEND] = seg.n_bending * mp.bend_stiffness / F
+        prm[kn.P_KSTOP] = pr.stop_stiffness_N_per_m
+        prm[kn.P_EMIN], prm[kn.P_EMAX] = seg.strain_min, seg.strain_max
+        prm[kn.P_B:kn.P_B + 9] = self.B.ravel()
+        R = np.asarray(model.base, dtype=float)[:3, :3]
+        prm[kn.P_G:kn.P_G + 3] = R.T @ np.asarray(model.gravity, dtype=float)
+        prm[kn.P_SCALE:kn.P_SCALE + 3] = np.asarray(l0_scale, dtype=float)
+        prm[kn.P_GAIN:kn.P_GAIN + 3] = np.asarray(area_gain, dtype=float)
+        prm[kn.P_VREST], prm[kn.P_VDEAD], prm[kn.P_PATM] = mp.rest_volume, pr.dead_volume_m3, P_ATM
+        prm[kn.P_LO], prm[kn.P_STEP] = mp.lo, mp.step
+        self.prm = prm
+        tool = np.asarray(model.robot.tool_offset, dtype=float)
+        self.tool = np.array([1.0, *tool])
+        alphas = seg.alphas[1:]
+        rows = [[a, 0.0, 0.0, 0.0, m] for a, m in zip(alphas, seg.body_masses)]
+        rows.append([1.0, *tool, model.config.tool_mass_kg])
+        self._bodies_fixed = np.array(rows)
+        self.rest_lengths = np.full(3, F * (seg.l0 + seg.spacer))
+        self.set_payload(payload_kg)
+        self.D = pr.column_damping_Ns_per_m * np.eye(3)
+
+    # ------------------------------------------------------------------ inertia
+    def _body_jacobians(self, z):
+        """(n_bodies, 3, 3) Jacobians dx_b/dz of the bodies at configuration ``z``."""
+        out = np.zeros((self.bodies.shape[0], 3, 3))
+        pos = np.zeros(3)
+        for b, row in enumerate(self.bodies):
+            kn.arc_point(row[0], row[1], row[2], row[3], z, pos, out[b])
+        return out
+
+    def set_payload(self, payload_kg: float) -> None:
+        """Mass (kg) at the tool point besides the tool: in gravity and in the mass matrix."""
+        if not (math.isfinite(payload_kg) and payload_kg >= 0):
+            raise DesignError(f"dynamics: payload_kg = {payload_kg!r} must be a finite number >= 0")
+        self.payload_kg = float(payload_kg)
+        self.bodies = self._bodies_fixed.copy()
+        self.bodies[-1, 4] += self.payload_kg
+        z_ref = self.B @ self.rest_lengths
+        J = self._body_jacobians(z_ref) @ self.B  # d x_b / d l
+        self.M = np.einsum("b,bik,bil->kl", self.bodies[:, 4], J, J)
+
+    # ------------------------------------------------------------------ potential
+    def potential(self, l, p, gas: bool = False) -> tuple[float, np.ndarray]:
+        """(W (J), grad W (3,) N) at column lengths ``l`` (m); ``p``: held gauge pressures (Pa) or,
+        with ``gas``, chamber contents ``c = P_abs V`` (Pa m^3)."""
+        g = np.zeros(3)
+        W = kn.potential(np.asarray(l, dtype=float), np.asarray(p, dtype=float), gas, self.prm,
+                         self.maps.table, self.bodies, g)
+        return W, g
+
+    def chamber_volume(self, l) -> np.ndarray:
+        """Volume (m^3) of each channel's chambers (its column's OCMs plus the dead volume)."""
+        prm, F = self.prm, self.floors
+        out = np.empty(3)
+        for i in range(3):
+            s, g = prm[kn.P_SCALE + i], prm[kn.P_GAIN + i]
+            eps = (l[i] / F - prm[kn.P_SPACER]) / (prm[kn.P_L0] * s) - 1.0
+            ia = kn.map_eval(self.maps.table, prm[kn.P_LO], prm[kn.P_STEP], eps, 1)[2]
+            out[i] = prm[kn.P_VDEAD] + F * prm[kn.P_VREST] + g * F * s * prm[kn.P_L0] * ia
+        return out
+
+    def content(self, l, pressure_Pa) -> np.ndarray:
+        """Chamber contents ``c = P_abs V`` (Pa m^3) at lengths ``l`` and gauge pressures."""
+        return (np.asarray(pressure_Pa, dtype=float) + P_ATM) * self.chamber_volume(l)
+
+    def pressure(self, l, c) -> np.ndarray:
+        """Gauge pressures (Pa) of chamber contents ``c`` at lengths ``l``."""
+        return np.asarray(c, dtype=float) / self.chamber_volume(l) - P_ATM
+
+    def tool_force(self, f_world) -> np.ndarray:
+        """A world-frame force at the tool point (3,) N in the base frame."""
+        R = np.asarray(self.model.base, dtype=float)[:3, :3]
+        return R.T @ np.asarray(f_world, dtype=float)
+
+    def hessian(self, l, p, gas: bool = False, h: float = 1e-7) -> np.ndarray:
+        """Stiffness ``K = d^2 W/dl^2`` (3, 3) N/m by central differences of the exact gradient."""
+        l = np.asarray(l, dtype=float)
+        K = np.zeros((3, 3))
+        for j in range(3):
+            e = np.zeros(3)
+            e[j] = h
+            K[:, j] = (self.potential(l + e, p, gas)[1] - self.potential(l - e, p, gas)[1]) / (2 * h)
+        return 0.5 * (K + K.T)
+
+    def static(self, p, gas: bool = False, f_base=(0.0, 0.0, 0.0), l0=None, tol: float = 1e-12) -> np.ndarray:
+        """Column lengths (3,) m where ``grad W = Q`` (the dynamic model's static equilibrium) at held
+        pressures or chamber contents ``p``, tool force ``f_base`` (base frame, N). Newton from ``l0``."""
+        l = np.array(self.rest_lengths if l0 is None else l0, dtype=float)
+        fb = np.asarray(f_base, dtype=float)
+        Q = np.zeros(3)
+        for _ in range(100):
+            _, g = self.potential(l, p, gas)
+            kn.generalised_force(l, fb, self.prm, self.tool, Q)
+            K = self.hessian(l, p, gas)
+            dl = np.linalg.solve(K, Q - g)
+            dl = np.clip(dl, -0.005, 0.005)
+            l = l + dl
+            if np.abs(dl).max() < tol:
+                return l
+        raise DesignError(f"dynamics: static equilibrium not found at p = {np.asarray(p).tolist()} "
+                          f"(last step {np.abs(dl).max():.3g} m)")
+
+    def modes(self, l, p, gas: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """(frequencies (3,) Hz ascending, mode shapes (3, 3) columns) of small oscillations about
+        ``l``: the eigenvalues of ``M^-1 K`` (undamped)."""
+        K = self.hessian(l, p, gas)
+        w2, vec = np.linalg.eig(np.linalg.solve(self.M, K))
+        order = np.argsort(w2.real)
+        return np.sqrt(w2.real[order]) / (2 * np.pi), vec.real[:, order]
+
+    def energy(self, l, v, p, gas: bool = False) -> float:
+        """``v.M v/2 + W`` (J)."""
+        v = np.asarray(v, dtype=float)
+        return 0.5 * float(v @ self.M @ v) + self.potential(l, p, gas)[0]
+
+    def step(self, l, v, p, gas: bool = False, f_base=(0.0, 0.0, 0.0), damping: bool = True) -> int:
+        """One step of ``dt_s`` (in place on ``l``, ``v``; returns the Newton iterations)."""
+        pr = self.params
+        D = self.D if damping else np.zeros((3, 3))
+        return kn.dg_step(l, v, np.asarray(p, dtype=float), gas, np.asarray(f_base, dtype=float), pr.dt_s,
+                          self.M, D, self.prm, self.maps.table, self.bodies, self.tool, pr.tol_m, pr.max_iter)
+
+    def pose(self, l):
+        """(configuration (S, ux, uy), tool position world (3,) m) of column lengths ``l``."""
+        from ocm.robot.segment import lengths_to_su, tool_position
+
+        g = self.model.geometry
+        su = lengths_to_su(list(map(float, l)), g.directions, g.d)
+        return np.array(su), np.array(tool_position(su, g))

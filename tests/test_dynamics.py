@@ -1,0 +1,121 @@
+"""The dynamic model (ocm.dynamics): potential, inertia, energy, statics and small oscillations."""
+
+import math
+
+import numpy as np
+import pytest
+
+from ocm.dynamics.model import DynamicModel
+from ocm.robot.segment import Geometry, RobotModel, tool_position
+
+
+@pytest.fixture(scope="module")
+def dyn():
+    return DynamicModel(RobotModel("paper_fit"))
+
+
+def test_gradient_of_the_potential_is_its_finite_difference(dyn):
+    l = dyn.rest_lengths + np.array([0.004, -0.002, 0.001])
+    for p, gas in (([8e3, 2e3, 0.0], False), (dyn.content(l, [8e3, 2e3, 0.0]), True)):
+        _, g = dyn.potential(l, p, gas)
+        h = 1e-6
+        fd = [(dyn.potential(l + h * e, p, gas)[0] - dyn.potential(l - h * e, p, gas)[0]) / (2 * h)
+              for e in np.eye(3)]
+        assert np.allclose(g, fd, rtol=1e-6, atol=1e-7)
+    # the chambers' pressure work: the column force is F0 + P A of the maps (affine in P)
+    m = dyn.maps
+    eps = (l[0] / dyn.floors - dyn.model.segment.spacer) / m.l0 - 1.0
+    _, g_p = dyn.potential(l, [8e3, 2e3, 0.0])
+    _, g_0 = dyn.potential(l, [0.0, 2e3, 0.0])
+    assert g_0[0] - g_p[0] == pytest.approx(float(m.force(eps, 8e3) - m.force(eps, 0.0)), rel=1e-9)
+    # ... and that is the LUT's force to the fitted affine error
+    assert float(m.force(eps, 8e3)) == pytest.approx(float(dyn.model.ocm_force(np.array([eps]), 8e3)[0]),
+                                                      abs=m.affine_error_N + 1e-6)
+
+
+def test_mass_matrix_is_the_kinetic_energy_of_the_point_masses(dyn):
+    """1/2 v.M v against the bodies' speeds by central differences of the segment's own
+    tool-position function (eq. 26 arc, an independent implementation)."""
+    seg, geo = dyn.model.segment, dyn.model.geometry
+    flat = Geometry(d=geo.d, gamma1=geo.gamma1, base=tuple(map(tuple, np.eye(4).tolist())), tool_offset=(0.0, 0.0, 0.0))
+    tool = Geometry(d=geo.d, gamma1=geo.gamma1, base=flat.base, tool_offset=geo.tool_offset)
+    z0 = dyn.B @ dyn.rest_lengths
+    v = np.array([0.03, -0.01, 0.02])  # column rates, m/s
+    zdot = dyn.B @ v
+    h = 1e-6
+
+    def x(a, z, g):
+        return np.array(tool_position((a * z[0], a * z[1], a * z[2]), g))
+
+    ke = 0.0
+    masses = list(seg.body_masses) + [dyn.model.config.tool_mass_kg + dyn.payload_kg]
+    alphas = list(seg.alphas[1:]) + [1.0]
+    for k, (a, m) in enumerate(zip(alphas, masses)):
+        g = tool if k == len(masses) - 1 else flat
+        xd = (x(a, z0 + h * zdot, g) - x(a, z0 - h * zdot, g)) / (2 * h)
+        ke += 0.5 * m * xd @ xd
+    assert 0.5 * v @ dyn.M @ v == pytest.approx(ke, rel=1e-7)
+
+
+def test_energy_is_conserved_with_damping_off_and_valves_shut(dyn):
+    """10 s at 1 kHz, closed chambers of isothermal air: |E - E0| <= 1e-6 of the oscillation energy."""
+    p = np.array([12e3, 4e3, 0.0])
+    l_eq = dyn.static(p)
+    c = dyn.content(l_eq, p)  # valves shut at the equilibrium's pressures
+    l_star = dyn.static(c, gas=True, l0=l_eq)
+    l = l_star + np.array([0.002, -0.001, 0.0005])
+    v = np.array([0.02, 0.0, -0.01])
+    e_min = dyn.energy(l_star, np.zeros(3), c, gas=True)
+    e0 = dyn.energy(l, v, c, gas=True)
+    scale = e0 - e_min
+    worst, p_lo, p_hi = 0.0, math.inf, -math.inf
+    for _ in range(10_000):
+        it = dyn.step(l, v, c, gas=True, damping=False)
+        assert it <= dyn.params.max_iter
+        worst = max(worst, abs(dyn.energy(l, v, c, gas=True) - e0))
+        P = dyn.pressure(l, c)[0]
+        p_lo, p_hi = min(p_lo, P), max(p_hi, P)
+    assert scale > 1e-4  # J: a real oscillation
+    assert p_hi - p_lo > 200.0  # Pa: the gas is compressed and expanded (it stores energy)
+    assert worst <= 1e-6 * scale
+
+
+def test_motion_settles_to_the_static_pose_at_constant_pressure(dyn):
+    p = np.array([15e3, 5e3, 0.0])
+    l, v = dyn.rest_lengths.copy(), np.zeros(3)
+    for _ in range(2500):
+        dyn.step(l, v, p)
+    l_static = dyn.static(p)
+    assert np.abs(l - l_static).max() < 1e-6
+    _, pos = dyn.pose(l)
+    _, pos_static = dyn.pose(l_static)
+    assert np.abs(pos - pos_static).max() < 1e-6
+    # the manipulator model's floor-by-floor FK (eq. 35) is a different static model (docs/model.md
+    # section 10): the two agree to the weight of half a floor's OCMs per floor
+    fk = dyn.model.equilibrium(p)
+    assert np.abs(pos - fk.position).max() < 0.6e-3
+
+
+@pytest.mark.parametrize("gas", [False, True])
+def test_small_oscillations_have_the_frequencies_of_the_linearised_model(dyn, gas):
+    p = np.array([12e3, 4e3, 0.0])
+    l_eq = dyn.static(p)
+    q = dyn.content(l_eq, p) if gas else p
+    l_eq = dyn.static(q, gas=gas, l0=l_eq)
+    f_lin, shapes = dyn.modes(l_eq, q, gas)
+    dt = dyn.params.dt_s
+    for k in range(3):
+        shape = shapes[:, k] / np.abs(shapes[:, k]).max()
+        l, v = l_eq + 1e-6 * shape, np.zeros(3)
+        n = int(round(6.0 / f_lin[k] / dt))
+        # the modal coordinate: M-orthogonal projection on the mode
+        w = dyn.M @ shape
+        y = np.empty(n)
+        for i in range(n):
+            dyn.step(l, v, q, gas, damping=False)
+            y[i] = w @ (l - l_eq)
+        s = np.sign(y)
+        idx = np.flatnonzero(s[1:] != s[:-1])
+        tz = (idx + y[idx] / (y[idx] - y[idx + 1])) * dt  # interpolated zero crossings
+        period = 2.0 * (tz[-1] - tz[0]) / (len(tz) - 1)
+        assert 1.0 / period == pytest.approx(f_lin[k], rel=0.01)
