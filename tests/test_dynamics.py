@@ -119,3 +119,30 @@ def test_small_oscillations_have_the_frequencies_of_the_linearised_model(dyn, ga
         tz = (idx + y[idx] / (y[idx] - y[idx + 1])) * dt  # interpolated zero crossings
         period = 2.0 * (tz[-1] - tz[0]) / (len(tz) - 1)
         assert 1.0 / period == pytest.approx(f_lin[k], rel=0.01)
+
+
+def test_a_chamber_fills_through_the_tube_as_the_isothermal_laminar_closed_form():
+    """Fixed volume: dP/dt = kappa (Pr^2 - P^2)/(2V), so P(t) = Pr tanh(Pr kappa t/(2V) + atanh(P0/Pr))."""
+    from ocm.dynamics.pneumatics import PneumaticParams, fill
+
+    pn = PneumaticParams()
+    kappa, V, Pr, P0 = pn.conductance, 1.4e-4, 130e3, 101_325.0
+    dt, c = 1e-5, P0 * V
+    t_end = 0.05
+    for _ in range(int(round(t_end / dt))):
+        c = fill(c, V, Pr, kappa, 1e9, dt)
+    exact = Pr * math.tanh(Pr * kappa * t_end / (2 * V) + math.atanh(P0 / Pr))
+    assert c / V == pytest.approx(exact, rel=1e-4)  # implicit Euler, first order in dt
+    assert c / V - P0 > 0.5 * (Pr - P0)  # it did fill: the check is not at a fixed point
+    # the regulator's rated flow caps the rate
+    q = pn.flow_limit(101_325.0)
+    assert fill(P0 * V, V, 400e3, kappa, q, 1e-3) - P0 * V == pytest.approx(q * 1e-3, rel=1e-12)
+
+
+def test_channels_filled_through_the_tubes_settle_at_the_regulator_pressure(dyn):
+    p = np.array([10e3, 3e3, 0.0])
+    l, v = dyn.rest_lengths.copy(), np.zeros(3)
+    c = dyn.content(l, np.zeros(3))
+    chamber = dyn.advance(l, v, c, p, p, 3000)
+    assert np.abs(chamber - p).max() < 0.01
+    assert np.abs(l - dyn.static(p)).max() < 1e-6

@@ -70,6 +70,21 @@ def arc_point(alpha, ox, oy, oz, z, out, J):
 
 
 @njit(cache=True)
+def column_strain(l_i, i, prm):
+    """Mean OCM strain of column ``i`` at length ``l_i`` (m): ``(l/F - spacer)/(l0 s_i) - 1``."""
+    return (l_i / prm[P_F] - prm[P_SPACER]) / (prm[P_L0] * prm[P_SCALE + i]) - 1.0
+
+
+@njit(cache=True)
+def chamber_volume(l_i, i, prm, T):
+    """Volume (m^3) of channel ``i``'s chambers at column length ``l_i``: the dead volume, ``F`` rest
+    volumes and the volume change ``g F s l0 int_0^eps A`` (maps)."""
+    F = prm[P_F]
+    ia = map_eval(T, prm[P_LO], prm[P_STEP], column_strain(l_i, i, prm), 1)[2]
+    return prm[P_VDEAD] + F * prm[P_VREST] + prm[P_GAIN + i] * F * prm[P_SCALE + i] * prm[P_L0] * ia
+
+
+@njit(cache=True)
 def potential(l, p, gas, prm, T, bod, grad):
     """Potential ``W(l)`` (J) at column lengths ``l`` (3,) and its gradient into ``grad`` (3,) (N).
 
@@ -81,14 +96,14 @@ def potential(l, p, gas, prm, T, bod, grad):
     for i in range(3):
         s = prm[P_SCALE + i]
         g = prm[P_GAIN + i]
-        eps = (l[i] / F - sp) / (l0 * s) - 1.0
+        eps = column_strain(l[i], i, prm)
         f0, _, i0 = map_eval(T, lo, step, eps, 0)
         a, _, ia = map_eval(T, lo, step, eps, 1)
         dV = g * F * s * l0 * ia
         W += -F * s * l0 * i0
         if gas:
             Vref = prm[P_VDEAD] + F * prm[P_VREST]
-            V = Vref + dV
+            V = chamber_volume(l[i], i, prm, T)
             c = p[i]
             W += -c * math.log(V / Vref) + prm[P_PATM] * dV
             P = c / V - prm[P_PATM]
@@ -158,11 +173,11 @@ def column_stiffness(l, p, gas, prm, T, out):
     for i in range(3):
         s, g = prm[P_SCALE + i], prm[P_GAIN + i]
         deps = 1.0 / (F * l0 * s)
-        eps = (l[i] / F - sp) / (l0 * s) - 1.0
+        eps = column_strain(l[i], i, prm)
         _, df0, _ = map_eval(T, prm[P_LO], prm[P_STEP], eps, 0)
-        a, da, ia = map_eval(T, prm[P_LO], prm[P_STEP], eps, 1)
+        a, da, _ = map_eval(T, prm[P_LO], prm[P_STEP], eps, 1)
         if gas:
-            V = prm[P_VDEAD] + F * prm[P_VREST] + g * F * s * l0 * ia
+            V = chamber_volume(l[i], i, prm, T)
             P = p[i] / V - prm[P_PATM]
             k = -(df0 + P * g * da) * deps + (p[i] / (V * V)) * (g * a) ** 2
         else:

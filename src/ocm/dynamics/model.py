@@ -133,14 +133,7 @@ class DynamicModel:
 
     def chamber_volume(self, l) -> np.ndarray:
         """Volume (m^3) of each channel's chambers (its column's OCMs plus the dead volume)."""
-        prm, F = self.prm, self.floors
-        out = np.empty(3)
-        for i in range(3):
-            s, g = prm[kn.P_SCALE + i], prm[kn.P_GAIN + i]
-            eps = (l[i] / F - prm[kn.P_SPACER]) / (prm[kn.P_L0] * s) - 1.0
-            ia = kn.map_eval(self.maps.table, prm[kn.P_LO], prm[kn.P_STEP], eps, 1)[2]
-            out[i] = prm[kn.P_VDEAD] + F * prm[kn.P_VREST] + g * F * s * prm[kn.P_L0] * ia
-        return out
+        return np.array([kn.chamber_volume(float(l[i]), i, self.prm, self.maps.table) for i in range(3)])
 
     def content(self, l, pressure_Pa) -> np.ndarray:
         """Chamber contents ``c = P_abs V`` (Pa m^3) at lengths ``l`` and gauge pressures."""
@@ -202,6 +195,20 @@ class DynamicModel:
         D = self.D if damping else np.zeros((3, 3))
         return kn.dg_step(l, v, np.asarray(p, dtype=float), gas, np.asarray(f_base, dtype=float), pr.dt_s,
                           self.M, D, self.prm, self.maps.table, self.bodies, self.tool, pr.tol_m, pr.max_iter)
+
+    def advance(self, l, v, c, p0, p1, n: int, f_base=(0.0, 0.0, 0.0), pneumatics=None) -> np.ndarray:
+        """``n`` steps with the regulator outputs moving linearly from ``p0`` to ``p1`` (gauge Pa),
+        the chambers filling through the tubes (:func:`ocm.dynamics.pneumatics.advance`); in place on
+        ``l``, ``v``, ``c``. Returns the chambers' gauge pressures (3,) Pa at the end."""
+        from ocm.dynamics.pneumatics import PneumaticParams
+        from ocm.dynamics.pneumatics import advance as run
+
+        pn = pneumatics or PneumaticParams()
+        pr, out = self.params, np.zeros(3)
+        run(l, v, c, np.asarray(p0, dtype=float), np.asarray(p1, dtype=float), int(n), pr.dt_s, pn.conductance,
+            pn.flow_limit(P_ATM), np.asarray(f_base, dtype=float), self.M, self.D, self.prm, self.maps.table,
+            self.bodies, self.tool, pr.tol_m, pr.max_iter, out)
+        return out
 
     def pose(self, l):
         """(configuration (S, ux, uy), tool position world (3,) m) of column lengths ``l``."""
