@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from ocm.dynamics.model import DynamicModel
+from ocm.dynamics.model import DynamicModel, DynamicsParams
 from ocm.robot.segment import Geometry, RobotModel, tool_position
 
 
@@ -59,6 +59,7 @@ def test_mass_matrix_is_the_kinetic_energy_of_the_point_masses(dyn):
 
 def test_energy_is_conserved_with_damping_off_and_valves_shut(dyn):
     """10 s at 1 kHz, closed chambers of isothermal air: |E - E0| <= 1e-6 of the oscillation energy."""
+    dyn = DynamicModel(dyn.model, DynamicsParams(tol_m=1e-13), maps=dyn.maps)  # Newton to round-off
     p = np.array([12e3, 4e3, 0.0])
     l_eq = dyn.static(p)
     c = dyn.content(l_eq, p)  # valves shut at the equilibrium's pressures

@@ -23,20 +23,23 @@ def _options(f):
         click.option("--kd", type=float, default=None, help="Derivative gain s, all axes (default 0.1)."),
         click.option("--lead", type=float, default=None, help="Feed-forward lead in s (default 0.2)."),
         click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON."),
+        click.option("--plant", type=click.Choice(["quasi-static", "dynamic"]), default="quasi-static",
+                     show_default=True, help="The twin's truth model (docs/model.md section 10)."),
     ]):
         f = opt(f)
     return f
 
 
-def _setup(seed, robot, kp, ki, kd, lead):
+def _setup(seed, robot, kp, ki, kd, lead, plant="quasi-static"):
     from ocm.experiments import common
+    from ocm.twin.plant import TwinConfig
 
     g = common.GAINS
     changes = {k: (v,) * 3 for k, v in (("kp", kp), ("ki", ki), ("kd", kd)) if v is not None}
     settings = {"gains": dataclasses.replace(g, **changes) if changes else g}
     if lead is not None:
         settings["lead_s"] = lead
-    return common.twin_setup(robot, seed, **settings)
+    return common.twin_setup(robot, seed, TwinConfig(plant=plant), **settings)
 
 
 def _print(name, metrics, out, as_json):
@@ -63,10 +66,10 @@ def command() -> None:
 def _make(name, doc):
     @command.command(name.replace("_", "-"), help=doc)
     @_options
-    def cmd(out, seed, robot, quick, kp, ki, kd, lead, as_json):
+    def cmd(out, seed, robot, quick, kp, ki, kd, lead, as_json, plant):
         from ocm.experiments import run_experiment
 
-        setup = _setup(seed, robot, kp, ki, kd, lead)
+        setup = _setup(seed, robot, kp, ki, kd, lead, plant)
         _print(name, run_experiment(name, setup, out, seed, quick), out, as_json)
 
     return cmd

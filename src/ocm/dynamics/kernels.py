@@ -33,13 +33,13 @@ P_SIZE = 31
 
 
 @njit(cache=True)
-def arc_point(alpha, ox, oy, oz, z, out, J):
+def arc_point(alpha, ox, oy, oz, S, ux, uy, out, J):
     """Position (base frame, m) of the point at arc fraction ``alpha`` with offset ``o`` in its
-    frame, for configuration ``z = (S, ux, uy)``, into ``out`` (3,); its Jacobian d/dz into ``J`` (3, 3).
+    frame, for configuration ``z = (S, ux, uy)``, into ``out`` (3,); its Jacobian d/dz into ``J`` (9,),
+    row major.
 
     The sub-arc ``(alpha S, alpha u)`` ends at ``alpha S (f2 alpha ux, f2 alpha uy, f1)``, rotated
     by ``R = I + f1 [w]x + f2 [w]x^2``, ``w = alpha (-uy, ux, 0)`` (:func:`ocm.robot.segment.tool_position`)."""
-    S, ux, uy = z[0], z[1], z[2]
     a = alpha
     t = a * a * (ux * ux + uy * uy)
     f1, f2 = bending_functions(t)
@@ -62,11 +62,11 @@ def arc_point(alpha, ox, oy, oz, z, out, J):
         # d(w x (w x o)) = dw x c1 + w x e1
         e2 = (dwy * c1[2] + wy * e1[2], -dwx * c1[2] - wx * e1[2],
               dwx * c1[1] - dwy * c1[0] + wx * e1[1] - wy * e1[0])
-        J[0, k] = (a * dS * f2 * a * ux + a * S * (df2 * a * ux + f2 * a * dux)
+        J[k] = (a * dS * f2 * a * ux + a * S * (df2 * a * ux + f2 * a * dux)
                    + df1 * c1[0] + f1 * e1[0] + df2 * c2[0] + f2 * e2[0])
-        J[1, k] = (a * dS * f2 * a * uy + a * S * (df2 * a * uy + f2 * a * duy)
+        J[3 + k] = (a * dS * f2 * a * uy + a * S * (df2 * a * uy + f2 * a * duy)
                    + df1 * c1[1] + f1 * e1[1] + df2 * c2[1] + f2 * e2[1])
-        J[2, k] = a * dS * f1 + a * S * df1 + df1 * c1[2] + f1 * e1[2] + df2 * c2[2] + f2 * e2[2]
+        J[6 + k] = a * dS * f1 + a * S * df1 + df1 * c1[2] + f1 * e1[2] + df2 * c2[2] + f2 * e2[2]
 
 
 @njit(cache=True)
@@ -85,11 +85,12 @@ def chamber_volume(l_i, i, prm, T):
 
 
 @njit(cache=True)
-def potential(l, p, gas, prm, T, bod, grad):
+def potential(l, p, gas, prm, T, bod, grad, wk):
     """Potential ``W(l)`` (J) at column lengths ``l`` (3,) and its gradient into ``grad`` (3,) (N).
 
     ``gas``: ``p`` holds the chambers' gas contents ``c = P_abs V`` (Pa m^3, isothermal, valves
-    shut during the evaluation); else ``p`` holds held gauge pressures (Pa). Returns W."""
+    shut during the evaluation); else ``p`` holds held gauge pressures (Pa). ``wk`` (12,) work
+    space. Returns W."""
     F, l0, sp = prm[P_F], prm[P_L0], prm[P_SPACER]
     lo, step = prm[P_LO], prm[P_STEP]
     W = 0.0
@@ -120,47 +121,50 @@ def potential(l, p, gas, prm, T, bod, grad):
         elif l[i] < lim_lo:
             W += 0.5 * k * (l[i] - lim_lo) ** 2
             grad[i] += k * (l[i] - lim_lo)
-    z = np.zeros(3)
-    for r in range(3):
-        z[r] = prm[P_B + 3 * r] * l[0] + prm[P_B + 3 * r + 1] * l[1] + prm[P_B + 3 * r + 2] * l[2]
-    gz = np.zeros(3)
+    S = prm[P_B] * l[0] + prm[P_B + 1] * l[1] + prm[P_B + 2] * l[2]
+    ux = prm[P_B + 3] * l[0] + prm[P_B + 4] * l[1] + prm[P_B + 5] * l[2]
+    uy = prm[P_B + 6] * l[0] + prm[P_B + 7] * l[1] + prm[P_B + 8] * l[2]
+    gS = 0.0
     if prm[P_BACKBONE] > 0.0:
-        eb = (z[0] / F - sp) / l0 - 1.0
+        eb = (S / F - sp) / l0 - 1.0
         fb, _, ib = map_eval(T, lo, step, eb, 0)
         W += -F * l0 * ib
-        gz[0] += -fb
+        gS -= fb
     kb = prm[P_KBEND]
-    W += 0.5 * kb * (z[1] * z[1] + z[2] * z[2])
-    gz[1] += kb * z[1]
-    gz[2] += kb * z[2]
-    pos = np.zeros(3)
-    J = np.zeros((3, 3))
+    W += 0.5 * kb * (ux * ux + uy * uy)
+    gx_, gy_ = kb * ux, kb * uy
+    pos = wk[0:3]
+    J = wk[3:12]
     gx, gy, gzz = prm[P_G], prm[P_G + 1], prm[P_G + 2]
     for b in range(bod.shape[0]):
         m = bod[b, 4]
-        arc_point(bod[b, 0], bod[b, 1], bod[b, 2], bod[b, 3], z, pos, J)
+        arc_point(bod[b, 0], bod[b, 1], bod[b, 2], bod[b, 3], S, ux, uy, pos, J)
         W -= m * (gx * pos[0] + gy * pos[1] + gzz * pos[2])
-        for k in range(3):
-            gz[k] -= m * (gx * J[0, k] + gy * J[1, k] + gzz * J[2, k])
+        gS -= m * (gx * J[0] + gy * J[3] + gzz * J[6])
+        gx_ -= m * (gx * J[1] + gy * J[4] + gzz * J[7])
+        gy_ -= m * (gx * J[2] + gy * J[5] + gzz * J[8])
     for i in range(3):
-        grad[i] += prm[P_B + i] * gz[0] + prm[P_B + 3 + i] * gz[1] + prm[P_B + 6 + i] * gz[2]
+        grad[i] += prm[P_B + i] * gS + prm[P_B + 3 + i] * gx_ + prm[P_B + 6 + i] * gy_
     return W
 
 
 @njit(cache=True)
-def generalised_force(l, f_base, prm, tool, Q):
+def generalised_force(l, f_base, prm, tool, Q, wk):
     """Generalised force (N) on ``l`` of a force ``f_base`` (3,) in the base frame at the tool
-    point (``tool`` = (alpha, o_x, o_y, o_z)): ``Q = B^T J^T f``, into ``Q`` (3,)."""
-    z = np.zeros(3)
-    for r in range(3):
-        z[r] = prm[P_B + 3 * r] * l[0] + prm[P_B + 3 * r + 1] * l[1] + prm[P_B + 3 * r + 2] * l[2]
-    pos = np.zeros(3)
-    J = np.zeros((3, 3))
-    arc_point(tool[0], tool[1], tool[2], tool[3], z, pos, J)
+    point (``tool`` = (alpha, o_x, o_y, o_z)): ``Q = B^T J^T f``, into ``Q`` (3,); ``wk`` (12,) work."""
+    if f_base[0] == 0.0 and f_base[1] == 0.0 and f_base[2] == 0.0:
+        Q[0] = Q[1] = Q[2] = 0.0
+        return
+    S = prm[P_B] * l[0] + prm[P_B + 1] * l[1] + prm[P_B + 2] * l[2]
+    ux = prm[P_B + 3] * l[0] + prm[P_B + 4] * l[1] + prm[P_B + 5] * l[2]
+    uy = prm[P_B + 6] * l[0] + prm[P_B + 7] * l[1] + prm[P_B + 8] * l[2]
+    pos = wk[0:3]
+    J = wk[3:12]
+    arc_point(tool[0], tool[1], tool[2], tool[3], S, ux, uy, pos, J)
     for i in range(3):
         acc = 0.0
         for k in range(3):
-            jk = J[0, k] * f_base[0] + J[1, k] * f_base[1] + J[2, k] * f_base[2]
+            jk = J[k] * f_base[0] + J[3 + k] * f_base[1] + J[6 + k] * f_base[2]
             acc += prm[P_B + 3 * k + i] * jk
         Q[i] = acc
 
@@ -190,6 +194,24 @@ def column_stiffness(l, p, gas, prm, T, out):
 
 
 @njit(cache=True)
+def solve3(A, b, x):
+    """``x = A^-1 b`` for a 3x3 ``A`` (Cramer's rule; the step matrices are symmetric positive definite)."""
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    c10 = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
+    c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
+    c12 = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
+    c20 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
+    c21 = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
+    c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    x[0] = (c00 * b[0] + c10 * b[1] + c20 * b[2]) / det
+    x[1] = (c01 * b[0] + c11 * b[1] + c21 * b[2]) / det
+    x[2] = (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det
+
+
+@njit(cache=True)
 def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter):
     """One discrete-gradient step of ``M l'' + D l' + grad W(l) = Q``: updates ``l``, ``v`` (3,) in
     place; returns the Newton iterations used (``max_iter + 1`` if not converged).
@@ -197,38 +219,33 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter):
     ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar - dt D (v0 + v1)/2 + dt Q(mid)`` with the
     Gonzalez discrete gradient ``gbar = grad W(mid) + (W(l1) - W(l0) - grad W(mid) . dl) dl / |dl|^2``,
     so that with ``D = 0, Q = 0`` the energy ``v.M v/2 + W`` is conserved exactly (section 10)."""
-    g0 = np.zeros(3)
-    gm = np.zeros(3)
-    g1 = np.zeros(3)
-    Q = np.zeros(3)
-    kd = np.zeros(3)
-    mid = np.zeros(3)
-    l1 = np.zeros(3)
-    W0 = potential(l, p, gas, prm, T, bod, g0)
-    # predictor: explicit acceleration at l0
-    rhs0 = np.zeros(3)
-    generalised_force(l, f_base, prm, tool, Q)
+    buf = np.empty(36)
+    g0, gm, g1, Q = buf[0:3], buf[3:6], buf[6:9], buf[9:12]
+    kd, mid, l1, R = buf[12:15], buf[15:18], buf[18:21], buf[21:24]
+    delta, wk = buf[24:27], np.empty(12)
+    A = np.empty((3, 3))
+    W0 = potential(l, p, gas, prm, T, bod, g0, wk)
+    # predictor: the explicit acceleration at l0
+    generalised_force(l, f_base, prm, tool, Q, wk)
     for i in range(3):
-        rhs0[i] = Q[i] - g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
-    a0 = np.linalg.solve(M, rhs0)
+        R[i] = Q[i] - g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
+    solve3(M, R, delta)
     for i in range(3):
-        l1[i] = l[i] + dt * v[i] + 0.5 * dt * dt * a0[i]
+        l1[i] = l[i] + dt * v[i] + 0.5 * dt * dt * delta[i]
     it = 0
-    A = np.zeros((3, 3))
-    R = np.zeros(3)
     while it < max_iter:
         it += 1
         dl0, dl1, dl2 = l1[0] - l[0], l1[1] - l[1], l1[2] - l[2]
         for i in range(3):
             mid[i] = 0.5 * (l[i] + l1[i])
-        potential(mid, p, gas, prm, T, bod, gm)
-        W1 = potential(l1, p, gas, prm, T, bod, g1)
+        potential(mid, p, gas, prm, T, bod, gm, wk)
+        W1 = potential(l1, p, gas, prm, T, bod, g1, wk)
         nn = dl0 * dl0 + dl1 * dl1 + dl2 * dl2
         corr = 0.0
         if nn > 1e-30:
             corr = (W1 - W0 - (gm[0] * dl0 + gm[1] * dl1 + gm[2] * dl2)) / nn
         dl = (dl0, dl1, dl2)
-        generalised_force(mid, f_base, prm, tool, Q)
+        generalised_force(mid, f_base, prm, tool, Q, wk)
         column_stiffness(mid, p, gas, prm, T, kd)
         for i in range(3):
             acc = 0.0
@@ -238,7 +255,7 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter):
                 A[i, j] = 2.0 * M[i, j] / dt + D[i, j]
             A[i, i] += 0.5 * dt * kd[i]
             R[i] = acc + dt * (gm[i] + corr * dl[i]) - dt * Q[i]
-        delta = np.linalg.solve(A, R)
+        solve3(A, R, delta)
         step = 0.0
         for i in range(3):
             l1[i] -= delta[i]

@@ -45,7 +45,7 @@ class DynamicsParams:
     column_damping_Ns_per_m: float = 3.0
     stop_stiffness_N_per_m: float = 5e4
     dt_s: float = 1e-3
-    tol_m: float = 1e-13
+    tol_m: float = 1e-10
     max_iter: int = 50
     dead_volume_m3: float = 8e-6
 
@@ -105,11 +105,11 @@ class DynamicModel:
     # ------------------------------------------------------------------ inertia
     def _body_jacobians(self, z):
         """(n_bodies, 3, 3) Jacobians dx_b/dz of the bodies at configuration ``z``."""
-        out = np.zeros((self.bodies.shape[0], 3, 3))
+        out = np.zeros((self.bodies.shape[0], 9))
         pos = np.zeros(3)
         for b, row in enumerate(self.bodies):
-            kn.arc_point(row[0], row[1], row[2], row[3], z, pos, out[b])
-        return out
+            kn.arc_point(row[0], row[1], row[2], row[3], z[0], z[1], z[2], pos, out[b])
+        return out.reshape(-1, 3, 3)
 
     def set_payload(self, payload_kg: float) -> None:
         """Mass (kg) at the tool point besides the tool: in gravity and in the mass matrix."""
@@ -128,7 +128,7 @@ class DynamicModel:
         with ``gas``, chamber contents ``c = P_abs V`` (Pa m^3)."""
         g = np.zeros(3)
         W = kn.potential(np.asarray(l, dtype=float), np.asarray(p, dtype=float), gas, self.prm,
-                         self.maps.table, self.bodies, g)
+                         self.maps.table, self.bodies, g, np.empty(12))
         return W, g
 
     def chamber_volume(self, l) -> np.ndarray:
@@ -166,7 +166,7 @@ class DynamicModel:
         Q = np.zeros(3)
         for _ in range(100):
             _, g = self.potential(l, p, gas)
-            kn.generalised_force(l, fb, self.prm, self.tool, Q)
+            kn.generalised_force(l, fb, self.prm, self.tool, Q, np.empty(12))
             K = self.hessian(l, p, gas)
             dl = np.linalg.solve(K, Q - g)
             dl = np.clip(dl, -0.005, 0.005)

@@ -80,7 +80,8 @@ def twin_setup(robot="paper_fit", seed: int = 0, config=None, **settings) -> Set
     V, L = bench.hall_calibration_data()
     cals = [fit_hall(V[i], L[i]) for i in range(3)]
     return Setup(model=RobotModel(robot), make_plant=lambda load: DigitalTwin(robot, cfg, seed, load),
-                 calibrations=cals, limits=cfg.limits, source=f"digital twin (seed {seed})", **settings)
+                 calibrations=cals, limits=cfg.limits, source=f"digital twin ({cfg.plant} truth, seed {seed})",
+                 **settings)
 
 
 # ----------------------------------------------------------------------------- references

@@ -5,8 +5,11 @@ sent ``latency_s`` ago enters the regulators (:mod:`ocm.twin.regulator`), the re
 pressures times each column's pressure gain (area spread) give the static equilibrium of the
 twin's own model under the tool load of the :class:`LoadSchedule` (:mod:`ocm.twin.equilibrium`),
 plus the rest-length spread, through the hysteresis play (:mod:`ocm.twin.mismatch`); the
-column lengths relax toward it (:mod:`ocm.twin.mechanics`). At every sensor instant the Hall
-sensors and the IMU sample the true state (:mod:`ocm.twin.sensors`).
+column lengths relax toward it (:mod:`ocm.twin.mechanics`): the ``quasi-static`` truth. With
+``plant = "dynamic"`` the regulator pressures instead feed the tubes and chambers of the dynamic
+model (:mod:`ocm.dynamics`) built on the same perturbed OCMs and geometry, integrated at its own
+1 kHz rate (no hysteresis play there). At every sensor instant the Hall sensors and the IMU
+sample the true state (:mod:`ocm.twin.sensors`).
 
 What a controller sees is only :meth:`read`. Ground truth (lengths, configuration, tool
 position, orientation, pressures, load) is logged separately, at the sensor instants, and
@@ -24,6 +27,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ocm.dynamics.model import DynamicModel, DynamicsParams
+from ocm.dynamics.pneumatics import PneumaticParams
 from ocm.errors import DesignError
 from ocm.plant import Limiter, Measurement, PressureLimits
 from ocm.records import Records
@@ -37,6 +42,10 @@ from ocm.twin.sensors import HallParams, ImuParams, SensorFaults, SensorSuite, h
 #: Coarse LUT grid for the twin's perturbed OCMs (its own force maps; see twin_lut).
 TWIN_LUT_GRID = dict(n_strain=65, pressure_step_Pa=2500.0, n_force=65, n_bend_strain=9, n_bend_angle=9,
                      bend_pressure_step_Pa=20000.0, n_bend_moment=17)
+
+
+#: the twin's truth models: the relaxation toward the static equilibrium, the dynamic model
+PLANTS = ("quasi-static", "dynamic")
 
 
 @dataclass(frozen=True)
@@ -56,8 +65,13 @@ class TwinConfig:
     table_step_Pa: float = 1000.0
     monitor_noise_Pa: float = 50.0
     monitor_quantum_Pa: float = 0.5e6 / 4096
+    plant: str = "quasi-static"
+    dynamics: DynamicsParams = field(default_factory=DynamicsParams)
+    pneumatics: PneumaticParams = field(default_factory=PneumaticParams)
 
     def __post_init__(self):
+        if self.plant not in PLANTS:
+            raise DesignError(f"twin: plant = {self.plant!r} is not a truth model: choose one of {', '.join(PLANTS)}")
         if not 1 <= self.substeps <= 100:
             raise DesignError(f"twin: substeps = {self.substeps!r} must be in 1..100")
         if not (0 <= self.latency_s < 1.0):
@@ -180,6 +194,7 @@ class DigitalTwin:
         self.period = 1.0 / cfg.imu.rate_Hz
         self.dt = self.period / cfg.substeps
         self.phi = cfg.mechanics.transition(self.dt)
+        self.dynamic_model = self._build_dynamic_model() if cfg.plant == "dynamic" else None
         self._pending: deque = deque()
         self.reset()
 
@@ -192,6 +207,22 @@ class DigitalTwin:
         span = float(abs(m.ocm_force(np.array([d.strain_min]), 0.0)[0] - m.ocm_force(np.array([d.strain_max]), 0.0)[0]))
         stroke = seg.floors * seg.l0 * (d.strain_max - d.strain_min)
         return 0.5 * seg.floors * mis.hysteresis * span / k_ocm, mis.hysteresis_travel * stroke
+
+    def _build_dynamic_model(self) -> DynamicModel:
+        """The dynamic truth on the twin's OCMs and geometry, with the drawn spread: each column's
+        pressure-area gain and its floors' rest lengths (mean scale ``1 + dl0/(F l0)``)."""
+        cfg, seg = self.config, self.model.segment
+        n = self.dt / cfg.dynamics.dt_s
+        if abs(n - round(n)) > 1e-9 or round(n) < 1:
+            raise DesignError(f"twin: the step {self.dt:g} s is not a whole number of dynamics steps "
+                              f"of {cfg.dynamics.dt_s:g} s")
+        self._n_dyn = int(round(n))
+        scale = [1.0 + dl / (seg.floors * seg.l0) for dl in self._dl0]
+        return DynamicModel(self.model, cfg.dynamics, area_gain=self._gain, l0_scale=scale)
+
+    def _tool_force_base(self, t: float) -> np.ndarray:
+        """The schedule's tool load (along gravity) as a force in the base frame (N)."""
+        return self.dynamic_model.tool_force(self._tool_load(t) * self.model.down)
 
     def _table(self) -> EquilibriumTable:
         cfg, m = self.config, self.model
@@ -218,6 +249,12 @@ class DigitalTwin:
         self.z = [0.0, 0.0, 0.0]
         self.l = list(self._x_eq)
         self.v = [0.0, 0.0, 0.0]
+        if self.dynamic_model is not None:
+            self._l = self.dynamic_model.static(np.zeros(3), f_base=self._tool_force_base(0.0))
+            self._v = np.zeros(3)
+            self._c = self.dynamic_model.content(self._l, np.zeros(3))
+            self.chamber = np.zeros(3)
+            self.l = self._l.tolist()
         if self._truth is not None:
             self._truth.close()
         self._truth = TruthLog(self.truth_window, self.truth_path)
@@ -276,12 +313,28 @@ class DigitalTwin:
             self.setpoint = self._pending.popleft()[1]
         reg = self.config.regulator
         self.p = [quantise(sp, reg) for sp in self.setpoint]
+        if self.dynamic_model is not None:
+            self._settle_dynamic(n)
+            return
         x = self._mean_equilibrium(self.p, self._tool_load(self.t + n * self.period))
         h, travel = self.hysteresis_half_width_m, self.hysteresis_travel_m
         self.z = [play_step(z, xn - xo, h, travel) for z, xn, xo in zip(self.z, x, self._x_eq)]
         self._x_eq = x
         self.l = [min(max(xi - zi, lo), hi) for xi, zi, (lo, hi) in zip(x, self.z, self._stops)]
         self.v = [0.0, 0.0, 0.0]
+        self._n += n * self.config.substeps
+        self.t = self._n * self.dt
+        self._sample()
+
+    def _settle_dynamic(self, n: int) -> None:
+        """:meth:`settle` on the dynamic truth: at rest in its static equilibrium at the regulator
+        pressures, the chambers at those pressures."""
+        p = np.array(self.p)
+        self._l = self.dynamic_model.static(p, f_base=self._tool_force_base(self.t + n * self.period), l0=self._l)
+        self._v = np.zeros(3)
+        self._c = self.dynamic_model.content(self._l, p)
+        self.chamber = p
+        self.l = self._l.tolist()
         self._n += n * self.config.substeps
         self.t = self._n * self.dt
         self._sample()
@@ -308,7 +361,16 @@ class DigitalTwin:
         while self._pending and self._pending[0][0] <= t_end - 1e-12:
             self.setpoint = self._pending.popleft()[1]
         reg = cfg.regulator
+        p_prev = self.p
         self.p = [regulator_step(p, sp, dt, reg) for p, sp in zip(self.p, self.setpoint)]
+        if self.dynamic_model is not None:
+            self.chamber = self.dynamic_model.advance(self._l, self._v, self._c, p_prev, self.p, self._n_dyn,
+                                             self._tool_force_base(t_end), cfg.pneumatics)
+            self.l = self._l.tolist()
+            self.t = t_end
+            if self._n % cfg.substeps == 0:
+                self._sample()
+            return
         x = self._mean_equilibrium(self.p, self._tool_load(t_end))
         h, travel = self.hysteresis_half_width_m, self.hysteresis_travel_m
         self.z = [play_step(z, xn - xo, h, travel) for z, xn, xo in zip(self.z, x, self._x_eq)]

@@ -1,0 +1,52 @@
+"""The twin's truth model choice (TwinConfig.plant) and the dynamic truth."""
+
+import numpy as np
+import pytest
+
+from ocm.errors import DesignError
+from ocm.twin.mismatch import MismatchParams
+from ocm.twin.plant import DigitalTwin, TwinConfig
+
+
+def test_an_unknown_truth_model_is_refused_with_the_choices():
+    with pytest.raises(DesignError, match="quasi-static, dynamic"):
+        TwinConfig(plant="rigid")
+
+
+@pytest.fixture(scope="module")
+def twin():
+    return DigitalTwin("paper_fit", TwinConfig(plant="dynamic"), seed=1)
+
+
+def test_the_dynamic_truth_settles_at_its_static_pose_with_the_chambers_at_the_regulator_pressure(twin):
+    twin.reset()
+    p = np.array([14e3, 6e3, 1e3])
+    for k in range(1, 301):
+        twin.send_pressures(p)
+        twin.wait_until(0.01 * k)
+    reg = np.array(twin.p)
+    assert np.abs(reg - p).max() < 50.0  # the regulator's 50 Pa quantum
+    assert np.abs(twin.chamber - reg).max() < 1.0
+    l_static = twin.dynamic_model.static(reg, l0=np.array(twin.l))
+    assert np.abs(np.array(twin.l) - l_static).max() < 1e-6
+    assert np.abs(twin.truth.lengths[-1] - l_static).max() < 1e-6
+    # the chambers lag the regulators: 30 ms after the first command the columns have not arrived
+    t = twin.truth.t
+    k = int(np.searchsorted(t, 0.03))
+    travel = np.abs(twin.truth.lengths[-1] - twin.truth.lengths[0]).max()
+    assert np.abs(twin.truth.lengths[k] - twin.truth.lengths[0]).max() < 0.5 * travel
+
+
+def test_the_dynamic_truth_is_built_on_the_twins_own_ocms():
+    """Without mismatch the dynamic truth rests where the controller's model's dynamics rest; the
+    default mismatch (stiffness, area, geometry) moves it by millimetres."""
+    from ocm.dynamics import DynamicModel
+    from ocm.robot.segment import RobotModel
+
+    nominal = DigitalTwin("paper_fit", TwinConfig(plant="dynamic", mismatch=MismatchParams.none()), seed=0)
+    ctrl = DynamicModel(RobotModel("paper_fit"), maps=nominal.dynamic_model.maps)
+    p = np.array([12e3, 0.0, 4e3])
+    l_ctrl = ctrl.static(p)
+    assert np.abs(nominal.dynamic_model.static(p) - l_ctrl).max() < 1e-9
+    perturbed = DigitalTwin("paper_fit", TwinConfig(plant="dynamic"), seed=0)
+    assert np.abs(perturbed.dynamic_model.static(p) - l_ctrl).max() > 1e-3
