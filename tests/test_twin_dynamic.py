@@ -50,3 +50,37 @@ def test_the_dynamic_truth_is_built_on_the_twins_own_ocms():
     assert np.abs(nominal.dynamic_model.static(p) - l_ctrl).max() < 1e-9
     perturbed = DigitalTwin("paper_fit", TwinConfig(plant="dynamic"), seed=0)
     assert np.abs(perturbed.dynamic_model.static(p) - l_ctrl).max() > 1e-3
+
+
+def test_on_the_dynamic_truth_default_gains_track_and_unstable_gains_vent():
+    import dataclasses
+
+    from ocm.control.loop import run
+    from ocm.control.pd import PDController
+    from ocm.control.reference import positions_to_su
+    from ocm.experiments import common
+    from ocm.experiments.trajectories import circle
+    from ocm.twin.mechanics import LoadSchedule
+
+    setup = common.twin_setup("paper_fit", 0, TwinConfig(plant="dynamic"))
+    assert "dynamic truth" in setup.source
+    dt = setup.dt
+    t_main = np.arange(int(1.0 / dt)) * dt
+    su = positions_to_su(setup.model, t_main, circle(t_main))
+    t, su, _ = common.with_approach(t_main, su, common.rest_su(setup.model), ramp_s=0.8, hold_s=0.4, dt=dt)
+    ref = common.build_reference(setup, t, su)
+    table = common.inverse_table(setup, ref)
+    errors = {}
+    for name, gains in (("default", setup.gains),
+                        ("unstable", dataclasses.replace(setup.gains, kp=(6.0,) * 3, ki=(30.0,) * 3, kd=(0.0,) * 3))):
+        plant = setup.make_plant(LoadSchedule.constant())
+        res = run(plant, PDController(setup.estimator(), table, gains, setup.limits, dt), ref, setup.safety)
+        errors[name] = (res, plant)
+    res, plant = errors["default"]
+    assert res.status == "completed"
+    truth = plant.truth.at(ref.t[-1])["position"]
+    target = circle(np.array([t_main[-1]]))[0]
+    assert np.linalg.norm(truth - target) < 3e-3
+    res, plant = errors["unstable"]
+    assert res.status == "tripped" and res.kind == "instability" and "vented" in res.message
+    assert plant.setpoint == [0.0, 0.0, 0.0]
