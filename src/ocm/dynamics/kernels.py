@@ -6,7 +6,7 @@ constant-curvature arc (as in the statics, :mod:`ocm.robot.statics`) at arc frac
 with an offset ``o`` in its frame (the tool point). The potential ``W(l)`` (docs/model.md section
 10, "Potential") is the sum of the columns' OCM energy and pressure part (isothermal gas in a
 chamber of fixed content, or a held gauge pressure), the backbone's OCM energy, the OCMs' bending
-energy, the strain stops and gravity. The step is the discrete-gradient (Gonzalez) midpoint rule
+energy, the strain stops and gravity. The step is a discrete-gradient rule (Gonzalez)
 (section 10, "Integration"). Packed constants: ``prm`` (indices ``P_*``), the OCM map table ``T``
 (:mod:`ocm.dynamics.maps`), bodies ``bod`` (rows: alpha, o_x, o_y, o_z, mass). SI units.
 """
@@ -217,8 +217,10 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter):
     place; returns the Newton iterations used (``max_iter + 1`` if not converged).
 
     ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar - dt D (v0 + v1)/2 + dt Q(mid)`` with the
-    Gonzalez discrete gradient ``gbar = grad W(mid) + (W(l1) - W(l0) - grad W(mid) . dl) dl / |dl|^2``,
-    so that with ``D = 0, Q = 0`` the energy ``v.M v/2 + W`` is conserved exactly (section 10)."""
+    discrete gradient ``gbar = gt + (W(l1) - W(l0) - gt . dl) dl / |dl|^2``, ``gt = (grad W(l0) +
+    grad W(l1))/2`` (the trapezoidal form of Gonzalez's: one potential evaluation per Newton
+    iteration), so that with ``D = 0, Q = 0`` the energy ``v.M v/2 + W`` is conserved exactly and
+    a quadratic ``W`` gives the implicit midpoint rule (section 10)."""
     buf = np.empty(36)
     g0, gm, g1, Q = buf[0:3], buf[3:6], buf[6:9], buf[9:12]
     kd, mid, l1, R = buf[12:15], buf[15:18], buf[18:21], buf[21:24]
@@ -238,8 +240,9 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter):
         dl0, dl1, dl2 = l1[0] - l[0], l1[1] - l[1], l1[2] - l[2]
         for i in range(3):
             mid[i] = 0.5 * (l[i] + l1[i])
-        potential(mid, p, gas, prm, T, bod, gm, wk)
         W1 = potential(l1, p, gas, prm, T, bod, g1, wk)
+        for i in range(3):
+            gm[i] = 0.5 * (g0[i] + g1[i])
         nn = dl0 * dl0 + dl1 * dl1 + dl2 * dl2
         corr = 0.0
         if nn > 1e-30:
