@@ -9,7 +9,7 @@ from ocm.twin.plant import DigitalTwin, TwinConfig
 
 
 def test_an_unknown_truth_model_is_refused_with_the_choices():
-    with pytest.raises(DesignError, match="quasi-static, dynamic"):
+    with pytest.raises(DesignError, match="quasi-static, dynamic, stack"):
         TwinConfig(plant="rigid")
 
 
@@ -84,3 +84,25 @@ def test_on_the_dynamic_truth_default_gains_track_and_unstable_gains_vent():
     res, plant = errors["unstable"]
     assert res.status == "tripped" and res.kind == "instability" and "vented" in res.message
     assert plant.setpoint == [0.0, 0.0, 0.0]
+
+
+def test_the_stack_truth_uses_tables_of_the_n_layer_model_and_the_controller_keeps_its_own(monkeypatch):
+    import ocm.twin.plant as tp
+    from ocm.robot.segment import RobotModel
+    from ocm.stack import stack_axial_force
+
+    # a coarse grid keeps the N-layer tabulation short; the twin's own grid is TWIN_LUT_GRID
+    monkeypatch.setattr(tp, "TWIN_LUT_GRID", dict(n_strain=9, pressure_step_Pa=20000.0, n_force=9, n_bend_strain=5,
+                                                  n_bend_angle=5, bend_pressure_step_Pa=40000.0, n_bend_moment=9))
+    monkeypatch.setattr(tp, "_MODELS", {})
+    truth = tp.twin_model("paper_fit", MismatchParams.none(), "stack")  # what TwinConfig(plant="stack") uses
+    lut = truth.lut
+    assert lut.meta["model"] == "stack"
+    lo, step, n, _ = lut.hermite_tables()["axial_force"]
+    eps, P = lo[0] + 6 * step[0], lo[1] + 1 * step[1]  # a node of the table: its value is the model's
+    stack = float(np.asarray(stack_axial_force(lut.design, [eps], [P]))[0, 0])
+    assert float(truth.ocm_force(np.array([eps]), P)[0]) == pytest.approx(stack, rel=1e-9, abs=1e-9)
+    ctrl = RobotModel("paper_fit")
+    assert ctrl.lut.meta["model"] == "layer"
+    layer = float(ctrl.ocm_force(np.array([eps]), P)[0])
+    assert abs(stack - layer) > 0.01  # N: the truth's OCMs differ from the controller's by physics

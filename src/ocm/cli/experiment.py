@@ -23,7 +23,7 @@ def _options(f):
         click.option("--kd", type=float, default=None, help="Derivative gain s, all axes (default 0.1)."),
         click.option("--lead", type=float, default=None, help="Feed-forward lead in s (default 0.2)."),
         click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON."),
-        click.option("--plant", type=click.Choice(["quasi-static", "dynamic"]), default="quasi-static",
+        click.option("--plant", type=click.Choice(["quasi-static", "dynamic", "stack"]), default="quasi-static",
                      show_default=True, help="The twin's truth model (docs/model.md section 10)."),
     ]):
         f = opt(f)

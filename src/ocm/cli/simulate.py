@@ -19,7 +19,7 @@ def _pressures(text: str, flag: str):
 
 
 @click.command("simulate")
-@click.option("--plant", type=click.Choice(["quasi-static", "dynamic"]), default="dynamic", show_default=True,
+@click.option("--plant", type=click.Choice(["quasi-static", "dynamic", "stack"]), default="dynamic", show_default=True,
               help="The twin's truth model.")
 @click.option("--pressures", required=True, metavar="P1,P2,P3", help="Held pressures (Pa).")
 @click.option("--payload", type=float, default=0.0, show_default=True, help="Payload at the tool point (kg).")

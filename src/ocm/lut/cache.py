@@ -67,17 +67,18 @@ def _load_valid(path: Path, design: Design, inner: str, model: str) -> ActuatorL
 
 
 def cached_lut(design: Design, grid: LUTGrid, inner: str = "relaxed", progress: bool = True,
-               selfcheck: int = 64, quiet: bool = False) -> ActuatorLUT:
-    """The layer-model LUT of ``design`` on ``grid``: memoised, else read from the disk cache,
-    else built (under the cache lock) and cached. ``quiet`` suppresses the build's warnings
-    (monotonicity cuts and the self-check, still recorded in ``meta['notes']``)."""
+               selfcheck: int = 64, quiet: bool = False, model: str = "layer") -> ActuatorLUT:
+    """The LUT of ``design`` on ``grid`` from ``model`` ("layer" or "stack", as :func:`build_lut`):
+    memoised, else read from the disk cache, else built (under the cache lock) and cached. ``quiet``
+    suppresses the build's warnings (monotonicity cuts and the self-check, still recorded in
+    ``meta['notes']``)."""
     from ocm.lut.build import build_lut
 
-    path = cache_path(design, grid, inner)
+    path = cache_path(design, grid, inner, model)
     key = (path.name, design.digest)  # not the folder: memoised whatever $OCM_CACHE says
     if key in _MEMO:
         return _MEMO[key]
-    lut = _load_valid(path, design, inner, "layer")
+    lut = _load_valid(path, design, inner, model)
     if lut is None:
         with contextlib.ExitStack() as stack:
             try:
@@ -89,12 +90,12 @@ def cached_lut(design: Design, grid: LUTGrid, inner: str = "relaxed", progress: 
                               stacklevel=2)
                 locked = False
             if locked:  # another process may have built it while this one waited for the lock
-                lut = _load_valid(path, design, inner, "layer")
+                lut = _load_valid(path, design, inner, model)
             if lut is None:
                 with warnings.catch_warnings():
                     if quiet:
                         warnings.simplefilter("ignore")
-                    lut = build_lut(design, grid, progress=progress, inner=inner, selfcheck=selfcheck)
+                    lut = build_lut(design, grid, model=model, progress=progress, inner=inner, selfcheck=selfcheck)
                 if locked:
                     try:
                         lut.save(path)

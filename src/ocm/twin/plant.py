@@ -44,8 +44,9 @@ TWIN_LUT_GRID = dict(n_strain=65, pressure_step_Pa=2500.0, n_force=65, n_bend_st
                      bend_pressure_step_Pa=20000.0, n_bend_moment=17)
 
 
-#: the twin's truth models: the relaxation toward the static equilibrium, the dynamic model
-PLANTS = ("quasi-static", "dynamic")
+#: the twin's truth models: the relaxation toward the static equilibrium (``stack``: of OCM tables
+#: from the N-layer model), the dynamic model
+PLANTS = ("quasi-static", "dynamic", "stack")
 
 
 @dataclass(frozen=True)
@@ -84,29 +85,31 @@ class TwinConfig:
         return replace(self, **changes)
 
 
-def twin_lut(design):
-    """LUT of the twin's (perturbed) OCM design on :data:`TWIN_LUT_GRID`, memoised and cached on
-    disk with the other LUTs (:func:`ocm.lut.cached_lut`)."""
+def twin_lut(design, model: str = "layer"):
+    """LUT of the twin's (perturbed) OCM design on :data:`TWIN_LUT_GRID` from the per-layer or the
+    N-layer ``stack`` model, memoised and cached on disk with the other LUTs (:func:`ocm.lut.cached_lut`)."""
     from ocm.lut import LUTGrid, cached_lut
 
-    return cached_lut(design, LUTGrid(**TWIN_LUT_GRID), progress=False, selfcheck=0, quiet=True)
+    return cached_lut(design, LUTGrid(**TWIN_LUT_GRID), progress=False, selfcheck=0, quiet=True, model=model)
 
 
 _MODELS: dict = {}
 _TABLES: dict = {}  # equilibrium tables shared by twins of one model (they do not depend on the seed)
 
 
-def twin_model(robot, mismatch: MismatchParams):
+def twin_model(robot, mismatch: MismatchParams, lut_model: str = "layer"):
     """The twin's manipulator model: the robot's masses, its geometry with the column radius
-    off by ``d_scale``, and the twin's OCM force maps (``k_b``, ``k_h`` scaled). Cached."""
+    off by ``d_scale``, and the twin's OCM force maps (``k_b``, ``k_h`` scaled), tabulated from
+    the per-layer model or (``lut_model = "stack"``) the N-layer stack model. Cached."""
     from ocm.robot.config import RobotConfig, load_robot
     from ocm.robot.segment import RobotModel
 
     config = true_robot(robot if isinstance(robot, RobotConfig) else load_robot(robot), mismatch)
     design = true_design(config.designs[0], mismatch)
-    key = (json.dumps(config.model_dump(), sort_keys=True), design.digest)
+    key = (json.dumps(config.model_dump(), sort_keys=True), design.digest, lut_model)
     if key not in _MODELS:
-        lut = None if design is config.designs[0] else (lambda _: twin_lut(design))
+        own = design is config.designs[0] and lut_model == "layer"
+        lut = None if own else (lambda _: twin_lut(design, lut_model))
         _MODELS[key] = RobotModel(config, lut=lut)
     return _MODELS[key]
 
@@ -170,7 +173,7 @@ class DigitalTwin:
         self.truth_window, self.truth_path = truth_window, truth_path
         self._truth = None
         self.load = load or LoadSchedule.constant()
-        self.model = twin_model(robot, cfg.mismatch)
+        self.model = twin_model(robot, cfg.mismatch, "stack" if cfg.plant == "stack" else "layer")
         m = self.model
         self.n_channels = 3
         self.limits = cfg.limits
