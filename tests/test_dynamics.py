@@ -147,3 +147,33 @@ def test_channels_filled_through_the_tubes_settle_at_the_regulator_pressure(dyn)
     chamber = dyn.advance(l, v, c, p, p, 3000)
     assert np.abs(chamber - p).max() < 0.01
     assert np.abs(l - dyn.static(p)).max() < 1e-6
+
+
+def test_fit_dynamics_recovers_the_damping_and_tube_of_a_twin_log(dyn, tmp_path):
+    """A step response of the dynamic truth with known damping and tube, written as ocm simulate
+    writes it, read back and fitted: both within 5 %."""
+    from ocm.dynamics.identify import fit_dynamics, read_log
+    from ocm.dynamics.pneumatics import PneumaticParams
+    from ocm.twin.simulate import simulate, write_csv
+
+    truth = dict(dynamics=DynamicsParams(column_damping_Ns_per_m=6.0),
+                 pneumatics=PneumaticParams(tube_inner_diameter_m=1.8e-3))
+    sim = simulate("paper_fit", (0.0, 0.0, 0.0), 1.2, "dynamic", step_at_s=0.1,
+                   step_pressures=(12e3, 0.0, 4e3), **truth)
+    write_csv(sim, tmp_path / "trajectory.csv")
+    log = read_log(tmp_path / "trajectory.csv")
+    model = DynamicModel(dyn.model, maps=dyn.maps)
+    fit = fit_dynamics(model, log)
+    assert fit.column_damping_Ns_per_m == pytest.approx(6.0, rel=0.05)
+    assert fit.tube_inner_diameter_m == pytest.approx(1.8e-3, rel=0.05)
+    assert fit.rmse_position_m < 1e-4
+
+
+def test_a_step_log_without_the_regulator_pressures_is_refused_naming_them(tmp_path):
+    from ocm.dynamics.identify import read_log
+    from ocm.errors import DataError
+
+    f = tmp_path / "log.csv"
+    f.write_text("t_s,x_world_m,y_world_m,z_world_m\n0,0,0,-0.2\n0.01,0,0,-0.2\n0.02,0,0,-0.2\n")
+    with pytest.raises(DataError, match="p1_regulator_Pa"):
+        read_log(f)

@@ -121,3 +121,8 @@ def robot_cmd(targets, out, design_ref, max_nfev):
     res = fit_robot(targets, max_nfev=max_nfev)
     click.echo(res.summary())
     _write(out, res.to_toml(design_ref or Path(out).name))
+
+
+from ocm.cli.fit_dynamics import command as _dynamics  # noqa: E402  (the dynamics fit lives in its own module)
+
+command.add_command(_dynamics)

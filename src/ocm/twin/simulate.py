@@ -35,10 +35,12 @@ class Simulation:
 
 def simulate(robot: str = "paper_fit", pressures=(0.0, 0.0, 0.0), duration_s: float = 2.0, plant: str = "dynamic",
              payload_kg: float = 0.0, step_at_s: float | None = None, step_pressures=None,
-             drop_at_s: float | None = None, mismatch: MismatchParams | None = None, seed: int = 0) -> Simulation:
+             drop_at_s: float | None = None, mismatch: MismatchParams | None = None, seed: int = 0,
+             **config) -> Simulation:
     """Hold ``pressures`` (3,) Pa (then ``step_pressures`` from ``step_at_s``) for ``duration_s`` s on the
     twin's ``plant`` truth, ``payload_kg`` at the tool point (dropped at ``drop_at_s``). Without
-    ``mismatch`` the twin is the model itself (``MismatchParams.none()``)."""
+    ``mismatch`` the twin is the model itself (``MismatchParams.none()``); ``config``: other
+    :class:`TwinConfig` fields (``dynamics``, ``pneumatics``, ...)."""
     from ocm.twin.plant import DigitalTwin, TwinConfig
 
     if not (np.isfinite(duration_s) and 0 < duration_s <= 3600):
@@ -49,7 +51,7 @@ def simulate(robot: str = "paper_fit", pressures=(0.0, 0.0, 0.0), duration_s: fl
         raise DesignError("simulate: step pressures need a step time")
     if drop_at_s is not None and payload_kg <= 0:
         raise DesignError("simulate: a payload drop needs a payload > 0 kg")
-    cfg = TwinConfig(plant=plant, mismatch=mismatch or MismatchParams.none())
+    cfg = TwinConfig(plant=plant, mismatch=mismatch or MismatchParams.none(), **config)
     for name, q in (("pressures", p), ("step pressures", p2)):
         if q.size != 3 or not np.all(np.isfinite(q)) or q.min() < cfg.limits.min_Pa or q.max() > cfg.limits.max_Pa:
             raise DesignError(f"simulate: {name} {q.tolist()} must be 3 values in "
