@@ -57,6 +57,18 @@ def warm(progress: bool = True) -> dict[str, float]:
         r.ik(fk.position)
 
     step("robot FK/IK", robot)
+
+    def dynamics():
+        from ocm.dynamics import DynamicModel
+        from ocm.robot.segment import RobotModel
+
+        d = DynamicModel(RobotModel("paper", lut=lut))
+        p = np.array([1000.0, 0.0, 0.0])
+        l, v = d.static(p), np.zeros(3)
+        d.step(l, v, p)
+        d.advance(l, v, d.content(l, p), p, p, 2, f_base=np.array([0.0, 0.0, -1.0]))
+
+    step("dynamic model", dynamics)
     return times
 
 
