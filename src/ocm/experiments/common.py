@@ -46,7 +46,7 @@ class Setup:
 
     ``model``: the controller's :class:`RobotModel`; ``make_plant(load)``: a fresh plant per run;
     ``calibrations``: one Hall calibration per column; ``limits``: the plants' pressure limits;
-    ``source``: a label for reports ("digital twin (seed 0)", "rig").
+    ``source``: a label for reports ("digital twin (quasi-static truth, seed 0)", "rig").
     """
 
     model: RobotModel
