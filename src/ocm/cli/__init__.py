@@ -25,6 +25,7 @@ COMMANDS = {
     "run": ("hardware", "run"),
     "demo": ("demo", "command"),
     "view": ("view", "command"),
+    "simulate": ("simulate", "command"),
 }
 
 

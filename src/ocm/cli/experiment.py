@@ -26,20 +26,23 @@ def _options(f):
         click.option("--view", is_flag=True,
                      help="Stream the running loop to a 3-D viewer on 127.0.0.1:8765 (its newest tick, 30 times a "
                           "second of wall time: the twin runs faster than real time)."),
+        click.option("--plant", type=click.Choice(["quasi-static", "dynamic", "stack"]), default="quasi-static",
+                     show_default=True, help="The twin's truth model (docs/model.md section 11)."),
     ]):
         f = opt(f)
     return f
 
 
-def _setup(seed, robot, kp, ki, kd, lead):
+def _setup(seed, robot, kp, ki, kd, lead, plant="quasi-static"):
     from ocm.experiments import common
+    from ocm.twin.plant import TwinConfig
 
     g = common.GAINS
     changes = {k: (v,) * 3 for k, v in (("kp", kp), ("ki", ki), ("kd", kd)) if v is not None}
     settings = {"gains": dataclasses.replace(g, **changes) if changes else g}
     if lead is not None:
         settings["lead_s"] = lead
-    return common.twin_setup(robot, seed, **settings)
+    return common.twin_setup(robot, seed, TwinConfig(plant=plant), **settings)
 
 
 def _print(name, metrics, out, as_json):
@@ -66,10 +69,10 @@ def command() -> None:
 def _make(name, doc):
     @command.command(name.replace("_", "-"), help=doc)
     @_options
-    def cmd(out, seed, robot, quick, kp, ki, kd, lead, as_json, view):
+    def cmd(out, seed, robot, quick, kp, ki, kd, lead, as_json, view, plant):
         from ocm.experiments import run_experiment
 
-        setup = _setup(seed, robot, kp, ki, kd, lead)
+        setup = _setup(seed, robot, kp, ki, kd, lead, plant)
         if view:
             from ocm.viewer import live
 

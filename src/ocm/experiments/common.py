@@ -46,7 +46,7 @@ class Setup:
 
     ``model``: the controller's :class:`RobotModel`; ``make_plant(load)``: a fresh plant per run;
     ``calibrations``: one Hall calibration per column; ``limits``: the plants' pressure limits;
-    ``source``: a label for reports ("digital twin (seed 0)", "rig").
+    ``source``: a label for reports ("digital twin (quasi-static truth, seed 0)", "rig").
     """
 
     model: RobotModel
@@ -80,7 +80,8 @@ def twin_setup(robot="paper_fit", seed: int = 0, config=None, **settings) -> Set
     V, L = bench.hall_calibration_data()
     cals = [fit_hall(V[i], L[i]) for i in range(3)]
     return Setup(model=RobotModel(robot), make_plant=lambda load: DigitalTwin(robot, cfg, seed, load),
-                 calibrations=cals, limits=cfg.limits, source=f"digital twin (seed {seed})", **settings)
+                 calibrations=cals, limits=cfg.limits, source=f"digital twin ({cfg.plant} truth, seed {seed})",
+                 **settings)
 
 
 # ----------------------------------------------------------------------------- references

@@ -1,0 +1,108 @@
+"""The twin's truth model choice (TwinConfig.plant) and the dynamic truth."""
+
+import numpy as np
+import pytest
+
+from ocm.errors import DesignError
+from ocm.twin.mismatch import MismatchParams
+from ocm.twin.plant import DigitalTwin, TwinConfig
+
+
+def test_an_unknown_truth_model_is_refused_with_the_choices():
+    with pytest.raises(DesignError, match="quasi-static, dynamic, stack"):
+        TwinConfig(plant="rigid")
+
+
+@pytest.fixture(scope="module")
+def twin():
+    return DigitalTwin("paper_fit", TwinConfig(plant="dynamic"), seed=1)
+
+
+def test_the_dynamic_truth_settles_at_its_static_pose_with_the_chambers_at_the_regulator_pressure(twin):
+    twin.reset()
+    p = np.array([14e3, 6e3, 1e3])
+    for k in range(1, 301):
+        twin.send_pressures(p)
+        twin.wait_until(0.01 * k)
+    reg = np.array(twin.p)
+    assert np.abs(reg - p).max() < 50.0  # the regulator's 50 Pa quantum
+    assert np.abs(twin.chamber - reg).max() < 1.0
+    l_static = twin.dynamic_model.static(reg, l0=np.array(twin.l))
+    assert np.abs(np.array(twin.l) - l_static).max() < 1e-6
+    assert np.abs(twin.truth.lengths[-1] - l_static).max() < 1e-6
+    # the chambers lag the regulators: 30 ms after the first command the columns have not arrived
+    t = twin.truth.t
+    k = int(np.searchsorted(t, 0.03))
+    travel = np.abs(twin.truth.lengths[-1] - twin.truth.lengths[0]).max()
+    assert np.abs(twin.truth.lengths[k] - twin.truth.lengths[0]).max() < 0.5 * travel
+
+
+def test_the_dynamic_truth_is_built_on_the_twins_own_ocms():
+    """Without mismatch the dynamic truth rests where the controller's model's dynamics rest; the
+    default mismatch (stiffness, area, geometry) moves it by millimetres."""
+    from ocm.dynamics import DynamicModel
+    from ocm.robot.segment import RobotModel
+
+    nominal = DigitalTwin("paper_fit", TwinConfig(plant="dynamic", mismatch=MismatchParams.none()), seed=0)
+    ctrl = DynamicModel(RobotModel("paper_fit"), maps=nominal.dynamic_model.maps)
+    p = np.array([12e3, 0.0, 4e3])
+    l_ctrl = ctrl.static(p)
+    assert np.abs(nominal.dynamic_model.static(p) - l_ctrl).max() < 1e-9
+    perturbed = DigitalTwin("paper_fit", TwinConfig(plant="dynamic"), seed=0)
+    assert np.abs(perturbed.dynamic_model.static(p) - l_ctrl).max() > 1e-3
+
+
+def test_on_the_dynamic_truth_default_gains_track_and_unstable_gains_vent():
+    import dataclasses
+
+    from ocm.control.loop import run
+    from ocm.control.pd import PDController
+    from ocm.control.reference import positions_to_su
+    from ocm.experiments import common
+    from ocm.experiments.trajectories import circle
+    from ocm.twin.mechanics import LoadSchedule
+
+    setup = common.twin_setup("paper_fit", 0, TwinConfig(plant="dynamic"))
+    assert "dynamic truth" in setup.source
+    dt = setup.dt
+    t_main = np.arange(int(1.0 / dt)) * dt
+    su = positions_to_su(setup.model, t_main, circle(t_main))
+    t, su, _ = common.with_approach(t_main, su, common.rest_su(setup.model), ramp_s=0.8, hold_s=0.4, dt=dt)
+    ref = common.build_reference(setup, t, su)
+    table = common.inverse_table(setup, ref)
+    errors = {}
+    for name, gains in (("default", setup.gains),
+                        ("unstable", dataclasses.replace(setup.gains, kp=(6.0,) * 3, ki=(30.0,) * 3, kd=(0.0,) * 3))):
+        plant = setup.make_plant(LoadSchedule.constant())
+        res = run(plant, PDController(setup.estimator(), table, gains, setup.limits, dt), ref, setup.safety)
+        errors[name] = (res, plant)
+    res, plant = errors["default"]
+    assert res.status == "completed"
+    truth = plant.truth.at(ref.t[-1])["position"]
+    target = circle(np.array([t_main[-1]]))[0]
+    assert np.linalg.norm(truth - target) < 3e-3
+    res, plant = errors["unstable"]
+    assert res.status == "tripped" and res.kind == "instability" and "vented" in res.message
+    assert plant.setpoint == [0.0, 0.0, 0.0]
+
+
+def test_the_stack_truth_uses_tables_of_the_n_layer_model_and_the_controller_keeps_its_own(monkeypatch):
+    import ocm.twin.plant as tp
+    from ocm.robot.segment import RobotModel
+    from ocm.stack import stack_axial_force
+
+    # a coarse grid keeps the N-layer tabulation short; the twin's own grid is TWIN_LUT_GRID
+    monkeypatch.setattr(tp, "TWIN_LUT_GRID", dict(n_strain=9, pressure_step_Pa=20000.0, n_force=9, n_bend_strain=5,
+                                                  n_bend_angle=5, bend_pressure_step_Pa=40000.0, n_bend_moment=9))
+    monkeypatch.setattr(tp, "_MODELS", {})
+    truth = tp.twin_model("paper_fit", MismatchParams.none(), "stack")  # what TwinConfig(plant="stack") uses
+    lut = truth.lut
+    assert lut.meta["model"] == "stack"
+    lo, step, n, _ = lut.hermite_tables()["axial_force"]
+    eps, P = lo[0] + 6 * step[0], lo[1] + 1 * step[1]  # a node of the table: its value is the model's
+    stack = float(np.asarray(stack_axial_force(lut.design, [eps], [P]))[0, 0])
+    assert float(truth.ocm_force(np.array([eps]), P)[0]) == pytest.approx(stack, rel=1e-9, abs=1e-9)
+    ctrl = RobotModel("paper_fit")
+    assert ctrl.lut.meta["model"] == "layer"
+    layer = float(ctrl.ocm_force(np.array([eps]), P)[0])
+    assert abs(stack - layer) > 0.01  # N: the truth's OCMs differ from the controller's by physics
