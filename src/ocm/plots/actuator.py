@@ -14,18 +14,24 @@ import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
 
-def _colours(k):
-    return plt.cm.viridis(np.linspace(0, 1, k))
+def _family(ax, values, curves, label, fmt):
+    """Curves coloured by a parameter, with a colour bar for it instead of a legend (a legend
+    of 12-16 entries covers the curves). ``curves``: (x, y) per value."""
+    norm = plt.Normalize(min(values), max(values))
+    cmap = plt.cm.viridis
+    for v, (x, y) in zip(values, curves):
+        ax.plot(x, y, color=cmap(norm(v)), lw=1.1)
+    bar = ax.figure.colorbar(plt.cm.ScalarMappable(norm=norm, cmap=cmap), ax=ax, pad=0.02)
+    bar.set_label(label)
+    bar.ax.yaxis.set_major_formatter(plt.FuncFormatter(lambda v, _: fmt(v)))
 
 
 def axial_curves(strain, pressures, force, path, title="F_A(eps, P), Fig. 6C"):
     """force (len(pressures), len(strain)) in N."""
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    for c, p, f in zip(_colours(len(pressures)), pressures, force):
-        ax.plot(strain, f, color=c, label=f"{p / 1e3:.0f} kPa")
+    fig, ax = plt.subplots(figsize=(6.4, 4.5))
+    _family(ax, [p / 1e3 for p in pressures], [(strain, f) for f in force], "pressure P (kPa)", lambda v: f"{v:g}")
     ax.set(xlabel="strain eps", ylabel="axial force F_A (N), push positive", title=title)
     ax.axhline(0, color="k", lw=0.5)
-    ax.legend(ncol=2, fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -33,11 +39,10 @@ def axial_curves(strain, pressures, force, path, title="F_A(eps, P), Fig. 6C"):
 
 def bending_curves(curves, path):
     """curves: list of (strain0, phi_rad array, moment_Nm array)."""
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    for c, (e0, phi, m) in zip(_colours(len(curves)), curves):
-        ax.plot(phi, m, color=c, label=f"eps0 = {e0:+.2f}")
+    fig, ax = plt.subplots(figsize=(6.4, 4.5))
+    _family(ax, [c[0] for c in curves], [(phi, m) for _, phi, m in curves], "initial strain eps0",
+            lambda v: f"{v:+.1f}")
     ax.set(xlabel="bending angle phi (rad)", ylabel="moment M (N m)", title="F_B(phi, s), Fig. 6D (P = 0)")
-    ax.legend(ncol=2, fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -45,25 +50,29 @@ def bending_curves(curves, path):
 
 def volume_curves(curves, path):
     """curves: list of (strain0, psi_rad array (per layer), dV m^3 array (per layer))."""
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    for c, (e0, psi, dv) in zip(_colours(len(curves)), curves):
-        ax.plot(psi, dv * 1e9, color=c, label=f"eps0 = {e0:+.2f}")
+    fig, ax = plt.subplots(figsize=(6.4, 4.5))
+    _family(ax, [c[0] for c in curves], [(psi, dv * 1e9) for _, psi, dv in curves], "initial strain eps0",
+            lambda v: f"{v:+.1f}")
     ax.set(xlabel="bending angle per layer phi/N (rad)", ylabel="volume change per layer (mm^3)",
            title="Volume change at constant backbone length, Fig. 3B")
-    ax.legend(ncol=2, fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
 def backbone_curve(h, s_layer, path):
-    """Arc length of a layer bent to its limit while its chord height h is held (both m)."""
+    """How far the arc length of a layer bent to its limit, chord height h held, departs from h
+    (both m): the paper's assumption s = l0 (Fig. 3C), as a deviation in micrometres."""
     fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.plot(h * 1e3, s_layer * 1e3, label="s/N at the largest bend (chord held)")
-    ax.plot(h * 1e3, h * 1e3, "k--", lw=0.8, label="s/N = l0/N")
-    ax.set(xlabel="layer height before bending l0/N (mm)", ylabel="backbone length per layer s/N (mm)",
-           title=f"Backbone length during bending, Fig. 3C (max deviation {np.max(s_layer - h) * 1e3:.3f} mm)")
-    ax.legend()
+    dev = (s_layer - h) * 1e6
+    ax.plot(h * 1e3, dev, label="s/N - l0/N at the largest bend (chord held)")
+    ax.axhline(0, color="k", lw=0.6, label="s = l0 (the paper's assumption)")
+    k = int(np.argmax(np.abs(dev)))
+    ax.annotate(f"max {dev[k]:.1f} um ({100 * dev[k] / (h[k] * 1e6):.2f} % of l0/N)", (h[k] * 1e3, dev[k]),
+                xytext=(0.35, 0.6), textcoords="axes fraction", fontsize=8, arrowprops=dict(arrowstyle="->", lw=0.6))
+    ax.set(xlabel="layer height before bending l0/N (mm)", ylabel="backbone deviation s/N - l0/N (um)",
+           title="Backbone length during bending, Fig. 3C")
+    ax.legend(fontsize=8, loc="upper left")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
