@@ -5,12 +5,17 @@ Prints:
   kernel the CLI and the demo use compiled; the default LUT already cached, so this is the
   compile time, which ``make`` spends once at install);
 * warm start-up of single CLI commands (wall time of the whole process, best and median of
-  ``--repeat`` runs): ``ocm lut query`` on the default LUT and ``ocm robot fk`` (target
-  <= 0.5 s each), with two floors for scale: ``python -c "import ocm"`` and a process that
-  imports numba and calls one cached kernel (numba's own start-up, paid by any command that
-  runs a compiled kernel).
+  ``--repeat`` runs, and its CPU time, user + system): ``ocm lut query`` on the default LUT and
+  ``ocm robot fk`` (target <= 0.5 s each), with two floors for scale: ``python -c "import ocm"``
+  and a process that imports numba and calls one cached kernel (numba's own start-up, which a
+  single query no longer pays: it runs the kernels' Python source, ``ocm.compiling.interpret``).
 
-The machine may be shared: the figures are wall times under whatever load there is.
+"Warm" means the caches a second run has: numba's, the LUT's coefficient cache and Python's
+bytecode (the child processes run without ``PYTHONDONTWRITEBYTECODE``, so the uncounted first
+run writes the .pyc files, as it would for a user).
+
+The machine may be shared: the wall times are under whatever load there is; the CPU time is
+what the command costs by itself (on an idle machine the wall time is close to it).
 Run: .venv/bin/python benchmarks/startup.py [--repeat 5] [--no-cold]
 Last line: one JSON object.
 """
@@ -20,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -37,19 +43,28 @@ f(1.0)
 """
 
 
-def wall(cmd, env=None) -> float:
+def run(cmd, env=None) -> tuple[float, float]:
+    """(wall time, CPU time user + system) of one process running ``cmd``."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     r = subprocess.run(cmd, env=env, capture_output=True, text=True)
     dt = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode != 0:
         raise SystemExit(f"{' '.join(map(str, cmd))} failed ({r.returncode}):\n{r.stderr[-2000:]}")
-    return dt
+    return dt, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def wall(cmd, env=None) -> float:
+    return run(cmd, env)[0]
 
 
 def timed(cmd, repeat: int, env=None) -> dict:
-    wall(cmd, env)  # the first run may fill caches; not counted
-    runs = [wall(cmd, env) for _ in range(repeat)]
-    return {"best_s": round(min(runs), 3), "median_s": round(statistics.median(runs), 3)}
+    run(cmd, env)  # the first run may fill caches; not counted
+    runs = [run(cmd, env) for _ in range(repeat)]
+    w, c = [r[0] for r in runs], [r[1] for r in runs]
+    return {"best_s": round(min(w), 3), "median_s": round(statistics.median(w), 3),
+            "cpu_best_s": round(min(c), 3), "cpu_median_s": round(statistics.median(c), 3)}
 
 
 def main() -> None:
@@ -83,11 +98,13 @@ def main() -> None:
         "lut_query": [str(BIN / "ocm"), "lut", "query", str(lut_file), "--force", "1", "--pressure", "10kPa"],
         "robot_fk": [str(BIN / "ocm"), "robot", "fk", "--pressures", "0,2000,4000"],
     }
+    warm = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     for name, cmd in cases.items():
-        r = timed(cmd, args.repeat)
+        r = timed(cmd, args.repeat, warm)
         result[name] = r
         target = "  (target <= 0.5 s)" if name in ("lut_query", "robot_fk") else ""
-        print(f"{name:12s} best {r['best_s']:.3f} s, median {r['median_s']:.3f} s{target}")
+        print(f"{name:12s} wall best {r['best_s']:.3f} s, median {r['median_s']:.3f} s; CPU best "
+              f"{r['cpu_best_s']:.3f} s, median {r['cpu_median_s']:.3f} s{target}")
     print(json.dumps(result))
 
 

@@ -89,13 +89,13 @@ def test_cli_info_json_and_error_exit(tmp_path):
     res = runner.invoke(cli, ["actuator", "info", "--json"])
     assert res.exit_code == 0, res.output
     data = json.loads(res.output)
-    for key in ("h_max", "eps_star", "flat_foldable", "rest_volume", "effective_area", "blocked_force",
+    for key in ("h_max_m", "eps_star", "flat_foldable", "rest_volume_m3", "effective_area_m2", "blocked_force_N",
                 "n_nodes", "n_bars", "n_hinges"):
         assert key in data
-    assert data["h_max"] == pytest.approx(0.030 * math.tan(math.pi / 8))
+    assert data["h_max_m"] == pytest.approx(0.030 * math.tan(math.pi / 8))
     assert (data["n_nodes"], data["n_bars"], data["n_hinges"]) == (16, 40, 32)
-    assert set(data["blocked_force"]) == {"10000", "20000", "30000"}
-    assert 10 <= data["blocked_force"]["30000"] <= 40
+    assert set(data["blocked_force_N"]) == {"10000", "20000", "30000"}
+    assert 10 <= data["blocked_force_N"]["30000"] <= 40
     bad = tmp_path / "bad.toml"
     bad.write_text(design_to_toml(PAPER).replace("n = 4", "n = 2"))
     res = runner.invoke(cli, ["actuator", "info", "--design", str(bad)])

@@ -97,7 +97,7 @@ def test_cli_experiment_and_report(tmp_path):
     from ocm.cli import cli
 
     runner = CliRunner()
-    r = runner.invoke(cli, ["experiment", "circle", "--quick", "--out", str(tmp_path / "experiments"), "--json"])
+    r = runner.invoke(cli, ["experiment", "circle", "--quick", "--out", str(tmp_path), "--json"])
     assert r.exit_code == 0, r.output
     assert json.loads(r.output)["rmse_closed_loop_m"] < 2e-3
     r = runner.invoke(cli, ["report", "--out", str(tmp_path)])

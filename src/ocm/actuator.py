@@ -374,23 +374,24 @@ def surface(act: Actuator, eps0=0.0, phi=0.0, P=0.0):
 
 
 def info(act: Actuator) -> dict:
-    """What follows from a design, SI units (the `ocm actuator info --json` object)."""
+    """What follows from a design (the `ocm actuator info --json` object): SI values, each key with
+    its unit; ``blocked_force_N`` is keyed by the gauge pressure in Pa ("10000", "20000", "30000")."""
     d = act.design
     rest = act.axial(0.0, np.array([0.0, 1e4, 2e4, 3e4]))
     g = act.geometry
     return {
         "design": d.model_dump(),
-        "h0": d.h0,
-        "h_max": d.h_max,
+        "h0_m": d.h0,
+        "h_max_m": d.h_max,
         "eps_star": d.eps_star,
         "flat_foldable": d.flat_foldable,
-        "ring_radius": d.ring_radius,
-        "rest_inner_radii": {"r": act.rest_radii[0], "rho": act.rest_radii[1]},
-        "rest_volume": float(rest.volume[0]),
-        "effective_area": float(rest.area[0]),
-        "axial_stiffness_at_rest": float(-rest.dforce_dl[0]),
-        "blocked_force": {str(int(p)): float(f) for p, f in zip(rest.pressure[1:], rest.force[1:])},
-        "phi_max_at_rest": float(act.phi_max(d.l0_m)),
+        "ring_radius_m": d.ring_radius,
+        "rest_inner_radii_m": {"r": act.rest_radii[0], "rho": act.rest_radii[1]},
+        "rest_volume_m3": float(rest.volume[0]),
+        "effective_area_m2": float(rest.area[0]),
+        "axial_stiffness_at_rest_N_per_m": float(-rest.dforce_dl[0]),
+        "blocked_force_N": {str(int(p)): float(f) for p, f in zip(rest.pressure[1:], rest.force[1:])},
+        "phi_max_at_rest_rad": float(act.phi_max(d.l0_m)),
         "n_nodes": g.mesh.n_nodes,
         "n_bars": len(g.bars),
         "n_hinges": len(g.hinges),

@@ -1,30 +1,164 @@
-"""A notice on stderr when numba compiles a kernel (a cache miss), so that a first run that
-compiles for a minute says so instead of looking hung.
+"""numba, loaded only when a kernel runs compiled, and a notice when it compiles.
 
-numba compiles each kernel on its first call and caches the machine code on disk; ``make``
-(the install step, ``python -m ocm.warm``) fills that cache, so a compile at run time means
-a new signature, a changed source file or a fresh ``NUMBA_CACHE_DIR``. The notice is printed
-once per process, when stderr is a terminal or ``OCM_COMPILE_NOTICE=1`` (never with ``0``).
+Every kernel module declares its kernels with this module's :func:`njit`, :func:`prange` and
+:func:`register_jitable` in place of numba's. Importing them does not import numba (0.5-4 s on
+this machine): the first call of any kernel imports numba, makes every declared kernel a numba
+dispatcher (with the options it was declared with, on numba's disk cache) and puts the
+dispatchers, and ``numba.prange``, in place of the declarations in every ``ocm`` module, so
+compiled code calls compiled code exactly as with numba's own decorators.
+
+:func:`interpret` instead runs the kernels' Python source, the same source numba compiles,
+without numba: a single query (``ocm lut query``, ``ocm robot fk``) takes milliseconds in
+Python, less than loading numba and its cached machine code. Batches and loops stay compiled.
+
+The notice: numba compiles each kernel on its first call and caches the machine code on disk;
+``make`` (the install step, ``python -m ocm.warm``) fills that cache, so a compile at run time
+means a new signature, a changed source file or a fresh ``NUMBA_CACHE_DIR``. The notice is
+printed once per process, when stderr is a terminal or ``OCM_COMPILE_NOTICE=1`` (never with ``0``).
 """
 
 from __future__ import annotations
 
 import os
 import sys
-
-from numba.core import event
+import threading
 
 ENV = "OCM_COMPILE_NOTICE"
 
+_LOCK = threading.RLock()
+_KERNELS: list[Kernel] = []
+_JITABLE: list = []
+_numba = None  # the numba module once the kernels are compiled
+_interpreted = False
 
-class _Notice(event.Listener):
-    """Prints one line at the first outermost compile of the process."""
+
+class Kernel:
+    """A kernel declared with :func:`njit`: numba compiles it (all kernels at once) on the first
+    call, unless :func:`interpret` is on, when its Python source runs. Attributes of the numba
+    dispatcher (``signatures``, ``compile``, ...) are forwarded to it."""
+
+    def __init__(self, fn, options: dict):
+        self.py_func = fn
+        self.options = options
+        self.dispatcher = None
+        self.__name__, self.__qualname__ = fn.__name__, fn.__qualname__
+        self.__module__, self.__doc__, self.__wrapped__ = fn.__module__, fn.__doc__, fn
+
+    def __call__(self, *args):
+        if _interpreted:
+            return self.py_func(*args)
+        return self.compiled()(*args)
+
+    def compiled(self):
+        """The numba dispatcher (numba imported and every kernel made a dispatcher if not yet)."""
+        if self.dispatcher is None:
+            compile_all()
+        return self.dispatcher
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        return getattr(self.compiled(), name)
+
+    def __repr__(self):
+        return f"<ocm kernel {self.__module__}.{self.__qualname__}>"
+
+
+def njit(fn=None, **options):
+    """``numba.njit`` deferred: ``@njit`` or ``@njit(cache=True, ...)`` (numba's options)."""
+    def declare(f):
+        with _LOCK:
+            if _numba is not None:
+                return _numba.njit(**options)(f)
+            k = Kernel(f, options)
+            _KERNELS.append(k)
+            return k
+
+    return declare if fn is None else declare(fn)
+
+
+def prange(*args):
+    """``numba.prange`` in compiled kernels; ``range`` when their Python source runs."""
+    return range(*args)
+
+
+def register_jitable(fn):
+    """``numba.extending.register_jitable`` deferred: ``fn`` stays a plain Python function,
+    callable from Python and (once numba is loaded) from compiled kernels."""
+    with _LOCK:
+        if _numba is not None:
+            from numba.extending import register_jitable as now
+
+            return now(fn)
+        _JITABLE.append(fn)
+    return fn
+
+
+def compile_all() -> None:
+    """Import numba and make every declared kernel a numba dispatcher, in place in every ``ocm``
+    module (idempotent, thread-safe). Called by a kernel's first compiled call."""
+    global _numba
+    with _LOCK:
+        if _numba is not None:
+            return
+        import numba
+        from numba.core import event
+        from numba.extending import register_jitable as jitable
+
+        for fn in _JITABLE:
+            jitable(fn)
+        sentinel = prange  # this module's own name is swapped during the scan below
+        swap = {id(sentinel): numba.prange}
+        for k in _KERNELS:
+            k.dispatcher = numba.njit(**k.options)(k.py_func)
+            swap[id(k)] = k.dispatcher
+        for name, module in list(sys.modules.items()):
+            if module is not None and (name == "ocm" or name.startswith("ocm.")):
+                space = vars(module)
+                for key, value in list(space.items()):
+                    if id(value) in swap and (value is sentinel or isinstance(value, Kernel)):
+                        space[key] = swap[id(value)]
+        event.register("numba:compile", _listener(event))
+        _numba = numba
+
+
+def loaded() -> bool:
+    """Whether numba has been imported and the kernels made dispatchers."""
+    return _numba is not None
+
+
+class interpret:
+    """Context manager (or call ``interpret().__enter__()``): kernels not yet compiled run their
+    Python source while it is active. For one-off small calls; a batch or a loop should stay
+    compiled. Has no effect once numba is loaded (the declarations are then dispatchers)."""
+
+    def __enter__(self):
+        global _interpreted
+        self.before, _interpreted = _interpreted, True
+        return self
+
+    def __exit__(self, *exc):
+        global _interpreted
+        _interpreted = self.before
+
+
+def num_threads() -> int:
+    """numba's thread count; 1 while kernels run as Python."""
+    if _interpreted and _numba is None:
+        return 1
+    compile_all()
+    return _numba.get_num_threads()
+
+
+class _Notice:
+    """Prints one line at the first outermost compile of the process (the state of the numba
+    event listener that :func:`_listener` builds when numba loads)."""
 
     def __init__(self):
         self.depth = 0
         self.shown = False
 
-    def on_start(self, ev):
+    def start(self, ev):
         if self.depth == 0 and not self.shown and wanted():
             self.shown = True
             fn = getattr(ev.data.get("dispatcher"), "py_func", None)
@@ -33,8 +167,20 @@ class _Notice(event.Listener):
                   f"minute or two once, later runs load them from the cache", file=sys.stderr, flush=True)
         self.depth += 1
 
-    def on_end(self, ev):
+    def end(self, ev):
         self.depth -= 1
+
+
+def _listener(event):
+    """A ``numba.core.event.Listener`` calling the notice."""
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            _NOTICE.start(ev)
+
+        def on_end(self, ev):
+            _NOTICE.end(ev)
+
+    return Listener()
 
 
 def wanted() -> bool:
@@ -46,12 +192,3 @@ def wanted() -> bool:
 
 
 _NOTICE = _Notice()
-_installed = False
-
-
-def install() -> None:
-    """Register the notice with numba (once; every module with kernels calls this)."""
-    global _installed
-    if not _installed:
-        event.register("numba:compile", _NOTICE)
-        _installed = True

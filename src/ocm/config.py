@@ -43,16 +43,19 @@ class Frozen(pydantic.BaseModel):
 
 
 def format_validation_error(exc: pydantic.ValidationError, what: str) -> str:
-    """One readable line per error: ``what: key = value: message``."""
+    """One readable line per error: ``what: key = value: message`` (a check across keys, which
+    pydantic reports at the top level as "Value error, ...": ``what: message``)."""
     lines = []
     for err in exc.errors():
-        key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        key = ".".join(str(p) for p in err["loc"])
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown key (allowed: see the documented keys)"
+        elif err["type"] == "value_error":
+            msg = msg.removeprefix("Value error, ")
         value = err.get("input")
-        shown = "" if isinstance(value, dict) else f" = {value!r}"
-        lines.append(f"{what}: {key}{shown}: {msg}")
+        shown = "" if isinstance(value, dict) or not key else f" = {value!r}"
+        lines.append(f"{what}: {key}{shown}: {msg}" if key else f"{what}: {msg}")
     return "\n".join(lines)
 
 

@@ -26,11 +26,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba.extending import register_jitable
 
-from ocm import compiling
-
-compiling.install()
+from ocm.compiling import register_jitable
 
 TWO_PI = 2.0 * np.pi
 

@@ -1,10 +1,24 @@
-"""Exceptions with messages that name what is wrong and what is allowed."""
+"""Exceptions with messages that name what is wrong and what is allowed.
+
+A message may end with a *remedy* that names a Python argument (``Pass clamp=True ...``).
+Such an error carries ``remedy = (argument, text)``: ``str(err)`` is the message followed by
+the Python text, and the command line, which has flags instead of arguments, prints the
+message followed by its own wording for that argument (:data:`ocm.cli.REMEDIES`).
+"""
 
 from __future__ import annotations
 
 
 class OcmError(Exception):
-    """Base of every error ocm raises on purpose (the CLI prints it in one line)."""
+    """Base of every error ocm raises on purpose (the CLI prints it in one line).
+
+    ``remedy``: optional ``(argument, text)``, the Python argument that would avoid the error
+    and a sentence saying so in Python terms, appended to the message as "; text"."""
+
+    def __init__(self, message: str = "", remedy: tuple[str, str] | None = None):
+        super().__init__(f"{message}; {remedy[1]}" if remedy else message)
+        self.message = message
+        self.remedy = remedy
 
 
 class DesignError(OcmError, ValueError):

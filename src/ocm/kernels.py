@@ -14,9 +14,9 @@ counting: with it every call increfs and decrefs each array argument (atomic ope
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from ocm import elements as el
+from ocm.compiling import njit
 
 
 @njit(cache=True)

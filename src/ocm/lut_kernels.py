@@ -24,11 +24,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from ocm import compiling, threads
-
-compiling.install()
+from ocm import threads
+from ocm.compiling import njit
 
 #: Round-off allowance of the inside test, in grid cells (or normalised units): a query
 #: this close to the table's edge counts as inside (evaluated at the edge).

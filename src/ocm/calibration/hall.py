@@ -148,8 +148,8 @@ class HallCalibration:
             worst = x[bad].flat[0]
             raise RangeError(
                 f"{what} {worst:.6g} {unit} is outside the calibrated range {lo:.6g}..{hi:.6g} {unit} "
-                f"(+-{RANGE_MARGIN:.0%} margin allowed); recalibrate or pass clamp=True"
-            )
+                f"(+-{RANGE_MARGIN:.0%} margin allowed)",
+                remedy=("hall_clamp", "recalibrate or pass clamp=True"))
         return x
 
     # ------------------------------------------------------------------ maps

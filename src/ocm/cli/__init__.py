@@ -63,6 +63,24 @@ def cli() -> None:
     """Origami cylinder modules: model, lookup tables, manipulator, control, rig I/O."""
 
 
+#: The command line's wording of an error's remedy (:class:`ocm.errors.OcmError` ``remedy``): the
+#: library names a Python argument, the command line the flag or command that does the same.
+REMEDIES = {
+    "clamp": "give --clamp to clamp the query to the table (the output then says 'clamped'), or build a LUT "
+             "with a larger grid (ocm lut build --help)",
+    "saturate": "give --saturate to treat the strain limits as hard stops",
+    "hall_clamp": "recalibrate the Hall sensor (ocm fit hall) and update the rig config's calibration",
+}
+
+
+def cli_message(exc: OcmError) -> str:
+    """The message of a library error for the command line: its remedy in the CLI's words."""
+    if exc.remedy is None:
+        return str(exc)
+    text = REMEDIES.get(exc.remedy[0])
+    return f"{exc.message}; {text}" if text else exc.message
+
+
 def main() -> None:
     """Entry point: library errors become a one-line message and exit code 2."""
     try:
@@ -73,5 +91,5 @@ def main() -> None:
         exc.show()
         raise SystemExit(exc.exit_code) from None
     except OcmError as exc:
-        click.echo(f"error: {exc}", err=True)
+        click.echo(f"error: {cli_message(exc)}", err=True)
         raise SystemExit(2) from None

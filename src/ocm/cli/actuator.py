@@ -10,6 +10,7 @@ import click
 import numpy as np
 
 from ocm.actuator import Actuator, info, surface
+from ocm.cli.out import made_file, out_dir, out_file
 from ocm.design import load_design
 from ocm.plots import actuator as plots
 
@@ -45,14 +46,15 @@ def info_cmd(design_src, inner, as_json):
     click.echo(f"design {d['name']}: n = {d['n']}, N = {d['N']}, L = {d['L_m'] * 1e3:.2f} mm, "
                f"theta_d = {np.degrees(d['theta_d_rad']):.3f} deg, l0 = {d['l0_m'] * 1e3:.2f} mm")
     click.echo(f"  k_b = {d['k_b_N_per_m']:.6g} N/m, k_h = {d['k_h_N']:.6g} N, mass = {d['mass_kg'] * 1e3:.1f} g")
-    click.echo(f"  h_max = {data['h_max'] * 1e3:.3f} mm per layer, eps* = {data['eps_star']:.4f}, "
+    click.echo(f"  h_max = {data['h_max_m'] * 1e3:.3f} mm per layer, eps* = {data['eps_star']:.4f}, "
                f"flat-foldable: {data['flat_foldable']}")
-    click.echo(f"  rest volume = {data['rest_volume'] * 1e6:.3f} cm^3, effective area dV/dl = "
-               f"{data['effective_area'] * 1e6:.1f} mm^2, axial stiffness = {data['axial_stiffness_at_rest']:.1f} N/m")
-    forces = ", ".join(f"{int(p) / 1e3:.0f} kPa: {f:.2f} N" for p, f in data["blocked_force"].items())
+    click.echo(f"  rest volume = {data['rest_volume_m3'] * 1e6:.3f} cm^3, effective area dV/dl = "
+               f"{data['effective_area_m2'] * 1e6:.1f} mm^2, "
+               f"axial stiffness = {data['axial_stiffness_at_rest_N_per_m']:.1f} N/m")
+    forces = ", ".join(f"{int(p) / 1e3:.0f} kPa: {f:.2f} N" for p, f in data["blocked_force_N"].items())
     click.echo(f"  blocked force (eps = 0, push): {forces}")
     click.echo(f"  per layer: {data['n_nodes']} nodes, {data['n_bars']} bars, {data['n_hinges']} hinges, "
-               f"{data['n_facets']} facets; phi_max at rest = {data['phi_max_at_rest']:.3f} rad")
+               f"{data['n_facets']} facets; phi_max at rest = {data['phi_max_at_rest_rad']:.3f} rad")
 
 
 def _write_csv(path: Path, header: list[str], rows) -> None:
@@ -100,7 +102,7 @@ def write_curves(act: Actuator, out: Path) -> dict:
 @command.command("curves")
 @design_option
 @inner_option
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True, help="Output folder.")
+@out_dir("axial, bending, volume, backbone: CSV and PNG", required=True, help="Folder for the CSV and PNG files.")
 def curves_cmd(design_src, inner, out):
     """Force-strain (Fig. 6C), moment-angle (Fig. 6D), volume (Fig. 3B), backbone (Fig. 3C).
 
@@ -116,7 +118,7 @@ def curves_cmd(design_src, inner, out):
 @click.option("--strain", "eps0", type=float, default=0.0, show_default=True, help="Backbone strain eps0.")
 @click.option("--bend", "phi", type=float, default=0.0, show_default=True, help="Bending angle phi (rad).")
 @click.option("--pressure", type=float, default=0.0, show_default=True, help="Gauge pressure (Pa).")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, help="PNG file.")
+@out_file("cylinder.png", required=True, help="PNG file to write.")
 def show_cmd(design_src, eps0, phi, pressure, out):
     """A 3-D picture of the folded cylinder (PNG).
 
@@ -124,6 +126,6 @@ def show_cmd(design_src, eps0, phi, pressure, out):
     """
     act = Actuator(load_design(design_src))
     points, facets = surface(act, eps0, phi, pressure)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    plots.cylinder(points, facets, out, title=f"eps0 = {eps0:g}, phi = {phi:g} rad, P = {pressure / 1e3:g} kPa")
+    plots.cylinder(points, facets, made_file(out),
+                   title=f"eps0 = {eps0:g}, phi = {phi:g} rad, P = {pressure / 1e3:g} kPa")
     click.echo(f"wrote {out}")

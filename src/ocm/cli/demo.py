@@ -23,20 +23,21 @@ PAPER_ROM = {"extent_mm": [160, 160, 80], "l_max_mm": 157.79, "theta_max_rad": 0
 
 def _pipeline_section(act_info: dict, fit_info: dict, lut_summary: str, rom: dict, t: dict) -> list[str]:
     """Report lines for the stages before the experiments."""
-    bf = act_info["blocked_force"]
-    bff = fit_info["blocked_force"]
+    bf = act_info["blocked_force_N"]
+    bff = fit_info["blocked_force_N"]
     ext = ", ".join(f"{v * 1e3:.1f}" for v in rom["extent_m"])
     return [
         "## Actuator, lookup tables, workspace",
         "",
-        f"Design `paper` (Table 1): h_max = {act_info['h_max'] * 1e3:.2f} mm per layer, "
+        f"Design `paper` (Table 1): h_max = {act_info['h_max_m'] * 1e3:.2f} mm per layer, "
         f"eps* = {act_info['eps_star']:.3f}, "
-        f"rest volume {act_info['rest_volume'] * 1e6:.2f} cm^3, "
-        f"effective area {act_info['effective_area'] * 1e6:.0f} mm^2, "
+        f"rest volume {act_info['rest_volume_m3'] * 1e6:.2f} cm^3, "
+        f"effective area {act_info['effective_area_m2'] * 1e6:.0f} mm^2, "
         f"blocked force {bf['10000']:.1f} / {bf['20000']:.1f} / {bf['30000']:.1f} N at 10 / 20 / 30 kPa "
         f"({t['actuator']:.1f} s). Design `paper_fit` (the same pattern, k_b and k_h fitted to the robot's "
-        f"workspace): axial stiffness at rest {fit_info['axial_stiffness_at_rest']:.0f} N/m (`paper`: "
-        f"{act_info['axial_stiffness_at_rest']:.0f} N/m), blocked force {bff['10000']:.1f} / {bff['20000']:.1f} / "
+        f"workspace): axial stiffness at rest {fit_info['axial_stiffness_at_rest_N_per_m']:.0f} N/m "
+        f"(`paper`: {act_info['axial_stiffness_at_rest_N_per_m']:.0f} N/m), "
+        f"blocked force {bff['10000']:.1f} / {bff['20000']:.1f} / "
         f"{bff['30000']:.1f} N.",
         "",
         "![axial](actuator/axial.png)",

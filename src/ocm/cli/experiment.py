@@ -9,19 +9,23 @@ from pathlib import Path
 
 import click
 
+from ocm.cli.out import out_dir
+from ocm.cli.values import NonNegative
+
 
 def _options(f):
     for opt in reversed([
-        click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/experiments"),
-                     show_default=True, help="Output directory."),
+        out_dir("CSV logs, a metrics JSON, PNG plots", default=Path("out/experiments"), show_default=True,
+                help="Folder for the experiment's CSV logs, NAME_metrics.json and plots (`ocm report --out DIR` "
+                     "reads them there)."),
         click.option("--seed", type=int, default=0, show_default=True, help="Twin seed (mismatch, noise, targets)."),
         click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE",
                      help="Robot config (built-in name or TOML file)."),
         click.option("--quick", is_flag=True, help="Shorter runs (1 cycle, 4 targets, 8^3 sweep, short ramp)."),
-        click.option("--kp", type=float, default=None, help="Proportional gain, all axes (default 0.8)."),
-        click.option("--ki", type=float, default=None, help="Integral gain 1/s, all axes (default 6)."),
-        click.option("--kd", type=float, default=None, help="Derivative gain s, all axes (default 0.1)."),
-        click.option("--lead", type=float, default=None, help="Feed-forward lead in s (default 0.2)."),
+        click.option("--kp", type=NonNegative(), default=None, help="Proportional gain, all axes (default 0.8)."),
+        click.option("--ki", type=NonNegative("1/s"), default=None, help="Integral gain 1/s, all axes (default 6)."),
+        click.option("--kd", type=NonNegative("s"), default=None, help="Derivative gain s, all axes (default 0.1)."),
+        click.option("--lead", type=NonNegative("s"), default=None, help="Feed-forward lead in s (default 0.2)."),
         click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON."),
     ]):
         f = opt(f)
@@ -39,17 +43,31 @@ def _setup(seed, robot, kp, ki, kd, lead):
     return common.twin_setup(robot, seed, **settings)
 
 
+#: Unit suffix of a metrics key -> (factor, unit) of its value on screen.
+DISPLAY = {"_m": (1e3, "mm"), "_rad": (1.0, "rad"), "_s": (1.0, "s"), "_pct": (1.0, "%"), "_N": (1.0, "N")}
+SHOWN = ("rmse", "orientation", "force", "mean_", "max_", "rise_", "settling_")
+
+
+def shown(key: str, value) -> str | None:
+    """A metric for the screen, ``name = value unit`` with the key's unit suffix (SI) replaced by the
+    unit shown (lengths in mm): ``rmse_open_loop_m`` 0.0052 -> ``rmse_open_loop = 5.200 mm``."""
+    for suffix, (factor, unit) in DISPLAY.items():
+        if key.endswith(suffix) and isinstance(value, float):
+            return f"{key[:-len(suffix)]} = {value * factor:.4g} {unit}"
+    return None
+
+
 def _print(name, metrics, out, as_json):
     if as_json:
         from ocm.experiments.common import jsonable
 
         click.echo(json.dumps(jsonable(metrics), indent=2, sort_keys=True))
         return
-    click.echo(f"{name}: outputs in {out}")
+    click.echo(f"{name}: outputs in {out} (metrics in SI: {name}_metrics.json)")
     for k in sorted(metrics):
-        v = metrics[k]
-        if isinstance(v, float) and (k.startswith(("rmse", "orientation", "force", "mean_")) or k.endswith("_s")):
-            click.echo(f"  {k} = {v * 1e3:.3f} mm" if k.endswith("_m") else f"  {k} = {v:.4g}")
+        line = shown(k, metrics[k]) if k.startswith(SHOWN) else None
+        if line:
+            click.echo(f"  {line}")
     for k, v in metrics.get("status", {}).items():
         if v != "completed":
             click.echo(f"  {k}: {v}")
@@ -85,8 +103,8 @@ _make("load_ramp", "Hold the orientation while the tool load rises 0.75 -> 1.80 
 
 
 @command.command("all")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True,
-              help="Output directory (experiments in OUT/experiments, report in OUT/report.md).")
+@out_dir("every experiment's files and report.md", default=Path("out/experiments"), show_default=True,
+         help="Folder for every experiment's files and report.md.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--quick", is_flag=True, help="Shorter runs.")
 def all_cmd(out, seed, quick):
@@ -96,10 +114,10 @@ def all_cmd(out, seed, quick):
     """
     from ocm.experiments import run_all_experiments
 
-    res = run_all_experiments(out, seed, quick)
+    res = run_all_experiments(out, seed, quick, experiments_dir=out)
     for name, m in res.items():
         if isinstance(m, dict):
-            parts = [f"{k} = {m[k] * 1e3:.2f} mm" for k in ("rmse_open_loop_m", "rmse_closed_loop_m", "rmse_position_m")
+            parts = [shown(k, m[k]) for k in ("rmse_open_loop_m", "rmse_closed_loop_m", "rmse_position_m")
                      if isinstance(m.get(k), float)]
             click.echo(f"{name}: {', '.join(parts)} ({m['runtime_s']:.1f} s)")
     click.echo(f"report: {out / 'report.md'} (total {res['runtime_s']:.1f} s)")

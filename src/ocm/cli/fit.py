@@ -10,10 +10,12 @@ from pathlib import Path
 
 import click
 
+from ocm.cli.out import made_file, out_file
+
 _design = click.option("--design", "design_src", default=None, metavar="FILE|NAME",
                        help="Initial design (TOML with a [design] table, or a built-in name; default: paper).")
-_out = click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
-                    help="TOML file to write: the fitted [design] and a [fit] table with errors and intervals.")
+_out = out_file("fitted.toml", required=True,
+                help="TOML file to write: the fitted [design] and a [fit] table with errors and intervals.")
 _inner = click.option("--inner", type=click.Choice(["relaxed", "prescribed"]), default="relaxed", show_default=True,
                       help="Inner nodes of the model used in the fit.")
 _loss = click.option("--loss", type=click.Choice(["soft_l1", "huber", "cauchy", "arctan", "linear"]),
@@ -25,8 +27,8 @@ def command() -> None:
     """Fit model coefficients (k_b, k_h) to measured curves or robot workspace targets, or a Hall map."""
 
 
-def _write(out: str, text: str) -> None:
-    Path(out).write_text(text)
+def _write(out: Path, text: str) -> None:
+    made_file(out).write_text(text)
     click.echo(f"wrote {out}")
 
 
@@ -94,8 +96,8 @@ def hall_cmd(data, out, degree, loss):
 
 @command.command("robot")
 @click.argument("targets", metavar="TARGETS.toml|NAME")
-@click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
-              help="TOML file to write: the fitted [design], the [robot] using it and a [fit] table.")
+@out_file("paper_fit.toml", required=True,
+          help="TOML file to write: the fitted [design], the [robot] using it and a [fit] table.")
 @click.option("--design-ref", default=None, metavar="NAME|FILE",
               help="Design reference written into the robot's segments (default: the --out file itself).")
 @click.option("--max-nfev", type=int, default=60, show_default=True, help="Most residual evaluations of the fit.")

@@ -14,6 +14,7 @@ from pathlib import Path
 import click
 import numpy as np
 
+from ocm.cli.out import out_dir
 from ocm.errors import DesignError, SafetyError
 
 #: Hardware bring-up experiments built into `ocm run` (open loop, pressure only).
@@ -133,8 +134,8 @@ def _builtin(name: str, rig, duration: float, pressure: float, rate: float):
 @click.option("--rig", "rig_path", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Rig config TOML (see examples/rig.toml).")
 @click.argument("experiment")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/rig"),
-              show_default=True, help="Output folder (logs, metrics, plots).")
+@out_dir("logs, metrics, plots", default=Path("out/rig"), show_default=True,
+         help="Folder for the logs, metrics and plots.")
 @click.option("--log", "log_path", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Sample log CSV of a built-in check (default OUT/rig_log.csv); experiments write "
                    "OUT/rig_log_<run>.csv. Flushed every sample.")

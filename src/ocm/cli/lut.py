@@ -12,6 +12,9 @@ import warnings
 
 import click
 
+from ocm.cli.out import made_file, out_file
+from ocm.compiling import interpret
+
 _NUMBER = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*([A-Za-z%·.\-_]*)\s*$")
 
 
@@ -60,7 +63,7 @@ def command() -> None:
 @command.command("build")
 @click.option("--design", "design_src", default=None, metavar="FILE|NAME",
               help="Design TOML file with a [design] table, or a built-in name (default: paper).")
-@click.option("--out", "out", required=True, type=click.Path(dir_okay=False), help="LUT file to write (.npz).")
+@out_file("paper.lut.npz", required=True, help="LUT file to write (.npz).")
 @click.option("--model", type=click.Choice(["layer", "stack"]), default="layer", show_default=True,
               help="Forward model of the axial tables: the per-layer model or the N-layer stack solver.")
 @click.option("--inner", type=click.Choice(["relaxed", "prescribed"]), default="relaxed", show_default=True,
@@ -99,7 +102,7 @@ def build_cmd(design_src, out, model, inner, grid_file, strain_min, strain_max, 
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         lut = build_lut(design, grid, model=model, progress=not quiet, inner=inner)
-    lut.save(out)
+    lut.save(made_file(out))
     for w in caught:
         click.echo(f"warning: {w.message}", err=True)
     click.echo(lut.summary())
@@ -155,6 +158,11 @@ def query_cmd(path, force, pressure, strain, moment, length, phi, clamp, design_
       --phi A --length S       moment (forward; --pressure, default 0)
     """
     lut = _load(path, design_src)
+    with interpret():  # one query: the kernels' Python source, no numba start-up
+        _query(lut, force, pressure, strain, moment, length, phi, clamp, as_json)
+
+
+def _query(lut, force, pressure, strain, moment, length, phi, clamp, as_json):
     given = {k for k, v in dict(force=force, pressure=pressure, strain=strain, moment=moment, length=length,
                                 phi=phi).items() if v is not None}
     if given == {"force", "pressure"}:

@@ -6,25 +6,39 @@ from pathlib import Path
 
 import click
 
+from ocm.cli.out import out_dir
+
 
 @click.command("report")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True,
-              help="Directory with experiments/ (from `ocm experiment all`); the report goes to OUT/report.md.")
-@click.option("--run", "rerun", is_flag=True, help="Run every experiment on the twin first (also when none exist).")
+@out_dir("report.md", default=Path("out/experiments"), show_default=True,
+         help="Folder with the experiments' NAME_metrics.json (`ocm experiment NAME --out DIR`); report.md goes "
+              "there too.")
+@click.option("--run", "rerun", is_flag=True, help="Run every experiment on the twin into DIR first (several "
+              "minutes; as `ocm experiment all`).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Twin seed when running.")
 @click.option("--quick", is_flag=True, help="Shorter runs when running.")
 def command(out: Path, rerun: bool, seed: int, quick: bool) -> None:
-    """Write OUT/report.md from the metrics in OUT/experiments (running them if asked or missing).
+    """Write DIR/report.md from the metrics in DIR; with --run, run every experiment first.
 
-    Example: ocm report --out out
+    It says which metrics files it reads and what it runs. Example: ocm report --out out/experiments
     """
-    from ocm.experiments import run_all_experiments
-    from ocm.experiments.report import load_metrics, write_report
+    from ocm.experiments import EXPERIMENTS, run_all_experiments
+    from ocm.experiments.report import FILES, load_metrics, write_report
 
-    exp = out / "experiments"
-    if rerun or not load_metrics(exp):
-        run_all_experiments(out, seed, quick)
+    found = {} if rerun else load_metrics(out)
+    if rerun:
+        click.echo(f"running the OCM fit and every experiment ({', '.join(EXPERIMENTS)}) on the digital twin "
+                   f"(seed {seed}{', quick' if quick else ''}) into {out}, then the report...")
+        run_all_experiments(out, seed, quick, experiments_dir=out)
         path = out / "report.md"
+    elif not found:
+        hint = (f"; {out / 'experiments'} has them (the layout of `ocm demo`): give --out {out / 'experiments'}"
+                if load_metrics(out / "experiments") else "")
+        raise click.UsageError(f"--out {out}: no metrics files ({', '.join(FILES.values())}){hint}. Run the "
+                               f"experiments first (ocm experiment all --out {out}) or give --run")
     else:
-        path = write_report(out, exp)
+        missing = [n for n in FILES if n not in found]
+        click.echo(f"reading {', '.join(FILES[n] for n in found)} from {out}"
+                   + (f" (not found: {', '.join(FILES[n] for n in missing)})" if missing else ""))
+        path = write_report(out, out)
     click.echo(f"report: {path}")

@@ -10,13 +10,17 @@ import json
 import click
 import numpy as np
 
+from ocm.cli.out import made_file, out_dir, out_file
+from ocm.cli.values import NonNegative, Positive
+from ocm.compiling import interpret
+
 robot_option = click.option(
     "--robot", "robot_src", default=None, metavar="FILE|NAME",
     help="Robot TOML file with a [robot] table, or a built-in (paper, paper_fit, two_segment_gripper). "
     "Default: paper (Table 1 as printed).",
 )
 payload_option = click.option(
-    "--payload", "payload", type=float, default=None, metavar="KG",
+    "--payload", "payload", type=NonNegative("kg"), default=None, metavar="KG",
     help="Payload at the tool point in kg (default: the robot file's payload_kg).",
 )
 json_option = click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SI units).")
@@ -122,7 +126,7 @@ def _read_csv(path, flag, columns):
 def _write_csv(path, header, rows):
     import csv
 
-    with open(path, "w", newline="") as fh:
+    with open(made_file(path), "w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(header)
         w.writerows(rows)
@@ -145,13 +149,12 @@ def command() -> None:
               help="Actuator pressures in Pa (gauge), three per segment, base segment first.")
 @click.option("--pressures-file", "pressures_file", default=None, type=click.Path(dir_okay=False), metavar="CSV",
               help="Batch form: a CSV with columns p1_Pa .. p3K_Pa (e.g. workspace.csv); needs --out.")
-@click.option("--out", "out_file", default=None, type=click.Path(dir_okay=False), metavar="CSV",
-              help="Batch output CSV: the pressures, the pose (world frame), saturated, ok, error per row.")
+@out_file("fk.csv", help="Batch output CSV: the pressures, the pose (world frame), saturated, ok, error per row.")
 @robot_option
 @payload_option
 @click.option("--saturate", is_flag=True, help="Treat the OCM strain limits as hard stops instead of an error.")
 @json_option
-def fk_cmd(pressures, pressures_file, out_file, robot_src, payload, saturate, as_json):
+def fk_cmd(pressures, pressures_file, out, robot_src, payload, saturate, as_json):
     """Tip pose from pressures, with gravity and payload (paper eq 35).
 
     Positions and quaternions in the world frame, also the tip quaternion in the robot's base frame
@@ -162,11 +165,12 @@ def fk_cmd(pressures, pressures_file, out_file, robot_src, payload, saturate, as
         raise click.UsageError("give one of --pressures P1,P2,P3 or --pressures-file CSV")
     robot = _robot(robot_src)
     if pressures_file is not None:
-        return _fk_batch(robot, pressures_file, out_file, payload, saturate)
-    if out_file is not None:
+        return _fk_batch(robot, pressures_file, out, payload, saturate)
+    if out is not None:
         raise click.UsageError("--out goes with --pressures-file (the batch form)")
     P = _floats(pressures, 3 * robot.K, "--pressures")
-    r = robot.fk(P, payload_kg=payload, saturate=saturate)
+    with interpret():  # one point: the kernels' Python source, no numba start-up
+        r = robot.fk(P, payload_kg=payload, saturate=saturate)
     _report(robot, r, P, {"iterations": int(r.iterations), "saturated": bool(r.saturated)}, as_json)
 
 
@@ -202,12 +206,11 @@ def _fk_batch(robot, path, out_file, payload, saturate):
 @click.option("--targets", "targets_file", default=None, type=click.Path(dir_okay=False), metavar="CSV",
               help="Batch form: a CSV with columns x_m,y_m,z_m (or x_world_m,y_world_m,z_world_m as in "
                    "workspace.csv), world frame; needs --out.")
-@click.option("--out", "out_file", default=None, type=click.Path(dir_okay=False), metavar="CSV",
-              help="Batch output CSV: the target, p1_Pa .. p3K_Pa, ok and error per row.")
+@out_file("ik.csv", help="Batch output CSV: the target, p1_Pa .. p3K_Pa, ok and error per row.")
 @robot_option
 @payload_option
 @json_option
-def ik_cmd(target, targets_file, out_file, robot_src, payload, as_json):
+def ik_cmd(target, targets_file, out, robot_src, payload, as_json):
     """Pressures for a tool-point target, with gravity and payload (paper eq 36).
 
     At a strain stop the least pressures that reach the target. A target within 1e-6 m of the
@@ -219,11 +222,12 @@ def ik_cmd(target, targets_file, out_file, robot_src, payload, as_json):
         raise click.UsageError("give one of --target X,Y,Z or --targets CSV")
     robot = _robot(robot_src)
     if targets_file is not None:
-        return _ik_batch(robot, targets_file, out_file, payload)
-    if out_file is not None:
+        return _ik_batch(robot, targets_file, out, payload)
+    if out is not None:
         raise click.UsageError("--out goes with --targets (the batch form)")
     x = _floats(target, 3, "--target")
-    r = robot.ik(x, payload_kg=payload)
+    with interpret():  # one target: the kernels' Python source, no numba start-up
+        r = robot.ik(x, payload_kg=payload)
     miss = float(r.clamp_distance)
     if r.clamped:
         click.echo(f"warning: --target is {miss * 1e3:.4g} mm off the reachable set (within the 1e-6 m "
@@ -260,13 +264,14 @@ def _ik_batch(robot, path, out_file, payload):
 @command.command("workspace")
 @robot_option
 @payload_option
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False), help="Output directory.")
-@click.option("--max-pressure", "p_max", type=float, default=30e3, show_default=True, metavar="PA",
+@out_dir("workspace.csv, rom.json, workspace.png", required=True, help="Folder for workspace.csv, rom.json, "
+         "workspace.png.")
+@click.option("--max-pressure", "p_max", type=NonNegative("Pa"), default=30e3, show_default=True, metavar="PA",
               help="Highest pressure level in Pa.")
-@click.option("--step", "step", type=float, default=2e3, show_default=True, metavar="PA",
+@click.option("--step", "step", type=Positive("Pa"), default=2e3, show_default=True, metavar="PA",
               help="Pressure step in Pa (the paper: 16 levels, 0-30 kPa in 2 kPa steps).")
 @click.option("--no-plot", is_flag=True, help="Skip the PNG figure.")
-def workspace_cmd(robot_src, payload, out_dir, p_max, step, no_plot):
+def workspace_cmd(robot_src, payload, out, p_max, step, no_plot):
     """All pressure combinations -> tip poses, like Fig 7A: DIR/workspace.csv, rom.json, workspace.png.
 
     CSV columns p1_Pa .. p3K_Pa, x_world_m, y_world_m, z_world_m, qw_world .. qz_world (world frame),
@@ -282,8 +287,8 @@ def workspace_cmd(robot_src, payload, out_dir, p_max, step, no_plot):
         p_max = robot.p_max
     grid = ws.pressure_grid(robot.K, robot.p_min, p_max, step)
     result = ws.sweep(robot, grid, payload_kg=payload)
-    rom = ws.write(result, out_dir, plot=not no_plot)
-    click.echo(f"{len(grid)} points -> {out_dir}/workspace.csv; l_max = {rom['l_max_m'] * 1e3:.2f} mm, "
+    rom = ws.write(result, out, plot=not no_plot)
+    click.echo(f"{len(grid)} points -> {out / 'workspace.csv'}; l_max = {rom['l_max_m'] * 1e3:.2f} mm, "
                f"theta_max = {rom['theta_max_rad']:.4f} rad, extent = "
                + " x ".join(f"{v * 1e3:.1f}" for v in rom["extent_m"]) + " mm, "
                f"{100 * rom['saturated_fraction']:.1f} % at a strain limit")

@@ -6,12 +6,12 @@ from __future__ import annotations
 import csv
 import json
 import time
-from pathlib import Path
 
 import click
 import numpy as np
 from tqdm import tqdm
 
+from ocm.cli.out import made_dir, made_file, out_dir, out_file
 from ocm.design import load_design
 from ocm.errors import RangeError
 from ocm.stack import Stack
@@ -85,8 +85,9 @@ def command() -> None:
 @click.option("--lengths", default=None, metavar="START:STOP:COUNT",
               help="Prescribed lengths (m), solved in this order. Default: the operating range "
                    "l0 (1 + strain_min) .. l0 (1 + strain_max) in steps of at most 1 mm.")
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path))
-def solve_cmd(design_src, ring_creases, ends, rings, pressures, lengths, out_dir):
+@out_dir("force.csv, layers.csv, summary.json", required=True, help="Folder for force.csv, layers.csv, "
+         "summary.json.")
+def solve_cmd(design_src, ring_creases, ends, rings, pressures, lengths, out):
     """Force-length curves by displacement control: force.csv, layers.csv, summary.json.
 
     Example: ocm stack solve --pressures 0,30000 --lengths 0.04:0.02:41 --out out/stack
@@ -102,29 +103,30 @@ def solve_cmd(design_src, ring_creases, ends, rings, pressures, lengths, out_dir
     st.check_length(L)
     for p in P:
         st.check_pressure(p)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    made_dir(out)
     t0 = time.perf_counter()
     results = []
     with tqdm(total=len(P) * len(L), desc="stack solve", unit="state") as bar:
         for p in P:
             results.append((p, st.path(L, p, progress=lambda s: bar.update())))
-    with (out_dir / "force.csv").open("w", newline="") as fh:
+    with (out / "force.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["pressure_Pa", "length_m", "force_N"])
         for p, states in results:
             w.writerows([p, s.length, s.force] for s in states)
-    with (out_dir / "layers.csv").open("w", newline="") as fh:
+    with (out / "layers.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["pressure_Pa", "length_m", "layer", "height_m"])
         for p, states in results:
             for s in states:
                 w.writerows([p, s.length, j + 1, h] for j, h in enumerate(s.heights))
     everything = [s for _, states in results for s in states]
-    unstable = [[p, s.length] for p, states in results for s in states if st.stability(s) < 0]
+    unstable = [{"pressure_Pa": p, "length_m": s.length} for p, states in results for s in states
+                if st.stability(s) < 0]
     summary = _summary(st, everything, t0, {"unstable_states": unstable})
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
     click.echo(f"{len(everything)} states, {summary['newton_iterations']} Newton iterations, worst residual "
-               f"{summary['worst_residual_N']:.3g} N, {len(unstable)} unstable -> {out_dir}")
+               f"{summary['worst_residual_N']:.3g} N, {len(unstable)} unstable -> {out}")
 
 
 @command.command("bend")
@@ -133,8 +135,8 @@ def solve_cmd(design_src, ring_creases, ends, rings, pressures, lengths, out_dir
 @click.option("--pressures", default="0", show_default=True, metavar="LIST_Pa", help="Gauge pressures (Pa).")
 @click.option("--phis", default=None, metavar="START:STOP:COUNT",
               help="Bending angles (rad), increasing. Default: 0 .. half the fold limit, 11 values.")
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path))
-def bend_cmd(design_src, ring_creases, ends, rings, length, pressures, phis, out_dir):
+@out_dir("bending.csv, summary.json", required=True, help="Folder for bending.csv, summary.json.")
+def bend_cmd(design_src, ring_creases, ends, rings, length, pressures, phis, out):
     """Prescribed top-plate rotations: bending.csv (moment = plate reaction moment) and summary.json.
 
     Example: ocm stack bend --length 0.04 --pressures 0,10000 --phis 0:0.8:9 --out out/bend
@@ -144,13 +146,13 @@ def bend_cmd(design_src, ring_creases, ends, rings, length, pressures, phis, out
     st.check_length(length)
     P = _floats(pressures, "--pressures")
     angles = np.linspace(0.0, 0.5 * st.phi_max(length), 11) if phis is None else _range(phis, "--phis")
-    out_dir.mkdir(parents=True, exist_ok=True)
+    made_dir(out)
     t0 = time.perf_counter()
     results = []
     with tqdm(total=len(P) * len(angles), desc="stack bend", unit="state") as bar:
         for p in P:
             results.append((p, st.bend(angles, length, p, progress=lambda s: bar.update())))
-    with (out_dir / "bending.csv").open("w", newline="") as fh:
+    with (out / "bending.csv").open("w", newline="") as fh:
         w = csv.writer(fh)
         w.writerow(["pressure_Pa", "length_m", "phi_rad", "moment_Nm", "s_m"])
         for p, states in results:
@@ -158,8 +160,8 @@ def bend_cmd(design_src, ring_creases, ends, rings, length, pressures, phis, out
     everything = [s for _, states in results for s in states]
     s_dev = max(abs(s.s - length) for s in everything)
     summary = _summary(st, everything, t0, {"max_backbone_deviation_m": s_dev})
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    click.echo(f"{len(everything)} states, max |s - l| = {s_dev * 1e3:.4f} mm -> {out_dir}")
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    click.echo(f"{len(everything)} states, max |s - l| = {s_dev * 1e3:.4f} mm -> {out}")
 
 
 @command.command("show")
@@ -167,14 +169,13 @@ def bend_cmd(design_src, ring_creases, ends, rings, length, pressures, phis, out
 @click.option("--length", type=float, required=True, help="Length l (m).")
 @click.option("--pressure", type=float, default=0.0, show_default=True, help="Gauge pressure (Pa).")
 @click.option("--bend", "phi", type=float, default=0.0, show_default=True, help="Bending angle (rad).")
-@click.option("--out", "out_file", required=True, type=click.Path(dir_okay=False, path_type=Path))
-def show_cmd(design_src, ring_creases, ends, rings, length, pressure, phi, out_file):
+@out_file("stack.png", required=True, help="PNG file to write.")
+def show_cmd(design_src, ring_creases, ends, rings, length, pressure, phi, out):
     """A 3-D picture of the deformed stack, bars coloured by strain (PNG).
 
     Example: ocm stack show --length 0.025 --pressure 20000 --out stack.png
     """
     st = _stack(design_src, ring_creases, ends, rings)
     state = st.bend([phi], length, pressure)[-1] if phi else st.solve(length, pressure)
-    out_file.parent.mkdir(parents=True, exist_ok=True)
-    show_state(state, st.mesh, out_file)
-    click.echo(f"F = {state.force:.4f} N, M = {state.moment:.4g} N m, V = {state.volume * 1e6:.3f} cm^3 -> {out_file}")
+    show_state(state, st.mesh, made_file(out))
+    click.echo(f"F = {state.force:.4f} N, M = {state.moment:.4g} N m, V = {state.volume * 1e6:.3f} cm^3 -> {out}")

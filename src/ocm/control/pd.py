@@ -60,6 +60,16 @@ class Gains:
             if not (math.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
                 raise DesignError(f"gains: {name} = {getattr(self, name)!r} must be finite and >= 0")
 
+    def to_json(self) -> dict:
+        """The gains as a metrics JSON object, each key with its unit: per-axis values as
+        lists (S, ux, uy) where the unit is the same on every axis, else as {axis_unit: value}."""
+        axes = ("S_m", "ux_rad", "uy_rad")
+        return {"kp": list(self.kp), "ki_per_s": list(self.ki), "kd_s": list(self.kd),
+                "derivative_tau_s": self.derivative_tau_s, "response_tau_s": self.response_tau_s,
+                "max_correction": dict(zip(axes, self.max_correction)),
+                "integral_limit": dict(zip(axes, self.integral_limit)),
+                "feedback": dict(zip(("S", "ux", "uy"), self.feedback))}
+
 
 @dataclass(frozen=True)
 class Command:

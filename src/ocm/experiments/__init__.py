@@ -38,15 +38,16 @@ def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool 
     raise KeyError(f"unknown experiment {name!r}: one of {', '.join(EXPERIMENTS)}")
 
 
-def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="paper_fit") -> dict:
+def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="paper_fit",
+                        experiments_dir=None) -> dict:
     """The OCM characterisation (example data), then every experiment on the digital twin of
-    ``robot`` (``seed``) into ``out_dir/experiments``, then the Markdown report ``out_dir/report.md``.
-    Returns {name: metrics} plus ``runtime_s``."""
+    ``robot`` (``seed``) into ``experiments_dir`` (default ``out_dir/experiments``), then the
+    Markdown report ``out_dir/report.md``. Returns {name: metrics} plus ``runtime_s``."""
     from ocm.experiments.report import write_report
 
     t0 = time.perf_counter()
     out = Path(out_dir)
-    exp_dir = out / "experiments"
+    exp_dir = out / "experiments" if experiments_dir is None else Path(experiments_dir)
     t1 = time.perf_counter()
     results = {"ocm": run_characterisation(exp_dir)}
     results["ocm"]["runtime_s"] = time.perf_counter() - t1

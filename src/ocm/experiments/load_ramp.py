@@ -69,7 +69,8 @@ def run_load_ramp(setup, out_dir, settle_s: float = 5.0, hold_s: float = 5.0, ra
     span = (t >= t_ramp[0]) & (t <= t[-1])
     metrics = {"experiment": "load_ramp", "source": setup.source, "position_source": common.position_source(runs),
                "status": common.status_of(runs), "load_N": [f0_N, f1_N], "ramp_s": [t_ramp[0], t_ramp[1]],
-               "target_su": target, "theta_max_rad": tmax, "paper": PAPER, "gains": setup.gains.__dict__,
+               "target_S_m": target[0], "target_ux_rad": target[1], "target_uy_rad": target[2],
+               "theta_max_rad": tmax, "paper": PAPER, "gains": setup.gains.to_json(),
                "lead_s": setup.lead_s}
     # what the open loop must lose: the model's tilt change at the initial load's pressures as the load rises
     p0, _, _ = model.pressures_for(target[None], 0.0, f0_N * model.down)

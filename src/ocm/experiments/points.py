@@ -66,7 +66,7 @@ def run_points(setup, out_dir, n_targets: int = 10, seed: int = 0, window_s: flo
     targets = ref.position[windows]
     metrics = {"experiment": "points", "source": setup.source, "position_source": common.position_source(runs),
                "status": common.status_of(runs), "n_targets": n_targets, "window_s": window_s, "steady_s": STEADY_S,
-               "payload_kg": payload_kg, "targets_m": targets, "paper": PAPER, "gains": setup.gains.__dict__,
+               "payload_kg": payload_kg, "targets_m": targets, "paper": PAPER, "gains": setup.gains.to_json(),
                "lead_s": setup.lead_s}
     steady = int(round(STEADY_S / dt))
     for name, r in runs.items():

@@ -39,7 +39,7 @@ def controller_name(m: dict) -> str:
     for v in m.values():
         g = v.get("gains") if isinstance(v, dict) else None
         if g:
-            ki = g.get("ki", 0.0)
+            ki = g.get("ki_per_s", 0.0)
             return "PID" if any(k > 0 for k in (ki if isinstance(ki, (list, tuple)) else [ki])) else "PD"
     return "PID"
 
@@ -177,8 +177,10 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
                 lines.append(f"- `{k}` = {v:.6g}")
         if "gains" in mm:
             g = mm["gains"]
-            lines.append(f"- settings: kp = {g['kp']}, ki = {g['ki']} 1/s, kd = {g['kd']} s, "
-                         f"max correction = {g['max_correction']} (m, rad, rad); lead = {mm.get('lead_s', 'n/a')} s")
+            mc = g["max_correction"]
+            lines.append(f"- settings: kp = {g['kp']}, ki = {g['ki_per_s']} 1/s, kd = {g['kd_s']} s, max correction "
+                         f"= ({mc['S_m']}, {mc['ux_rad']}, {mc['uy_rad']}) (m, rad, rad); "
+                         f"lead = {mm.get('lead_s', 'n/a')} s")
         lines.append("")
         for f in FIGURES[name]:
             if (exp_dir / f).exists():

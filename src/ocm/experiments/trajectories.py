@@ -68,7 +68,7 @@ def run_trajectory(setup, shape: str, out_dir, cycles: int = 3, plane_z_m: float
     metrics = {
         "experiment": shape, "source": setup.source, "position_source": common.position_source(runs),
         "status": common.status_of(runs), "cycles": cycles, "period_s": PERIOD_S, "plane_z_m": plane_z_m,
-        "size_m": size, "lead_s": setup.lead_s, "gains": setup.gains.__dict__,
+        "size_m": size, "lead_s": setup.lead_s, "gains": setup.gains.to_json(),
         "paper": PAPER[shape],
     }
     for name, r in runs.items():

@@ -16,8 +16,11 @@ import fcntl
 import hashlib
 import json
 import os
+import tempfile
 import warnings
 from pathlib import Path
+
+import numpy as np
 
 import ocm
 from ocm.design import Design
@@ -102,6 +105,45 @@ def cached_lut(design: Design, grid: LUTGrid, inner: str = "relaxed", progress: 
                         warnings.warn(f"could not cache the LUT in {path}: {exc}", stacklevel=2)
     _MEMO[key] = lut
     return lut
+
+
+def cached_coefficients(path, meta: dict, tables: dict) -> None:
+    """Give the tables of the LUT file ``path`` their cell coefficients from the coefficient cache,
+    if the file lives in :func:`cache_dir` (the project's own tables, which every `ocm robot`
+    command and the twin load): ``<file>.coef/<arrays checksum>-<table>.npy``, memory-mapped.
+    A missing or unreadable entry is computed and written (atomically; other checksums' entries
+    are removed). Computing the coefficients (28 MB for the default grid) takes most of a LUT's
+    load time; other LUT files compute them on first use."""
+    path = Path(path)
+    if path.resolve().parent != cache_dir().resolve():
+        return
+    folder = path.with_name(path.name + ".coef")
+    key = str(meta.get("arrays_sha256", ""))[:16]
+    fresh = []
+    for name, table in tables.items():
+        entry = folder / f"{key}-{name}.npy"
+        try:
+            coef = np.load(entry, mmap_mode="r", allow_pickle=False)
+            if coef.shape == table.coef_shape and coef.dtype == np.float64:
+                table.coef = coef
+                continue
+        except (OSError, ValueError, EOFError):
+            pass
+        fresh.append((entry, table.coef))
+    if not fresh:
+        return
+    try:
+        folder.mkdir(exist_ok=True)
+        for entry, coef in fresh:
+            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+            with os.fdopen(fd, "wb") as fh:
+                np.save(fh, coef)
+            os.replace(tmp, entry)
+        for old in folder.glob("*.npy"):
+            if not old.name.startswith(key + "-"):
+                old.unlink(missing_ok=True)
+    except OSError as exc:
+        warnings.warn(f"could not cache LUT coefficients in {folder}: {exc}", stacklevel=3)
 
 
 def default_lut(design: Design | None = None, inner: str = "relaxed", progress: bool = True) -> ActuatorLUT:

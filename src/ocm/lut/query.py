@@ -188,9 +188,9 @@ class ActuatorLUT:
     def _raise(self, what: str, n_bad: int, n_all: int, point: str, why: str):
         count = "" if n_all == 1 else f"{n_bad} of {n_all} queries outside the table, first: "
         raise RangeError(
-            f"{what}: {count}{point} is outside the table: {why}. Pass clamp=True to clamp to "
-            f"the table (inside=False reports it), or build a LUT with a larger grid (`ocm lut build --help`)"
-        )
+            f"{what}: {count}{point} is outside the table: {why}",
+            remedy=("clamp", "pass clamp=True to clamp to the table (inside=False reports it), or build a LUT "
+                             "with a larger grid (`ocm lut build --help`)"))
 
     @staticmethod
     def _check_finite(what: str, *arrays):
@@ -205,7 +205,7 @@ class ActuatorLUT:
         return self._batch(lk.strain_batch, self._strain_error, clamp, _value, force, pressure)
 
     def _strain_error(self, F, P, inside):
-        what = "strain(force, pressure)"
+        what = "strain query (eq. 24)"
         self._check_finite(what, F, P)
         p0, p1 = self._p[0], self._p[2]
         n_bad, (f, p) = self._first_bad(inside, F, P)
@@ -243,7 +243,7 @@ class ActuatorLUT:
         return self._batch(lk.force_batch, self._force_error, clamp, _first, strain, pressure)
 
     def _force_error(self, E, P, inside):
-        what = "force(strain, pressure)"
+        what = "force query"
         self._check_finite(what, E, P)
         e0, e1 = self._e[0], self._e[2]
         p0, p1 = self._p[0], self._p[2]
@@ -259,7 +259,7 @@ class ActuatorLUT:
         return self._batch(lk.pressure_batch, self._pressure_error, clamp, _second, force, strain)
 
     def _pressure_error(self, F, E, inside):
-        what = "pressure(force, strain)"
+        what = "pressure query (eq. 36)"
         self._check_finite(what, F, E)
         e0, e1 = self._pe[0], self._pe[2]
         n_bad, (f, e) = self._first_bad(inside, F, E)
@@ -298,10 +298,10 @@ class ActuatorLUT:
         self._raise(what, n_bad, S.size, point, why)
 
     def _phi_error(self, M, S, P, inside):
-        self._bend_error("phi(moment, s, pressure)", "moment", M, S, P, inside)
+        self._bend_error("bending-angle query (eq. 25)", "moment", M, S, P, inside)
 
     def _moment_error(self, A, S, P, inside):
-        self._bend_error("moment(phi, s, pressure)", "bending angle", A, S, P, inside)
+        self._bend_error("moment query", "bending angle", A, S, P, inside)
 
     def phi(self, moment, s, pressure=0.0, clamp: bool = False) -> Query:
         """eq. 25: bending angle phi (rad) carrying ``moment`` (N m) at backbone length s (m)."""
@@ -363,6 +363,9 @@ class ActuatorLUT:
     def load(cls, path, design: Design | None = None) -> "ActuatorLUT":
         """Read a LUT file (:func:`ocm.lut.io.read_lut`); refuse another design (if given), model
         version or format, edited metadata or a corrupt file with a :class:`DataError`."""
+        from ocm.lut.cache import cached_coefficients
         from ocm.lut.io import read_lut
 
-        return cls(*read_lut(path, design))
+        stored, meta, tables = read_lut(path, design)
+        cached_coefficients(path, meta, tables)
+        return cls(stored, meta, tables)

@@ -4,6 +4,7 @@ section 6)."""
 
 from __future__ import annotations
 
+import functools
 import math
 from itertools import product
 
@@ -163,7 +164,17 @@ class HermiteTable:
         self.hi = tuple(lo_ + (n_ - 1) * s for lo_, s, n_ in zip(self.lo, self.step, self.n))
         self.inv = tuple(1.0 / s for s in self.step)
         self.cells = tuple(k - 1 for k in self.n)
-        self.coef = self._coefficients()
+
+    @property
+    def coef_shape(self) -> tuple[int, int]:
+        """Shape of :attr:`coef`: (cells, 4**d)."""
+        return math.prod(self.cells), 4**self.d
+
+    @functools.cached_property
+    def coef(self) -> np.ndarray:
+        """Monomial coefficients per cell (cells, 4**d), computed from the nodal data on first use
+        (or set from the coefficient cache, :func:`ocm.lut.cache.cached_coefficients`)."""
+        return self._coefficients()
 
     def _coefficients(self) -> np.ndarray:
         d, cells = self.d, self.cells

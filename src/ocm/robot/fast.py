@@ -26,11 +26,11 @@ from __future__ import annotations
 import math
 import threading
 
-import numba
 import numpy as np
-from numba import njit, prange
 
+from ocm import compiling
 from ocm import lut_kernels as lk
+from ocm.compiling import njit, prange
 from ocm.lut_kernels import force, moment, strain, strain_f, strain_p
 from ocm.robot import statics as st
 from ocm.robot.statics import (
@@ -62,7 +62,7 @@ PARALLEL_MIN = 512
 def threads() -> int:
     """Threads for the parallel FK: numba's thread count in the main thread, else 1 (a parallel kernel
     is launched from one Python thread at a time)."""
-    return numba.get_num_threads() if threading.current_thread() is threading.main_thread() else 1
+    return compiling.num_threads() if threading.current_thread() is threading.main_thread() else 1
 
 
 # ----------------------------------------------------------------------------- LUT evaluation

@@ -15,8 +15,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, prange
 
+from ocm.compiling import njit, prange
 from ocm.lut_kernels import pressure, strain_f, strain_p
 from ocm.robot import statics as st
 from ocm.robot.fast import forces_at, pose, rotate_to_base, solve_in_place

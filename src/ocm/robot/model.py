@@ -499,8 +499,8 @@ class Robot:
                 raise RangeError(
                     f"pressures {Pf[n].ravel().tolist()} Pa{where}: segment {k + 1} column {i + 1} floor {j + 1} "
                     f"would reach strain {value} under {F0s[k][n][j, i]:.4g} N, outside the operating range "
-                    f"[{seg.strain_min:g}, {seg.strain_max:g}] of design {self.maps[k].design.name!r}; "
-                    f"use saturate=True to treat the limits as hard stops")
+                    f"[{seg.strain_min:g}, {seg.strain_max:g}] of design {self.maps[k].design.name!r}",
+                    remedy=("saturate", "use saturate=True to treat the limits as hard stops"))
 
     # ------------------------------------------------------------------ holding a payload
     def check_hold(self, payload_kg, f_ext=None):

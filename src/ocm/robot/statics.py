@@ -40,9 +40,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
-from numba.extending import register_jitable
 
+from ocm.compiling import njit, register_jitable
 from ocm.errors import RangeError
 
 # ----------------------------------------------------------------------------- eqs. 27-29

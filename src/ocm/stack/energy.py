@@ -31,9 +31,9 @@ from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit
 
 from ocm import elements as el
+from ocm.compiling import njit
 from ocm.errors import RangeError
 from ocm.stack.mesh import StackMesh
 

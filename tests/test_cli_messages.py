@@ -1,0 +1,144 @@
+"""What the command line says when it is misused: every error names the flag (or the file key)
+and what is allowed, never a Python name (``clamp=True``, ``payload_kg``, ``array(...)``,
+pydantic's "Value error"); ``--out`` is a FILE or a DIR as the command says; `ocm report`
+says what it reads. Run through ``ocm.cli.main`` as the ``ocm`` executable runs."""
+
+from __future__ import annotations
+
+import ast
+import json
+import re
+import sys
+from pathlib import Path
+
+import pytest
+
+from ocm import cli as cli_module
+from ocm.cli import REMEDIES, cli_message, main
+from ocm.errors import RangeError
+
+SRC = Path(cli_module.__file__).parents[1]
+#: What a Python name looks like in a message: an argument with a Python value, a numpy repr,
+#: a traceback or pydantic's wording.
+LEAK = re.compile(r"\b[a-z_][a-z0-9_]*=(True|False|None)\b|\barray\(|np\.|float64|Traceback|Value error|"
+                  r"\(top level\)|\bkwargs?\b|\bpayload_kg\b|\bsaturate=|\bclamp=|\b[a-z_]+\([a-z_]+(, [a-z_]+)+\)")
+
+
+def ocm(monkeypatch, capsys, *args) -> tuple[int, str]:
+    """Run ``ocm ARGS`` in this process: (exit code, stdout + stderr)."""
+    monkeypatch.setattr(sys, "argv", ["ocm", *map(str, args)])
+    code = 0
+    try:
+        main()
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    out = capsys.readouterr()
+    return code, out.out + out.err
+
+
+@pytest.fixture(scope="module")
+def lut_file(tmp_path_factory):
+    from ocm.design import PAPER
+    from ocm.lut import default_lut
+
+    path = tmp_path_factory.mktemp("lut") / "paper.npz"
+    default_lut(PAPER, progress=False).save(path)
+    return path
+
+
+def _bad_design(tmp: Path) -> Path:
+    from ocm.design import PAPER, design_to_toml
+
+    path = tmp / "bad.toml"  # l0 > N h_max: refused by the design's own (model-level) check
+    path.write_text(design_to_toml(PAPER).replace("l0_m = 0.04", "l0_m = 0.2"))
+    return path
+
+
+CASES = {
+    "lut query outside the table": (lambda t, lut: ["lut", "query", lut, "--force", "500", "--pressure", "10kPa"],
+                                    ["outside the table", "--clamp", "ocm lut build --help"]),
+    "lut query with two maps": (lambda t, lut: ["lut", "query", lut, "--force", "1"],
+                                ["--force and --pressure", "(got: --force)"]),
+    "lut query unit": (lambda t, lut: ["lut", "query", lut, "--force", "1", "--pressure", "10N"],
+                       ["--pressure", "not a unit of pressure"]),
+    "robot fk at a strain stop": (lambda t, lut: ["robot", "fk", "--robot", "paper", "--pressures", "30000,0,0"],
+                                  ["strain", "--saturate"]),
+    "robot fk negative payload": (lambda t, lut: ["robot", "fk", "--pressures", "0,0,0", "--payload", "-1"],
+                                  ["--payload", "-1"]),
+    "robot fk count": (lambda t, lut: ["robot", "fk", "--pressures", "1,2"], ["--pressures", "expected 3"]),
+    "robot ik payload nan": (lambda t, lut: ["robot", "ik", "--target", "0,0,-0.2", "--payload", "nan"],
+                             ["--payload", "nan"]),
+    "design file": (lambda t, lut: ["actuator", "info", "--design", _bad_design(t)], ["l0_m", "h_max"]),
+    "fk --out a folder": (lambda t, lut: ["robot", "fk", "--pressures-file", t / "p.csv", "--out", t],
+                          ["--out", "is a directory", "one file", "fk.csv"]),
+    "workspace --out a file": (lambda t, lut: ["robot", "workspace", "--out", lut],
+                               ["--out", "is a file", "folder"]),
+    "lut build --out a folder": (lambda t, lut: ["lut", "build", "--out", t], ["--out", "one file"]),
+    "report on an empty folder": (lambda t, lut: ["report", "--out", t],
+                                  ["--out", "no metrics files", "ocm experiment all --out", "--run"]),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_errors_name_the_flag_and_no_python_names(case, monkeypatch, capsys, tmp_path, lut_file):
+    args, words = CASES[case]
+    code, text = ocm(monkeypatch, capsys, *args(tmp_path, lut_file))
+    assert code == 2, text
+    for w in words:
+        assert w in text, (w, text)
+    assert not LEAK.search(text), text
+    assert len(text.strip().splitlines()) <= 4, text  # a message, not a traceback or a help page
+
+
+def test_every_library_remedy_has_the_command_lines_wording():
+    """Every ``remedy=("argument", ...)`` raised in src has a REMEDIES entry naming a flag or a command."""
+    used = set()
+    for path in SRC.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.keyword) and node.arg == "remedy" and isinstance(node.value, ast.Tuple):
+                used.add(ast.literal_eval(node.value.elts[0]))
+    assert used == {"clamp", "saturate", "hall_clamp"}
+    assert used <= set(REMEDIES)
+    for name, text in REMEDIES.items():
+        assert ("--" in text or "ocm " in text) and not LEAK.search(text), name
+
+
+def test_remedy_is_python_in_python_and_flags_on_the_command_line():
+    err = RangeError("strain 0.7 is outside the table", remedy=("clamp", "pass clamp=True to clamp"))
+    assert str(err) == "strain 0.7 is outside the table; pass clamp=True to clamp"
+    assert cli_message(err) == f"strain 0.7 is outside the table; {REMEDIES['clamp']}"
+    assert cli_message(RangeError("no remedy")) == "no remedy"
+    assert cli_message(RangeError("x", remedy=("not_a_flag", "use not_a_flag=1"))) == "x"
+
+
+def test_out_file_folder_is_created_and_report_says_what_it_reads(monkeypatch, capsys, tmp_path):
+    from ocm.experiments.common import write_metrics
+
+    code, text = ocm(monkeypatch, capsys, "actuator", "show", "--out", tmp_path / "new" / "c.png")
+    assert code == 0 and (tmp_path / "new" / "c.png").stat().st_size > 1000, text
+    exp = tmp_path / "run"
+    exp.mkdir()
+    write_metrics(exp / "circle_metrics.json", {"rmse_open_loop_m": 0.005, "rmse_closed_loop_m": 0.0015,
+                                                 "paper": {"rmse_open_loop_m": 7.62e-3, "rmse_closed_loop_m": 5.54e-3}})
+    code, text = ocm(monkeypatch, capsys, "report", "--out", exp)
+    assert code == 0, text
+    assert f"reading circle_metrics.json from {exp}" in text and "not found: ocm_metrics.json, rom_metrics.json" in text
+    report = (exp / "report.md").read_text()
+    assert "| Circle tracking RMSE | 7.62 mm | 5.54 mm | 5.00 mm | 1.50 mm |" in report
+    # a folder in the layout of `ocm demo` (OUT/experiments): the error points there
+    code, text = ocm(monkeypatch, capsys, "report", "--out", tmp_path)
+    assert code == 2 and f"give --out {exp.parent / 'experiments'}" not in text
+    (tmp_path / "experiments").mkdir()
+    write_metrics(tmp_path / "experiments" / "circle_metrics.json", json.loads((exp / "circle_metrics.json").read_text()))
+    code, text = ocm(monkeypatch, capsys, "report", "--out", tmp_path)
+    assert code == 2 and f"give --out {tmp_path / 'experiments'}" in text, text
+
+
+def test_experiment_metrics_on_screen_carry_the_unit_shown():
+    from ocm.cli.experiment import shown
+
+    assert shown("rmse_open_loop_m", 0.0052) == "rmse_open_loop = 5.2 mm"
+    assert shown("orientation_rmse_closed_loop_rad", 0.0076) == "orientation_rmse_closed_loop = 0.0076 rad"
+    assert shown("mean_rise_time_open_loop_s", 1.25) == "mean_rise_time_open_loop = 1.25 s"
+    assert shown("rmse_position_pct", 2.02) == "rmse_position = 2.02 %"
+    assert shown("deadline_misses_open_loop", 3) is None

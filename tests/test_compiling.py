@@ -1,0 +1,136 @@
+"""numba is loaded only when a kernel runs compiled: a single query runs the kernels' Python
+source (the same source numba compiles) and agrees with the compiled kernels; the coefficient
+cache of a cached LUT gives the coefficients the nodal data give."""
+
+from __future__ import annotations
+
+import ast
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ocm
+from ocm import compiling
+
+SRC = Path(ocm.__file__).parent
+
+
+def test_only_compiling_imports_numba():
+    """Kernel modules declare kernels with ocm.compiling's njit/prange/register_jitable, so that
+    importing them does not import numba (and compile_all can swap every declaration)."""
+    bad = []
+    for path in SRC.rglob("*.py"):
+        if path.name == "compiling.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) else []
+            if any(n == "numba" or n.startswith("numba.") for n in names):
+                bad.append(f"{path.relative_to(SRC)}:{node.lineno}")
+    assert not bad, bad
+
+
+def test_single_queries_do_not_load_numba_and_agree_with_the_compiled_kernels(tmp_path):
+    """`ocm robot fk`, `ocm robot ik` and `ocm lut query` on one point, in a fresh process: numba is
+    never imported, and the results (the kernels' Python source) equal this process's compiled
+    kernels to rounding (numba fuses multiply-adds)."""
+    from ocm.design import PAPER
+    from ocm.lut import default_lut
+    from ocm.robot.model import Robot
+
+    lut = default_lut(PAPER, progress=False)
+    lut.save(tmp_path / "paper.npz")
+    robot = Robot("paper")
+    want = robot.fk(np.array([1000.0, 2000.0, 4000.0]))
+    target = ",".join(repr(float(v)) for v in want.position)
+    runs = [["ocm", "robot", "fk", "--pressures", "1000,2000,4000", "--json"],
+            ["ocm", "robot", "ik", "--target", target, "--json"],
+            ["ocm", "lut", "query", str(tmp_path / "paper.npz"), "--force", "1", "--strain", "0.1", "--json"]]
+    code = ("import contextlib, io, json, sys\nfrom ocm.cli import main\nout = []\n"
+            f"for argv in {runs!r}:\n"
+            "    sys.argv, buf = argv, io.StringIO()\n"
+            "    with contextlib.redirect_stdout(buf):\n"
+            "        try:\n            main()\n        except SystemExit as e:\n            assert not e.code, e.code\n"
+            "    out.append(json.loads(buf.getvalue()))\n"
+            "print(json.dumps({'numba': 'numba' in sys.modules, 'out': out}))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                       env={**os.environ, "OCM_COMPILE_NOTICE": "0"})
+    assert r.returncode == 0, r.stderr
+    got = json.loads(r.stdout.strip().splitlines()[-1])
+    assert got["numba"] is False
+    fk, ik, query = got["out"]
+    assert compiling.loaded()  # this process ran the compiled kernels
+    assert np.allclose(fk["position_world_m"], want.position, rtol=0, atol=1e-12)
+    assert np.allclose(ik["pressures_Pa"], [1000.0, 2000.0, 4000.0], rtol=0, atol=1e-3)
+    assert query["pressure_Pa"] == pytest.approx(float(lut.pressure(1.0, 0.1).value), rel=1e-12, abs=1e-9)
+
+
+def test_python_source_of_a_kernel_agrees_with_its_compiled_form():
+    """A kernel's Python source against its dispatcher, in this process: LUT queries of eqs. 24,
+    36, the forward force and eq. 25 at random points of the default table."""
+    from ocm import lut_kernels as lk
+    from ocm.design import PAPER
+    from ocm.lut import default_lut
+
+    lut = default_lut(PAPER, progress=False)
+    B, row = lut.packed
+    LM = row[None]
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        F, P, e = rng.uniform(-5, 20), rng.uniform(0, 30e3), rng.uniform(-0.5, 0.5)
+        s, M = PAPER.l0_m * (1 + rng.uniform(-0.3, 0.3)), rng.uniform(0, 0.02)
+        for kernel, args in ((lk.strain, (F, P)), (lk.pressure, (F, e)), (lk.force, (e, P)),
+                             (lk.phi, (M, s, P))):
+            want = kernel(LM, 0, B, *args)
+            got = kernel.py_func(LM, 0, B, *args)
+            assert np.allclose(got, want, rtol=1e-12, atol=1e-12), (kernel, args, got, want)
+
+
+def test_coefficient_cache_gives_the_computed_coefficients(tmp_path, monkeypatch):
+    """A LUT file in the cache directory: the first load writes its coefficients, the second
+    memory-maps them (identical blob); a damaged entry is recomputed; other files compute theirs."""
+    from ocm.design import PAPER
+    from ocm.lut import ActuatorLUT, default_lut
+
+    monkeypatch.setenv("OCM_CACHE", str(tmp_path))
+    path = tmp_path / "t.npz"
+    default_lut(PAPER, progress=False).save(path)
+    first = ActuatorLUT.load(path)
+    folder = tmp_path / "t.npz.coef"
+    entries = sorted(folder.glob("*.npy"))
+    assert len(entries) == len(first.hermite_tables())
+    second = ActuatorLUT.load(path)
+    assert isinstance(second._t["bend_moment"].coef, np.memmap)
+    assert np.array_equal(first.packed[0], second.packed[0])
+    fresh = {n: t._coefficients() for n, t in second._t.items()}
+    assert all(np.array_equal(second._t[n].coef, c) for n, c in fresh.items())
+    entries[0].write_bytes(b"\x93NUMPY damaged")
+    third = ActuatorLUT.load(path)
+    assert np.array_equal(third.packed[0], first.packed[0])
+    outside = tmp_path / "elsewhere"
+    outside.mkdir()
+    default_lut(PAPER, progress=False).save(outside / "u.npz")
+    ActuatorLUT.load(outside / "u.npz")
+    assert not (outside / "u.npz.coef").exists()
+
+
+def test_compile_all_leaves_no_declaration_in_any_module():
+    """After the kernels are compiled every ocm module holds numba's objects: dispatchers for the
+    kernels and numba.prange (a parallel kernel compiled with anything else fails or runs serial)."""
+    import numba
+
+    import ocm.robot.fast as fast
+    import ocm.robot.fast_ik as fast_ik
+
+    compiling.compile_all()
+    assert fast.prange is numba.prange and fast_ik.prange is numba.prange
+    left = [f"{name}.{key}" for name, module in list(sys.modules.items()) if name.startswith("ocm")
+            for key, value in vars(module).items()
+            if isinstance(value, compiling.Kernel)]
+    assert not left, left
+    assert isinstance(fast.fk_batch_parallel, numba.core.registry.CPUDispatcher)
