@@ -142,3 +142,38 @@ def test_experiment_metrics_on_screen_carry_the_unit_shown():
     assert shown("mean_rise_time_open_loop_s", 1.25) == "mean_rise_time_open_loop = 1.25 s"
     assert shown("rmse_position_pct", 2.02) == "rmse_position = 2.02 %"
     assert shown("deadline_misses_open_loop", 3) is None
+
+
+#: Unit suffixes of JSON keys, and the keys whose values have no unit (counts, labels, strains).
+UNITS = ("_m", "_rad", "_s", "_Pa", "_N", "_Nm", "_kg", "_pct", "_per_s", "_m2", "_m3", "_N_per_m", "_Hz",
+         "_fraction")
+UNITLESS = re.compile(r"^(experiment|source|position_source|status|cycles|n_\w+|deadline_misses_\w+|"
+                      r"settled_targets_\w+|saturated_points|iterations|saturated|clamped|kp|eps_star|"
+                      r"flat_foldable|inner|name|design|frames|inside|in_operating_range|strain|"
+                      r"S|ux|uy|r|rho|N|n|strain_(min|max)|\w+_scale|quaternion_\w+_wxyz|\d+)$")
+
+
+def keys_without_units(data, path="") -> list[str]:
+    """Keys of a JSON object whose numeric value has no unit suffix (recursively)."""
+    bad = []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            bad += keys_without_units(value, f"{path}{key}.")
+        numeric = isinstance(value, (int, float)) and not isinstance(value, bool) or (
+            isinstance(value, list) and value and all(isinstance(v, (int, float, list)) for v in value))
+        if numeric and not key.endswith(UNITS) and not UNITLESS.match(key):
+            bad.append(path + key)
+    return bad
+
+
+def test_json_outputs_carry_units_in_their_keys(monkeypatch, capsys):
+    code, text = ocm(monkeypatch, capsys, "actuator", "info", "--json")
+    assert code == 0 and keys_without_units(json.loads(text)) == []
+    code, text = ocm(monkeypatch, capsys, "robot", "fk", "--pressures", "0,2000,4000", "--json")
+    assert code == 0 and keys_without_units(json.loads(text)) == []
+    from ocm.control.pd import Gains
+
+    g = Gains(ki=(1.0, 2.0, 3.0)).to_json()
+    assert keys_without_units(g) == [] and g["ki_per_s"] == [1.0, 2.0, 3.0]
+    assert g["max_correction"] == {"S_m": 0.03, "ux_rad": 0.4, "uy_rad": 0.4}
+    assert keys_without_units({"gains": {"ki": [1.0]}, "target_su": [0.2, 0.0, 0.1]}) == ["gains.ki", "target_su"]

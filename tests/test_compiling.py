@@ -91,9 +91,11 @@ def test_python_source_of_a_kernel_agrees_with_its_compiled_form():
             assert np.allclose(got, want, rtol=1e-12, atol=1e-12), (kernel, args, got, want)
 
 
-def test_coefficient_cache_gives_the_computed_coefficients(tmp_path, monkeypatch):
-    """A LUT file in the cache directory: the first load writes its coefficients, the second
-    memory-maps them (identical blob); a damaged entry is recomputed; other files compute theirs."""
+def test_pack_cache_gives_the_packed_tables(tmp_path, monkeypatch):
+    """A LUT file in the cache directory: the first load packs it and writes the pack cache, the
+    second memory-maps it (identical blob and row, read-only, and the same queries); a damaged
+    entry is packed afresh; a LUT file elsewhere leaves no cache."""
+    from ocm import lut_kernels as lk
     from ocm.design import PAPER
     from ocm.lut import ActuatorLUT, default_lut
 
@@ -101,22 +103,22 @@ def test_coefficient_cache_gives_the_computed_coefficients(tmp_path, monkeypatch
     path = tmp_path / "t.npz"
     default_lut(PAPER, progress=False).save(path)
     first = ActuatorLUT.load(path)
-    folder = tmp_path / "t.npz.coef"
-    entries = sorted(folder.glob("*.npy"))
-    assert len(entries) == len(first.hermite_tables())
+    entries = sorted((tmp_path / "t.npz.pack").glob("*.npy"))
+    assert [e.name.split("-")[-1] for e in entries] == ["blob.npy", "row.npy"]
     second = ActuatorLUT.load(path)
-    assert isinstance(second._t["bend_moment"].coef, np.memmap)
-    assert np.array_equal(first.packed[0], second.packed[0])
-    fresh = {n: t._coefficients() for n, t in second._t.items()}
-    assert all(np.array_equal(second._t[n].coef, c) for n, c in fresh.items())
+    assert isinstance(second.packed[0].base, np.memmap) and not second.packed[0].flags.writeable
+    fresh = lk.pack(second)  # from the nodal data
+    assert np.array_equal(second.packed[0], fresh[0]) and np.array_equal(second.packed[1], fresh[1])
+    assert np.array_equal(first.packed[0], fresh[0])
+    assert float(second.strain(1.0, 1e4).value) == float(first.strain(1.0, 1e4).value)
     entries[0].write_bytes(b"\x93NUMPY damaged")
     third = ActuatorLUT.load(path)
-    assert np.array_equal(third.packed[0], first.packed[0])
+    assert np.array_equal(third.packed[0], fresh[0])
     outside = tmp_path / "elsewhere"
     outside.mkdir()
     default_lut(PAPER, progress=False).save(outside / "u.npz")
     ActuatorLUT.load(outside / "u.npz")
-    assert not (outside / "u.npz.coef").exists()
+    assert sorted(f.name for f in outside.iterdir()) == ["u.npz"]
 
 
 def test_compile_all_leaves_no_declaration_in_any_module():

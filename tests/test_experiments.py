@@ -100,5 +100,8 @@ def test_cli_experiment_and_report(tmp_path):
     r = runner.invoke(cli, ["experiment", "circle", "--quick", "--out", str(tmp_path), "--json"])
     assert r.exit_code == 0, r.output
     assert json.loads(r.output)["rmse_closed_loop_m"] < 2e-3
+    from test_cli_messages import keys_without_units
+
+    assert keys_without_units(json.loads(r.output)) == []
     r = runner.invoke(cli, ["report", "--out", str(tmp_path)])
     assert r.exit_code == 0 and (tmp_path / "report.md").exists()

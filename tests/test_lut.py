@@ -391,10 +391,10 @@ def test_two_processes_build_the_cached_table_once(tmp_path):
     assert all(p.returncode == 0 for p in procs)
     assert sorted(int(o[0]) for o in outs) == [0, 1]  # one built it, the other loaded its file
     assert outs[0][1:] == outs[1][1:]
-    files = sorted(f.name for f in tmp_path.iterdir())  # the table, its lock, its coefficient cache
-    assert len(files) == 3 and files[0].endswith(".npz") and files[1].endswith(".npz.coef") \
-        and files[2].endswith(".npz.lock")  # no temporary left
-    assert all(f.suffix == ".npy" for f in (tmp_path / files[1]).iterdir())
+    files = sorted(f.name for f in tmp_path.iterdir())  # the table, its lock, its pack cache
+    assert len(files) == 3 and files[0].endswith(".npz") and files[1].endswith(".npz.lock") \
+        and files[2].endswith(".npz.pack")  # no temporary left
+    assert sorted(f.name.split("-")[-1] for f in (tmp_path / files[2]).iterdir()) == ["blob.npy", "row.npy"]
 
 
 def test_default_lut_is_memoised_and_cached_on_disk(lut, tmp_path, monkeypatch):

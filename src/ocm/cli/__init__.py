@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
 
 import click
 
@@ -83,6 +84,9 @@ def cli_message(exc: OcmError) -> str:
 
 def main() -> None:
     """Entry point: library errors become a one-line message and exit code 2."""
+    # no pydantic plugins in the CLI (ocm uses none): spares a scan of every installed package's
+    # metadata at start-up; a value the user set is kept
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
     try:
         cli.main(standalone_mode=False)
     except click.exceptions.Abort:

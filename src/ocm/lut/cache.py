@@ -107,43 +107,58 @@ def cached_lut(design: Design, grid: LUTGrid, inner: str = "relaxed", progress: 
     return lut
 
 
-def cached_coefficients(path, meta: dict, tables: dict) -> None:
-    """Give the tables of the LUT file ``path`` their cell coefficients from the coefficient cache,
-    if the file lives in :func:`cache_dir` (the project's own tables, which every `ocm robot`
-    command and the twin load): ``<file>.coef/<arrays checksum>-<table>.npy``, memory-mapped.
-    A missing or unreadable entry is computed and written (atomically; other checksums' entries
-    are removed). Computing the coefficients (28 MB for the default grid) takes most of a LUT's
-    load time; other LUT files compute them on first use."""
+def _pack_files(path, meta: dict):
+    """The pack cache entries of a LUT file in :func:`cache_dir` (else None): blob and row."""
     path = Path(path)
     if path.resolve().parent != cache_dir().resolve():
-        return
-    folder = path.with_name(path.name + ".coef")
+        return None
+    folder = path.with_name(path.name + ".pack")
     key = str(meta.get("arrays_sha256", ""))[:16]
-    fresh = []
-    for name, table in tables.items():
-        entry = folder / f"{key}-{name}.npy"
-        try:
-            coef = np.load(entry, mmap_mode="r", allow_pickle=False)
-            if coef.shape == table.coef_shape and coef.dtype == np.float64:
-                table.coef = coef
-                continue
-        except (OSError, ValueError, EOFError):
-            pass
-        fresh.append((entry, table.coef))
-    if not fresh:
+    return folder, folder / f"{key}-blob.npy", folder / f"{key}-row.npy"
+
+
+def cached_pack(path, meta: dict):
+    """(blob, row) of the LUT file ``path`` for the compiled evaluators (:func:`ocm.lut_kernels.pack`),
+    from the pack cache if the file lives in :func:`cache_dir` (the project's own tables, which
+    every `ocm robot` command and the twin load): ``<file>.pack/<arrays checksum>-blob.npy``,
+    memory-mapped, read-only. None if absent or unreadable (the caller packs and
+    :func:`store_pack` writes it). Computing the blob (the cell coefficients, 28 MB for the default
+    grid) takes most of a LUT's load time; other LUT files compute it on load."""
+    files = _pack_files(path, meta)
+    if files is None:
+        return None
+    _, blob_file, row_file = files
+    try:
+        blob = np.asarray(np.load(blob_file, mmap_mode="r", allow_pickle=False))
+        row = np.load(row_file, allow_pickle=False)
+    except (OSError, ValueError, EOFError):
+        return None
+    from ocm import lut_kernels as lk
+
+    if blob.dtype != np.float64 or blob.ndim != 1 or row.shape != (lk.L_SIZE,):
+        return None
+    return blob, row
+
+
+def store_pack(path, meta: dict, blob: np.ndarray, row: np.ndarray) -> None:
+    """Write the pack cache entries of a LUT file in :func:`cache_dir` (atomically; other checksums'
+    entries are removed); nothing for other files."""
+    files = _pack_files(path, meta)
+    if files is None:
         return
+    folder, blob_file, row_file = files
     try:
         folder.mkdir(exist_ok=True)
-        for entry, coef in fresh:
+        for entry, data in ((row_file, row), (blob_file, blob)):
             fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
             with os.fdopen(fd, "wb") as fh:
-                np.save(fh, coef)
+                np.save(fh, np.asarray(data))
             os.replace(tmp, entry)
         for old in folder.glob("*.npy"):
-            if not old.name.startswith(key + "-"):
+            if old not in (blob_file, row_file):
                 old.unlink(missing_ok=True)
     except OSError as exc:
-        warnings.warn(f"could not cache LUT coefficients in {folder}: {exc}", stacklevel=3)
+        warnings.warn(f"could not cache the packed LUT in {folder}: {exc}", stacklevel=3)
 
 
 def default_lut(design: Design | None = None, inner: str = "relaxed", progress: bool = True) -> ActuatorLUT:

@@ -58,14 +58,16 @@ class ActuatorLUT:
     version, model name, inner mode, units, build time, grid, notes).
     """
 
-    def __init__(self, design: Design, meta: dict, tables: dict[str, HermiteTable]):
+    def __init__(self, design: Design, meta: dict, tables: dict[str, HermiteTable], packed=None):
+        """``packed``: (blob, row) of these tables if known (the pack cache of :meth:`load`), else
+        packed here (:func:`ocm.lut_kernels.pack`)."""
         self.design = design
         self.meta = meta
         self._t = tables
-        self._setup()
+        self._setup(packed)
 
     # ---------------------------------------------------------------- set-up
-    def _setup(self) -> None:
+    def _setup(self, packed=None) -> None:
         t = self._t
         fw = t["axial_force"]
         self._fw = fw
@@ -87,7 +89,7 @@ class ActuatorLUT:
             self._bp = (bm.lo[2], bm.inv[2], bm.hi[2], bm.n[2] - 1.0)
         self._R = self.design.ring_radius
         self._l0 = self.design.l0_m
-        self._B, row = lk.pack(self)
+        self._B, row = lk.pack(self) if packed is None else packed
         self._LM = row[None]
 
     @property
@@ -363,9 +365,12 @@ class ActuatorLUT:
     def load(cls, path, design: Design | None = None) -> "ActuatorLUT":
         """Read a LUT file (:func:`ocm.lut.io.read_lut`); refuse another design (if given), model
         version or format, edited metadata or a corrupt file with a :class:`DataError`."""
-        from ocm.lut.cache import cached_coefficients
+        from ocm.lut.cache import cached_pack, store_pack
         from ocm.lut.io import read_lut
 
         stored, meta, tables = read_lut(path, design)
-        cached_coefficients(path, meta, tables)
-        return cls(stored, meta, tables)
+        packed = cached_pack(path, meta)
+        lut = cls(stored, meta, tables, packed)
+        if packed is None:
+            store_pack(path, meta, *lut.packed)
+        return lut

@@ -165,15 +165,10 @@ class HermiteTable:
         self.inv = tuple(1.0 / s for s in self.step)
         self.cells = tuple(k - 1 for k in self.n)
 
-    @property
-    def coef_shape(self) -> tuple[int, int]:
-        """Shape of :attr:`coef`: (cells, 4**d)."""
-        return math.prod(self.cells), 4**self.d
-
     @functools.cached_property
     def coef(self) -> np.ndarray:
         """Monomial coefficients per cell (cells, 4**d), computed from the nodal data on first use
-        (or set from the coefficient cache, :func:`ocm.lut.cache.cached_coefficients`)."""
+        (a LUT loaded with its pack cache never needs them: :func:`ocm.lut.cache.cached_pack`)."""
         return self._coefficients()
 
     def _coefficients(self) -> np.ndarray:
