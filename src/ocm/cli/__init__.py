@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import importlib
 import inspect
+import os
 
 import click
 
@@ -65,8 +66,29 @@ def cli() -> None:
     """Origami cylinder modules: model, lookup tables, manipulator, control, rig I/O."""
 
 
+#: The command line's wording of an error's remedy (:class:`ocm.errors.OcmError` ``remedy``): the
+#: library names a Python argument, the command line the flag or command that does the same.
+REMEDIES = {
+    "clamp": "give --clamp to clamp the query to the table (the output then says 'clamped'), or build a LUT "
+             "with a larger grid (ocm lut build --help)",
+    "saturate": "give --saturate to treat the strain limits as hard stops",
+    "hall_clamp": "recalibrate the Hall sensor (ocm fit hall) and update the rig config's calibration",
+}
+
+
+def cli_message(exc: OcmError) -> str:
+    """The message of a library error for the command line: its remedy in the CLI's words."""
+    if exc.remedy is None:
+        return str(exc)
+    text = REMEDIES.get(exc.remedy[0])
+    return f"{exc.message}; {text}" if text else exc.message
+
+
 def main() -> None:
     """Entry point: library errors become a one-line message and exit code 2."""
+    # no pydantic plugins in the CLI (ocm uses none): spares a scan of every installed package's
+    # metadata at start-up; a value the user set is kept
+    os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
     try:
         cli.main(standalone_mode=False)
     except click.exceptions.Abort:
@@ -75,5 +97,5 @@ def main() -> None:
         exc.show()
         raise SystemExit(exc.exit_code) from None
     except OcmError as exc:
-        click.echo(f"error: {exc}", err=True)
+        click.echo(f"error: {cli_message(exc)}", err=True)
         raise SystemExit(2) from None

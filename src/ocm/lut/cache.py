@@ -16,8 +16,11 @@ import fcntl
 import hashlib
 import json
 import os
+import tempfile
 import warnings
 from pathlib import Path
+
+import numpy as np
 
 import ocm
 from ocm.design import Design
@@ -103,6 +106,60 @@ def cached_lut(design: Design, grid: LUTGrid, inner: str = "relaxed", progress: 
                         warnings.warn(f"could not cache the LUT in {path}: {exc}", stacklevel=2)
     _MEMO[key] = lut
     return lut
+
+
+def _pack_files(path, meta: dict):
+    """The pack cache entries of a LUT file in :func:`cache_dir` (else None): blob and row."""
+    path = Path(path)
+    if path.resolve().parent != cache_dir().resolve():
+        return None
+    folder = path.with_name(path.name + ".pack")
+    key = str(meta.get("arrays_sha256", ""))[:16]
+    return folder, folder / f"{key}-blob.npy", folder / f"{key}-row.npy"
+
+
+def cached_pack(path, meta: dict):
+    """(blob, row) of the LUT file ``path`` for the compiled evaluators (:func:`ocm.lut_kernels.pack`),
+    from the pack cache if the file lives in :func:`cache_dir` (the project's own tables, which
+    every `ocm robot` command and the twin load): ``<file>.pack/<arrays checksum>-blob.npy``,
+    memory-mapped, read-only. None if absent or unreadable (the caller packs and
+    :func:`store_pack` writes it). Computing the blob (the cell coefficients, 28 MB for the default
+    grid) takes most of a LUT's load time; other LUT files compute it on load."""
+    files = _pack_files(path, meta)
+    if files is None:
+        return None
+    _, blob_file, row_file = files
+    try:
+        blob = np.asarray(np.load(blob_file, mmap_mode="r", allow_pickle=False))
+        row = np.load(row_file, allow_pickle=False)
+    except (OSError, ValueError, EOFError):
+        return None
+    from ocm import lut_kernels as lk
+
+    if blob.dtype != np.float64 or blob.ndim != 1 or row.shape != (lk.L_SIZE,):
+        return None
+    return blob, row
+
+
+def store_pack(path, meta: dict, blob: np.ndarray, row: np.ndarray) -> None:
+    """Write the pack cache entries of a LUT file in :func:`cache_dir` (atomically; other checksums'
+    entries are removed); nothing for other files."""
+    files = _pack_files(path, meta)
+    if files is None:
+        return
+    folder, blob_file, row_file = files
+    try:
+        folder.mkdir(exist_ok=True)
+        for entry, data in ((row_file, row), (blob_file, blob)):
+            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+            with os.fdopen(fd, "wb") as fh:
+                np.save(fh, np.asarray(data))
+            os.replace(tmp, entry)
+        for old in folder.glob("*.npy"):
+            if old not in (blob_file, row_file):
+                old.unlink(missing_ok=True)
+    except OSError as exc:
+        warnings.warn(f"could not cache the packed LUT in {folder}: {exc}", stacklevel=3)
 
 
 def default_lut(design: Design | None = None, inner: str = "relaxed", progress: bool = True) -> ActuatorLUT:

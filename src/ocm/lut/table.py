@@ -4,6 +4,7 @@ section 6)."""
 
 from __future__ import annotations
 
+import functools
 import math
 from itertools import product
 
@@ -163,7 +164,12 @@ class HermiteTable:
         self.hi = tuple(lo_ + (n_ - 1) * s for lo_, s, n_ in zip(self.lo, self.step, self.n))
         self.inv = tuple(1.0 / s for s in self.step)
         self.cells = tuple(k - 1 for k in self.n)
-        self.coef = self._coefficients()
+
+    @functools.cached_property
+    def coef(self) -> np.ndarray:
+        """Monomial coefficients per cell (cells, 4**d), computed from the nodal data on first use
+        (a LUT loaded with its pack cache never needs them: :func:`ocm.lut.cache.cached_pack`)."""
+        return self._coefficients()
 
     def _coefficients(self) -> np.ndarray:
         d, cells = self.d, self.cells
