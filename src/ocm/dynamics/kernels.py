@@ -16,8 +16,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
+from ocm.compiling import njit
 from ocm.dynamics.maps import map_eval
 from ocm.robot.statics import bending_derivatives, bending_functions
 

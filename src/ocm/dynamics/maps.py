@@ -17,7 +17,7 @@ conservative run conserves energy). From the lookup table of the OCM (eq. 24, th
   ``-dU0/dl = F0`` and ``d(dV)/dl = A`` hold to round-off. Outside the grid the pieces extend
   linearly (C1).
 
-The table is one float array (:data:`MAP_COLUMNS` per node) evaluated by :func:`map_eval` (numba).
+The table is one float array (:data:`MAP_COLUMNS` per node) evaluated by :func:`map_eval` (compiled).
 SI units.
 """
 
@@ -26,7 +26,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+
+from ocm.compiling import njit
 
 #: columns of the node table: F0, dF0/deps, A, dA/deps, int F0 deps, int A deps (from the first node)
 MAP_COLUMNS = 6

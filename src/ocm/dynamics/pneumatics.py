@@ -20,8 +20,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from numba import njit
-
+from ocm.compiling import njit
 from ocm.dynamics.kernels import P_PATM, chamber_volume, dg_step
 from ocm.errors import DesignError
 
