@@ -33,6 +33,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #   control | backends: estimation, controllers, references, the fixed-rate loop |
 #                the digital twin, the serial rig and its emulator
 #   experiments: the paper's experiments on any backend, the rig set-up, the report
+#   sweep:       design sweeps and seed batches over the library's functions, on dask
 #   entry:       the CLI, the install-time warm-up
 LAYERS: list[list[tuple[str, ...]]] = [
     [("ocm", "ocm.errors", "ocm.config", "ocm.compiling", "ocm.threads", "ocm.datafiles", "ocm.metrics",
@@ -46,6 +47,7 @@ LAYERS: list[list[tuple[str, ...]]] = [
     [("ocm.plant",)],
     [("ocm.control",), ("ocm.twin", "ocm.hardware")],
     [("ocm.experiments",)],
+    [("ocm.sweep",)],
     [("ocm.cli", "ocm.warm")],
 ]
 
