@@ -97,6 +97,14 @@ class Random(Frozen):
     normal: tuple[float, float] | None = None
     integers: tuple[int, int] | None = None
 
+    @pydantic.model_validator(mode="before")
+    @classmethod
+    def _pairs(cls, data: Any) -> Any:
+        """TOML arrays for the (optional) pairs."""
+        if isinstance(data, dict):
+            return {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        return data
+
     @pydantic.model_validator(mode="after")
     def _one_of(self) -> "Random":
         given = [k for k in ("uniform", "normal", "integers") if getattr(self, k) is not None]
