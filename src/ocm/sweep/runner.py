@@ -27,6 +27,7 @@ import os
 import platform
 import socket
 import time
+import uuid
 from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
@@ -156,9 +157,11 @@ def connect(scheduler: str | None, workers: int | None, processes: bool = True, 
 
 def run(sweep: Sweep, out: str | Path, scheduler: str | None = None, workers: int | None = None,
         processes: bool = True, progress: bool = True, retry_failed: bool = False, checkpoint_s: float = 5.0,
-        timeout_s: float = 10.0, point_fn=run_point, clock=time.monotonic) -> Summary:
+        timeout_s: float = 10.0, point_fn=run_point, clock=time.monotonic, client=None) -> Summary:
     """Run the points of ``sweep`` not yet in ``out`` and write ``out`` (module doc).
 
+    ``client``: an existing ``dask.distributed.Client`` to run on (left open); else one from
+    :func:`connect` (``scheduler``, ``workers``, ``processes``, ``timeout_s``), closed at the end.
     ``point_fn(sweep, point) -> row`` computes one point (default :func:`ocm.sweep.menu.run_point`).
     KeyboardInterrupt is re-raised after OUT is rewritten with every finished point."""
     from dask.distributed import as_completed
@@ -180,15 +183,16 @@ def run(sweep: Sweep, out: str | Path, scheduler: str | None = None, workers: in
     if not todo:
         writer.write("complete")
     else:
-        client, cluster = connect(scheduler, workers, processes, timeout_s)
+        own = client is None
+        client, cluster = connect(scheduler, workers, processes, timeout_s) if own else (client, None)
         writer.info["workers"] = len(client.scheduler_info()["workers"])
         futures = {}
         bar = tqdm(total=len(sweep.points), initial=len(done), desc="ocm sweep", unit="pt", disable=not progress)
         try:
             shared = client.scatter(sweep, broadcast=True)
+            run_id = uuid.uuid4().hex[:8]  # a key per run and point: a rerun never picks up an old result
             for p in todo:
-                futures[client.submit(point_fn, shared, p, key=f"ocm-point-{sweep.digest[:12]}-{p.index}",
-                                      pure=False)] = p
+                futures[client.submit(point_fn, shared, p, key=f"ocm-point-{p.index}-{run_id}", pure=False)] = p
             for fut in as_completed(futures):
                 try:
                     row = fut.result()
@@ -204,7 +208,8 @@ def run(sweep: Sweep, out: str | Path, scheduler: str | None = None, workers: in
             bar.close()
             writer.write(summary.status)
             client.cancel(list(futures))
-            client.close()
+            if own:
+                client.close()
             if cluster is not None:
                 cluster.close()
     summary.done = len(writer.rows)
