@@ -197,6 +197,23 @@ def test_ctrl_c_leaves_a_valid_partial_file_that_resumes(tmp_path):
     assert runner.read_results(out)[0].column("point").to_pylist() == list(range(6))
 
 
+def test_squirm_item_brackets_the_loss_of_stability(tmp_path):
+    """The paper design at l0: stable 100 Pa below the squirm pressure, unstable 100 Pa above it
+    (docs/model.md: negative from 14.6 kPa at l0); a stiffer hinge squirms later."""
+    from ocm.design import PAPER
+    from ocm.stack import Stack
+
+    spec = {"compute": ["squirm"], "axes": {"k_h_N": [0.1, 0.3]}, "squirm": {"resolution_Pa": 100.0}}
+    s = runner.run(sweep_from_dict(spec), tmp_path / "s.parquet", workers=1, processes=False, progress=False)
+    assert s.failed == 0
+    rows = runner.read_results(tmp_path / "s.parquet")[0].to_pylist()
+    p = rows[0]["squirm_pressure_Pa"]
+    assert 14.0e3 < p < 15.0e3 and rows[1]["squirm_pressure_Pa"] > p
+    st = Stack(PAPER)
+    assert st.stability(st.solve(PAPER.l0_m, p - 100.0)) > 0 > st.stability(st.solve(PAPER.l0_m, p + 100.0))
+    assert rows[0]["stack_eigenvalue_at_max_N_per_m"] < 0 < rows[0]["stack_fold_margin_at_max_rad"]
+
+
 # ------------------------------------------------------------------ the spec's errors (no cluster)
 @pytest.mark.parametrize("change, message", [
     ({"axes": {"L_mm": [0.03]}}, r"axes\.L_mm: unknown key; an axis is one of the design keys L_m, theta_d_rad"),
@@ -206,7 +223,7 @@ def test_ctrl_c_leaves_a_valid_partial_file_that_resumes(tmp_path):
     ({"axes": {"L_m": {"start": 0.03, "stop": 0.02, "step": 0.001}}}, r"axes\.L_m.*an empty axis"),
     ({"axes": {"N": [10, 10.5]}}, r"axes\.N: value 10\.5: N takes integers"),
     ({"axes": {"k_b_N_per_m": {"uniform": [1000.0, 1600.0]}}}, r"random draws: set samples"),
-    ({"compute": ["actuator", "squirm"]}, r"compute = 'squirm': not on the menu \(allowed: actuator, lut"),
+    ({"compute": ["actuator", "squirms"]}, r"compute = 'squirms': not on the menu \(allowed: actuator, lut"),
     ({"axes": {"L_m": [0.03, 0.005], "theta_d_rad": [0.39, 1.6]}},
      r"3 of 4 points are outside the valid range:\n"
      r"point 1 \(L_m = 0\.03, theta_d_rad = 1\.6\): design: theta_d_rad = 1\.6: Input should be less than"),

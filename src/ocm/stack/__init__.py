@@ -19,7 +19,7 @@ from ocm.design import Design
 from ocm.stack.mesh import StackMesh
 from ocm.stack.solve import Gas, Stack, StackState, backbone_length
 
-__all__ = ["Gas", "Stack", "StackMesh", "StackState", "backbone_length", "stack_axial_force"]
+__all__ = ["Gas", "Stack", "StackMesh", "StackState", "backbone_length", "squirm_pressure", "stack_axial_force"]
 
 
 def stack_axial_force(design: Design, strains, pressures, progress=None, **options) -> np.ndarray:
@@ -46,3 +46,16 @@ def stack_axial_force(design: Design, strains, pressures, progress=None, **optio
             states = st.path(design.l0_m * (1.0 + eps[order]), float(p), start=base, progress=progress)
             out[i, order] = [s.force for s in states]
     return out
+
+
+def squirm_pressure(stack: Stack, length: float, p_max: float, resolution_Pa: float = 1.0) -> float | None:
+    """The squirm pressure (Pa): the lowest gauge pressure in [0, ``p_max``] at which the straight,
+    symmetric equilibrium at ``length`` (m) is unstable (:meth:`Stack.stability` < 0; docs/model.md,
+    the full model), by bisection to ``resolution_Pa``; None if it is still stable at ``p_max``."""
+    if stack.stability(stack.solve(length, p_max)) >= 0:
+        return None
+    lo, hi = 0.0, float(p_max)
+    while hi - lo > resolution_Pa:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stack.stability(stack.solve(length, mid)) > 0 else (lo, mid)
+    return 0.5 * (lo + hi)

@@ -69,6 +69,7 @@ def comparison(design, out_dir, pressures=(0.0, 10e3, 20e3, 30e3)) -> dict:
     from pathlib import Path
 
     from ocm.actuator import Actuator
+    from ocm.stack import squirm_pressure
     from ocm.stack.solve import Stack
 
     out_dir = Path(out_dir)
@@ -137,12 +138,9 @@ def comparison(design, out_dir, pressures=(0.0, 10e3, 20e3, 30e3)) -> dict:
         k: {str(P): {f"{eps[j]:+.2f}": stacks[k].stability(states[(k, P)][j]) for j in (0, 12, 24)} for P in pressures}
         for k in (key_full, "no ring creases, free rings", key_eq)
     }
-    lo, hi = 0.0, pressures[-1]
-    if full.stability(full.solve(l0, hi)) < 0:
-        for _ in range(30):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if full.stability(full.solve(l0, mid)) > 0 else (lo, mid)
-        numbers["squirm_pressure_at_l0_Pa"] = 0.5 * (lo + hi)
+    squirm = squirm_pressure(full, l0, pressures[-1], resolution_Pa=pressures[-1] / 2**30)
+    if squirm is not None:
+        numbers["squirm_pressure_at_l0_Pa"] = squirm
     # bending: moment and backbone length, P = 0
     phis = np.linspace(0.0, 0.5 * full.phi_max(l0), 11)
     bent = full.bend(phis, l0, 0.0)

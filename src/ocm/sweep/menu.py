@@ -12,6 +12,10 @@ item           columns (and the function they come from)
                spec's ``[lut]`` grid (:func:`ocm.lut.cached_lut`, built or read from the cache)
 ``workspace``  extent_{x,y,z}_m, l_max_m (eq. 40), theta_max_rad, saturated_fraction
                (:func:`ocm.robot.workspace.sweep` on the spec's ``[workspace]`` grid)
+``squirm``     squirm_pressure_Pa (null if still stable at the highest pressure),
+               stack_eigenvalue_at_max_N_per_m, stack_fold_margin_at_max_rad: the full N-layer
+               model (:func:`ocm.stack.squirm_pressure`, :class:`ocm.stack.Stack`) at the spec's
+               ``[squirm]`` strain, and its state at ``max_pressure_Pa``
 ``payload``    payload_capacity_kg: the largest payload the straight robot holds within
                the strain limits at some pressure of its range (bisection on
                :meth:`ocm.robot.model.Robot.check_hold`)
@@ -105,6 +109,16 @@ def workspace_item(ctx: Context) -> dict:
             "theta_max_rad": rom["theta_max_rad"], "saturated_fraction": rom["saturated_fraction"]}
 
 
+def squirm_item(ctx: Context) -> dict:
+    from ocm.stack import Stack, squirm_pressure
+
+    opt, design = ctx.sweep.spec.squirm, ctx.design
+    stack, length = Stack(design), design.l0_m * (1.0 + opt.strain)
+    top = stack.solve(length, opt.max_pressure_Pa)
+    return {"squirm_pressure_Pa": squirm_pressure(stack, length, opt.max_pressure_Pa, opt.resolution_Pa),
+            "stack_eigenvalue_at_max_N_per_m": stack.stability(top), "stack_fold_margin_at_max_rad": top.fold_margin}
+
+
 def payload_item(ctx: Context) -> dict:
     robot, opt = ctx.robot, ctx.sweep.spec.payload
 
@@ -141,6 +155,8 @@ MENU: dict[str, Item] = {
                            "lut_phi_err_rad": _F, "lut_selfcheck_ok": pa.bool_(), "lut_notes": pa.int64()}),
     "workspace": Item(workspace_item, {"extent_x_m": _F, "extent_y_m": _F, "extent_z_m": _F, "l_max_m": _F,
                                        "theta_max_rad": _F, "saturated_fraction": _F}),
+    "squirm": Item(squirm_item, {"squirm_pressure_Pa": _F, "stack_eigenvalue_at_max_N_per_m": _F,
+                                 "stack_fold_margin_at_max_rad": _F}),
     "payload": Item(payload_item, {"payload_capacity_kg": _F}),
 }
 

@@ -140,6 +140,14 @@ class PayloadOptions(Frozen):
     resolution_kg: float = pydantic.Field(default=1e-3, gt=0, description="bisection stops at this width (kg)")
 
 
+class SquirmOptions(Frozen):
+    """The squirm item: the strain of the straight stack, the bisection's range and resolution (Pa)."""
+
+    strain: float = pydantic.Field(default=0.0, gt=-1, description="strain l/l0 - 1 of the straight stack")
+    max_pressure_Pa: float = pydantic.Field(default=30e3, gt=0, description="highest pressure tried (Pa)")
+    resolution_Pa: float = pydantic.Field(default=100.0, gt=0, description="bisection stops at this width (Pa)")
+
+
 class Spec(Frozen):
     name: str = "sweep"
     compute: list[str] = pydantic.Field(min_length=1, description="menu items computed at every point")
@@ -150,6 +158,7 @@ class Spec(Frozen):
     axes: dict[str, Any] = pydantic.Field(default_factory=dict)
     workspace: WorkspaceOptions = WorkspaceOptions()
     payload: PayloadOptions = PayloadOptions()
+    squirm: SquirmOptions = SquirmOptions()
     lut: LUTGrid = LUTGrid()
 
 
