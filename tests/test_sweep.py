@@ -307,3 +307,40 @@ def test_plot_command(two_workers, tmp_path):
     assert "--x 'l_max': no such column" in str(r.exception)
     r = CliRunner().invoke(cli, ["sweep", "plot", str(out), "--x", "l_max_m", "--y", "error"])
     assert "--y 'error': a string column, not numbers" in str(r.exception)
+
+
+# ------------------------------------------------------------------ best
+def test_best_writes_a_design_and_robot_the_other_commands_accept(two_workers, tmp_path):
+    out, _ = two_workers
+    best = tmp_path / "best.toml"
+    r = CliRunner().invoke(cli, ["sweep", "best", str(out), "--where", "tool_mass_kg == 0 and l_max_m > 0",
+                                 "--maximize", "theta_max_rad", "--out", str(best)])
+    assert r.exit_code == 0, r.output
+    assert r.output.startswith("point 0: tool_mass_kg = 0, d_m = 0.05; theta_max_rad = ")
+    row = runner.read_results(out)[0].to_pylist()[0]
+    # the robot file, fed back to `ocm robot workspace`, gives the row's figures
+    r = CliRunner().invoke(cli, ["robot", "workspace", "--robot", str(tmp_path / "best_robot.toml"), "--out",
+                                 str(tmp_path / "ws"), "--step", "15000", "--no-plot"])
+    assert r.exit_code == 0, r.output
+    rom = json.loads((tmp_path / "ws" / "rom.json").read_text())
+    assert rom["theta_max_rad"] == row["theta_max_rad"] and rom["l_max_m"] == row["l_max_m"]
+    info = json.loads(CliRunner().invoke(cli, ["actuator", "info", "--design", str(best), "--json"]).output)
+    assert info["effective_area"] == row["effective_area_m2"]
+    r = CliRunner().invoke(cli, ["sweep", "best", str(out), "--where", "tool_mass_kg > 1", "--maximize", "l_max_m",
+                                 "--out", str(best)])
+    assert "no row without an error satisfies --where 'tool_mass_kg > 1'" in str(r.exception)
+
+
+def test_where_expressions():
+    from ocm.sweep.select import best, where
+
+    table = pa.table({"point": [0, 1, 2, 3], "a": [1.0, 2.0, 3.0, None], "b": [5, 4, 3, 2],
+                      "error": [None, None, "x: RangeError", None]})
+    assert where(table, None).tolist() == [True, True, False, True]
+    assert where(table, "a >= 2 or b == 5").tolist() == [True, True, False, False]
+    assert where(table, "not (a < 2) and 1 < b * 2 <= 10").tolist() == [False, True, False, False]
+    assert best(table, "b > 0", "a") == 1 and best(table, None, "b", maximize=False) == 3
+    for bad, msg in (("a > 1; import os", "not an expression"), ("__import__('os')", "is not allowed"),
+                     ("c > 1", "no column 'c'")):
+        with pytest.raises(DataError, match=msg):
+            where(table, bad)

@@ -23,6 +23,7 @@ def command() -> None:
     \b
     ocm sweep SPEC.toml --out RESULTS.parquet [--scheduler ADDRESS] [--workers N]
     ocm sweep plot RESULTS.parquet --x COL --y COL [--color COL] [--pareto max,max]
+    ocm sweep best RESULTS.parquet [--where EXPR] --maximize COL|--minimize COL --out DESIGN.toml
     """
 
 
@@ -87,3 +88,45 @@ def plot_cmd(results, x, y, color, pareto, out):
     drawn = plot.scatter(table, x, y, out, color=color, pareto=sense, title=meta.get("spec", {}).get("name"))
     front = f", Pareto front of {len(drawn['front'])} points (point {drawn['front']})" if sense else ""
     click.echo(f"wrote {out}: {drawn['points']} points{front}")
+
+
+@command.command("best")
+@click.argument("results", metavar="RESULTS.parquet", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--where", "expr", default=None, metavar="EXPR",
+              help="Rows to choose from, e.g. 'saturated_fraction <= 0.05 and l_max_m > 0.2' (rows with an "
+                   "error never qualify).")
+@click.option("--maximize", default=None, metavar="COL", help="Choose the row with the largest COL.")
+@click.option("--minimize", default=None, metavar="COL", help="Choose the row with the smallest COL.")
+@click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path), metavar="DESIGN.toml",
+              help="Design TOML of the chosen point (for --design of the other commands); with robot axes in "
+                   "the spec also DESIGN_robot.toml (for --robot).")
+def best_cmd(results, expr, maximize, minimize, out):
+    """The best point of a results file: prints it and writes its design as a design TOML.
+
+    Example: ocm sweep best out/table1.parquet --where 'saturated_fraction < 0.99' --maximize l_max_m --out best.toml
+    """
+    from ocm.design import design_to_toml
+    from ocm.robot.config import robot_to_toml
+    from ocm.sweep import runner, select
+    from ocm.sweep.spec import ROBOT_KEYS, SEGMENT_KEYS
+
+    if (maximize is None) == (minimize is None):
+        raise click.UsageError("give one of --maximize COL or --minimize COL")
+    table, meta = runner.read_results(results)
+    row = table.to_pylist()[select.best(table, expr, maximize or minimize, maximize is not None)]
+    sweep = runner.sweep_of(meta)
+    point = sweep.points[row["point"]]
+    design = sweep.design_of(point)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(design_to_toml(design))
+    column = maximize or minimize
+    click.echo(f"point {point.index}: " + ", ".join(f"{k} = {v:.6g}" for k, v in point.values.items())
+               + f"; {column} = {row[column]:.6g}")
+    click.echo(f"wrote {out} (design {design.name!r})")
+    if any(k in SEGMENT_KEYS + ROBOT_KEYS for k in point.values):
+        data = sweep.robot_data(point)
+        for seg in data["segments"]:
+            seg["design"] = out.name  # relative to the robot file
+        robot_out = out.with_name(out.stem + "_robot.toml")
+        robot_out.write_text(robot_to_toml(sweep.robot.model_validate(data)))
+        click.echo(f"wrote {robot_out} (its segments use {out.name})")

@@ -19,6 +19,11 @@ item           columns (and the function they come from)
 ``payload``    payload_capacity_kg: the largest payload the straight robot holds within
                the strain limits at some pressure of its range (bisection on
                :meth:`ocm.robot.model.Robot.check_hold`)
+``experiment`` twin_seed, rmse_open_loop_m, rmse_closed_loop_m, experiment_metrics_json (every
+               metric, JSON): :func:`ocm.experiments.run_experiment` of the spec's
+               ``[experiment]`` on the digital twin of the point's robot (twin seed: the point's
+               ``seed`` axis, else the spec's seed; the twin's truth is its own model with the
+               mismatch it draws from that seed, not the controller's model)
 =============  ======================================================================
 
 A point that raises records ``error`` = "ExceptionType: message" in its row and nulls in the
@@ -60,11 +65,10 @@ class Context:
         return cached_lut(design, self.sweep.spec.lut, progress=False, quiet=True)
 
     @cached_property
-    def robot(self):
-        """The point's :class:`ocm.robot.model.Robot`: its keys, the point's design on every segment."""
+    def robot_config(self):
+        """The point's robot: its keys, the point's design on every segment."""
         from ocm.design import design_to_toml
         from ocm.robot.config import make_robot
-        from ocm.robot.model import Robot
 
         data = self.sweep.robot_data(self.point)
         with tempfile.TemporaryDirectory() as tmp:  # a segment names its design by built-in or file
@@ -72,8 +76,14 @@ class Context:
             path.write_text(design_to_toml(self.design))
             for seg in data["segments"]:
                 seg["design"] = str(path)
-            config = make_robot(data)  # loads (and keeps) the design while the file exists
-        return Robot(config, lut=self.lut)
+            return make_robot(data)  # loads (and keeps) the design while the file exists
+
+    @cached_property
+    def robot(self):
+        """The point's :class:`ocm.robot.model.Robot` (LUTs on the spec's grid)."""
+        from ocm.robot.model import Robot
+
+        return Robot(self.robot_config, lut=self.lut)
 
 
 def actuator_item(ctx: Context) -> dict:
@@ -140,6 +150,22 @@ def payload_item(ctx: Context) -> dict:
     return {"payload_capacity_kg": lo}
 
 
+def experiment_item(ctx: Context) -> dict:
+    import json
+
+    from ocm.experiments import run_experiment, twin_setup
+    from ocm.experiments.common import jsonable
+
+    opt = ctx.sweep.spec.experiment
+    seed = int(ctx.point.values.get("seed", ctx.sweep.spec.seed))
+    setup = twin_setup(ctx.robot_config, seed)
+    with tempfile.TemporaryDirectory() as tmp:  # the experiment's own logs and plots are not kept
+        m = run_experiment(opt.name, setup, tmp, seed=seed, quick=opt.quick)
+    return {"twin_seed": seed, "rmse_open_loop_m": m.get("rmse_open_loop_m"),
+            "rmse_closed_loop_m": m.get("rmse_closed_loop_m"),
+            "experiment_metrics_json": json.dumps(jsonable(m), sort_keys=True)}
+
+
 @dataclass(frozen=True)
 class Item:
     run: object  # Context -> dict of columns
@@ -158,6 +184,8 @@ MENU: dict[str, Item] = {
     "squirm": Item(squirm_item, {"squirm_pressure_Pa": _F, "stack_eigenvalue_at_max_N_per_m": _F,
                                  "stack_fold_margin_at_max_rad": _F}),
     "payload": Item(payload_item, {"payload_capacity_kg": _F}),
+    "experiment": Item(experiment_item, {"twin_seed": pa.int64(), "rmse_open_loop_m": _F, "rmse_closed_loop_m": _F,
+                                         "experiment_metrics_json": pa.string()}),
 }
 
 

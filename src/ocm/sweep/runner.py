@@ -69,6 +69,13 @@ def _versions() -> dict:
     return out
 
 
+def sweep_of(meta: dict) -> Sweep:
+    """The sweep that wrote a results file (from its metadata)."""
+    from ocm.sweep.spec import sweep_from_dict
+
+    return sweep_from_dict(meta["spec"], meta.get("spec_source", "spec"), meta.get("spec_dir"))
+
+
 def read_results(path: str | Path) -> tuple[pa.Table, dict]:
     """A results file and its ``ocm.sweep`` metadata (DataError if it is not one)."""
     path = Path(path)
@@ -175,7 +182,8 @@ def run(sweep: Sweep, out: str | Path, scheduler: str | None = None, workers: in
     rows = _previous(sweep, out, retry_failed)
     done = {r["point"] for r in rows}
     todo = [p for p in sweep.points if p.index not in done]
-    info = {"spec": sweep.spec.model_dump(mode="json"), "spec_source": sweep.source, "spec_digest": sweep.digest,
+    info = {"spec": sweep.spec.model_dump(mode="json"), "spec_source": sweep.source, "spec_dir": str(sweep.base_dir),
+            "spec_digest": sweep.digest,
             "design_digest": sweep.design.digest, "versions": _versions(), "host": socket.gethostname(),
             "started_utc": _utc(), "scheduler": scheduler or "LocalCluster"}
     writer = _Writer(sweep, out, rows, info, clock, checkpoint_s)

@@ -52,12 +52,14 @@ from ocm.robot.config import SegmentConfig, load_robot, make_robot
 DESIGN_KEYS = tuple(k for k in Design.model_fields if k != "name")
 SEGMENT_KEYS = tuple(k for k in SegmentConfig.model_fields if k not in ("design", "backbone"))
 ROBOT_KEYS = ("payload_kg", "tool_mass_kg", "pressure_min_Pa", "pressure_max_Pa")
-INTEGER_KEYS = ("N", "n", "floors")
+#: the digital twin's seed of the experiment item (default: the spec's seed)
+TWIN_KEYS = ("seed",)
+INTEGER_KEYS = ("N", "n", "floors", "seed")
 
 
 def _key_list() -> str:
     return (f"design keys {', '.join(DESIGN_KEYS)}; robot segment keys {', '.join(SEGMENT_KEYS)}; "
-            f"robot keys {', '.join(ROBOT_KEYS)}")
+            f"robot keys {', '.join(ROBOT_KEYS)}; the twin's seed")
 
 
 class Values(Frozen):
@@ -148,6 +150,22 @@ class SquirmOptions(Frozen):
     resolution_Pa: float = pydantic.Field(default=100.0, gt=0, description="bisection stops at this width (Pa)")
 
 
+class ExperimentOptions(Frozen):
+    """The experiment item: which experiment on the digital twin of the point's robot, and how long."""
+
+    name: str = pydantic.Field(default="circle", description="rom, triangle, circle, points or load_ramp")
+    quick: bool = pydantic.Field(default=True, description="the short form (one cycle, fewer points)")
+
+    @pydantic.field_validator("name")
+    @classmethod
+    def _known(cls, v: str) -> str:
+        from ocm.experiments import EXPERIMENTS
+
+        if v not in EXPERIMENTS:
+            raise ValueError(f"unknown experiment (allowed: {', '.join(EXPERIMENTS)})")
+        return v
+
+
 class Spec(Frozen):
     name: str = "sweep"
     compute: list[str] = pydantic.Field(min_length=1, description="menu items computed at every point")
@@ -159,6 +177,7 @@ class Spec(Frozen):
     workspace: WorkspaceOptions = WorkspaceOptions()
     payload: PayloadOptions = PayloadOptions()
     squirm: SquirmOptions = SquirmOptions()
+    experiment: ExperimentOptions = ExperimentOptions()
     lut: LUTGrid = LUTGrid()
 
 
@@ -179,7 +198,7 @@ class Sweep:
         unknown = [c for c in spec.compute if c not in MENU]
         if unknown:
             raise DesignError(f"{source}: compute = {unknown[0]!r}: not on the menu (allowed: {', '.join(MENU)})")
-        base_dir = base_dir or Path(".")
+        self.base_dir = base_dir = (base_dir or Path(".")).resolve()
         self.design = load_design(_relative(spec.design, base_dir))
         self.robot = load_robot(_relative(spec.robot, base_dir))
         self.grid_axes: dict[str, list] = {}
@@ -196,7 +215,7 @@ class Sweep:
 
     def _axis(self, key: str, raw: Any) -> None:
         where = f"{self.source}: axes.{key}"
-        if key not in DESIGN_KEYS + SEGMENT_KEYS + ROBOT_KEYS:
+        if key not in DESIGN_KEYS + SEGMENT_KEYS + ROBOT_KEYS + TWIN_KEYS:
             raise DesignError(f"{where}: unknown key; an axis is one of the {_key_list()}")
         if isinstance(raw, list):
             if not raw:
@@ -221,6 +240,8 @@ class Sweep:
                 if float(v) != int(v):
                     raise DesignError(f"{where}: value {v!r}: {key} takes integers")
                 v = int(v)
+                if key == "seed" and v < 0:
+                    raise DesignError(f"{where}: value {v}: a seed is >= 0")
             else:
                 v = float(v)
             out.append(v)
@@ -298,6 +319,7 @@ def load_spec(path: str | Path) -> Sweep:
     return Sweep(build(Spec, read_toml(path), f"spec {path}"), f"spec {path}", path.parent)
 
 
-def sweep_from_dict(data: dict, source: str = "spec") -> Sweep:
-    """A :class:`Sweep` from a mapping of spec keys (the TOML file's content)."""
-    return Sweep(build(Spec, data, source), source)
+def sweep_from_dict(data: dict, source: str = "spec", base_dir: str | Path | None = None) -> Sweep:
+    """A :class:`Sweep` from a mapping of spec keys (the TOML file's content); relative TOML paths
+    in it are relative to ``base_dir`` (default: the working directory)."""
+    return Sweep(build(Spec, data, source), source, None if base_dir is None else Path(base_dir))
