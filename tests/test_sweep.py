@@ -267,6 +267,17 @@ def test_unreachable_scheduler_times_out_with_a_message():
     assert time.monotonic() - t0 < 60
 
 
+def test_local_cluster_listens_on_localhost_only():
+    client, cluster = runner.connect(None, 1, processes=False)
+    try:
+        servers = [cluster.scheduler, *cluster.workers.values()]
+        addresses = {sock.getsockname()[0] for srv in servers for sock in srv.http_server._sockets.values()}
+        assert addresses == {"127.0.0.1"}
+    finally:
+        client.close()
+        cluster.close()
+
+
 def test_cli_errors():
     r = CliRunner().invoke(cli, ["sweep", "nothing.toml", "--out", "x.parquet"])
     assert r.exit_code != 0 and "nothing.toml: file not found" in str(r.exception)

@@ -23,7 +23,9 @@ item           columns (and the function they come from)
                metric, JSON): :func:`ocm.experiments.run_experiment` of the spec's
                ``[experiment]`` on the digital twin of the point's robot (twin seed: the point's
                ``seed`` axis, else the spec's seed; the twin's truth is its own model with the
-               mismatch it draws from that seed, not the controller's model)
+               mismatch it draws from that seed, not the controller's model). The loop's
+               deadline-miss counts are left out (wall clock); a loop that trips on its deadline
+               (20 overruns in a row, a loaded machine) says so in the metrics' status
 =============  ======================================================================
 
 A point that raises records ``error`` = "ExceptionType: message" in its row and nulls in the
@@ -66,11 +68,14 @@ class Context:
 
     @cached_property
     def robot_config(self):
-        """The point's robot: its keys, the point's design on every segment."""
+        """The point's robot: its keys, and the point's design on every segment when the spec names
+        a design or has design axes (else the robot's own designs)."""
         from ocm.design import design_to_toml
         from ocm.robot.config import make_robot
 
         data = self.sweep.robot_data(self.point)
+        if not self.sweep.replaces_design(self.point):
+            return make_robot(data)  # the robot's own designs
         with tempfile.TemporaryDirectory() as tmp:  # a segment names its design by built-in or file
             path = Path(tmp) / "design.toml"
             path.write_text(design_to_toml(self.design))
@@ -150,6 +155,10 @@ def payload_item(ctx: Context) -> dict:
     return {"payload_capacity_kg": lo}
 
 
+#: experiment metrics measured on the wall clock (they depend on the machine, not the point): left out
+WALL_CLOCK_METRICS = ("deadline_misses", "runtime")
+
+
 def experiment_item(ctx: Context) -> dict:
     import json
 
@@ -161,6 +170,7 @@ def experiment_item(ctx: Context) -> dict:
     setup = twin_setup(ctx.robot_config, seed)
     with tempfile.TemporaryDirectory() as tmp:  # the experiment's own logs and plots are not kept
         m = run_experiment(opt.name, setup, tmp, seed=seed, quick=opt.quick)
+    m = {k: v for k, v in m.items() if not k.startswith(WALL_CLOCK_METRICS)}
     return {"twin_seed": seed, "rmse_open_loop_m": m.get("rmse_open_loop_m"),
             "rmse_closed_loop_m": m.get("rmse_closed_loop_m"),
             "experiment_metrics_json": json.dumps(jsonable(m), sort_keys=True)}

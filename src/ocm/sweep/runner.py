@@ -1,9 +1,10 @@
 """Run a sweep's points on dask.distributed and keep the results in one Parquet file.
 
-- **Engine.** The points are tasks on a ``dask.distributed`` client: a ``LocalCluster`` bound to
-  127.0.0.1 by default (``workers`` processes of one thread each, no dashboard), or the
-  scheduler at ``scheduler`` (an address such as ``tcp://host:8786``; a time-out and a message
-  if none answers). Nothing here knows what kind of cluster runs the scheduler.
+- **Engine.** The points are tasks on a ``dask.distributed`` client: a ``LocalCluster`` by
+  default (``workers`` processes of one thread each; every server it starts listens on
+  127.0.0.1 only), or the scheduler at ``scheduler`` (an address such as ``tcp://host:8786``;
+  a time-out and a message if none answers). Nothing here knows what kind of cluster runs
+  the scheduler.
 - **File.** One row per point, sorted by ``point``; the file's key-value metadata ``ocm.sweep``
   holds JSON: the validated spec and its digest, the package and model versions, the library
   versions, the host, the start and write times (UTC), the status (running, complete,
@@ -155,10 +156,12 @@ def connect(scheduler: str | None, workers: int | None, processes: bool = True, 
                            f"({type(exc).__name__}: {exc}); check the address (e.g. tcp://host:8786) and that "
                            f"the scheduler is running") from None
     n = workers or len(os.sched_getaffinity(0))
-    # worker processes talk over TCP on 127.0.0.1; threads in this process (processes=False) in memory
+    # worker processes talk over TCP on 127.0.0.1; threads in this process (processes=False) in memory.
+    # The scheduler's and workers' HTTP servers (health and metrics routes; the dashboard if bokeh is
+    # installed) listen on 127.0.0.1 too, on a free port (without an address they take every interface).
     where = {"host": "127.0.0.1"} if processes else {}
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None,
-                           silence_logs=logging.ERROR, **where)
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes, dashboard_address="127.0.0.1:0",
+                           worker_dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, **where)
     return Client(cluster), cluster
 
 

@@ -5,7 +5,9 @@ Example (every key is documented in docs/sweep.md)::
     name = "around_table1"
     compute = ["actuator", "workspace"]   # the menu: ocm.sweep.menu.MENU
     design = "paper"                       # base design: a built-in name or a design TOML path
-    robot = "paper"                        # base robot; its segments get the point's design
+                                           # (default: the robot's first segment's design)
+    robot = "paper"                        # base robot; with a design or design axes, its segments
+                                           # get the point's design
     seed = 1                               # the random draws and the per-point seeds
     samples = 8                            # draws of the random axes (needed if one is random)
 
@@ -169,7 +171,8 @@ class ExperimentOptions(Frozen):
 class Spec(Frozen):
     name: str = "sweep"
     compute: list[str] = pydantic.Field(min_length=1, description="menu items computed at every point")
-    design: str = pydantic.Field(default="paper", description="base design: built-in name or TOML path")
+    design: str | None = pydantic.Field(default=None, description="base design: built-in name or TOML path "
+                                                                  "(default: the robot's first segment's)")
     robot: str = pydantic.Field(default="paper", description="base robot: built-in name or TOML path")
     seed: int = pydantic.Field(default=0, ge=0, description="seed of the random draws and per-point seeds")
     samples: int = pydantic.Field(default=0, ge=0, description="draws of the random axes")
@@ -199,8 +202,8 @@ class Sweep:
         if unknown:
             raise DesignError(f"{source}: compute = {unknown[0]!r}: not on the menu (allowed: {', '.join(MENU)})")
         self.base_dir = base_dir = (base_dir or Path(".")).resolve()
-        self.design = load_design(_relative(spec.design, base_dir))
         self.robot = load_robot(_relative(spec.robot, base_dir))
+        self.design = self.robot.designs[0] if spec.design is None else load_design(_relative(spec.design, base_dir))
         self.grid_axes: dict[str, list] = {}
         self.random_axes: dict[str, Random] = {}
         for key, raw in spec.axes.items():
@@ -269,6 +272,10 @@ class Sweep:
         """The point's design (DesignError naming the bad value)."""
         changes = {k: v for k, v in point.values.items() if k in DESIGN_KEYS}
         return make_design(self.design.model_dump() | changes) if changes else self.design
+
+    def replaces_design(self, point: Point) -> bool:
+        """Does the point put its own design on the robot's segments (a spec design or a design axis)?"""
+        return self.spec.design is not None or any(k in DESIGN_KEYS for k in point.values)
 
     def robot_data(self, point: Point) -> dict:
         """The point's robot keys (without the segments' designs: :func:`ocm.sweep.menu.point_robot`)."""
