@@ -139,7 +139,7 @@ def test_one_worker_gives_the_same_rows_and_resume_skips_done_points(two_workers
 
 
 CTRL_C = textwrap.dedent("""
-    import sys, threading, time
+    import signal, sys, threading, time
     from pathlib import Path
     from ocm.sweep import runner, sweep_from_dict
     from ocm.sweep.menu import run_point
@@ -156,6 +156,9 @@ CTRL_C = textwrap.dedent("""
         return run_point(sweep, p)
 
     def main():
+        # Ctrl-C raises KeyboardInterrupt even if this process was started with SIGINT ignored
+        # (a background job of a non-interactive shell)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
         spec = {"name": "ctrl-c", "compute": ["actuator"],
                 "axes": {"d_m": [0.05, 0.051, 0.052, 0.053, 0.054, 0.055]}}
         try:
