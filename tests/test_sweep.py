@@ -270,6 +270,22 @@ def test_unreachable_scheduler_times_out_with_a_message():
     assert time.monotonic() - t0 < 60
 
 
+def test_a_running_scheduler_is_used_by_its_address(tmp_path):
+    client, cluster = runner.connect(None, 1, processes=False)  # "an existing cluster"
+    try:
+        spec = {"compute": ["actuator"], "axes": {"N": [9, 10]}}
+        s = runner.run(sweep_from_dict(spec), tmp_path / "a.parquet", scheduler=cluster.scheduler_address,
+                       progress=False)
+        table, meta = runner.read_results(tmp_path / "a.parquet")
+        assert (s.ran, s.failed, meta["scheduler"], meta["workers"]) == (2, 0, cluster.scheduler_address, 1)
+        assert table.column("eps_star").to_pylist() == pytest.approx(  # eps* = N L tan(theta_d) / l0 - 1
+            [9 * 0.03 * np.tan(np.pi / 8) / 0.04 - 1, 10 * 0.03 * np.tan(np.pi / 8) / 0.04 - 1], rel=1e-14)
+        assert client.status == "running"  # the sweep's own client closed, the cluster's untouched
+    finally:
+        client.close()
+        cluster.close()
+
+
 def test_local_cluster_listens_on_localhost_only():
     client, cluster = runner.connect(None, 1, processes=False)
     try:
