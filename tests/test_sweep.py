@@ -226,6 +226,7 @@ def test_squirm_item_brackets_the_loss_of_stability(tmp_path):
     ({"axes": {"L_m": {"start": 0.03, "stop": 0.02, "step": 0.001}}}, r"axes\.L_m.*an empty axis"),
     ({"axes": {"N": [10, 10.5]}}, r"axes\.N: value 10\.5: N takes integers"),
     ({"axes": {"k_b_N_per_m": {"uniform": [1000.0, 1600.0]}}}, r"random draws: set samples"),
+    ({"compute": ["actuator", "actuator"]}, r"compute lists actuator more than once"),
     ({"compute": ["actuator", "squirms"]}, r"compute = 'squirms': not on the menu \(allowed: actuator, lut"),
     ({"axes": {"L_m": [0.03, 0.005], "theta_d_rad": [0.39, 1.6]}},
      r"3 of 4 points are outside the valid range:\n"

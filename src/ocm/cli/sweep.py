@@ -54,6 +54,9 @@ def run_cmd(spec_path, out, scheduler, workers, retry_failed, timeout_s, no_prog
         s = runner.run(sweep, out, scheduler=scheduler, workers=workers, retry_failed=retry_failed,
                        progress=not no_progress, timeout_s=timeout_s)
     except KeyboardInterrupt:
+        if not out.exists():
+            click.echo(f"interrupted before any point finished: no {out} written", err=True)
+            raise SystemExit(130) from None
         _, meta = runner.read_results(out)
         click.echo(f"interrupted: {meta['points_done']} of {meta['points_total']} points in {out} (a valid file); "
                    f"rerun the same command to resume", err=True)

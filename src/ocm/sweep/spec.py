@@ -201,6 +201,9 @@ class Sweep:
         unknown = [c for c in spec.compute if c not in MENU]
         if unknown:
             raise DesignError(f"{source}: compute = {unknown[0]!r}: not on the menu (allowed: {', '.join(MENU)})")
+        twice = sorted({c for c in spec.compute if spec.compute.count(c) > 1})
+        if twice:
+            raise DesignError(f"{source}: compute lists {', '.join(twice)} more than once")
         self.base_dir = base_dir = (base_dir or Path(".")).resolve()
         self.robot = load_robot(_relative(spec.robot, base_dir))
         self.design = self.robot.designs[0] if spec.design is None else load_design(_relative(spec.design, base_dir))
