@@ -27,6 +27,7 @@ COMMANDS = {
     "demo": ("demo", "command"),
     "view": ("view", "command"),
     "simulate": ("simulate", "command"),
+    "sweep": ("sweep", "command"),
 }
 
 
