@@ -128,64 +128,23 @@ def summarise(name: str, starts: list[float], ages: list[float], period: float |
             "ack_p99_ms": float(np.percentile(ack, 99) * 1e3) if ack.size else None}
 
 
-def circle_comparison(seed: int = 0, cycles: int = 1) -> None:
-    """Full-length circle, same twin seed: over pseudo-terminals, then directly with the
-    fixed sensor delays just below and above the serial runs' mean sensor delay, and with
-    4 other noise seeds (the comparison rule of docs/hardware.md, section 7)."""
-    import dataclasses
-
-    from ocm.experiments import common
-    from ocm.experiments.rig import emulated_loop_safety
-    from ocm.experiments.trajectories import run_trajectory
+def circle_comparison(seed: int = 0, cycles: int = 1) -> dict:
+    """The circle through an in-process emulator over pseudo-terminals against the direct
+    twin (:func:`ocm.experiments.serial_compare.circle_comparison`); prints and returns the figures."""
+    from ocm.experiments import serial_compare
     from ocm.hardware.devices import twin_device_model
     from ocm.hardware.emulator import Emulator
-    from ocm.hardware.reference import SensorDelay
     from ocm.hardware.testrig import EmulatedTwinRig, emulated_rig_config
-    from ocm.twin.plant import DigitalTwin, TwinConfig
 
-    # an emulated rig: the loop's stale and deadline limits of a test rig (ocm.hardware.testrig)
-    base = common.twin_setup("paper", seed, safety=emulated_loop_safety(100.0, common.RATE_HZ))
-    cfg = TwinConfig()
-    keys = {"open_loop": "rmse_open_loop_m", "closed_loop": "rmse_closed_loop_m"}
-    rigs: list = []
-
-    def metrics(make_plant, folder):
-        m = run_trajectory(dataclasses.replace(base, make_plant=make_plant), "circle", folder, cycles=cycles,
-                           plane_z_m=-0.245)  # the `paper` robot's plane
-        return {name: m[key] for name, key in keys.items()}
-
-    def emulated(load):
-        model, cals = twin_device_model(seed, load=load)
+    def emulated(robot, seed, load):
+        model, cals = twin_device_model(seed, robot, load=load)
         em = Emulator(model).start()
-        rigs.append(EmulatedTwinRig(em, SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=cals)))))
-        return rigs[-1]
+        return EmulatedTwinRig(em, SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=cals))))
 
-    def noisy(load, k, delay):
-        twin = DigitalTwin("paper", cfg, seed, load)
-        twin.sensors.rng = np.random.default_rng(1000 + k)
-        return SensorDelay(twin, delay)
-
-    with tempfile.TemporaryDirectory() as tmp:
-        serial = metrics(emulated, Path(tmp) / "serial")
-        mu = {name: r.mean_delay_s() for name, r in zip(keys, rigs)}  # run order: open, closed loop
-        steps = {name: int(mu[name] // 0.01) for name in keys}  # delays in 10 ms steps (the twin's period)
-        needed = sorted({k + j for k in steps.values() for j in (0, 1)})
-        direct = {k: metrics(lambda load, k=k: SensorDelay(DigitalTwin("paper", cfg, seed, load), 0.01 * k),
-                             Path(tmp) / f"d{k}") for k in needed}
-        lowest = min(steps.values())
-        by_noise = [metrics(lambda load, j=j: noisy(load, j, 0.01 * lowest), Path(tmp) / f"n{j}") for j in range(4)]
-    speed = 2 * np.pi * 0.040 / 10.0  # circle tool speed, m/s
+    result = serial_compare.circle_comparison(emulated, seed=seed, cycles=cycles)
     print(f"circle experiment, {cycles} lap(s) of 10 s, twin seed {seed}: over pseudo-terminals vs direct")
-    for name, key in keys.items():
-        k = steps[name]
-        pair = [direct[k][name], direct[k + 1][name]]
-        sigma = float(np.std([m[name] for m in by_noise] + [direct[lowest][name]], ddof=1))
-        tol = 4 * sigma + speed * 1e-3
-        lo, hi = min(pair) - tol, max(pair) + tol
-        verdict = "inside" if lo <= serial[name] <= hi else "OUTSIDE"
-        print(f"  {key:20s} serial {serial[name] * 1e3:7.3f} mm (mean sensor delay {mu[name] * 1e3:.1f} ms); "
-              f"direct {pair[0] * 1e3:.3f} / {pair[1] * 1e3:.3f} mm at {k * 10} / {(k + 1) * 10} ms, "
-              f"noise sigma {sigma * 1e3:.3f} mm; band {lo * 1e3:.3f}..{hi * 1e3:.3f} mm: {verdict}")
+    print("\n".join(serial_compare.describe(result)))
+    return serial_compare.figures(result)
 
 
 def main() -> None:
@@ -198,7 +157,7 @@ def main() -> None:
     args = ap.parse_args()
     figures: dict = {}
     if args.circle:
-        circle_comparison()
+        figures["circle"] = circle_comparison()
     if args.pi:
         figures.update(pi_band(args.pi))
     with tempfile.TemporaryDirectory() as tmp:

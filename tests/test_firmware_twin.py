@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -82,3 +83,42 @@ def test_twin_behind_the_firmware_within_the_board_resolution():
 def cfg_monitor_V(rig, pressure_Pa) -> np.ndarray:
     """The monitor voltages behind the rig's pressure readings (its regulator scaling)."""
     return rig.config.regulator.monitor_V(np.asarray(pressure_Pa, float))
+
+
+def test_lockstep_a_host_slower_than_the_avr_sees_the_board_as_a_fast_one():
+    """Lockstep (fwtwin.LockstepTwinRig): the host sleeps 30 ms of wall time in every 10 ms
+    control tick, three times its period, and still, on the AVR's clock, every SET line
+    enters the AVR's UART at the very cycle its tick holds at (the line's bytes at 115200
+    baud after it, exactly: 1 + bytes x 1389 cycles to the newline's RXC), and at every
+    tick the host has the newest SENS the firmware wrote, none lost, no fault. Without
+    lockstep such a host would act on samples 30 ms old and its SETs would arrive late."""
+    fwsim.build()
+    model, calibrations = twin_device_model(0, "paper")
+    em = fwtwin.LockstepFirmwareEmulator(model).start()
+    rig = SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=calibrations)), clock=em.clock)
+    plant = fwtwin.LockstepTwinRig(em, rig)
+    held, newest = [], []
+    try:
+        t0, mark = plant.time(), em.sim.mark()
+        for k in range(40):
+            plant.wait_until(t0 + 0.01 * k)
+            plant.read()
+            held.append(em._held)
+            newest.append((rig.board.last_sample.seq, em.last_sens_seq))  # kept, not only seen
+            time.sleep(0.03)
+            plant.send_pressures(np.full(3, 4e3 * min(1.0, k / 20)))
+        plant.wait_until(t0 + 0.4)
+        sets = [e for e in em.sim.since(mark, "RX") if e.text.startswith("$SET,")]
+        stats = rig.stats()["board"]
+    finally:
+        plant.close()
+    byte_cycles = em.sim.f_cpu * 10 // 115200
+    assert len(sets) == 40
+    assert [e.cycle - h for e, h in zip(sets, held)] == [1 + (len(e.text) + 1) * byte_cycles for e in sets]
+    assert all(host == avr for host, avr in newest)
+    assert stats["lost_samples"] == 0 and stats["acks_missed"] == 0 and rig.fault is None
+    # the ticks on the AVR's clock: each held at its tick time, or an instruction past it
+    f = em.sim.f_cpu
+    late = [h - math.ceil((rig.t0 + t0 + 0.01 * k) * f - 1e-6) for k, h in enumerate(held)]
+    print(f"cycles past the tick: {min(late)}..{max(late)}")
+    assert 0 <= min(late) and max(late) <= 16

@@ -71,3 +71,75 @@ def test_bounded_loop_log_and_truth_equal_the_tail_of_the_full_ones(tmp_path):
     np.testing.assert_allclose(loop_csv[:, 2:5], full.log["p_cmd"], rtol=1e-8)
     truth_csv = np.loadtxt(tmp_path / "truth.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(truth_csv[:, 7:10], full_truth.position, rtol=1e-8, atol=1e-12)
+
+
+class _Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def _data_lines(path):
+    return [ln for ln in path.read_text().splitlines()[1:]]
+
+
+def test_csv_rows_reach_the_file_in_batches_of_rows_or_time_and_comments_at_once(tmp_path):
+    """Injected clock (times in 2^-4 s steps, exact): rows wait until the 5th row or until
+    0.25 s after the last batch, whichever first; a comment writes the pending rows and itself."""
+    clock, path = _Clock(), tmp_path / "r.csv"
+    rec = Records({"t": 0, "v": 2}, 10, path, flush_rows=5, flush_s=0.25, clock=clock)
+    seen = []
+    for k in range(12):
+        if k == 7:
+            clock.t = 0.1875  # 3/16 s after the batch at 0: not yet
+        if k == 8:
+            clock.t = 0.25  # exactly flush_s after it: this row goes out with the 3 before it
+        rec.append([float(k), 2.0 * k, -1.0 * k])
+        seen.append(len(_data_lines(path)))
+    assert seen == [0, 0, 0, 0, 5, 5, 5, 5, 9, 9, 9, 9]
+    rec.comment("fault: something\nhappened")
+    lines = _data_lines(path)
+    assert len(lines) == 13 and lines[-1] == "# fault: something happened"
+    assert lines[11] == "11,22,-11"
+    rec.append([12.0, 24.0, -12.0])
+    rec.close()
+    rec.close()
+    assert _data_lines(path)[-1] == "12,24,-12" and rec.total == 13
+
+
+def test_flush_settings_are_checked():
+    for kw in ({"flush_rows": 0}, {"flush_rows": 2.0}, {"flush_s": 0.0}):
+        with pytest.raises(DesignError, match="flush_rows"):
+            Records({"t": 0}, 4, None, **kw)
+
+
+def test_a_tripped_loop_ends_its_streamed_log_with_the_fault_line_after_every_row(tmp_path):
+    """A NaN Hall voltage at tick 30 trips the loop: the CSV holds the 30 rows run, then the
+    fault line with the loop's own message (written at once, not left in a batch)."""
+    from ocm.control.loop import run
+    from ocm.control.openloop import OpenLoopController
+    from ocm.control.reference import configuration_reference
+    from ocm.twin.plant import DigitalTwin
+
+    class NanAt30(DigitalTwin):
+        reads = 0
+
+        def read(self):
+            m = super().read()
+            self.reads += 1
+            if self.reads == 31:
+                m.hall_V[1] = float("nan")
+            return m
+
+    tw = NanAt30(seed=3)
+    t = np.arange(60) * 0.01
+    su = np.repeat(tw.model.equilibrium(np.zeros(3)).su[None, :], len(t), axis=0)
+    ref = configuration_reference(tw.model, t, su, limits=tw.limits)
+    res = run(tw, OpenLoopController(tw.limits, 0.01), ref, log_window=8, log_path=tmp_path / "loop.csv")
+    tw.close()
+    assert res.status == "tripped" and res.kind == "sensor" and res.ticks == 30
+    lines = _data_lines(tmp_path / "loop.csv")
+    assert len(lines) == 31 and lines[-1] == "# fault: " + " ".join(res.message.split())  # one line
+    assert float(lines[29].split(",")[0]) == pytest.approx(0.29, abs=1e-9)

@@ -1,93 +1,80 @@
-"""The circle experiment (3 s lap) with the twin behind the real firmware (simavr), the
-Python emulator and the direct twin: `python firmware/sim/circle.py [--board mega|uno]`.
+"""The circle experiment (one 10 s lap) with the twin behind the real firmware (simavr),
+against the direct twin: `python firmware/sim/circle.py [--board mega|uno] [--real-time]`.
 
-The comparison of tests/test_emulator_twin.py (docs/hardware.md sections 7 and 11) with
-the firmware as the board. It depends on the simulation keeping up with real time (the
-host and the twin run on the wall clock, the AVR on its own), so it is a measurement, not
-a test: it prints each metric, the band of the direct twin at the measured sensor delay,
-the simulated AVR's speed (simulated s per wall s), and ends with one JSON line.
+The comparison of docs/hardware.md section 7 (:func:`ocm.experiments.serial_compare.circle_comparison`,
+the rule `benchmarks/serial.py --circle` applies to the Python emulator) with the firmware
+binary as the board. By default in lockstep (:class:`fwtwin.LockstepTwinRig`): the host's
+rig clock, its control loop, the twin and the AVR all run on the AVR's simulated clock, so
+the figures do not depend on how fast the simulator runs on this machine. ``--real-time``:
+the host and the twin on the wall clock, the AVR paced at most at real time (it falls
+behind on a loaded machine, and then the samples age). Prints each metric, the band of the
+direct twin at the measured sensor delay, the simulated AVR's speed (simulated s per wall
+s), and ends with one JSON line.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import fwsim  # noqa: E402
 import fwtwin  # noqa: E402
 
-from ocm.control.loop import SafetyParams  # noqa: E402
-from ocm.experiments import common  # noqa: E402
+from ocm.experiments import serial_compare  # noqa: E402
 from ocm.hardware.devices import twin_device_model  # noqa: E402
-from ocm.hardware.protocol import BOARD_SILENCE_S  # noqa: E402
 from ocm.hardware.rig import SerialRig, load_rig  # noqa: E402
 from ocm.hardware.testrig import EmulatedTwinRig, emulated_rig_config  # noqa: E402
-from ocm.twin.mechanics import LoadSchedule  # noqa: E402
-from test_emulator_twin import SEED, Circle  # noqa: E402
-
-
-class FirmwareCircle(Circle):
-    """The circle with the loop's staleness limit at the protocol's board silence (0.25 s)
-    for every path: the simulated AVR is one more process on a shared machine."""
-
-    def __init__(self, board: str):
-        super().__init__()
-        self.board = board
-        self.setup = dataclasses.replace(self.setup, safety=SafetyParams(stale_s=BOARD_SILENCE_S))
-
-    def firmware(self, load):
-        model, calibrations = twin_device_model(SEED, load=load)
-        em = fwtwin.FirmwareEmulator(model, self.board).start()
-        cfg = emulated_rig_config(em, hall_calibrations=calibrations)
-        cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0}
-        self.last_rig = EmulatedTwinRig(em, SerialRig(load_rig(cfg)))
-        self.t_start, self.c_start = time.monotonic(), em.sim.cycle
-        return self.last_rig
-
-    def run(self, make_plant, which):
-        setup = common.Setup(**{**self.setup.__dict__, "make_plant": make_plant})
-        (run,) = common.run_controllers(setup, self.ref, LoadSchedule.constant(), which=(which,),
-                                        table=self.table).values()
-        rmse = common.position_rmse(run, self.ref, self.start) if run.result.completed else None
-        return rmse, run.result.message
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--board", choices=sorted(fwsim.BOARDS), default="mega")
+    ap.add_argument("--real-time", action="store_true", help="host and twin on the wall clock (no lockstep)")
+    ap.add_argument("--seed", type=int, default=0, help="twin seed (default 0)")
     args = ap.parse_args()
     fwsim.build()
-    c = FirmwareCircle(args.board)
-    out = {"board": args.board}
-    for which in ("closed_loop", "open_loop"):
-        emu, _ = c.run(c.emulated, which)  # first: it also warms up the compiled kernels
-        emu_delay = c.serial_delay()
-        fw, msg = c.run(c.firmware, which)
-        em = c.last_rig.em
-        speed = em.sim.seconds(em.sim.cycle - c.c_start) / (time.monotonic() - c.t_start)
-        fw_delay = c.serial_delay()
-        lo, hi, info = c.direct_band(which, fw_delay if fw is not None else emu_delay)
+    runs = []
 
-        def mm(v):
-            return None if v is None else round(1e3 * v, 3)
+    def firmware(robot, seed, load):
+        model, cals = twin_device_model(seed, robot, load=load)
+        if args.real_time:
+            em = fwtwin.FirmwareEmulator(model, args.board).start()
+            rig = SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=cals)))
+            plant = EmulatedTwinRig(em, rig)
+        else:
+            em = fwtwin.LockstepFirmwareEmulator(model, args.board).start()
+            rig = SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=cals)), clock=em.clock)
+            plant = fwtwin.LockstepTwinRig(em, rig)
+        r = {"em": em, "rig": rig, "wall0": time.monotonic(), "avr0": em.sim.seconds(em.sim.cycle)}
+        close = plant.close
 
-        print(f"{which}: firmware {mm(fw)} mm ({msg}; sensor delay {1e3 * fw_delay:.1f} ms, AVR at "
-              f"{speed:.2f}x real time), Python emulator {mm(emu)} mm (delay {1e3 * emu_delay:.1f} ms), "
-              f"direct twin {[mm(v) for v in info['by_delay']]} mm at {info['delays']} s, band "
-              f"{mm(lo)}..{mm(hi)} mm")
-        out[which] = {"firmware_mm": mm(fw), "firmware_status": msg, "firmware_delay_ms": round(1e3 * fw_delay, 1),
-                      "avr_speed": round(speed, 2), "emulator_mm": mm(emu),
-                      "emulator_delay_ms": round(1e3 * emu_delay, 1),
-                      "band_mm": [mm(lo), mm(hi)],
-                      "firmware_in_band": fw is not None and lo <= fw <= hi}
+        def timed_close():
+            r["wall_s"], r["avr_s"] = time.monotonic() - r["wall0"], em.sim.seconds(em.sim.cycle) - r["avr0"]
+            close()
+
+        plant.close = timed_close
+        runs.append(r)
+        return plant
+
+    mode = "real time" if args.real_time else "lockstep"
+    result = serial_compare.circle_comparison(firmware, seed=args.seed)
+    print(f"circle experiment, one 10 s lap, twin seed {args.seed}, firmware ({args.board}) in simavr, {mode}, "
+          f"vs the direct twin")
+    print("\n".join(serial_compare.describe(result, "firmware")))
+    out = {"board": args.board, "mode": mode, **serial_compare.figures(result)}
+    for name, r in zip(serial_compare.KEYS, runs):  # run order: open, closed loop
+        rig, speed = r["rig"], r["avr_s"] / r["wall_s"]
+        stats = rig.stats()["board"]
+        print(f"  {name}: AVR {r['avr_s']:.2f} s simulated in {r['wall_s']:.1f} s wall ({speed:.2f}x real "
+              f"time); {stats['samples']} board samples, {stats['lost_samples']} lost, {stats['acks']} ACKs, "
+              f"{stats['acks_missed']} missed; fault: {rig.fault}")
+        out[name].update({"avr_simulated_s": round(r["avr_s"], 3), "wall_s": round(r["wall_s"], 2),
+                          "avr_speed": round(speed, 3), "fault": rig.fault, "lost_samples": stats["lost_samples"]})
     print(json.dumps(out))
 
 

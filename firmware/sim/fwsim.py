@@ -1,8 +1,9 @@
 """Python side of the simavr harness ``ocm_sim`` (firmware/sim/ocm_sim.c).
 
 :class:`FirmwareSim` starts the harness on a firmware ``.elf``, reads its event stream
-(``READY``, ``RX``, ``TX``, ``OUT``, ``T``, ``DROP``, ``END``; times in AVR cycles) in a
-thread, and sets the AVR's ADC inputs. The board's UART is the pseudo-terminal
+(``READY``, ``RX``, ``TX``, ``OUT``, ``T``, ``DROP``, ``AT``, ``END``; times in AVR cycles)
+in a thread, sets the AVR's ADC inputs and, in lockstep (:meth:`FirmwareSim.run_to`), tells
+the AVR how far it may run. The board's UART is the pseudo-terminal
 :attr:`FirmwareSim.path`, which a host opens like a serial port.
 
 Every time this module reports is the simulated AVR's (cycles / F_CPU, seconds); wall
@@ -176,6 +177,21 @@ class FirmwareSim:
         lines += [f"IN {ch} {1e3 * v:.3f}\n" for ch, v in zip(MONITOR_ADC, monitor_V)]
         self._proc.stdin.write("".join(lines))
         self._proc.stdin.flush()
+
+    # ------------------------------------------------------------------ lockstep
+
+    def run_to(self, cycle: int, host_bytes: int, timeout_s: float = 60.0) -> int:
+        """Let the AVR run to ``cycle`` once the harness has read ``host_bytes`` bytes from the
+        terminal in all (so every byte the host wrote before this call enters the AVR's
+        UART from the cycle it holds at), and wait until it holds there; returns the cycle
+        it holds at (>= ``cycle``: an instruction or a sleep may end past it). The first
+        call ends the harness's free run: from then on the AVR only runs when told.
+        ``timeout_s`` (wall) bounds a hang."""
+        at = self.mark()
+        self._proc.stdin.write(f"RUN {int(cycle)} {int(host_bytes)}\n")
+        self._proc.stdin.flush()
+        return self.wait_for(lambda e: e.kind == "AT" and e.cycle >= cycle, after=at, timeout_s=timeout_s,
+                             what=f"the AVR holding at cycle {cycle}").cycle
 
     # ------------------------------------------------------------------ life cycle
 

@@ -14,13 +14,23 @@ event thread bridges the two:
   own 100 Hz, on the AVR clock).
 
 ``paths()["board"]`` is the firmware's pseudo-terminal, so ``emulated_rig_config`` and
-``EmulatedTwinRig`` work unchanged. Run as a script it is the firmware counterpart of
+``EmulatedTwinRig`` work unchanged.
+
+Lockstep (:class:`LockstepFirmwareEmulator`, :class:`LockstepTwinRig`): the twin, the AVR
+and the host all run on the AVR's clock. The AVR only runs when the host's control loop
+waits (``wait_until``), in steps of ``input_period_s`` at whose ends the twin is advanced,
+the ADC pins set and the IMU lines written, and the host is handed a tick only after it
+has taken in every line the board and the IMU sent before it. A slow simulator or a
+loaded machine then slows the whole experiment down instead of ageing its samples: what
+the controller sees, and when its commands reach the AVR, no longer depends on the
+real-time factor (docs/hardware.md section 11). Run as a script it is the firmware counterpart of
 ``ocm emulate --write-rig``: ``python firmware/sim/fwtwin.py --write-rig rig.toml``.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
@@ -29,7 +39,7 @@ import numpy as np
 
 from ocm.hardware.devices import twin_device_model
 from ocm.hardware.emulator import Emulator
-from ocm.hardware.testrig import emulated_rig_config
+from ocm.hardware.testrig import EmulatedTwinRig, emulated_rig_config
 
 
 class FirmwareEmulator(Emulator):
@@ -96,6 +106,132 @@ class FirmwareEmulator(Emulator):
                 self._push_inputs()
         except Exception as exc:  # the model failed: stop bridging, say why
             self.error = f"{type(exc).__name__}: {exc}"
+
+
+class LockstepFirmwareEmulator(FirmwareEmulator):
+    """:class:`FirmwareEmulator` on the AVR's clock: ``clock()`` is the simulated time (s,
+    zero at the AVR's reset) and the twin's time is the same; the Python emulator's own
+    real-time thread does not run. Until :meth:`attach` the AVR runs free (paced at real
+    time by the harness), the harness's ``T`` events setting the ADC pins and writing the
+    IMU lines, so that a host can open the ports and handshake; from :meth:`attach` on it
+    runs only in :meth:`run_until`."""
+
+    def __init__(self, model, board: str = "mega", *, input_period_s: float = 0.002, **kwargs) -> None:
+        super().__init__(model, board, input_period_s=input_period_s, **kwargs)
+        self.clock = self.avr_time
+        self.t0 = self._t_model = 0.0
+        self._rig = None
+        self._held = 0  # the cycle the AVR holds at (lockstep)
+        self._next_imu = 0.0
+        self._imu_offset = 0  # IMU bytes written that the host never got (before it opened)
+        self.last_sens_seq: int | None = None
+        self.steps = 0  # lockstep steps run
+
+    def avr_time(self) -> float:
+        """The simulated time (s): the latest event's cycle."""
+        return 0.0 if self.sim is None else self.sim.seconds(self.sim.cycle)
+
+    def _run(self) -> None:  # the twin is stepped on the AVR's events, not in real time
+        self._stop.wait()
+
+    def _on_event(self, ev: fwsim.Event) -> None:
+        if ev.kind == "TX" and ev.text.startswith("$SENS,"):
+            self.last_sens_seq = int(ev.text.split(",")[2])
+        if ev.kind == "T" and self._rig is not None:
+            return  # in lockstep the inputs are set at the steps' ends
+        super()._on_event(ev)
+        if ev.kind == "T" and self._bridging:
+            self._serve_imus(self.clock())
+
+    def _imu_ports(self):
+        return [self._ports[f"imu{k + 1}"] for k in range(len(self.imus))]
+
+    def _serve_imus(self, now: float) -> None:
+        """Answer the host's IMU commands; write each IMU's line if one is due at ``now``."""
+        ports = self._imu_ports()
+        with self.lock:
+            for port, logic in zip(ports, self.imus):
+                if port.open:
+                    data = port.read()
+                    if data:
+                        port.write(logic.feed(data))
+            if ports and now >= self._next_imu:
+                self.advance_to(now)
+                for port, logic, q in zip(ports, self.imus, self.model.imu_quat()):
+                    if port.open and not port.silent:
+                        port.write(logic.line(q))
+                        self.imu_lines_sent += 1
+                period = 1.0 / self.imu_rate_Hz
+                self._next_imu += period
+                if self._next_imu < now:
+                    self._next_imu = now + period
+
+    def attach(self, rig, settle_s: float = 0.05, timeout_s: float = 30.0) -> None:
+        """Start lockstep with ``rig`` (a SerialRig on this emulator's ``clock``, handshake
+        done): the AVR holds at once; waits until the host's IMU input is quiet for
+        ``settle_s`` (wall) to count what it never received."""
+        self._held = self.sim.run_to(0, rig.board.bytes_tx)
+        self._rig = rig
+        deadline = time.monotonic() + timeout_s
+        seen = -1
+        while seen != self._imu_bytes_rx() and time.monotonic() < deadline:
+            seen = self._imu_bytes_rx()
+            time.sleep(settle_s)
+        self._imu_offset = sum(p.bytes_tx for p in self._imu_ports()) - seen
+        self._sync(timeout_s)
+
+    def _imu_bytes_rx(self) -> int:
+        return sum(imu.bytes_rx for imu in self._rig.imus)
+
+    def run_until(self, t_s: float, timeout_s: float = 60.0) -> None:
+        """Run the AVR (and with it the twin) to simulated time ``t_s`` in steps of
+        ``input_period_s`` on the AVR's cycle grid, then wait for the host to take in what
+        was sent (:meth:`_sync`). ``timeout_s`` (wall) bounds each wait."""
+        f = self.sim.f_cpu
+        target = math.ceil(t_s * f - 1e-6)
+        step = max(1, round(self.input_period_s * f))
+        while self._held < target:
+            self._push_inputs()
+            self._serve_imus(self.clock())
+            nxt = min(target, (self._held // step + 1) * step)
+            self._held = self.sim.run_to(nxt, self._rig.board.bytes_tx, timeout_s)
+            self.steps += 1
+        self._sync(timeout_s)
+
+    def _sync(self, timeout_s: float) -> None:
+        """Wait (wall, at most ``timeout_s``) until the host's reader threads have taken the
+        latest SENS the AVR wrote and every IMU byte written; AssertionError if not."""
+        rig, deadline = self._rig, time.monotonic() + timeout_s
+        imu_tx = sum(p.bytes_tx for p in self._imu_ports()) - self._imu_offset
+        while True:
+            last = rig.board.seq_seen  # the sample may have been dropped (before lockstep: a late clock)
+            board_ok = self.last_sens_seq is None or last == self.last_sens_seq
+            if board_ok and self._imu_bytes_rx() >= imu_tx:
+                return
+            if rig.fault is not None:
+                return  # the host tripped: its loop finds out on its next call
+            if time.monotonic() > deadline:
+                raise AssertionError(
+                    f"lockstep: the host did not take in the board's SENS {self.last_sens_seq} (it has "
+                    f"{last}) or the IMU bytes ({self._imu_bytes_rx()} of "
+                    f"{imu_tx}) within {timeout_s:g} s of wall time")
+            time.sleep(0.0002)
+
+
+class LockstepTwinRig(EmulatedTwinRig):
+    """:class:`EmulatedTwinRig` whose ``wait_until`` runs the lockstep
+    (:meth:`LockstepFirmwareEmulator.run_until`); ``rig`` must run on ``em.clock``."""
+
+    def __init__(self, em: LockstepFirmwareEmulator, rig) -> None:
+        super().__init__(em, rig)
+        em.attach(rig)
+
+    def wait_until(self, t: float) -> None:
+        """Run the lockstep to rig time ``t``; SafetyError if the rig tripped or closed. (The
+        rig's own ``wait_until`` would wait for a clock that only moves here.)"""
+        self.em.run_until(self.rig.t0 + t)
+        self.rig.wait_until(min(t, self.rig.time()))  # the rig's fault and closed checks
+        self.lateness_s.append(max(0.0, self.rig.time() - t))
 
 
 def main() -> None:

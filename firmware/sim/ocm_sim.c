@@ -17,10 +17,19 @@
 //   IN <ch> <mV>                   ADC channel ch (0..7) sees mV (float) from now on
 //   QUIT
 //
+//   RUN <cycle> <bytes>            (lockstep) run to <cycle>, once <bytes> host bytes in all
+//                                  have been read from the pty; then report AT and hold
+// stdout, lockstep only:
+//   AT <cycle>                     the AVR holds at <cycle> (its limit) until the next RUN
+//
 // Time: the AVR runs on its own cycle count. With --speed s > 0 simulated time is held
 // at most s x the wall time since start (never ahead of a real board at s = 1); it may
 // fall behind on a loaded machine. --speed 0 runs free. Every measurement made through
 // this harness is in AVR cycles, so it does not depend on how fast the host machine is.
+// Lockstep: from the first RUN on, the AVR advances only as far as it is told, so a host
+// that runs its own clock on the AVR's (firmware/sim/fwtwin.py) sees a board that waits
+// for it, however slow the simulation or the machine; before the first RUN it runs as
+// with --speed (so that a host can open the port and handshake).
 //
 // What is modelled and what is not (docs/hardware.md, "Firmware in the loop"):
 // * Host bytes enter the AVR's UART one per UART frame (10 bits at --baud), in order, as
@@ -188,6 +197,11 @@ static int uart_xoff;
 static int feeding;                    // the byte timer is scheduled
 static unsigned long long dropped;
 static avr_irq_t *uart_in;
+static unsigned long long bytes_read;  // host bytes read from the pty in all
+static int lockstep;                   // a RUN has arrived: the AVR runs only to run_limit
+static avr_cycle_count_t run_limit;
+static unsigned long long run_bytes;   // ... and only once this many host bytes were read
+static int at_reported;
 
 static void put_line(const char *tag, avr_cycle_count_t when, const char *text, unsigned n) {
   fprintf(evt, "%s %llu ", tag, (unsigned long long)when);
@@ -265,6 +279,7 @@ static void read_pty(void) {
     if (room == 0) break;
     ssize_t n = read(pty_master, buf, room < sizeof buf ? room : sizeof buf);
     if (n <= 0) break;
+    bytes_read += (unsigned long long)n;
     for (ssize_t i = 0; i < n; i++) rxq[(rxq_head + rxq_len++) % QUEUE] = buf[i];
   }
   start_feeding();
@@ -279,13 +294,21 @@ static unsigned cmd_len;
 static int run_command(const char *line) {
   int ch;
   double mv;
+  unsigned long long cyc, nbytes;
   if (!strcmp(line, "QUIT")) return 1;
+  if (sscanf(line, "RUN %llu %llu", &cyc, &nbytes) == 2) {
+    lockstep = 1;
+    run_limit = (avr_cycle_count_t)cyc;
+    run_bytes = nbytes;
+    at_reported = 0;
+    return 0;
+  }
   if (sscanf(line, "IN %d %lf", &ch, &mv) == 2 && ch >= 0 && ch < 8 && isfinite(mv)) {
     double code = floor((mv < 0 ? 0 : mv) * 1024.0 / vref_mV);
     avr_raise_irq(adc_in[ch], code > 1023 ? 1023 : (uint32_t)code);
     return 0;
   }
-  fprintf(stderr, "ocm_sim: bad command %s (allowed: IN <ch 0..7> <mV>, QUIT)\n", line);
+  fprintf(stderr, "ocm_sim: bad command %s (allowed: IN <ch 0..7> <mV>, RUN <cycle> <bytes>, QUIT)\n", line);
   return 0;
 }
 
@@ -418,6 +441,19 @@ int main(int argc, char **argv) {
   double t0 = wall_s();
   const char *reason = "quit";
   for (;;) {
+    if (lockstep && (avr->cycle >= run_limit || bytes_read < run_bytes)) {
+      // hold: report once at the limit, then wait for host bytes and the next RUN
+      if (avr->cycle >= run_limit && !at_reported) {
+        fprintf(evt, "AT %llu\n", (unsigned long long)avr->cycle);
+        at_reported = 1;
+      }
+      struct pollfd fds[2] = {{pty_master, POLLIN, 0}, {0, POLLIN, 0}};
+      if (poll(fds, 2, 1000) > 0) {
+        if (fds[0].revents & POLLIN) read_pty();
+        if (fds[1].revents & (POLLIN | POLLHUP) && read_stdin()) break;
+      }
+      continue;
+    }
     int state = avr_run(avr);
     if (state == cpu_Done || state == cpu_Crashed) { reason = state == cpu_Done ? "done" : "crashed"; break; }
     if (avr->cycle >= next_out) {  // outputs sampled every microsecond of AVR time
@@ -431,7 +467,7 @@ int main(int argc, char **argv) {
     if (avr->cycle < next_poll) continue;
     next_poll = avr->cycle + poll_cycles;
     int wait_ms = 0;
-    if (speed > 0) {
+    if (speed > 0 && !lockstep) {
       double ahead = avr->cycle / (double)f_cpu / speed - (wall_s() - t0);
       if (ahead > 0.002) wait_ms = (int)(ahead * 1000);
     }

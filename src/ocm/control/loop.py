@@ -11,8 +11,18 @@ safe state with a message, never in an exception:
   ``bound_grace_s``; the error's RMS growing by ``growth_factor`` in each of three
   consecutive windows; or the pressure commands oscillating (``oscillation_reversals``
   reversals of at least ``oscillation_swing`` of the pressure range within a window);
-* deadline: ``max_deadline_misses`` consecutive ticks whose computation overran the period;
+* deadline: ``max_deadline_misses`` consecutive ticks whose computation overran the period,
+  that started more than a period late, or that were skipped (below);
 * any error raised by the plant or the controller.
+
+Catch-up policy: a tick whose successor is already due when it starts (the loop, or the
+plant's reads, paused for more than a period) is skipped -- no read, no controller step,
+no command: the plant keeps the last command -- and counted as a deadline miss; the loop
+resumes at the latest due tick on a fresh reading. Running owed ticks back to back would act
+several times on one delayed sample (a derivative of zero, an integral wound up by the
+ticks' count instead of the time) and on a real rig made the closed loop oscillate after a
+pause. A skipped tick still has its log row (``skipped`` = 1: the last command, measurement
+and estimate held, ``compute_s`` 0), so the log stays one row per reference tick.
 
 The safe state is latched: the loop vents the plant (or, for sensor faults with
 ``sensor_fault_action="hold"``, holds the last good command), stops and returns a
@@ -34,7 +44,7 @@ from ocm.records import Records
 
 #: Log columns and their widths (0: one value per tick).
 LOG_FIELDS = {"t": 0, "seq": 0, "p_cmd": 3, "p_applied": 3, "p_meas": 3, "lengths_est": 3, "su_est": 3,
-              "position_est": 3, "quat_est": 4, "saturated": 0, "compute_s": 0}
+              "position_est": 3, "quat_est": 4, "saturated": 0, "compute_s": 0, "skipped": 0}
 _NAN3, _NAN13 = (math.nan,) * 3, (math.nan,) * 13  # p_meas; lengths, su, position, quat estimates
 
 
@@ -164,7 +174,8 @@ def run(plant, controller, ref, safety: SafetyParams | None = None, *, clock=tim
     ``clock`` (s) times each controller step for the deadline check (tests inject one).
     ``log_window``: keep only the latest that many ticks in memory (None: all; a run of any
     length then needs fixed memory); ``log_path``: also stream every tick's log row to this
-    CSV file, flushed per tick (:class:`ocm.records.Records`).
+    CSV file, in batches of at most 0.1 s, with a ``# fault: ...`` line written at once on a
+    trip (:class:`ocm.records.Records`).
 
     The objects that exist when the loop starts are frozen out of the cyclic garbage
     collector for the loop's duration (``gc.freeze``, undone at the end): a full collection
@@ -196,13 +207,24 @@ def _loop(plant, controller, ref, s: SafetyParams, clock, records: Records) -> R
             plant.send_pressures(np.asarray(last_good)) if hold else plant.vent()
         except Exception as exc:  # the plant is gone too: nothing more we can do here
             action = f"venting failed too ({type(exc).__name__}: {exc})"
-        return RunResult(controller.name, "tripped", f"safe state ({action}) at t = {t - t0:.3f} s: {message}", kind,
-                         t - t0, records.arrays(), total_misses, records.total, compute_max)
+        text = f"safe state ({action}) at t = {t - t0:.3f} s: {message}"
+        records.comment(f"fault: {text}")
+        return RunResult(controller.name, "tripped", text, kind, t - t0, records.arrays(), total_misses,
+                         records.total, compute_max)
 
-    for k in range(len(ref)):
+    n, last_row = len(ref), None
+    for k in range(n):
         t_tick = t0 + float(ref.t[k] - ref.t[0])
         try:
             plant.wait_until(t_tick)
+            if k + 1 < n and last_row is not None and plant.time() >= t0 + float(ref.t[k + 1] - ref.t[0]):
+                misses, total_misses = misses + 1, total_misses + 1  # behind: skip (module doc)
+                last_row[0], last_row[-2], last_row[-1] = t_tick - t0, 0.0, 1.0
+                records.append(last_row)
+                if misses >= s.max_deadline_misses:
+                    return trip("deadline", f"{misses} consecutive ticks missed the {dt * 1e3:.1f} ms deadline "
+                                            f"(last: skipped, {(plant.time() - t_tick) * 1e3:.2f} ms behind)", t_tick)
+                continue
             m = plant.read()
         except Exception as exc:
             return trip("error", f"plant failed: {type(exc).__name__}: {exc}", t_tick)
@@ -246,8 +268,9 @@ def _loop(plant, controller, ref, s: SafetyParams, clock, records: Records) -> R
             return trip("error", f"plant rejected the command: {type(exc).__name__}: {exc}", t_tick)
         last_good = cmd.pressures
         pm = _NAN3 if m.pressure_Pa is None else m.pressure_Pa
-        records.append([t_tick - t0, m.seq, *cmd.pressures, *applied, *pm,
-                        *(_NAN13 if est is None else (*est.lengths, *est.su, *est.position, *est.quat_base)),
-                        cmd.saturated, compute])
+        last_row = [t_tick - t0, m.seq, *cmd.pressures, *applied, *pm,
+                    *(_NAN13 if est is None else (*est.lengths, *est.su, *est.position, *est.quat_base)),
+                    cmd.saturated, compute, 0.0]
+        records.append(last_row)
     return RunResult(controller.name, "completed", "completed", None, None, records.arrays(), total_misses,
                      records.total, compute_max)

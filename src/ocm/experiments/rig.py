@@ -78,9 +78,10 @@ def emulated_loop_safety(sample_rate_Hz: float, control_rate_Hz: float, **params
     """:class:`ocm.control.loop.SafetyParams` of a control loop on an emulated rig.
 
     The stale limit is the rig's sensor timeout (:func:`ocm.hardware.testrig.emulated_safety`).
-    After a pause of :data:`~ocm.hardware.testrig.EMULATED_PAUSE_S` the loop runs the ticks it
-    owes back to back, each late by more than a period: the deadline allows that many
-    consecutive misses (pause x control rate) plus two. ``params``: further SafetyParams fields.
+    After a pause of :data:`~ocm.hardware.testrig.EMULATED_PAUSE_S` the loop skips the ticks
+    it owes, each counted as a deadline miss (:mod:`ocm.control.loop`, catch-up policy): the
+    deadline allows that many consecutive misses (pause x control rate) plus two.
+    ``params``: further SafetyParams fields.
     """
     return SafetyParams(stale_s=EMULATED_PAUSE_S + 2.0 / sample_rate_Hz,
                         max_deadline_misses=math.ceil(EMULATED_PAUSE_S * control_rate_Hz) + 2, **params)

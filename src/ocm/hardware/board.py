@@ -14,6 +14,8 @@ is decided is in docs/hardware.md.
 
 from __future__ import annotations
 
+import os
+import select
 import termios
 import threading
 import time
@@ -49,6 +51,9 @@ CLOCK_DRIFT = 2e-4
 #: A sample stamped this much (s) later than its arrival allows (board time mapped to host
 #: time by the running offset) is stamped in the future (a buggy board clock) and dropped.
 MAX_BOARD_AHEAD_S = 0.05
+#: Longest single wait (s) of :func:`write_line` for a full output queue before it looks at
+#: its clock again.
+WRITE_POLL_S = 0.01
 #: Unknown-type ERR reports tolerated before calling it a version mismatch.
 MAX_UNKNOWN_TYPE_ERRORS = 3
 #: Errors that mean "serial port gone" when raised by pyserial on read/write (termios
@@ -62,6 +67,37 @@ def port_error_text(exc: BaseException) -> str:
     if "returned no data" in text:
         return "hang-up: the device closed the line"
     return text
+
+
+def write_line(ser, data: bytes, timeout_s: float, clock: Callable[[], float] = time.monotonic) -> None:
+    """Write all of ``data`` to the port ``ser``; ``serial.SerialTimeoutException`` only if
+    the port took no bytes for ``timeout_s`` (s, on ``clock``) while some were left.
+
+    pyserial's own ``write`` checks its timeout after each ``os.write``, so a line that went
+    out whole still raises "Write timeout" if the writing thread was delayed past the
+    timeout (a loaded host), and the host called a present board lost. Here the time only
+    counts while the kernel refuses bytes (its output queue full: the line is really stuck).
+    A port without a file descriptor (not POSIX) uses pyserial's ``write``.
+    """
+    fd = getattr(ser, "fd", None)
+    if fd is None:
+        ser.write(data)
+        return
+    view, deadline = memoryview(data), None
+    while True:
+        try:
+            view = view[os.write(fd, view):]
+        except (BlockingIOError, InterruptedError):
+            pass
+        except OSError as exc:
+            raise serial.SerialException(f"write failed: {exc}") from None
+        if not view:
+            return
+        now = clock()
+        deadline = now + timeout_s if deadline is None else deadline
+        if now >= deadline:
+            raise serial.SerialTimeoutException("Write timeout")
+        select.select([], [fd], [], min(deadline - now, WRITE_POLL_S))
 
 
 def open_port(port: str, baud: int, what: str, write_timeout_s: float = 0.1) -> serial.Serial:
@@ -146,11 +182,13 @@ class BoardDriver:
         self.port_error: str | None = None
         # counters
         self.bytes_rx = 0
+        self.bytes_tx = 0  # bytes handed to the port
         self.lines_tx = 0
         self.n_samples = 0
         self.lost_samples = 0
         self.repeated_seq = 0  # samples whose seq repeats the previous one's
         self.future_samples = 0  # samples stamped ahead of the host clock, dropped
+        self.seq_seen: int | None = None  # board seq of the latest valid SENS line, kept or not
         self.acks = 0
         self.acks_missed = 0
         self.acks_unknown = 0
@@ -272,8 +310,9 @@ class BoardDriver:
                     raise SafetyError(f"{self.latch.message} (SET not sent)")
                 if ser is None or self._stopping:
                     raise serial.SerialException("port closed")
-                ser.write(line)
+                write_line(ser, line, self.write_timeout_s)
                 self.last_tx_t = self.clock()
+                self.bytes_tx += len(line)
                 self.lines_tx += 1
                 self.armed = self.armed or armed
         except PORT_ERRORS as exc:
@@ -308,8 +347,10 @@ class BoardDriver:
             return False
         try:
             with self._wlock:
-                ser.write(encode_vent())
+                line = encode_vent()
+                write_line(ser, line, self.write_timeout_s)
                 self.last_tx_t = self.clock()
+                self.bytes_tx += len(line)
                 self.lines_tx += 1
             return True
         except Exception as exc:  # whatever the port raises, VENT must not raise
@@ -412,6 +453,7 @@ class BoardDriver:
     def _on_sample(self, s: SensorSample, now: float) -> None:
         """Book-keeping of one SENS; ``on_sample`` (the log row) runs before a fault this
         sample reveals is tripped, so the sample that trips is in the log."""
+        self.seq_seen = s.seq
         reset = None
         if self._last_board_t is not None and s.board_time_s < self._last_board_t:
             if self.connected:

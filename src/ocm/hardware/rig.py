@@ -81,6 +81,9 @@ class SerialRig:
 
     Time is the host's monotonic clock, zero at construction; ``Measurement.t`` is the
     host receive time of the board sample, ``Measurement.seq`` counts samples received.
+    ``clock`` (s): the clock every time of the rig, its drivers and its supervisor is read
+    from (default ``time.monotonic``; a simulated board can lend its own, see
+    firmware/sim/fwtwin.py: the limits then count simulated time).
     """
 
     def __init__(
@@ -89,6 +92,7 @@ class SerialRig:
         *,
         log: str | Path | None = None,
         on_fault: Callable[[str], None] | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.config = config
         self.on_fault = on_fault
@@ -99,7 +103,7 @@ class SerialRig:
         self._hmap = np.asarray(config.channels.hall, dtype=int) - 1
         self._pmap_list = [int(c) for c in self._pmap]
         self._hmap_list = [int(c) for c in self._hmap]
-        self._clock = time.monotonic
+        self._clock = clock
         self._t0 = self._clock()
         self._latch = SafetyLatch(on_trip=self._on_trip)
         self._limiter = Limiter(self.limits, self.n_channels)
@@ -121,6 +125,7 @@ class SerialRig:
             reject_monitor=RejectRateMonitor(s.max_reject_fraction, s.reject_window_s),
             write_timeout_s=s.write_timeout_s,
             on_sample=self._on_board_sample,
+            clock=clock,
             what="board",
         )
         self.imus = [
@@ -133,6 +138,7 @@ class SerialRig:
                 configure=c.configure,
                 silence_s=s.imu_timeout_s,
                 reject_monitor=RejectRateMonitor(s.max_reject_fraction, s.reject_window_s),
+                clock=clock,
                 what=f"imu[{i + 1}]",
                 write_timeout_s=s.write_timeout_s,
             )
@@ -173,7 +179,8 @@ class SerialRig:
         self._limiter.reset([0.0] * self.n_channels, self.time())
         checks = [self.board.check] + [imu.check for imu in self.imus]
         self._supervisor = Supervisor(
-            self._latch, checks, [self.board.keepalive], period_s=self.config.safety.supervisor_period_s
+            self._latch, checks, [self.board.keepalive], period_s=self.config.safety.supervisor_period_s,
+            clock=self._clock,
         )
         self._supervisor.start()
 

@@ -103,7 +103,7 @@ class TruthLog:
     ``setpoint`` (N, 3) as the regulators took them, ``tool_load_N`` (N,) along gravity.
 
     ``window``: keep only the latest that many records in memory (None: all); ``path``: also
-    stream every record to this CSV file, flushed per record (:class:`ocm.records.Records`).
+    stream every record to this CSV file, in batches (:class:`ocm.records.Records`).
     """
 
     FIELDS = {"t": 0, "lengths": 3, "su": 3, "position": 3, "quat_base": 4, "pressure": 3, "setpoint": 3,

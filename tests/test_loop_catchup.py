@@ -1,0 +1,112 @@
+"""The control loop's catch-up policy on an injected plant clock: after a pause the ticks
+whose successor is already due are skipped (no read, no command) and counted as deadline
+misses, instead of being run back to back on one delayed sample. Times are multiples of
+2^-7 s, so every comparison is exact."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from ocm.control.loop import SafetyParams, run
+from ocm.control.openloop import OpenLoopController
+from ocm.control.reference import configuration_reference
+from ocm.plant import Measurement
+from ocm.robot.segment import RobotModel
+from ocm.twin.plant import TwinConfig
+
+DT = 2.0**-6  # control period, s
+N = 40
+PAUSE_TICK = 10
+
+
+class PausingPlant:
+    """A plant on its own exact clock: ``wait_until`` moves time forward, every reading is the
+    sample of the current ``DT`` slot; after the read of tick ``PAUSE_TICK`` the host "pauses"
+    for ``pause`` s (the plant's time jumps). Records every read and command."""
+
+    n_channels = 3
+
+    def __init__(self, pause: float):
+        self.limits = TwinConfig().limits
+        self.t, self.pause = 0.0, pause
+        self.reads, self.sent, self.actions = [], [], []
+
+    def time(self) -> float:
+        return self.t
+
+    def wait_until(self, t: float) -> None:
+        self.t = max(self.t, t)
+
+    def read(self) -> Measurement:
+        seq = math.floor(self.t / DT)
+        self.reads.append((self.t, seq))
+        m = Measurement(t=seq * DT, seq=seq, hall_V=np.full(3, 2.5))
+        if len(self.reads) == PAUSE_TICK + 1:
+            self.t += self.pause
+        return m
+
+    def send_pressures(self, p):
+        self.sent.append((self.t, np.asarray(p, float).copy()))
+        self.actions.append("set")
+        return np.asarray(p, float).copy()
+
+    def vent(self) -> None:
+        self.actions.append("vent")
+
+
+@pytest.fixture(scope="module")
+def ref():
+    model = RobotModel("paper")
+    t = np.arange(N) * DT
+    rest = model.equilibrium(np.zeros(3)).su
+    su = rest + np.clip(t / 0.3, 0, 1)[:, None] * (np.array([0.245, 0.15, -0.1]) - rest)  # as test_control's
+    return configuration_reference(model, t, su, limits=TwinConfig().limits)
+
+
+def _run(plant, ref, misses=20):
+    return run(plant, OpenLoopController(plant.limits, DT), ref, SafetyParams(max_deadline_misses=misses),
+               clock=lambda: 0.0)
+
+
+def test_owed_ticks_are_skipped_and_counted_not_run_back_to_back(ref):
+    """A pause of 3.5 periods after tick 10's read: tick 10 ends late (a miss), ticks 11 and 12
+    are already overtaken by their successors (skipped, misses), tick 13 runs half a period
+    late on a fresh sample (not a miss)."""
+    plant = PausingPlant(3.5 * DT)
+    res = _run(plant, ref)
+    assert res.completed and res.ticks == N and res.deadline_misses == 3
+    skipped = np.flatnonzero(res.log["skipped"])
+    assert skipped.tolist() == [PAUSE_TICK + 1, PAUSE_TICK + 2]
+    assert len(plant.reads) == len(plant.sent) == N - 2
+    seqs = [s for _, s in plant.reads]
+    assert len(set(seqs)) == len(seqs)  # no sample acted on twice
+    assert plant.reads[PAUSE_TICK + 1] == ((PAUSE_TICK + 3.5) * DT, PAUSE_TICK + 3)
+    # a skipped tick's row: its own time, the held command and measurement, no compute
+    np.testing.assert_array_equal(res.log["t"][skipped], (skipped * DT))
+    for k in skipped:
+        np.testing.assert_array_equal(res.log["p_cmd"][k], res.log["p_cmd"][PAUSE_TICK])
+        assert res.log["seq"][k] == res.log["seq"][PAUSE_TICK] and res.log["compute_s"][k] == 0.0
+    # the commands that were sent follow the reference's ticks without the skipped ones
+    run_ticks = [k for k in range(N) if k not in skipped]
+    np.testing.assert_array_equal(np.array([p for _, p in plant.sent]), res.log["p_cmd"][run_ticks])
+
+
+def test_no_pause_no_skip(ref):
+    plant = PausingPlant(0.0)
+    res = _run(plant, ref)
+    assert res.completed and res.deadline_misses == 0 and not res.log["skipped"].any()
+    assert len(plant.reads) == len(plant.sent) == N
+
+
+def test_a_pause_longer_than_the_miss_allowance_vents_at_the_exact_tick(ref):
+    """5.5 periods with 4 consecutive misses allowed: tick 10 late (1), 11-13 skipped (2-4):
+    the trip is at tick 13 (t = 13 DT), 2.5 periods behind; vented, nothing sent after."""
+    plant = PausingPlant(5.5 * DT)
+    res = _run(plant, ref, misses=4)
+    assert res.kind == "deadline" and res.t_trip == 13 * DT and res.deadline_misses == 4
+    assert res.message.endswith("4 consecutive ticks missed the 15.6 ms deadline (last: skipped, 39.06 ms behind)")
+    assert plant.actions[-1] == "vent" and plant.actions.count("vent") == 1
+    assert len(plant.sent) == PAUSE_TICK + 1 and res.ticks == 14  # 11 run, 3 skipped rows
