@@ -4,11 +4,12 @@ The PD controller tracks the circle experiment's reference, repeated for ``--tic
 ticks at 100 Hz (default 10^6 ticks = 2.8 h of plant time), with the loop's log and the twin's
 ground truth kept in windows of ``--window`` ticks and streamed to CSV files (in batches of
 100 rows or 0.1 s, the defaults of :mod:`ocm.records`) in a temporary folder. Prints the
-resident memory at the start and the end, the longest garbage-collector pause, and the 99th percentile of the time per tick in each tenth
-of the run, in CPU time of the loop's thread (judged: flat means nothing in the loop gets
-slower as the run goes on) and in wall time (shown: on a shared machine it also holds the
-time other processes had the core). Targets: RSS growth < 50 MB, no pause > 20 ms, p99 flat
-within 20 % (largest tenth / smallest tenth - 1). Last line: one JSON object with the figures.
+resident memory at the start and the end, the longest garbage-collector pause, and the 99th
+percentile of the time per tick in each tenth of the run, in CPU time of the loop's thread
+(judged: flat means nothing in the loop gets slower as the run goes on) and in wall time
+(shown: on a shared machine it also holds the time other processes had the core). Targets:
+RSS growth < 50 MB, no pause > 20 ms, p99 flat within 20 % (largest tenth / smallest tenth
+- 1). Last line: one JSON object with the figures.
 """
 
 from __future__ import annotations
@@ -28,7 +29,6 @@ from ocm.control.reference import positions_to_su
 from ocm.experiments import common
 from ocm.experiments.trajectories import CIRCLE_RADIUS_M, PERIOD_S, circle
 from ocm.twin.plant import DigitalTwin
-
 
 #: The circle's plane for the Table 1 (`paper`) robot, which hangs lower than `paper_fit`
 #: (the experiments' default plane is `paper_fit`'s).
