@@ -60,9 +60,18 @@ class FirmwareEmulator(Emulator):
                                      on_event=self._on_event)
         super().start()
         self.set_silent("board")  # the Python board is not the board here
+        mark = self.sim.mark()
         self._push_inputs()
         self._bridging = True
         self.sim.wait_boot()
+        # Until the harness has read the first inputs the ADC pins sit at 0 V: a host that
+        # saw such a SENS would stop for a broken monitor wire. A T event after the push
+        # means the harness has read it; the second SENS after that was converted later.
+        t = self.sim.wait_for(lambda e: e.kind == "T", after=mark, what="the first inputs read")
+        sens = self.sim.wait_for(lambda e: e.kind == "TX" and e.text.startswith("$SENS,") and e.cycle > t.cycle,
+                                 after=mark, what="a SENS after the first inputs")
+        self.sim.wait_for(lambda e: e.kind == "TX" and e.text.startswith("$SENS,") and e.cycle > sens.cycle,
+                          after=mark, what="the second SENS after the first inputs")
         return self
 
     def paths(self) -> dict[str, str]:
