@@ -5,8 +5,10 @@ Checked at a steady state, so that the simulation's speed (slower than real time
 loaded machine) cannot matter: every command reaches the outputs as the nearest step of
 the 14-bit PWM, and the board's averaged Hall and monitor readings equal the voltages
 the twin put on its ADC pins within the ADC's half step (2.44 mV) and the wire's 1 mV.
-The circle experiment through the firmware is `python firmware/sim/circle.py` (a timing
-comparison, so not a test: docs/hardware.md section 11).
+In lockstep (the last test) the host, the twin and the AVR share the AVR's clock, so what
+the host sees cannot depend on the machine either. The circle experiment through the
+firmware against the direct twin is `python firmware/sim/circle.py` (a benchmark: a
+minute or more of simulation; docs/hardware.md section 11).
 """
 
 from __future__ import annotations
