@@ -13,14 +13,13 @@
 //   T <cycle>                      every --tick-us of simulated time
 //   DROP <cycle> <n>               n bytes to the pty dropped (nobody reads it)
 //   END <cycle> <reason>           the simulation stopped
+//   AT <cycle>                     (lockstep) the AVR holds at <cycle>, its limit or an
+//                                  instruction past it, until the next RUN
 // stdin:
 //   IN <ch> <mV>                   ADC channel ch (0..7) sees mV (float) from now on
-//   QUIT
-//
-//   RUN <cycle> <bytes>            (lockstep) run to <cycle>, once <bytes> host bytes in all
+//   RUN <cycle> <bytes>            (lockstep) run to <cycle> once <bytes> host bytes in all
 //                                  have been read from the pty; then report AT and hold
-// stdout, lockstep only:
-//   AT <cycle>                     the AVR holds at <cycle> (its limit) until the next RUN
+//   QUIT
 //
 // Time: the AVR runs on its own cycle count. With --speed s > 0 simulated time is held
 // at most s x the wall time since start (never ahead of a real board at s = 1); it may
