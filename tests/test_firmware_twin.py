@@ -1,14 +1,14 @@
 """The digital twin behind the real firmware (simavr, Mega build): the host's rig driver
 commands the twin through the AVR's PWM outputs and reads it through the AVR's ADC.
 
-Checked at a steady state, so that the simulation's speed (slower than real time on a
-loaded machine) cannot matter: every command reaches the outputs as the nearest step of
-the 14-bit PWM, and the board's averaged Hall and monitor readings equal the voltages
-the twin put on its ADC pins within the ADC's half step (2.44 mV) and the wire's 1 mV.
-In lockstep (the last test) the host, the twin and the AVR share the AVR's clock, so what
-the host sees cannot depend on the machine either. The circle experiment through the
-firmware against the direct twin is `python firmware/sim/circle.py` (a benchmark: a
-minute or more of simulation; docs/hardware.md section 11).
+Both tests run in lockstep (host, twin and AVR on the AVR's clock: fwtwin.LockstepTwinRig),
+so neither the simulation's speed (slower than real time on a loaded machine) nor the
+host's can matter. At a steady state every command reaches the outputs as the nearest
+step of the 14-bit PWM, and the board's averaged Hall and monitor readings equal the
+voltages the twin put on its ADC pins within the ADC's half step (2.44 mV) and the wire's
+1 mV. The circle experiment through the firmware against the direct twin is
+`python firmware/sim/circle.py` (a benchmark: a minute or more of simulation;
+docs/hardware.md section 11).
 """
 
 from __future__ import annotations
@@ -37,34 +37,36 @@ N_SAMPLES = 60
 
 
 def test_twin_behind_the_firmware_within_the_board_resolution():
+    """In lockstep (on the AVR's clock, whatever the machine's load), 10 ms ticks."""
     fwsim.build()  # a missing toolchain fails here (never a skip)
     model, calibrations = twin_device_model(0)
     p_max = model.regulator.p_max_Pa
-    em = fwtwin.FirmwareEmulator(model).start()
-    cfg = emulated_rig_config(em, hall_calibrations=calibrations)
-    cfg["safety"] = {"sensor_timeout_s": 1.0, "imu_timeout_s": 1.0}  # a loaded machine
-    rig = SerialRig(load_rig(cfg))
+    em = fwtwin.LockstepFirmwareEmulator(model).start()
+    rig = SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=calibrations)), clock=em.clock)
+    plant = fwtwin.LockstepTwinRig(em, rig)
     try:
         target = np.array([6e3, 2.5e3, 8e3])
-        t0 = rig.time()
-        while rig.time() - t0 < 1.5:  # through the rate limit to the target, and settle
-            rig.send_pressures(target)
-            rig.wait_new_sample(1.0)
+        t0, k = plant.time(), 0
+        while k < 150:  # 1.5 s: through the rate limit to the target, and settle
+            plant.wait_until(t0 + 0.01 * k)
+            plant.send_pressures(target)
+            k += 1
         fw_hall, fw_mon, pushed_hall, pushed_mon = [], [], [], []
         while len(fw_hall) < N_SAMPLES:
-            rig.send_pressures(target)
-            m = rig.wait_new_sample(1.0)
+            plant.wait_until(t0 + 0.01 * k)
+            m = plant.read()
+            plant.send_pressures(target)
             fw_hall.append(m.hall_V)
             fw_mon.append(cfg_monitor_V(rig, m.pressure_Pa))
             pushed_hall.append(em.inputs_V[0])
             pushed_mon.append(em.inputs_V[1])
+            k += 1
         assert rig.fault is None, rig.fault
         sets = [e.text for e in em.sim.since(0, "RX") if e.text.startswith("$SET,")]
         last_mV = [int(v) for v in sets[-1].split("*")[0].split(",")[2:]]
         out = em.sim.outputs_mV()
     finally:
-        rig.close()
-        em.stop()
+        plant.close()
     assert em.error is None and em.outputs_applied > 3
     # commands: the nearest PWM step of what the host sent, µV resolution
     for v, c in zip(out, last_mV):

@@ -177,11 +177,13 @@ class LockstepFirmwareEmulator(FirmwareEmulator):
 
     def attach(self, rig, settle_s: float = 0.05, timeout_s: float = 30.0) -> None:
         """Start lockstep with ``rig`` (a SerialRig on this emulator's ``clock``, handshake
-        done): the AVR holds at once; waits until the host's IMU input is quiet for
-        ``settle_s`` (wall) to count what it never received."""
+        done): once the host has seen a SENS the AVR holds; waits until the host's IMU input
+        is quiet for ``settle_s`` (wall) to count what it never received."""
+        deadline = time.monotonic() + timeout_s
+        while rig.board.seq_seen is None and time.monotonic() < deadline:
+            time.sleep(0.001)  # a SENS after the host opened its port (those before were flushed)
         self._held = self.sim.run_to(0, rig.board.bytes_tx)
         self._rig = rig
-        deadline = time.monotonic() + timeout_s
         seen = -1
         while seen != self._imu_bytes_rx() and time.monotonic() < deadline:
             seen = self._imu_bytes_rx()
