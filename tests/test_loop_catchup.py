@@ -12,9 +12,7 @@ import pytest
 
 from ocm.control.loop import SafetyParams, run
 from ocm.control.openloop import OpenLoopController
-from ocm.control.reference import configuration_reference
 from ocm.plant import Measurement
-from ocm.robot.segment import RobotModel
 from ocm.twin.plant import TwinConfig
 
 DT = 2.0**-6  # control period, s
@@ -57,13 +55,23 @@ class PausingPlant:
         self.actions.append("vent")
 
 
+class Ramp:
+    """What the loop and the open-loop controller read of a reference (``t``, ``dt``,
+    ``rows``, ``len``): pressures ramping by 100 Pa per tick, inside the limits and their
+    rate limit, so every tick's command differs from the last."""
+
+    def __init__(self):
+        self.t, self.dt = np.arange(N) * DT, DT
+        k = np.arange(N, dtype=float)[:, None]
+        self.rows = {"pressures": 1e3 + 100.0 * k * np.array([1.0, 2.0, 3.0]), "su": np.zeros((N, 3))}
+
+    def __len__(self):
+        return N
+
+
 @pytest.fixture(scope="module")
 def ref():
-    model = RobotModel("paper")
-    t = np.arange(N) * DT
-    rest = model.equilibrium(np.zeros(3)).su
-    su = rest + np.clip(t / 0.3, 0, 1)[:, None] * (np.array([0.245, 0.15, -0.1]) - rest)  # as test_control's
-    return configuration_reference(model, t, su, limits=TwinConfig().limits)
+    return Ramp()
 
 
 def _run(plant, ref, misses=20):
