@@ -12,8 +12,8 @@ import numpy as np
 
 robot_option = click.option(
     "--robot", "robot_src", default=None, metavar="FILE|NAME",
-    help="Robot TOML file with a [robot] table, or a built-in (paper, paper_fit, two_segment_gripper). "
-    "Default: paper (Table 1 as printed).",
+    help="Robot TOML file with a [robot] table, or a built-in (paper, paper_fit, two_segment_gripper, "
+    "two_segment_gripper_fit). Default: paper (Table 1 as printed).",
 )
 payload_option = click.option(
     "--payload", "payload", type=float, default=None, metavar="KG",

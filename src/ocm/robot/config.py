@@ -173,6 +173,12 @@ BUILTIN_DATA = {
 BUILTIN = {name: make_robot(data) for name, data in BUILTIN_DATA.items()}
 # `paper` with the calibrated OCMs and spacer (``ocm fit robot paper``; design.PAPER_FIT_FILE)
 BUILTIN["paper_fit"] = make_robot(read_toml(PAPER_FIT_FILE, "robot"))
+# `two_segment_gripper` on the calibrated OCMs: two `paper_fit` segments (its design, plates and
+# spacer), the upper one's columns turned by 60 degrees, the same gripper (docs/model.md, "Gripper")
+_FIT_SEGMENT = BUILTIN["paper_fit"].segments[0].model_dump()
+BUILTIN["two_segment_gripper_fit"] = make_robot(dict(
+    BUILTIN_DATA["two_segment_gripper"], name="two_segment_gripper_fit",
+    segments=[_FIT_SEGMENT, dict(_FIT_SEGMENT, gamma1_rad=math.pi / 3)]))
 
 
 def load_robot(source: str | Path | None = None) -> RobotConfig:
