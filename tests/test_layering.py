@@ -40,7 +40,7 @@ LAYERS: list[list[tuple[str, ...]]] = [
     [("ocm.design", "ocm.layer", "ocm.elements", "ocm.kernels")],
     [("ocm.energy",)],
     [("ocm.actuator", "ocm.plots", "ocm.stack")],
-    [("ocm.lut", "ocm.lut_kernels")],
+    [("ocm.lut", "ocm.lut_kernels"), ("ocm.gripper",)],
     [("ocm.robot",)],
     [("ocm.calibration",)],
     [("ocm.plant",)],

@@ -24,6 +24,7 @@ COMMANDS = {
     "emulate": ("hardware", "emulate"),
     "run": ("hardware", "run"),
     "demo": ("demo", "command"),
+    "gripper": ("gripper", "command"),
 }
 
 
