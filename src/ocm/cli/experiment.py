@@ -83,6 +83,10 @@ _make("points", "10 random reachable targets with a 250 g payload, 10 s each; ri
 _make("load_ramp", "Hold the orientation while the tool load rises 0.75 -> 1.80 N over 25 s; force estimate.\n\n"
                    "Example: ocm experiment load-ramp")
 
+from ocm.cli.max_load import max_load_cmd  # noqa: E402 (the vacuum lifting test: its own module)
+
+command.add_command(max_load_cmd)
+
 
 @command.command("all")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True,
