@@ -1,0 +1,101 @@
+"""Configuration of a chain of segments from its Hall sensors and one IMU per trunk (Fig. 8C).
+
+The two-segment robot has six Hall sensors (three columns per trunk, each calibrated
+voltage -> column length) and two IMUs, each on a trunk's tip plate, reporting that plate's
+orientation in the robot base frame. Per segment k (base first):
+
+* Hall: the three column lengths -> ``(S_k, ux_k, uy_k)`` (eq. 26, the one-segment estimator's
+  :func:`ocm.robot.segment.lengths_to_su`; columns at the segment's own ``gamma1``).
+* IMU: the orientation of tip plate k relative to tip plate k-1 (the base for k = 0) is
+  ``q_{k-1}^-1 q_k``; for a constant-curvature segment it measures ``u_k`` directly
+  (:func:`ocm.robot.segment.bending_from_quaternion`; each segment's base frame is the previous
+  tip frame, as in :func:`ocm.robot.kinematics.chain_transform`).
+* Fused with a fixed weight ``imu_weight`` as in :class:`ocm.control.estimator.Estimator`; S
+  from the Hall sensors alone.
+
+Using both IMUs for the second trunk means the noise of IMU 1 enters ``u_2`` too (the relative
+rotation), which is the honest use of two absolute sensors.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ocm.calibration.hall import HallCalibration
+from ocm.errors import DataError, DesignError
+from ocm.robot.kinematics import quaternion_multiply
+from ocm.robot.segment import bending_from_quaternion, lengths_to_su
+
+
+@dataclass(frozen=True)
+class ChainEstimate:
+    """One estimate (SI): column lengths (K, 3) (m) and configurations ``su`` (K, 3) = (S, ux, uy)."""
+
+    t: float
+    seq: int
+    lengths: np.ndarray
+    su: np.ndarray
+
+
+def _unit(q, i):
+    q = [float(v) for v in q]
+    n2 = sum(v * v for v in q)
+    if not 0.5 < n2 < 2.0:  # also NaN, inf
+        raise DataError(f"IMU {i + 1} quaternion {q} is not a finite unit quaternion: sensor fault")
+    n = math.sqrt(n2)
+    return tuple(v / n for v in q)
+
+
+class ChainEstimator:
+    """Hall + IMU estimator of a K-segment robot: ``calibrations`` 3K :class:`HallCalibration`
+    (base segment's columns first), ``segments`` the robot's :class:`SegmentConfig` list."""
+
+    def __init__(self, calibrations, segments, imu_weight: float = 0.3):
+        cals = list(calibrations)
+        K = len(segments)
+        if len(cals) != 3 * K or not all(isinstance(c, HallCalibration) for c in cals):
+            raise DesignError(f"chain estimator: need {3 * K} HallCalibration objects (3 per segment), got {len(cals)}")
+        if not (0.0 <= imu_weight <= 1.0):
+            raise DesignError(f"chain estimator: imu_weight = {imu_weight!r} must be in [0, 1]")
+        self.K, self.cals, self.imu_weight = K, cals, float(imu_weight)
+        self.d = [s.d_m for s in segments]
+        self.dirs = [tuple((math.cos(s.gamma1_rad + i * 2 * math.pi / 3), math.sin(s.gamma1_rad + i * 2 * math.pi / 3))
+                           for i in range(3)) for s in segments]
+
+    def lengths(self, hall_V) -> np.ndarray:
+        """Column lengths (K, 3) (m) from 3K voltages; DataError for a voltage outside the calibration."""
+        v = np.asarray(hall_V, dtype=float).reshape(-1)
+        if v.size != 3 * self.K:
+            raise DataError(f"{v.size} Hall voltages for {3 * self.K} columns")
+        out = np.empty(3 * self.K)
+        for i, (x, c) in enumerate(zip(v, self.cals)):
+            lo, hi = c.v_range
+            m = 0.05 * (hi - lo)
+            if not lo - m <= x <= hi + m:
+                raise DataError(f"Hall sensor {i + 1} reads {x!r} V, outside its calibrated range "
+                                f"{lo - m:.3f}..{hi + m:.3f} V: sensor fault")
+            out[i] = float(c.length(x, clamp=True))
+        return out.reshape(self.K, 3)
+
+    def update(self, t: float, seq: int, hall_V, quats=None) -> ChainEstimate:
+        """Estimate from 3K Hall voltages and, optionally, K IMU quaternions (K, 4) (w, x, y, z),
+        each a tip plate's orientation in the base frame."""
+        L = self.lengths(hall_V)
+        su = np.array([lengths_to_su(tuple(L[k]), self.dirs[k], self.d[k]) for k in range(self.K)])
+        if quats is not None and self.imu_weight > 0:
+            Q = np.asarray(quats, dtype=float).reshape(-1, 4)
+            if len(Q) != self.K:
+                raise DataError(f"{len(Q)} IMU quaternions for {self.K} trunks")
+            prev = (1.0, 0.0, 0.0, 0.0)
+            a = self.imu_weight
+            for k in range(self.K):
+                q = _unit(Q[k], k)
+                conj = (prev[0], -prev[1], -prev[2], -prev[3])
+                vx, vy = bending_from_quaternion(tuple(quaternion_multiply(conj, q)))
+                su[k, 1] = (1.0 - a) * su[k, 1] + a * vx
+                su[k, 2] = (1.0 - a) * su[k, 2] + a * vy
+                prev = q
+        return ChainEstimate(t=float(t), seq=int(seq), lengths=L, su=su)
