@@ -86,6 +86,9 @@ _make("load_ramp", "Hold the orientation while the tool load rises 0.75 -> 1.80 
 from ocm.cli.max_load import max_load_cmd  # noqa: E402 (the vacuum lifting test: its own module)
 
 command.add_command(max_load_cmd)
+from ocm.cli.pick_place import pick_place_cmd  # noqa: E402 (the two-segment pick-and-place: its own module)
+
+command.add_command(pick_place_cmd)
 
 
 @command.command("all")

@@ -1,0 +1,61 @@
+"""Two-segment pick-and-place: one closed-loop control step (estimate + PD) and the whole task's
+speed against real time. Prints the figures, then ONE JSON line.
+
+Run: .venv/bin/python benchmarks/pick_place.py
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+
+from ocm.calibration.hall import fit_hall
+from ocm.control.chain_estimator import ChainEstimator
+from ocm.control.chain_pd import ChainPD
+from ocm.experiments.pick_place import plan, run_experiment_pick_place
+from ocm.robot.model import Robot
+from ocm.twin.chain import ChainTwin
+
+
+def control_step_us(n: int = 2000) -> float:
+    twin = ChainTwin(dt_s=0.01)
+    model = Robot(twin.nominal)
+    cals = [fit_hall(V[i], L[i]) for V, L in twin.hall_calibration() for i in range(3)]
+    est, ctl = ChainEstimator(cals, twin.nominal.segments), ChainPD(model, 35e3, 0.01)
+    ctl.start(ctl.set_point(plan(model)[1][1]))
+    meas = twin.read()
+    times = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        e = est.update(meas.t, meas.seq, meas.hall_V, meas.quat_wxyz)
+        ctl.step(e.su)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e6
+
+
+def main() -> None:
+    us = control_step_us()
+    print(f"{us:8.1f} us  median closed-loop control step (6 Hall + 2 IMU estimate, 6-channel PD; target <= 100 us)")
+    t0 = time.perf_counter()
+    m = run_experiment_pick_place(None)
+    wall = time.perf_counter() - t0
+    task = m["open_loop"]["duration_s"] + m["closed_loop"]["duration_s"]
+    print(f"{task / wall:8.1f} x   real time: open + closed loop, {task:.0f} s of task in {wall:.1f} s "
+          f"(target >= 20x)")
+    o, c = m["open_loop"], m["closed_loop"]
+    for a, b in zip(o["steps"], c["steps"]):
+        print(f"  step {a['step']} {a['name']:9s}: open {a['position_error_m'] * 1e3:6.2f} mm, "
+              f"closed {b['position_error_m'] * 1e3:6.2f} mm; orientation {a['orientation_error_rad']:.4f} / "
+              f"{b['orientation_error_rad']:.4f} rad")
+    print(f"  grasp: open loop {'held' if o['grasp_success'] else 'failed'}, "
+          f"closed loop {'held' if c['grasp_success'] else 'failed'}")
+    print(json.dumps({"control_step_median_us": us, "realtime_factor": task / wall,
+                      "open_step_errors_m": [s["position_error_m"] for s in o["steps"]],
+                      "closed_step_errors_m": [s["position_error_m"] for s in c["steps"]],
+                      "open_grasp": o["grasp_success"], "closed_grasp": c["grasp_success"],
+                      "closed_mean_m": c["mean_position_error_m"], "open_mean_m": o["mean_position_error_m"]}))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,65 @@
+"""`ocm experiment pick-place`: the two-segment robot's five-step pick-and-place (Fig. 8D-F)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+
+@click.command("pick-place")
+@click.option("--robot", default="two_segment_gripper_fit", show_default=True, metavar="NAME|FILE",
+              help="A two-segment robot: built-in name or robot TOML file.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Twin seed (mismatch draws, noise).")
+@click.option("--step-time", "step_s", type=float, default=5.0, show_default=True, metavar="S",
+              help="Duration of each of the five steps (s).")
+@click.option("--object", "obj", default="sphere:0.03", show_default=True, metavar="sphere:DIAMETER_m",
+              help="The object to pick.")
+@click.option("--mass", type=float, default=0.05, show_default=True, metavar="KG", help="Object mass (kg).")
+@click.option("--friction", type=float, default=0.5, show_default=True, metavar="MU", help="Finger friction.")
+@click.option("--object-at", default=None, metavar="X,Y,Z",
+              help="Object position in the world (m); default: the built-in predefined position.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/experiments/pick_place"),
+              show_default=True, help="Output directory (pick_place.json, per-run CSVs, pick_place.png).")
+@click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON.")
+def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, as_json):
+    """Five-step pick-and-place on the chain twin, open and closed loop, metrics per step (Fig. 8D-F).
+
+    Example: ocm experiment pick-place --out out/pick_place
+    """
+    from ocm.errors import RangeError
+    from ocm.experiments.pick_place import run_experiment_pick_place
+
+    shape, _, d = obj.partition(":")
+    try:
+        diameter = float(d)
+    except ValueError:
+        raise click.BadParameter(f"{obj!r}: expected sphere:DIAMETER_m", param_hint="--object") from None
+    if shape != "sphere" or not (0 < diameter < 1):
+        raise click.BadParameter(f"{obj!r}: expected sphere:DIAMETER_m with 0 < D < 1 m", param_hint="--object")
+    if not (step_s == step_s and 0.5 <= step_s <= 120):
+        raise click.BadParameter(f"{step_s!r} s: must be in [0.5, 120] s", param_hint="--step-time")
+    at = None
+    if object_at is not None:
+        try:
+            at = [float(v) for v in object_at.split(",")]
+        except ValueError:
+            at = []
+        if len(at) != 3:
+            raise click.BadParameter(f"{object_at!r}: expected X,Y,Z in m", param_hint="--object-at")
+    try:
+        m = run_experiment_pick_place(out, robot, seed, step_s, diameter=diameter, mass=mass, mu=friction,
+                                      object_position=at)
+    except RangeError as exc:
+        raise RangeError(f"{exc} (--object-at, --object, --mass, --friction, --robot)") from None
+    if as_json:
+        click.echo(json.dumps(m, indent=2))
+        return
+    click.echo(f"pick-place ({m['closed_loop']['robot']}, truth: {m['closed_loop']['truth']}); outputs in {out}")
+    for key in ("open_loop", "closed_loop"):
+        r = m[key]
+        errs = ", ".join(f"{s['position_error_m'] * 1e3:.2f}" for s in r["steps"])
+        click.echo(f"  {key.replace('_', ' ')}: step errors {errs} mm; grasp "
+                   f"{'held' if r['grasp_success'] else 'FAILED'}; "
+                   f"{r['duration_s']:.0f} s task in {r['runtime_s']:.1f} s")

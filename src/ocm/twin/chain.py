@@ -1,0 +1,127 @@
+"""A quasi-static twin of a chain of segments with a gripper channel (two-segment robot, Fig. 8B).
+
+Truth model (not the controller's): the robot's geometry with every column radius off by the
+mismatch's ``d_scale``, OCMs of the perturbed design (``k_b``, ``k_h`` scaled,
+:func:`ocm.twin.mismatch.true_design`, its own LUT :func:`ocm.twin.plant.twin_lut`), a pressure
+gain per column (the area spread, drawn from the seed), first-order regulators (time constant
+``tau_s``) behind the command limiter, and the static equilibrium of that robot (its FK) under
+its tool, the payload from the grasp on, and a tool force in any direction (world frame). The
+sensors are the twin's models (:mod:`ocm.twin.sensors`): one Hall-and-IMU suite per trunk.
+Channels: 3K column pressures and one gripper pressure (the last); the gripper channel is
+regulated the same way and reported, the gripper itself is :class:`ocm.gripper.grasp.Gripper`.
+docs/model.md section 10, "Pick-and-place".
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ocm.errors import SafetyError
+from ocm.plant import Limiter, Measurement, PressureLimits
+from ocm.robot.config import RobotConfig, load_robot
+from ocm.robot.kinematics import quaternion_multiply, su_to_lengths
+from ocm.robot.model import Robot
+from ocm.robot.segment import su_to_quaternion
+from ocm.twin.mismatch import MismatchParams, true_design, true_robot
+from ocm.twin.plant import twin_lut
+from ocm.twin.sensors import HallParams, ImuParams, SensorSuite, hall_calibration_data
+
+
+class ChainTwin:
+    """Quasi-static truth of a K-segment robot plus a gripper channel (module doc)."""
+
+    def __init__(self, robot: RobotConfig | str = "two_segment_gripper_fit", seed: int = 0,
+                 mismatch: MismatchParams | None = None, limits: PressureLimits | None = None,
+                 tau_s: float = 0.08, dt_s: float = 0.01, gripper_max_Pa: float = 40e3):
+        self.nominal = robot if isinstance(robot, RobotConfig) else load_robot(robot)
+        self.mismatch = MismatchParams() if mismatch is None else mismatch
+        cfg = true_robot(self.nominal, self.mismatch)
+        design = true_design(cfg.designs[0], self.mismatch)
+        lut = None if design is cfg.designs[0] else (lambda _d: twin_lut(design))
+        self.truth_robot = Robot(cfg, lut=lut)
+        self.K = cfg.n_segments
+        self.n = 3 * self.K + 1
+        self.limits = limits or PressureLimits(max_Pa=35e3)
+        self.gripper_max = float(gripper_max_Pa)
+        self.tau, self.dt = float(tau_s), float(dt_s)
+        rng = np.random.default_rng(seed)
+        self.gain = 1.0 + self.mismatch.spread_area * rng.standard_normal(3 * self.K)
+        self.sensors = [SensorSuite(3, HallParams(), ImuParams(), rng) for _ in range(self.K)]
+        self.t, self.seq = 0.0, 0
+        self.command = np.zeros(self.n)
+        self.pressure = np.zeros(self.n)
+        self.payload_kg = 0.0
+        self.f_ext = np.zeros(3)
+        self.vented = False
+        self._limiter = Limiter(self.limits, 3 * self.K)
+        self._z = None
+        self._state()
+
+    # --- the plant side ---------------------------------------------------------------
+    def send_pressures(self, p) -> np.ndarray:
+        """Command 3K column pressures and the gripper pressure (Pa); columns through the limiter."""
+        if self.vented:
+            raise SafetyError("chain twin: vented; no command after venting")
+        p = np.asarray(p, dtype=float).reshape(-1)
+        if p.size != self.n:
+            raise SafetyError(f"pressure command has {p.size} channels, the plant has {self.n}")
+        cols, _ = self._limiter.step(p[:-1].tolist(), self.dt)
+        g = p[-1] if p[-1] == p[-1] else self.command[-1]
+        self.command = np.append(cols, min(max(g, 0.0), self.gripper_max))
+        return self.command.copy()
+
+    def vent(self) -> None:
+        self.command = np.zeros(self.n)
+        self.vented = True
+
+    def step(self) -> None:
+        """Advance one period: regulators, equilibrium, sample the sensors."""
+        a = 1.0 - math.exp(-self.dt / self.tau)
+        self.pressure = self.pressure + a * (self.command - self.pressure)
+        self.t += self.dt
+        self.seq += 1
+        self._state()
+
+    def read(self) -> Measurement:
+        return self._meas
+
+    def set_load(self, payload_kg: float = None, f_ext=None) -> None:
+        """The grasped object's mass (kg) and a tool force (N, world), from now on."""
+        if payload_kg is not None:
+            self.payload_kg = float(payload_kg)
+        if f_ext is not None:
+            self.f_ext = np.asarray(f_ext, dtype=float).reshape(3)
+
+    def hall_calibration(self, n_points: int = 12):
+        """Bench calibration pairs of every trunk's Hall sensors: list of (V (3, n), L (3, n))."""
+        out = []
+        for k, s in enumerate(self.sensors):
+            seg, d = self.nominal.segments[k], self.nominal.designs[k]
+            L = np.linspace(seg.floors * (d.l0_m * (1 + d.strain_min) + seg.spacer_m),
+                            seg.floors * (d.l0_m * (1 + d.strain_max) + seg.spacer_m), n_points)
+            out.append(hall_calibration_data(s, L))
+        return out
+
+    # --- truth ------------------------------------------------------------------------
+    def _state(self) -> None:
+        P = self.pressure[:-1] * self.gain
+        fe = self.f_ext if np.any(self.f_ext) else None
+        fk = self.truth_robot.fk(P, payload_kg=self.payload_kg, f_ext=fe, saturate=True, z0=self._z)
+        self._z = fk.su
+        self.su = fk.su.copy()
+        self.position = fk.position.copy()
+        self.quaternion = fk.quaternion.copy()
+        hall, quats, q = [], [], (1.0, 0.0, 0.0, 0.0)
+        cfg = self.truth_robot.config
+        for k, s in enumerate(self.sensors):
+            seg = cfg.segments[k]
+            L = su_to_lengths(*self.su[k], seg.d_m, seg.gamma1_rad)
+            q = tuple(quaternion_multiply(q, su_to_quaternion(tuple(self.su[k]))))
+            v, qm = s.sample(L, q)
+            hall.append(v)
+            quats.append(qm)
+        self.tip_quats = q
+        self._meas = Measurement(t=self.t, seq=self.seq, hall_V=np.concatenate(hall), quat_wxyz=np.array(quats),
+                                 pressure_Pa=self.pressure.copy())

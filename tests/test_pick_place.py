@@ -1,0 +1,44 @@
+"""Two-segment pick-and-place on the chain twin (truth: mismatched twin, not the controller's model)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ocm.errors import RangeError
+from ocm.experiments.pick_place import STEP_NAMES, run_experiment_pick_place, run_pick_place
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pick_place")
+    return run_experiment_pick_place(out, step_s=1.0, rate_Hz=50.0), out
+
+
+def test_closed_loop_succeeds_and_beats_open_loop_at_every_step(runs):
+    m, _ = runs
+    o, c = m["open_loop"], m["closed_loop"]
+    assert [s["name"] for s in c["steps"]] == list(STEP_NAMES)
+    assert c["grasp_success"] and c["slip_m"] == 0.0
+    for a, b in zip(o["steps"], c["steps"]):
+        assert b["position_error_m"] < a["position_error_m"]
+    assert c["mean_position_error_m"] < 0.5 * o["mean_position_error_m"]
+    assert m["closed_beats_open_every_step"]
+    # the truth is not the model: open loop on the model's own pressures misses by millimetres
+    assert o["mean_position_error_m"] > 2e-3
+
+
+def test_outputs_are_written(runs):
+    m, out = runs
+    for name in ("pick_place.json", "pick_place_open_loop.csv", "pick_place_closed_loop.csv", "pick_place.png"):
+        assert (out / name).stat().st_size > 1000
+    data = np.loadtxt(out / "pick_place_closed_loop.csv", delimiter=",", skiprows=1)
+    assert data.shape[1] == 15 + 7  # t, tool, set point, quaternion, IMU 1, 6 columns + gripper
+    assert data[-1, 0] == pytest.approx(m["closed_loop"]["duration_s"])
+
+
+def test_an_unreachable_step_is_refused_naming_it():
+    """(A target the IK cannot reach gets the IK's nearest-distance message the same way; that
+    path costs seconds of IK and is exercised by the CLI, not here.)"""
+    with pytest.raises(RangeError, match=r"step 1 \(approach\): step target .* not reachable: .* beyond"):
+        run_pick_place(object_position=[0.0, 0.0, -1.5], step_s=0.5)
