@@ -42,3 +42,22 @@ def test_an_unreachable_step_is_refused_naming_it():
     path costs seconds of IK and is exercised by the CLI, not here.)"""
     with pytest.raises(RangeError, match=r"step 1 \(approach\): step target .* not reachable: .* beyond"):
         run_pick_place(object_position=[0.0, 0.0, -1.5], step_s=0.5)
+
+
+def test_chain_twin_takes_a_tool_force_in_any_direction():
+    from ocm.twin.chain import ChainTwin
+
+    twin = ChainTwin(dt_s=0.01)
+    twin.send_pressures(np.full(7, 5e3))
+    for _ in range(50):
+        twin.step()
+    x0 = twin.position.copy()
+    for f in ([0.5, 0.0, 0.0], [0.0, -0.5, 0.0], [0.0, 0.0, 0.5]):
+        twin.set_load(f_ext=f)
+        twin.step()
+        moved = twin.position - x0
+        assert moved @ np.array(f) > 1e-5  # the tool gives way along the force
+    assert twin.read().hall_V.shape == (6,) and twin.read().quat_wxyz.shape == (2, 4)
+    twin.vent()
+    with pytest.raises(Exception, match="vented"):
+        twin.send_pressures(np.zeros(7))
