@@ -17,9 +17,9 @@ import pytest
 from ocm.calibration.hall import fit_hall
 from ocm.control.chain_estimator import ChainEstimator
 from ocm.robot.config import BUILTIN
-from ocm.robot.kinematics import quaternion_multiply, su_to_lengths
+from ocm.robot.kinematics import quaternion_conjugate, quaternion_multiply, su_to_lengths
 from ocm.robot.model import Robot
-from ocm.robot.segment import su_to_quaternion
+from ocm.robot.segment import quaternion_product, su_to_quaternion
 from ocm.twin.sensors import HallParams, ImuParams, SensorSuite, hall_calibration_data
 
 CFG = BUILTIN["two_segment_gripper_fit"]
@@ -50,6 +50,14 @@ def _suites(hall, imu, seed):
         V, Lr = hall_calibration_data(s, grid)
         cals += [fit_hall(V[i], Lr[i]) for i in range(3)]
     return suites, cals
+
+
+def test_scalar_relative_rotation_is_the_quaternion_product():
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((2, 4))
+    a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+    np.testing.assert_allclose(quaternion_product(tuple(quaternion_conjugate(a)), tuple(b)),
+                               quaternion_multiply(quaternion_conjugate(a), b), atol=1e-15)
 
 
 def test_imu_alone_recovers_both_trunks_exactly(truth):

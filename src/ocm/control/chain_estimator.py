@@ -26,8 +26,7 @@ import numpy as np
 
 from ocm.calibration.hall import HallCalibration
 from ocm.errors import DataError, DesignError
-from ocm.robot.kinematics import quaternion_multiply
-from ocm.robot.segment import bending_from_quaternion, lengths_to_su
+from ocm.robot.segment import bending_from_quaternion, lengths_to_su, quaternion_product
 
 
 @dataclass(frozen=True)
@@ -61,41 +60,45 @@ class ChainEstimator:
         if not (0.0 <= imu_weight <= 1.0):
             raise DesignError(f"chain estimator: imu_weight = {imu_weight!r} must be in [0, 1]")
         self.K, self.cals, self.imu_weight = K, cals, float(imu_weight)
+        self._coef = [tuple(reversed([float(v) for v in c.coefficients])) for c in cals]  # Horner order
+        self._vrange = [(c.v_range[0] - 0.05 * (c.v_range[1] - c.v_range[0]),
+                         c.v_range[1] + 0.05 * (c.v_range[1] - c.v_range[0])) for c in cals]
         self.d = [s.d_m for s in segments]
         self.dirs = [tuple((math.cos(s.gamma1_rad + i * 2 * math.pi / 3), math.sin(s.gamma1_rad + i * 2 * math.pi / 3))
                            for i in range(3)) for s in segments]
 
-    def lengths(self, hall_V) -> np.ndarray:
-        """Column lengths (K, 3) (m) from 3K voltages; DataError for a voltage outside the calibration."""
-        v = np.asarray(hall_V, dtype=float).reshape(-1)
-        if v.size != 3 * self.K:
-            raise DataError(f"{v.size} Hall voltages for {3 * self.K} columns")
-        out = np.empty(3 * self.K)
-        for i, (x, c) in enumerate(zip(v, self.cals)):
-            lo, hi = c.v_range
-            m = 0.05 * (hi - lo)
-            if not lo - m <= x <= hi + m:
+    def lengths(self, hall_V) -> list[tuple[float, float, float]]:
+        """Column lengths per segment (m) from 3K voltages (the calibrations' polynomials, Horner
+        on floats); DataError for a voltage outside a calibration's range plus 5 % (or NaN)."""
+        v = [float(x) for x in np.asarray(hall_V, dtype=float).reshape(-1)]
+        if len(v) != 3 * self.K:
+            raise DataError(f"{len(v)} Hall voltages for {3 * self.K} columns")
+        out = []
+        for i, (x, coef, (lo, hi)) in enumerate(zip(v, self._coef, self._vrange)):
+            if not lo <= x <= hi:
                 raise DataError(f"Hall sensor {i + 1} reads {x!r} V, outside its calibrated range "
-                                f"{lo - m:.3f}..{hi + m:.3f} V: sensor fault")
-            out[i] = float(c.length(x, clamp=True))
-        return out.reshape(self.K, 3)
+                                f"{lo:.3f}..{hi:.3f} V: sensor fault")
+            acc = 0.0
+            for c in coef:
+                acc = acc * x + c
+            out.append(acc)
+        return [tuple(out[3 * k:3 * k + 3]) for k in range(self.K)]
 
     def update(self, t: float, seq: int, hall_V, quats=None) -> ChainEstimate:
         """Estimate from 3K Hall voltages and, optionally, K IMU quaternions (K, 4) (w, x, y, z),
         each a tip plate's orientation in the base frame."""
         L = self.lengths(hall_V)
-        su = np.array([lengths_to_su(tuple(L[k]), self.dirs[k], self.d[k]) for k in range(self.K)])
+        su = [list(lengths_to_su(L[k], self.dirs[k], self.d[k])) for k in range(self.K)]
         if quats is not None and self.imu_weight > 0:
-            Q = np.asarray(quats, dtype=float).reshape(-1, 4)
+            Q = np.asarray(quats, dtype=float).reshape(-1, 4).tolist()
             if len(Q) != self.K:
                 raise DataError(f"{len(Q)} IMU quaternions for {self.K} trunks")
             prev = (1.0, 0.0, 0.0, 0.0)
             a = self.imu_weight
             for k in range(self.K):
                 q = _unit(Q[k], k)
-                conj = (prev[0], -prev[1], -prev[2], -prev[3])
-                vx, vy = bending_from_quaternion(tuple(quaternion_multiply(conj, q)))
-                su[k, 1] = (1.0 - a) * su[k, 1] + a * vx
-                su[k, 2] = (1.0 - a) * su[k, 2] + a * vy
+                vx, vy = bending_from_quaternion(quaternion_product((prev[0], -prev[1], -prev[2], -prev[3]), q))
+                su[k][1] = (1.0 - a) * su[k][1] + a * vx
+                su[k][2] = (1.0 - a) * su[k][2] + a * vy
                 prev = q
-        return ChainEstimate(t=float(t), seq=int(seq), lengths=L, su=su)
+        return ChainEstimate(t=float(t), seq=int(seq), lengths=np.array(L), su=np.array(su))

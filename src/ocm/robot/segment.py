@@ -64,6 +64,15 @@ def bending_from_quaternion(q) -> tuple[float, float]:
     return k * y, -k * x
 
 
+def quaternion_product(a, b) -> tuple[float, float, float, float]:
+    """Hamilton product ``a b`` of quaternions (w, x, y, z) on floats: the scalar form, for the
+    control loop and the twin, of :func:`ocm.robot.kinematics.quaternion_multiply` (tested equal)."""
+    w1, x1, y1, z1 = a
+    w2, x2, y2, z2 = b
+    return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+
+
 def su_to_quaternion(su) -> tuple[float, float, float, float]:
     """Tip orientation (w, x, y, z) in the segment base frame of configuration (S, ux, uy)."""
     _, ux, uy = su

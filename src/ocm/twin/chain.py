@@ -21,9 +21,8 @@ import numpy as np
 from ocm.errors import SafetyError
 from ocm.plant import Limiter, Measurement, PressureLimits
 from ocm.robot.config import RobotConfig, load_robot
-from ocm.robot.kinematics import quaternion_multiply, su_to_lengths
 from ocm.robot.model import Robot
-from ocm.robot.segment import su_to_quaternion
+from ocm.robot.segment import quaternion_product, su_to_quaternion
 from ocm.twin.mismatch import MismatchParams, true_design, true_robot
 from ocm.twin.plant import twin_lut
 from ocm.twin.sensors import HallParams, ImuParams, SensorSuite, hall_calibration_data
@@ -113,13 +112,12 @@ class ChainTwin:
         self.su = fk.su.copy()
         self.position = fk.position.copy()
         self.quaternion = fk.quaternion.copy()
-        hall, quats, q = [], [], (1.0, 0.0, 0.0, 0.0)
-        cfg = self.truth_robot.config
+        L = self.truth_robot.lengths_from_su(self.su)  # (K, 3), eq. 26
+        q, hall, quats = (1.0, 0.0, 0.0, 0.0), [], []
         for k, s in enumerate(self.sensors):
-            seg = cfg.segments[k]
-            L = su_to_lengths(*self.su[k], seg.d_m, seg.gamma1_rad)
-            q = tuple(quaternion_multiply(q, su_to_quaternion(tuple(self.su[k]))))
-            v, qm = s.sample(L, q)
+            qk = su_to_quaternion(tuple(self.su[k]))
+            q = qk if k == 0 else quaternion_product(q, qk)  # tip plate k in the base frame
+            v, qm = s.sample(L[k], q)
             hall.append(v)
             quats.append(qm)
         self.tip_quats = q
