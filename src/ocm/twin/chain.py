@@ -27,6 +27,19 @@ from ocm.twin.mismatch import MismatchParams, true_design, true_robot
 from ocm.twin.plant import twin_lut
 from ocm.twin.sensors import HallParams, ImuParams, SensorSuite, hall_calibration_data
 
+_TRUTHS: dict = {}  # truth robots by (config, mismatch): they do not depend on the seed
+
+
+def truth_robot(nominal: RobotConfig, mismatch: MismatchParams) -> Robot:
+    """The twin's robot: radius scaled, OCMs of the perturbed design with their own LUT (cached)."""
+    key = (nominal.model_dump_json(), mismatch)
+    if key not in _TRUTHS:
+        cfg = true_robot(nominal, mismatch)
+        design = true_design(cfg.designs[0], mismatch)
+        lut = None if design is cfg.designs[0] else (lambda _d: twin_lut(design))
+        _TRUTHS[key] = Robot(cfg, lut=lut)
+    return _TRUTHS[key]
+
 
 class ChainTwin:
     """Quasi-static truth of a K-segment robot plus a gripper channel (module doc)."""
@@ -36,10 +49,8 @@ class ChainTwin:
                  tau_s: float = 0.08, dt_s: float = 0.01, gripper_max_Pa: float = 40e3):
         self.nominal = robot if isinstance(robot, RobotConfig) else load_robot(robot)
         self.mismatch = MismatchParams() if mismatch is None else mismatch
-        cfg = true_robot(self.nominal, self.mismatch)
-        design = true_design(cfg.designs[0], self.mismatch)
-        lut = None if design is cfg.designs[0] else (lambda _d: twin_lut(design))
-        self.truth_robot = Robot(cfg, lut=lut)
+        self.truth_robot = truth_robot(self.nominal, self.mismatch)
+        cfg = self.truth_robot.config
         self.K = cfg.n_segments
         self.n = 3 * self.K + 1
         self.limits = limits or PressureLimits(max_Pa=35e3)
