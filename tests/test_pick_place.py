@@ -58,6 +58,12 @@ def test_chain_twin_takes_a_tool_force_in_any_direction():
         moved = twin.position - x0
         assert moved @ np.array(f) > 1e-5  # the tool gives way along the force
     assert twin.read().hall_V.shape == (6,) and twin.read().quat_wxyz.shape == (2, 4)
+    from ocm.plant import Plant
+
+    assert isinstance(twin, Plant) and twin.n_channels == 7
+    t0 = twin.time()
+    twin.wait_until(t0 + 0.1)
+    assert twin.time() == pytest.approx(t0 + 0.1) and twin.read().seq == round(twin.time() / 0.01)
     twin.vent()
     with pytest.raises(Exception, match="vented"):
         twin.send_pressures(np.zeros(7))

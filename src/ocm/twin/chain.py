@@ -42,7 +42,8 @@ def truth_robot(nominal: RobotConfig, mismatch: MismatchParams) -> Robot:
 
 
 class ChainTwin:
-    """Quasi-static truth of a K-segment robot plus a gripper channel (module doc)."""
+    """Quasi-static truth of a K-segment robot plus a gripper channel (module doc), behind the
+    :class:`ocm.plant.Plant` interface (3K + 1 channels, K IMUs); ``step`` advances one period."""
 
     def __init__(self, robot: RobotConfig | str = "two_segment_gripper_fit", seed: int = 0,
                  mismatch: MismatchParams | None = None, limits: PressureLimits | None = None,
@@ -52,7 +53,7 @@ class ChainTwin:
         self.truth_robot = truth_robot(self.nominal, self.mismatch)
         cfg = self.truth_robot.config
         self.K = cfg.n_segments
-        self.n = 3 * self.K + 1
+        self.n = self.n_channels = 3 * self.K + 1
         self.limits = limits or PressureLimits(max_Pa=35e3)
         self.gripper_max = float(gripper_max_Pa)
         self.tau, self.dt = float(tau_s), float(dt_s)
@@ -83,8 +84,20 @@ class ChainTwin:
         return self.command.copy()
 
     def vent(self) -> None:
+        """Zero gauge pressure on every channel now; no command is taken afterwards."""
         self.command = np.zeros(self.n)
         self.vented = True
+
+    def close(self) -> None:
+        self.vent()
+
+    def time(self) -> float:
+        return self.t
+
+    def wait_until(self, t: float) -> None:
+        """Simulate whole periods until plant time ``t`` (s)."""
+        while self.t < t - 1e-9 * self.dt:
+            self.step()
 
     def step(self) -> None:
         """Advance one period: regulators, equilibrium, sample the sensors."""
