@@ -67,3 +67,12 @@ def test_chain_twin_takes_a_tool_force_in_any_direction():
     twin.vent()
     with pytest.raises(Exception, match="vented"):
         twin.send_pressures(np.zeros(7))
+
+
+def test_a_sensor_fault_vents_the_run_and_says_so():
+    from ocm.twin.sensors import SensorFaults
+
+    r = run_pick_place(step_s=0.5, rate_Hz=50.0, faults=SensorFaults(nan_from_s=0.7))
+    assert r["status"].startswith("vented at t = 0.7") and "Hall sensor 1" in r["status"]
+    assert len(r["steps"]) == 1  # the first step (0.5 s) completed, the second did not
+    assert r["series"][-1, 0] == pytest.approx(0.7)

@@ -63,3 +63,5 @@ def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, as_
         click.echo(f"  {key.replace('_', ' ')}: step errors {errs} mm; grasp "
                    f"{'held' if r['grasp_success'] else 'FAILED'}; "
                    f"{r['duration_s']:.0f} s task in {r['runtime_s']:.1f} s")
+        if r["status"] != "completed":
+            click.echo(f"  {key.replace('_', ' ')}: {r['status']}")

@@ -26,7 +26,7 @@ import numpy as np
 from ocm.calibration.hall import fit_hall
 from ocm.control.chain_estimator import ChainEstimator
 from ocm.control.chain_pd import ChainGains, ChainPD
-from ocm.errors import RangeError
+from ocm.errors import DataError, RangeError, SafetyError
 from ocm.gripper.grasp import Gripper
 from ocm.robot.kinematics import quaternion_angle_error
 from ocm.robot.model import Robot
@@ -50,11 +50,13 @@ def plan(model: Robot, object_position=None):
 
 
 def run_pick_place(robot="two_segment_gripper_fit", seed=0, closed=True, step_s=5.0, rate_Hz=100.0,
-                   diameter=0.03, mass=0.05, mu=0.5, gains: ChainGains | None = None, object_position=None) -> dict:
-    """One run; returns per-step metrics and the time series (SI)."""
+                   diameter=0.03, mass=0.05, mu=0.5, gains: ChainGains | None = None, object_position=None,
+                   faults=None) -> dict:
+    """One run; returns per-step metrics and the time series (SI). ``faults``: a
+    :class:`ocm.twin.sensors.SensorFaults` for the twin (a sensor fault vents the run)."""
     t_wall = time.perf_counter()
     dt = 1.0 / rate_Hz
-    twin = ChainTwin(robot, seed=seed, dt_s=dt)
+    twin = ChainTwin(robot, seed=seed, dt_s=dt, faults=faults)
     model = Robot(twin.nominal)
     cals = [fit_hall(V[i], L[i]) for V, L in twin.hall_calibration() for i in range(3)]
     est = ChainEstimator(cals, twin.nominal.segments)
@@ -70,44 +72,49 @@ def run_pick_place(robot="two_segment_gripper_fit", seed=0, closed=True, step_s=
         except RangeError as exc:
             raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}): {exc}") from None
     n_step = int(round(step_s * rate_Hz))
-    rows, steps, held, g_cmd = [], [], False, 0.0
-    for i, sp in enumerate(sps):
-        ctl.start(sp)
-        for _ in range(n_step):
-            e = est.update(twin.t, twin.seq, twin.read().hall_V, twin.read().quat_wxyz)
-            cols = ctl.step(e.su)
-            twin.send_pressures(np.append(cols, g_cmd))
+    rows, steps, state = [], [], {"held": False, "g": 0.0, "status": "completed"}
+
+    def ticks(n, sp):
+        for _ in range(n):
+            m = twin.read()
+            e = est.update(m.t, m.seq, m.hall_V, m.quat_wxyz)
+            twin.send_pressures(np.append(ctl.step(e.su), state["g"]))
             twin.step()
             rows.append([twin.t, *twin.position, *sp.target, *twin.quaternion, *twin.read().quat_wxyz[0],
                          *twin.pressure])
-        q_ref = model.fk(sp.pressures, payload_kg=mass if i >= 3 else 0.0).quaternion
-        steps.append({"step": i + 1, "name": STEP_NAMES[i], "target_m": sp.target.tolist(),
-                      "position_error_m": float(np.linalg.norm(twin.position - sp.target)),
-                      "orientation_error_rad": float(quaternion_angle_error(twin.quaternion, q_ref))})
-        if i == 2:  # grasp: close the gripper for one second at the grasp pressure
-            off = twin.position - X_obj
-            lateral, vertical = float(np.hypot(off[0], off[1])), float(abs(off[2]))
-            g_cmd = grasp["pressure_Pa"]
-            for _ in range(int(round(rate_Hz))):
-                e = est.update(twin.t, twin.seq, twin.read().hall_V, twin.read().quat_wxyz)
-                twin.send_pressures(np.append(ctl.step(e.su), g_cmd))
-                twin.step()
-                rows.append([twin.t, *twin.position, *sp.target, *twin.quaternion, *twin.read().quat_wxyz[0],
-                             *twin.pressure])
-            holds = gripper.holdable_mass(grasp["contact_angle_rad"], twin.pressure[-1], mu) >= mass * (1 - 1e-9)
-            held = bool(lateral < open_radius - diameter / 2 and vertical < CAPTURE_Z_M and holds)
-            steps[-1].update(grasp_lateral_error_m=lateral, grasp_vertical_error_m=vertical,
-                             gripper_pressure_Pa=float(twin.pressure[-1]), grasp_success=held)
-            if held:
-                twin.set_load(payload_kg=mass)
+
+    try:
+        for i, sp in enumerate(sps):
+            ctl.start(sp)
+            ticks(n_step, sp)
+            q_ref = model.fk(sp.pressures, payload_kg=mass if i >= 3 else 0.0).quaternion
+            steps.append({"step": i + 1, "name": STEP_NAMES[i], "target_m": sp.target.tolist(),
+                          "position_error_m": float(np.linalg.norm(twin.position - sp.target)),
+                          "orientation_error_rad": float(quaternion_angle_error(twin.quaternion, q_ref))})
+            if i == 2:  # grasp: close the gripper for one second at the grasp pressure
+                off = twin.position - X_obj
+                lateral, vertical = float(np.hypot(off[0], off[1])), float(abs(off[2]))
+                state["g"] = grasp["pressure_Pa"]
+                ticks(int(round(rate_Hz)), sp)
+                holds = gripper.holdable_mass(grasp["contact_angle_rad"], twin.pressure[-1], mu) >= mass * (1 - 1e-9)
+                held = bool(lateral < open_radius - diameter / 2 and vertical < CAPTURE_Z_M and holds)
+                state["held"] = held
+                steps[-1].update(grasp_lateral_error_m=lateral, grasp_vertical_error_m=vertical,
+                                 gripper_pressure_Pa=float(twin.pressure[-1]), grasp_success=held)
+                if held:
+                    twin.set_load(payload_kg=mass)
+    except (DataError, SafetyError) as exc:  # bad data or a lost device: vent, say so, stop
+        twin.vent()
+        state["status"] = f"vented at t = {twin.t:.2f} s: {exc}"
+    held = state["held"]
     data = np.array(rows)
     return {
         "closed_loop": closed, "seed": seed, "robot": twin.nominal.name,
         "truth": "ChainTwin (mismatched stiffness, radius, pressure gains; regulator lag), not the model",
         "object_m": X_obj.tolist(), "object_diameter_m": diameter, "object_mass_kg": mass,
         "grasp_pressure_Pa": grasp["pressure_Pa"], "grasp_success": held, "slip_m": 0.0 if held else None,
-        "steps": steps,
-        "mean_position_error_m": float(np.mean([s["position_error_m"] for s in steps])),
+        "status": state["status"], "steps": steps,
+        "mean_position_error_m": float(np.mean([s["position_error_m"] for s in steps])) if steps else None,
         "duration_s": float(data[-1, 0]), "runtime_s": time.perf_counter() - t_wall,
         "series": data,
     }

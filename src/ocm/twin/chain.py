@@ -25,7 +25,7 @@ from ocm.robot.model import Robot
 from ocm.robot.segment import quaternion_product, su_to_quaternion
 from ocm.twin.mismatch import MismatchParams, true_design, true_robot
 from ocm.twin.plant import twin_lut
-from ocm.twin.sensors import HallParams, ImuParams, SensorSuite, hall_calibration_data
+from ocm.twin.sensors import HallParams, ImuParams, SensorFaults, SensorSuite, hall_calibration_data
 
 _TRUTHS: dict = {}  # truth robots by (config, mismatch): they do not depend on the seed
 
@@ -47,7 +47,8 @@ class ChainTwin:
 
     def __init__(self, robot: RobotConfig | str = "two_segment_gripper_fit", seed: int = 0,
                  mismatch: MismatchParams | None = None, limits: PressureLimits | None = None,
-                 tau_s: float = 0.08, dt_s: float = 0.01, gripper_max_Pa: float = 40e3):
+                 tau_s: float = 0.08, dt_s: float = 0.01, gripper_max_Pa: float = 40e3,
+                 faults: SensorFaults | None = None):
         self.nominal = robot if isinstance(robot, RobotConfig) else load_robot(robot)
         self.mismatch = MismatchParams() if mismatch is None else mismatch
         self.truth_robot = truth_robot(self.nominal, self.mismatch)
@@ -56,6 +57,7 @@ class ChainTwin:
         self.n = self.n_channels = 3 * self.K + 1
         self.limits = limits or PressureLimits(max_Pa=35e3)
         self.gripper_max = float(gripper_max_Pa)
+        self.faults = faults or SensorFaults()
         self.tau, self.dt = float(tau_s), float(dt_s)
         rng = np.random.default_rng(seed)
         self.gain = 1.0 + self.mismatch.spread_area * rng.standard_normal(3 * self.K)
@@ -145,5 +147,8 @@ class ChainTwin:
             hall.append(v)
             quats.append(qm)
         self.tip_quats = q
-        self._meas = Measurement(t=self.t, seq=self.seq, hall_V=np.concatenate(hall), quat_wxyz=np.array(quats),
+        hall = np.concatenate(hall)
+        if self.faults.nan_from_s is not None and self.t >= self.faults.nan_from_s:
+            hall = np.full_like(hall, np.nan)
+        self._meas = Measurement(t=self.t, seq=self.seq, hall_V=hall, quat_wxyz=np.array(quats),
                                  pressure_Pa=self.pressure.copy())
