@@ -138,7 +138,7 @@ class ChainTwin:
         self.su = fk.su.copy()
         self.position = fk.position.copy()
         self.quaternion = fk.quaternion.copy()
-        L = self.truth_robot.lengths_from_su(self.su)  # (K, 3), eq. 26
+        L = fk.lengths  # (K, 3) column lengths of the truth
         q, hall, quats = (1.0, 0.0, 0.0, 0.0), [], []
         for k, s in enumerate(self.sensors):
             qk = su_to_quaternion(tuple(self.su[k]))
