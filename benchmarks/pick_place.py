@@ -7,6 +7,7 @@ Run: .venv/bin/python benchmarks/pick_place.py
 from __future__ import annotations
 
 import json
+import os
 import statistics
 import time
 
@@ -37,12 +38,13 @@ def control_step_us(n: int = 2000) -> float:
 def main() -> None:
     us = control_step_us()
     print(f"{us:8.1f} us  median closed-loop control step (6 Hall + 2 IMU estimate, 6-channel PD; target <= 100 us)")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     m = run_experiment_pick_place(None)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     task = m["open_loop"]["duration_s"] + m["closed_loop"]["duration_s"]
-    print(f"{task / wall:8.1f} x   real time: open + closed loop, {task:.0f} s of task in {wall:.1f} s "
-          f"(target >= 20x)")
+    print(f"{task / wall:8.1f} x   real time: open + closed loop, {task:.0f} s of task in {wall:.1f} s wall "
+          f"(target >= 20x; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
+    print(f"{task / cpu:8.1f} x   real time in this process's CPU time ({cpu:.2f} s): the figure on an idle core")
     o, c = m["open_loop"], m["closed_loop"]
     for a, b in zip(o["steps"], c["steps"]):
         print(f"  step {a['step']} {a['name']:9s}: open {a['position_error_m'] * 1e3:6.2f} mm, "
@@ -50,7 +52,7 @@ def main() -> None:
               f"{b['orientation_error_rad']:.4f} rad")
     print(f"  grasp: open loop {'held' if o['grasp_success'] else 'failed'}, "
           f"closed loop {'held' if c['grasp_success'] else 'failed'}")
-    print(json.dumps({"control_step_median_us": us, "realtime_factor": task / wall,
+    print(json.dumps({"control_step_median_us": us, "realtime_factor": task / wall, "realtime_factor_cpu": task / cpu,
                       "open_step_errors_m": [s["position_error_m"] for s in o["steps"]],
                       "closed_step_errors_m": [s["position_error_m"] for s in c["steps"]],
                       "open_grasp": o["grasp_success"], "closed_grasp": c["grasp_success"],

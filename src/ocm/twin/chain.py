@@ -25,7 +25,7 @@ from ocm.robot.model import Robot
 from ocm.robot.segment import quaternion_product, su_to_quaternion
 from ocm.twin.mismatch import MismatchParams, true_design, true_robot
 from ocm.twin.plant import twin_lut
-from ocm.twin.sensors import HallParams, ImuParams, SensorFaults, SensorSuite, hall_calibration_data
+from ocm.twin.sensors import HallParams, ImuParams, SensorBank, SensorFaults, SensorSuite, hall_calibration_data
 
 _TRUTHS: dict = {}  # truth robots by (config, mismatch): they do not depend on the seed
 
@@ -62,6 +62,8 @@ class ChainTwin:
         rng = np.random.default_rng(seed)
         self.gain = 1.0 + self.mismatch.spread_area * rng.standard_normal(3 * self.K)
         self.sensors = [SensorSuite(3, HallParams(), ImuParams(), rng) for _ in range(self.K)]
+        self._bank = SensorBank(self.sensors)  # all trunks sampled in one call
+        self._a = 1.0 - math.exp(-self.dt / self.tau)  # regulator step per period
         self.t, self.seq = 0.0, 0
         self.command = np.zeros(self.n)
         self.pressure = np.zeros(self.n)
@@ -103,8 +105,7 @@ class ChainTwin:
 
     def step(self) -> None:
         """Advance one period: regulators, equilibrium, sample the sensors."""
-        a = 1.0 - math.exp(-self.dt / self.tau)
-        self.pressure = self.pressure + a * (self.command - self.pressure)
+        self.pressure = self.pressure + self._a * (self.command - self.pressure)
         self.t += self.dt
         self.seq += 1
         self._state()
@@ -134,21 +135,17 @@ class ChainTwin:
         P = self.pressure[:-1] * self.gain
         fe = self.f_ext if np.any(self.f_ext) else None
         fk = self.truth_robot.fk(P, payload_kg=self.payload_kg, f_ext=fe, saturate=True, z0=self._z)
-        self._z = fk.su
-        self.su = fk.su.copy()
-        self.position = fk.position.copy()
-        self.quaternion = fk.quaternion.copy()
-        L = fk.lengths  # (K, 3) column lengths of the truth
-        q, hall, quats = (1.0, 0.0, 0.0, 0.0), [], []
-        for k, s in enumerate(self.sensors):
-            qk = su_to_quaternion(tuple(self.su[k]))
+        # the FK's arrays are fresh per call: kept without copies
+        self._z = self.su = fk.su
+        self.position, self.quaternion = fk.position, fk.quaternion
+        q, tips = (1.0, 0.0, 0.0, 0.0), []
+        for k, su in enumerate(fk.su.tolist()):
+            qk = su_to_quaternion(tuple(su))
             q = qk if k == 0 else quaternion_product(q, qk)  # tip plate k in the base frame
-            v, qm = s.sample(L[k], q)
-            hall.append(v)
-            quats.append(qm)
+            tips.append(q)
         self.tip_quats = q
-        hall = np.concatenate(hall)
+        hall, quats = self._bank.sample(fk.lengths.reshape(-1), tips)  # (K, 3) truth column lengths
         if self.faults.nan_from_s is not None and self.t >= self.faults.nan_from_s:
             hall = np.full_like(hall, np.nan)
         self._meas = Measurement(t=self.t, seq=self.seq, hall_V=hall, quat_wxyz=np.array(quats),
-                                 pressure_Pa=self.pressure.copy())
+                                 pressure_Pa=self.pressure)

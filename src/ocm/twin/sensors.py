@@ -114,12 +114,46 @@ class SensorSuite:
         self._walk = imu.bias_walk_rad_per_sqrt_s / math.sqrt(imu.rate_Hz)
 
     def sample(self, lengths, q_true) -> tuple[np.ndarray, np.ndarray]:
-        """One sample: Hall voltages (V) and IMU quaternion (4,); advances the IMU bias by one period."""
-        n = self.rng.standard_normal(9)
-        v = hall_voltage(lengths, self.gain, self.offset_V, self.hall, self.hall.noise_V * n[:3])
-        self.bias = self.bias + self._walk * n[3:6]
-        e = (self.bias + self.imu.noise_rad * n[6:]).tolist()
+        """One sample: Hall voltages (V) of the C columns and the IMU quaternion (4,); advances the
+        IMU bias by one period. Draws C + 6 normals: C Hall noises, 3 bias steps, 3 IMU noises."""
+        C = self.gain.size
+        n = self.rng.standard_normal(C + 6)
+        v = hall_voltage(lengths, self.gain, self.offset_V, self.hall, self.hall.noise_V * n[:C])
+        self.bias = self.bias + self._walk * n[C:C + 3]
+        e = (self.bias + self.imu.noise_rad * n[C + 3:]).tolist()
         return v, np.array(imu_quaternion(q_true, e))
+
+
+class SensorBank:
+    """K :class:`SensorSuite` s sharing one random generator (one per trunk of a chain), sampled in
+    one call: the same numbers as sampling each suite in turn (one draw of K (C + 6) normals is
+    the K draws of C + 6 in a row), with one array operation per step instead of K. The suites'
+    ``bias`` are rows of the bank's (K, 3) ``bias``, advanced in place."""
+
+    def __init__(self, suites):
+        self.suites = list(suites)
+        s0 = self.suites[0]
+        if any(s.rng is not s0.rng or s.hall != s0.hall or s.imu != s0.imu or s.gain.size != s0.gain.size
+               for s in self.suites):
+            raise DesignError("sensor bank: the suites must share one generator, their parameters and column count")
+        self.rng, self.hall, self.imu = s0.rng, s0.hall, s0.imu
+        self.K, self.C = len(self.suites), s0.gain.size
+        self.gain = np.concatenate([s.gain for s in self.suites])
+        self.offset_V = np.concatenate([s.offset_V for s in self.suites])
+        self.bias = np.array([s.bias for s in self.suites])
+        for k, s in enumerate(self.suites):
+            s.bias = self.bias[k]
+        self._walk = s0._walk
+
+    def sample(self, lengths, q_true) -> tuple[np.ndarray, list]:
+        """Hall voltages (K C,) (V) at column lengths (K C,) (m) and the K IMU quaternions (list of
+        (w, x, y, z) tuples) for the true tip orientations ``q_true`` (K quaternions)."""
+        C = self.C
+        n = self.rng.standard_normal((self.K, C + 6))
+        v = hall_voltage(lengths, self.gain, self.offset_V, self.hall, self.hall.noise_V * n[:, :C].reshape(-1))
+        self.bias += self._walk * n[:, C:C + 3]
+        e = (self.bias + self.imu.noise_rad * n[:, C + 3:]).tolist()
+        return v, [imu_quaternion(q, ek) for q, ek in zip(q_true, e)]
 
 
 def hall_calibration_data(sensors: SensorSuite, lengths, reference_noise_m: float = 5e-5, n_average: int = 16):
