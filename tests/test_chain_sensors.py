@@ -42,3 +42,16 @@ def test_sensor_bank_equals_the_suites_sampled_in_turn():
         np.testing.assert_array_equal(np.array(quats), np.array([r[1] for r in ref]))
     np.testing.assert_array_equal(bank.bias, np.array([s.bias for s in one_by_one]))
     np.testing.assert_array_equal(bank.suites[1].bias, bank.bias[1])  # the suites see the bank's state
+
+
+def test_hall_voltage_floats_equals_the_array_form():
+    from ocm.twin.sensors import hall_voltage, hall_voltage_floats
+
+    hp = HallParams(adc_bits=10)
+    rng = np.random.default_rng(3)
+    l = np.concatenate([0.2 + 0.05 * rng.random(200), [-1.0, 1.0]])  # the last two clip at 0 V and the top
+    gain, off, noise = 1 + 0.05 * rng.standard_normal(202), 7.3 + 0.1 * rng.standard_normal(202), 0.002 * rng.standard_normal(202)
+    ref = hall_voltage(l, gain, off, hp, noise)
+    got = hall_voltage_floats(l.tolist(), (gain * hp.slope_V_per_m).tolist(), off.tolist(), noise.tolist(), hp)
+    np.testing.assert_array_equal(np.array(got), ref)
+    assert ref[-2] == hp.adc_range_V - hp.adc_quantum_V and ref[-1] == 0.0

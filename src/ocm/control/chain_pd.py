@@ -104,7 +104,7 @@ class ChainPD:
         g = self.gains
         trial = self._int + e * self.dt
         p = sp.pressures + sp.J_pinv @ (g.kp * e + g.ki * trial - g.kd * dz)
-        out = np.clip(p, 0.0, self.p_max)
-        if np.all(out == p):
+        out = np.minimum(np.maximum(p, 0.0), self.p_max)  # np.clip's values, without its dispatch
+        if (out == p).all():
             self._int = trial
         return out

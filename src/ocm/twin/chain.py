@@ -69,6 +69,7 @@ class ChainTwin:
         self.pressure = np.zeros(self.n)
         self.payload_kg = 0.0
         self.f_ext = np.zeros(3)
+        self._fe = None  # the tool force for the FK: None while it is zero
         self.vented = False
         self._limiter = Limiter(self.limits, 3 * self.K)
         self._z = None
@@ -119,6 +120,7 @@ class ChainTwin:
             self.payload_kg = float(payload_kg)
         if f_ext is not None:
             self.f_ext = np.asarray(f_ext, dtype=float).reshape(3)
+            self._fe = self.f_ext if np.any(self.f_ext) else None
 
     def hall_calibration(self, n_points: int = 12):
         """Bench calibration pairs of every trunk's Hall sensors: list of (V (3, n), L (3, n))."""
@@ -133,8 +135,7 @@ class ChainTwin:
     # --- truth ------------------------------------------------------------------------
     def _state(self) -> None:
         P = self.pressure[:-1] * self.gain
-        fe = self.f_ext if np.any(self.f_ext) else None
-        fk = self.truth_robot.fk(P, payload_kg=self.payload_kg, f_ext=fe, saturate=True, z0=self._z)
+        fk = self.truth_robot.fk(P, payload_kg=self.payload_kg, f_ext=self._fe, saturate=True, z0=self._z)
         # the FK's arrays are fresh per call: kept without copies
         self._z = self.su = fk.su
         self.position, self.quaternion = fk.position, fk.quaternion
@@ -144,7 +145,7 @@ class ChainTwin:
             q = qk if k == 0 else quaternion_product(q, qk)  # tip plate k in the base frame
             tips.append(q)
         self.tip_quats = q
-        hall, quats = self._bank.sample(fk.lengths.reshape(-1), tips)  # (K, 3) truth column lengths
+        hall, quats = self._bank.sample(fk.lengths.reshape(-1).tolist(), tips)  # (K, 3) truth column lengths
         if self.faults.nan_from_s is not None and self.t >= self.faults.nan_from_s:
             hall = np.full_like(hall, np.nan)
         self._meas = Measurement(t=self.t, seq=self.seq, hall_V=hall, quat_wxyz=np.array(quats),

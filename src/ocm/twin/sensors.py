@@ -87,6 +87,16 @@ def hall_voltage(l, gain, offset_V, params: HallParams, noise) -> np.ndarray:
     return np.clip(q * np.round(v / q), 0.0, params.adc_range_V - q)
 
 
+def hall_voltage_floats(l, gain_slope, offset_V, noise, params: HallParams) -> list[float]:
+    """:func:`hall_voltage` on plain floats (the same operations in the same order, so the same
+    numbers; tested): ``gain_slope`` the per-sensor gain times the nominal slope (V/m), lengths
+    ``l`` (m) and ``noise`` (V) sequences. For the chain twin's tick, where numpy's per-call cost
+    on six values outweighs the arithmetic."""
+    q = params.adc_quantum_V
+    top = params.adc_range_V - q
+    return [min(max(q * round((o + gs * x + e) / q), 0.0), top) for x, gs, o, e in zip(l, gain_slope, offset_V, noise)]
+
+
 def rotvec_quaternion(rx: float, ry: float, rz: float) -> tuple[float, float, float, float]:
     """Unit quaternion (w, x, y, z) of the rotation vector (rx, ry, rz) (rad)."""
     a = math.sqrt(rx * rx + ry * ry + rz * rz)
@@ -144,13 +154,16 @@ class SensorBank:
         for k, s in enumerate(self.suites):
             s.bias = self.bias[k]
         self._walk = s0._walk
+        self._gs = (self.gain * self.hall.slope_V_per_m).tolist()
+        self._off = self.offset_V.tolist()
 
     def sample(self, lengths, q_true) -> tuple[np.ndarray, list]:
-        """Hall voltages (K C,) (V) at column lengths (K C,) (m) and the K IMU quaternions (list of
+        """Hall voltages (K C,) (V) at column lengths (K C floats, m) and the K IMU quaternions (list of
         (w, x, y, z) tuples) for the true tip orientations ``q_true`` (K quaternions)."""
         C = self.C
         n = self.rng.standard_normal((self.K, C + 6))
-        v = hall_voltage(lengths, self.gain, self.offset_V, self.hall, self.hall.noise_V * n[:, :C].reshape(-1))
+        noise = (self.hall.noise_V * n[:, :C]).reshape(-1).tolist()
+        v = np.array(hall_voltage_floats(lengths, self._gs, self._off, noise, self.hall))
         self.bias += self._walk * n[:, C:C + 3]
         e = (self.bias + self.imu.noise_rad * n[:, C + 3:]).tolist()
         return v, [imu_quaternion(q, ek) for q, ek in zip(q_true, e)]
