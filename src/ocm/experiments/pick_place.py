@@ -19,6 +19,7 @@ drops it).
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
@@ -49,18 +50,66 @@ def plan(model: Robot, object_position=None):
     return X, [X + np.array(o) for o in OFFSETS]
 
 
+def _direct(robot, seed, dt, faults):
+    """The chain twin as the plant: (plant, truth, Hall calibrations, lock, close)."""
+    twin = ChainTwin(robot, seed=seed, dt_s=dt, faults=faults)
+    cals = [fit_hall(V[i], L[i]) for V, L in twin.hall_calibration() for i in range(3)]
+    return twin, twin, cals, contextlib.nullcontext(), lambda: None
+
+
+def _serial(robot, seed, rate_Hz, faults):
+    """The chain twin behind an in-process emulator (board and IMUs on pseudo-terminals) and a
+    :class:`SerialRig` to it with a test rig's limits: (rig, the emulated twin, the rig's Hall
+    calibrations, the emulator's lock, close)."""
+    from ocm.hardware.devices import chain_twin_device_model
+    from ocm.hardware.emulator import Emulator
+    from ocm.hardware.rig import SerialRig, load_rig
+    from ocm.hardware.testrig import EMULATED_WATCHDOG_S, emulated_rig_config
+
+    model, cals = chain_twin_device_model(seed, robot, faults=faults)
+    # 7 pressures + 6 Hall voltages at 100 Hz need more than 115200 baud (the rig config's link budget)
+    em = Emulator(model, sample_rate_Hz=rate_Hz, board_baud=230400, watchdog_s=EMULATED_WATCHDOG_S).start()
+    try:
+        rig = SerialRig(load_rig(emulated_rig_config(em, hall_calibrations=cals)))
+    except BaseException:
+        em.stop()
+        raise
+
+    def close():
+        try:
+            rig.close()
+        finally:
+            em.stop()
+
+    return rig, model.twin, list(rig.hall_calibrations), em.lock, close
+
+
 def run_pick_place(robot="two_segment_gripper_fit", seed=0, closed=True, step_s=5.0, rate_Hz=100.0,
                    diameter=0.03, mass=0.05, mu=0.5, gains: ChainGains | None = None, object_position=None,
-                   faults=None) -> dict:
+                   faults=None, grasp_s=1.0, serial=False) -> dict:
     """One run; returns per-step metrics and the time series (SI). ``faults``: a
-    :class:`ocm.twin.sensors.SensorFaults` for the twin (a sensor fault vents the run)."""
+    :class:`ocm.twin.sensors.SensorFaults` for the twin (a sensor fault vents the run).
+    ``serial``: the same controller through the emulator and a :class:`SerialRig` over
+    pseudo-terminals, in real time (the truth is the emulated twin's); else the twin directly,
+    in simulated time."""
     t_wall = time.perf_counter()
     dt = 1.0 / rate_Hz
-    twin = ChainTwin(robot, seed=seed, dt_s=dt, faults=faults)
-    model = Robot(twin.nominal)
-    cals = [fit_hall(V[i], L[i]) for V, L in twin.hall_calibration() for i in range(3)]
-    est = ChainEstimator(cals, twin.nominal.segments)
-    ctl = ChainPD(model, twin.limits.max_Pa, dt, gains, closed)
+    plant, truth, cals, lock, close = (_serial(robot, seed, rate_Hz, faults) if serial
+                                       else _direct(robot, seed, dt, faults))
+    try:
+        return _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass, mu, gains,
+                    object_position, grasp_s, t_wall)
+    finally:
+        close()
+
+
+def _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass, mu, gains, object_position,
+         grasp_s, t_wall) -> dict:
+    """The task on ``plant``; ``truth`` (the chain twin, read under ``lock``) for the metrics."""
+    dt = 1.0 / rate_Hz
+    model = Robot(truth.nominal)
+    est = ChainEstimator(cals, truth.nominal.segments)
+    ctl = ChainPD(model, plant.limits.max_Pa, dt, gains, closed)
     gripper = Gripper()
     grasp = gripper.grasp("sphere", diameter, GRASP_SAFETY * mass, mu)
     X_obj, targets = plan(model, object_position)
@@ -72,48 +121,62 @@ def run_pick_place(robot="two_segment_gripper_fit", seed=0, closed=True, step_s=
         except RangeError as exc:
             raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}): {exc}") from None
     n_step = int(round(step_s * rate_Hz))
-    rows, steps, state = [], [], {"held": False, "g": 0.0, "status": "completed"}
+    rows, steps, state = [], [], {"held": False, "g": 0.0, "status": "completed", "tick": 0}
+    t_start = plant.time()
 
     def ticks(n, sp):
         for _ in range(n):
-            m = twin.read()
+            m = plant.read()
             e = est.update(m.t, m.seq, m.hall_V, m.quat_wxyz)
-            twin.send_pressures(np.append(ctl.step(e.su), state["g"]))
-            twin.step()
-            rows.append([twin.t, *twin.position, *sp.target, *twin.quaternion, *twin.read().quat_wxyz[0],
-                         *twin.pressure])
+            plant.send_pressures(np.append(ctl.step(e.su), state["g"]))
+            state["tick"] += 1
+            plant.wait_until(t_start + state["tick"] * dt)
+            imu1 = plant.read().quat_wxyz[0]
+            with lock:
+                rows.append([plant.time() - t_start, *truth.position, *sp.target, *truth.quaternion, *imu1,
+                             *truth.pressure])
+
+    def now():
+        with lock:
+            return truth.position.copy(), truth.quaternion.copy(), float(truth.pressure[-1])
 
     try:
         for i, sp in enumerate(sps):
             ctl.start(sp)
             ticks(n_step, sp)
+            x, q, _ = now()
             q_ref = model.fk(sp.pressures, payload_kg=mass if i >= 3 else 0.0).quaternion
             steps.append({"step": i + 1, "name": STEP_NAMES[i], "target_m": sp.target.tolist(),
-                          "position_error_m": float(np.linalg.norm(twin.position - sp.target)),
-                          "orientation_error_rad": float(quaternion_angle_error(twin.quaternion, q_ref))})
-            if i == 2:  # grasp: close the gripper for one second at the grasp pressure
-                off = twin.position - X_obj
+                          "position_error_m": float(np.linalg.norm(x - sp.target)),
+                          "orientation_error_rad": float(quaternion_angle_error(q, q_ref))})
+            if i == 2:  # grasp: close the gripper at the grasp pressure for grasp_s
+                off = x - X_obj
                 lateral, vertical = float(np.hypot(off[0], off[1])), float(abs(off[2]))
                 state["g"] = grasp["pressure_Pa"]
-                ticks(int(round(rate_Hz)), sp)
-                holds = gripper.holdable_mass(grasp["contact_angle_rad"], twin.pressure[-1], mu) >= mass * (1 - 1e-9)
+                ticks(int(round(grasp_s * rate_Hz)), sp)
+                pg = now()[2]
+                holds = gripper.holdable_mass(grasp["contact_angle_rad"], pg, mu) >= mass * (1 - 1e-9)
                 held = bool(lateral < open_radius - diameter / 2 and vertical < CAPTURE_Z_M and holds)
                 state["held"] = held
                 steps[-1].update(grasp_lateral_error_m=lateral, grasp_vertical_error_m=vertical,
-                                 gripper_pressure_Pa=float(twin.pressure[-1]), grasp_success=held)
-                if held:
-                    twin.set_load(payload_kg=mass)
+                                 gripper_pressure_Pa=pg, grasp_success=held)
+                if held:  # the object hangs from the gripper from now on
+                    with lock:
+                        truth.set_load(payload_kg=mass)
     except (DataError, SafetyError) as exc:  # bad data or a lost device: vent, say so, stop
-        twin.vent()
-        state["status"] = f"vented at t = {twin.t:.2f} s: {exc}"
+        state["status"] = f"vented at t = {plant.time() - t_start:.2f} s: {exc}"
+        try:
+            plant.vent()
+        except SafetyError as vexc:
+            state["status"] += f"; {vexc}"
     held = state["held"]
     data = np.array(rows)
     return {
-        "closed_loop": closed, "seed": seed, "robot": twin.nominal.name,
+        "closed_loop": closed, "seed": seed, "robot": truth.nominal.name,
         "truth": "ChainTwin (mismatched stiffness, radius, pressure gains; regulator lag), not the model",
         "object_m": X_obj.tolist(), "object_diameter_m": diameter, "object_mass_kg": mass,
         "grasp_pressure_Pa": grasp["pressure_Pa"], "grasp_success": held, "slip_m": 0.0 if held else None,
-        "status": state["status"], "steps": steps,
+        "status": state["status"], "steps": steps, "ticks": state["tick"], "truth_payload_kg": truth.payload_kg,
         "mean_position_error_m": float(np.mean([s["position_error_m"] for s in steps])) if steps else None,
         "duration_s": float(data[-1, 0]), "runtime_s": time.perf_counter() - t_wall,
         "series": data,

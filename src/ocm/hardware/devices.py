@@ -5,7 +5,8 @@ direct reference plant (:mod:`ocm.hardware.reference`) and the firmware harness
 (``firmware/sim``) drive. :class:`FirstOrderModel` is a small dependency-free stand-in
 (regulators as first-order lags, linear Hall sensors, a tilt IMU); :class:`TwinDeviceModel`
 drives the digital twin (:mod:`ocm.twin`), and :func:`twin_device_model` builds one as the
-experiments build their twins. Every model converts volts <-> Pa with its
+experiments build their twins (:func:`chain_twin_device_model`: the two-segment chain twin,
+7 channels and 2 IMUs). Every model converts volts <-> Pa with its
 :class:`~ocm.hardware.regulator.RegulatorConfig` (``regulator``, default
 :data:`~ocm.hardware.regulator.ITV2030`), the scaling a rig config for it must name.
 """
@@ -21,7 +22,7 @@ from ocm.errors import DesignError
 from ocm.hardware.regulator import ITV2030, RegulatorConfig
 from ocm.plant import PressureLimits
 
-__all__ = ["DeviceModel", "FirstOrderModel", "TwinDeviceModel", "twin_device_model"]
+__all__ = ["DeviceModel", "FirstOrderModel", "TwinDeviceModel", "twin_device_model", "chain_twin_device_model"]
 
 
 @runtime_checkable
@@ -190,4 +191,28 @@ def twin_device_model(seed: int = 0, robot="paper_fit", config=None, load=None):
     twin = DigitalTwin(robot, emulated, seed, load)
     model = TwinDeviceModel(twin, regulator=RegulatorConfig(p_max_Pa=float(cfg.regulator.max_Pa)))
     model.limits = lim  # what a rig config for this twin should enforce
+    return model, calibrations
+
+
+def chain_twin_device_model(seed: int = 0, robot="two_segment_gripper_fit", faults=None):
+    """(TwinDeviceModel, Hall calibration dicts) of the chain twin (:class:`ocm.twin.chain.ChainTwin`:
+    3K column channels and the gripper channel last, K IMUs) for emulation.
+
+    The twin is the one ``ocm experiment pick-place`` builds (``robot``, ``seed``), its column
+    rate limit lifted (the rig's driver limits the commands); ``faults`` its
+    :class:`ocm.twin.sensors.SensorFaults`. Its Hall sensors are calibrated on
+    itself before it runs, as the direct experiment does, so it then draws the noise a direct
+    twin of that seed draws. ``limits`` (what the rig config should enforce) are the twin's;
+    the regulators are ITV2030s of the twin's range (0.5 MPa).
+    """
+    from ocm.calibration.hall import fit_hall
+    from ocm.twin.chain import ChainTwin
+    from ocm.twin.plant import TwinConfig
+
+    lim = PressureLimits(max_Pa=35e3)  # the chain twin's default limits
+    emulated = PressureLimits(lim.min_Pa, lim.max_Pa, 1e12, lim.hardware_max_Pa)
+    twin = ChainTwin(robot, seed=seed, faults=faults, limits=emulated)
+    calibrations = [fit_hall(V[i], L[i]).to_dict() for V, L in twin.hall_calibration() for i in range(V.shape[0])]
+    model = TwinDeviceModel(twin, regulator=RegulatorConfig(p_max_Pa=float(TwinConfig().regulator.max_Pa)))
+    model.limits = lim
     return model, calibrations
