@@ -70,7 +70,7 @@ class ChainEstimator:
     def lengths(self, hall_V) -> list[tuple[float, float, float]]:
         """Column lengths per segment (m) from 3K voltages (the calibrations' polynomials, Horner
         on floats); DataError for a voltage outside a calibration's range plus 5 % (or NaN)."""
-        v = [float(x) for x in np.asarray(hall_V, dtype=float).reshape(-1)]
+        v = np.asarray(hall_V, dtype=float).reshape(-1).tolist()
         if len(v) != 3 * self.K:
             raise DataError(f"{len(v)} Hall voltages for {3 * self.K} columns")
         out = []

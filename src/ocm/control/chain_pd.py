@@ -51,7 +51,7 @@ class ChainPD:
         self.gains = gains or ChainGains()
         self.closed = closed
         self.sp: SetPoint | None = None
-        self._int = np.zeros(3 * model.K)
+        self._int = [0.0] * (3 * model.K)  # the integral of e (m s, rad s), floats
         self._prev = None
 
     def set_point(self, target, payload_kg: float = 0.0) -> SetPoint:
@@ -90,20 +90,24 @@ class ChainPD:
         """Switch to a new set point; the integral carries over (the mismatch it has learnt stays)."""
         self.sp = sp
         if not keep_integral:
-            self._int[:] = 0.0
+            self._int = [0.0] * len(self._int)
 
     def step(self, z_meas) -> np.ndarray:
-        """Column pressures (3K,) Pa for the estimated configuration (K, 3)."""
+        """Column pressures (3K,) Pa for the estimated configuration (K, 3). The element-wise
+        terms on floats (the same operations as on arrays, so the same numbers), J^+ times the
+        correction on an array."""
         sp = self.sp
         if not self.closed:
-            return np.clip(sp.pressures, 0.0, self.p_max)
-        z = np.asarray(z_meas, dtype=float).reshape(-1)
-        e = sp.z.reshape(-1) - z
-        dz = np.zeros_like(z) if self._prev is None else (z - self._prev) / self.dt
+            return np.minimum(np.maximum(sp.pressures, 0.0), self.p_max)
+        z = np.asarray(z_meas, dtype=float).reshape(-1).tolist()
+        e = [r - v for r, v in zip(sp.z.reshape(-1).tolist(), z)]
+        dt, prev = self.dt, self._prev
+        dz = [0.0] * len(z) if prev is None else [(v - w) / dt for v, w in zip(z, prev)]
         self._prev = z
         g = self.gains
-        trial = self._int + e * self.dt
-        p = sp.pressures + sp.J_pinv @ (g.kp * e + g.ki * trial - g.kd * dz)
+        trial = [i + x * dt for i, x in zip(self._int, e)]
+        u = [g.kp * x + g.ki * t - g.kd * d for x, t, d in zip(e, trial, dz)]
+        p = sp.pressures + sp.J_pinv @ np.array(u)
         out = np.minimum(np.maximum(p, 0.0), self.p_max)  # np.clip's values, without its dispatch
         if (out == p).all():
             self._int = trial
