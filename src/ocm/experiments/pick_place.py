@@ -125,16 +125,17 @@ def _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass
     t_start = plant.time()
 
     def ticks(n, sp):
+        target = sp.target.tolist()
         for _ in range(n):
             m = plant.read()
             e = est.update(m.t, m.seq, m.hall_V, m.quat_wxyz)
             plant.send_pressures(np.append(ctl.step(e.su), state["g"]))
             state["tick"] += 1
             plant.wait_until(t_start + state["tick"] * dt)
-            imu1 = plant.read().quat_wxyz[0]
+            imu1 = plant.read().quat_wxyz[0].tolist()
             with lock:
-                rows.append([plant.time() - t_start, *truth.position, *sp.target, *truth.quaternion, *imu1,
-                             *truth.pressure])
+                rows.append([plant.time() - t_start, *truth.position.tolist(), *target, *truth.quaternion.tolist(),
+                             *imu1, *truth.pressure.tolist()])
 
     def now():
         with lock:

@@ -83,9 +83,10 @@ class ChainTwin:
         p = np.asarray(p, dtype=float).reshape(-1)
         if p.size != self.n:
             raise SafetyError(f"pressure command has {p.size} channels, the plant has {self.n}")
-        cols, _ = self._limiter.step(p[:-1].tolist(), self.dt)
-        g = p[-1] if p[-1] == p[-1] else self.command[-1]
-        self.command = np.append(cols, min(max(g, 0.0), self.gripper_max))
+        *cols, g = p.tolist()
+        cols, _ = self._limiter.step(cols, self.dt)
+        g = g if g == g else float(self.command[-1])
+        self.command = np.array((*cols, min(max(g, 0.0), self.gripper_max)))
         return self.command.copy()
 
     def vent(self) -> None:
