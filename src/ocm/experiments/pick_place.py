@@ -20,6 +20,7 @@ drops it).
 from __future__ import annotations
 
 import contextlib
+import functools
 import time
 
 import numpy as np
@@ -48,6 +49,16 @@ def plan(model: Robot, object_position=None):
     X = (np.asarray(model.fk(np.array(OBJECT_PRESSURES)).position, float) if object_position is None
          else np.asarray(object_position, float))
     return X, [X + np.array(o) for o in OFFSETS]
+
+
+_SET_POINTS: dict = {}  # the model's set points (IK + sensitivity) by (config, limit, target, payload)
+
+
+@functools.lru_cache(maxsize=8)
+def _gripper(diameter, mass, mu):
+    """(Gripper, its grasp of the sphere for GRASP_SAFETY x ``mass``, the open fingertip radius (m))."""
+    gripper = Gripper()
+    return gripper, gripper.grasp("sphere", diameter, GRASP_SAFETY * mass, mu), gripper.span()[1] / 2
 
 
 def _direct(robot, seed, dt, faults):
@@ -110,16 +121,17 @@ def _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass
     model = Robot(truth.nominal)
     est = ChainEstimator(cals, truth.nominal.segments)
     ctl = ChainPD(model, plant.limits.max_Pa, dt, gains, closed)
-    gripper = Gripper()
-    grasp = gripper.grasp("sphere", diameter, GRASP_SAFETY * mass, mu)
+    gripper, grasp, open_radius = _gripper(diameter, mass, mu)
     X_obj, targets = plan(model, object_position)
-    open_radius = gripper.span()[1] / 2
     sps = []
     for i, X in enumerate(targets):
-        try:
-            sps.append(ctl.set_point(X, payload_kg=mass if i >= 3 else 0.0))
-        except RangeError as exc:
-            raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}): {exc}") from None
+        key = (truth.nominal.model_dump_json(), ctl.p_max, tuple(X.tolist()), mass if i >= 3 else 0.0)
+        if key not in _SET_POINTS:
+            try:
+                _SET_POINTS[key] = ctl.set_point(X, payload_kg=key[-1])
+            except RangeError as exc:
+                raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}): {exc}") from None
+        sps.append(_SET_POINTS[key])
     n_step = int(round(step_s * rate_Hz))
     rows, steps, state = [], [], {"held": False, "g": 0.0, "status": "completed", "tick": 0}
     t_start = plant.time()
