@@ -22,8 +22,10 @@ import click
               help="Object position in the world (m); default: the built-in predefined position.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/experiments/pick_place"),
               show_default=True, help="Output directory (pick_place.json, per-run CSVs, pick_place.png).")
+@click.option("--serial", is_flag=True,
+              help="Run both through the emulator over pseudo-terminals (board + 2 IMUs, a serial rig), in real time.")
 @click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON.")
-def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, as_json):
+def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, serial, as_json):
     """Five-step pick-and-place on the chain twin, open and closed loop, metrics per step (Fig. 8D-F).
 
     Example: ocm experiment pick-place --out out/pick_place
@@ -50,7 +52,7 @@ def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, as_
             raise click.BadParameter(f"{object_at!r}: expected X,Y,Z in m", param_hint="--object-at")
     try:
         m = run_experiment_pick_place(out, robot, seed, step_s, diameter=diameter, mass=mass, mu=friction,
-                                      object_position=at)
+                                      object_position=at, serial=serial)
     except RangeError as exc:
         raise RangeError(f"{exc} (--object-at, --object, --mass, --friction, --robot)") from None
     if as_json:

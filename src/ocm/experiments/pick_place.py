@@ -108,10 +108,13 @@ def run_pick_place(robot="two_segment_gripper_fit", seed=0, closed=True, step_s=
     plant, truth, cals, lock, close = (_serial(robot, seed, rate_Hz, faults) if serial
                                        else _direct(robot, seed, dt, faults))
     try:
-        return _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass, mu, gains,
-                    object_position, grasp_s, t_wall)
+        r = _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass, mu, gains,
+                 object_position, grasp_s, t_wall)
     finally:
         close()
+    r["plant"] = ("SerialRig through the emulator over pseudo-terminals, real time" if serial
+                  else "the chain twin directly, simulated time")
+    return r
 
 
 def _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass, mu, gains, object_position,
