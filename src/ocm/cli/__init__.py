@@ -28,6 +28,7 @@ COMMANDS = {
     "view": ("view", "command"),
     "simulate": ("simulate", "command"),
     "sweep": ("sweep", "command"),
+    "gripper": ("gripper", "command"),
 }
 
 
