@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -334,34 +334,73 @@ def _robust_fit(residual_fn, n_params: int, loss: str, max_nfev: int):
     return x, r, se, q, res, calls[0]
 
 
-def _finish(kind, names, scale0, x, r, se, q, res, nfev, seconds, design, new_design, curves, before, after_model,
-            target, unit, extra=None) -> FitResult:
-    params = {n: float(s * math.exp(v)) for n, s, v in zip(names, scale0, x)}
-    ci = {n: (float(params[n] * math.exp(-q * e)), float(params[n] * math.exp(q * e))) for n, e in zip(names, se)}
-    paired = [c for c in curves if c.paired]
+@dataclass(frozen=True)
+class _Problem:
+    """One fit as the shared skeleton (:func:`_solve`) needs it: the paired curves and their mean (the
+    target), and the model's ordinates at the target's points as a function of log-parameter offsets
+    ``x`` (parameter = initial * exp(x); the first two are always k_b, k_h)."""
+
+    kind: str  # "axial" or "bending"
+    names: list[str]
+    initial: list[float]
+    curves: list[Curve]
+    target: np.ndarray
+    model: Callable[[np.ndarray], np.ndarray]
+    unit: str
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _solve(problem: _Problem, design: Design, loss: str, max_nfev: int, t0: float) -> FitResult:
+    """The fit both kinds share: robust least squares of the model against the mean curve
+    (:func:`_robust_fit`), the fitted design, confidence intervals, eq. 37 and eq. 39 before and after."""
+    import time
+
+    names, initial, target = problem.names, problem.initial, problem.target
+    x, r, se, q, res, nfev = _robust_fit(lambda v: problem.model(v) - target, len(names), loss, max_nfev)
+    params = {n: float(s * math.exp(v)) for n, s, v in zip(names, initial, x)}
+    new = design.replace(k_b_N_per_m=params["k_b_N_per_m"], k_h_N=params["k_h_N"], name=_fitted_name(design.name))
+    paired = [c for c in problem.curves if c.paired]
     hyst = None
     if paired:
         hyst = hysteresis_error(np.concatenate([c.loading for c in paired]),
                                 np.concatenate([c.unloading for c in paired]))
     return FitResult(
-        kind=kind,
+        kind=problem.kind,
         parameters=params,
-        initial={n: float(s) for n, s in zip(names, scale0)},
+        initial={n: float(s) for n, s in zip(names, initial)},
         stderr_rel={n: float(e) for n, e in zip(names, se)},
-        ci95=ci,
-        design=new_design,
+        ci95={n: (float(params[n] * math.exp(-q * e)), float(params[n] * math.exp(q * e))) for n, e in zip(names, se)},
+        design=new,
         hysteresis=hyst,
-        error_before=force_error(before, target),
-        error_after=force_error(after_model, target),
-        curves=curves,
+        error_before=force_error(problem.model(np.zeros(len(names))), target),
+        error_after=force_error(r + target, target),
+        curves=problem.curves,
         residuals=r,
         success=bool(res.success),
         message=str(res.message),
         nfev=nfev,
-        seconds=seconds,
-        unit=unit,
-        extra=extra or {},
+        seconds=time.perf_counter() - t0,
+        unit=problem.unit,
+        extra=problem.extra,
     )
+
+
+def _measured_curves(x, y, y_dn, loading, groups, tols, what="force", xname="strain") -> list[Curve]:
+    """:func:`pair_curves` of rows given either as one ordinate ``y`` with an optional direction
+    ``loading`` or as loading ``y`` and unloading ``y_dn`` at the same abscissae."""
+    if y_dn is None:
+        return pair_curves(x, y, groups, loading, tols, what, xname)
+    return pair_curves(np.concatenate([x, x]), np.concatenate([y, y_dn]),
+                       {k: np.concatenate([v, v]) for k, v in groups.items()},
+                       np.concatenate([np.ones(x.size, bool), np.zeros(x.size, bool)]), tols, what, xname)
+
+
+def _stiffness(design: Design, x, inner: str):
+    """The actuator model of ``design`` with k_b, k_h scaled by exp(x[0]), exp(x[1])."""
+    from ocm.actuator import Actuator
+
+    return Actuator(design.replace(k_b_N_per_m=design.k_b_N_per_m * math.exp(x[0]),
+                                   k_h_N=design.k_h_N * math.exp(x[1])), inner=inner)
 
 
 def _check_kind(loss: str, inner: str) -> None:
@@ -393,8 +432,6 @@ def fit_axial(
     """
     import time
 
-    from ocm.actuator import Actuator
-
     _check_kind(loss, inner)
     if isinstance(data, (str, Path)):
         data = read_axial(data)
@@ -416,37 +453,25 @@ def fit_axial(
                         f"{bad[:5].tolist()} (e.g. {eps[bad[0]]:.6g}); is the column a strain (l/l0 - 1)?")
     span = float(P.max() - P.min())
     tol = pressure_tol_Pa if pressure_tol_Pa is not None else max(200.0, 0.02 * span)
-    if y_dn is not None:
-        curves = pair_curves(np.concatenate([eps, eps]), np.concatenate([y, y_dn]),
-                             {"pressure_Pa": np.concatenate([P, P])},
-                             np.concatenate([np.ones(eps.size, bool), np.zeros(eps.size, bool)]),
-                             {"pressure_Pa": tol})
-    else:
-        curves = pair_curves(eps, y, {"pressure_Pa": P}, loading, {"pressure_Pa": tol})
+    curves = _measured_curves(eps, y, y_dn, loading, {"pressure_Pa": P}, {"pressure_Pa": tol})
     x = np.concatenate([c.x for c in curves])
     p = np.concatenate([np.full(c.x.size, c.group["pressure_Pa"]) for c in curves])
-    target = np.concatenate([c.mean for c in curves])
-
-    names = ["k_b_N_per_m", "k_h_N"] + (["area_scale"] if fit_area_scale else [])
-    scale0 = [design.k_b_N_per_m, design.k_h_N] + ([1.0] if fit_area_scale else [])
     if design.k_h_N == 0:
         raise DesignError("fit_axial: the initial design has k_h_N = 0; start from a positive k_h")
 
     def model(xv):
-        kb, kh = scale0[0] * math.exp(xv[0]), scale0[1] * math.exp(xv[1])
-        act = Actuator(design.replace(k_b_N_per_m=kb, k_h_N=kh), inner=inner)
+        act = _stiffness(design, xv, inner)
         if fit_area_scale:
             f0 = act.force(x, 0.0)
             return f0 + math.exp(xv[2]) * (act.force(x, p) - f0)
         return act.force(x, p)
 
-    xv, r, se, q, res, nfev = _robust_fit(lambda v: model(v) - target, len(names), loss, max_nfev)
-    before = model(np.zeros(len(names)))
-    new = design.replace(k_b_N_per_m=scale0[0] * math.exp(xv[0]), k_h_N=scale0[1] * math.exp(xv[1]),
-                         name=_fitted_name(design.name))
-    return _finish("axial", names, scale0, xv, r, se, q, res, nfev, time.perf_counter() - t0, design, new, curves,
-                   before, r + target, target, "N",
-                   {"area_scale_definition": "F = F(eps, 0) + a (F(eps, P) - F(eps, 0))"} if fit_area_scale else None)
+    problem = _Problem(
+        "axial", ["k_b_N_per_m", "k_h_N"] + (["area_scale"] if fit_area_scale else []),
+        [design.k_b_N_per_m, design.k_h_N] + ([1.0] if fit_area_scale else []), curves,
+        np.concatenate([c.mean for c in curves]), model, "N",
+        {"area_scale_definition": "F = F(eps, 0) + a (F(eps, P) - F(eps, 0))"} if fit_area_scale else {})
+    return _solve(problem, design, loss, max_nfev, t0)
 
 
 def fit_bending(
@@ -468,8 +493,6 @@ def fit_bending(
     angles bend the other way: M(-phi) = -M(phi).
     """
     import time
-
-    from ocm.actuator import Actuator
 
     _check_kind(loss, inner)
     if isinstance(data, (str, Path)):
@@ -499,38 +522,24 @@ def fit_bending(
             f"(e.g. phi = {phi[bad[0]]:.6g} "
             f"rad at strain0 = {e0[bad[0]]:.6g}, phi_max = {pmax[bad[0]]:.6g} rad); is the column in radians?"
         )
-    tols = {"strain0": strain_tol, "pressure_Pa": pressure_tol_Pa}
-    if y_dn is not None:
-        curves = pair_curves(np.concatenate([phi, phi]), np.concatenate([y, y_dn]),
-                             {"strain0": np.concatenate([e0, e0]), "pressure_Pa": np.concatenate([P, P])},
-                             np.concatenate([np.ones(e0.size, bool), np.zeros(e0.size, bool)]), tols,
-                             "moment", "phi")
-    else:
-        curves = pair_curves(phi, y, {"strain0": e0, "pressure_Pa": P}, loading, tols, "moment", "phi")
+    curves = _measured_curves(phi, y, y_dn, loading, {"strain0": e0, "pressure_Pa": P},
+                              {"strain0": strain_tol, "pressure_Pa": pressure_tol_Pa}, "moment", "phi")
     x = np.concatenate([c.x for c in curves])
     ee = np.concatenate([np.full(c.x.size, c.group["strain0"]) for c in curves])
     pp = np.concatenate([np.full(c.x.size, c.group["pressure_Pa"]) for c in curves])
-    target = np.concatenate([c.mean for c in curves])
-    names = ["k_b_N_per_m", "k_h_N"]
-    scale0 = [design.k_b_N_per_m, design.k_h_N]
     if design.k_h_N == 0:
         raise DesignError("fit_bending: the initial design has k_h_N = 0; start from a positive k_h")
     sign = np.sign(x)
 
     def model(xv):
-        act = Actuator(design.replace(k_b_N_per_m=scale0[0] * math.exp(xv[0]), k_h_N=scale0[1] * math.exp(xv[1])),
-                       inner=inner)
-        return sign * act.bend(ee, np.abs(x), pp).moment
+        return sign * _stiffness(design, xv, inner).bend(ee, np.abs(x), pp).moment
 
+    problem = _Problem("bending", ["k_b_N_per_m", "k_h_N"], [design.k_b_N_per_m, design.k_h_N], curves,
+                       np.concatenate([c.mean for c in curves]), model, "N m")
     try:
-        xv, r, se, q, res, nfev = _robust_fit(lambda v: model(v) - target, 2, loss, max_nfev)
+        return _solve(problem, design, loss, max_nfev, t0)
     except RangeError as exc:
         raise DataError(f"bending data outside the model's range: {exc}") from None
-    before = model(np.zeros(2))
-    new = design.replace(k_b_N_per_m=scale0[0] * math.exp(xv[0]), k_h_N=scale0[1] * math.exp(xv[1]),
-                         name=_fitted_name(design.name))
-    return _finish("bending", names, scale0, xv, r, se, q, res, nfev, time.perf_counter() - t0, design, new, curves,
-                   before, r + target, target, "N m")
 
 
 def fit_axial_file(path, design: Design, **kwargs) -> FitResult:
@@ -581,7 +590,7 @@ def synthetic_axial(
     P = np.asarray(pressures, float)
     F = act.force(eps[None, :], P[:, None])
     scale = float(np.abs(F).max())
-    rows = {"strain": [], "pressure_Pa": [], "force_N": [], "loading": []}
+    rows: dict[str, list[np.ndarray]] = {"strain": [], "pressure_Pa": [], "force_N": [], "loading": []}
     for p, f in zip(P, F):
         b = _loop(eps)
         for sgn, order, up in ((1.0, np.arange(eps.size), True), (-1.0, np.arange(eps.size)[::-1], False)):
@@ -617,7 +626,7 @@ def synthetic_bending(
         phi = np.asarray(fractions, float) * design.l0_m * (1 + e) / design.ring_radius
         curves.append((e, p, phi, act.bend(np.full(phi.size, e), phi, np.full(phi.size, p)).moment))
     scale = max(float(np.abs(m).max()) for *_, m in curves)
-    rows = {"strain0": [], "pressure_Pa": [], "phi_rad": [], "moment_Nm": [], "loading": []}
+    rows: dict[str, list[np.ndarray]] = {k: [] for k in ("strain0", "pressure_Pa", "phi_rad", "moment_Nm", "loading")}
     for e, p, phi, m in curves:
         b = _loop(phi)
         for sgn, order, up in ((1.0, np.arange(phi.size), True), (-1.0, np.arange(phi.size)[::-1], False)):
