@@ -1,8 +1,10 @@
-"""Micro-benchmark of ocm.robot.kinematics: prints microseconds per call (best of 5 repeats).
+"""Micro-benchmark of ocm.robot.kinematics: prints microseconds per call (best of 5 repeats), then
+one JSON line with every figure (us).
 
 Run: .venv/bin/python benchmarks/kinematics.py
 """
 
+import json
 import timeit
 
 import numpy as np
@@ -27,8 +29,11 @@ CASES = {
 }
 
 if __name__ == "__main__":
+    figures = {}
     for name, fn in CASES.items():
         timer = timeit.Timer(fn)
         number, _ = timer.autorange()
         best = min(timer.repeat(repeat=5, number=number)) / number
+        figures[name] = best * 1e6
         print(f"{best * 1e6:10.1f} us  {name}")
+    print(json.dumps({"us": figures}))

@@ -34,8 +34,7 @@ def best(fn, repeat=REPEAT, number=None):
 def main():
     t0 = time.perf_counter()
     robot = Robot("paper")
-    print(f"robot + LUT ready in {time.perf_counter() - t0:.2f} s "
-          f"({'compiled' if robot._fast is not None else 'numpy'} path)")
+    print(f"robot + LUT ready in {time.perf_counter() - t0:.2f} s")
     payload = 0.25
     grid = pressure_grid()
     t0 = time.perf_counter()

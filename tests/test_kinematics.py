@@ -1,6 +1,7 @@
 """Constant-curvature kinematics of three-actuator segments (ocm.robot.kinematics, paper eq. 26)."""
 
 import importlib.util
+import math
 import re
 import sys
 
@@ -127,10 +128,43 @@ def test_nearly_equal_lengths_finite_and_continuous():
 
 
 def test_continuous_across_series_switch():
-    """theta = 1 rad is where the bending functions switch from series to closed form."""
+    """theta^2 = T_SERIES is where the bending functions switch from series to closed form."""
+    th = np.sqrt(k.T_SERIES)
     for phi in (0.0, 2.0):
-        T = [k.segment_transform(0.15, t * np.cos(phi), t * np.sin(phi)) for t in (1 - 1e-9, 1.0, 1 + 1e-9)]
+        T = [k.segment_transform(0.15, t * np.cos(phi), t * np.sin(phi)) for t in (th - 1e-9, th, th + 1e-9)]
         assert np.abs(T[0] - T[1]).max() < 2e-9 and np.abs(T[2] - T[1]).max() < 2e-9
+    # at the switch itself the series and the closed forms agree to rounding, and so do the scalar
+    # (compiled kernels, control loop) and array forms on either side
+    series = k.series12(k.T_SERIES) + k.series34(k.T_SERIES)
+    f1, f2 = k.closed12(k.T_SERIES)
+    np.testing.assert_allclose(series, (f1, f2) + k.closed34(k.T_SERIES, f1, f2), rtol=4e-15, atol=0)
+    for t in (0.0, 1e-12, 0.3, k.T_SERIES, k.T_SERIES * (1 + 1e-12), 9.0):
+        f1, f2 = k.bending_f12(t)
+        scalar = (f1, f2) + k.bending_f34(t, f1, f2)
+        np.testing.assert_allclose(np.array(k.bending_arrays(np.array([t, t]), high=True)).T, [scalar, scalar], rtol=1e-15, atol=0)
+        assert [k.bending_function(n, t) for n in (1, 2, 3, 4)] == pytest.approx(scalar, rel=1e-15, abs=0)
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.4, 1.9, 2.1, 3.0])
+def test_bending_functions_match_their_closed_forms_and_derivatives(theta):
+    """f1..f4 against sin/cos written out (high precision by the series where those cancel), and
+    bending_dt against central differences of f1, f2 in t = theta^2."""
+    t = theta * theta
+    f1, f2 = k.bending_f12(t)
+    f3, f4 = k.bending_f34(t, f1, f2)
+    if theta > 0.5:
+        s, c = np.sin(theta), np.cos(theta)
+        expected = (s / theta, (1 - c) / t, (theta - s) / theta ** 3, (c - 1 + t / 2) / t ** 2)
+        np.testing.assert_allclose((f1, f2, f3, f4), expected, rtol=1e-13)
+    else:
+        exact = [sum((-t) ** j / math.factorial(2 * j + n) for j in range(30)) for n in (1, 2, 3, 4)]
+        np.testing.assert_allclose((f1, f2, f3, f4), exact, rtol=1e-15)
+    h = 1e-5
+    dt = [(a - b) / (2 * h) for a, b in zip(k.bending_f12(t + h), k.bending_f12(abs(t - h)))] if t > h else None
+    if dt is not None:
+        np.testing.assert_allclose(k.bending_dt(f2, f3, f4), dt, rtol=1e-8)
+    else:
+        assert k.bending_dt(f2, f3, f4) == pytest.approx((-1 / 6, -1 / 24), rel=1e-15)
 
 
 @pytest.mark.parametrize("theta", [1e-4, 0.3, 1.0, 2.5, np.pi])

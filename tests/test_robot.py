@@ -1,8 +1,9 @@
 """Manipulator model: config, statics (eqs. 27-31), FK/IK (eqs. 35-36), Jacobian, bad input.
 
-Uses a smooth spline stand-in of the OCM LUT (tests/test_robot_standin.py) so that the suite
-does not need the default LUT build; every check is a self-consistency or physics property
-of the robot model on top of whatever OCM maps it is given.
+The robot is the production one (compiled FK/IK) on a coarse LUT (tests/robot_oracle.py, built
+in about a second) so that the suite does not need the default LUT build; every check is a
+physics property, a closed form or the numpy reference (robot_oracle.Reference) of the same
+equations, and holds on any smooth tables.
 """
 
 from __future__ import annotations
@@ -17,19 +18,19 @@ from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
 from ocm.robot.config import BUILTIN, load_robot, make_robot, robot_to_toml
 from ocm.robot.model import Robot
-from test_robot_standin import standin_lut
+from robot_oracle import Reference, coarse_lut
 
 G = 9.81
 
 
 @pytest.fixture(scope="module")
 def paper():
-    return Robot("paper", lut=standin_lut)
+    return Robot("paper", lut=coarse_lut)
 
 
 @pytest.fixture(scope="module")
 def two():
-    return Robot("two_segment_gripper", lut=standin_lut)
+    return Robot("two_segment_gripper", lut=coarse_lut)
 
 
 def _random_pressures(rng, n, hi=4000.0, k=1):
@@ -124,7 +125,7 @@ def _brute_force_loads(robot, su, mass_tool):
 
 def test_floor_loads_match_brute_force(paper):
     su = np.array([0.22, 0.31, -0.42])
-    loads = paper._loads(su[None, None, :], np.array(0.3))
+    loads = Reference(paper)._loads(su[None, None, :], np.array(0.3))
     got = np.stack([loads.Fz[0][0], loads.M[0][0][:, 0], loads.M[0][0][:, 1]], axis=-1)
     assert np.allclose(got, _brute_force_loads(paper, su, 0.3), atol=1e-12)
 
@@ -133,8 +134,10 @@ def test_straight_hanging_floor_forces_carry_weight_below(paper):
     """Straight and vertical: floor j carries the weight of everything below it (tension < 0)."""
     cfg = paper.config
     z = paper.rest_su[None]
-    forces, loads = paper.column_forces(z, np.array(0.2))
-    fbb = paper.passive(z)[0][0]
+    ref = Reference(paper)
+    forces, loads = ref.column_forces(z, np.array(0.2))
+    assert np.allclose(paper.column_forces(z, 0.2)[0], forces[0], rtol=1e-12, atol=1e-12)  # compiled = numpy
+    fbb = ref.passive(z)[0][0]
     seg = paper.segments[0]
     for j in range(seg.floors):
         below = (seg.floors - j) * (seg.lump_mass + seg.plate_mass) + 0.2
@@ -148,8 +151,11 @@ def test_upper_segment_weight_reaches_lower_segment(two):
     """Multi-segment: the lower segment's floors carry the whole upper segment, tool and payload."""
     z = two.rest_su[None]
     payload = 0.15
-    forces, loads = two.column_forces(z, np.array(payload + two.config.tool_mass_kg))
-    fbb = [p[0][0] for p in two.passive(z)]
+    ref = Reference(two)
+    forces, loads = ref.column_forces(z, np.array(payload + two.config.tool_mass_kg))
+    for a, b in zip(two.column_forces(z, payload + two.config.tool_mass_kg), forces):
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-12)  # compiled = numpy
+    fbb = [p[0][0] for p in ref.passive(z)]
     m_upper = two.config.segment_mass(1) + two.config.tool_mass_kg + payload
     top_floor_lower = loads.Fz[0][0, -1]  # last floor of segment 1
     s0 = two.segments[0]
@@ -159,7 +165,7 @@ def test_upper_segment_weight_reaches_lower_segment(two):
     # a moment equal to the upper body's weight times its lever arm
     zb = z.copy()
     zb[0, 1] = [0.23, 0.0, 0.4]
-    loads_b = two._loads(zb, np.array(0.0 + two.config.tool_mass_kg))
+    loads_b = ref._loads(zb, np.array(0.0 + two.config.tool_mass_kg))
     fr = loads_b.frames
     R, p = fr[1][0][0, 0], fr[1][1][0, 0]  # base plate of segment 2 = top of segment 1
     assert np.allclose(R, np.eye(3)) and np.allclose(p, [0, 0, 0.21])
@@ -187,9 +193,10 @@ def test_fk_is_an_equilibrium(paper):
     fk = paper.fk(P, payload_kg=0.1, saturate=True)
     assert fk.step < 1e-9 and fk.iterations < 15
     z = fk.su.reshape(-1, 1, 3)
-    forces, _ = paper.column_forces(z, np.full(len(P), 0.1))
+    forces = paper.column_forces(z, np.full(len(P), 0.1))
+    np.testing.assert_allclose(forces[0], fk.forces[0], rtol=1e-12, atol=1e-12)
     seg = paper.segments[0]
-    e, *_ = paper._strains(0, forces[0], P)
+    e, *_ = Reference(paper)._strains(0, forces[0], P)  # the LUT's own numpy strain query
     lengths = (seg.l0 * (1 + e) + seg.spacer).sum(-2)
     assert np.abs(lengths - fk.lengths[:, 0]).max() < 1e-9
     # the lengths -> configuration -> lengths round trip of the model's state (kinematics eq. 26)
@@ -234,7 +241,7 @@ def test_heavier_payload_never_raises_the_tip(paper):
 
 def test_standing_robot_payload_also_sinks():
     cfg = BUILTIN["paper"].replace(base_rpy_rad=(0.0, 0.0, 0.0), name="standing")
-    robot = Robot(cfg, lut=standin_lut)
+    robot = Robot(cfg, lut=coarse_lut)
     P = np.array([[6000.0, 5000.0, 5500.0], [7000.0, 6000.0, 6000.0]])
     z = [robot.fk(P, payload_kg=m, saturate=True).position[:, 2] for m in (0.0, 0.05, 0.1)]
     assert np.all(np.diff(np.array(z), axis=0) < 0)
@@ -266,7 +273,7 @@ def test_fk_of_ik_is_identity_on_1000_targets(paper, payload):
 
 def test_ik_with_tool_offset_and_external_force():
     cfg = BUILTIN["paper"].replace(tool_offset_m=(0.01, 0.0, 0.03), tool_mass_kg=0.02, name="tool")
-    robot = Robot(cfg, lut=standin_lut)
+    robot = Robot(cfg, lut=coarse_lut)
     f_ext = np.array([0.2, -0.1, 0.0])
     P = np.array([[800.0, 2500.0, 1200.0], [2000.0, 100.0, 1500.0]])
     fk = robot.fk(P, f_ext=f_ext)
@@ -371,7 +378,16 @@ def test_payload_beyond_what_the_robot_can_hold(paper):
         paper.fk([0.0, 0.0, 0.0], payload_kg=-0.1)
 
 
-def test_lut_for_another_design_is_refused():
-    other = standin_lut(BUILTIN["paper"].designs[0].replace(l0_m=0.05, name="other"))
+def test_lut_for_another_design_or_without_tables_is_refused(paper):
+    other = coarse_lut(BUILTIN["paper"].designs[0].replace(l0_m=0.05, name="other"))
     with pytest.raises(DesignError, match="LUT is for design 'other'"):
         Robot("paper", lut=other)
+
+    class QueriesOnly:  # the LUT's query methods without its tables
+        design = paper.config.designs[0]
+
+        def strain(self, *a, **k):
+            return paper.luts[0].strain(*a, **k)
+
+    with pytest.raises(DesignError, match=r"needs an ocm.lut.ActuatorLUT with bending tables"):
+        Robot("paper", lut=QueriesOnly())

@@ -11,12 +11,12 @@ from click.testing import CliRunner
 
 import ocm.robot.model as model
 from ocm.cli import cli
-from test_robot_standin import standin_lut
+from robot_oracle import coarse_lut
 
 
 @pytest.fixture(autouse=True)
-def _standin(monkeypatch):
-    monkeypatch.setattr(model, "default_lut", standin_lut)
+def _coarse_lut(monkeypatch):
+    monkeypatch.setattr(model, "default_lut", coarse_lut)
 
 
 def _run(*args):

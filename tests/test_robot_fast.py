@@ -1,67 +1,34 @@
-"""The compiled fast path of the manipulator model (ocm.robot.fast) against the numpy path.
+"""The compiled production path of the manipulator model (ocm.robot.fast, fast_ik) against the numpy
+reference of the same equations (tests/robot_oracle.py).
 
-A robot whose LUTs are ActuatorLUTs runs FK, IK, pressures_for and the payload check compiled; any
-other OCM maps (here the same ActuatorLUT behind a proxy without ``hermite_tables``) take the numpy
-path. Both must give the same answers. Uses a coarse LUT (built in about a second): the comparison
-is between the two paths on the same tables, not of the tables' accuracy.
+FK, IK, pressures_for, column forces and the payload check must give the same answers. Uses a
+coarse LUT (built in about a second): the comparison is between the two implementations on the
+same tables, not of the tables' accuracy.
 """
 
 from __future__ import annotations
-
-import warnings
 
 import numpy as np
 import pytest
 
 from ocm.design import PAPER
 from ocm.errors import RangeError
-from ocm.lut import LUTGrid, build_lut
 from ocm.robot import fast
 from ocm.robot import statics as st
 from ocm.robot.config import BUILTIN
 from ocm.robot.model import Robot
 from ocm.robot.workspace import pressure_grid, sweep
-from test_robot_standin import standin_lut
-
-GRID = LUTGrid(n_strain=33, pressure_step_Pa=10e3, n_force=33, n_bend_strain=9, n_bend_angle=9,
-               bend_pressure_step_Pa=20e3, n_bend_moment=9)
+from robot_oracle import Reference, coarse_lut
 
 
 @pytest.fixture(scope="module")
 def lut():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # the coarse grid trips the accuracy self-check
-        return build_lut(PAPER, GRID, progress=False)
-
-
-class Proxy:
-    """The LUT's query methods only: a robot built on it takes the numpy path."""
-
-    def __init__(self, lut):
-        self._lut = lut
-        self.design = lut.design
-        self.pressure_range = lut.pressure_range
-
-    def strain(self, *a, **k):
-        return self._lut.strain(*a, **k)
-
-    def dstrain(self, *a, **k):
-        return self._lut.dstrain(*a, **k)
-
-    def force(self, *a, **k):
-        return self._lut.force(*a, **k)
-
-    def moment(self, *a, **k):
-        return self._lut.moment(*a, **k)
-
-    def pressure(self, *a, **k):
-        return self._lut.pressure(*a, **k)
+    return coarse_lut(PAPER)
 
 
 def _pair(config, lut):
-    fast_robot, numpy_robot = Robot(config, lut=lut), Robot(config, lut=Proxy(lut))
-    assert fast_robot._fast is not None and numpy_robot._fast is None
-    return fast_robot, numpy_robot
+    robot = Robot(config, lut=lut)
+    return robot, Reference(robot)
 
 
 def _close(a, b, tol, rel=False):
@@ -105,7 +72,7 @@ def test_one_segment_loads_equal_the_frame_chain(name):
     cfg = BUILTIN["paper"]
     if name == "tilted":
         cfg = cfg.replace(tool_offset_m=(0.01, -0.02, 0.03), base_rpy_rad=(0.3, -0.2, 1.0), name="tilted")
-    robot = Robot(cfg, lut=standin_lut)
+    robot = Robot(cfg, lut=coarse_lut)
     rng = np.random.default_rng(1)
     N = 100
     z = np.stack([rng.uniform(0.15, 0.3, N), rng.normal(size=N) * 0.6, rng.normal(size=N) * 0.6], -1)[:, None, :]
@@ -119,7 +86,7 @@ def test_one_segment_loads_equal_the_frame_chain(name):
 
 
 def test_load_derivatives_match_central_differences():
-    robot = Robot("two_segment_gripper", lut=standin_lut)
+    robot = Reference(Robot("two_segment_gripper", lut=coarse_lut))
     rng = np.random.default_rng(2)
     z = np.stack([rng.uniform(0.2, 0.3, (20, 2)), rng.normal(size=(20, 2)) * 0.4, rng.normal(size=(20, 2)) * 0.4], -1)
     fe, me = rng.normal(size=3), rng.normal(size=3) * 0.1
@@ -151,6 +118,19 @@ def test_compiled_fk_equals_numpy_fk(lut, name):
     _same_fk(fast_robot.fk(P[:5] + 50.0, saturate=True, z0=start), numpy_robot.fk(P[:5] + 50.0, saturate=True, z0=start))
 
 
+@pytest.mark.parametrize("name", ["paper", "two_segment_gripper"])
+def test_compiled_pressure_jacobian_equals_numpy(lut, name):
+    """Robot.jacobian (fast.jacobian_batch: the passive terms' central differences added to the exact
+    load derivatives) against the reference's, which differentiates its own numpy map."""
+    robot, ref = _pair(BUILTIN[name], lut)
+    P = np.array([1500.0, 400.0, 900.0, 300.0, 1100.0, 700.0])[:3 * robot.K]
+    kw = dict(payload_kg=0.1, f_ext=[0.05, -0.1, 0.0])
+    a, b = robot.jacobian(P, **kw), ref.jacobian(P, **kw)
+    _close(a, b, 1e-6 * np.abs(b).max())
+    batch = robot.jacobian(np.stack([P, P * 0.5]), **kw)
+    _close(batch[0], a, 1e-15 * np.abs(a).max())
+
+
 def test_compiled_workspace_equals_numpy_and_parallel_equals_serial(lut):
     fast_robot, numpy_robot = _pair("paper", lut)
     grid = pressure_grid()[::3]  # 1366 points: the threaded kernel
@@ -158,25 +138,26 @@ def test_compiled_workspace_equals_numpy_and_parallel_equals_serial(lut):
     _close(a.position, b.position, 1e-9)
     _close(a.tilt, b.tilt, 1e-9)
     assert np.array_equal(a.saturated, b.saturated)
-    B, LM = fast_robot._fast
+    B, LM = fast_robot._tables
     args = (grid, np.array([0.25]), np.zeros((1, 3)), np.zeros((1, 3)), fast_robot._rest.reshape(1, 1, 3), True,
             1e-9, 40, fast_robot._sg, fast_robot._fr, B, LM, fast_robot.base, 0.0, 40e3)
     serial, threaded = fast.fk_batch(*args, 1), fast.fk_batch_parallel(*args, 7)
     assert all(np.array_equal(x, y) for x, y in zip(serial, threaded))
 
 
-def test_compiled_fk_errors_equal_numpy_errors(lut):
-    fast_robot, numpy_robot = _pair("paper", lut)
-    for call in (lambda r: r.fk([20000.0, 0.0, 0.0]), lambda r: r.fk([0.0, 0.0, 0.0], payload_kg=3.0),
-                 lambda r: r.fk([1000.0, -5.0, 0.0]), lambda r: r.fk([np.nan, 0.0, 0.0], payload_kg=-1.0),
-                 lambda r: r.fk([0.0, 0.0, 0.0], f_ext=[0.0, 0.0, -30.0]), lambda r: r.fk([0.0, 0.0, 0.0], f_ext=[1.0, 0.0]),
-                 lambda r: r.fk([1000.0, 0.0]), lambda r: r.fk([[0.0, 0.0, 0.0], [9000.0, 0.0, 0.0]])):
-        messages = []
-        for robot in (fast_robot, numpy_robot):
-            with pytest.raises(RangeError) as exc:
-                call(robot)
-            messages.append(str(exc.value))
-        assert messages[0] == messages[1]
+def test_fk_errors_name_what_is_wrong(lut):
+    robot = Robot("paper", lut=lut)
+    for call, message in (
+            (lambda r: r.fk([20000.0, 0.0, 0.0]), r"column 1 floor \d would reach strain .* outside the operating"),
+            (lambda r: r.fk([0.0, 0.0, 0.0], payload_kg=3.0), "payload 3 kg is beyond what robot 'paper' can hold"),
+            (lambda r: r.fk([1000.0, -5.0, 0.0]), r"pressure -5 Pa at index \(1,\) is outside the regulator range"),
+            (lambda r: r.fk([np.nan, 0.0, 0.0], payload_kg=-1.0), "pressure nan Pa at index"),  # pressures first
+            (lambda r: r.fk([0.0, 0.0, 0.0], f_ext=[0.0, 0.0, -30.0]), "beyond what robot 'paper' can hold"),
+            (lambda r: r.fk([0.0, 0.0, 0.0], f_ext=[1.0, 0.0]), r"f_ext has shape \(2,\)"),
+            (lambda r: r.fk([1000.0, 0.0]), r"pressures have shape \(2,\): expected \(\.\.\., 3\)"),
+            (lambda r: r.fk([[0.0, 0.0, 0.0], [9000.0, 0.0, 0.0]]), "at batch index 1")):
+        with pytest.raises(RangeError, match=message):
+            call(robot)
 
 
 # ----------------------------------------------------------------------------- IK
@@ -187,7 +168,7 @@ def test_compiled_ik_equals_numpy_ik(lut):
     targets[::4] += rng.normal(size=(20, 3)) * 0.03  # some unreachable
     targets[5] = [0.0, 0.0, 0.3]  # no arc reaches it
     for kw in (dict(payload_kg=0.2), dict(f_ext=[0.1, -0.2, 0.0], m_ext=[0.0, 0.01, 0.0])):
-        a, b = fast_robot.ik(targets, strict=False, **kw), numpy_robot.ik(targets, strict=False, **kw)
+        a, b = fast_robot.ik(targets, strict=False, **kw), numpy_robot.ik(targets, **kw)
         assert a.reachable.tolist() == b.reachable.tolist() and a.reason.tolist() == b.reason.tolist()
         assert 0 < a.reachable.sum() < len(targets)
         _close(a.pressures, b.pressures, 1e-6)
@@ -209,18 +190,17 @@ def test_compiled_ik_with_tool_offset_and_two_segment_pressures(lut):
     _close(a.su, b.su, 1e-12)
     two_fast, two_numpy = _pair("two_segment_gripper", lut)
     fk = two_fast.fk(np.random.default_rng(5).uniform(0, 2500, (10, 6)), payload_kg=0.1, saturate=True)
-    a, b = two_fast.pressures_for(fk.su, 0.1), two_numpy.pressures_for(fk.su, 0.1)
+    a, b = two_fast._pressures(fk.su, 0.1), two_numpy.pressures_for(fk.su, 0.1)
     _close(a[0], b[0], 1e-6)
     assert a[3].tolist() == b[3].tolist() and a[4].tolist() == b[4].tolist()
 
 
-def test_compiled_ik_errors_equal_numpy_errors(lut):
-    fast_robot, numpy_robot = _pair("paper", lut)
-    for call in (lambda r: r.ik([0.0, 0.0, -0.25], payload_kg=3.0), lambda r: r.ik([0.0, 0.0, 0.3], nearest=False),
-                 lambda r: r.ik([0.5, 0.0, -0.1], nearest=False), lambda r: r.ik([np.inf, 0.0, -0.2])):
-        messages = []
-        for robot in (fast_robot, numpy_robot):
-            with pytest.raises(RangeError) as exc:
-                call(robot)
-            messages.append(str(exc.value))
-        assert messages[0] == messages[1]
+def test_ik_errors_name_what_is_wrong(lut):
+    robot = Robot("paper", lut=lut)
+    for call, message in (
+            (lambda r: r.ik([0.0, 0.0, -0.25], payload_kg=3.0), "beyond what robot 'paper' can hold"),
+            (lambda r: r.ik([0.0, 0.0, 0.3], nearest=False), "no constant-curvature arc of the segment reaches it"),
+            (lambda r: r.ik([0.5, 0.0, -0.1], nearest=False), r"target \[0.5, 0.0, -0.1\] m is outside the workspace"),
+            (lambda r: r.ik([np.inf, 0.0, -0.2]), "target must be finite")):
+        with pytest.raises(RangeError, match=message):
+            call(robot)

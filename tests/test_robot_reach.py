@@ -170,7 +170,7 @@ def test_batch_cli_on_the_workspace_output(robots, name, tmp_path, monkeypatch):
     import ocm.robot.model as model
     from ocm.cli import cli
 
-    lut = robots[name].maps[0].lut
+    lut = robots[name].luts[0]
     monkeypatch.setattr(model, "default_lut", lambda design: lut)
     run = CliRunner().invoke
     res = run(cli, ["robot", "workspace", "--robot", name, "--out", str(tmp_path), "--no-plot"])
@@ -208,7 +208,7 @@ def test_batch_ik_reports_unreachable_rows_and_bad_files(robots, tmp_path, monke
     import ocm.robot.model as model
     from ocm.cli import cli
 
-    lut = robots["paper"].maps[0].lut
+    lut = robots["paper"].luts[0]
     monkeypatch.setattr(model, "default_lut", lambda design: lut)
     x = robots["paper"].fk([1000.0, 0.0, 2000.0]).position
     (tmp_path / "t.csv").write_text("x_m,y_m,z_m\n" + ",".join(repr(float(v)) for v in x) + "\n0.5,0,-0.1\n")
@@ -226,18 +226,18 @@ def test_batch_ik_reports_unreachable_rows_and_bad_files(robots, tmp_path, monke
 
 
 def test_compiled_and_numpy_least_pressures_agree(robots):
-    """The compiled column solve (fast_ik.least_pressure) and its numpy twin (inverse.least_pressures)
-    on rows at a stop, at a pressure minimum and refused, with and without payload."""
-    from test_robot_fast import Proxy
+    """The compiled column solve (fast_ik.least_pressure) and the numpy reference's
+    (robot_oracle.least_pressures) on rows at a stop, at a pressure minimum and refused, with and
+    without payload."""
+    from robot_oracle import Reference
 
     fast_robot = robots["paper"]
-    numpy_robot = Robot(BUILTIN["paper"], lut=Proxy(fast_robot.maps[0].lut))
-    assert numpy_robot._fast is None
+    numpy_robot = Reference(fast_robot)
     grid, x, saturated = _rows(fast_robot, 0.25)
     pick = np.concatenate([np.flatnonzero(saturated)[::97], np.flatnonzero(~saturated)])
     targets = np.concatenate([x[pick], [[0.3, 0.0, -0.2], [0.0, 0.0, -0.35]]])
     a = fast_robot.ik(targets, payload_kg=0.25, strict=False)
-    b = numpy_robot.ik(targets, payload_kg=0.25, strict=False)
+    b = numpy_robot.ik(targets, payload_kg=0.25)
     assert a.reachable.tolist() == b.reachable.tolist() and a.reason.tolist() == b.reason.tolist()
     assert a.reachable[:-2].all() and not a.reachable[-2:].any()
     assert np.abs(a.pressures - b.pressures).max() < 1e-5
@@ -251,7 +251,7 @@ def test_cli_warns_when_a_command_is_clamped(robots, tmp_path, monkeypatch):
     from ocm.cli import cli
 
     robot = robots["paper"]
-    monkeypatch.setattr(model, "default_lut", lambda design: robot.maps[0].lut)
+    monkeypatch.setattr(model, "default_lut", lambda design: robot.luts[0])
     fk = robot.fk([0.0, 30000.0, 30000.0], saturate=True)
     out = fk.position - robot.fk([0.0, 0.0, 0.0]).position
     near = fk.position + 0.5e-6 * out / np.linalg.norm(out)
@@ -275,7 +275,7 @@ def test_threaded_ik_equals_serial(robots):
     _, x, _ = _rows(robot, 0.25)
     x = np.concatenate([x, [[0.3, 0.0, -0.2], [0.0, 0.0, 0.3]]])  # two refused: a pressure, no arc
     args = (x, np.array([0.25 + robot.config.tool_mass_kg]), np.zeros((1, 3)), np.zeros((1, 3)), robot._rest,
-            robot._sg, robot._fr, *robot._fast, robot.base, robot._has_tool, 0.0, 40e3, 1e-12, inv.REACH_TOL, 100)
+            robot._sg, robot._fr, *robot._tables, robot.base, robot._has_tool, 0.0, 40e3, 1e-12, inv.REACH_TOL, 100)
     serial, threaded = fast_ik.ik_batch(*args, 1), fast_ik.ik_batch_parallel(*args, 7)
     assert all(np.array_equal(a, b) for a, b in zip(serial, threaded))
     assert serial[-1] == 2 and serial[7][-1, 4] == 1 and serial[7][-2, 0] != 0

@@ -4,7 +4,8 @@ The element math is the one of :mod:`ocm.elements` (the same source, compiled th
 ``register_jitable``); this module only adds the loops: the potential of one state and
 its exact gradient and Hessian along given coordinate directions (as
 :func:`ocm.energy.evaluate`), and the damped Newton solve of the inner radii of axial
-states. Tests check these against the numpy implementation.
+states. tests/test_actuator.py checks the bending kernel's node coordinates against the layer
+geometry (and their derivatives against central differences) and its energies against the model's.
 
 Point functions that allocate nothing (``_nrt=False``) are compiled without numba's reference
 counting: with it every call increfs and decrefs each array argument (atomic operations, about

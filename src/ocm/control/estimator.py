@@ -70,7 +70,7 @@ class Estimator:
             for c in coef:
                 acc = acc * v + c
             out.append(acc)
-        return tuple(out)
+        return out[0], out[1], out[2]
 
     def update(self, m) -> Estimate:
         """Estimate from one :class:`ocm.plant.Measurement` (hall_V required, quat_wxyz optional)."""

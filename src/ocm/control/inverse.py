@@ -1,8 +1,9 @@
 """The inverse model in the control loop: eq. 36 tabulated over configuration space.
 
 The exact inverse (:meth:`ocm.robot.segment.RobotModel.pressures_for`: statics at the target
-configuration, then one monotone pressure solve per column) costs about a millisecond per
-query; the loop has 50 microseconds. So, as the paper does with its LUTs, the controller
+configuration, then one monotone pressure solve per column) costs 21-40 microseconds per
+query (compiled; benchmarks/robot.py, one IK), most of the loop's 50 microseconds. So, as the
+paper does with its LUTs, the controller
 tabulates it once, over a box of configurations ``(S, ux, uy)`` around the reference, at a
 reference tool force ``w0`` along gravity and at ``w0 + dw`` (the pressures are affine in the
 tool load to first order), and interpolates trilinearly in pure Python::

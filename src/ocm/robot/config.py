@@ -146,7 +146,7 @@ _PAPER_FLOORS = 3
 _PAPER_PLATE = (0.238 - _PAPER_FLOORS * 4 * _PAPER_OCM) / _PAPER_FLOORS
 _HANGING = (math.pi, 0.0, 0.0)  # base frame z axis points down the world's -z
 
-BUILTIN_DATA = {
+BUILTIN_DATA: dict[str, dict] = {
     # Table 1 / Fig. 4: one segment, d = 60 mm, three floors, 238 g, hanging from the ceiling
     # (the paper's trajectories lie on z = -100 mm below the base). spacer: s_c = 210 mm at rest
     # = 3 x (l0 = 40 mm + 30 mm of caps and plate per floor).

@@ -1,16 +1,13 @@
-"""Compiled (numba) fast path of the manipulator model: FK (eq. 35), IK (eq. 36), hold check.
-
-Used by :class:`ocm.robot.model.Robot` when every segment's LUT is an :class:`ocm.lut.ActuatorLUT`
-with bending tables (the project's LUTs); other OCM maps (any object with the LUT's methods) take
-the numpy path of the model. The algorithms are those of the numpy path, point by point:
+"""Compiled (numba) kernels of the manipulator model: FK (eq. 35), the hold check, column forces
+and the pressure Jacobian; the production path of :class:`ocm.robot.model.Robot`, on every
+segment's :class:`ocm.lut.ActuatorLUT` (with bending tables):
 
 * the LUT queries the model needs (``strain`` with its exact derivatives, ``force``, ``moment``,
   ``pressure``, all with ``clamp=True``) are the compiled evaluators of :mod:`ocm.lut_kernels`,
   the same ones behind the LUT's own methods;
-* the load geometry is :func:`ocm.robot.statics.point_loads` (one source for both paths) with
+* the load geometry is :func:`ocm.robot.statics.point_loads` (also behind statics.floor_loads) with
   its exact derivatives, so the Newton Jacobian of the FK is analytic (the backbone force
-  linearised in S with its exact stiffness and the OCM bending stiffness frozen per step, as in
-  the numpy path);
+  linearised in S with its exact stiffness and the OCM bending stiffness frozen per step);
 * Newton's method per point, started (without ``z0``) by one fixed-point step from the rest
   configuration; each point stops when its own last step moves no column by more than ``tol``;
   batches of at least PARALLEL_MIN points run on numba's threads (identical results);
@@ -32,6 +29,7 @@ from numba import njit, prange
 
 from ocm import lut_kernels as lk
 from ocm.lut_kernels import force, moment, strain, strain_f, strain_p
+from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
 from ocm.robot.statics import (
     FR_RB,
@@ -54,6 +52,7 @@ from ocm.robot.statics import (
 
 PSI_MIN = 1e-4  # rad: M_B / psi is evaluated at max(psi, PSI_MIN) (M_B is linear near 0)
 STEP_MAX = (0.02, 0.2, 0.2)  # FK Newton step limits per segment coordinate (S, ux, uy): m, rad, rad
+FD_STEP = 1e-7  # m and rad: central-difference step of the LUT's passive terms in jacobian_batch
 
 #: batches at least this large run on numba's threads (from the main thread only, see threads())
 PARALLEL_MIN = 512
@@ -283,16 +282,14 @@ def pose(z, SG, base, FR, T, quat, p, A, Tw):
     for k in range(z.shape[0]):
         S, ux, uy = z[k, 0], z[k, 1], z[k, 2]
         t = ux * ux + uy * uy
-        f1, f2 = st.bending_functions(t)
-        gx, gy = f2 * ux, f2 * uy
-        Tk = ((1.0 - gx * ux, -gx * uy, f1 * ux, S * gx),
-              (-gx * uy, 1.0 - gy * uy, f1 * uy, S * gy),
-              (-f1 * ux, -f1 * uy, 1.0 - f2 * t, S * f1))
+        f1, f2 = kin.bending_f12(t)
+        R = kin.arc_rotation(ux, uy, t, f1, f2)
+        pk = kin.arc_position(S, ux, uy, f1, f2)
         for i in range(4):
             for j in range(4):
                 v = Tw[i, 3] if j == 3 else 0.0
                 for m in range(3):
-                    v += Tw[i, m] * Tk[m][j]
+                    v += Tw[i, m] * (pk[m] if j == 3 else R[3 * m + j])
                 A[i, j] = v
         for i in range(4):
             for j in range(4):
@@ -503,6 +500,70 @@ def fk_batch_parallel(P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, 
         fk_points(c * N // chunks, (c + 1) * N // chunks, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM,
                   base, pmin, pmax, zl, FS, J2, T, quat, sat, info, steps)
     return (zl, FS, J2, T, quat, sat) + _summary(sat, info, steps)
+
+
+# ----------------------------------------------------------------------------- statics and Jacobians at given z
+@njit(cache=True)
+def forces_batch(z, mt, fe, me, SG, FR, B, LM):
+    """Column forces (N, K, Fmax, 3) (N, push positive) at configurations z (N, K, 3) under tool masses
+    mt (1 or N) and world f_ext, m_ext ((1 or N), 3) (``Robot.column_forces``)."""
+    N, K = z.shape[0], SG.shape[0]
+    Fmax = 0
+    for k in range(K):
+        Fmax = max(Fmax, int(SG[k, SG_F]))
+    W = st.load_work(K, Fmax)
+    forces = np.zeros((N, K, Fmax, 3))
+    feb = np.zeros(3)
+    meb = np.zeros(3)
+    for p in range(N):
+        rotate_to_base(fe, me, p, FR, feb, meb)
+        forces_at(z[p], mt[p if mt.shape[0] > 1 else 0], feb, meb, SG, FR, B, LM, W, W[6], W[7], W[10], forces[p])
+    return forces
+
+
+@njit(cache=True)
+def jacobian_batch(z, P, mt, fe, me, SG, FR, B, LM):
+    """[dG/dz, dG/dP] (N, 2, 3K, 3K) of the FK map (eq. 35) at configurations z (N, K, 3) and pressures
+    P (N, 3K) (``Robot.jacobian``): the Newton Jacobian of :func:`evaluate` with the passive terms'
+    full derivatives (backbone force and OCM bending stiffness by central differences of
+    :func:`passive`, step FD_STEP) added to the floor loads' exact ones."""
+    N, K = z.shape[0], SG.shape[0]
+    n = 3 * K
+    Fmax = 0
+    for k in range(K):
+        Fmax = max(Fmax, int(SG[k, SG_F]))
+    W, G, J2w, FSw, dl, PP, M, A, Tw, zp, feb, meb = work(K, Fmax)
+    out, dout, fb = W[6], W[7], W[10]
+    J = np.zeros((N, 2, n, n))
+    for p in range(N):
+        rotate_to_base(fe, me, p, FR, feb, meb)
+        for k in range(K):
+            for c in range(3):
+                zp[k, c] = z[p, k, c]
+        prepare(P, p, SG, LM, B, PP)
+        point_loads(zp, mt[p if mt.shape[0] > 1 else 0], feb, meb, SG, FR, True, False, W, out, dout, fb)
+        for k in range(K):
+            F = int(SG[k, SG_F])
+            dfbb = passive(zp, k, SG, LM, B)[1]
+            for c in range(3):  # segment k's passive terms depend on its own z only
+                v = zp[k, c]
+                zp[k, c] = v + FD_STEP
+                fa, _, ka = passive(zp, k, SG, LM, B)
+                zp[k, c] = v - FD_STEP
+                fm, _, km = passive(zp, k, SG, LM, B)
+                zp[k, c] = v
+                dF = (fa - fm) / (2.0 * FD_STEP) - (dfbb if c == 0 else 0.0)  # evaluate subtracts dfbb itself
+                dk = (ka - km) / (2.0 * FD_STEP) / F
+                for j in range(F):
+                    dout[k, j, 0, 3 * k + c] -= dF
+                    dout[k, j, 1, 3 * k + c] += dk * zp[k, 2]
+                    dout[k, j, 2, 3 * k + c] -= dk * zp[k, 1]
+        evaluate(zp, SG, B, LM, True, out, dout, PP, G, J2w, FSw, dl)
+        for i in range(2):
+            for r in range(n):
+                for c in range(n):
+                    J[p, i, r, c] = J2w[i, r, c]
+    return J
 
 
 # ----------------------------------------------------------------------------- holding a payload

@@ -3,7 +3,7 @@
 * the closed-form configuration of a one-segment tool position and its tool-offset Newton
   (:func:`su_point`);
 * per column the least pressure that gives its length under its floor forces, strains clipped at
-  the stops (:func:`least_pressure`; numpy twin :func:`ocm.robot.inverse.least_pressures`), with
+  the stops (:func:`least_pressure`; the tests' numpy reference: ``tests/robot_oracle.py``), with
   the failure reasons as codes (:func:`pressures_point`);
 * batches: :func:`pressures_batch` (configurations), :func:`ik_batch` (one-segment tool targets).
 
@@ -45,7 +45,7 @@ def su_point(target, p, SG, FR, base, has_tool, W, su, M, zc, zero):
     if has_tool:
         e0 = e1 = e2 = math.inf
         for _ in range(30):
-            # the numpy path evaluates at the lengths clipped at 1e-6 m
+            # evaluated at the lengths clipped at 1e-6 m (a Newton step may pass through a zero length)
             for c in range(3):
                 v = 0.0
                 for i in range(3):
@@ -286,7 +286,7 @@ def ik_points(p0, p1, target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, p
                                            tol, reach, max_iter, W, lw, dlw, fb, forces, strains, P, info, p)
         info[p, 4] = 0 if ok else 1
         bad += info[p, 0] != 0 or not ok
-        # lengths, and the pose of the configuration (lengths clipped at 1e-9 m, as the numpy path)
+        # lengths, and the pose of the configuration (lengths clipped at 1e-9 m)
         for i in range(3):
             b = SG_LMAT + 3 * i
             lengths[p, 0, i] = su[p, 0, 0] * SG[0, b] + su[p, 0, 1] * SG[0, b + 1] + su[p, 0, 2] * SG[0, b + 2]

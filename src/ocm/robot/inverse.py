@@ -1,9 +1,9 @@
-"""Inverse kinematics helpers of :class:`ocm.robot.model.Robot` (eq. 36): the numpy column solve,
-the redundant (multi-segment) position IK, and the nearest reachable point of a refused target.
+"""Inverse kinematics helpers of :class:`ocm.robot.model.Robot` (eq. 36): the one-segment IK on the
+compiled kernels (:mod:`ocm.robot.fast_ik`), the redundant (multi-segment) position IK, and the
+nearest reachable point of a refused target.
 
 Conventions as :mod:`ocm.robot.model`: pressures gauge Pa (..., 3K), positions of the tool point
-in the world frame (m). The compiled counterpart of :func:`least_pressures` is
-:func:`ocm.robot.fast_ik.least_pressure`; both return the least pressure of the solution interval.
+in the world frame (m).
 """
 
 from __future__ import annotations
@@ -20,74 +20,6 @@ from ocm.robot import statics as st
 #: m: a target this close to the reachable set counts as reachable (column lengths clamped to their
 #: range by at most this, then the tool point checked by the FK)
 REACH_TOL = 1e-6
-PRESSURE_TOL = 1e-7  # Pa: width of the bracket at which the least-pressure search stops
-
-
-def column_lengths(seg, maps, F, P):
-    """Column lengths (N, 3) at pressures P (N, 3) under floor forces F (N, floors, 3), strains clipped
-    at the stops (eq. 34): (length, d length/dP, every floor at a stop, strains)."""
-    e, _, eP, _ = maps.strain(F, P[:, None, :])
-    at = (e >= seg.strain_max) | (e <= seg.strain_min)
-    e = np.clip(e, seg.strain_min, seg.strain_max)
-    eP = np.where(at, 0.0, eP)
-    return (seg.l0 * (1.0 + e) + seg.spacer).sum(-2), seg.l0 * eP.sum(-2), at.all(-2), e
-
-
-def least_pressures(seg, maps, F, target, P0, pmin, pmax, tol=1e-12, reach=REACH_TOL, max_iter=100):
-    """Per column the least pressure in [pmin, pmax] giving length ``target`` (N, 3) (m) under floor
-    forces F (N, floors, 3): the numpy form of :func:`ocm.robot.fast_ik.least_pressure`, same algorithm.
-
-    Returns P, code, gap, residual (N, 3) and the strains (N, floors, 3); codes 0 reached (gap: how
-    far the target length was clamped to the column's range), 1/2 below pressure_min / above
-    pressure_max, 3/-3 beyond a stop (too short / too long with every floor at its stop), 4 not converged.
-    """
-    N = target.shape[0]
-    lo, dlo, stop_lo, _ = column_lengths(seg, maps, F, np.full((N, 3), pmin))
-    hi, _, stop_hi, _ = column_lengths(seg, maps, F, np.full((N, 3), pmax))
-    r_lo, r_hi = lo - target, hi - target
-    P = np.full((N, 3), pmin)
-    code = np.zeros((N, 3), dtype=np.int64)
-    gap = np.zeros((N, 3))
-    resid = r_lo.copy()
-    at_min = r_lo >= -tol
-    gap[at_min] = np.where(r_lo[at_min] <= tol, 0.0, r_lo[at_min])
-    code[at_min & (r_lo > reach)] = np.where(stop_lo, -3, 1)[at_min & (r_lo > reach)]
-    short = ~at_min & (r_hi < -tol)
-    fail_hi = short & (-r_hi > reach)
-    P[fail_hi], gap[fail_hi], resid[fail_hi] = pmax, -r_hi[fail_hi], r_hi[fail_hi]
-    code[fail_hi] = np.where(stop_hi, 3, 2)[fail_hi]
-    shift = np.where(short & ~fail_hi, -r_hi, 0.0)
-    gap = np.where(short & ~fail_hi, shift, gap)
-    goal = target - shift
-    done = at_min | fail_hi
-    a, ra, dra = np.full((N, 3), pmin), lo - goal, dlo
-    b = np.full((N, 3), pmax)
-    x = np.clip(P0, pmin, pmax)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        for _ in range(max_iter):
-            if done.all():
-                break
-            length, dr, _, _ = column_lengths(seg, maps, F, x)
-            r = length - goal
-            live = ~done
-            below = live & (r < -tol)
-            a, ra, dra = np.where(below, x, a), np.where(below, r, ra), np.where(below, dr, dra)
-            b = np.where(live & ~below, x, b)
-            conv = live & ~below & (r <= tol) & (dr > 0)
-            P[conv], resid[conv] = x[conv], r[conv]
-            done |= conv
-            narrow = ~done & (b - a <= PRESSURE_TOL)
-            P[narrow] = b[narrow]
-            done |= narrow
-            nxt = np.where(dr > 0, x - r / dr, np.nan)
-            bad = ~((a < nxt) & (nxt < b))
-            nxt = np.where(bad, np.where(dra > 0, a - ra / dra, np.nan), nxt)
-            bad2 = bad & (~((a < nxt) & (nxt < b)) | (nxt == x))
-            x = np.where(done, x, np.where(bad2, 0.5 * (a + b), nxt))
-    P[~done], code[~done] = x[~done], 4
-    length, _, _, strains = column_lengths(seg, maps, F, P)
-    resid = np.where(code == 0, length - goal, resid)
-    return P, code, gap, resid, strains
 
 
 #: m: a column length clamped to its range by more than this is checked by the FK of the pressures
@@ -357,41 +289,8 @@ def ik_pose(robot, position, quaternion=None, payload_kg=None, f_ext=None, m_ext
                      f"({np.linalg.norm(e) * 1e3:.3f} mm away) at pressures {np.round(P, 1).tolist()} Pa")
 
 
-def pressures_numpy(robot, z, batch, payload_kg, f_ext, m_ext, tol, max_iter):
-    """``Robot.pressures_for`` on the numpy path (any OCM maps): configurations z (N, K, 3) of batch shape
-    ``batch``; returns (P, forces, strains, ok, reason, largest clamp (m)) as ``Robot._pressures``."""
-    N = z.shape[0]
-    mass = np.broadcast_to(robot._payload(payload_kg), batch).reshape(N)
-    fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
-    me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
-    robot.check_hold(mass - robot.config.tool_mass_kg, fe)
-    lengths = robot.lengths_from_su(z)
-    forces, _ = robot.column_forces(z, mass, fe, me)
-    P = np.empty((N, robot.K, 3))
-    strains, ok, reason = [], np.ones(N, dtype=bool), np.full(N, "", dtype=object)
-    gap_max = np.zeros(N)
-    for k, seg in enumerate(robot.segments):
-        F = forces[k]  # (N, F, 3)
-        target = lengths[:, k]  # (N, 3)
-        # start: the pressure that gives every floor the column's mean strain at its mean force
-        e_mean = (target / seg.floors - seg.spacer) / seg.l0 - 1.0
-        p0 = np.asarray(robot.maps[k].lut.pressure(F.mean(axis=-2), e_mean, clamp=True).value, dtype=float)
-        P[:, k], code, gap, resid, e = least_pressures(seg, robot.maps[k], F, target, p0, robot.p_min,
-                                                       robot.p_max, tol, REACH_TOL, max_iter)
-        strains.append(e)
-        gap_max = np.maximum(gap_max, np.where(code == 0, gap, 0.0).max(-1))
-        for n in np.flatnonzero(ok & (code != 0).any(-1)):
-            i = int(np.argmax(code[n] != 0))
-            c = abs(int(code[n, i]))
-            reason[n] = reason_text(robot, c, k, i, 0, e_mean[n, i] if c == 3 else resid[n, i])
-        ok &= ~(code != 0).any(-1)
-    return (P.reshape(batch + (3 * robot.K,)), [f.reshape(batch + f.shape[1:]) for f in forces],
-            [e.reshape(batch + e.shape[1:]) for e in strains], ok.reshape(batch), reason.reshape(batch),
-            gap_max.reshape(batch))
-
-
 def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, nearest=True):
-    """``Robot.ik`` (its docstring): the one-segment closed form (compiled or numpy), several segments
+    """``Robot.ik`` (its docstring): the one-segment closed form (compiled), several segments
     by :func:`ik_redundant`; the clamped targets checked by the FK; strict: the nearest point."""
     from ocm.robot.model import IKResult, batched
 
@@ -399,17 +298,6 @@ def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, near
     target = a if a.shape[-1:] == (3,) and math.isfinite(a.sum()) else st.check_shapes("target", target, (3,))
     if robot.K != 1:
         res = ik_redundant(robot, target, payload_kg, f_ext, m_ext)
-    elif robot._fast is None:
-        su, ok_geo = robot.su_for_position(target)
-        safe = np.where(ok_geo[..., None, None], su, robot._rest)
-        P, forces, strains, ok, reason, gap = robot._pressures(safe, payload_kg, f_ext, m_ext)
-        reason = np.where(ok_geo, reason, "no constant-curvature arc of the segment reaches it")
-        ok = ok & ok_geo
-        lengths = robot.lengths_from_su(safe)
-        T = robot._chain(np.maximum(lengths.reshape(-1, robot.K, 3), 1e-9)).reshape(lengths.shape[:-2] + (4, 4))
-        position, quaternion = T[..., :3, 3], kin.rotation_to_quaternion(T[..., :3, :3])
-        res = IKResult(pressures=P, lengths=lengths, su=safe, position=position, quaternion=quaternion,
-                       forces=forces, strains=strains, reachable=np.asarray(ok), reason=np.asarray(reason))
     else:
         batch = target.shape[:-1]
         held, mass = robot._held_mass(payload_kg, batch)
@@ -420,7 +308,7 @@ def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, near
         if len(x) >= fast.PARALLEL_MIN and fast.threads() > 1:
             kernel, chunks = fast_ik.ik_batch_parallel, 4 * fast.threads()
         su, lengths, P, forces, strains, position, quaternion, info, value, gap, bad = kernel(
-            x, mass, fe, me, robot._rest, robot._sg, robot._fr, *robot._fast, robot.base, robot._has_tool,
+            x, mass, fe, me, robot._rest, robot._sg, robot._fr, *robot._tables, robot.base, robot._has_tool,
             float(robot.p_min), float(robot.p_max), 1e-12, REACH_TOL, 100, chunks)
         ok, reason = reasons(robot, info, value, batch, bad)
         b = batched(batch)
@@ -429,9 +317,7 @@ def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, near
                        reason=reason, target=target)
         if not bad and gap.max(initial=0.0) <= CLAMP_CHECK:  # every target reached exactly
             return res
-        gap = b(gap)
-    if robot.K == 1:
-        clamped = np.asarray(ok) & (gap > CLAMP_CHECK)
+        clamped = np.asarray(ok) & (b(gap) > CLAMP_CHECK)
         if clamped.any():
             check_clamped(robot, res, target, clamped, payload_kg, f_ext, m_ext)
     if strict and not np.all(res.reachable):

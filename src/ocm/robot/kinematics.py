@@ -34,8 +34,16 @@ Conventions (SI units: m, rad)
       f1 = sin(theta)/theta,  f2 = (1 - cos theta)/theta^2,
       f3 = (theta - sin theta)/theta^3,  f4 = (cos theta - 1 + theta^2/2)/theta^4,
 
-  evaluated by their Taylor series for theta < 1 rad (exact at theta = 0: f1 = 1, f2 = 1/2) and by
-  the closed forms above it, so ``T`` is C-infinity in ``(S, ux, uy)`` and never divides by zero.
+  evaluated by their Taylor series (Horner, N_TERMS terms: below 1e-16 relative) for
+  ``t <= T_SERIES`` (theta <= 2 rad; exact at theta = 0: f1 = 1, f2 = 1/2) and by the closed forms
+  above it, so ``T`` is C-infinity in ``(S, ux, uy)`` and never divides by zero. Their
+  t-derivatives are ``f1' = (f3 - f2)/2`` and ``f2' = (2 f4 - f3)/2``.
+* One source for the compiled kernels and the arrays: the bending functions and the arc transform
+  are ``register_jitable`` functions of scalars (:func:`bending_f12`, :func:`bending_f34`,
+  :func:`arc_rotation`, :func:`arc_position`; the pattern of :mod:`ocm.elements`). The compiled
+  statics and FK (:mod:`ocm.robot.statics`, :mod:`ocm.robot.fast`) inline them; called from
+  Python they are plain functions (the control loop's scalar kinematics, :mod:`ocm.robot.segment`);
+  the array functions below evaluate the same series and closed forms on whole batches.
 * Arrays: every function broadcasts over leading batch dimensions, e.g. lengths ``(..., 3)`` give
   transforms ``(..., 4, 4)``. Quaternions are scalar first ``(w, x, y, z)``, Hamilton product.
 """
@@ -47,14 +55,16 @@ import itertools
 import math
 
 import numpy as np
+from numba.extending import register_jitable
 
 from ocm.errors import DesignError, RangeError
 
-_THETA2_SERIES = 1.0  # theta^2 (rad^2) below which f_n uses its Taylor series
-# Horner coefficients 1/(2k + n)! of f_n in powers of -theta^2, highest first; 9 terms: 1e-17 at theta = 1
-_SERIES = {
-    n: tuple(1.0 / math.factorial(2 * k + n) for k in reversed(range(9))) for n in (1, 2, 3, 4)
-}
+T_SERIES = 4.0  # theta^2 (rad^2) up to which f_n uses its Taylor series (theta <= 2 rad)
+N_TERMS = 13  # Taylor terms of f_n: the first one left out is below 1e-16 f_n at t = T_SERIES
+# Horner coefficients (1/(2k + 1)!, 1/(2k + 2)!) of (f1, f2) and (1/(2k + 3)!, 1/(2k + 4)!) of (f3, f4)
+# in powers of -theta^2, highest first
+_C12, _C34 = (tuple((1.0 / math.factorial(2 * k + n), 1.0 / math.factorial(2 * k + n + 1))
+                    for k in reversed(range(N_TERMS))) for n in (1, 3))
 
 
 # ----------------------------------------------------------------------------- validation
@@ -149,25 +159,125 @@ def config_to_lengths(S, theta, phi, d, gamma1=0.0):
 
 # ----------------------------------------------------------------------------- transforms
 
-def _closed(n, t):
-    """Closed form of f_n at theta^2 = t > 0, by recurrence f_{n+2} = (1/n! - f_n) / t."""
-    if n > 2:
-        return (1.0 / math.factorial(n - 2) - _closed(n - 2, t)) / t
-    theta = np.sqrt(t)
-    return np.sin(theta) / theta if n == 1 else (1.0 - np.cos(theta)) / t
+@register_jitable
+def series12(t):
+    """(f1, f2) of t = theta^2 by their Taylor series (Horner); for t <= T_SERIES. Floats or arrays."""
+    mt = -t
+    f1 = f2 = 0.0
+    for c1, c2 in _C12:
+        f1 = f1 * mt + c1
+        f2 = f2 * mt + c2
+    return f1, f2
+
+
+@register_jitable
+def series34(t):
+    """(f3, f4) of t = theta^2 by their Taylor series (Horner); for t <= T_SERIES. Floats or arrays."""
+    mt = -t
+    f3 = f4 = 0.0
+    for c3, c4 in _C34:
+        f3 = f3 * mt + c3
+        f4 = f4 * mt + c4
+    return f3, f4
+
+
+@register_jitable
+def closed12(t):
+    """(f1, f2) = (sin(theta)/theta, (1 - cos theta)/theta^2) at t = theta^2 > 0. Floats or arrays."""
+    th = np.sqrt(t)
+    return np.sin(th) / th, (1.0 - np.cos(th)) / t
+
+
+@register_jitable
+def closed34(t, f1, f2):
+    """(f3, f4) = ((1 - f1)/t, (1/2 - f2)/t) at t = theta^2 > 0 (f_{n+2} = (1/n! - f_n)/t). Floats or arrays."""
+    return (1.0 - f1) / t, (0.5 - f2) / t
+
+
+@register_jitable
+def bending_f12(t):
+    """(f1, f2) of a scalar t = theta^2 (rad^2): the series up to T_SERIES, the closed forms above."""
+    if t > T_SERIES:
+        return closed12(t)
+    return series12(t)
+
+
+@register_jitable
+def bending_f34(t, f1, f2):
+    """(f3, f4) of a scalar t = theta^2 given its (f1, f2): the series up to T_SERIES, the closed forms above."""
+    if t > T_SERIES:
+        return closed34(t, f1, f2)
+    return series34(t)
+
+
+@register_jitable
+def bending_dt(f2, f3, f4):
+    """(df1/dt, df2/dt) = ((f3 - f2)/2, (2 f4 - f3)/2), the t-derivatives of f1, f2 (t = theta^2)."""
+    return 0.5 * (f3 - f2), 0.5 * (2.0 * f4 - f3)
+
+
+@register_jitable
+def arc_rotation(ux, uy, t, f1, f2):
+    """Tip rotation ``R = I + f1 [w]x + f2 [w]x^2``, ``w = (-uy, ux, 0)``, of bending vector (ux, uy)
+    (rad) with t = ux^2 + uy^2 and its f1, f2: a row-major 9-tuple. Floats or arrays."""
+    gx, gy = f2 * ux, f2 * uy
+    return (1.0 - gx * ux, -gx * uy, f1 * ux, -gx * uy, 1.0 - gy * uy, f1 * uy, -f1 * ux, -f1 * uy, 1.0 - f2 * t)
+
+
+@register_jitable
+def arc_position(S, ux, uy, f1, f2):
+    """Tip position ``p = S (f2 ux, f2 uy, f1)`` (m) of an arc of length S (m) and bending vector
+    (ux, uy) (rad) with its f1, f2: a 3-tuple. Floats or arrays."""
+    return S * (f2 * ux), S * (f2 * uy), S * f1
+
+
+@register_jitable
+def arc_position_jac(S, ux, uy, f1, f2, h1, h2):
+    """d p / d(S, ux, uy) of :func:`arc_position`: three 3-tuples (m/m, m/rad, m/rad); h1, h2 the
+    t-derivatives of f1, f2 (:func:`bending_dt`), dt/du_c = 2 u_c. Floats or arrays."""
+    return ((f2 * ux, f2 * uy, f1),
+            (S * (2.0 * h2 * ux * ux + f2), S * (2.0 * h2 * ux * uy), S * (2.0 * h1 * ux)),
+            (S * (2.0 * h2 * uy * ux), S * (2.0 * h2 * uy * uy + f2), S * (2.0 * h1 * uy)))
+
+
+@register_jitable
+def arc_rotation_du(ux, uy, t, f1, f2, h1, h2, c):
+    """d R / d u_c of :func:`arc_rotation` (c = 1: ux, c = 2: uy), a row-major 9-tuple (1/rad);
+    h1, h2 the t-derivatives of f1, f2 (:func:`bending_dt`)."""
+    dvx = 1.0 if c == 1 else 0.0
+    dvy = 1.0 - dvx
+    dt = 2.0 * (ux if c == 1 else uy)
+    df1, df2 = h1 * dt, h2 * dt
+    gx, gy = f2 * ux, f2 * uy
+    dgx, dgy = df2 * ux + f2 * dvx, df2 * uy + f2 * dvy
+    d01 = -(dgx * uy + gx * dvy)
+    d02 = df1 * ux + f1 * dvx
+    d12 = df1 * uy + f1 * dvy
+    return (-(dgx * ux + gx * dvx), d01, d02, d01, -(dgy * uy + gy * dvy), d12, -d02, -d12, -(df2 * t + f2 * dt))
+
+
+def bending_arrays(t, high=False):
+    """(f1, f2), or with ``high`` (f1, f2, f3, f4), of an array t = theta^2 (rad^2): the series up to
+    T_SERIES, the closed forms above, element by element (the scalar :func:`bending_f12`, :func:`bending_f34`)."""
+    if np.ndim(t) == 0:  # one value: the scalar functions on a float
+        t = float(t)
+        f12 = bending_f12(t)
+        return f12 + bending_f34(t, *f12) if high else f12
+    t = np.asarray(t, dtype=float)
+    low = np.minimum(t, T_SERIES)
+    f = series12(low) + (series34(low) if high else ())
+    big = t > T_SERIES
+    if not big.any():
+        return f
+    tb = np.maximum(t, T_SERIES)
+    c = closed12(tb)
+    c = c + (closed34(tb, *c) if high else ())
+    return tuple(np.where(big, ci, fi) for ci, fi in zip(c, f))
 
 
 def bending_function(n, t):
-    """Bending function f_n = sum_k (-t)^k / (2k + n)! of t = theta^2 (rad^2); see the module docstring."""
-    scalar = isinstance(t, float)
-    if scalar and t >= _THETA2_SERIES:
-        return float(_closed(n, t))
-    series = 0.0
-    for c in _SERIES[n]:
-        series = series * -t + c
-    if scalar:
-        return series
-    return np.where(t < _THETA2_SERIES, series, _closed(n, np.maximum(t, _THETA2_SERIES)))
+    """Bending function f_n = sum_k (-t)^k / (2k + n)! (n = 1..4) of t = theta^2 (rad^2), scalar or array."""
+    return np.asarray(bending_arrays(t, high=n > 2)[n - 1])[()]
 
 
 def _matrix(rows, shape):
@@ -197,11 +307,12 @@ def segment_transform(S, ux, uy):
     _require(finite(ux), "ux", ux, "finite (rad)")
     _require(finite(uy), "uy", uy, "finite (rad)")
     t = ux * ux + uy * uy
-    f1, f2 = bending_function(1, t), bending_function(2, t)
-    gx, gy = f2 * ux, f2 * uy
-    return _matrix(((1.0 - gx * ux, -gx * uy, f1 * ux, S * gx),
-                    (-gx * uy, 1.0 - gy * uy, f1 * uy, S * gy),
-                    (-f1 * ux, -f1 * uy, 1.0 - f2 * t, S * f1),
+    f1, f2 = bending_f12(t) if not shape else bending_arrays(t)
+    r = arc_rotation(ux, uy, t, f1, f2)
+    p = arc_position(S, ux, uy, f1, f2)
+    return _matrix(((r[0], r[1], r[2], p[0]),
+                    (r[3], r[4], r[5], p[1]),
+                    (r[6], r[7], r[8], p[2]),
                     (0.0, 0.0, 0.0, 1.0)), shape)
 
 
@@ -268,8 +379,8 @@ def pose_jacobian(l, d, gamma1=0.0):
     S, ux, uy = lengths_to_su(l, d, gamma1)
     B = -2.0 / (3.0 * d) * _column_directions(gamma1)
     t = ux * ux + uy * uy
-    f1, f2, f3, f4 = (bending_function(n, t) for n in (1, 2, 3, 4))
-    s1, g1 = f3 - f2, 2.0 * f4 - f3
+    f1, f2, f3, f4 = bending_arrays(t, high=True)
+    s1, g1 = f3 - f2, 2.0 * f4 - f3  # 2 df1/dt, 2 df2/dt
     shape = np.shape(S)
     dp_dS = _matrix(((f2 * ux,), (f2 * uy,), (f1,)), shape)
     dp_du = np.asarray(S)[..., None, None] * _matrix(((f2 + g1 * ux * ux, g1 * ux * uy),

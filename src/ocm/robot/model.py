@@ -19,10 +19,10 @@ IK (eq. 36, :mod:`ocm.robot.inverse`): the target fixes the configuration (close
 segment; damped least squares on the pressures for more), the statics there give the column forces,
 and each column gets the least pressure that gives its length (strains clipped at the stops).
 
-Two implementations of FK, IK and the payload check share the load geometry
-(:func:`ocm.robot.statics.point_loads`): the compiled one of :mod:`ocm.robot.fast` when every LUT
-is an :class:`ocm.lut.ActuatorLUT` with bending tables, and a numpy one for any other OCM maps (an
-object with the LUT's query methods); the same results to the solver tolerances (tests).
+Every solve runs compiled (:mod:`ocm.robot.fast`, :mod:`ocm.robot.fast_ik`, on numba's threads for
+large batches) on the LUT's tables (``ActuatorLUT`` with bending tables; anything else is refused).
+The tests check it against an independent numpy reference of the same equations
+(``tests/robot_oracle.py``) and against physics it must obey.
 """
 
 from __future__ import annotations
@@ -38,44 +38,12 @@ from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
 from ocm.robot.config import RobotConfig, load_robot
 
-FD_STEP = 1e-7  # m and rad: central-difference step of the LUT's passive terms in the exact jacobian()
-
 
 def default_lut(design):
     """The project's LUT for a design (``ocm.lut.default_lut``), imported on first use."""
     from ocm.lut import default_lut as build
 
     return build(design)
-
-
-class OCMMaps:
-    """The three OCM maps the robot needs, from an ``ActuatorLUT`` (eqs. 24, 25, 33).
-
-    ``strain(F, P)`` -> eps, d eps/dF, d eps/dP, inside; ``backbone(eps)`` -> F_A(eps, 0);
-    ``stiffness(psi, s)`` -> F_B(psi, s)/psi (N m/rad), smooth at psi = 0.
-    """
-
-    def __init__(self, lut):
-        self.lut = lut
-        self.design = lut.design
-
-    def strain(self, F, P):
-        q = self.lut.strain(F, P, clamp=True)
-        try:
-            eF, eP = self.lut.dstrain(F, P, clamp=True).value
-        except TypeError:  # a LUT whose dstrain has no clamp flag
-            eF, eP = self.lut.dstrain(F, P).value
-        inside = np.asarray(q.inside, dtype=bool)
-        eF = np.where(inside, eF, 0.0)
-        eP = np.where(inside, eP, 0.0)
-        return np.asarray(q.value, dtype=float), eF, eP, inside
-
-    def backbone(self, eps):
-        return np.asarray(self.lut.force(eps, 0.0, clamp=True).value, dtype=float)
-
-    def stiffness(self, psi, s):
-        psi = np.maximum(psi, fast.PSI_MIN)
-        return np.asarray(self.lut.moment(psi, s, 0.0, clamp=True).value, dtype=float) / psi
 
 
 @dataclass
@@ -93,8 +61,8 @@ class FKResult:
     saturated: np.ndarray  # B bool: some OCM at a strain limit (hard stop)
     iterations: int  # Newton iterations (the most any point of the batch needed)
     step: float  # largest column-length change of the last Newton step (m)
-    jacobian_z: np.ndarray = field(repr=False, default=None)  # B + (3K, 3K) dG/dz at the solution
-    dG_dP: np.ndarray = field(repr=False, default=None)  # B + (3K, 3K) dG/dP at the solution
+    jacobian_z: np.ndarray | None = field(repr=False, default=None)  # B + (3K, 3K) dG/dz at the solution
+    dG_dP: np.ndarray | None = field(repr=False, default=None)  # B + (3K, 3K) dG/dP at the solution
 
     @property
     def config(self):
@@ -115,7 +83,7 @@ class IKResult:
     strains: list
     reachable: np.ndarray  # B bool
     reason: np.ndarray  # B object: '' or why not reachable
-    target: np.ndarray = None  # B + (3,) the targets asked for (m)
+    target: np.ndarray | None = None  # B + (3,) the targets asked for (m)
 
     @property
     def clamp_distance(self) -> np.ndarray:
@@ -149,10 +117,10 @@ class Robot:
                               strain_min=des.strain_min, strain_max=des.strain_max)
             for s, des in zip(cfg.segments, cfg.designs)
         ]
-        maps = {}
-        self.maps = []
+        tables = {}
+        self.luts = []  # one LUT per segment (segments of one design share it)
         for des in cfg.designs:
-            if des.digest not in maps:
+            if des.digest not in tables:
                 if lut is None:
                     table = default_lut(des)
                 elif callable(lut) and not hasattr(lut, "strain"):
@@ -162,8 +130,12 @@ class Robot:
                     if getattr(table, "design", des).digest != des.digest:
                         raise DesignError(f"the LUT is for design {table.design.name!r}, the robot's segment "
                                           f"uses {des.name!r}: pass a LUT per design (a callable design -> LUT)")
-                maps[des.digest] = OCMMaps(table)
-            self.maps.append(maps[des.digest])
+                if not fast.usable(table):
+                    raise DesignError(f"the LUT for design {des.name!r} ({type(table).__name__}) cannot be used: the "
+                                      f"robot model needs an ocm.lut.ActuatorLUT with bending tables (build_lut or "
+                                      f"load_lut; the default LUT of the design if none is given)")
+                tables[des.digest] = table
+            self.luts.append(tables[des.digest])
         self.base = cfg.base_transform
         self.gravity = np.asarray(cfg.gravity_m_per_s2, dtype=float)
         self.tool_offset = np.asarray(cfg.tool_offset_m, dtype=float)
@@ -171,23 +143,19 @@ class Robot:
         self.tool[:3, 3] = self.tool_offset
         self.p_min, self.p_max = cfg.pressure_min_Pa, cfg.pressure_max_Pa
         self._Lmat = [seg.lengths_matrix() for seg in self.segments]
-        self._Bsu = [seg.su_matrix() for seg in self.segments]
         # (kernel inputs below stay writable: a read-only array is another numba type, another compilation;
         # nothing writes them)
         self._rest = np.array([[seg.floors * (seg.l0 + seg.spacer), 0.0, 0.0] for seg in self.segments])
         self._rest1 = self._rest.reshape(1, self.K, 3)
         self._none3 = np.zeros((1, 3))  # f_ext / m_ext absent
-        self._tool_mass = {}  # payload -> (1,) tool + payload, for the kernels
-        # packed constants of the compiled kernels (geometry for every robot; LUTs if compiled)
+        self._tool_mass: dict[float, np.ndarray] = {}  # payload -> (1,) tool + payload, for the kernels
+        # packed constants of the compiled kernels: geometry and frames, the LUTs' tables
         self._sg = st.segment_array(self.segments)
         self._fr = st.frame_array(self.base, self.gravity, self.tool_offset)
         self._has_tool = bool(np.any(self.tool_offset != 0))
-        self._fast = None
-        luts = list({id(m.lut): m.lut for m in self.maps}.values())
-        if all(fast.usable(t) for t in luts):
-            blob, rows = fast.pack_luts(luts)
-            self._sg[:, st.SG_LUT] = [next(i for i, t in enumerate(luts) if t is m.lut) for m in self.maps]
-            self._fast = (blob, rows)
+        luts = list({id(t): t for t in self.luts}.values())
+        self._sg[:, st.SG_LUT] = [next(i for i, t in enumerate(luts) if t is lut) for lut in self.luts]
+        self._tables = fast.pack_luts(luts)  # (B, LM)
 
     # ------------------------------------------------------------------ helpers
     @property
@@ -241,115 +209,21 @@ class Robot:
         """Column lengths (..., K, 3) from (S, ux, uy) per segment (..., K, 3) (eq. 26)."""
         return np.stack([su[..., k, :] @ self._Lmat[k].T for k in range(self.K)], axis=-2)
 
-    def su_from_lengths(self, lengths):
-        return np.stack([lengths[..., k, :] @ self._Bsu[k].T for k in range(self.K)], axis=-2)
-
-    def _loads(self, su, mass, f_ext=None, m_ext=None, jac=False):
-        sus = [tuple(su[..., k, c] for c in range(3)) for k in range(self.K)]
-        return st.floor_loads(self.segments, sus, self.base, self.gravity, self.tool_offset, mass, f_ext, m_ext, jac)
-
-    def passive(self, su):
-        """Per segment (F_bb, dF_bb/dS, kb) at configuration su (..., K, 3): the backbone OCM's force
-        ``F_A(eps_b, 0)`` (N) at backbone strain ``eps_b = (S/F - spacer)/l0 - 1``, its derivative
-        w.r.t. S (N/m), and ``kb = sum F_B(theta/F, s_c)/(theta/F)`` (N m/rad) over the bending OCMs,
-        each at its own length ``s_c`` per floor."""
-        out = []
-        for k, seg in enumerate(self.segments):
-            S, ux, uy = su[..., k, 0], su[..., k, 1], su[..., k, 2]
-            F = seg.floors
-            maps = self.maps[k]
-            s_bb = S / F - seg.spacer
-            if seg.backbone:
-                e_bb = s_bb / seg.l0 - 1.0
-                fbb = maps.backbone(e_bb)
-                eF = maps.strain(fbb, np.zeros_like(fbb))[1]
-                dfbb = np.where(eF != 0, 1.0 / np.where(eF != 0, eF, 1.0), 0.0) / (F * seg.l0)
-            else:
-                fbb = dfbb = np.zeros_like(S)
-            psi = np.hypot(ux, uy) / F
-            l_cols = (su[..., k, :] @ self._Lmat[k].T) / F - seg.spacer
-            s_all = np.concatenate([l_cols, s_bb[..., None]], axis=-1) if seg.backbone else l_cols
-            kb = maps.stiffness(psi[..., None], s_all).sum(-1)
-            out.append((fbb, dfbb, kb))
-        return out
-
     def column_forces(self, su, mass, f_ext=None, m_ext=None):
-        """Column forces per segment, each (..., F, 3) (N), at configuration su (..., K, 3).
+        """Column forces per segment, each (..., F, 3) (N, push positive), at configuration su (..., K, 3)
+        under the tool + payload ``mass`` (kg, scalar or (...,)) and the world f_ext (N), m_ext (N m).
 
-        Floor loads (statics.floor_loads) minus the backbone's axial force and the bent OCMs'
-        moment ``M_ocm = -kb psi w_hat = -(kb/F) (-uy, ux)``, shared by eq. 29 (statics.share).
+        Floor loads (statics.point_loads) minus the backbone's axial force ``F_A(eps_b, 0)`` and the
+        bent OCMs' moment ``M_ocm = -(kb/F) (-uy, ux)``, ``kb = sum F_B(theta/F, s_c)/(theta/F)``,
+        shared by eq. 29 (compiled: fast.forces_batch).
         """
-        loads = self._loads(su, mass, f_ext, m_ext)
-        return self._share(su, loads, self.passive(su)), loads
-
-    def _share(self, su, loads, passive):
-        out = []
-        for k, seg in enumerate(self.segments):
-            ux, uy = su[..., k, 1], su[..., k, 2]
-            fbb, _, kb = passive[k]
-            mx = loads.M[k][..., 0] + (kb * uy / seg.floors)[..., None]
-            my = loads.M[k][..., 1] - (kb * ux / seg.floors)[..., None]
-            out.append(st.share(loads.Fz[k] - fbb[..., None], mx, my, seg.d, seg.gamma1))
-        return out
-
-    def _strains(self, k, F, P):
-        """Clipped strains, d eps/dF, d eps/dP, saturated mask for segment k; F (..., F, 3), P (..., 3)."""
-        seg = self.segments[k]
-        e, eF, eP, inside = self.maps[k].strain(F, P[..., None, :])
-        hi, lo = e > seg.strain_max, e < seg.strain_min
-        sat = hi | lo | ~inside
-        e = np.clip(e, seg.strain_min, seg.strain_max)
-        eF = np.where(hi | lo, 0.0, eF)
-        eP = np.where(hi | lo, 0.0, eP)
-        return e, eF, eP, sat
-
-    def _G(self, z, P, mass, f_ext, m_ext, jac=True, exact=False):
-        """G(z): configuration from the strains under the loads at z (numpy path). z (N, K, 3), P (N, K, 3).
-
-        ``jac``: also dG/dz and dG/dP. The load geometry's derivatives are exact (statics.point_loads);
-        the LUT's passive terms enter as in the compiled Newton (backbone force linear in S with its
-        exact stiffness, kb frozen) or, ``exact``, by central differences of ``passive`` (step FD_STEP).
-        """
-        N, K = z.shape[0], self.K
-        n = 3 * K
-        loads = self._loads(z, mass, f_ext, m_ext, jac=jac)
-        passive = self.passive(z)
-        forces = self._share(z, loads, passive)
-        if jac and exact:
-            steps = np.eye(n).reshape(n, K, 3) * FD_STEP
-            zz = np.concatenate([z[:, None] + steps, z[:, None] - steps], axis=1)  # (N, 2n, K, 3)
-            dpas = [tuple((v[:, :n] - v[:, n:]) / (2 * FD_STEP) for v in p) for p in self.passive(zz)]
-        Gz = np.empty((N, K, 3))
-        dG = np.empty((N, n, n)) if jac else None
-        dGP = np.zeros((N, n, n)) if jac else None
-        strains, sat = [], np.zeros(N, dtype=bool)
-        for k, seg in enumerate(self.segments):
-            Fk = forces[k]
-            e, eF, eP, s = self._strains(k, Fk, P[:, k, :])
-            sat |= s.any(axis=(-1, -2))
-            l = (seg.l0 * (1.0 + e) + seg.spacer).sum(axis=-2)  # (N, 3)
-            Gz[:, k] = l @ self._Bsu[k].T
-            if jac:
-                fbb, dfbb, kb = passive[k]
-                dA = loads.dFz[k].copy()  # (N, F, n)
-                dMx, dMy = loads.dM[k][..., 0, :].copy(), loads.dM[k][..., 1, :].copy()
-                if exact:
-                    dfbb_z, _, dkb_z = dpas[k]  # (N, n)
-                    ux, uy = z[:, k, 1], z[:, k, 2]
-                    dA -= dfbb_z[:, None, :]
-                    dMx += (dkb_z * uy[:, None])[:, None, :] / seg.floors
-                    dMy -= (dkb_z * ux[:, None])[:, None, :] / seg.floors
-                else:
-                    dA[..., 3 * k] -= dfbb[:, None]
-                dMx[..., 3 * k + 2] += (kb / seg.floors)[:, None]
-                dMy[..., 3 * k + 1] -= (kb / seg.floors)[:, None]
-                dF = st.share(dA, dMx, dMy, seg.d, seg.gamma1)  # (N, F, n, 3)
-                dl = seg.l0 * (eF[:, :, None, :] * dF).sum(axis=1)  # (N, n, 3): d l_i / d z_m
-                dG[:, 3 * k:3 * k + 3, :] = np.swapaxes(dl @ self._Bsu[k].T, -1, -2)
-                dlP = seg.l0 * eP.sum(axis=-2)  # (N, 3): d l_i / d P_i
-                dGP[:, 3 * k:3 * k + 3, 3 * k:3 * k + 3] = self._Bsu[k][None] * dlP[:, None, :]
-            strains.append(e)
-        return Gz, dG, dGP, forces, strains, sat
+        su = np.asarray(su, dtype=float)
+        batch = su.shape[:-2]
+        m = np.ascontiguousarray(np.broadcast_to(np.asarray(mass, dtype=float), batch).reshape(-1))
+        fe, me = self._external("f_ext", f_ext, batch), self._external("m_ext", m_ext, batch)
+        forces = fast.forces_batch(np.ascontiguousarray(su.reshape(-1, self.K, 3)), m, fe, me, self._sg, self._fr,
+                                   *self._tables)
+        return [forces[:, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)]
 
     def _external(self, name, value, batch, check=True):
         """External force/moment as ((1 or N), 3) world rows for the kernels (zeros for None)."""
@@ -370,10 +244,8 @@ class Robot:
         ``saturate``: strain limits as hard stops (reported in ``saturated``) instead of RangeError.
         ``z0``: start of the Newton iteration ((K, 3) or batch + (K, 3)); default one fixed-point step
         from the straight rest configuration. Compiled (:mod:`ocm.robot.fast`, on numba's threads for
-        large batches) when every LUT is an ActuatorLUT, else numpy; the same results.
+        large batches).
         """
-        if self._fast is None:
-            return self._fk_numpy(pressures, payload_kg, f_ext, m_ext, saturate, tol, max_iter, z0)
         P = np.asarray(pressures, dtype=float)
         n = 3 * self.K
         if P.ndim == 0 or P.shape[-1] != n:
@@ -381,7 +253,7 @@ class Robot:
         batch = P.shape[:-1]
         Pf = P.reshape(-1, n)
         N = Pf.shape[0]
-        try:  # the argument checks of the numpy path, pressures first
+        try:  # the argument checks, pressures first
             pm = self._payload_scalar(payload_kg)
             if pm is None:
                 mass = np.ascontiguousarray(np.broadcast_to(self._payload(payload_kg), batch).reshape(-1))
@@ -399,7 +271,7 @@ class Robot:
             zs = np.asarray(z0, dtype=float)
             zs = zs.reshape(1, self.K, 3) if zs.ndim == 2 else \
                 np.ascontiguousarray(np.broadcast_to(zs, (N, self.K, 3)))
-        B, LM = self._fast
+        B, LM = self._tables
         kernel, chunks = fast.fk_batch, 1
         if N >= fast.PARALLEL_MIN and fast.threads() > 1:
             kernel, chunks = fast.fk_batch_parallel, 4 * fast.threads()
@@ -431,53 +303,6 @@ class Robot:
             strains=[b(FS[:, 1, k, :s.floors]) for k, s in enumerate(self.segments)], saturated=b(sat),
             iterations=it, step=float(step), jacobian_z=b(J2[:, 0]), dG_dP=b(J2[:, 1]))
 
-    def _fk_numpy(self, pressures, payload_kg, f_ext, m_ext, saturate, tol, max_iter, z0) -> FKResult:
-        P = self.check_pressures(pressures)
-        batch = P.shape[:-1]
-        Pf = P.reshape(-1, self.K, 3)
-        N = Pf.shape[0]
-        mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
-        def per_point(name, v):
-            return None if v is None else np.broadcast_to(st.check_shapes(name, v, (3,)), batch + (3,)).reshape(N, 3)
-
-        fe, me = per_point("f_ext", f_ext), per_point("m_ext", m_ext)
-        self.check_hold(mass - self.config.tool_mass_kg, fe)
-        z = np.broadcast_to(self._rest if z0 is None else np.asarray(z0, float), (N, self.K, 3)).copy()
-        if z0 is None:  # predictor: one fixed-point step from the straight rest configuration
-            z = self._G(z, Pf, mass, fe, me, jac=False)[0]
-        step_max = np.array(fast.STEP_MAX * self.K)
-        dl = np.inf
-        for it in range(1, max_iter + 1):  # noqa: B007 (it: the iterations, reported after the loop)
-            Gz, dG, dGP, F0s, strains, sat = self._G(z, Pf, mass, fe, me, jac=True)
-            r = (Gz - z).reshape(N, -1)
-            J = dG - np.eye(3 * self.K)
-            dz = -np.linalg.solve(J, r[..., None])[..., 0]
-            scale = np.max(np.abs(dz) / step_max, axis=-1, keepdims=True)
-            dz = dz / np.maximum(scale, 1.0)
-            dz = dz.reshape(N, self.K, 3)
-            z = z + dz
-            dl = float(np.max(np.abs(self.lengths_from_su(dz)))) if N else 0.0
-            if dl < tol:
-                break
-        else:
-            raise ConvergenceError(f"FK: Newton did not converge in {max_iter} iterations: last step moved a "
-                                   f"column by {dl:.3g} m (tolerance {tol:.3g} m)")
-        # final evaluation at the solution (forces and strains consistent with z)
-        Gz, dG, dGP, F0s, strains, sat = self._G(z, Pf, mass, fe, me, jac=True)
-        if not saturate and sat.any():
-            self._raise_saturated(Pf, F0s, sat)
-        lengths = self.lengths_from_su(z)
-        T = self._chain(lengths)
-        return FKResult(
-            pressures=P, lengths=lengths.reshape(batch + (self.K, 3)), su=z.reshape(batch + (self.K, 3)),
-            transform=T.reshape(batch + (4, 4)), position=T[:, :3, 3].reshape(batch + (3,)),
-            quaternion=kin.rotation_to_quaternion(T[:, :3, :3]).reshape(batch + (4,)),
-            forces=[f.reshape(batch + f.shape[1:]) for f in F0s],
-            strains=[e.reshape(batch + e.shape[1:]) for e in strains],
-            saturated=sat.reshape(batch), iterations=it, step=dl,
-            jacobian_z=dG.reshape(batch + dG.shape[1:]), dG_dP=dGP.reshape(batch + dGP.shape[1:]),
-        )
-
     def chain_jacobian(self, lengths):
         """``kinematics.chain_jacobian`` (..., 6, 3K) of this robot (world frame) at column lengths (..., K, 3)."""
         return kin.chain_jacobian([lengths[..., k, :] for k in range(self.K)], [s.d for s in self.segments],
@@ -490,7 +315,8 @@ class Robot:
     def _raise_saturated(self, Pf, F0s, sat):
         n = int(np.argmax(sat))
         for k, seg in enumerate(self.segments):
-            raw, _, _, inside = self.maps[k].strain(F0s[k][n], Pf[n, k][None, :])
+            q = self.luts[k].strain(F0s[k][n], Pf[n, k][None, :], clamp=True)
+            raw, inside = np.asarray(q.value, dtype=float), np.asarray(q.inside, dtype=bool)
             bad = (raw > seg.strain_max) | (raw < seg.strain_min) | ~inside
             if bad.any():
                 j, i = (int(v) for v in np.argwhere(bad)[0])
@@ -499,7 +325,7 @@ class Robot:
                 raise RangeError(
                     f"pressures {Pf[n].ravel().tolist()} Pa{where}: segment {k + 1} column {i + 1} floor {j + 1} "
                     f"would reach strain {value} under {F0s[k][n][j, i]:.4g} N, outside the operating range "
-                    f"[{seg.strain_min:g}, {seg.strain_max:g}] of design {self.maps[k].design.name!r}; "
+                    f"[{seg.strain_min:g}, {seg.strain_max:g}] of design {self.config.designs[k].name!r}; "
                     f"use saturate=True to treat the limits as hard stops")
 
     # ------------------------------------------------------------------ holding a payload
@@ -523,21 +349,8 @@ class Robot:
     def _check_hold(self, worst, f_ext):
         mass = worst + self.config.tool_mass_kg
         fe = None if f_ext is None else np.asarray(f_ext, dtype=float).reshape(-1, 3)[:1]
-        if self._fast is not None:
-            flags, fmax = fast.hold_batch(mass, self._none3 if fe is None else fe, self._rest, self._sg,
-                                          self._fr, *self._fast, float(self.p_min), float(self.p_max))
-        else:
-            z = np.broadcast_to(self._rest, (len(worst), self.K, 3))
-            forces, _ = self.column_forces(z, mass, fe)
-            flags = np.zeros((len(worst), self.K, 2), dtype=bool)
-            fmax = np.zeros((len(worst), self.K))
-            for k, seg in enumerate(self.segments):
-                F = forces[k]  # (n, F, 3)
-                eps_lo = self.maps[k].strain(F, np.full(F.shape, self.p_min))[0]
-                eps_hi = self.maps[k].strain(F, np.full(F.shape, self.p_max))[0]
-                flags[:, k, 0] = (eps_lo > seg.strain_max).any(axis=(1, 2))
-                flags[:, k, 1] = (eps_hi < seg.strain_min).any(axis=(1, 2))
-                fmax[:, k] = F.max(axis=(1, 2))
+        flags, fmax = fast.hold_batch(mass, self._none3 if fe is None else fe, self._rest, self._sg, self._fr,
+                                      *self._tables, float(self.p_min), float(self.p_max))
         for k, seg in enumerate(self.segments):
             bad = flags[:, k].any(-1)
             if bad.any():
@@ -562,12 +375,12 @@ class Robot:
             fk = self.fk(pressures, payload_kg, f_ext, m_ext, saturate=True)
         batch = fk.pressures.shape[:-1]
         N, n = int(np.prod(batch, dtype=int)), 3 * self.K
-        z = fk.su.reshape(N, self.K, 3)
-        P = fk.pressures.reshape(N, self.K, 3)
-        mass = np.broadcast_to(self._payload(payload_kg), batch).reshape(N)
-        fe = None if f_ext is None else np.broadcast_to(np.asarray(f_ext, float), batch + (3,)).reshape(N, 3)
-        me = None if m_ext is None else np.broadcast_to(np.asarray(m_ext, float), batch + (3,)).reshape(N, 3)
-        _, dG, dGP, *_ = self._G(z, P, mass, fe, me, jac=True, exact=True)
+        z = np.ascontiguousarray(fk.su.reshape(N, self.K, 3))
+        _, mass = self._held_mass(payload_kg, batch)
+        fe, me = self._external("f_ext", f_ext, batch), self._external("m_ext", m_ext, batch)
+        J = fast.jacobian_batch(z, np.ascontiguousarray(fk.pressures.reshape(N, n)), mass, fe, me, self._sg, self._fr,
+                                *self._tables)
+        dG, dGP = J[:, 0], J[:, 1]
         dz = np.linalg.solve(np.eye(n) - dG, dGP) if exact else dGP
         # lengths from z (block diagonal), then the chain Jacobian w.r.t. lengths
         Lz = np.zeros((n, n))
@@ -608,19 +421,17 @@ class Robot:
         su = np.asarray(su, dtype=float)
         batch = su.shape[:-2]
         z = su.reshape(-1, self.K, 3)
-        if self._fast is not None:
-            held, mass = self._held_mass(payload_kg, batch)
-            fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
-            self.check_hold(held, None if f_ext is None else fe)
-            P, FS, info, value, gap, bad = fast_ik.pressures_batch(
-                np.ascontiguousarray(z), mass, fe, me, self._sg, self._fr, *self._fast, float(self.p_min),
-                float(self.p_max), float(tol), inv.REACH_TOL, int(max_iter))
-            ok, reason = inv.reasons(self, info, value, batch, bad)
-            return (P.reshape(batch + (3 * self.K,)),
-                    [FS[0, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
-                    [FS[1, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
-                    ok, reason, gap.reshape(batch))
-        return inv.pressures_numpy(self, z, batch, payload_kg, f_ext, m_ext, tol, max_iter)
+        held, mass = self._held_mass(payload_kg, batch)
+        fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
+        self.check_hold(held, None if f_ext is None else fe)
+        P, FS, info, value, gap, bad = fast_ik.pressures_batch(
+            np.ascontiguousarray(z), mass, fe, me, self._sg, self._fr, *self._tables, float(self.p_min),
+            float(self.p_max), float(tol), inv.REACH_TOL, int(max_iter))
+        ok, reason = inv.reasons(self, info, value, batch, bad)
+        return (P.reshape(batch + (3 * self.K,)),
+                [FS[0, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
+                [FS[1, :, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)],
+                ok, reason, gap.reshape(batch))
 
     def _held_mass(self, payload_kg, batch):
         """(payload for check_hold, tool + payload as (1 or N,) for the kernels)."""

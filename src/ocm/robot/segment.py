@@ -22,7 +22,7 @@ import numpy as np
 
 from ocm.errors import DesignError
 from ocm.robot.config import RobotConfig, load_robot
-from ocm.robot.kinematics import bending_function
+from ocm.robot.kinematics import arc_position, arc_rotation, bending_f12
 
 
 @dataclass(frozen=True)
@@ -78,13 +78,14 @@ def tool_position(su, geometry: Geometry) -> tuple[float, float, float]:
     :func:`ocm.robot.kinematics.segment_transform`, then the base pose)."""
     S, ux, uy = su
     t = ux * ux + uy * uy
-    f1, f2 = bending_function(1, t), bending_function(2, t)
-    gx, gy = f2 * ux, f2 * uy
+    f1, f2 = bending_f12(t)
+    r = arc_rotation(ux, uy, t, f1, f2)
+    p = arc_position(S, ux, uy, f1, f2)
     ox, oy, oz = geometry.tool_offset
-    # tip-frame rotation rows applied to the tool offset, plus the tip position
-    px = (1.0 - gx * ux) * ox - gx * uy * oy + f1 * ux * oz + S * gx
-    py = -gx * uy * ox + (1.0 - gy * uy) * oy + f1 * uy * oz + S * gy
-    pz = -f1 * ux * ox - f1 * uy * oy + (1.0 - f2 * t) * oz + S * f1
+    # tip-frame rotation applied to the tool offset, plus the tip position
+    px = r[0] * ox + r[1] * oy + r[2] * oz + p[0]
+    py = r[3] * ox + r[4] * oy + r[5] * oz + p[1]
+    pz = r[6] * ox + r[7] * oy + r[8] * oz + p[2]
     B = geometry.base
     return tuple(B[i][0] * px + B[i][1] * py + B[i][2] * pz + B[i][3] for i in range(3))
 
@@ -137,7 +138,7 @@ class RobotModel:
 
     @property
     def lut(self):
-        return self.robot.maps[0].lut
+        return self.robot.luts[0]
 
     # ------------------------------------------------------------------ FK (eq. 35)
     def equilibrium(self, pressures, payload_kg=0.0, f_ext=None) -> Equilibrium:
@@ -162,8 +163,8 @@ class RobotModel:
     # ------------------------------------------------------------------ statics (eqs. 23, 27-31)
     def column_forces(self, su, payload_kg=0.0, f_ext=None) -> np.ndarray:
         """Column forces (..., floors, 3) in N, push positive, at configuration ``su`` (..., 3)."""
-        forces, _ = self.robot.column_forces(np.asarray(su, dtype=float)[..., None, :], payload_kg, f_ext)
-        return forces[0]
+        su = np.asarray(su, dtype=float)[..., None, :]
+        return self.robot.column_forces(su, self.robot._payload(payload_kg), f_ext)[0]
 
     def ocm_force(self, strain, pressure) -> np.ndarray:
         """F_A(eps, P) (N, push positive) of one OCM of the model's design (eq. 23, from the LUT)."""

@@ -36,7 +36,6 @@ of eq. 29 for both (numpy arrays or compiled scalars).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -44,6 +43,7 @@ from numba import njit
 from numba.extending import register_jitable
 
 from ocm.errors import RangeError
+from ocm.robot import kinematics as kin
 
 # ----------------------------------------------------------------------------- eqs. 27-29
 
@@ -168,47 +168,44 @@ def frame_array(base, gravity, tool_offset) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- compiled geometry
-# Horner coefficients (highest power first) of f_n(t) = sum_k (-t)^k / (2k + n)! (n = 1, 2) and of
-# their t-derivatives f_n'(t) = sum_{k>=1} (-1)^k k t^(k-1) / (2k + n)!; 13 terms: below 1e-16
-# relative for theta <= 2 rad (t <= 4); larger bends use the closed forms
-_NTERMS = 13
-_T_SERIES = 4.0
-_COEF = np.array([[1.0 / math.factorial(2 * k + n) for k in reversed(range(_NTERMS))] for n in (1, 2)])
-_DCOEF = np.array([[(-1) ** k * k / math.factorial(2 * k + n) for k in reversed(range(1, _NTERMS))] for n in (1, 2)])
+# The arc frame at fraction a of a segment (S, u) is the tip frame of (a S, a u): the constant-curvature
+# transform of ocm.robot.kinematics (one source), its derivatives w.r.t. (S, u) scaled by a.
+@njit(cache=True, inline="always")
+def _arc_p(a, f1, f2, S, ux, uy):
+    """Arc point at fraction a (f1, f2 of t = a^2 |u|^2)."""
+    return kin.arc_position(a * S, a * ux, a * uy, f1, f2)
 
 
 @njit(cache=True, inline="always")
-def bending_functions(t):
-    """f1 = sin(theta)/theta and f2 = (1 - cos theta)/theta^2 of t = theta^2, exact at 0.
+def _arc_dp(a, f1, f2, h1, h2, S, ux, uy):
+    """d(arc point)/d(S, ux, uy): three 3-tuples (h1, h2: t-derivatives of f1, f2)."""
+    d = kin.arc_position_jac(a * S, a * ux, a * uy, f1, f2, h1, h2)
+    return ((a * d[0][0], a * d[0][1], a * d[0][2]), (a * d[1][0], a * d[1][1], a * d[1][2]),
+            (a * d[2][0], a * d[2][1], a * d[2][2]))
 
-    A polynomial (Horner) for t <= 4, the closed forms above it.
-    """
-    if t > _T_SERIES:
-        th = math.sqrt(t)
-        return math.sin(th) / th, (1.0 - math.cos(th)) / t
-    f1 = _COEF[0, 0]
-    f2 = _COEF[1, 0]
-    mt = -t
-    for q in range(1, _NTERMS):
-        f1 = f1 * mt + _COEF[0, q]
-        f2 = f2 * mt + _COEF[1, q]
+
+@njit(cache=True, inline="always")
+def _arc_R(a, t, f1, f2, ux, uy):
+    """Arc rotation at fraction a, row-major 9-tuple."""
+    return kin.arc_rotation(a * ux, a * uy, t, f1, f2)
+
+
+@njit(cache=True, inline="always")
+def _arc_dR(a, t, f1, f2, h1, h2, ux, uy, c):
+    """d(arc rotation)/du_c, c = 1 (ux) or 2 (uy), row-major 9-tuple."""
+    d = kin.arc_rotation_du(a * ux, a * uy, t, f1, f2, h1, h2, c)
+    return (a * d[0], a * d[1], a * d[2], a * d[3], a * d[4], a * d[5], a * d[6], a * d[7], a * d[8])
+
+
+@njit(cache=True, inline="always")
+def _bend(fb, k, m, a, t, jac):
+    """(f1, f2) at t = theta^2 of arc point m, stored with a, t (and with ``jac`` the t-derivatives) in fb[k, m]."""
+    f1, f2 = kin.bending_f12(t)
+    fb[k, m, 0], fb[k, m, 1], fb[k, m, 2], fb[k, m, 3] = a, t, f1, f2
+    if jac:
+        f3, f4 = kin.bending_f34(t, f1, f2)
+        fb[k, m, 4], fb[k, m, 5] = kin.bending_dt(f2, f3, f4)
     return f1, f2
-
-
-@njit(cache=True, inline="always")
-def bending_derivatives(t, f1, f2):
-    """df1/dt = (f3 - f2)/2 and df2/dt = (2 f4 - f3)/2 (f3, f4 as in ocm.robot.kinematics) at t = theta^2,
-    from their series for t <= 4, else from the closed forms f3 = (1 - f1)/t, f4 = (1/2 - f2)/t."""
-    if t > _T_SERIES:
-        f3 = (1.0 - f1) / t
-        f4 = (0.5 - f2) / t
-        return 0.5 * (f3 - f2), 0.5 * (2.0 * f4 - f3)
-    h1 = _DCOEF[0, 0]
-    h2 = _DCOEF[1, 0]
-    for q in range(1, _NTERMS - 1):
-        h1 = h1 * t + _DCOEF[0, q]
-        h2 = h2 * t + _DCOEF[1, q]
-    return h1, h2
 
 
 @njit(cache=True)
@@ -218,7 +215,7 @@ def load_work(K, Fmax):
     n = 3 * K
     A, Q = 2 * Fmax + 1, Fmax + 1
     buf = np.zeros(K * A * 3 * (1 + n) + K * Q * 9 * (1 + n) + 3 * (1 + n) + K * Fmax * 3 * (1 + n)
-                   + 6 * n + K * A * 6 + 27)
+                   + 6 * n + K * A * 6)
     o = 0
     pts = buf[o:o + K * A * 3].reshape((K, A, 3))  # 0: arc points
     o += K * A * 3
@@ -240,15 +237,14 @@ def load_work(K, Fmax):
     o += 3 * n
     dcr = buf[o:o + 3 * n].reshape((3, n))  # 9: ... and within it
     o += 3 * n
-    fb = buf[o:o + K * A * 6].reshape((K, A, 6))  # 10: bending functions per arc point
-    o += K * A * 6
-    sc = buf[o:o + 27].reshape((3, 3, 3))  # 11: scratch
-    return (pts, dpts, rots, drots, ptool, dptool, out, dout, dca, dcr, fb, sc)
+    fb = buf[o:o + K * A * 6].reshape((K, A, 6))  # 10: (a, t, f1, f2, f1', f2') per arc point
+    return (pts, dpts, rots, drots, ptool, dptool, out, dout, dca, dcr, fb)
 
 
 @njit(cache=True)
-def _arcs(z, SG, W):
-    """Arc points and plate rotations of every segment in the robot base frame (W[0], W[2])."""
+def _arcs(z, SG, W, jac):
+    """Arc points and plate rotations of every segment in the robot base frame (W[0], W[2]), and the
+    bending functions per arc point (W[10], :func:`_bend`)."""
     pts, rots, fb = W[0], W[2], W[10]
     for k in range(z.shape[0]):
         F = int(SG[k, SG_F])
@@ -258,74 +254,46 @@ def _arcs(z, SG, W):
         for m in range(2 * F + 1):
             a = m / (2.0 * F)
             t = (a * a) * t0
-            f1, f2 = bending_functions(t)
-            fb[k, m, 2] = f1
-            fb[k, m, 3] = f2
-            aS = a * S
-            g = aS * a * f2
-            x, y, w = g * ux, g * uy, aS * f1
-            if k == 0:
-                pts[0, m, 0] = x
-                pts[0, m, 1] = y
-                pts[0, m, 2] = w
-            else:
-                for i in range(3):
-                    pts[k, m, i] = (rots[k - 1, Fp, i, 0] * x + rots[k - 1, Fp, i, 1] * y + rots[k - 1, Fp, i, 2] * w
-                                    + pts[k - 1, 2 * Fp, i])
-            if m % 2:
-                continue
-            vx, vy = a * ux, a * uy
-            gx, gy = f2 * vx, f2 * vy
-            r00, r01, r02 = 1.0 - gx * vx, -gx * vy, f1 * vx
-            r11, r12, r22 = 1.0 - gy * vy, f1 * vy, 1.0 - f2 * t
-            j = m // 2
-            if k == 0:
-                rots[0, j, 0, 0], rots[0, j, 0, 1], rots[0, j, 0, 2] = r00, r01, r02
-                rots[0, j, 1, 0], rots[0, j, 1, 1], rots[0, j, 1, 2] = r01, r11, r12
-                rots[0, j, 2, 0], rots[0, j, 2, 1], rots[0, j, 2, 2] = -r02, -r12, r22
-            else:
-                for i in range(3):
-                    q0, q1, q2 = rots[k - 1, Fp, i, 0], rots[k - 1, Fp, i, 1], rots[k - 1, Fp, i, 2]
-                    rots[k, j, i, 0] = q0 * r00 + q1 * r01 + q2 * -r02
-                    rots[k, j, i, 1] = q0 * r01 + q1 * r11 + q2 * -r12
-                    rots[k, j, i, 2] = q0 * r02 + q1 * r12 + q2 * r22
+            f1, f2 = _bend(fb, k, m, a, t, jac)
+            x, y, w = _arc_p(a, f1, f2, S, ux, uy)
+            for i in range(3):
+                pts[k, m, i] = (x, y, w)[i] if k == 0 else (
+                    rots[k - 1, Fp, i, 0] * x + rots[k - 1, Fp, i, 1] * y + rots[k - 1, Fp, i, 2] * w
+                    + pts[k - 1, 2 * Fp, i])
+            if m % 2 == 0:
+                r = _arc_R(a, t, f1, f2, ux, uy)
+                _rotate_into(rots, k, m // 2, Fp, r)
+
+
+@njit(cache=True, inline="always")
+def _rotate_into(rots, k, j, Fp, r):
+    """rots[k, j] = rots[k - 1, Fp] @ r (r row-major 9-tuple; r itself for the base segment k = 0)."""
+    for i in range(3):
+        for l in range(3):
+            rots[k, j, i, l] = r[3 * i + l] if k == 0 else (
+                rots[k - 1, Fp, i, 0] * r[l] + rots[k - 1, Fp, i, 1] * r[3 + l] + rots[k - 1, Fp, i, 2] * r[6 + l])
 
 
 @njit(cache=True)
 def _arcs_jac(z, SG, W):
-    """Derivatives of the arc points and plate rotations w.r.t. every coordinate (W[1], W[3])."""
-    dpts, rots, drots, fb, sc = W[1], W[2], W[3], W[10], W[11]
-    dp, Rl, dR = sc[0], sc[1], sc[2]  # local d p/d(S, ux, uy) (rows), local rotation, its derivative
+    """Derivatives of the arc points and plate rotations w.r.t. every coordinate (W[1], W[3]), after :func:`_arcs`."""
+    dpts, rots, drots, fb = W[1], W[2], W[3], W[10]
     K = z.shape[0]
     n = 3 * K
     for k in range(K):
         F = int(SG[k, SG_F])
         S, ux, uy = z[k, 0], z[k, 1], z[k, 2]
-        t0 = ux * ux + uy * uy
         Fp = int(SG[k - 1, SG_F]) if k > 0 else 0
         for m in range(2 * F + 1):
-            a = m / (2.0 * F)
-            a2 = a * a
-            t = a2 * t0
-            f1, f2 = fb[k, m, 2], fb[k, m, 3]
-            h1, h2 = bending_derivatives(t, f1, f2)
-            # p = (a^2 S f2 u, a S f1) with dt/du_c = 2 a^2 u_c
-            aS, a2S = a * S, a2 * S
-            dtx, dty = 2.0 * a2 * ux, 2.0 * a2 * uy
-            dp[0, 0], dp[0, 1], dp[0, 2] = a2 * f2 * ux, a2 * f2 * uy, a * f1
-            dp[1, 0], dp[1, 1], dp[1, 2] = a2S * (h2 * dtx * ux + f2), a2S * h2 * dtx * uy, aS * h1 * dtx
-            dp[2, 0], dp[2, 1], dp[2, 2] = a2S * h2 * dty * ux, a2S * (h2 * dty * uy + f2), aS * h1 * dty
+            a, t, f1, f2, h1, h2 = fb[k, m, 0], fb[k, m, 1], fb[k, m, 2], fb[k, m, 3], fb[k, m, 4], fb[k, m, 5]
+            dp = _arc_dp(a, f1, f2, h1, h2, S, ux, uy)
             for c in range(3):
-                q = 3 * k + c
                 for i in range(3):
-                    if k == 0:
-                        dpts[0, m, i, q] = dp[c, i]
-                    else:
-                        dpts[k, m, i, q] = (rots[k - 1, Fp, i, 0] * dp[c, 0] + rots[k - 1, Fp, i, 1] * dp[c, 1]
-                                            + rots[k - 1, Fp, i, 2] * dp[c, 2])
+                    dpts[k, m, i, 3 * k + c] = dp[c][i] if k == 0 else (
+                        rots[k - 1, Fp, i, 0] * dp[c][0] + rots[k - 1, Fp, i, 1] * dp[c][1]
+                        + rots[k - 1, Fp, i, 2] * dp[c][2])
             if k > 0:  # a lower segment moves this one rigidly
-                g = aS * a * f2
-                x, y, w = g * ux, g * uy, aS * f1
+                x, y, w = _arc_p(a, f1, f2, S, ux, uy)
                 for q in range(3 * k):
                     for i in range(3):
                         dpts[k, m, i, q] = (drots[k - 1, Fp, i, 0, q] * x + drots[k - 1, Fp, i, 1, q] * y
@@ -336,43 +304,24 @@ def _arcs_jac(z, SG, W):
             if m % 2:
                 continue
             j = m // 2
-            vx, vy = a * ux, a * uy
-            gx, gy = f2 * vx, f2 * vy
-            Rl[0, 0], Rl[0, 1], Rl[0, 2] = 1.0 - gx * vx, -gx * vy, f1 * vx
-            Rl[1, 0], Rl[1, 1], Rl[1, 2] = -gx * vy, 1.0 - gy * vy, f1 * vy
-            Rl[2, 0], Rl[2, 1], Rl[2, 2] = -f1 * vx, -f1 * vy, 1.0 - f2 * t
             for i in range(3):
                 for l in range(3):
                     drots[k, j, i, l, 3 * k] = 0.0  # R does not depend on S
             for c in (1, 2):
-                dvx = a if c == 1 else 0.0
-                dvy = a if c == 2 else 0.0
-                dt = dtx if c == 1 else dty
-                df1, df2 = h1 * dt, h2 * dt
-                dgx, dgy = df2 * vx + f2 * dvx, df2 * vy + f2 * dvy
-                dR[0, 0] = -(dgx * vx + gx * dvx)
-                dR[0, 1] = -(dgx * vy + gx * dvy)
-                dR[0, 2] = df1 * vx + f1 * dvx
-                dR[1, 0] = dR[0, 1]
-                dR[1, 1] = -(dgy * vy + gy * dvy)
-                dR[1, 2] = df1 * vy + f1 * dvy
-                dR[2, 0] = -dR[0, 2]
-                dR[2, 1] = -dR[1, 2]
-                dR[2, 2] = -(df2 * t + f2 * dt)
+                dR = _arc_dR(a, t, f1, f2, h1, h2, ux, uy, c)
                 q = 3 * k + c
                 for i in range(3):
                     for l in range(3):
-                        if k == 0:
-                            drots[0, j, i, l, q] = dR[i, l]
-                        else:
-                            drots[k, j, i, l, q] = (rots[k - 1, Fp, i, 0] * dR[0, l] + rots[k - 1, Fp, i, 1] * dR[1, l]
-                                                    + rots[k - 1, Fp, i, 2] * dR[2, l])
+                        drots[k, j, i, l, q] = dR[3 * i + l] if k == 0 else (
+                            rots[k - 1, Fp, i, 0] * dR[l] + rots[k - 1, Fp, i, 1] * dR[3 + l]
+                            + rots[k - 1, Fp, i, 2] * dR[6 + l])
+            Rl = _arc_R(a, t, f1, f2, ux, uy)
             for q in range(3 * k):
                 for i in range(3):
                     for l in range(3):
-                        drots[k, j, i, l, q] = (drots[k - 1, Fp, i, 0, q] * Rl[0, l]
-                                                + drots[k - 1, Fp, i, 1, q] * Rl[1, l]
-                                                + drots[k - 1, Fp, i, 2, q] * Rl[2, l])
+                        drots[k, j, i, l, q] = (drots[k - 1, Fp, i, 0, q] * Rl[l]
+                                                + drots[k - 1, Fp, i, 1, q] * Rl[3 + l]
+                                                + drots[k - 1, Fp, i, 2, q] * Rl[6 + l])
             for q in range(3 * k + 3, n):
                 for i in range(3):
                     for l in range(3):
@@ -399,49 +348,6 @@ def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True, inline="always")
-def _arc_p(a, f1, f2, S, ux, uy):
-    """Arc point at fraction a (f1, f2 of t = a^2 |u|^2)."""
-    aS = a * S
-    g = aS * a * f2
-    return (g * ux, g * uy, aS * f1)
-
-
-@njit(cache=True, inline="always")
-def _arc_dp(a, f1, f2, h1, h2, S, ux, uy):
-    """d(arc point)/d(S, ux, uy): three 3-tuples (h1, h2: t-derivatives of f1, f2)."""
-    a2 = a * a
-    aS, a2S = a * S, a2 * S
-    dtx, dty = 2.0 * a2 * ux, 2.0 * a2 * uy
-    return ((a2 * f2 * ux, a2 * f2 * uy, a * f1),
-            (a2S * (h2 * dtx * ux + f2), a2S * h2 * dtx * uy, aS * h1 * dtx),
-            (a2S * h2 * dty * ux, a2S * (h2 * dty * uy + f2), aS * h1 * dty))
-
-
-@njit(cache=True, inline="always")
-def _arc_R(a, t, f1, f2, ux, uy):
-    """Arc rotation at fraction a, row-major 9-tuple."""
-    vx, vy = a * ux, a * uy
-    gx, gy = f2 * vx, f2 * vy
-    return (1.0 - gx * vx, -gx * vy, f1 * vx, -gx * vy, 1.0 - gy * vy, f1 * vy, -f1 * vx, -f1 * vy, 1.0 - f2 * t)
-
-
-@njit(cache=True, inline="always")
-def _arc_dR(a, t, f1, f2, h1, h2, ux, uy, c):
-    """d(arc rotation)/du_c, c = 1 (ux) or 2 (uy), row-major 9-tuple."""
-    vx, vy = a * ux, a * uy
-    gx, gy = f2 * vx, f2 * vy
-    dvx = a if c == 1 else 0.0
-    dvy = a if c == 2 else 0.0
-    dt = 2.0 * a * (vx if c == 1 else vy)
-    df1, df2 = h1 * dt, h2 * dt
-    dgx, dgy = df2 * vx + f2 * dvx, df2 * vy + f2 * dvy
-    d01 = -(dgx * vy + gx * dvy)
-    d02 = df1 * vx + f1 * dvx
-    d12 = df1 * vy + f1 * dvy
-    return (-(dgx * vx + gx * dvx), d01, d02, d01, -(dgy * vy + gy * dvy), d12, -d02, -d12, -(df2 * t + f2 * dt))
-
-
 @njit(cache=True)
 def loads1(z, mt, fe, me, SG, FR, jac, out, dout, fb):
     """point_loads of a one-segment robot, without the frames: every floor's loads computed in its
@@ -453,10 +359,7 @@ def loads1(z, mt, fe, me, SG, FR, jac, out, dout, fb):
     for m in range(2 * F + 1):
         a = m / (2.0 * F)
         t = (a * a) * t0
-        f1, f2 = bending_functions(t)
-        fb[0, m, 0], fb[0, m, 1], fb[0, m, 2], fb[0, m, 3] = a, t, f1, f2
-        if jac:
-            fb[0, m, 4], fb[0, m, 5] = bending_derivatives(t, f1, f2)
+        _bend(fb, 0, m, a, t, jac)
     lump, plate = SG[0, SG_LUMP], SG[0, SG_PLATE]
     g = (FR[FR_G], FR[FR_G + 1], FR[FR_G + 2])
     tool = (FR[FR_TOOL], FR[FR_TOOL + 1], FR[FR_TOOL + 2])
@@ -546,7 +449,7 @@ def _chain_loads(z, mt, fe, me, SG, FR, jac, W):
     pts, dpts, rots, drots, ptool, dptool, out, dout, dca, dcr = W[:10]
     K = z.shape[0]
     n = 3 * K
-    _arcs(z, SG, W)
+    _arcs(z, SG, W, jac)
     if jac:
         _arcs_jac(z, SG, W)
     # tool point
@@ -665,8 +568,8 @@ class Loads:
     M: list  # (..., F, 2) moment of the loads about each floor's base plate centre, plate frame (N m)
     frames: list  # (R (..., F+1, 3, 3) at the plates, p (..., 2F+1, 3) at the arc points), robot base frame
     tool: tuple  # (R (..., 3, 3), p (..., 3)) tip orientation and tool point, robot base frame
-    dFz: list = None  # (..., F, 3K) d Fz / dz (with jac=True), z = (S, ux, uy) of every segment
-    dM: list = None  # (..., F, 2, 3K) d M / dz
+    dFz: list | None = None  # (..., F, 3K) d Fz / dz (with jac=True), z = (S, ux, uy) of every segment
+    dM: list | None = None  # (..., F, 2, 3K) d M / dz
 
 
 def floor_loads(segments, su, base, gravity, tool_offset, tool_mass, f_ext=None, m_ext=None, jac=False) -> Loads:
