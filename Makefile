@@ -1,6 +1,6 @@
 # Two entry points that set themselves up on a fresh machine:
 #   make demo   the paper's pipeline (Table 1 actuator, calibrated paper_fit robot) -> out/
-#   make test   ruff, then the test suite
+#   make test   ruff, mypy, then the test suite
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -22,6 +22,7 @@ demo: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks firmware
+	$(BIN)/mypy
 	MPLBACKEND=Agg $(BIN)/python -m pytest
 
 # The suite RUNS times beside two CPU-bound processes (a loaded shared machine, as CI);
@@ -62,4 +63,4 @@ test-firmware: firmware $(STAMP)
 	MPLBACKEND=Agg $(BIN)/python -m pytest -m firmware tests/test_firmware*.py
 
 clean:
-	rm -rf $(VENV) out .pytest_cache firmware/build
+	rm -rf $(VENV) out .pytest_cache .mypy_cache firmware/build
