@@ -55,6 +55,7 @@ def warm(progress: bool = True) -> dict[str, float]:
         fk = r.fk(np.array([0.0, 2000.0, 4000.0]))
         r.fk(np.array([[0.0, 2000.0, 4000.0], [1000.0, 0.0, 0.0]]))
         r.ik(fk.position)
+        r.column_forces(fk.su, 0.0)  # the controllers' tool-force estimate
 
     step("robot FK/IK", robot)
     return times
