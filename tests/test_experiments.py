@@ -31,7 +31,9 @@ def test_closed_loop_tracks_within_2_mm_and_beats_open_loop(setup, out, shape):
     for f in (f"{shape}_open_loop.csv", f"{shape}_closed_loop.csv", f"{shape}_xy.png", f"{shape}_z_pressures.png"):
         assert (out / f).stat().st_size > 0
     header = (out / f"{shape}_closed_loop.csv").read_text().splitlines()[0].split(",")
-    assert {"t_s", "ref_x_m", "true_x_m", "est_x_m", "p1_cmd_Pa"} <= set(header)
+    # positions name the world frame, orientations the base frame (as workspace.csv)
+    assert {"t_s", "ref_x_world_m", "true_x_world_m", "est_x_world_m", "est_qw_base", "true_qz_base",
+            "p1_cmd_Pa"} <= set(header)
 
 
 def test_points_closed_loop_beats_open_loop(setup, out):
@@ -63,7 +65,14 @@ def test_rom_sweep_compares_model_and_sensors(setup, out):
     # the sensors see the truth to 2.6 mm over the whole 0-30 kPa cube, bends up to 0.8 rad (1.95 mm of it
     # without the twin's 2 % radius mismatch, which the estimator's eq. 26 does not know)
     assert m["rmse_sensors_vs_truth_m"] < 3e-3
-    assert (out / "rom.csv").exists() and (out / "rom.png").exists()
+    assert (out / "rom.png").exists()
+    # rom.csv names the frames; its columns reproduce the metric (model vs measured, world frame)
+    t = np.genfromtxt(out / "rom.csv", delimiter=",", names=True)
+    assert {"model_x_world_m", "meas_z_world_m", "true_y_world_m", "model_qw_base", "meas_qz_base"} <= set(t.dtype.names)
+    d = [t[f"model_{a}_world_m"] - t[f"meas_{a}_world_m"] for a in "xyz"]
+    assert np.sqrt(np.mean(np.sum(np.square(d), axis=0))) == pytest.approx(m["rmse_position_m"], rel=1e-6)
+    q_norm = np.sqrt(sum(t[f"meas_q{a}_base"] ** 2 for a in "wxyz"))
+    np.testing.assert_allclose(q_norm, 1.0, atol=1e-6)
 
 
 def test_characterisation_row_from_the_synthetic_example_data(out):

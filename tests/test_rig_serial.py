@@ -157,7 +157,7 @@ def test_log_holds_every_sample_and_is_flushed_as_it_goes(em, tmp_path):
     lines = log.read_text().splitlines()
     header, rows = lines[0].split(","), [ln.split(",") for ln in lines[1:] if not ln.startswith("#")]
     assert header[:4] == ["time_s", "board_time_s", "sample", "board_seq"]
-    assert "command1_Pa" in header and "imu1_w" in header and "hall3_V" in header
+    assert "command1_Pa" in header and "imu1_qw_base" in header and "hall3_V" in header
     samples = [int(r[2]) for r in rows]
     assert samples == list(range(1, len(rows) + 1)) and len(rows) == rig.board.n_samples
     board_seq = [int(r[3]) for r in rows]

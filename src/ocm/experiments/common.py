@@ -177,24 +177,25 @@ def position_rmse(run_: Run, ref: Reference, start: int) -> float:
 # ----------------------------------------------------------------------------- outputs
 
 def write_log(path: Path, run_: Run, ref: Reference, extra: dict | None = None) -> None:
-    """CSV of one run (SI units in the column names)."""
+    """CSV of one run (SI units in the column names; positions ``*_world_m`` in the world frame,
+    tip orientations ``*_q{w,x,y,z}_base`` in the base frame, as ``workspace.csv``)."""
     log, n = run_.log, run_.log["t"].size
     cols = {"t_s": log["t"]}
     for j, a in enumerate("xyz"):
-        cols[f"ref_{a}_m"] = ref.position[:n, j]
+        cols[f"ref_{a}_world_m"] = ref.position[:n, j]
     for j, a in enumerate(("S_m", "ux_rad", "uy_rad")):
         cols[f"ref_{a}"] = ref.su[:n, j]
     for j, a in enumerate("xyz"):
-        cols[f"est_{a}_m"] = log["position_est"][:, j]
+        cols[f"est_{a}_world_m"] = log["position_est"][:, j]
     for j, a in enumerate(("S_m", "ux_rad", "uy_rad")):
         cols[f"est_{a}"] = log["su_est"][:, j]
     for j, a in enumerate("wxyz"):
-        cols[f"est_q{a}"] = log["quat_est"][:, j]
+        cols[f"est_q{a}_base"] = log["quat_est"][:, j]
     if run_.truth is not None:
         for j, a in enumerate("xyz"):
-            cols[f"true_{a}_m"] = run_.truth["position"][:, j]
+            cols[f"true_{a}_world_m"] = run_.truth["position"][:, j]
         for j, a in enumerate("wxyz"):
-            cols[f"true_q{a}"] = run_.truth["quat_base"][:, j]
+            cols[f"true_q{a}_base"] = run_.truth["quat_base"][:, j]
         cols["true_tool_load_N"] = run_.truth["tool_load_N"]
     for j in range(3):
         cols[f"p{j + 1}_cmd_Pa"] = log["p_cmd"][:, j]

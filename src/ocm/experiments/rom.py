@@ -95,13 +95,13 @@ def run_rom(setup, out_dir, n_levels: int = 16) -> dict:
         metrics["rmse_sensors_vs_truth_m"] = float(np.sqrt(np.mean(np.sum((X_hat - X_true) ** 2, axis=1))))
     cols = {"p1_Pa": P[:, 0], "p2_Pa": P[:, 1], "p3_Pa": P[:, 2]}
     for j, a in enumerate("xyz"):
-        cols[f"model_{a}_m"] = X[:, j]
-        cols[f"meas_{a}_m"] = X_hat[:, j]
+        cols[f"model_{a}_world_m"] = X[:, j]
+        cols[f"meas_{a}_world_m"] = X_hat[:, j]
         if X_true is not None:
-            cols[f"true_{a}_m"] = X_true[:, j]
+            cols[f"true_{a}_world_m"] = X_true[:, j]
     for j, a in enumerate("wxyz"):
-        cols[f"model_q{a}"] = q[:, j]
-        cols[f"meas_q{a}"] = q_hat[:, j]
+        cols[f"model_q{a}_base"] = q[:, j]
+        cols[f"meas_q{a}_base"] = q_hat[:, j]
     cols["position_error_m"] = err
     cols["quaternion_error_rad"] = e_q
     common.write_csv(out / "rom.csv", cols)

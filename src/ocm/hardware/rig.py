@@ -160,7 +160,7 @@ class SerialRig:
         cols += [f"pressure{i + 1}_Pa" for i in range(n)]
         cols += [f"command{i + 1}_Pa" for i in range(n)]
         for k in range(len(self.imus)):
-            cols += [f"imu{k + 1}_{c}" for c in "wxyz"]
+            cols += [f"imu{k + 1}_q{c}_base" for c in "wxyz"]  # base frame (_quats)
         return cols
 
     def _open(self) -> None:

@@ -16,6 +16,7 @@ position, the load-sharing column forces (eqs. 27-31) and the OCM force map ``F_
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,17 +90,23 @@ def tool_position(su, geometry: Geometry) -> tuple[float, float, float]:
     return tuple(B[i][0] * px + B[i][1] * py + B[i][2] * pz + B[i][3] for i in range(3))
 
 
+class PressureClipWarning(UserWarning):
+    """:meth:`RobotModel.equilibrium` was given pressures beyond the robot's limits and clipped them."""
+
+
 @dataclass(frozen=True)
 class Equilibrium:
     """FK result (batch ``B``): column lengths B + (3,) (m), configuration B + (3,), tool position
     B + (3,) (world, m), tip orientation B + (4,) in the base frame, ``saturated`` B (an OCM at a
-    strain limit)."""
+    strain limit), ``clipped`` B (a pressure was outside the robot's limits and the equilibrium is
+    that of the pressures clipped to them, :meth:`RobotModel.equilibrium`)."""
 
     lengths: np.ndarray
     su: np.ndarray
     position: np.ndarray
     quat_base: np.ndarray
     saturated: np.ndarray
+    clipped: np.ndarray
 
 
 class RobotModel:
@@ -140,12 +147,25 @@ class RobotModel:
         return self.robot.maps[0].lut
 
     # ------------------------------------------------------------------ FK (eq. 35)
-    def equilibrium(self, pressures, payload_kg=0.0, f_ext=None) -> Equilibrium:
-        """Static equilibrium at pressures (..., 3) Pa, payload (kg) and tool force (..., 3) N."""
-        P = np.clip(np.asarray(pressures, dtype=float), self.p_min, self.p_max)
+    def equilibrium(self, pressures, payload_kg=0.0, f_ext=None, clip_tol_Pa: float = 1e-6) -> Equilibrium:
+        """Static equilibrium at pressures (..., 3) Pa, payload (kg) and tool force (..., 3) N.
+
+        Pressures outside the robot's limits ``p_min..p_max`` are clipped to them, never silently:
+        ``clipped`` marks the rows where a pressure was beyond a limit by more than ``clip_tol_Pa``
+        and a :class:`PressureClipWarning` names how many rows, the worst pressure and the limits."""
+        P_in = np.asarray(pressures, dtype=float)
+        P = np.clip(P_in, self.p_min, self.p_max)
+        clipped = np.any(np.abs(P_in - P) > clip_tol_Pa, axis=-1)
+        if clipped.any():
+            worst = P_in[np.unravel_index(np.argmax(np.abs(P_in - P)), P_in.shape)]
+            warnings.warn(f"{int(clipped.sum())} of {clipped.size} pressure rows outside the robot's limits "
+                          f"{self.p_min:g}..{self.p_max:g} Pa (worst {worst:g} Pa): the equilibrium is that of "
+                          f"the pressures clipped to the limits (Equilibrium.clipped)", PressureClipWarning,
+                          stacklevel=2)
         fk = self.robot.fk(P, payload_kg, f_ext, saturate=True)
         return Equilibrium(lengths=fk.lengths[..., 0, :], su=fk.su[..., 0, :], position=fk.position,
-                           quat_base=_rotate_back(self.base[:3, :3], fk.quaternion), saturated=fk.saturated)
+                           quat_base=_rotate_back(self.base[:3, :3], fk.quaternion), saturated=fk.saturated,
+                           clipped=clipped)
 
     # ------------------------------------------------------------------ IK (eq. 36)
     def su_for_position(self, target):

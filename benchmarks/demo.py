@@ -1,0 +1,99 @@
+"""`make demo` on a fresh clone: the wall time a new user waits, install included.
+
+A `git clone` of this repository's committed HEAD (or ``--ref``) into a temporary folder, then
+`make demo` there: a new venv, pip install, the numba warm-up (``python -m ocm.warm``, a cold
+numba cache: the clone has no ``__pycache__``) and the demo itself. By default the LUT cache is a
+fresh empty ``OCM_CACHE`` too (a new machine: every table is built); ``--shared-lut-cache`` keeps
+the user's (a second clone on the same machine). pip's own download cache is the user's, as on
+any machine that has installed Python packages before. Checks that the report and its PNGs exist.
+
+Prints the wall time of each phase (from the make output's time stamps), the CPU time of the
+whole run, and the load average (the machine may be shared: the figures are wall times under
+that load). Target (the paper's regime work): under 3 minutes.
+Run: .venv/bin/python benchmarks/demo.py [--ref HEAD] [--shared-lut-cache] [--keep]
+Last line: one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import resource
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+TARGET_S = 180.0
+MARKS = {"warm": "ocm: compiling the numba kernels", "demo": "[1/4]", "done": "report:"}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--ref", default="HEAD", help="commit to clone (default HEAD)")
+    ap.add_argument("--shared-lut-cache", action="store_true", help="keep the user's LUT cache (default: a fresh one)")
+    ap.add_argument("--keep", action="store_true", help="keep the clone (its path is printed)")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="ocm-demo-"))
+    clone = tmp / "ocm"
+    subprocess.run(["git", "clone", "--quiet", "--no-hardlinks", str(REPO), str(clone)], check=True)
+    subprocess.run(["git", "-C", str(clone), "checkout", "--quiet", args.ref], check=True)
+    rev = subprocess.run(["git", "-C", str(clone), "rev-parse", "--short", "HEAD"], capture_output=True,
+                         text=True, check=True).stdout.strip()
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "NUMBA_", "OCM_"))}
+    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if "/.venv/" not in p)
+    if not args.shared_lut_cache:
+        env["OCM_CACHE"] = str(tmp / "lut-cache")
+    load0 = os.getloadavg()[0]
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    stamps: dict[str, float] = {}
+    lines = []
+    with subprocess.Popen(["make", "demo"], cwd=clone, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                          text=True, bufsize=1) as proc:
+        for line in proc.stdout:
+            now = time.perf_counter() - t0
+            lines.append(line)
+            print(f"{now:7.1f} s | {line}", end="", flush=True)
+            for key, mark in MARKS.items():
+                if key not in stamps and line.startswith(mark):
+                    stamps[key] = now
+    wall = time.perf_counter() - t0
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
+    if proc.returncode != 0:
+        raise SystemExit(f"make demo failed ({proc.returncode}) in {clone}:\n{''.join(lines[-30:])}")
+    out = clone / "out"
+    pngs = sorted(p.relative_to(out).as_posix() for p in out.rglob("*.png"))
+    report = (out / "report.md").read_text()
+    missing = [p for p in re.findall(r"!\[[^]]*\]\(([^)]+)\)", report) if not (out / p).is_file()]
+    if missing:
+        raise SystemExit(f"report.md links missing figures: {missing}")
+    demo_t = json.loads((out / "demo_metrics.json").read_text())["timings_s"]
+    phases = {"install_s": stamps.get("warm", wall), "warm_s": stamps.get("demo", wall) - stamps.get("warm", 0.0),
+              "demo_s": wall - stamps.get("demo", 0.0)}
+    print(f"clone {rev}: make demo {wall:.1f} s wall ({wall / 60:.0f}:{wall % 60:04.1f}), {cpu:.0f} s CPU, "
+          f"load average {load0:.1f} -> {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; "
+          f"LUT cache {'shared' if args.shared_lut_cache else 'fresh'}")
+    print("phases: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in phases.items()))
+    print("demo steps: " + ", ".join(f"{k} {v:.1f} s" for k, v in demo_t.items()))
+    print(f"report: {len(pngs)} PNGs, every linked figure present; target < {TARGET_S:.0f} s: "
+          f"{'met' if wall < TARGET_S else 'NOT met'}")
+    if args.keep:
+        print(f"clone kept: {clone}")
+    else:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(json.dumps({"benchmark": "demo", "commit": rev, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
+                      "target_s": TARGET_S, "met": wall < TARGET_S, "lut_cache": "shared" if args.shared_lut_cache
+                      else "fresh", **{k: round(v, 1) for k, v in phases.items()},
+                      "demo_steps_s": {k: round(v, 1) for k, v in demo_t.items()}, "pngs": len(pngs),
+                      "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)], "cpus": os.cpu_count()}))
+
+
+if __name__ == "__main__":
+    main()
