@@ -29,7 +29,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 TARGET_S = 180.0
-MARKS = {"warm": "ocm: compiling the numba kernels", "demo": "[1/4]", "done": "report:"}
+MARKS = {"warm": "ocm: compiling the numba kernels", "demo": "ocm demo:", "done": "report:"}
 
 
 def main() -> None:

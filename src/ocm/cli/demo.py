@@ -9,6 +9,7 @@ calibrated ``paper_fit`` robot, in the paper's 0-30 kPa regime) -> a Markdown re
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 
@@ -44,7 +45,7 @@ def _pipeline_section(act_info: dict, fit_info: dict, lut_summary: str, rom: dic
         "![volume](actuator/volume.png)",
         "![backbone](actuator/backbone.png)",
         "",
-        f"Lookup table `lut/paper.npz` ({t['lut']:.1f} s):",
+        "Lookup table `lut/paper.npz` (built once per machine at install, `python -m ocm.warm`):",
         "",
         "```",
         lut_summary.strip(),
@@ -64,6 +65,39 @@ def _pipeline_section(act_info: dict, fit_info: dict, lut_summary: str, rom: dic
     ]
 
 
+def actuator_step(out: Path) -> tuple[dict, dict, float]:
+    """Step 1: the actuator model's figures (Table 1's ``paper``) and both designs' info.
+    Returns (info of ``paper``, info of ``paper_fit``, seconds)."""
+    t0 = time.perf_counter()
+    act = Actuator(PAPER)
+    act_info = info(act)
+    fit_info = info(Actuator(PAPER_FIT))
+    (out / "actuator_info.json").write_text(json.dumps({"paper": act_info, "paper_fit": fit_info}, indent=2))
+    write_curves(act, out / "actuator")
+    return act_info, fit_info, time.perf_counter() - t0
+
+
+def workspace_step(out: Path) -> tuple[dict, float]:
+    """Step 3: the ``paper_fit`` robot's workspace over the paper's 16^3 pressure grid.
+    Returns (rom.json's figures plus ``n_distinct``, seconds)."""
+    import numpy as np
+
+    from ocm.lut import default_lut
+    from ocm.robot.model import Robot
+    from ocm.robot.workspace import sweep, write
+
+    t0 = time.perf_counter()
+    ws = sweep(Robot("paper_fit", lut=default_lut(PAPER_FIT, progress=False)))
+    rom = write(ws, out / "workspace")
+    rom["n_distinct"] = int(len(np.unique(np.round(ws.position, 7), axis=0)))
+    return rom, time.perf_counter() - t0
+
+
+def _workers() -> int:
+    """Processes of the demo: the CPUs this process may use, 2 to 4."""
+    return max(2, min(4, len(os.sched_getaffinity(0))))
+
+
 @click.command("demo")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True)
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the digital twin.")
@@ -71,51 +105,46 @@ def _pipeline_section(act_info: dict, fit_info: dict, lut_summary: str, rom: dic
 def command(out: Path, seed: int, quick: bool) -> None:
     """Run the whole pipeline (Table 1's `paper` OCM, the calibrated `paper_fit` robot) into OUT.
 
+    The steps run side by side in worker processes (the CPUs this process may use, 2 to 4); the
+    lookup tables come from the cache that `python -m ocm.warm` fills at install.
+
     Example: ocm demo --out out
     """
-    import numpy as np
-
-    from ocm.experiments import run_all_experiments
-    from ocm.lut import build_lut, default_lut
-    from ocm.robot.model import Robot
-    from ocm.robot.workspace import sweep, write
+    from ocm.experiments import finish_experiments, submit_experiments, worker_pool
+    from ocm.lut import default_lut
 
     out.mkdir(parents=True, exist_ok=True)
     t = {}
-    t0 = time.perf_counter()
-    act = Actuator(PAPER)
-    act_info = info(act)
-    fit_info = info(Actuator(PAPER_FIT))
-    (out / "actuator_info.json").write_text(json.dumps({"paper": act_info, "paper_fit": fit_info}, indent=2))
-    write_curves(act, out / "actuator")
-    t["actuator"] = time.perf_counter() - t0
-    click.echo(f"[1/4] actuator model: info and curves in {out / 'actuator'} ({t['actuator']:.1f} s)")
+    t_start = time.perf_counter()
+    workers = _workers()
+    click.echo(f"ocm demo: {workers} worker processes")
+    with worker_pool(workers) as pool:
+        f_act = pool.submit(actuator_step, out)
+        futures = submit_experiments(pool, out, seed, quick)
+        f_ws = pool.submit(workspace_step, out)
 
-    t0 = time.perf_counter()
-    lut = build_lut(PAPER, progress=False)
-    (out / "lut").mkdir(exist_ok=True)
-    lut.save(out / "lut" / "paper.npz")
-    lut_fit = default_lut(PAPER_FIT, progress=False)  # cached: the experiments' controller uses it too
-    lut_fit.save(out / "lut" / "paper_fit.npz")
-    t["lut"] = time.perf_counter() - t0
-    click.echo(f"[2/4] lookup tables: {out / 'lut'} (paper, paper_fit) ({t['lut']:.1f} s)")
-
-    t0 = time.perf_counter()
-    ws = sweep(Robot("paper_fit", lut=lut_fit))
-    rom = write(ws, out / "workspace")
-    rom["n_distinct"] = int(len(np.unique(np.round(ws.position, 7), axis=0)))
-    t["workspace"] = time.perf_counter() - t0
-    click.echo(f"[3/4] workspace: {out / 'workspace'} ({t['workspace']:.1f} s)")
-
-    t0 = time.perf_counter()
-    run_all_experiments(out, seed=seed, quick=quick)
-    t["experiments"] = time.perf_counter() - t0
-    click.echo(f"[4/4] experiments on the digital twin: {out / 'experiments'} ({t['experiments']:.1f} s)")
+        t0 = time.perf_counter()
+        lut = default_lut(PAPER, progress=False)  # built at install (python -m ocm.warm), cached
+        (out / "lut").mkdir(exist_ok=True)
+        lut.save(out / "lut" / "paper.npz")
+        default_lut(PAPER_FIT, progress=False).save(out / "lut" / "paper_fit.npz")
+        t["lut"] = time.perf_counter() - t0
+        act_info, fit_info, t["actuator"] = f_act.result()
+        click.echo(f"[1/4] actuator model: info and curves in {out / 'actuator'} ({t['actuator']:.1f} s)")
+        click.echo(f"[2/4] lookup tables: {out / 'lut'} (paper, paper_fit, from the cache) ({t['lut']:.1f} s)")
+        rom, t["workspace"] = f_ws.result()
+        click.echo(f"[3/4] workspace: {out / 'workspace'} ({t['workspace']:.1f} s)")
+        t0 = time.perf_counter()
+        results = finish_experiments(out, futures, t_start)
+        t["experiments"] = sum(results[k]["runtime_s"] for k in results if k != "runtime_s")
+        click.echo(f"[4/4] experiments on the digital twin: {out / 'experiments'} ({t['experiments']:.1f} s of "
+                   f"work, done {time.perf_counter() - t_start:.1f} s after the start)")
 
     report = out / "report.md"
     head, _, rest = report.read_text().partition("## Table 2, side by side")
     rest = "## Table 2, side by side" + rest
     section = _pipeline_section(act_info, fit_info, lut.summary(), rom, t)
     report.write_text(head + "\n".join(section) + "\n" + rest)
-    (out / "demo_metrics.json").write_text(json.dumps({"timings_s": t, "rom": rom}, indent=2))
-    click.echo(f"report: {report} (total {sum(t.values()):.1f} s)")
+    t["wall"] = time.perf_counter() - t_start
+    (out / "demo_metrics.json").write_text(json.dumps({"timings_s": t, "workers": workers, "rom": rom}, indent=2))
+    click.echo(f"report: {report} (total {t['wall']:.1f} s wall, {workers} processes)")

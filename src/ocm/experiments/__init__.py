@@ -3,7 +3,8 @@
 Each experiment takes a :class:`~ocm.experiments.common.Setup` (the controller's model, a
 factory of plants, the Hall calibrations, controller settings) and an output directory, runs
 open and closed loop where both apply, and writes CSV logs, a metrics JSON and PNG plots.
-:func:`run_all_experiments` runs them all on the digital twin and writes the report.
+:func:`run_all_experiments` runs them all on the digital twin (in one process or a pool of
+worker processes) and writes the report.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from ocm.experiments.rom import run_rom
 from ocm.experiments.trajectories import run_trajectory
 
 __all__ = ["Setup", "twin_setup", "run_characterisation", "run_rom", "run_trajectory", "run_points", "run_load_ramp",
-           "run_all_experiments", "EXPERIMENTS"]
+           "run_all_experiments", "EXPERIMENTS", "worker_pool", "submit_experiments", "finish_experiments"]
 
 #: Experiment name -> (function, output sub-directory).
 EXPERIMENTS = ("rom", "triangle", "circle", "points", "load_ramp")
@@ -38,13 +39,67 @@ def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool 
     raise KeyError(f"unknown experiment {name!r}: one of {', '.join(EXPERIMENTS)}")
 
 
-def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="paper_fit") -> dict:
-    """The OCM characterisation (example data), then every experiment on the digital twin of
-    ``robot`` (``seed``) into ``out_dir/experiments``, then the Markdown report ``out_dir/report.md``.
-    Returns {name: metrics} plus ``runtime_s``."""
+#: Everything :func:`run_all_experiments` runs, the longest first (packs a pool of workers).
+BY_RUNTIME = ("points", "load_ramp", "circle", "triangle", "ocm", "rom")
+
+
+def run_in_worker(name: str, robot, seed: int, quick: bool, exp_dir) -> dict:
+    """One experiment (or ``"ocm"``, the characterisation) with its own twin setup of ``robot`` and
+    ``seed``: what a worker process of :func:`worker_pool` runs. The same figures as a run on a shared
+    setup (every plant is made afresh from the seed). Adds ``runtime_s``."""
+    t1 = time.perf_counter()
+    if name == "ocm":
+        m = run_characterisation(exp_dir)
+    else:
+        m = run_experiment(name, twin_setup(robot, seed), exp_dir, seed, quick)
+    m["runtime_s"] = time.perf_counter() - t1
+    return m
+
+
+def _one_numba_thread() -> None:
+    import numba
+
+    numba.set_num_threads(1)  # the processes are the parallelism: no nested threads
+
+
+def worker_pool(workers: int):
+    """A pool of ``workers`` fresh processes (spawned: numba's threads do not survive a fork), each
+    with numba on one thread. The kernels come from numba's disk cache (``python -m ocm.warm``)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_one_numba_thread)
+
+
+def submit_experiments(pool, out_dir, seed: int = 0, quick: bool = False, robot="paper_fit") -> dict:
+    """Submit everything :func:`run_all_experiments` runs to ``pool``; returns {name: future}."""
+    exp_dir = Path(out_dir) / "experiments"
+    return {name: pool.submit(run_in_worker, name, robot, seed, quick, exp_dir) for name in BY_RUNTIME}
+
+
+def finish_experiments(out_dir, futures: dict, t0: float) -> dict:
+    """Wait for the futures of :func:`submit_experiments`, write the report; results as
+    :func:`run_all_experiments` (``t0``: the start, :func:`time.perf_counter`)."""
     from ocm.experiments.report import write_report
 
+    results = {name: futures[name].result() for name in ("ocm", *EXPERIMENTS)}
+    results["runtime_s"] = time.perf_counter() - t0
+    write_report(Path(out_dir), Path(out_dir) / "experiments", results)
+    return results
+
+
+def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="paper_fit", workers: int = 1) -> dict:
+    """The OCM characterisation (example data), then every experiment on the digital twin of
+    ``robot`` (``seed``) into ``out_dir/experiments``, then the Markdown report ``out_dir/report.md``.
+    ``workers`` > 1: the experiments run in that many processes (:func:`worker_pool`; the same figures).
+    Returns {name: metrics} plus ``runtime_s``."""
     t0 = time.perf_counter()
+    if workers > 1:
+        with worker_pool(workers) as pool:
+            return finish_experiments(out_dir, submit_experiments(pool, out_dir, seed, quick, robot), t0)
+    from ocm.experiments.report import write_report
+
     out = Path(out_dir)
     exp_dir = out / "experiments"
     t1 = time.perf_counter()
