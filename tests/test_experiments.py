@@ -51,6 +51,14 @@ def test_load_ramp_holds_the_orientation_and_estimates_the_force(setup, out):
     assert 0.003 < m["model_open_loop_drift_rad"] < 0.02
     assert m["orientation_rmse_open_loop_rad"] < 0.02
     assert m["orientation_rmse_closed_loop_rad"] < 0.01
+    # the closed loop holds its estimate: its true error is bounded by the sensors' own error (eq. 42 between
+    # the logged estimate and truth, recomputed from the CSV) plus a small tracking error of the estimate
+    t = np.genfromtxt(out / "load_ramp_closed_loop.csv", delimiter=",", names=True)
+    span = t["t_s"] >= m["ramp_s"][0]
+    q_est, q_true = (np.stack([t[f"{w}_q{a}_base"][span] for a in "wxyz"], -1) for w in ("est", "true"))
+    e_s = 2 * np.arccos(np.clip(np.abs(np.sum(q_est * q_true, axis=1)), 0.0, 1.0))
+    assert np.sqrt(np.mean(e_s ** 2)) == pytest.approx(m["orientation_sensor_error_closed_loop_rad"], rel=1e-3)
+    assert m["orientation_rmse_closed_loop_rad"] <= m["orientation_sensor_error_closed_loop_rad"] + 0.003
     assert m["force_rmse_closed_loop_N"] < 0.3
     assert {"rmse_open_loop_m", "rmse_closed_loop_m"} <= json.loads((out / "load_ramp_metrics.json").read_text()).keys()
     header = (out / "load_ramp_closed_loop.csv").read_text().splitlines()[0]

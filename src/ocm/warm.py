@@ -1,67 +1,167 @@
-"""``python -m ocm.warm``: compile the numba kernels the CLI and the demo use, and build the
-paper design's default LUT, so that the first real run starts warm (``make`` runs this at
-install). Prints what it does and how long it took; safe to rerun (then it only loads)."""
+"""``python -m ocm.warm``: compile the numba kernels the CLI, the experiments and the demo use,
+and build the lookup tables their defaults use, so that the first real run starts warm (``make``
+runs this at install). Prints what it does and how long it took; safe to rerun (then it only loads).
+
+First, in this process, the actuator model's kernels (every table is built with them). Then the
+rest runs in parallel "lanes", one process each, at most as many at a time as this process has
+CPUs (numba compiles on one thread): the tables (the default LUTs of ``paper`` and ``paper_fit``,
+the digital twin's), the robot's FK, its IK and the controllers' model calls, the LUT queries. The
+compiling lanes do not wait for the tables: a kernel's machine code does not depend on the table
+it reads, only on the types of its arguments, so they compile on a coarse table (:data:`COARSE`,
+built in about a second). Lanes that share a kernel may both compile it; numba's cache writes are
+locked (:mod:`ocm.compiling`), so both entries are kept.
+"""
 
 from __future__ import annotations
 
+import os
 import sys
 import time
+import warnings
 
 import numpy as np
 
+#: A coarse LUT grid (a few nodes per axis): the compiling lanes' tables. Every kernel is compiled
+#: for the same argument types as on the default grid.
+COARSE = dict(n_strain=9, pressure_step_Pa=20000.0, n_force=9, n_bend_strain=5, n_bend_angle=5,
+              bend_pressure_step_Pa=20000.0, n_bend_moment=5)
 
-def warm(progress: bool = True) -> dict[str, float]:
-    """Compile (or load from the cache) the kernels of the actuator model, every LUT query
-    (scalar and batch) and the robot's FK/IK; build the default LUT if it is not cached.
-    Returns the seconds per step."""
+
+def _coarse_lut(design):
+    from ocm.lut import LUTGrid, build_lut
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # monotonicity notes of a table that is never queried for values
+        return build_lut(design, LUTGrid(**COARSE), progress=False, selfcheck=0)
+
+
+def actuator() -> None:
+    """The actuator model's kernels (axial and bending states)."""
     import ocm
     from ocm.actuator import Actuator
-    from ocm.robot.model import Robot
-
-    times: dict[str, float] = {}
-
-    def step(name, fn):
-        t = time.perf_counter()
-        fn()
-        times[name] = round(time.perf_counter() - t, 2)
-        if progress:
-            print(f"  {name}: {times[name]:.1f} s", file=sys.stderr, flush=True)
 
     act = Actuator(ocm.PAPER)
-    step("actuator model", lambda: (act.axial(np.array([0.1, 0.2]), np.array([0.0, 1e4])),
-                                    act.bend(np.array([0.1]), np.array([0.2]), np.array([1e4]))))
-    lut = None
+    act.axial(np.array([0.1, 0.2]), np.array([0.0, 1e4]))
+    act.bend(np.array([0.1]), np.array([0.2]), np.array([1e4]))
 
-    def load_lut():
-        nonlocal lut
-        lut = ocm.default_lut(ocm.PAPER, progress=progress)
 
-    step("default LUT (paper design)", load_lut)
+def tables() -> None:
+    """The default LUTs of ``paper`` and ``paper_fit`` and the twin's LUT (built if not cached)."""
+    import ocm
+    from ocm.robot.config import load_robot
+    from ocm.twin.mismatch import MismatchParams, true_design
+    from ocm.twin.plant import twin_lut
 
-    def queries():
-        e, P, s = np.array([0.1, 0.2]), np.array([1e4, 2e4]), np.array([0.045, 0.046])
-        for args in ((lut.strain, 5.0, 1e4), (lut.dstrain, 5.0, 1e4), (lut.force, 0.1, 1e4),
-                     (lut.pressure, 5.0, 0.1), (lut.phi, 0.01, 0.045, 1e4), (lut.moment, 0.2, 0.045, 1e4)):
-            args[0](*args[1:])
-        F = lut.force(e, P).value
-        lut.strain(F, P), lut.dstrain(F, P), lut.pressure(F, e), lut.force_range(P)
-        M = lut.moment(np.array([0.1, 0.2]), s, P).value
-        lut.phi(M, s, P)
+    ocm.default_lut(ocm.PAPER, progress=False)
+    ocm.default_lut(ocm.PAPER_FIT, progress=False)
+    twin_lut(true_design(load_robot("paper_fit").designs[0], MismatchParams()))
 
-    step("LUT queries", queries)
 
-    def robot():
-        r = Robot("paper", lut=lut)
-        fk = r.fk(np.array([0.0, 2000.0, 4000.0]))
-        r.fk(np.array([[0.0, 2000.0, 4000.0], [1000.0, 0.0, 0.0]]))
-        r.ik(fk.position)
+def queries() -> None:
+    """Every LUT query, scalar and batch (``ocm lut query``, the force estimate)."""
+    import ocm
 
-    step("robot FK/IK", robot)
+    lut = _coarse_lut(ocm.PAPER)
+    e, P, s = np.array([0.1, 0.2]), np.array([1e4, 2e4]), np.array([0.045, 0.046])
+    for args in ((lut.strain, 5.0, 1e4), (lut.dstrain, 5.0, 1e4), (lut.force, 0.1, 1e4),
+                 (lut.pressure, 5.0, 0.1), (lut.phi, 0.01, 0.045, 1e4), (lut.moment, 0.2, 0.045, 1e4)):
+        args[0](*args[1:])
+    F = lut.force(e, P).value
+    lut.strain(F, P), lut.dstrain(F, P), lut.pressure(F, e), lut.force_range(P)
+    M = lut.moment(np.array([0.1, 0.2]), s, P).value
+    lut.phi(M, s, P)
+    lut.force(e, P, clamp=True)
+
+
+def fk() -> None:
+    """The robot's FK as the CLI calls it (one point, a batch, a batch on numba's threads) and the
+    one-segment model's equilibria the twin, the references and the experiments ask for (with and
+    without payload and tool force). Every FK is in this lane: its kernel is the largest to compile."""
+    from ocm.robot import fast
+    from ocm.robot.model import Robot
+    from ocm.robot.segment import RobotModel
+
+    r = Robot("paper", lut=_coarse_lut)
+    r.fk(np.array([0.0, 2000.0, 4000.0]))
+    r.fk(np.array([[0.0, 2000.0, 4000.0], [1000.0, 0.0, 0.0]]))
+    if fast.threads() > 1:
+        r.fk(np.tile([[0.0, 2000.0, 4000.0]], (fast.PARALLEL_MIN, 1)))
+    m = RobotModel("paper", lut=_coarse_lut)
+    f = 0.75 * m.down
+    P = np.array([[0.0, 2000.0, 4000.0], [3000.0, 0.0, 1000.0]])
+    for args in ((np.zeros(3),), (np.zeros(3), 0.25), (np.zeros(3), 0.0, f), (P,), (P, 0.0, f), (P[:1], 0.0, f)):
+        m.equilibrium(*args)
+
+
+def ik() -> None:
+    """The robot's IK (``ocm robot ik``: one point, a batch, a batch on numba's threads) and the
+    one-segment model's inverse calls of the controllers and references: the configuration of tool
+    positions, the pressures holding configurations (with and without payload and tool force), the
+    tool-force estimate. No FK (the other lane's)."""
+    from ocm.control.force_estimation import tool_force
+    from ocm.robot import fast
+    from ocm.robot.model import Robot
+    from ocm.robot.segment import RobotModel
+
+    r = Robot("paper", lut=_coarse_lut)
+    x = np.array([0.01, 0.0, -0.23])
+    r.ik(x, strict=False)
+    r.ik(np.tile(x, (2, 1)), strict=False)
+    if fast.threads() > 1:
+        r.ik(np.tile(x, (fast.PARALLEL_MIN, 1)), strict=False)
+    m = RobotModel("paper", lut=_coarse_lut)
+    f = 0.75 * m.down
+    m.su_for_position(np.tile(x, (2, 1)))
+    su = np.array([[0.2, 0.0, 0.0], [0.21, 0.1, -0.05]])
+    for args in ((su,), (su, 0.25), (su, 0.0, f), (su[:1], 0.0, f)):
+        m.pressures_for(*args)
+    lengths = np.array([[0.2, 0.21, 0.22], [0.21, 0.2, 0.2]])
+    P = np.array([[0.0, 2000.0, 4000.0], [3000.0, 0.0, 1000.0]])
+    tool_force(m, lengths, P)
+    tool_force(m, lengths[0], P[0])
+
+
+#: name -> what the lane runs, the longest first
+LANES = {"fk": fk, "ik": ik, "tables": tables, "queries": queries}
+
+
+def _lane(name: str) -> float:
+    t = time.perf_counter()
+    LANES[name]()
+    return time.perf_counter() - t
+
+
+def warm(progress: bool = True, jobs: int | None = None) -> dict[str, float]:
+    """Compile (or load from the cache) every kernel, build the default tables (module doc); ``jobs``
+    lanes at a time (default: this process's CPUs, at most 4; 1 runs them here, one after the
+    other). Returns the seconds per step."""
+    times: dict[str, float] = {}
+
+    def done(name, seconds):
+        times[name] = round(seconds, 2)
+        if progress:
+            print(f"  {name}: {seconds:.1f} s", file=sys.stderr, flush=True)
+
+    t = time.perf_counter()
+    actuator()
+    done("actuator model", time.perf_counter() - t)
+    jobs = jobs or max(1, min(4, len(os.sched_getaffinity(0))))
+    if jobs == 1:
+        for name in LANES:
+            done(name, _lane(name))
+        return times
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_lane, name): name for name in LANES}
+        for f in as_completed(futures):
+            done(futures[f], f.result())
     return times
 
 
 def main() -> None:
-    print("ocm: compiling the numba kernels and building the default lookup table once "
+    print("ocm: compiling the numba kernels and building the default lookup tables once "
           "(1-3 minutes on a fresh install; later runs load them from the cache)...", file=sys.stderr, flush=True)
     t = time.perf_counter()
     warm()

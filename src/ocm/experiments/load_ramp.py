@@ -11,7 +11,9 @@ measured lengths and pressures (:mod:`ocm.control.force_estimation`, eqs. 22-23)
 
 Metrics: the quaternion angle error (eq. 42) of the tip orientation against the target over
 the ramp and hold (RMS, rad, and normalised by the bending range theta_max, eq. 43), the
-position RMSE over the same span (``rmse_*_m``), rise and settling times of the orientation
+position RMSE over the same span (``rmse_*_m``), the RMS angle between the estimated and the
+true orientation over that span (``orientation_sensor_error_*_rad``, on a plant with ground truth:
+the floor of a loop that closes on the estimate), rise and settling times of the orientation
 error on the initial step, and the estimated against the true tool force (the estimate tared
 on the known 0.75 N during the second half of the settling, as the loop's estimator is; the
 untared bias is reported too).
@@ -103,6 +105,8 @@ def run_load_ramp(setup, out_dir, settle_s: float = 5.0, hold_s: float = 5.0, ra
                                  e_q[0], 0.0)
         metrics[f"rise_time_{name}_s"], metrics[f"settling_time_{name}_s"] = st.rise_time, st.settling_time
         if r.truth is not None:
+            e_s = quaternion_error(r.log["quat_est"][sel], r.truth["quat_base"][sel])  # the sensors' own error
+            metrics[f"orientation_sensor_error_{name}_rad"] = float(np.sqrt(np.mean(e_s ** 2)))
             ew = w_hat[sel] - r.truth["tool_load_N"][sel]
             metrics[f"force_rmse_{name}_N"] = float(np.sqrt(np.mean(ew ** 2)))
             metrics[f"force_bias_{name}_N"] = float(np.mean(ew))

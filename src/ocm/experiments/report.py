@@ -168,6 +168,10 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
         s = _status(mm)
         if s:
             lines += [s, ""]
+        if name == "load_ramp" and "orientation_sensor_error_closed_loop_rad" in mm:
+            lines += ["The closed loop holds its estimate of the orientation, so it can do no better than its "
+                      "sensors: `orientation_sensor_error_*_rad` is the RMS angle between the estimate and the "
+                      "true orientation (docs/model.md section 8).", ""]
         keys = [k for k in sorted(mm) if k.startswith(("rmse", "orientation", "force", "mean_", "max_", "l_max",
                                                         "theta_max", "deadline", "hysteresis",
                                                         "moment"))]
