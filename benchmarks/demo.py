@@ -5,7 +5,9 @@ A `git clone` of this repository's committed HEAD (or ``--ref``) into a temporar
 numba cache: the clone has no ``__pycache__``) and the demo itself. By default the LUT cache is a
 fresh empty ``OCM_CACHE`` too (a new machine: every table is built); ``--shared-lut-cache`` keeps
 the user's (a second clone on the same machine). pip's own download cache is the user's, as on
-any machine that has installed Python packages before. Checks that the report and its PNGs exist.
+any machine that has installed Python packages before. Checks that the report and its PNGs
+exist, and counts the compile notices printed during the demo itself (``OCM_COMPILE_NOTICE=1``:
+a kernel the warm-up did not compile).
 
 Prints the wall time of each phase (from the make output's time stamps), the CPU time of the
 whole run, and the load average (the machine may be shared: the figures are wall times under
@@ -46,6 +48,7 @@ def main() -> None:
                          text=True, check=True).stdout.strip()
     env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "NUMBA_", "OCM_"))}
     env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if "/.venv/" not in p)
+    env["OCM_COMPILE_NOTICE"] = "1"  # a kernel the warm-up missed shows as a compile notice during the demo
     if not args.shared_lut_cache:
         env["OCM_CACHE"] = str(tmp / "lut-cache")
     load0 = os.getloadavg()[0]
@@ -63,6 +66,8 @@ def main() -> None:
                 if key not in stamps and line.startswith(mark):
                     stamps[key] = now
     wall = time.perf_counter() - t0
+    demo_compiles = sum(1 for ln in lines[next((i for i, ln in enumerate(lines) if ln.startswith(MARKS["demo"])),
+                                               len(lines)):] if "compiling numba kernels for first use" in ln)
     cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
     if proc.returncode != 0:
@@ -81,6 +86,7 @@ def main() -> None:
           f"LUT cache {'shared' if args.shared_lut_cache else 'fresh'}")
     print("phases: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in phases.items()))
     print("demo steps: " + ", ".join(f"{k} {v:.1f} s" for k, v in demo_t.items()))
+    print(f"compile notices during the demo (kernels the warm-up missed): {demo_compiles}")
     print(f"report: {len(pngs)} PNGs, every linked figure present; target < {TARGET_S:.0f} s: "
           f"{'met' if wall < TARGET_S else 'NOT met'}")
     if args.keep:
@@ -91,6 +97,7 @@ def main() -> None:
                       "target_s": TARGET_S, "met": wall < TARGET_S, "lut_cache": "shared" if args.shared_lut_cache
                       else "fresh", **{k: round(v, 1) for k, v in phases.items()},
                       "demo_steps_s": {k: round(v, 1) for k, v in demo_t.items()}, "pngs": len(pngs),
+                      "demo_compile_notices": demo_compiles,
                       "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)], "cpus": os.cpu_count()}))
 
 
