@@ -10,6 +10,11 @@ compiling lanes do not wait for the tables: a kernel's machine code does not dep
 it reads, only on the types of its arguments, so they compile on a coarse table (:data:`COARSE`,
 built in about a second). Lanes that share a kernel may both compile it; numba's cache writes are
 locked (:mod:`ocm.compiling`), so both entries are kept.
+
+Not compiled here: the FK and IK of batches of at least ``fast.PARALLEL_MIN`` points on numba's
+threads (``ocm robot workspace``, ``ocm robot ik --targets`` with many rows, called from the main
+thread). They cost as much again to compile and the demo does not use them (its worker processes
+run numba on one thread); their first use compiles them once, with the notice of :mod:`ocm.compiling`.
 """
 
 from __future__ import annotations
@@ -47,13 +52,14 @@ def actuator() -> None:
 
 def tables() -> None:
     """The default LUTs of ``paper`` and ``paper_fit`` and the twin's LUT (built if not cached)."""
-    import ocm
+    from ocm.design import PAPER, PAPER_FIT
+    from ocm.lut import default_lut
     from ocm.robot.config import load_robot
     from ocm.twin.mismatch import MismatchParams, true_design
     from ocm.twin.plant import twin_lut
 
-    ocm.default_lut(ocm.PAPER, progress=False)
-    ocm.default_lut(ocm.PAPER_FIT, progress=False)
+    default_lut(PAPER, progress=False)
+    default_lut(PAPER_FIT, progress=False)
     twin_lut(true_design(load_robot("paper_fit").designs[0], MismatchParams()))
 
 
@@ -74,18 +80,15 @@ def queries() -> None:
 
 
 def fk() -> None:
-    """The robot's FK as the CLI calls it (one point, a batch, a batch on numba's threads) and the
-    one-segment model's equilibria the twin, the references and the experiments ask for (with and
-    without payload and tool force). Every FK is in this lane: its kernel is the largest to compile."""
-    from ocm.robot import fast
+    """The robot's FK as the CLI calls it (one point, a batch) and the one-segment model's
+    equilibria the twin, the references and the experiments ask for (with and without payload and
+    tool force). Every FK is in this lane: its kernel is the largest to compile."""
     from ocm.robot.model import Robot
     from ocm.robot.segment import RobotModel
 
     r = Robot("paper", lut=_coarse_lut)
     r.fk(np.array([0.0, 2000.0, 4000.0]))
     r.fk(np.array([[0.0, 2000.0, 4000.0], [1000.0, 0.0, 0.0]]))
-    if fast.threads() > 1:
-        r.fk(np.tile([[0.0, 2000.0, 4000.0]], (fast.PARALLEL_MIN, 1)))
     m = RobotModel("paper", lut=_coarse_lut)
     f = 0.75 * m.down
     P = np.array([[0.0, 2000.0, 4000.0], [3000.0, 0.0, 1000.0]])
@@ -94,12 +97,11 @@ def fk() -> None:
 
 
 def ik() -> None:
-    """The robot's IK (``ocm robot ik``: one point, a batch, a batch on numba's threads) and the
-    one-segment model's inverse calls of the controllers and references: the configuration of tool
-    positions, the pressures holding configurations (with and without payload and tool force), the
-    tool-force estimate. No FK (the other lane's)."""
+    """The robot's IK (``ocm robot ik``: one point, a batch) and the one-segment model's inverse
+    calls of the controllers and references: the configuration of tool positions, the pressures
+    holding configurations (with and without payload and tool force), the tool-force estimate.
+    No FK (the other lane's)."""
     from ocm.control.force_estimation import tool_force
-    from ocm.robot import fast
     from ocm.robot.model import Robot
     from ocm.robot.segment import RobotModel
 
@@ -107,8 +109,6 @@ def ik() -> None:
     x = np.array([0.01, 0.0, -0.23])
     r.ik(x, strict=False)
     r.ik(np.tile(x, (2, 1)), strict=False)
-    if fast.threads() > 1:
-        r.ik(np.tile(x, (fast.PARALLEL_MIN, 1)), strict=False)
     m = RobotModel("paper", lut=_coarse_lut)
     f = 0.75 * m.down
     m.su_for_position(np.tile(x, (2, 1)))
