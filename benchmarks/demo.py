@@ -81,7 +81,7 @@ def main() -> None:
     demo_t = json.loads((out / "demo_metrics.json").read_text())["timings_s"]
     phases = {"install_s": stamps.get("warm", wall), "warm_s": stamps.get("demo", wall) - stamps.get("warm", 0.0),
               "demo_s": wall - stamps.get("demo", 0.0)}
-    print(f"clone {rev}: make demo {wall:.1f} s wall ({wall / 60:.0f}:{wall % 60:04.1f}), {cpu:.0f} s CPU, "
+    print(f"clone {rev}: make demo {wall:.1f} s wall ({int(wall // 60)}:{wall % 60:04.1f}), {cpu:.0f} s CPU, "
           f"load average {load0:.1f} -> {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; "
           f"LUT cache {'shared' if args.shared_lut_cache else 'fresh'}")
     print("phases: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in phases.items()))
