@@ -31,7 +31,9 @@ def test_closed_loop_tracks_within_2_mm_and_beats_open_loop(setup, out, shape):
     for f in (f"{shape}_open_loop.csv", f"{shape}_closed_loop.csv", f"{shape}_xy.png", f"{shape}_z_pressures.png"):
         assert (out / f).stat().st_size > 0
     header = (out / f"{shape}_closed_loop.csv").read_text().splitlines()[0].split(",")
-    assert {"t_s", "ref_x_m", "true_x_m", "est_x_m", "p1_cmd_Pa"} <= set(header)
+    # positions name the world frame, orientations the base frame (as workspace.csv)
+    assert {"t_s", "ref_x_world_m", "true_x_world_m", "est_x_world_m", "est_qw_base", "true_qz_base",
+            "p1_cmd_Pa"} <= set(header)
 
 
 def test_points_closed_loop_beats_open_loop(setup, out):
@@ -49,6 +51,14 @@ def test_load_ramp_holds_the_orientation_and_estimates_the_force(setup, out):
     assert 0.003 < m["model_open_loop_drift_rad"] < 0.02
     assert m["orientation_rmse_open_loop_rad"] < 0.02
     assert m["orientation_rmse_closed_loop_rad"] < 0.01
+    # the closed loop holds its estimate: its true error is bounded by the sensors' own error (eq. 42 between
+    # the logged estimate and truth, recomputed from the CSV) plus a small tracking error of the estimate
+    t = np.genfromtxt(out / "load_ramp_closed_loop.csv", delimiter=",", names=True)
+    span = t["t_s"] >= m["ramp_s"][0]
+    q_est, q_true = (np.stack([t[f"{w}_q{a}_base"][span] for a in "wxyz"], -1) for w in ("est", "true"))
+    e_s = 2 * np.arccos(np.clip(np.abs(np.sum(q_est * q_true, axis=1)), 0.0, 1.0))
+    assert np.sqrt(np.mean(e_s ** 2)) == pytest.approx(m["orientation_sensor_error_closed_loop_rad"], rel=1e-3)
+    assert m["orientation_rmse_closed_loop_rad"] <= m["orientation_sensor_error_closed_loop_rad"] + 0.003
     assert m["force_rmse_closed_loop_N"] < 0.3
     assert {"rmse_open_loop_m", "rmse_closed_loop_m"} <= json.loads((out / "load_ramp_metrics.json").read_text()).keys()
     header = (out / "load_ramp_closed_loop.csv").read_text().splitlines()[0]
@@ -63,7 +73,14 @@ def test_rom_sweep_compares_model_and_sensors(setup, out):
     # the sensors see the truth to 2.6 mm over the whole 0-30 kPa cube, bends up to 0.8 rad (1.95 mm of it
     # without the twin's 2 % radius mismatch, which the estimator's eq. 26 does not know)
     assert m["rmse_sensors_vs_truth_m"] < 3e-3
-    assert (out / "rom.csv").exists() and (out / "rom.png").exists()
+    assert (out / "rom.png").exists()
+    # rom.csv names the frames; its columns reproduce the metric (model vs measured, world frame)
+    t = np.genfromtxt(out / "rom.csv", delimiter=",", names=True)
+    assert {"model_x_world_m", "meas_z_world_m", "true_y_world_m", "model_qw_base", "meas_qz_base"} <= set(t.dtype.names)
+    d = [t[f"model_{a}_world_m"] - t[f"meas_{a}_world_m"] for a in "xyz"]
+    assert np.sqrt(np.mean(np.sum(np.square(d), axis=0))) == pytest.approx(m["rmse_position_m"], rel=1e-6)
+    q_norm = np.sqrt(sum(t[f"meas_q{a}_base"] ** 2 for a in "wxyz"))
+    np.testing.assert_allclose(q_norm, 1.0, atol=1e-6)
 
 
 def test_characterisation_row_from_the_synthetic_example_data(out):
@@ -105,3 +122,15 @@ def test_cli_experiment_and_report(tmp_path):
     assert keys_without_units(json.loads(r.output)) == []
     r = runner.invoke(cli, ["report", "--out", str(tmp_path)])
     assert r.exit_code == 0 and (tmp_path / "report.md").exists()
+
+
+def test_a_worker_process_gives_the_same_figures_as_this_one(setup, tmp_path):
+    from ocm.experiments import run_experiment, run_in_worker, worker_pool
+
+    with worker_pool(1) as pool:  # a spawned process with its own twin setup, numba on one thread
+        m_w = pool.submit(run_in_worker, "rom", "paper_fit", 0, True, tmp_path / "worker").result()
+    m = run_experiment("rom", setup, tmp_path / "here", 0, True)
+    assert m_w["n_points"] == 512 and m_w["runtime_s"] > 0
+    for k in ("rmse_position_m", "rmse_quaternion_rad", "l_max_m", "theta_max_rad", "rmse_sensors_vs_truth_m"):
+        assert m_w[k] == m[k], k
+    assert (tmp_path / "worker" / "rom.csv").read_bytes() == (tmp_path / "here" / "rom.csv").read_bytes()

@@ -1,4 +1,6 @@
-"""numba, loaded only when a kernel runs compiled, and a notice when it compiles.
+"""numba, loaded only when a kernel runs compiled; a notice when it compiles; and numba's cache
+made safe for processes that compile at the same time (``python -m ocm.warm`` and ``ocm demo``
+run several).
 
 Every kernel module declares its kernels with this module's :func:`njit`, :func:`prange` and
 :func:`register_jitable` in place of numba's. Importing them does not import numba (0.5-4 s on
@@ -19,6 +21,7 @@ printed once per process, when stderr is a terminal or ``OCM_COMPILE_NOTICE=1`` 
 
 from __future__ import annotations
 
+import fcntl
 import os
 import sys
 import threading
@@ -102,8 +105,10 @@ def compile_all() -> None:
         if _numba is not None:
             return
         import numba
-        from numba.core import event
+        from numba.core import caching, event
         from numba.extending import register_jitable as jitable
+
+        caching.IndexDataCacheFile.save = _locked_save(caching.IndexDataCacheFile.save)
 
         for fn in _JITABLE:
             jitable(fn)
@@ -140,6 +145,12 @@ class interpret:
     def __exit__(self, *exc):
         global _interpreted
         _interpreted = self.before
+
+
+def set_num_threads(n: int) -> None:
+    """numba's thread count for this process's parallel kernels (numba loaded if not yet)."""
+    compile_all()
+    _numba.set_num_threads(n)
 
 
 def num_threads() -> int:
@@ -192,3 +203,29 @@ def wanted() -> bool:
 
 
 _NOTICE = _Notice()
+
+
+def _locked_save(original):
+    """numba's ``IndexDataCacheFile.save`` (``original``) under an exclusive ``flock`` on
+    ``<index>.lock``.
+
+    Unlocked, two processes that compile different signatures of one kernel at the same time
+    both read the index, both pick the data file ``.1.nbc`` and both write: one entry is lost and
+    the survivor's index may point at the other's machine code. Under the lock each save
+    re-reads the index and takes a free file name. If the lock file cannot be opened (a read-only
+    cache), numba's save runs as it is."""
+
+    def save(self, key, data):
+        try:
+            f = open(self._index_path + ".lock", "a")
+        except OSError:
+            return original(self, key, data)
+        with f:
+            fcntl.flock(f.fileno(), fcntl.LOCK_EX)
+            try:
+                return original(self, key, data)
+            finally:
+                fcntl.flock(f.fileno(), fcntl.LOCK_UN)
+
+    save.original = original
+    return save

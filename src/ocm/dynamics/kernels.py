@@ -19,7 +19,7 @@ import numpy as np
 
 from ocm.compiling import njit
 from ocm.dynamics.maps import map_eval
-from ocm.robot.statics import bending_derivatives, bending_functions
+from ocm.robot.kinematics import bending_dt, bending_f12, bending_f34
 
 # ----------------------------------------------------------------------------- packed constants
 P_F, P_L0, P_SPACER, P_BACKBONE, P_KBEND, P_KSTOP, P_EMIN, P_EMAX = range(8)
@@ -42,8 +42,9 @@ def arc_point(alpha, ox, oy, oz, S, ux, uy, out, J):
     by ``R = I + f1 [w]x + f2 [w]x^2``, ``w = alpha (-uy, ux, 0)`` (:func:`ocm.robot.segment.tool_position`)."""
     a = alpha
     t = a * a * (ux * ux + uy * uy)
-    f1, f2 = bending_functions(t)
-    d1, d2 = bending_derivatives(t, f1, f2)
+    f1, f2 = bending_f12(t)
+    f3, f4 = bending_f34(t, f1, f2)
+    d1, d2 = bending_dt(f2, f3, f4)
     wx, wy = -a * uy, a * ux
     # w x o and w x (w x o), w = (wx, wy, 0)
     c1 = (wy * oz, -wx * oz, wx * oy - wy * ox)
