@@ -78,6 +78,18 @@ def test_every_workspace_row_solves(robots, name, payload):
         assert np.abs(ik.pressures[free] - grid[free]).max() < 1e-3
 
 
+def test_ik_of_fk_with_every_channel_pressurised_on_the_stiff_two_segment_robot(robots):
+    """Tool points of random pressures on all six channels (not only the base sweep's): IK finds
+    every one (the descent is local: it restarts from several grid points where one start misses)."""
+    robot = robots["stiff_two"]
+    P = np.random.default_rng(0).uniform(robot.p_min, robot.p_max, (60, 6))
+    P[0] = [5e3, 0.0, 0.0, 0.0, 0.0, 5e3]  # a target the viewer's user dragged to, once refused
+    x = robot.fk(P, saturate=True).position
+    ik = robot.ik(x, strict=False)
+    assert ik.reachable.all(), ik.reason[~ik.reachable][:3]
+    assert np.linalg.norm(robot.fk(ik.pressures, saturate=True).position - x, axis=-1).max() < 1e-6
+
+
 @pytest.mark.parametrize("name", ["paper", "two_segment_gripper"])
 def test_pressures_at_a_stop_are_the_least(robots, name):
     """Lowering any column's pressure by 5 Pa (where above pressure_min) moves the tool point: none

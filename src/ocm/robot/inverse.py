@@ -177,11 +177,12 @@ class _Rows:
         self.strains = [e[sel] for e in fk.strains]
 
 
-def ik_redundant(robot, target, payload_kg=None, f_ext=None, m_ext=None):
+def ik_redundant(robot, target, payload_kg=None, f_ext=None, m_ext=None, starts=8):
     """Position IK of a robot with several segments (3K > 3 pressures), by :func:`descend`: first
     the base segment's three pressures alone, the others at pressure_min (a square problem: the
     form of the workspace sweep); where that misses, every pressure free from there; where that
-    misses too, from the nearest point of a 5-level pressure grid. Then the least pressures that
+    misses too, from each of the ``starts`` nearest points of a 5-level pressure grid (the best
+    kept: the descent is local, and a stop's flat region can hold one start). Then the least pressures that
     hold the configuration found (``Robot.pressures_for``), kept where their FK reaches the target
     too. Returns an IKResult; reachable where the tool point is within REACH_TOL of the target."""
     from ocm.robot.model import IKResult
@@ -198,12 +199,15 @@ def ik_redundant(robot, target, payload_kg=None, f_ext=None, m_ext=None):
         P2, _, su2, err2 = descend(robot, x[miss], P[miss], _select(args, miss))
         P[miss], su[miss], err[miss] = P2, su2, err2
     miss = np.flatnonzero(err > REACH_TOL)
-    if len(miss):  # restart from the nearest points of a pressure grid
+    if len(miss):  # restart from the `starts` nearest points of a pressure grid, keep the best
         grid = pressure_levels(robot, 5)
         fkg = robot.fk(grid, *_select(args, [0]), saturate=True) if np.ndim(args[0]) else robot.fk(
             grid, *args, saturate=True)
-        start = grid[np.argmin(((fkg.position[None] - x[miss, None]) ** 2).sum(-1), axis=1)]
-        P2, _, su2, err2 = descend(robot, x[miss], start, _select(args, miss))
+        near = np.argsort(((fkg.position[None] - x[miss, None]) ** 2).sum(-1), axis=1)[:, :starts]
+        rows = np.repeat(miss, near.shape[1])
+        P2, _, su2, err2 = descend(robot, x[rows], grid[near.ravel()], _select(args, rows), least=True)
+        pick = np.argmin(err2.reshape(near.shape), axis=1) + np.arange(len(miss)) * near.shape[1]
+        P2, su2, err2 = P2[pick], su2[pick], err2[pick]
         better = err2 < err[miss]
         P[miss[better]], su[miss[better]], err[miss[better]] = P2[better], su2[better], err2[better]
     Pl, _, _, okl, _, _ = robot._pressures(su, *args)
