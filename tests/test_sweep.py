@@ -74,11 +74,11 @@ def test_paper_row_equals_ocm_actuator_info(two_workers):
     info = json.loads(CliRunner().invoke(cli, ["actuator", "info", "--json"]).output)
     table, _ = runner.read_results(out)
     for row in table.to_pylist():  # no axis changes the design: every row is the paper design
-        assert row["h_max_m"] == info["h_max"] and row["eps_star"] == info["eps_star"]
-        assert row["rest_volume_m3"] == info["rest_volume"] and row["effective_area_m2"] == info["effective_area"]
-        assert row["axial_stiffness_at_rest_N_per_m"] == info["axial_stiffness_at_rest"]
+        assert row["h_max_m"] == info["h_max_m"] and row["eps_star"] == info["eps_star"]
+        assert row["rest_volume_m3"] == info["rest_volume_m3"] and row["effective_area_m2"] == info["effective_area_m2"]
+        assert row["axial_stiffness_at_rest_N_per_m"] == info["axial_stiffness_at_rest_N_per_m"]
         assert [row[f"blocked_force_{p}kPa_N"] for p in (10, 20, 30)] == \
-               [info["blocked_force"][str(p * 1000)] for p in (10, 20, 30)]
+               [info["blocked_force_N"][str(p * 1000)] for p in (10, 20, 30)]
 
 
 def test_workspace_row_equals_ocm_robot_workspace(two_workers, tmp_path):
@@ -356,7 +356,7 @@ def test_best_writes_a_design_and_robot_the_other_commands_accept(two_workers, t
     rom = json.loads((tmp_path / "ws" / "rom.json").read_text())
     assert rom["theta_max_rad"] == row["theta_max_rad"] and rom["l_max_m"] == row["l_max_m"]
     info = json.loads(CliRunner().invoke(cli, ["actuator", "info", "--design", str(best), "--json"]).output)
-    assert info["effective_area"] == row["effective_area_m2"]
+    assert info["effective_area_m2"] == row["effective_area_m2"]
     r = CliRunner().invoke(cli, ["sweep", "best", str(out), "--where", "tool_mass_kg > 1", "--maximize", "l_max_m",
                                  "--out", str(best)])
     assert "no row without an error satisfies --where 'tool_mass_kg > 1'" in str(r.exception)

@@ -95,10 +95,10 @@ def actuator_item(ctx: Context) -> dict:
     from ocm.actuator import Actuator, info
 
     d = info(Actuator(ctx.design))
-    row = {"h_max_m": d["h_max"], "eps_star": d["eps_star"], "rest_volume_m3": d["rest_volume"],
-           "effective_area_m2": d["effective_area"], "axial_stiffness_at_rest_N_per_m": d["axial_stiffness_at_rest"]}
+    keys = ("h_max_m", "eps_star", "rest_volume_m3", "effective_area_m2", "axial_stiffness_at_rest_N_per_m")
+    row = {k: d[k] for k in keys}  # the names of `ocm actuator info --json`
     for p in BLOCKED_PRESSURES:
-        row[f"blocked_force_{p // 1000}kPa_N"] = d["blocked_force"][str(p)]
+        row[f"blocked_force_{p // 1000}kPa_N"] = d["blocked_force_N"][str(p)]
     return row
 
 

@@ -88,7 +88,7 @@ def _path(xyz, idx):
 def run_data(robot, path, fps: float = 20.0) -> dict:
     """Replay data of one run log for ``robot`` (one segment: the logs have three channels)."""
     cols = read_log(path)
-    model = RobotModel(robot.config, lut=robot.maps[0].lut) if robot.K == 1 else None
+    model = RobotModel(robot.config, lut=robot.luts[0]) if robot.K == 1 else None
     if model is None:
         raise DataError(f"--log {path}: the log has three pressure channels (one segment); robot "
                         f"{robot.config.name!r} has {robot.K} segments: pass the robot the run used with --robot")
