@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ocm.calibration.hall import HallCalibration
+from ocm.control.estimator import hall_lengths
 from ocm.errors import DataError, DesignError
 from ocm.robot.segment import bending_from_quaternion, lengths_to_su, quaternion_product
 
@@ -73,15 +74,7 @@ class ChainEstimator:
         v = np.asarray(hall_V, dtype=float).reshape(-1).tolist()
         if len(v) != 3 * self.K:
             raise DataError(f"{len(v)} Hall voltages for {3 * self.K} columns")
-        out = []
-        for i, (x, coef, (lo, hi)) in enumerate(zip(v, self._coef, self._vrange)):
-            if not lo <= x <= hi:
-                raise DataError(f"Hall sensor {i + 1} reads {x!r} V, outside its calibrated range "
-                                f"{lo:.3f}..{hi:.3f} V: sensor fault")
-            acc = 0.0
-            for c in coef:
-                acc = acc * x + c
-            out.append(acc)
+        out = hall_lengths(v, self._coef, self._vrange)
         return [tuple(out[3 * k:3 * k + 3]) for k in range(self.K)]
 
     def update(self, t: float, seq: int, hall_V, quats=None) -> ChainEstimate:

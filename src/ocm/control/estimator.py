@@ -25,6 +25,22 @@ from ocm.errors import DataError, DesignError
 from ocm.robot.segment import Geometry, bending_from_quaternion, lengths_to_su, su_to_quaternion, tool_position
 
 
+def hall_lengths(volts: list[float], coefs, vranges) -> list[float]:
+    """Column lengths (m) from Hall voltages (V, floats): each calibration's polynomial (``coefs``,
+    Horner order) on floats; DataError for a voltage outside its ``vranges`` (lo, hi) V (or NaN):
+    the sensor or its wiring has failed."""
+    out = []
+    for i, (v, coef, (lo, hi)) in enumerate(zip(volts, coefs, vranges)):
+        if not lo <= v <= hi:  # also catches NaN
+            raise DataError(f"Hall sensor {i + 1} reads {v!r} V, outside its calibrated range "
+                            f"{lo:.3f}..{hi:.3f} V: sensor fault")
+        acc = 0.0
+        for c in coef:
+            acc = acc * v + c
+        out.append(acc)
+    return out
+
+
 @dataclass(frozen=True)
 class Estimate:
     """One state estimate (SI): column lengths (m), configuration ``su = (S, ux, uy)`` (m, rad, rad),
@@ -61,15 +77,7 @@ class Estimator:
     def lengths(self, hall_V) -> tuple[float, float, float]:
         """Column lengths (m) from the three Hall voltages (V, array (3,)); DataError if a voltage
         is NaN or beyond the calibrated range (plus 5 %): the sensor or its wiring has failed."""
-        out = []
-        for i, (v, coef, (lo, hi)) in enumerate(zip(hall_V.tolist(), self._coef, self._vrange)):
-            if not lo <= v <= hi:  # also catches NaN
-                raise DataError(f"Hall sensor {i + 1} reads {v!r} V, outside its calibrated range "
-                                f"{lo:.3f}..{hi:.3f} V: sensor fault")
-            acc = 0.0
-            for c in coef:
-                acc = acc * v + c
-            out.append(acc)
+        out = hall_lengths(hall_V.tolist(), self._coef, self._vrange)
         return out[0], out[1], out[2]
 
     def update(self, m) -> Estimate:
