@@ -118,8 +118,16 @@ def test_small_oscillations_have_the_frequencies_of_the_linearised_model(dyn, ga
         s = np.sign(y)
         idx = np.flatnonzero(s[1:] != s[:-1])
         tz = (idx + y[idx] / (y[idx] - y[idx + 1])) * dt  # interpolated zero crossings
+        assert len(tz) >= 11  # six periods simulated: twelve crossings, one may fall on the ends
         period = 2.0 * (tz[-1] - tz[0]) / (len(tz) - 1)
         assert 1.0 / period == pytest.approx(f_lin[k], rel=0.01)
+    # the modes are eigenpairs of K x = (2 pi f)^2 M x with the finite-difference Hessian K
+    K = dyn.hessian(l_eq, q, gas)
+    for k in range(3):
+        x = shapes[:, k]
+        np.testing.assert_allclose(K @ x, (2 * np.pi * f_lin[k]) ** 2 * (dyn.M @ x), rtol=1e-6,
+                                   atol=1e-9 * np.abs(K).max() * np.abs(x).max())
+    assert np.all(np.diff(f_lin) > 0) and f_lin[0] > 0  # three distinct positive frequencies
 
 
 def test_a_chamber_fills_through_the_tube_as_the_isothermal_laminar_closed_form():
