@@ -1,6 +1,6 @@
 """Benchmark of ocm.robot.model on the built-in paper robot with the default LUT.
 
-Prints: the 16^3 workspace sweep with a 250 g payload (target <= 20 ms; on numba's threads, and on
+Prints: the 16^3 workspace sweep with a 250 g payload (target <= 20 ms; on ocm's thread pool, and on
 one thread for comparison), one FK and one IK query (targets <= 50 us), the IK speed-up against
 scipy.optimize.least_squares on the same FK (target >= 100x), and the IK of all 4096 rows of that
 workspace as workspace.csv writes them (target <= 50 ms; every row reachable, FK of the IK within
@@ -14,10 +14,10 @@ import json
 import time
 import timeit
 
-import numba
 import numpy as np
 from scipy.optimize import least_squares
 
+from ocm import threads as ocm_threads
 from ocm.robot.model import Robot
 from ocm.robot.workspace import pressure_grid
 
@@ -41,13 +41,13 @@ def main():
     fk = robot.fk(grid, payload_kg=payload, saturate=True)
     robot.ik(fk.position[0], payload_kg=payload, strict=False)
     print(f"kernels compiled or loaded in {time.perf_counter() - t0:.2f} s (first use)")
-    threads = numba.get_num_threads()
+    threads = ocm_threads.count(len(grid), 1)
     t_ws = best(lambda: robot.fk(grid, payload_kg=payload, saturate=True), number=1)
     print(f"{t_ws * 1e3:10.1f} ms  workspace 16^3 = {len(grid)} FK, payload {payload} kg, {threads} threads "
           f"({fk.iterations} Newton iterations at most, tol 1e-9 m; target <= 20 ms)")
-    numba.set_num_threads(1)
+    ocm_threads.set_limit(1)
     t_ws1 = best(lambda: robot.fk(grid, payload_kg=payload, saturate=True), number=1)
-    numba.set_num_threads(threads)
+    ocm_threads.set_limit(ocm_threads.MAX_THREADS)
     print(f"{t_ws1 * 1e3:10.1f} ms  the same on one thread")
     P = np.array([1500.0, 400.0, 900.0])
     t_fk = best(lambda: robot.fk(P, payload_kg=payload))

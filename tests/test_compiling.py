@@ -21,7 +21,7 @@ SRC = Path(ocm.__file__).parent
 
 
 def test_only_compiling_imports_numba():
-    """Kernel modules declare kernels with ocm.compiling's njit/prange/register_jitable, so that
+    """Kernel modules declare kernels with ocm.compiling's njit/register_jitable, so that
     importing them does not import numba (and compile_all can swap every declaration)."""
     bad = []
     for path in SRC.rglob("*.py"):
@@ -122,17 +122,17 @@ def test_pack_cache_gives_the_packed_tables(tmp_path, monkeypatch):
 
 
 def test_compile_all_leaves_no_declaration_in_any_module():
-    """After the kernels are compiled every ocm module holds numba's objects: dispatchers for the
-    kernels and numba.prange (a parallel kernel compiled with anything else fails or runs serial)."""
+    """After the kernels are compiled every ocm module holds numba's dispatchers for the kernels,
+    the threaded batches' kernel among them (it must release the GIL to run on the pool)."""
     import numba
 
     import ocm.robot.fast as fast
     import ocm.robot.fast_ik as fast_ik
 
     compiling.compile_all()
-    assert fast.prange is numba.prange and fast_ik.prange is numba.prange
     left = [f"{name}.{key}" for name, module in list(sys.modules.items()) if name.startswith("ocm")
             for key, value in vars(module).items()
             if isinstance(value, compiling.Kernel)]
     assert not left, left
-    assert isinstance(fast.fk_batch_parallel, numba.core.registry.CPUDispatcher)
+    for kernel in (fast.fk_batch, fast_ik.ik_batch):
+        assert isinstance(kernel, numba.core.registry.CPUDispatcher) and kernel.targetoptions["nogil"]

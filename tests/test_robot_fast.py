@@ -131,7 +131,7 @@ def test_compiled_pressure_jacobian_equals_numpy(lut, name):
     _close(batch[0], a, 1e-15 * np.abs(a).max())
 
 
-def test_compiled_workspace_equals_numpy_and_parallel_equals_serial(lut):
+def test_compiled_workspace_equals_numpy_and_threaded_equals_serial(lut):
     fast_robot, numpy_robot = _pair("paper", lut)
     grid = pressure_grid()[::3]  # 1366 points: the threaded kernel
     a, b = sweep(fast_robot, grid, payload_kg=0.25), sweep(numpy_robot, grid, payload_kg=0.25)
@@ -141,8 +141,9 @@ def test_compiled_workspace_equals_numpy_and_parallel_equals_serial(lut):
     B, LM = fast_robot._tables
     args = (grid, np.array([0.25]), np.zeros((1, 3)), np.zeros((1, 3)), fast_robot._rest.reshape(1, 1, 3), True,
             1e-9, 40, fast_robot._sg, fast_robot._fr, B, LM, fast_robot.base, 0.0, 40e3)
-    serial, threaded = fast.fk_batch(*args, 1), fast.fk_batch_parallel(*args, 7)
+    serial, threaded = fast.fk_batch(*args), fast.fk_run(*args, parts=7)
     assert all(np.array_equal(x, y) for x, y in zip(serial, threaded))
+    assert len(serial) == len(threaded) == 11
 
 
 def test_fk_errors_name_what_is_wrong(lut):

@@ -288,8 +288,8 @@ def test_threaded_ik_equals_serial(robots):
     x = np.concatenate([x, [[0.3, 0.0, -0.2], [0.0, 0.0, 0.3]]])  # two refused: a pressure, no arc
     args = (x, np.array([0.25 + robot.config.tool_mass_kg]), np.zeros((1, 3)), np.zeros((1, 3)), robot._rest,
             robot._sg, robot._fr, *robot._tables, robot.base, robot._has_tool, 0.0, 40e3, 1e-12, inv.REACH_TOL, 100)
-    serial, threaded = fast_ik.ik_batch(*args, 1), fast_ik.ik_batch_parallel(*args, 7)
-    assert all(np.array_equal(a, b) for a, b in zip(serial, threaded))
+    serial, threaded = fast_ik.ik_batch(*args), fast_ik.ik_run(*args, parts=7)
+    assert all(np.array_equal(a, b) for a, b in zip(serial, threaded)) and len(threaded) == 11
     assert serial[-1] == 2 and serial[7][-1, 4] == 1 and serial[7][-2, 0] != 0
 
 

@@ -2,11 +2,11 @@
 made safe for processes that compile at the same time (``python -m ocm.warm`` and ``ocm demo``
 run several).
 
-Every kernel module declares its kernels with this module's :func:`njit`, :func:`prange` and
+Every kernel module declares its kernels with this module's :func:`njit` and
 :func:`register_jitable` in place of numba's. Importing them does not import numba (0.5-4 s on
 this machine): the first call of any kernel imports numba, makes every declared kernel a numba
 dispatcher (with the options it was declared with, on numba's disk cache) and puts the
-dispatchers, and ``numba.prange``, in place of the declarations in every ``ocm`` module, so
+dispatchers in place of the declarations in every ``ocm`` module, so
 compiled code calls compiled code exactly as with numba's own decorators.
 
 :func:`interpret` instead runs the kernels' Python source, the same source numba compiles,
@@ -80,11 +80,6 @@ def njit(fn=None, **options):
     return declare if fn is None else declare(fn)
 
 
-def prange(*args):
-    """``numba.prange`` in compiled kernels; ``range`` when their Python source runs."""
-    return range(*args)
-
-
 def register_jitable(fn):
     """``numba.extending.register_jitable`` deferred: ``fn`` stays a plain Python function,
     callable from Python and (once numba is loaded) from compiled kernels."""
@@ -112,8 +107,7 @@ def compile_all() -> None:
 
         for fn in _JITABLE:
             jitable(fn)
-        sentinel = prange  # this module's own name is swapped during the scan below
-        swap = {id(sentinel): numba.prange}
+        swap = {}
         for k in _KERNELS:
             k.dispatcher = numba.njit(**k.options)(k.py_func)
             swap[id(k)] = k.dispatcher
@@ -121,7 +115,7 @@ def compile_all() -> None:
             if module is not None and (name == "ocm" or name.startswith("ocm.")):
                 space = vars(module)
                 for key, value in list(space.items()):
-                    if id(value) in swap and (value is sentinel or isinstance(value, Kernel)):
+                    if isinstance(value, Kernel) and id(value) in swap:
                         space[key] = swap[id(value)]
         event.register("numba:compile", _listener(event))
         _numba = numba
@@ -145,20 +139,6 @@ class interpret:
     def __exit__(self, *exc):
         global _interpreted
         _interpreted = self.before
-
-
-def set_num_threads(n: int) -> None:
-    """numba's thread count for this process's parallel kernels (numba loaded if not yet)."""
-    compile_all()
-    _numba.set_num_threads(n)
-
-
-def num_threads() -> int:
-    """numba's thread count; 1 while kernels run as Python."""
-    if _interpreted and _numba is None:
-        return 1
-    compile_all()
-    return _numba.get_num_threads()
 
 
 class _Notice:

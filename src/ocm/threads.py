@@ -1,8 +1,8 @@
 """One thread pool for compiled kernels that release the GIL (numba ``nogil=True``).
 
 A large batch is cut into contiguous parts, one per thread (at most MAX_THREADS, at most
-the CPUs this process may use); each part runs the kernel on its own slice. Parts never
-nest: a part that asks for parts runs serially.
+the CPUs this process may use, at most :func:`set_limit`); each part runs the kernel on its own
+slice. Parts never nest: a part that asks for parts runs serially.
 """
 
 from __future__ import annotations
@@ -17,13 +17,21 @@ MAX_THREADS = 4
 _POOL: ThreadPoolExecutor | None = None
 _LOCK = threading.Lock()
 _IN_PART = threading.local()
+_LIMIT = MAX_THREADS
+
+
+def set_limit(n: int) -> None:
+    """At most ``n`` threads per batch in this process (1: every batch serial; the experiments'
+    worker processes, whose parallelism is the processes)."""
+    global _LIMIT
+    _LIMIT = max(1, int(n))
 
 
 def count(n: int, min_size: int) -> int:
     """Threads a batch of n points gets: 1 below ``min_size`` or inside a part."""
     if n < min_size or getattr(_IN_PART, "active", False):
         return 1
-    return max(1, min(len(os.sched_getaffinity(0)), MAX_THREADS))
+    return max(1, min(len(os.sched_getaffinity(0)), MAX_THREADS, _LIMIT))
 
 
 def _run(fn, a, b):
@@ -34,10 +42,11 @@ def _run(fn, a, b):
         _IN_PART.active = False
 
 
-def map_parts(fn, n: int, min_size: int) -> list:
-    """[fn(start, stop) for each part] of a batch of n points, the parts run on the pool."""
+def map_parts(fn, n: int, min_size: int, parts: int | None = None) -> list:
+    """[fn(start, stop) for each part] of a batch of n points, the parts run on the pool
+    (``parts``: that many parts whatever the CPUs, for tests; still serial inside a part)."""
     global _POOL
-    k = count(n, min_size)
+    k = count(n, min_size) if parts is None or getattr(_IN_PART, "active", False) else max(1, min(parts, n))
     if k == 1:
         return [fn(0, n)]
     with _LOCK:

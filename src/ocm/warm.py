@@ -11,10 +11,8 @@ it reads, only on the types of its arguments, so they compile on a coarse table 
 built in about a second). Lanes that share a kernel may both compile it; numba's cache writes are
 locked (:mod:`ocm.compiling`), so both entries are kept.
 
-Not compiled here: the FK and IK of batches of at least ``fast.PARALLEL_MIN`` points on numba's
-threads (``ocm robot workspace``, ``ocm robot ik --targets`` with many rows, called from the main
-thread). They cost as much again to compile and the demo does not use them (its worker processes
-run numba on one thread); their first use compiles them once, with the notice of :mod:`ocm.compiling`.
+The FK and IK of large batches (``ocm robot workspace``) run the same kernels in parts on a thread
+pool (:func:`ocm.robot.fast.in_parts`): nothing more to compile.
 """
 
 from __future__ import annotations

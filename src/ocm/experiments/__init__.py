@@ -56,21 +56,21 @@ def run_in_worker(name: str, robot, seed: int, quick: bool, exp_dir) -> dict:
     return m
 
 
-def _one_numba_thread() -> None:
-    from ocm import compiling
+def _one_thread() -> None:
+    from ocm import compiling, threads
 
     compiling.compile_all()
-    compiling.set_num_threads(1)  # the processes are the parallelism: no nested threads
+    threads.set_limit(1)  # the processes are the parallelism: no nested threads
 
 
 def worker_pool(workers: int):
-    """A pool of ``workers`` fresh processes (spawned: numba's threads do not survive a fork), each
-    with numba on one thread. The kernels come from numba's disk cache (``python -m ocm.warm``)."""
+    """A pool of ``workers`` fresh processes (spawned: ocm's thread pool does not survive a fork),
+    each running its batches on one thread. The kernels come from numba's disk cache (``python -m ocm.warm``)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     return ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_one_numba_thread)
+                               initializer=_one_thread)
 
 
 def submit_experiments(pool, exp_dir, seed: int = 0, quick: bool = False, robot="paper_fit") -> dict:

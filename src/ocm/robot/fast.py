@@ -10,7 +10,8 @@ segment's :class:`ocm.lut.ActuatorLUT` (with bending tables):
   linearised in S with its exact stiffness and the OCM bending stiffness frozen per step);
 * Newton's method per point, started (without ``z0``) by one fixed-point step from the rest
   configuration; each point stops when its own last step moves no column by more than ``tol``;
-  batches of at least PARALLEL_MIN points run on numba's threads (identical results);
+  batches of at least PARALLEL_MIN points run in contiguous parts on :mod:`ocm.threads`' pool (the
+  kernels release the GIL; identical results: every point is solved on its own, :func:`in_parts`);
 * the IK kernels (the closed-form configuration of a tool position, the per-column least-pressure
   solve) are in :mod:`ocm.robot.fast_ik`, on the helpers here.
 
@@ -21,13 +22,12 @@ the LUT rows ``LM`` of :mod:`ocm.lut_kernels`. Batch arguments with a leading di
 from __future__ import annotations
 
 import math
-import threading
 
 import numpy as np
 
-from ocm import compiling
 from ocm import lut_kernels as lk
-from ocm.compiling import njit, prange
+from ocm import threads
+from ocm.compiling import njit
 from ocm.lut_kernels import force, moment, strain, strain_f, strain_p
 from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
@@ -54,14 +54,20 @@ PSI_MIN = 1e-4  # rad: M_B / psi is evaluated at max(psi, PSI_MIN) (M_B is linea
 STEP_MAX = (0.02, 0.2, 0.2)  # FK Newton step limits per segment coordinate (S, ux, uy): m, rad, rad
 FD_STEP = 1e-7  # m and rad: central-difference step of the LUT's passive terms in jacobian_batch
 
-#: batches at least this large run on numba's threads (from the main thread only, see threads())
+#: batches at least this large run in parts on ocm.threads' pool (:func:`in_parts`)
 PARALLEL_MIN = 512
 
 
-def threads() -> int:
-    """Threads for the parallel FK: numba's thread count in the main thread, else 1 (a parallel kernel
-    is launched from one Python thread at a time)."""
-    return compiling.num_threads() if threading.current_thread() is threading.main_thread() else 1
+def in_parts(kernel, args, rows, parts=None) -> list:
+    """[kernel(*args) on each contiguous part] of a batch whose points are ``args[0]``'s rows: the
+    arguments at the indices ``rows`` (leading dimension 1, broadcast, or the batch's) are sliced
+    per part; one part below PARALLEL_MIN points (``parts``: :func:`ocm.threads.map_parts`)."""
+    n = args[0].shape[0]
+
+    def part(a, b):
+        return kernel(*(x[a:b] if i in rows and x.shape[0] != 1 else x for i, x in enumerate(args)))
+
+    return threads.map_parts(part, n, PARALLEL_MIN, parts)
 
 
 # ----------------------------------------------------------------------------- LUT evaluation
@@ -469,14 +475,14 @@ def _summary(sat, info, steps):
     return code, it, step, fail, anysat
 
 
-@njit(cache=True)
-def fk_batch(P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmin, pmax, chunks):
+@njit(cache=True, nogil=True)
+def fk_batch(P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmin, pmax):
     """FK of pressures P (N, 3K), :func:`fk_points` on every point.
 
-    ``mt`` (1 or N) tool mass (kg); ``fe``, ``me`` ((1 or N), 3) world external force and moment.
-    Returns the arrays of :func:`fk_outputs` (code per point: 0 converged, 1 pressure outside [pmin,
-    pmax] or not finite, not solved, 2 not converged in max_iter, 3 a column length <= 0) and the
-    :func:`_summary`. ``chunks`` is ignored (the signature of :func:`fk_batch_parallel`).
+    ``mt`` (1 or N) tool mass (kg); ``fe``, ``me`` ((1 or N), 3) world external force and moment;
+    ``z0`` ((1 or N), K, 3) start configurations. Returns the arrays of :func:`fk_outputs` (code per
+    point: 0 converged, 1 pressure outside [pmin, pmax] or not finite, not solved, 2 not converged in
+    max_iter, 3 a column length <= 0) and the :func:`_summary`.
     """
     N, K = P.shape[0], SG.shape[0]
     Fmax = 0
@@ -488,18 +494,15 @@ def fk_batch(P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmi
     return (zl, FS, J2, T, quat, sat) + _summary(sat, info, steps)
 
 
-@njit(cache=True, parallel=True)
-def fk_batch_parallel(P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmin, pmax, chunks):
-    """:func:`fk_batch` on numba's threads, the batch in ``chunks`` contiguous pieces."""
-    N, K = P.shape[0], SG.shape[0]
-    Fmax = 0
-    for k in range(K):
-        Fmax = max(Fmax, int(SG[k, SG_F]))
-    zl, FS, J2, T, quat, sat, info, steps = fk_outputs(N, K, Fmax)
-    for c in prange(chunks):
-        fk_points(c * N // chunks, (c + 1) * N // chunks, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM,
-                  base, pmin, pmax, zl, FS, J2, T, quat, sat, info, steps)
-    return (zl, FS, J2, T, quat, sat) + _summary(sat, info, steps)
+def fk_run(*args, parts=None):
+    """:func:`fk_batch` (same arguments and results) on :func:`in_parts`: the parts' arrays joined,
+    their summaries combined as :func:`_summary` of the whole batch."""
+    out = in_parts(fk_batch, args, (0, 1, 2, 3, 4), parts)
+    if len(out) == 1:
+        return out[0]
+    arrays = tuple(np.concatenate(z) for z in zip(*(o[:6] for o in out)))
+    code, it, step, fail = (max(o[i] for o in out) for i in range(6, 10))
+    return arrays + (code, it, step, fail, any(o[10] for o in out))
 
 
 # ----------------------------------------------------------------------------- statics and Jacobians at given z

@@ -16,10 +16,10 @@ import math
 
 import numpy as np
 
-from ocm.compiling import njit, prange
+from ocm.compiling import njit
 from ocm.lut_kernels import pressure, strain_f, strain_p
 from ocm.robot import statics as st
-from ocm.robot.fast import forces_at, pose, rotate_to_base, solve_in_place
+from ocm.robot.fast import forces_at, in_parts, pose, rotate_to_base, solve_in_place
 from ocm.robot.statics import SG_BSU, SG_EMAX, SG_EMIN, SG_F, SG_L0, SG_LMAT, SG_LUT, SG_SPACER, point_loads
 
 
@@ -301,15 +301,15 @@ def ik_points(p0, p1, target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, p
     return bad
 
 
-@njit(cache=True)
-def ik_batch(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter, chunks):
+@njit(cache=True, nogil=True)
+def ik_batch(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter):
     """IK of tool targets (N, 3) for a one-segment robot (``Robot.ik``): configuration (su_point,
     the rest configuration where no arc reaches the target), pressures (pressures_point), pose.
 
+    ``mt`` (1 or N) tool mass (kg); ``fe``, ``me`` ((1 or N), 3) world external force and moment.
     Returns su, lengths (N, 1, 3), P (N, 3), forces, strains (N, F, 3), tool position (N, 3),
     quaternion (N, 4), info (N, 5) as pressures_batch with info[:, 4] = 1 where no arc reaches the
-    target, value and gap (N,) as pressures_batch, and the number of unreachable targets. ``chunks``
-    is ignored (the signature of :func:`ik_batch_parallel`)."""
+    target, value and gap (N,) as pressures_batch, and the number of unreachable targets."""
     N = target.shape[0]
     su, lengths, P, pos, quat, value, gap, forces, strains, T, info = ik_outputs(N, int(SG[0, SG_F]))
     bad = ik_points(0, N, target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter,
@@ -317,15 +317,10 @@ def ik_batch(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax
     return su, lengths, P, forces[:, 0], strains[:, 0], pos, quat, info, value, gap, bad
 
 
-@njit(cache=True, parallel=True)
-def ik_batch_parallel(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter,
-                      chunks):
-    """:func:`ik_batch` on numba's threads, the batch in ``chunks`` contiguous pieces (identical results)."""
-    N = target.shape[0]
-    su, lengths, P, pos, quat, value, gap, forces, strains, T, info = ik_outputs(N, int(SG[0, SG_F]))
-    bads = np.zeros(chunks, dtype=np.int64)
-    for c in prange(chunks):
-        bads[c] = ik_points(c * N // chunks, (c + 1) * N // chunks, target, mt, fe, me, rest, SG, FR, B, LM, base,
-                            has_tool, pmin, pmax, tol, reach, max_iter, su, lengths, P, pos, quat, value, gap, forces,
-                            strains, T, info)
-    return su, lengths, P, forces[:, 0], strains[:, 0], pos, quat, info, value, gap, bads.sum()
+def ik_run(*args, parts=None):
+    """:func:`ik_batch` (same arguments and results) on :func:`ocm.robot.fast.in_parts`: the parts'
+    arrays joined, their unreachable counts summed."""
+    out = in_parts(ik_batch, args, (0, 1, 2, 3), parts)
+    if len(out) == 1:
+        return out[0]
+    return tuple(np.concatenate(z) for z in zip(*(o[:10] for o in out))) + (sum(o[10] for o in out),)

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ocm.errors import RangeError
-from ocm.robot import fast, fast_ik
+from ocm.robot import fast_ik
 from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
 
@@ -308,12 +308,9 @@ def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, near
         fe, me = robot._external("f_ext", f_ext, batch, False), robot._external("m_ext", m_ext, batch, False)
         robot.check_hold(held, None if f_ext is None else fe)
         x = np.ascontiguousarray(target.reshape(-1, 3))
-        kernel, chunks = fast_ik.ik_batch, 1
-        if len(x) >= fast.PARALLEL_MIN and fast.threads() > 1:
-            kernel, chunks = fast_ik.ik_batch_parallel, 4 * fast.threads()
-        su, lengths, P, forces, strains, position, quaternion, info, value, gap, bad = kernel(
+        su, lengths, P, forces, strains, position, quaternion, info, value, gap, bad = fast_ik.ik_run(
             x, mass, fe, me, robot._rest, robot._sg, robot._fr, *robot._tables, robot.base, robot._has_tool,
-            float(robot.p_min), float(robot.p_max), 1e-12, REACH_TOL, 100, chunks)
+            float(robot.p_min), float(robot.p_max), 1e-12, REACH_TOL, 100)
         ok, reason = reasons(robot, info, value, batch, bad)
         b = batched(batch)
         res = IKResult(pressures=b(P), lengths=b(lengths), su=b(su), position=b(position),

@@ -19,8 +19,8 @@ IK (eq. 36, :mod:`ocm.robot.inverse`): the target fixes the configuration (close
 segment; damped least squares on the pressures for more), the statics there give the column forces,
 and each column gets the least pressure that gives its length (strains clipped at the stops).
 
-Every solve runs compiled (:mod:`ocm.robot.fast`, :mod:`ocm.robot.fast_ik`, on numba's threads for
-large batches) on the LUT's tables (``ActuatorLUT`` with bending tables; anything else is refused).
+Every solve runs compiled (:mod:`ocm.robot.fast`, :mod:`ocm.robot.fast_ik`, in parts on ocm's thread
+pool for large batches) on the LUT's tables (``ActuatorLUT`` with bending tables; anything else is refused).
 The tests check it against an independent numpy reference of the same equations
 (``tests/robot_oracle.py``) and against physics it must obey.
 """
@@ -243,8 +243,8 @@ class Robot:
         mass; ``f_ext`` (N) at the tool point and ``m_ext`` (N m), world frame, (3,) or batch.
         ``saturate``: strain limits as hard stops (reported in ``saturated``) instead of RangeError.
         ``z0``: start of the Newton iteration ((K, 3) or batch + (K, 3)); default one fixed-point step
-        from the straight rest configuration. Compiled (:mod:`ocm.robot.fast`, on numba's threads for
-        large batches).
+        from the straight rest configuration. Compiled (:mod:`ocm.robot.fast`, in parts on ocm's thread pool
+        for large batches).
         """
         P = np.asarray(pressures, dtype=float)
         n = 3 * self.K
@@ -272,12 +272,9 @@ class Robot:
             zs = zs.reshape(1, self.K, 3) if zs.ndim == 2 else \
                 np.ascontiguousarray(np.broadcast_to(zs, (N, self.K, 3)))
         B, LM = self._tables
-        kernel, chunks = fast.fk_batch, 1
-        if N >= fast.PARALLEL_MIN and fast.threads() > 1:
-            kernel, chunks = fast.fk_batch_parallel, 4 * fast.threads()
-        zl, FS, J2, T, quat, sat, code, iters, step, fail, anysat = kernel(
+        zl, FS, J2, T, quat, sat, code, iters, step, fail, anysat = fast.fk_run(
             np.ascontiguousarray(Pf), mass, fe, me, zs, z0 is None, float(tol), int(max_iter), self._sg, self._fr,
-            B, LM, self.base, float(self.p_min), float(self.p_max), chunks)
+            B, LM, self.base, float(self.p_min), float(self.p_max))
         if code == 1:
             self.check_pressures(P)
         self.check_hold(held, None if f_ext is None else fe)
