@@ -310,8 +310,8 @@ class Actuator:
         uniq, inv = np.unique(key, axis=0, return_inverse=True)
         r, rho, _, V0, *_ = self._solve(uniq[:, 0], uniq[:, 1])
         inv = inv.ravel()
-        states = (key[:, 0], phi.ravel() / d.N, r[inv], rho[inv], key[:, 1] * d.pressure_area_scale)
-        states = [np.ascontiguousarray(x, dtype=float) for x in states]
+        states = [np.ascontiguousarray(x, dtype=float)
+                  for x in (key[:, 0], phi.ravel() / d.N, r[inv], rho[inv], key[:, 1] * d.pressure_area_scale)]
         const = self._bend_args(beta)
 
         def part(a, b):

@@ -107,7 +107,7 @@ def compile_all() -> None:
 
         for fn in _JITABLE:
             jitable(fn)
-        swap = {}
+        swap: dict[int, object] = {}
         for k in _KERNELS:
             k.dispatcher = numba.njit(**k.options)(k.py_func)
             swap[id(k)] = k.dispatcher

@@ -321,7 +321,7 @@ def read_table(
             values[name][r] = v
         if row_empty:
             empty_lines.append(line)
-        if loading is not None:
+        if loading is not None and dir_idx is not None:  # (both or neither)
             d = cells[dir_idx].strip().lower()
             if d not in _DIRECTION_VALUES:
                 raise DataError(

@@ -422,16 +422,16 @@ def step_response_times(
         if yy.shape[0] != tt.shape[0]:
             raise DataError(f"y has {yy.shape[0]} samples but t has {tt.shape[0]}")
         k = yy.shape[1]
-        a0 = _array(y0, "y0")
-        af = _array(y_final, "y_final")
-        if a0.shape not in ((), (k,)) or af.shape not in ((), (k,)):
+        v0 = _array(y0, "y0")
+        vf = _array(y_final, "y_final")
+        if v0.shape not in ((), (k,)) or vf.shape not in ((), (k,)):
             raise DataError(
-                f"y0 {a0.shape} and y_final {af.shape} must be scalars or of shape ({k},)"
+                f"y0 {v0.shape} and y_final {vf.shape} must be scalars or of shape ({k},)"
             )
-        step = float(np.linalg.norm(af - a0))
+        step = float(np.linalg.norm(vf - v0))
         if step == 0.0:
             raise RangeError("step_response_times: zero step (y_final == y0)")
-        dist = np.linalg.norm(yy - af, axis=1) / step
+        dist = np.linalg.norm(yy - vf, axis=1) / step
         p = 1.0 - dist
     else:
         raise DataError(f"y: expected shape (T,) or (T, k), got {yy.shape}")

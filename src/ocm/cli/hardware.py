@@ -282,10 +282,8 @@ def _tell_load(load) -> None:
 
 def _check_experiment(name: str, given: str) -> None:
     """DesignError unless ``name`` is an experiment of ocm.experiments."""
-    try:
-        from ocm.experiments import EXPERIMENTS
-    except ImportError:
-        EXPERIMENTS = ()
+    from ocm.experiments import EXPERIMENTS
+
     if name not in EXPERIMENTS:
         known = ", ".join([*BUILTIN_EXPERIMENTS, *(e.replace("_", "-") for e in EXPERIMENTS)])
         raise DesignError(f"experiment {given!r}: unknown; choose one of {known}")

@@ -104,8 +104,8 @@ class PDController:
     def reset(self, start_pressures=None) -> None:
         self.integral = [0.0, 0.0, 0.0]
         self.deriv = [0.0, 0.0, 0.0]
-        self.prev = None
-        self.expected = None
+        self.prev: list | None = None
+        self.expected: list | None = None
         self.limiter = Limiter(self.limits, 3, start_pressures)
         if self.force_estimator is not None:
             self.force_estimator.reset()

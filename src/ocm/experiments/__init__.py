@@ -106,7 +106,7 @@ def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="pape
     from ocm.experiments.report import write_report
 
     t1 = time.perf_counter()
-    results = {"ocm": run_characterisation(exp_dir)}
+    results: dict = {"ocm": run_characterisation(exp_dir)}
     results["ocm"]["runtime_s"] = time.perf_counter() - t1
     setup = twin_setup(robot, seed)
     for name in EXPERIMENTS:

@@ -147,6 +147,7 @@ def run_controllers(setup: Setup, ref: Reference, load: LoadSchedule, which=("op
     for name in which:
         plant = setup.make_plant(load)
         try:
+            ctrl: OpenLoopController | PDController
             if name == "open_loop":
                 ctrl = OpenLoopController(setup.limits, setup.dt, setup.estimator())
             else:

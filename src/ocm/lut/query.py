@@ -89,6 +89,7 @@ class ActuatorLUT:
             self._bp = (bm.lo[2], bm.inv[2], bm.hi[2], bm.n[2] - 1.0)
         self._R = self.design.ring_radius
         self._l0 = self.design.l0_m
+        self._B: np.ndarray
         self._B, row = lk.pack(self) if packed is None else packed
         self._LM = row[None]
 
@@ -172,8 +173,8 @@ class ActuatorLUT:
         inside = inside.reshape(shape)
         if bad or (not clamp and not inside.all()):
             error(*np.broadcast_arrays(*(np.asarray(v, float) for v in x)), inside=inside)
-        values = tuple(v.reshape(shape) for v in values)
-        value = values[0] if n_values == 1 else values
+        shaped = tuple(v.reshape(shape) for v in values)
+        value = shaped[0] if n_values == 1 else shaped
         eps = strain_of(value, *(a.reshape(shape) for a in args))
         return Query(value, inside, self._operating(np.asarray(eps, float)))
 

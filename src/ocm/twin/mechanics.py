@@ -40,7 +40,8 @@ class MechanicsParams:
         """Exact transition matrix ``(a, b, c, d)`` = [[a, b], [c, d]] of (l - l_eq, l') over ``dt_s`` (s)."""
         w = 2.0 * math.pi * self.f_n_Hz
         A = np.array([[0.0, 1.0], [-w * w, -2.0 * self.zeta * w]])
-        return tuple(float(x) for x in expm(A * dt_s).ravel())
+        a, b, c, d = (float(x) for x in expm(A * dt_s).ravel())
+        return a, b, c, d
 
 
 def relax_step(l: float, v: float, l_eq: float, phi) -> tuple[float, float]:
