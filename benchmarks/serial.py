@@ -84,7 +84,7 @@ def pi_band(runs: int = 1) -> dict:
     phases = np.array([0.0, 2.1, 4.2])
     ref = lambda t: 20e3 + 10e3 * np.sin(2 * np.pi * 0.5 * t + phases)  # noqa: E731
     inverse = FirstOrderModel()  # its Hall map's inverse: the pressure the voltages stand for
-    hall = lambda m: inverse.hall_lengths_m(m.hall_V)  # noqa: E731
+    hall = lambda m: inverse.hall_pressures_Pa(m.hall_V)  # noqa: E731
 
     def rmse(run):
         return float(np.sqrt(np.mean(np.square(run["error_Pa"][run["t"] > 0.5]))))

@@ -53,7 +53,7 @@ SETPOINT_PA = np.array([15e3, 20e3, 25e3])
 
 def hall_pressure(m) -> np.ndarray:
     """The pressure (Pa) the first-order model's Hall voltages stand for (its own inverse map)."""
-    return FirstOrderModel().hall_lengths_m(m.hall_V)
+    return FirstOrderModel().hall_pressures_Pa(m.hall_V)
 
 
 def test_feedforward_gain_error_leaves_the_closed_form_offset_on_the_direct_model():

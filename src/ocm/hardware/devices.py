@@ -114,7 +114,7 @@ class FirstOrderModel:
         r = r + self.imu_noise_rad * self.rng.standard_normal(3)
         return _rotvec_quat(r)[None, :]
 
-    def hall_lengths_m(self, hall_V: np.ndarray) -> np.ndarray:
+    def hall_pressures_Pa(self, hall_V: np.ndarray) -> np.ndarray:
         """Pressures the Hall voltages stand for (the 'calibration' of this toy model, Pa)."""
         return (np.asarray(hall_V) - self.hall_V0) / self.hall_V_per_Pa
 
