@@ -13,6 +13,7 @@ and the experiment runners (:func:`twin_setup`, :func:`run_experiment`, :func:`r
 from __future__ import annotations
 
 import importlib
+import sys
 
 __version__ = "0.1.0"
 
@@ -46,13 +47,19 @@ _LAZY = {
 __all__ = ["__version__", "MODEL_VERSION", *_LAZY]
 
 
-def __getattr__(name: str):
-    module = _LAZY.get(name)
+def lazy_attribute(package: str, table: dict[str, str], name: str):
+    """A package's ``__getattr__``: attribute ``name`` of ``package`` from the module ``table[name]``,
+    imported on first use and kept (later look-ups skip the hook); AttributeError for other names."""
+    module = table.get(name)
     if module is None:
-        raise AttributeError(f"module 'ocm' has no attribute {name!r}")
+        raise AttributeError(f"module {package!r} has no attribute {name!r}")
     value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # later look-ups skip this hook
+    setattr(sys.modules[package], name, value)
     return value
+
+
+def __getattr__(name: str):
+    return lazy_attribute(__name__, _LAZY, name)
 
 
 def __dir__():

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from concurrent.futures import ThreadPoolExecutor
 
 MAX_THREADS = 4
 _POOL: ThreadPoolExecutor | None = None
@@ -50,7 +53,9 @@ def map_parts(fn, n: int, min_size: int, parts: int | None = None) -> list:
     if k == 1:
         return [fn(0, n)]
     with _LOCK:
-        if _POOL is None:
+        if _POOL is None:  # (imported here: a single query never loads concurrent.futures and logging)
+            from concurrent.futures import ThreadPoolExecutor
+
             _POOL = ThreadPoolExecutor(max_workers=MAX_THREADS, thread_name_prefix="ocm")
     cuts = np.linspace(0, n, k + 1).astype(int)
     futures = [_POOL.submit(_run, fn, a, b) for a, b in zip(cuts[:-1], cuts[1:])]

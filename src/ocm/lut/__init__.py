@@ -37,11 +37,21 @@ queries and their error messages), :mod:`ocm.lut.io` (file format, checksums ove
 metadata), :mod:`ocm.lut.cache` (the shared, locked disk cache and ``default_lut``).
 """
 
-from ocm.lut.build import MODELS, TOLERANCES, AccuracyWarning, MonotonicityWarning, build_lut
+from __future__ import annotations
+
+from ocm import lazy_attribute
 from ocm.lut.cache import cache_dir, cached_lut, default_lut
 from ocm.lut.io import FORMAT
 from ocm.lut.query import ActuatorLUT, Query
 from ocm.lut.table import PRESCRIBED_STRAIN_MAX, LUTGrid
+
+#: names of :mod:`ocm.lut.build`, imported on first use (loading a cached table does not need it)
+_BUILD = {name: "ocm.lut.build" for name in ("MODELS", "TOLERANCES", "AccuracyWarning", "MonotonicityWarning",
+                                              "build_lut")}
+
+
+def __getattr__(name: str):
+    return lazy_attribute(__name__, _BUILD, name)
 
 
 def load_lut(path, design=None) -> ActuatorLUT:
