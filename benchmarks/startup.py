@@ -5,10 +5,12 @@ Prints:
   kernel the CLI and the demo use compiled; the default LUT already cached, so this is the
   compile time, which ``make`` spends once at install);
 * warm start-up of single CLI commands (wall time of the whole process, best and median of
-  ``--repeat`` runs, and its CPU time, user + system): ``ocm lut query`` on the default LUT and
-  ``ocm robot fk`` (target <= 0.5 s each), with two floors for scale: ``python -c "import ocm"``
-  and a process that imports numba and calls one cached kernel (numba's own start-up, which a
-  single query no longer pays: it runs the kernels' Python source, ``ocm.compiling.interpret``).
+  ``--repeat`` runs, and its CPU time, user + system): ``ocm lut query`` on the default LUT,
+  ``ocm robot fk`` and ``ocm robot ik`` (target <= 0.5 s each), with three floors for scale:
+  ``python -c "import ocm"``, the libraries every single query loads (numpy, click and pydantic
+  with its model class, what ``ocm.config`` needs), and a process that imports numba and calls
+  one cached kernel (numba's own start-up, which a single query no longer pays: it runs the
+  kernels' Python source, ``ocm.compiling.interpret``).
 
 "Warm" means the caches a second run has: numba's, the LUT's coefficient cache and Python's
 bytecode (the child processes run without ``PYTHONDONTWRITEBYTECODE``, so the uncounted first
@@ -94,15 +96,17 @@ def main() -> None:
     floor.write_text(NUMBA_FLOOR)
     cases = {
         "import_ocm": [sys.executable, "-c", "import ocm"],
+        "libraries_floor": [sys.executable, "-c", "import numpy, click, pydantic; pydantic.BaseModel"],
         "numba_floor": [sys.executable, str(floor)],
         "lut_query": [str(BIN / "ocm"), "lut", "query", str(lut_file), "--force", "1", "--pressure", "10kPa"],
         "robot_fk": [str(BIN / "ocm"), "robot", "fk", "--pressures", "0,2000,4000"],
+        "robot_ik": [str(BIN / "ocm"), "robot", "ik", "--target", "0.0346,-0.0299,-0.2417"],
     }
     warm = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     for name, cmd in cases.items():
         r = timed(cmd, args.repeat, warm)
         result[name] = r
-        target = "  (target <= 0.5 s)" if name in ("lut_query", "robot_fk") else ""
+        target = "  (target <= 0.5 s)" if name in ("lut_query", "robot_fk", "robot_ik") else ""
         print(f"{name:12s} wall best {r['best_s']:.3f} s, median {r['median_s']:.3f} s; CPU best "
               f"{r['cpu_best_s']:.3f} s, median {r['cpu_median_s']:.3f} s{target}")
     print(json.dumps(result))

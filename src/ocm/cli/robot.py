@@ -227,6 +227,8 @@ def ik_cmd(target, targets_file, out, robot_src, payload, as_json):
         raise click.UsageError("--out goes with --targets (the batch form)")
     x = _floats(target, 3, "--target")
     with interpret():  # one target: the kernels' Python source, no numba start-up
+        r = robot.ik(x, payload_kg=payload, strict=False)
+    if not r.reachable:  # the nearest reachable point (or the error naming it): a grid search, compiled
         r = robot.ik(x, payload_kg=payload)
     miss = float(r.clamp_distance)
     if r.clamped:
