@@ -109,11 +109,22 @@ def passive(z, k, SG, LM, B):
 
 
 @njit(cache=True)
-def work(K, Fmax):
-    """Work arrays of the point kernels (views of one allocation besides statics.load_work): the load
-    work tuple and, for :func:`evaluate`, G (K, 3), [dG/dz, dG/dP] (2, 3K, 3K), [forces, strains]
-    (2, K, Fmax, 3), dl/dz (3, 3K), the pressure parts of the columns (3K, 7), the Newton system
-    (3K, 3K + 1), for :func:`pose` two 4 x 4, and the current z (K, 3), f_ext, m_ext (3,)."""
+def max_floors(SG):
+    """Fmax: the most floors of any segment of SG (the floor dimension of the work and result arrays)."""
+    Fmax = 0
+    for k in range(SG.shape[0]):
+        Fmax = max(Fmax, int(SG[k, SG_F]))
+    return Fmax
+
+
+@njit(cache=True)
+def work(SG):
+    """Work arrays of the point kernels for the K segments of SG (views of one allocation besides
+    statics.load_work(K, Fmax)): the load work tuple W and its views (lw, dlw, fb) = W[6], W[7], W[10],
+    and, for :func:`evaluate`, G (K, 3), [dG/dz, dG/dP] (2, 3K, 3K), [forces, strains] (2, K, Fmax, 3),
+    dl/dz (3, 3K), the pressure parts of the columns (3K, 7), the Newton system (3K, 3K + 1), for
+    :func:`pose` two 4 x 4, and the current z (K, 3), f_ext, m_ext (3,)."""
+    K, Fmax = SG.shape[0], max_floors(SG)
     n = 3 * K
     sizes = (K * 3, 2 * n * n, 2 * K * Fmax * 3, 3 * n, n * 7, n * (n + 1), 16, 16, K * 3, 3, 3)
     total = 0
@@ -141,7 +152,8 @@ def work(K, Fmax):
     o += K * 3
     feb = buf[o:o + 3]
     meb = buf[o + 3:o + 6]
-    return st.load_work(K, Fmax), G, J2, FS, dl, PP, M, A, Tw, zp, feb, meb
+    W = st.load_work(K, Fmax)
+    return W, W[6], W[7], W[10], G, J2, FS, dl, PP, M, A, Tw, zp, feb, meb
 
 
 @njit(cache=True)
@@ -335,6 +347,17 @@ def rotate_to_base(fe, me, p, FR, feb, meb):
         meb[j] = me[pm, 0] * FR[FR_RB + j] + me[pm, 1] * FR[FR_RB + 3 + j] + me[pm, 2] * FR[FR_RB + 6 + j]
 
 
+@njit(cache=True)
+def load_point(z, fe, me, p, FR, zp, feb, meb):
+    """Point p of a batch into the work arrays: its configuration z[p] ((1 or N), K, 3, rows broadcast)
+    into zp (K, 3), its world force and moment into the base frame (:func:`rotate_to_base`)."""
+    rotate_to_base(fe, me, p, FR, feb, meb)
+    pz = p if z.shape[0] > 1 else 0
+    for k in range(zp.shape[0]):
+        for c in range(3):
+            zp[k, c] = z[pz, k, c]
+
+
 # ----------------------------------------------------------------------------- FK (eq. 35)
 @njit(cache=True)
 def fk_points(p0, p1, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmin, pmax,
@@ -347,11 +370,7 @@ def fk_points(p0, p1, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, 
     """
     K = SG.shape[0]
     n = 3 * K
-    Fmax = 0
-    for k in range(K):
-        Fmax = max(Fmax, int(SG[k, SG_F]))
-    W, G, J2w, FSw, dl, PP, M, A, Tw, zp, feb, meb = work(K, Fmax)
-    out, dout, fb = W[6], W[7], W[10]
+    W, out, dout, fb, G, J2w, FSw, dl, PP, M, A, Tw, zp, feb, meb = work(SG)
     for p in range(p0, p1):
         bad = False
         for q in range(n):
@@ -361,12 +380,8 @@ def fk_points(p0, p1, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, 
         if bad:
             info[p, 0] = 1
             continue
-        rotate_to_base(fe, me, p, FR, feb, meb)
+        load_point(z0, fe, me, p, FR, zp, feb, meb)
         m = mt[p if mt.shape[0] > 1 else 0]
-        pz = p if z0.shape[0] > 1 else 0
-        for k in range(K):
-            for c in range(3):
-                zp[k, c] = z0[pz, k, c]
         prepare(P, p, SG, LM, B, PP)
         stage = 0 if predict else 1  # 0 predictor, 1 Newton, 2 at the solution
         dl_max = math.inf
@@ -485,9 +500,7 @@ def fk_batch(P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmi
     max_iter, 3 a column length <= 0) and the :func:`_summary`.
     """
     N, K = P.shape[0], SG.shape[0]
-    Fmax = 0
-    for k in range(K):
-        Fmax = max(Fmax, int(SG[k, SG_F]))
+    Fmax = max_floors(SG)
     zl, FS, J2, T, quat, sat, info, steps = fk_outputs(N, K, Fmax)
     fk_points(0, N, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmin, pmax,
               zl, FS, J2, T, quat, sat, info, steps)
@@ -511,9 +524,7 @@ def forces_batch(z, mt, fe, me, SG, FR, B, LM):
     """Column forces (N, K, Fmax, 3) (N, push positive) at configurations z (N, K, 3) under tool masses
     mt (1 or N) and world f_ext, m_ext ((1 or N), 3) (``Robot.column_forces``)."""
     N, K = z.shape[0], SG.shape[0]
-    Fmax = 0
-    for k in range(K):
-        Fmax = max(Fmax, int(SG[k, SG_F]))
+    Fmax = max_floors(SG)
     W = st.load_work(K, Fmax)
     forces = np.zeros((N, K, Fmax, 3))
     feb = np.zeros(3)
@@ -532,17 +543,10 @@ def jacobian_batch(z, P, mt, fe, me, SG, FR, B, LM):
     :func:`passive`, step FD_STEP) added to the floor loads' exact ones."""
     N, K = z.shape[0], SG.shape[0]
     n = 3 * K
-    Fmax = 0
-    for k in range(K):
-        Fmax = max(Fmax, int(SG[k, SG_F]))
-    W, G, J2w, FSw, dl, PP, M, A, Tw, zp, feb, meb = work(K, Fmax)
-    out, dout, fb = W[6], W[7], W[10]
+    W, out, dout, fb, G, J2w, FSw, dl, PP, M, A, Tw, zp, feb, meb = work(SG)
     J = np.zeros((N, 2, n, n))
     for p in range(N):
-        rotate_to_base(fe, me, p, FR, feb, meb)
-        for k in range(K):
-            for c in range(3):
-                zp[k, c] = z[p, k, c]
+        load_point(z, fe, me, p, FR, zp, feb, meb)
         prepare(P, p, SG, LM, B, PP)
         point_loads(zp, mt[p if mt.shape[0] > 1 else 0], feb, meb, SG, FR, True, False, W, out, dout, fb)
         for k in range(K):
@@ -576,9 +580,7 @@ def hold_batch(masses, fe, rest, SG, FR, B, LM, pmin, pmax):
     flags (n, K, 2): an OCM beyond strain_max at pmin / below strain_min at pmax, and the largest column
     force (n, K)."""
     N, K = masses.shape[0], SG.shape[0]
-    Fmax = 0
-    for k in range(K):
-        Fmax = max(Fmax, int(SG[k, SG_F]))
+    Fmax = max_floors(SG)
     flags = np.zeros((N, K, 2), dtype=np.bool_)
     fmax = np.full((N, K), -math.inf)
     forces = np.zeros((K, Fmax, 3))

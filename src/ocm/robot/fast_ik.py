@@ -19,7 +19,7 @@ import numpy as np
 from ocm.compiling import njit
 from ocm.lut_kernels import pressure, strain_f, strain_p
 from ocm.robot import statics as st
-from ocm.robot.fast import forces_at, in_parts, pose, rotate_to_base, solve_in_place
+from ocm.robot.fast import forces_at, in_parts, load_point, max_floors, pose, rotate_to_base, solve_in_place
 from ocm.robot.statics import SG_BSU, SG_EMAX, SG_EMIN, SG_F, SG_L0, SG_LMAT, SG_LUT, SG_SPACER, point_loads
 
 
@@ -210,9 +210,7 @@ def pressures_batch(z, mt, fe, me, SG, FR, B, LM, pmin, pmax, tol, reach, max_it
     """:func:`pressures_point` over configurations z (N, K, 3); mt, fe, me as :func:`fk_batch`.
     Returns P (N, 3K), [forces, strains] (2, N, K, Fmax, 3), info (N, 5), value (N,), gap (N,), failures."""
     N, K = z.shape[0], z.shape[1]
-    Fmax = 0
-    for k in range(K):
-        Fmax = max(Fmax, int(SG[k, SG_F]))
+    Fmax = max_floors(SG)
     P = np.zeros((N, 3 * K))
     FS = np.zeros((2, N, K, Fmax, 3))
     forces, strains = FS[0], FS[1]  # (C-contiguous, the layout of ik_batch's: one compilation of pressures_point)
@@ -226,10 +224,7 @@ def pressures_batch(z, mt, fe, me, SG, FR, B, LM, pmin, pmax, tol, reach, max_it
     zp = np.empty((K, 3))
     bad = 0
     for p in range(N):
-        rotate_to_base(fe, me, p, FR, feb, meb)
-        for k in range(K):
-            for c in range(3):
-                zp[k, c] = z[p, k, c]
+        load_point(z, fe, me, p, FR, zp, feb, meb)
         value[p], gap[p] = pressures_point(zp, mt[p if mt.shape[0] > 1 else 0], feb, meb, SG, FR, B, LM, pmin, pmax,
                                            tol, reach, max_iter, W, out, dout, fb, forces, strains, P, info, p)
         bad += info[p, 0] != 0
