@@ -288,20 +288,25 @@ def test_multi_segment_ik_config_round_trip(two):
     fk = two.fk(P, payload_kg=0.1, saturate=True)
     keep = ~fk.saturated
     S, theta, phi = fk.config
-    Pi, ok = two.ik_config(S[keep], theta[keep], phi[keep], payload_kg=0.1)
-    assert ok.all()
-    assert np.abs(Pi - P[keep]).max() < 1e-3
-    back = two.fk(Pi, payload_kg=0.1)
+    res = two.ik_config(S[keep], theta[keep], phi[keep], payload_kg=0.1)
+    assert res.reachable.all()
+    assert np.abs(res.pressures - P[keep]).max() < 1e-3
+    back = two.fk(res.pressures, payload_kg=0.1)
     assert np.abs(back.position - fk.position[keep]).max() < 1e-6
+    # the result's pose is the configuration's: the FK's tool point and tip orientation
+    assert np.abs(res.position - fk.position[keep]).max() < 1e-6
+    assert kin.quaternion_angle_error(res.quaternion, fk.quaternion[keep]).max() < 1e-6
 
 
 def test_multi_segment_pose_ik(two):
     P = np.array([1800.0, 300.0, 900.0, 200.0, 1200.0, 600.0])
     fk = two.fk(P)
-    Pi, back = two.ik_pose(fk.position, fk.quaternion)
-    assert back.iterations and np.all((Pi >= 0) & (Pi <= 40e3))
+    res = two.ik_pose(fk.position, fk.quaternion)
+    assert res.reachable and np.all((res.pressures >= 0) & (res.pressures <= 40e3))
+    back = two.fk(res.pressures)
     assert np.linalg.norm(back.position - fk.position) < 1e-6
     assert kin.quaternion_angle_error(back.quaternion, fk.quaternion) < 1e-5
+    assert np.abs(res.su - back.su).max() < 1e-9 and res.clamp_distance < 1e-6
 
 
 # ----------------------------------------------------------------------------- Jacobian

@@ -104,6 +104,13 @@ def batched(batch):
     return lambda a: a.reshape(batch + a.shape[1:])
 
 
+def _distinct(values):
+    """The distinct values of a 1-D array, ascending (``np.unique`` without its numpy.ma import: the
+    single CLI query does not load it)."""
+    s = np.sort(values)
+    return s[np.concatenate(([True], s[1:] != s[:-1]))]
+
+
 class Robot:
     """A manipulator model: a :class:`RobotConfig` and one OCM LUT per segment design."""
 
@@ -334,14 +341,14 @@ class Robot:
             if isinstance(payload_kg, float) and payload_kg in cache:
                 return
             m = np.atleast_1d(np.asarray(payload_kg, dtype=float)).ravel()
-            worst = np.array([v for v in np.unique(m) if float(v) not in cache])
+            worst = np.array([v for v in _distinct(m) if float(v) not in cache])
             if len(worst) == 0:
                 return
             self._check_hold(worst, None)
             cache.update(float(v) for v in worst)
             return
         m = np.atleast_1d(np.asarray(payload_kg, dtype=float)).ravel()
-        self._check_hold(np.unique(m), f_ext)
+        self._check_hold(_distinct(m), f_ext)
 
     def _check_hold(self, worst, f_ext):
         mass = worst + self.config.tool_mass_kg
@@ -468,36 +475,49 @@ class Robot:
         """
         return inv.ik(self, target, payload_kg, f_ext, m_ext, strict, nearest)
 
-    def ik_config(self, S, theta, phi, payload_kg=None, f_ext=None, m_ext=None, strict=True):
-        """Pressures (..., 3K) for a target configuration per segment: S, theta, phi each (..., K) (eq. 36)."""
+    def ik_config(self, S, theta, phi, payload_kg=None, f_ext=None, m_ext=None, strict=True) -> IKResult:
+        """IKResult for a target configuration per segment: S, theta, phi each (..., K) (m, rad, rad) (eq. 36).
+
+        The least pressures that hold it (:meth:`pressures_for`) and the tool pose of the configuration;
+        ``strict``: a configuration that cannot be held raises RangeError, otherwise ``reachable`` and
+        ``reason`` say which."""
         S, theta, phi = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (S, theta, phi)))
         if S.shape[-1:] != (self.K,):
             raise RangeError(f"S, theta, phi must have shape (..., {self.K}) (one per segment); got {S.shape}")
         if np.any(theta < 0) or np.any(S <= 0) or not np.all(np.isfinite(S + theta + phi)):
             raise RangeError("configuration: need S > 0 m, theta >= 0 rad, all finite")
         su = np.stack([S, theta * np.cos(phi), theta * np.sin(phi)], axis=-1)
-        if np.any(self.lengths_from_su(su) <= 0):
+        lengths = self.lengths_from_su(su)
+        if np.any(lengths <= 0):
             raise RangeError("configuration: some column length S - theta d cos(gamma_i - phi) is <= 0")
         P, forces, strains, ok, reason = self.pressures_for(su, payload_kg, f_ext, m_ext)
         if strict and not np.all(ok):
             n = tuple(int(i) for i in np.argwhere(~np.asarray(ok))[0]) if np.ndim(ok) else ()
             raise RangeError(f"configuration {np.round(su[n], 6).tolist()} (S, ux, uy per segment) is not reachable: "
                              f"{np.asarray(reason)[n]}")
-        return P, ok
+        T = self._chain(lengths.reshape(-1, self.K, 3)).reshape(su.shape[:-2] + (4, 4))
+        position = T[..., :3, 3]
+        return IKResult(pressures=P, lengths=lengths, su=su, position=position,
+                        quaternion=kin.rotation_to_quaternion(T[..., :3, :3]), forces=forces, strains=strains,
+                        reachable=ok, reason=reason, target=position)
 
     def ik_pose(self, position, quaternion=None, payload_kg=None, f_ext=None, m_ext=None, p0=None,
-                damping=1e-4, tol=1e-9, max_iter=100, orientation_weight=0.05):
+                damping=1e-4, tol=1e-9, max_iter=100, orientation_weight=0.05) -> IKResult:
         """Multi-segment IK: damped least squares on the pressures with the pressure Jacobian.
 
         Target tool ``position`` (3,) world (m) and optionally the tip ``quaternion`` (w, x, y, z)
         (orientation errors weighted by ``orientation_weight`` m/rad). Each step solves
         ``(A^T A + lambda^2 I) dP = A^T e`` with ``A = W J_P`` (``jacobian``, exact statics) and clips
         the pressures to the regulator range, so the answer is always admissible. Starts from ``p0``
-        (default: 2 % of the range above pressure_min, inside the strain limits). Returns (P, FKResult); RangeError
-        if the pose is not reached to ``tol`` (m, and tol/orientation_weight rad).
+        (default: 2 % of the range above pressure_min, inside the strain limits). Returns the IKResult of
+        the pressures found (their FK's configuration and pose); RangeError if the pose is not reached
+        to ``tol`` (m, and tol/orientation_weight rad).
         """
-        return inv.ik_pose(self, position, quaternion, payload_kg, f_ext, m_ext, p0, damping, tol, max_iter,
-                           orientation_weight)
+        P, fk = inv.ik_pose(self, position, quaternion, payload_kg, f_ext, m_ext, p0, damping, tol, max_iter,
+                            orientation_weight)
+        return IKResult(pressures=P, lengths=fk.lengths, su=fk.su, position=fk.position, quaternion=fk.quaternion,
+                        forces=fk.forces, strains=fk.strains, reachable=np.array(True),
+                        reason=np.array("", dtype=object), target=np.asarray(position, dtype=float).reshape(3))
 
     def nearest_reachable(self, target, payload_kg=None, f_ext=None, m_ext=None):
         """(pressures, point): the reachable tool point nearest ``target`` (3,), world (m)
