@@ -75,8 +75,6 @@ def cached_lut(design: Design, grid: LUTGrid, inner: str = "relaxed", progress: 
     memoised, else read from the disk cache, else built (under the cache lock) and cached. ``quiet``
     suppresses the build's warnings (monotonicity cuts and the self-check, still recorded in
     ``meta['notes']``)."""
-    from ocm.lut.build import build_lut
-
     path = cache_path(design, grid, inner, model)
     key = (path.name, design.digest)  # not the folder: memoised whatever $OCM_CACHE says
     if key in _MEMO:
@@ -95,6 +93,8 @@ def cached_lut(design: Design, grid: LUTGrid, inner: str = "relaxed", progress: 
             if locked:  # another process may have built it while this one waited for the lock
                 lut = _load_valid(path, design, inner, model)
             if lut is None:
+                from ocm.lut.build import build_lut  # (only to build: a cached table does not load it)
+
                 with warnings.catch_warnings():
                     if quiet:
                         warnings.simplefilter("ignore")
