@@ -58,8 +58,9 @@ def test_mass_matrix_is_the_kinetic_energy_of_the_point_masses(dyn):
 
 
 def test_energy_is_conserved_with_damping_off_and_valves_shut(dyn):
-    """10 s at 1 kHz, closed chambers of isothermal air: |E - E0| <= 1e-6 of the oscillation energy."""
-    dyn = DynamicModel(dyn.model, DynamicsParams(tol_m=1e-13), maps=dyn.maps)  # Newton to round-off
+    """10 s at 1 kHz, closed chambers of isothermal air, the potential's statics (exactly
+    conservative): |E - E0| <= 1e-6 of the oscillation energy."""
+    dyn = DynamicModel(dyn.model, DynamicsParams(tol_m=1e-13, statics="potential"), maps=dyn.maps)
     p = np.array([12e3, 4e3, 0.0])
     l_eq = dyn.static(p)
     c = dyn.content(l_eq, p)  # valves shut at the equilibrium's pressures
@@ -79,22 +80,68 @@ def test_energy_is_conserved_with_damping_off_and_valves_shut(dyn):
     assert scale > 1e-4  # J: a real oscillation
     assert p_hi - p_lo > 200.0  # Pa: the gas is compressed and expanded (it stores energy)
     assert worst <= 1e-6 * scale
+    # the path energy (kinetic + the force's work from the equilibrium along straight paths) is the
+    # same invariant for a conservative force
+    e_path = 0.5 * v @ dyn.M @ v + dyn.path_potential(l, l_star, c, gas=True)
+    assert e_path == pytest.approx(e0 - e_min, rel=1e-6)
 
 
-def test_motion_settles_to_the_static_pose_at_constant_pressure(dyn):
-    p = np.array([15e3, 5e3, 0.0])
+def _circulation(model, l_c, p, gas, a=2e-3):
+    """(work of the force around a square of side ``a`` in the (l1, l2) plane at ``l_c``, the work
+    along its first side) J, Gauss-Legendre on every side."""
+    x, w = np.polynomial.legendre.leggauss(8)
+    e1, e2 = np.array([a, 0.0, 0.0]), np.array([0.0, a, 0.0])
+    corners = [l_c, l_c + e1, l_c + e1 + e2, l_c + e2]
+    works = []
+    for k in range(4):
+        s0, d = corners[k], corners[(k + 1) % 4] - corners[k]
+        works.append(sum(0.5 * wk * model.force(s0 + 0.5 * (1 + xk) * d, p, gas) @ d for xk, wk in zip(x, w)))
+    return sum(works), abs(works[0])
+
+
+def test_eq35_statics_are_nearly_conservative(dyn):
+    """Eq. 35's floor-by-floor force is not a gradient: its work around a closed 2 mm square is a few
+    1e-3 of the work along one side (the potential's: round-off), its stiffness is unsymmetric by a
+    few 1e-3, and over 10 s of free oscillation with the valves shut the path energy (kinetic + the
+    force's work from the equilibrium) drifts by about 1e-3 of the oscillation energy."""
+    pot = DynamicModel(dyn.model, DynamicsParams(statics="potential"), maps=dyn.maps)
+    p = np.array([12e3, 4e3, 0.0])
+    c = dyn.content(dyn.static(p), p)
+    l_star = dyn.static(c, gas=True)
+    loop, side = _circulation(dyn, l_star, c, True)
+    assert 1e-4 < abs(loop) / side < 2e-2
+    loop, side = _circulation(pot, l_star, c, True)
+    assert abs(loop) / side < 1e-9
+    K = dyn.hessian(l_star, c, gas=True)
+    assert 1e-4 < np.linalg.norm(K - K.T) / np.linalg.norm(K) < 1e-2
+    d = DynamicModel(dyn.model, DynamicsParams(tol_m=1e-13), maps=dyn.maps)
+    l, v = l_star + np.array([0.002, -0.001, 0.0005]), np.array([0.02, 0.0, -0.01])
+    e0 = 0.5 * v @ d.M @ v + d.path_potential(l, l_star, c, gas=True)
+    worst = 0.0
+    for i in range(10_000):
+        d.step(l, v, c, gas=True, damping=False)
+        if i % 100 == 99:
+            worst = max(worst, abs(0.5 * v @ d.M @ v + d.path_potential(l, l_star, c, gas=True) - e0) / e0)
+    assert 1e-5 < worst < 5e-3
+
+
+@pytest.mark.parametrize("p", [(15e3, 5e3, 0.0), (0.0, 0.0, 0.0), (5e3, 20e3, 12e3)])
+def test_motion_settles_to_the_fk_pose_at_constant_pressure(dyn, p):
+    """Damped motion from rest length at held pressures ends within 1e-6 m of Robot.fk's
+    equilibrium (eq. 35): column lengths and tool position."""
+    p = np.array(p)
     l, v = dyn.rest_lengths.copy(), np.zeros(3)
     for _ in range(2500):
         dyn.step(l, v, p)
-    l_static = dyn.static(p)
-    assert np.abs(l - l_static).max() < 1e-6
-    _, pos = dyn.pose(l)
-    _, pos_static = dyn.pose(l_static)
-    assert np.abs(pos - pos_static).max() < 1e-6
-    # the manipulator model's floor-by-floor FK (eq. 35) is a different static model (docs/model.md
-    # section 11): the two agree to the weight of half a floor's OCMs per floor
     fk = dyn.model.equilibrium(p)
-    assert np.abs(pos - fk.position).max() < 0.6e-3
+    assert not fk.saturated
+    assert np.abs(l - fk.lengths).max() < 1e-6
+    _, pos = dyn.pose(l)
+    assert np.abs(pos - fk.position).max() < 1e-6
+    assert np.abs(v).max() < 1e-5  # at rest, not passing through
+    # the potential's virtual-work statics (uniform floors) are a different static model
+    pot = DynamicModel(dyn.model, DynamicsParams(statics="potential"), maps=dyn.maps)
+    assert np.linalg.norm(pot.pose(pot.static(p))[1] - fk.position) > 5e-5
 
 
 @pytest.mark.parametrize("gas", [False, True])

@@ -19,7 +19,10 @@ import numpy as np
 
 from ocm.compiling import njit
 from ocm.dynamics.maps import map_eval
+from ocm.lut_kernels import L_P0, strain_f, strain_p
+from ocm.robot.fast import passive
 from ocm.robot.kinematics import bending_dt, bending_f12, bending_f34
+from ocm.robot.statics import SG_COS, SG_K2, SG_LUT, SG_SIN, loads1, share_terms
 
 # ----------------------------------------------------------------------------- packed constants
 P_F, P_L0, P_SPACER, P_BACKBONE, P_KBEND, P_KSTOP, P_EMIN, P_EMAX = range(8)
@@ -149,6 +152,86 @@ def potential(l, p, gas, prm, T, bod, grad, wk):
     return W
 
 
+# ----------------------------------------------------------------------------- eq. 35 statics
+# The generalised force of eq. 35's floor-by-floor statics on the three column lengths.
+#
+# The dynamic model's default statics (docs/model.md section 11, "Statics: eq. 35"): at column
+# lengths ``l`` (m, ``z = B l``) the floor loads of :func:`ocm.robot.statics.loads1` (gravity on
+# the bodies above each floor's base plate, the tool force), the backbone force and the OCMs'
+# secant bending stiffness of :func:`ocm.robot.fast.passive` and eq. 29's sharing
+# (:func:`ocm.robot.statics.share_terms`) give every floor's column force ``f_ij(z)``, exactly as
+# the FK does. Column i, its floors in series, is at rest under those loads at the length
+# ``G_i = sum_j [l0 s_i (1 + eps(f_ij, g_i P_i)) + spacer]`` (eq. 33 through the LUT, eq. 34). The
+# force on the column is the uniform shift ``tau_i`` of its floors' loads that would make them sum
+# to the actual length::
+#
+#     sum_j [l0 s_i (1 + eps(f_ij + tau_i, g_i P_i)) + spacer] = l_i,      Q_i = -tau_i
+#
+# (``Q`` the load minus the OCMs' push, the sign of ``grad W`` above: the column is
+# pushed back toward ``G_i``). ``tau_i`` by a fixed number of Newton steps from 0, so ``Q`` is a
+# smooth function of ``l`` and zero exactly where ``l = G(l)``: the equilibria of the dynamics are the
+# FK's (eq. 35). It is not the gradient of a potential (docs/model.md section 11 quantifies by how
+# much). ``s_i``, ``g_i``: the twin's rest-length scale and pressure-area gain (1 for the model). The
+# strain stops are the potential's one-sided springs on the column length. Below the table's lowest
+# pressure (a shut chamber expanded past it) the force extends affinely in P with the maps' area,
+# ``F_A(eps, P) = F_A(eps, P_lo) + (P - P_lo) A(eps)``, at the column's mean strain. SI units.
+
+#: Newton steps of the load shift tau (quadratic convergence from the floors' own loads)
+SHIFT_STEPS = 3
+
+
+@njit(cache=True)
+def fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q):
+    """``Q`` (3,) N, the eq. 35 generalised force (module docstring) at column lengths ``l`` (3,) m.
+
+    ``p``: held gauge pressures (Pa) or, with ``gas``, chamber contents ``c = P_abs V`` (Pa m^3);
+    ``f_base`` (3,) a force at the tool point (base frame, N); ``prm``, ``T``, ``bod`` the packed
+    constants above (the tool + payload mass is the last body's); ``fkc = (SG, FR, LM, LB, z, me,
+    out, dout, fb)``: the robot's FK constants (:mod:`ocm.robot.statics`, :mod:`ocm.robot.fast`),
+    ``z`` (1, 3) and ``me`` (3,) zeros work, ``out``, ``dout``, ``fb`` of
+    :func:`ocm.robot.statics.load_work`."""
+    SG, FR, LM, LB, z, me, out, dout, fb = fkc
+    F = int(prm[P_F])
+    l0, sp = prm[P_L0], prm[P_SPACER]
+    for r in range(3):
+        z[0, r] = prm[P_B + 3 * r] * l[0] + prm[P_B + 3 * r + 1] * l[1] + prm[P_B + 3 * r + 2] * l[2]
+    loads1(z, bod[bod.shape[0] - 1, 4], f_base, me, SG, FR, False, out, dout, fb)
+    fbb, _, kb = passive(z, 0, SG, LM, LB)
+    mxp, myp = kb * z[0, 2] / F, kb * z[0, 1] / F
+    k2, li = SG[0, SG_K2], int(SG[0, SG_LUT])
+    for i in range(3):
+        s, g = prm[P_SCALE + i], prm[P_GAIN + i]
+        P = p[i] / chamber_volume(l[i], i, prm, T) - prm[P_PATM] if gas else p[i]
+        Pe = g * P
+        eps = (l[i] / F - sp) / (l0 * s) - 1.0
+        shift = 0.0
+        if Pe < LM[li, L_P0]:  # below the table (a closed chamber expanded): affine in P, as the maps
+            shift = (Pe - LM[li, L_P0]) * map_eval(T, prm[P_LO], prm[P_STEP], eps, 1)[0]
+            Pe = LM[li, L_P0]
+        jj, tt, fa, span, dfa, dfb, okP = strain_p(LM, li, LB, Pe)
+        c, sn = SG[0, SG_COS + i], SG[0, SG_SIN + i]
+        tau = 0.0
+        for _ in range(SHIFT_STEPS):
+            h, dh = -l[i], 0.0
+            for j in range(F):
+                f = share_terms(out[0, j, 0] - fbb, out[0, j, 1] + mxp, out[0, j, 2] - myp, k2, c, sn) + tau - shift
+                e, eF, _, _ = strain_f(LM, li, LB, f, jj, tt, fa, span, dfa, dfb, okP)
+                h += l0 * s * (1.0 + e) + sp
+                dh += l0 * s * eF
+            if not dh < 0.0:  # every floor outside the table: the maps' slope at the mean strain
+                lo, st_ = prm[P_LO], prm[P_STEP]
+                k = -(map_eval(T, lo, st_, eps, 0)[1] + Pe * map_eval(T, lo, st_, eps, 1)[1])
+                dh = -F * l0 * s / max(k, 1.0)
+            tau -= h / dh
+        Q[i] = -tau
+        lim_hi = F * (l0 * s * (1.0 + prm[P_EMAX]) + sp)
+        lim_lo = F * (l0 * s * (1.0 + prm[P_EMIN]) + sp)
+        if l[i] > lim_hi:
+            Q[i] += prm[P_KSTOP] * (l[i] - lim_hi)
+        elif l[i] < lim_lo:
+            Q[i] += prm[P_KSTOP] * (l[i] - lim_lo)
+
+
 @njit(cache=True)
 def generalised_force(l, f_base, prm, tool, Q, wk):
     """Generalised force (N) on ``l`` of a force ``f_base`` (3,) in the base frame at the tool
@@ -213,23 +296,31 @@ def solve3(A, b, x):
 
 
 @njit(cache=True)
-def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter):
-    """One discrete-gradient step of ``M l'' + D l' + grad W(l) = Q``: updates ``l``, ``v`` (3,) in
-    place; returns the Newton iterations used (``max_iter + 1`` if not converged).
+def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc):
+    """One step of ``M l'' + D l' + Q_s(l) = Q``: updates ``l``, ``v`` (3,) in place; returns the
+    Newton iterations used (``max_iter + 1`` if not converged).
 
-    ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar - dt D (v0 + v1)/2 + dt Q(mid)`` with the
-    discrete gradient ``gbar = gt + (W(l1) - W(l0) - gt . dl) dl / |dl|^2``, ``gt = (grad W(l0) +
-    grad W(l1))/2`` (the trapezoidal form of Gonzalez's: one potential evaluation per Newton
-    iteration), so that with ``D = 0, Q = 0`` the energy ``v.M v/2 + W`` is conserved exactly and
-    a quadratic ``W`` gives the implicit midpoint rule (section 11)."""
+    ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar - dt D (v0 + v1)/2 + dt Q(mid)``.
+    Without ``fk`` (the potential's statics, ``Q_s = grad W``) ``gbar`` is the discrete gradient
+    ``gt + (W(l1) - W(l0) - gt . dl) dl / |dl|^2``, ``gt = (grad W(l0) + grad W(l1))/2`` (the
+    trapezoidal form of Gonzalez's: one potential evaluation per Newton iteration), so that with
+    ``D = 0, Q = 0`` the energy ``v.M v/2 + W`` is conserved exactly and a quadratic ``W`` gives the
+    implicit midpoint rule. With ``fk`` (eq. 35's statics) ``gbar - Q(mid)`` is :func:`fk_force` at
+    the midpoint (constants ``fkc``, the tool force in its loads): the implicit midpoint rule
+    (section 11)."""
     buf = np.empty(36)
     g0, gm, g1, Q = buf[0:3], buf[3:6], buf[6:9], buf[9:12]
     kd, mid, l1, R = buf[12:15], buf[15:18], buf[18:21], buf[21:24]
     delta, wk = buf[24:27], np.empty(12)
     A = np.empty((3, 3))
-    W0 = potential(l, p, gas, prm, T, bod, g0, wk)
+    W0 = W1 = 0.0
     # predictor: the explicit acceleration at l0
-    generalised_force(l, f_base, prm, tool, Q, wk)
+    if fk:
+        fk_force(l, p, gas, f_base, prm, T, bod, fkc, g0)
+        Q[0] = Q[1] = Q[2] = 0.0
+    else:
+        W0 = potential(l, p, gas, prm, T, bod, g0, wk)
+        generalised_force(l, f_base, prm, tool, Q, wk)
     for i in range(3):
         R[i] = Q[i] - g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
     solve3(M, R, delta)
@@ -241,15 +332,18 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter):
         dl0, dl1, dl2 = l1[0] - l[0], l1[1] - l[1], l1[2] - l[2]
         for i in range(3):
             mid[i] = 0.5 * (l[i] + l1[i])
-        W1 = potential(l1, p, gas, prm, T, bod, g1, wk)
-        for i in range(3):
-            gm[i] = 0.5 * (g0[i] + g1[i])
-        nn = dl0 * dl0 + dl1 * dl1 + dl2 * dl2
         corr = 0.0
-        if nn > 1e-30:
-            corr = (W1 - W0 - (gm[0] * dl0 + gm[1] * dl1 + gm[2] * dl2)) / nn
+        if fk:
+            fk_force(mid, p, gas, f_base, prm, T, bod, fkc, gm)
+        else:
+            W1 = potential(l1, p, gas, prm, T, bod, g1, wk)
+            for i in range(3):
+                gm[i] = 0.5 * (g0[i] + g1[i])
+            nn = dl0 * dl0 + dl1 * dl1 + dl2 * dl2
+            if nn > 1e-30:
+                corr = (W1 - W0 - (gm[0] * dl0 + gm[1] * dl1 + gm[2] * dl2)) / nn
+            generalised_force(mid, f_base, prm, tool, Q, wk)
         dl = (dl0, dl1, dl2)
-        generalised_force(mid, f_base, prm, tool, Q, wk)
         column_stiffness(mid, p, gas, prm, T, kd)
         for i in range(3):
             acc = 0.0

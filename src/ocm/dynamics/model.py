@@ -1,6 +1,10 @@
 """The dynamic model of a one-segment OCM manipulator (docs/model.md section 11).
 
-``M l'' + D l' + grad W(l; chambers) = Q_tool(t)`` in the three column lengths ``l`` (m):
+``M l'' + D l' + Q_s(l; chambers) = Q_tool(t)`` in the three column lengths ``l`` (m), with the
+statics' generalised force ``Q_s`` either eq. 35's floor-by-floor statics
+(:func:`ocm.dynamics.kernels.fk_force`, the default: the equilibria are the FK's, the force is not
+exactly conservative) or ``grad W`` of the potential below (virtual work with uniform floors,
+exactly conservative):
 
 * ``M`` (3, 3): the kinetic energy of the statics' point masses (each floor's OCMs at its centre,
   the plates, tool and payload at the tool point; :mod:`ocm.robot.statics`) on the
@@ -14,8 +18,8 @@
 The chambers are either held at gauge pressures (``gas=False``: an ideal pressure source) or
 closed volumes of isothermal air with content ``c = P_abs V`` (``gas=True``), whose pressure
 follows the volume the columns' OCMs enclose (:mod:`ocm.dynamics.pneumatics` fills them).
-:meth:`DynamicModel.static` solves ``grad W = Q`` (Newton), :meth:`DynamicModel.modes` gives the
-small-oscillation frequencies (eigenvalues of ``M^-1 K``, ``K`` the Hessian of ``W``).
+:meth:`DynamicModel.static` solves ``Q_s = Q`` (Newton), :meth:`DynamicModel.modes` gives the
+small-oscillation frequencies (eigenvalues of ``M^-1 K``, ``K = dQ_s/dl``).
 """
 
 from __future__ import annotations
@@ -28,9 +32,13 @@ import numpy as np
 from ocm.dynamics import kernels as kn
 from ocm.dynamics.maps import AxialMaps, axial_maps
 from ocm.errors import DesignError
+from ocm.robot import statics as st
 
 #: atmospheric pressure (Pa): gauge pressures are against it
 P_ATM = 101_325.0
+#: the statics of the model: eq. 35's floor by floor (its equilibria are the FK's), or the
+#: potential's virtual work with uniform floors (exactly conservative)
+STATICS = ("fk", "potential")
 
 
 @dataclass(frozen=True)
@@ -40,7 +48,9 @@ class DynamicsParams:
     ``column_damping_Ns_per_m``: viscous damping of each column's OCM film; ``stop_stiffness_N_per_m``:
     the strain stops (tether and end caps) as stiff one-sided springs; ``dt_s``: the integration
     step; ``tol_m``: Newton tolerance of a step; ``dead_volume_m3``: tube and fitting volume added
-    to each channel's chambers."""
+    to each channel's chambers; ``statics``: one of :data:`STATICS`, the generalised elastic,
+    pressure and gravity force (``fk``: :func:`ocm.dynamics.kernels.fk_force`; ``potential``:
+    ``grad W``)."""
 
     column_damping_Ns_per_m: float = 3.0
     stop_stiffness_N_per_m: float = 5e4
@@ -48,6 +58,8 @@ class DynamicsParams:
     tol_m: float = 1e-10
     max_iter: int = 50
     dead_volume_m3: float = 8e-6
+    statics: str = "fk"
+
 
     def __post_init__(self):
         for name in ("stop_stiffness_N_per_m", "dt_s", "tol_m"):
@@ -60,6 +72,8 @@ class DynamicsParams:
                 raise DesignError(f"dynamics: {name} = {v!r} must be a finite number >= 0")
         if not (1 <= self.max_iter <= 1000):
             raise DesignError(f"dynamics: max_iter = {self.max_iter!r} must be in 1..1000")
+        if self.statics not in STATICS:
+            raise DesignError(f"dynamics: statics = {self.statics!r} must be one of {', '.join(STATICS)}")
 
 
 class DynamicModel:
@@ -101,6 +115,11 @@ class DynamicModel:
         self.rest_lengths = np.full(3, F * (seg.l0 + seg.spacer))
         self.set_payload(payload_kg)
         self.D = pr.column_damping_Ns_per_m * np.eye(3)
+        self.fk = pr.statics == "fk"
+        rb = model.robot
+        LB, LM = rb._tables
+        W = st.load_work(1, F)
+        self.fkc = (rb._sg, rb._fr, LM, LB, np.zeros((1, 3)), np.zeros(3), W[6], W[7], W[10])
 
     # ------------------------------------------------------------------ inertia
     def _body_jacobians(self, z):
@@ -148,28 +167,39 @@ class DynamicModel:
         R = np.asarray(self.model.base, dtype=float)[:3, :3]
         return R.T @ np.asarray(f_world, dtype=float)
 
-    def hessian(self, l, p, gas: bool = False, h: float = 1e-7) -> np.ndarray:
-        """Stiffness ``K = d^2 W/dl^2`` (3, 3) N/m by central differences of the exact gradient."""
+    def force(self, l, p, gas: bool = False, f_base=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """The statics' generalised force (3,) N at column lengths ``l``: the loads minus the OCMs'
+        push, minus the tool force's share (``grad W - Q`` with ``statics="potential"``, eq. 35's
+        :func:`ocm.dynamics.kernels.fk_force` with ``"fk"``); zero at a static equilibrium."""
+        l, fb = np.asarray(l, dtype=float), np.asarray(f_base, dtype=float)
+        out = np.zeros(3)
+        if self.fk:
+            kn.fk_force(l, np.asarray(p, dtype=float), gas, fb, self.prm, self.maps.table, self.bodies, self.fkc, out)
+            return out
+        Q = np.zeros(3)
+        kn.generalised_force(l, fb, self.prm, self.tool, Q, np.empty(12))
+        return self.potential(l, p, gas)[1] - Q
+
+    def hessian(self, l, p, gas: bool = False, h: float = 1e-7, f_base=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """Stiffness ``K = d(force)/dl`` (3, 3) N/m by central differences of :meth:`force`
+        (symmetrised with the potential's statics, where it is ``d^2 W/dl^2``; eq. 35's is not
+        symmetric)."""
         l = np.asarray(l, dtype=float)
         K = np.zeros((3, 3))
         for j in range(3):
             e = np.zeros(3)
             e[j] = h
-            K[:, j] = (self.potential(l + e, p, gas)[1] - self.potential(l - e, p, gas)[1]) / (2 * h)
-        return 0.5 * (K + K.T)
+            K[:, j] = (self.force(l + e, p, gas, f_base) - self.force(l - e, p, gas, f_base)) / (2 * h)
+        return K if self.fk else 0.5 * (K + K.T)
 
     def static(self, p, gas: bool = False, f_base=(0.0, 0.0, 0.0), l0=None, tol: float = 1e-12) -> np.ndarray:
-        """Column lengths (3,) m where ``grad W = Q`` (the dynamic model's static equilibrium) at held
-        pressures or chamber contents ``p``, tool force ``f_base`` (base frame, N). Newton from ``l0``."""
+        """Column lengths (3,) m where :meth:`force` is zero (the model's static equilibrium; eq. 35's
+        with ``statics="fk"``) at held pressures or chamber contents ``p``, tool force ``f_base``
+        (base frame, N). Newton from ``l0``."""
         l = np.array(self.rest_lengths if l0 is None else l0, dtype=float)
-        fb = np.asarray(f_base, dtype=float)
-        Q = np.zeros(3)
         for _ in range(100):
-            _, g = self.potential(l, p, gas)
-            kn.generalised_force(l, fb, self.prm, self.tool, Q, np.empty(12))
-            K = self.hessian(l, p, gas)
-            dl = np.linalg.solve(K, Q - g)
-            dl = np.clip(dl, -0.005, 0.005)
+            K = self.hessian(l, p, gas, f_base=f_base)
+            dl = np.clip(np.linalg.solve(K, -self.force(l, p, gas, f_base)), -0.005, 0.005)
             l = l + dl
             if np.abs(dl).max() < tol:
                 return l
@@ -178,11 +208,20 @@ class DynamicModel:
 
     def modes(self, l, p, gas: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """(frequencies (3,) Hz ascending, mode shapes (3, 3) columns) of small oscillations about
-        ``l``: the eigenvalues of ``M^-1 K`` (undamped)."""
+        ``l``: the eigenvalues of ``M^-1 K`` (undamped; their real parts, for eq. 35's slightly
+        unsymmetric ``K``)."""
         K = self.hessian(l, p, gas)
         w2, vec = np.linalg.eig(np.linalg.solve(self.M, K))
         order = np.argsort(w2.real)
         return np.sqrt(w2.real[order]) / (2 * np.pi), vec.real[:, order]
+
+    def path_potential(self, l, l_ref, p, gas: bool = False, nodes: int = 8) -> float:
+        """Work (J) of :meth:`force` along the straight path from ``l_ref`` to ``l`` (Gauss-Legendre,
+        ``nodes`` points): ``W(l) - W(l_ref)`` for a conservative force, and with it an energy
+        ``v.M v/2 + path_potential`` whose drift measures how far eq. 35's force is from conservative."""
+        x, w = np.polynomial.legendre.leggauss(nodes)
+        a, d = np.asarray(l_ref, dtype=float), np.asarray(l, dtype=float) - np.asarray(l_ref, dtype=float)
+        return float(sum(0.5 * wk * self.force(a + 0.5 * (1 + xk) * d, p, gas) @ d for xk, wk in zip(x, w)))
 
     def energy(self, l, v, p, gas: bool = False) -> float:
         """``v.M v/2 + W`` (J)."""
@@ -194,7 +233,8 @@ class DynamicModel:
         pr = self.params
         D = self.D if damping else np.zeros((3, 3))
         return kn.dg_step(l, v, np.asarray(p, dtype=float), gas, np.asarray(f_base, dtype=float), pr.dt_s,
-                          self.M, D, self.prm, self.maps.table, self.bodies, self.tool, pr.tol_m, pr.max_iter)
+                          self.M, D, self.prm, self.maps.table, self.bodies, self.tool, pr.tol_m, pr.max_iter,
+                          self.fk, self.fkc)
 
     def advance(self, l, v, c, p0, p1, n: int, f_base=(0.0, 0.0, 0.0), pneumatics=None) -> np.ndarray:
         """``n`` steps with the regulator outputs moving linearly from ``p0`` to ``p1`` (gauge Pa),
@@ -207,7 +247,7 @@ class DynamicModel:
         pr, out = self.params, np.zeros(3)
         run(l, v, c, np.asarray(p0, dtype=float), np.asarray(p1, dtype=float), int(n), pr.dt_s, pn.conductance,
             pn.flow_limit(P_ATM), np.asarray(f_base, dtype=float), self.M, self.D, self.prm, self.maps.table,
-            self.bodies, self.tool, pr.tol_m, pr.max_iter, out)
+            self.bodies, self.tool, pr.tol_m, pr.max_iter, self.fk, self.fkc, out)
         return out
 
     def pose(self, l):

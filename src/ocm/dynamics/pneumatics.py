@@ -76,7 +76,7 @@ def fill(c, V, p_reg_abs, kappa, q_max, dt):
 
 
 @njit(cache=True)
-def advance(l, v, c, p0, p1, n, dt, kappa, q_max, f_base, M, D, prm, T, bod, tool, tol, max_iter, chamber):
+def advance(l, v, c, p0, p1, n, dt, kappa, q_max, f_base, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc, chamber):
     """``n`` steps of ``dt``: per step the regulator output moves linearly from ``p0`` to ``p1``
     (gauge, Pa, (3,)), each channel's chambers fill through the tube at the current volume, then
     the mechanics take one discrete-gradient step with the contents held. In place on ``l``, ``v``,
@@ -88,7 +88,7 @@ def advance(l, v, c, p0, p1, n, dt, kappa, q_max, f_base, M, D, prm, T, bod, too
         for i in range(3):
             pr = p0[i] + (p1[i] - p0[i]) * frac + prm[P_PATM]
             c[i] = fill(c[i], chamber_volume(l[i], i, prm, T), pr, kappa, q_max, dt)
-        it = dg_step(l, v, c, True, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter)
+        it = dg_step(l, v, c, True, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc)
         worst = max(worst, it)
     for i in range(3):
         chamber[i] = c[i] / chamber_volume(l[i], i, prm, T) - prm[P_PATM]
