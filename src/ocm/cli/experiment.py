@@ -12,6 +12,10 @@ import click
 from ocm.cli.out import out_dir
 from ocm.cli.values import NonNegative
 
+#: the twin's truth model (ocm.twin.plant.PLANTS; click names the flag and the choices on a bad value)
+PLANT = click.option("--plant", type=click.Choice(["quasi-static", "dynamic", "stack"]), default="quasi-static",
+                     show_default=True, help="The twin's truth model (docs/model.md section 11).")
+
 
 def _options(f):
     for opt in reversed([
@@ -30,8 +34,7 @@ def _options(f):
         click.option("--view", is_flag=True,
                      help="Stream the running loop to a 3-D viewer on 127.0.0.1:8765 (its newest tick, 30 times a "
                           "second of wall time: the twin runs faster than real time)."),
-        click.option("--plant", type=click.Choice(["quasi-static", "dynamic", "stack"]), default="quasi-static",
-                     show_default=True, help="The twin's truth model (docs/model.md section 11)."),
+        PLANT,
     ]):
         f = opt(f)
     return f
@@ -130,14 +133,15 @@ command.add_command(pick_place_cmd)
          help="Folder for every experiment's files and report.md.")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--quick", is_flag=True, help="Shorter runs.")
-def all_cmd(out, seed, quick):
+@PLANT
+def all_cmd(out, seed, quick, plant):
     """Every experiment on the twin, then the report.
 
-    Example: ocm experiment all --out out
+    Example: ocm experiment all --plant dynamic --out out
     """
     from ocm.experiments import run_all_experiments
 
-    res = run_all_experiments(out, seed, quick, experiments_dir=out)
+    res = run_all_experiments(out, seed, quick, experiments_dir=out, plant=plant)
     for name, m in res.items():
         if isinstance(m, dict):
             parts = [shown(k, m[k]) for k in ("rmse_open_loop_m", "rmse_closed_loop_m", "rmse_position_m")

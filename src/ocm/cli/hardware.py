@@ -14,6 +14,7 @@ from pathlib import Path
 import click
 import numpy as np
 
+from ocm.cli.experiment import PLANT
 from ocm.cli.out import out_dir
 from ocm.errors import DesignError, SafetyError
 
@@ -30,13 +31,17 @@ FAST_EXIT_ON_FAULT = True
 # --------------------------------------------------------------------------- ocm emulate
 
 
-def _make_model(kind: str, seed: int, n: int, robot: str):
-    """(device model, hall calibration dicts or []) for `ocm emulate --model`."""
+def _make_model(kind: str, seed: int, n: int, robot: str, plant: str = "quasi-static"):
+    """(device model, hall calibration dicts or []) for `ocm emulate --model`, the twin's truth `--plant`."""
     from ocm.hardware import devices
+    from ocm.twin.plant import TwinConfig
 
+    if kind == "first-order" and plant != "quasi-static":
+        raise DesignError(f"--plant {plant}: a truth model of the twin; --model first-order has none "
+                          "(use --model twin)")
     if kind in ("twin", "auto"):
         try:
-            twin_model = devices.twin_device_model(seed=seed, robot=robot)
+            twin_model = devices.twin_device_model(seed=seed, robot=robot, config=TwinConfig(plant=plant))
         except ImportError as exc:
             if kind == "twin":
                 raise DesignError(f"--model twin: the digital twin is not available ({exc})") from None
@@ -65,11 +70,13 @@ def _make_model(kind: str, seed: int, n: int, robot: str):
 @click.option("--write-rig", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write a rig config TOML for the emulated devices to this file.")
 @click.option("--duration", type=float, default=None, help="Stop after this many seconds (default: until Ctrl-C).")
-def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, version, link_dir, write_rig, duration):
+@PLANT
+def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, version, link_dir, write_rig, duration,
+            plant):
     """Emulate a rig (OCM/1 board + EBIMU IMUs) on pseudo-terminals and print their paths.
 
-    Example: ocm emulate --write-rig /tmp/rig.toml   then, elsewhere:
-    ocm run --rig /tmp/rig.toml circle --quick
+    Example: ocm emulate --plant dynamic --write-rig /tmp/rig.toml   then, elsewhere:
+    ocm run --rig /tmp/rig.toml circle --quick   (the rig's name, in every report, names the truth)
     """
     from ocm.hardware.emulator import Emulator
     from ocm.hardware.testrig import emulated_rig_config
@@ -77,7 +84,7 @@ def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, vers
     if duration is not None and not 0 < duration < math.inf:
         raise DesignError(f"--duration {duration:g}: must be a finite number of seconds > 0 "
                           "(or left out: until Ctrl-C)")
-    model, hall = _make_model(kind, seed, n, robot)
+    model, hall = _make_model(kind, seed, n, robot, plant)
     em = Emulator(model, sample_rate_Hz=rate, imu_rate_Hz=imu_rate, board_baud=baud, imu_baud=imu_baud,
                   imu_mode=imu_mode, version=version, link_dir=link_dir, seed=seed)
     stop = threading.Event()
@@ -97,7 +104,8 @@ def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, vers
         if write_rig is not None:
             import tomli_w
 
-            cfg = emulated_rig_config(em, hall_calibrations=hall)
+            cfg = emulated_rig_config(em, hall_calibrations=hall,
+                                      **({"name": f"emulated rig ({plant} truth)"} if hasattr(model, "twin") else {}))
             write_rig.parent.mkdir(parents=True, exist_ok=True)
             write_rig.write_text(tomli_w.dumps(cfg))
             click.echo(f"rig config: {write_rig}")

@@ -43,15 +43,21 @@ def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool 
 BY_RUNTIME = ("points", "load_ramp", "circle", "triangle", "ocm", "rom")
 
 
-def run_in_worker(name: str, robot, seed: int, quick: bool, exp_dir) -> dict:
-    """One experiment (or ``"ocm"``, the characterisation) with its own twin setup of ``robot`` and
-    ``seed``: what a worker process of :func:`worker_pool` runs. The same figures as a run on a shared
-    setup (every plant is made afresh from the seed). Adds ``runtime_s``."""
+def _twin_setup(robot, seed: int, plant: str) -> Setup:
+    from ocm.twin.plant import TwinConfig
+
+    return twin_setup(robot, seed, TwinConfig(plant=plant))
+
+
+def run_in_worker(name: str, robot, seed: int, quick: bool, exp_dir, plant: str = "quasi-static") -> dict:
+    """One experiment (or ``"ocm"``, the characterisation) with its own twin setup of ``robot``,
+    ``seed`` and truth ``plant``: what a worker process of :func:`worker_pool` runs. The same figures
+    as a run on a shared setup (every plant is made afresh from the seed). Adds ``runtime_s``."""
     t1 = time.perf_counter()
     if name == "ocm":
         m = run_characterisation(exp_dir)
     else:
-        m = run_experiment(name, twin_setup(robot, seed), exp_dir, seed, quick)
+        m = run_experiment(name, _twin_setup(robot, seed, plant), exp_dir, seed, quick)
     m["runtime_s"] = time.perf_counter() - t1
     return m
 
@@ -73,10 +79,11 @@ def worker_pool(workers: int):
                                initializer=_one_numba_thread)
 
 
-def submit_experiments(pool, exp_dir, seed: int = 0, quick: bool = False, robot="paper_fit") -> dict:
+def submit_experiments(pool, exp_dir, seed: int = 0, quick: bool = False, robot="paper_fit",
+                       plant: str = "quasi-static") -> dict:
     """Submit everything :func:`run_all_experiments` runs, into ``exp_dir``, to ``pool``; returns
     {name: future}."""
-    return {name: pool.submit(run_in_worker, name, robot, seed, quick, Path(exp_dir)) for name in BY_RUNTIME}
+    return {name: pool.submit(run_in_worker, name, robot, seed, quick, Path(exp_dir), plant) for name in BY_RUNTIME}
 
 
 def finish_experiments(out_dir, exp_dir, futures: dict, t0: float) -> dict:
@@ -92,23 +99,24 @@ def finish_experiments(out_dir, exp_dir, futures: dict, t0: float) -> dict:
 
 
 def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="paper_fit", workers: int = 1,
-                        experiments_dir=None) -> dict:
+                        experiments_dir=None, plant: str = "quasi-static") -> dict:
     """The OCM characterisation (example data), then every experiment on the digital twin of
-    ``robot`` (``seed``) into ``experiments_dir`` (default ``out_dir/experiments``), then the
-    Markdown report ``out_dir/report.md``. ``workers`` > 1: the experiments run in that many
-    processes (:func:`worker_pool`; the same figures). Returns {name: metrics} plus ``runtime_s``."""
+    ``robot`` (``seed``, truth model ``plant``: :data:`ocm.twin.plant.PLANTS`) into
+    ``experiments_dir`` (default ``out_dir/experiments``), then the Markdown report
+    ``out_dir/report.md``. ``workers`` > 1: the experiments run in that many processes
+    (:func:`worker_pool`; the same figures). Returns {name: metrics} plus ``runtime_s``."""
     t0 = time.perf_counter()
     out = Path(out_dir)
     exp_dir = out / "experiments" if experiments_dir is None else Path(experiments_dir)
     if workers > 1:
         with worker_pool(workers) as pool:
-            return finish_experiments(out, exp_dir, submit_experiments(pool, exp_dir, seed, quick, robot), t0)
+            return finish_experiments(out, exp_dir, submit_experiments(pool, exp_dir, seed, quick, robot, plant), t0)
     from ocm.experiments.report import write_report
 
     t1 = time.perf_counter()
     results = {"ocm": run_characterisation(exp_dir)}
     results["ocm"]["runtime_s"] = time.perf_counter() - t1
-    setup = twin_setup(robot, seed)
+    setup = _twin_setup(robot, seed, plant)
     for name in EXPERIMENTS:
         t1 = time.perf_counter()
         results[name] = run_experiment(name, setup, exp_dir, seed, quick)
