@@ -1,5 +1,5 @@
 """Dynamic twin speed: the cost of one 1 kHz step of the dynamic model (tube filling, chambers,
-discrete-gradient mechanics; target <= 20 us) and how fast a 100 s closed-loop circle at 100 Hz
+mechanics with eq. 35's statics, the twin's default; target <= 20 us) and how fast a 100 s closed-loop circle at 100 Hz
 simulates on the twin with the dynamic truth (target >= 20x real time). Prints the figures in
 wall time and in this process's CPU time (on a shared, loaded machine the wall figures include the
 time spent waiting for a core), the machine's load average, then one JSON line."""
@@ -56,10 +56,16 @@ def main():
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     sim = float(res.log["t"][-1] + dt)
     load = os.getloadavg()[0]
+    n_dyn = sim / twin.dynamic_model.params.dt_s  # 1 kHz steps inside the run (with the loop's own costs)
+    print(f"per 1 kHz step of that run, everything included: {wall / n_dyn * 1e6:.1f} us wall, "
+          f"{cpu / n_dyn * 1e6:.1f} us CPU")
     print(f"100 s closed-loop circle at 100 Hz on the dynamic twin (1 kHz inside): {wall:.2f} s wall for {sim:.1f} s "
           f"= {sim / wall:.1f}x real time ({cpu:.2f} s CPU: {sim / cpu:.1f}x; target >= 20x); status {res.status}; "
           f"load average {load:.1f}")
-    print(json.dumps({"benchmark": "dynamics", "step_us": round(us, 3), "step_cpu_us": round(us_cpu, 3),
+    print(json.dumps({"benchmark": "dynamics", "statics": twin.dynamic_model.params.statics,
+                      "step_us": round(us, 3), "step_cpu_us": round(us_cpu, 3),
+                      "loop_us_per_step": round(wall / n_dyn * 1e6, 2),
+                      "loop_cpu_us_per_step": round(cpu / n_dyn * 1e6, 2),
                       "step_target_us": 20.0, "realtime_factor": round(sim / wall, 2),
                       "realtime_factor_cpu": round(sim / cpu, 2), "realtime_target": 20.0, "status": res.status,
                       "load_average": round(load, 2)}))
