@@ -31,6 +31,8 @@ import numpy as np
 
 from ocm.dynamics import kernels as kn
 from ocm.dynamics.maps import AxialMaps, axial_maps
+from ocm.dynamics.pneumatics import PneumaticParams
+from ocm.dynamics.pneumatics import advance as pn_advance
 from ocm.errors import DesignError
 from ocm.robot import statics as st
 
@@ -120,6 +122,9 @@ class DynamicModel:
         LB, LM = rb._tables
         W = st.load_work(1, F)
         self.fkc = (rb._sg, rb._fr, LM, LB, np.zeros((1, 3)), np.zeros(3), W[6], W[7], W[10])
+        self._RT = np.ascontiguousarray(np.asarray(model.base, dtype=float)[:3, :3].T)
+        self._default_pneumatics = PneumaticParams()
+        self._pn, self._pn_consts = None, (0.0, 0.0)
 
     # ------------------------------------------------------------------ inertia
     def _body_jacobians(self, z):
@@ -164,8 +169,7 @@ class DynamicModel:
 
     def tool_force(self, f_world) -> np.ndarray:
         """A world-frame force at the tool point (3,) N in the base frame."""
-        R = np.asarray(self.model.base, dtype=float)[:3, :3]
-        return R.T @ np.asarray(f_world, dtype=float)
+        return self._RT @ np.asarray(f_world, dtype=float)
 
     def force(self, l, p, gas: bool = False, f_base=(0.0, 0.0, 0.0)) -> np.ndarray:
         """The statics' generalised force (3,) N at column lengths ``l``: the loads minus the OCMs'
@@ -240,14 +244,14 @@ class DynamicModel:
         """``n`` steps with the regulator outputs moving linearly from ``p0`` to ``p1`` (gauge Pa),
         the chambers filling through the tubes (:func:`ocm.dynamics.pneumatics.advance`); in place on
         ``l``, ``v``, ``c``. Returns the chambers' gauge pressures (3,) Pa at the end."""
-        from ocm.dynamics.pneumatics import PneumaticParams
-        from ocm.dynamics.pneumatics import advance as run
-
-        pn = pneumatics or PneumaticParams()
+        pn = pneumatics or self._default_pneumatics
+        if pn is not self._pn:  # the tube's constants, once per pneumatics (the twin calls this per 5 ms)
+            self._pn, self._pn_consts = pn, (pn.conductance, pn.flow_limit(P_ATM))
         pr, out = self.params, np.zeros(3)
-        run(l, v, c, np.asarray(p0, dtype=float), np.asarray(p1, dtype=float), int(n), pr.dt_s, pn.conductance,
-            pn.flow_limit(P_ATM), np.asarray(f_base, dtype=float), self.M, self.D, self.prm, self.maps.table,
-            self.bodies, self.tool, pr.tol_m, pr.max_iter, self.fk, self.fkc, out)
+        kappa, q_max = self._pn_consts
+        pn_advance(l, v, c, np.asarray(p0, dtype=float), np.asarray(p1, dtype=float), int(n), pr.dt_s, kappa, q_max,
+                   np.asarray(f_base, dtype=float), self.M, self.D, self.prm, self.maps.table, self.bodies, self.tool,
+                   pr.tol_m, pr.max_iter, self.fk, self.fkc, out)
         return out
 
     def pose(self, l):

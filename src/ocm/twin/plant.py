@@ -221,11 +221,13 @@ class DigitalTwin:
                               f"of {cfg.dynamics.dt_s:g} s")
         self._n_dyn = int(round(n))
         scale = [1.0 + dl / (seg.floors * seg.l0) for dl in self._dl0]
-        return DynamicModel(self.model, cfg.dynamics, area_gain=self._gain, l0_scale=scale)
+        dyn = DynamicModel(self.model, cfg.dynamics, area_gain=self._gain, l0_scale=scale)
+        self._load_dir_base = dyn.tool_force(self.model.down)  # a unit tool load, base frame
+        return dyn
 
     def _tool_force_base(self, t: float) -> np.ndarray:
         """The schedule's tool load (along gravity) as a force in the base frame (N)."""
-        return self.dynamic_model.tool_force(self._tool_load(t) * self.model.down)
+        return self._load_dir_base * self._tool_load(t)
 
     def _table(self) -> EquilibriumTable:
         cfg, m = self.config, self.model
