@@ -296,9 +296,12 @@ def solve3(A, b, x):
 
 
 @njit(cache=True)
-def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc):
+def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc, a_step):
     """One step of ``M l'' + D l' + Q_s(l) = Q``: updates ``l``, ``v`` (3,) in place; returns the
-    Newton iterations used (``max_iter + 1`` if not converged).
+    Newton iterations used (``max_iter + 1`` if not converged). ``a_step`` (3,): the step's mean
+    acceleration ``(v1 - v0)/dt`` on return; with ``fk`` a finite ``a_step`` on entry (the previous
+    step's) is the Newton predictor's, in place of the explicit acceleration at ``l0`` (one
+    evaluation of the force fewer).
 
     ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar - dt D (v0 + v1)/2 + dt Q(mid)``.
     Without ``fk`` (the potential's statics, ``Q_s = grad W``) ``gbar`` is the discrete gradient
@@ -314,16 +317,20 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk
     delta, wk = buf[24:27], np.empty(12)
     A = np.empty((3, 3))
     W0 = W1 = 0.0
-    # predictor: the explicit acceleration at l0
-    if fk:
-        fk_force(l, p, gas, f_base, prm, T, bod, fkc, g0)
-        Q[0] = Q[1] = Q[2] = 0.0
+    # predictor: the explicit acceleration at l0 (or, eq. 35's statics, the previous step's)
+    if fk and math.isfinite(a_step[0]):
+        for i in range(3):
+            delta[i] = a_step[i]
     else:
-        W0 = potential(l, p, gas, prm, T, bod, g0, wk)
-        generalised_force(l, f_base, prm, tool, Q, wk)
-    for i in range(3):
-        R[i] = Q[i] - g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
-    solve3(M, R, delta)
+        if fk:
+            fk_force(l, p, gas, f_base, prm, T, bod, fkc, g0)
+            Q[0] = Q[1] = Q[2] = 0.0
+        else:
+            W0 = potential(l, p, gas, prm, T, bod, g0, wk)
+            generalised_force(l, f_base, prm, tool, Q, wk)
+        for i in range(3):
+            R[i] = Q[i] - g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
+        solve3(M, R, delta)
     for i in range(3):
         l1[i] = l[i] + dt * v[i] + 0.5 * dt * dt * delta[i]
     it = 0
@@ -363,6 +370,8 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk
     else:
         it = max_iter + 1
     for i in range(3):
-        v[i] = 2.0 * (l1[i] - l[i]) / dt - v[i]
+        vi = 2.0 * (l1[i] - l[i]) / dt - v[i]
+        a_step[i] = (vi - v[i]) / dt
+        v[i] = vi
         l[i] = l1[i]
     return it

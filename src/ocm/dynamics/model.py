@@ -238,7 +238,7 @@ class DynamicModel:
         D = self.D if damping else np.zeros((3, 3))
         return kn.dg_step(l, v, np.asarray(p, dtype=float), gas, np.asarray(f_base, dtype=float), pr.dt_s,
                           self.M, D, self.prm, self.maps.table, self.bodies, self.tool, pr.tol_m, pr.max_iter,
-                          self.fk, self.fkc)
+                          self.fk, self.fkc, np.full(3, np.nan))
 
     def advance(self, l, v, c, p0, p1, n: int, f_base=(0.0, 0.0, 0.0), pneumatics=None) -> np.ndarray:
         """``n`` steps with the regulator outputs moving linearly from ``p0`` to ``p1`` (gauge Pa),

@@ -20,6 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from ocm.compiling import njit
 from ocm.dynamics.kernels import P_PATM, chamber_volume, dg_step
 from ocm.errors import DesignError
@@ -83,12 +85,13 @@ def advance(l, v, c, p0, p1, n, dt, kappa, q_max, f_base, M, D, prm, T, bod, too
     ``c``; the chambers' gauge pressures at the end go to ``chamber`` (3,). Returns the most Newton
     iterations of a step."""
     worst = 0
+    acc = np.full(3, np.nan)  # the predictor's acceleration, carried from step to step
     for k in range(n):
         frac = (k + 1.0) / n
         for i in range(3):
             pr = p0[i] + (p1[i] - p0[i]) * frac + prm[P_PATM]
             c[i] = fill(c[i], chamber_volume(l[i], i, prm, T), pr, kappa, q_max, dt)
-        it = dg_step(l, v, c, True, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc)
+        it = dg_step(l, v, c, True, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc, acc)
         worst = max(worst, it)
     for i in range(3):
         chamber[i] = c[i] / chamber_volume(l[i], i, prm, T) - prm[P_PATM]
