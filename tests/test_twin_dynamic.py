@@ -155,3 +155,16 @@ def test_experiment_all_and_the_emulator_pass_the_truth_on(monkeypatch, capsys, 
     assert code == 2 and seen["emulated"] == "dynamic", text
     code, text = _ocm(monkeypatch, capsys, "emulate", "--model", "first-order", "--plant", "dynamic")
     assert code == 2 and "--plant dynamic" in text and "--model first-order" in text, text
+
+
+def test_without_mismatch_the_dynamic_truth_settles_at_the_fk_pose_of_its_robot():
+    """No area or rest-length spread: the dynamic truth comes to rest at its own robot's eq. 35
+    equilibrium (RobotModel.equilibrium) at the regulator pressures, within 1e-6 m."""
+    tw = DigitalTwin("paper_fit", TwinConfig(plant="dynamic", mismatch=MismatchParams.none()), seed=2)
+    p = np.array([6e3, 16e3, 9e3])
+    for k in range(1, 301):
+        tw.send_pressures(p)
+        tw.wait_until(0.01 * k)
+    fk = tw.model.equilibrium(np.array(tw.p))
+    assert np.abs(np.array(tw.l) - fk.lengths).max() < 1e-6
+    assert np.abs(tw.truth.position[-1] - fk.position).max() < 1e-6
