@@ -124,7 +124,8 @@ class DynamicModel:
         self.fkc = (rb._sg, rb._fr, LM, LB, np.zeros((1, 3)), np.zeros(3), W[6], W[7], W[10])
         self._RT = np.ascontiguousarray(np.asarray(model.base, dtype=float)[:3, :3].T)
         self._default_pneumatics = PneumaticParams()
-        self._pn, self._pn_consts = None, (0.0, 0.0)
+        self._pn: PneumaticParams | None = None
+        self._pn_consts = (0.0, 0.0)
 
     # ------------------------------------------------------------------ inertia
     def _body_jacobians(self, z):
