@@ -76,3 +76,55 @@ def test_a_sensor_fault_vents_the_run_and_says_so():
     assert r["status"].startswith("vented at t = 0.7") and "Hall sensor 1" in r["status"]
     assert len(r["steps"]) == 1  # the first step (0.5 s) completed, the second did not
     assert r["series"][-1, 0] == pytest.approx(0.7)
+
+
+def test_report_section_shows_the_figures_beside_the_papers_and_names_the_truth(runs):
+    """The report's systems section, regenerated from the files: the per-step errors and Table 3's
+    10 N as the JSON files hold them, each with its truth, and both figures linked."""
+    from ocm.experiments.max_load import run_max_load
+    from ocm.experiments.report import write_report
+
+    m, out = runs
+    ml = run_max_load("paper_fit", out, [-20e3, -40e3], masses_kg=[0.0, 4.0], check=False)
+    text = write_report(out / "report", out).read_text()
+    section = text[text.index("## The paper's other systems"):]
+    c, o = m["closed_loop"], m["open_loop"]
+    for a, b in zip(o["steps"], c["steps"]):
+        assert (f"| {a['step']} {a['name']} | reached (no error given) | {a['position_error_m'] * 1e3:.2f} mm / "
+                f"{a['orientation_error_rad']:.4f} rad | {b['position_error_m'] * 1e3:.2f} mm / ") in section
+    assert f"| Grasp | grasped | {'held' if o['grasp_success'] else 'failed'} | held |" in section
+    assert c["truth"] in section and ml["truth"] in section
+    assert (f"| Largest load lifted at 40 kPa vacuum | 10 N | {ml['max_payload_at_deepest_N']:.1f} N "
+            f"({ml['ratio_to_paper']:.1f} x the paper's) |") in section
+    assert "![pick-place](../pick_place.png)" in section and "![max-load](../max_load.png)" in section
+
+
+#: Bad input to the pick-and-place and vacuum commands: (arguments, words the message must hold).
+BAD_INPUT = {
+    "an unreachable step": (["experiment", "pick-place", "--object-at", "0,0,-1.5"],
+                            ["step 1 (approach)", "not reachable", "--object-at"]),
+    "an object larger than the open gripper": (["experiment", "pick-place", "--object", "sphere:0.06"],
+                                               ["--object", "outside the gripper's span"]),
+    "an object smaller than the closed gripper": (["experiment", "pick-place", "--object", "sphere:0.002"],
+                                                  ["--object", "outside the gripper's span"]),
+    "a mass the gripper cannot hold": (["experiment", "pick-place", "--mass", "20"],
+                                       ["20 kg", "exceeds the holdable", "--mass", "--friction"]),
+    "a grasp outside the span": (["gripper", "grasp", "--object", "sphere:0.06", "--mass", "0.1"],
+                                 ["span", "--object"]),
+    "more vacuum than the regulator gives": (["experiment", "max-load", "--vacuum", "20000,50000"],
+                                             ["--vacuum", "50000 Pa", "more than the regulator gives",
+                                              "--regulator-min"]),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUT))
+def test_bad_input_gets_a_message_naming_the_flag(case, monkeypatch, capsys, tmp_path):
+    from test_cli_messages import LEAK, ocm
+
+    args, words = BAD_INPUT[case]
+    code, text = ocm(monkeypatch, capsys, *args, "--out", tmp_path)
+    assert code == 2, text
+    for w in words:
+        assert w in text, (w, text)
+    assert not LEAK.search(text) and len(text.strip().splitlines()) <= 4, text
+    assert not any(tmp_path.iterdir())  # refused before anything was written

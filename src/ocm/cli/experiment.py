@@ -131,7 +131,7 @@ command.add_command(pick_place_cmd)
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--quick", is_flag=True, help="Shorter runs.")
 def all_cmd(out, seed, quick):
-    """Every experiment on the twin, then the report.
+    """Every experiment on the twin, the vacuum lifting test and the two-segment pick-and-place, then the report.
 
     Example: ocm experiment all --out out
     """
@@ -142,5 +142,11 @@ def all_cmd(out, seed, quick):
         if isinstance(m, dict):
             parts = [shown(k, m[k]) for k in ("rmse_open_loop_m", "rmse_closed_loop_m", "rmse_position_m")
                      if isinstance(m.get(k), float)]
+            if name == "pick_place":
+                parts = [f"mean step error {k.replace('_', ' ')} = {m[k]['mean_position_error_m'] * 1e3:.2f} mm, "
+                         f"grasp {'held' if m[k]['grasp_success'] else 'failed'}" for k in ("open_loop", "closed_loop")]
+            elif name == "max_load":
+                parts = [f"{m['max_payload_at_deepest_N']:.1f} N lifted at {-min(m['vacuum_Pa']) / 1e3:g} kPa "
+                         f"(Table 3: {m['paper_table3_payload_N']:g} N)"]
             click.echo(f"{name}: {', '.join(parts)} ({m['runtime_s']:.1f} s)")
     click.echo(f"report: {out / 'report.md'} (total {res['runtime_s']:.1f} s)")

@@ -31,7 +31,7 @@ def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, ser
     Example: ocm experiment pick-place --out out/pick_place
     """
     from ocm.errors import RangeError
-    from ocm.experiments.pick_place import run_experiment_pick_place
+    from ocm.experiments.pick_place import grasp_span, run_experiment_pick_place
 
     shape, _, d = obj.partition(":")
     try:
@@ -42,6 +42,16 @@ def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, ser
         raise click.BadParameter(f"{obj!r}: expected sphere:DIAMETER_m with 0 < D < 1 m", param_hint="--object")
     if not (step_s == step_s and 0.5 <= step_s <= 120):
         raise click.BadParameter(f"{step_s!r} s: must be in [0.5, 120] s", param_hint="--step-time")
+    if not (mass == mass and 0 <= mass <= 100):
+        raise click.BadParameter(f"{mass!r} kg: must be in [0, 100] kg", param_hint="--mass")
+    if not (friction == friction and 0 < friction <= 10):
+        raise click.BadParameter(f"{friction!r}: must be in (0, 10]", param_hint="--friction")
+    lo, hi = grasp_span()
+    if not lo < diameter < hi:
+        raise click.BadParameter(f"{obj!r}: a {diameter * 1e3:.4g} mm sphere is outside the gripper's span "
+                                 f"({lo * 1e3:.4g}, {hi * 1e3:.4g}) mm (larger ones do not fit between the open "
+                                 "fingers, smaller ones are not reached at the gripper's largest pressure)",
+                                 param_hint="--object")
     at = None
     if object_at is not None:
         try:
@@ -54,7 +64,9 @@ def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, ser
         m = run_experiment_pick_place(out, robot, seed, step_s, diameter=diameter, mass=mass, mu=friction,
                                       object_position=at, serial=serial)
     except RangeError as exc:
-        raise RangeError(f"{exc} (--object-at, --object, --mass, --friction, --robot)") from None
+        hint = ("--object-at places the object, the steps are offsets from it; --mass loads steps 4-5; --robot"
+                if str(exc).startswith("step ") else "--mass, --friction, --object")
+        raise RangeError(f"{exc} ({hint})") from None
     if as_json:
         click.echo(json.dumps(m, indent=2))
         return

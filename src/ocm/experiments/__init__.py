@@ -4,7 +4,8 @@ Each experiment takes a :class:`~ocm.experiments.common.Setup` (the controller's
 factory of plants, the Hall calibrations, controller settings) and an output directory, runs
 open and closed loop where both apply, and writes CSV logs, a metrics JSON and PNG plots.
 :func:`run_all_experiments` runs them all on the digital twin (in one process or a pool of
-worker processes) and writes the report.
+worker processes), then the paper's other systems (:data:`SYSTEMS`: the vacuum lifting test and
+the two-segment pick-and-place, each on its own robot and truth), and writes the report.
 """
 
 from __future__ import annotations
@@ -20,10 +21,14 @@ from ocm.experiments.rom import run_rom
 from ocm.experiments.trajectories import run_trajectory
 
 __all__ = ["Setup", "twin_setup", "run_characterisation", "run_rom", "run_trajectory", "run_points", "run_load_ramp",
-           "run_all_experiments", "EXPERIMENTS", "worker_pool", "submit_experiments", "finish_experiments"]
+           "run_all_experiments", "EXPERIMENTS", "SYSTEMS", "run_system", "worker_pool", "submit_experiments",
+           "finish_experiments"]
 
 #: Experiment name -> (function, output sub-directory).
 EXPERIMENTS = ("rom", "triangle", "circle", "points", "load_ramp")
+#: The paper's other systems (Table 3's vacuum lifting test, Fig. 8's two-segment pick-and-place):
+#: each brings its own robot and truth, so they take no :class:`Setup` (not hardware or sweep items).
+SYSTEMS = ("max_load", "pick_place")
 
 
 def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool = False) -> dict:
@@ -39,8 +44,22 @@ def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool 
     raise KeyError(f"unknown experiment {name!r}: one of {', '.join(EXPERIMENTS)}")
 
 
+def run_system(name: str, out_dir, seed: int = 0, quick: bool = False) -> dict:
+    """One of :data:`SYSTEMS` on its defaults into ``out_dir``: the vacuum lifting test on ``paper_fit``
+    (no twin), the pick-and-place on ``two_segment_gripper_fit``'s chain twin (``quick``: 2 s steps)."""
+    if name == "max_load":
+        from ocm.experiments.max_load import run_max_load
+
+        return run_max_load(out_dir=out_dir)
+    if name == "pick_place":
+        from ocm.experiments.pick_place import run_experiment_pick_place
+
+        return run_experiment_pick_place(out_dir, seed=seed, step_s=2.0 if quick else 5.0)
+    raise KeyError(f"unknown system {name!r}: one of {', '.join(SYSTEMS)}")
+
+
 #: Everything :func:`run_all_experiments` runs, the longest first (packs a pool of workers).
-BY_RUNTIME = ("points", "load_ramp", "circle", "triangle", "ocm", "rom")
+BY_RUNTIME = ("points", "load_ramp", "circle", "triangle", "pick_place", "ocm", "rom", "max_load")
 
 
 def run_in_worker(name: str, robot, seed: int, quick: bool, exp_dir) -> dict:
@@ -50,6 +69,8 @@ def run_in_worker(name: str, robot, seed: int, quick: bool, exp_dir) -> dict:
     t1 = time.perf_counter()
     if name == "ocm":
         m = run_characterisation(exp_dir)
+    elif name in SYSTEMS:
+        m = run_system(name, exp_dir, seed, quick)
     else:
         m = run_experiment(name, twin_setup(robot, seed), exp_dir, seed, quick)
     m["runtime_s"] = time.perf_counter() - t1
@@ -85,7 +106,7 @@ def finish_experiments(out_dir, exp_dir, futures: dict, t0: float) -> dict:
     :func:`time.perf_counter`)."""
     from ocm.experiments.report import write_report
 
-    results = {name: futures[name].result() for name in ("ocm", *EXPERIMENTS)}
+    results = {name: futures[name].result() for name in ("ocm", *EXPERIMENTS, *SYSTEMS)}
     results["runtime_s"] = time.perf_counter() - t0
     write_report(Path(out_dir), Path(exp_dir), results)
     return results
@@ -112,6 +133,10 @@ def run_all_experiments(out_dir, seed: int = 0, quick: bool = False, robot="pape
     for name in EXPERIMENTS:
         t1 = time.perf_counter()
         results[name] = run_experiment(name, setup, exp_dir, seed, quick)
+        results[name]["runtime_s"] = time.perf_counter() - t1
+    for name in SYSTEMS:
+        t1 = time.perf_counter()
+        results[name] = run_system(name, exp_dir, seed, quick)
         results[name]["runtime_s"] = time.perf_counter() - t1
     results["runtime_s"] = time.perf_counter() - t0
     write_report(out, exp_dir, results)

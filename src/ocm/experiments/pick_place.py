@@ -54,11 +54,23 @@ def plan(model: Robot, object_position=None):
 _SET_POINTS: dict = {}  # the model's set points (IK + sensitivity) by (config, limit, target, payload)
 
 
+@functools.lru_cache(maxsize=1)
+def grasp_span() -> tuple[float, float]:
+    """(smallest, largest) sphere diameter (m) the task's gripper can grasp (:meth:`Gripper.span`)."""
+    return Gripper().span()
+
+
 @functools.lru_cache(maxsize=8)
 def _gripper(diameter, mass, mu):
-    """(Gripper, its grasp of the sphere for GRASP_SAFETY x ``mass``, the open fingertip radius (m))."""
+    """(Gripper, its grasp of the sphere for GRASP_SAFETY x ``mass``, the open fingertip radius (m));
+    RangeError naming the object if the gripper cannot hold it."""
     gripper = Gripper()
-    return gripper, gripper.grasp("sphere", diameter, GRASP_SAFETY * mass, mu), gripper.span()[1] / 2
+    try:
+        grasp = gripper.grasp("sphere", diameter, GRASP_SAFETY * mass, mu)
+    except RangeError as exc:
+        raise RangeError(f"the grasp of the {mass:g} kg, {diameter * 1e3:.4g} mm sphere (planned for "
+                         f"{GRASP_SAFETY:g} x its mass): {exc}") from None
+    return gripper, grasp, gripper.span()[1] / 2
 
 
 def _direct(robot, seed, dt, faults):
@@ -133,7 +145,8 @@ def _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass
             try:
                 _SET_POINTS[key] = ctl.set_point(X, payload_kg=key[-1])
             except RangeError as exc:
-                raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}): {exc}") from None
+                load = f" with the {mass:g} kg object held" if i >= 3 else ""
+                raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}){load}: {exc}") from None
         sps.append(_SET_POINTS[key])
     n_step = int(round(step_s * rate_Hz))
     rows, steps, state = [], [], {"held": False, "g": 0.0, "status": "completed", "tick": 0}

@@ -9,6 +9,8 @@ import math
 import os
 from pathlib import Path
 
+from ocm.experiments.report_systems import systems_section
+
 FILES = {"ocm": "ocm_metrics.json", "rom": "rom_metrics.json", "triangle": "triangle_metrics.json",
          "circle": "circle_metrics.json", "points": "points_metrics.json", "load_ramp": "load_ramp_metrics.json"}
 FIGURES = {"ocm": [], "rom": ["rom.png"], "triangle": ["triangle_xy.png", "triangle_z_pressures.png"],
@@ -151,7 +153,7 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
     """Write ``out_dir/report.md`` from the metrics in ``exp_dir`` (or ``results``)."""
     out, exp_dir = Path(out_dir), Path(exp_dir)
     out.mkdir(parents=True, exist_ok=True)
-    m = {k: v for k, v in (results or load_metrics(exp_dir)).items() if isinstance(v, dict)}
+    m = {k: v for k, v in (results or load_metrics(exp_dir)).items() if isinstance(v, dict) and k in FILES}
     src = next((v.get("source") for k, v in m.items() if k != "ocm" and v.get("source")), "plant")
     lines = ["# OCM manipulator: the paper's experiments on our plant", "",
              f"Plant: **{src}**. Positions evaluated on: "
@@ -189,6 +191,7 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
         for f in FIGURES[name]:
             if (exp_dir / f).exists():
                 lines += [f"![{name}]({rel}/{f})", ""]
+    lines += systems_section(exp_dir, rel)  # Table 3's vacuum lifting, Fig. 8's pick-and-place
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path

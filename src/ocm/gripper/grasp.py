@@ -138,7 +138,7 @@ class Gripper:
         m_max = self.holdable_mass(phi_c, P_max, mu)
         if mass > m_max:
             raise RangeError(
-                f"object mass {mass * 1e3:.4g} g exceeds the holdable {m_max * 1e3:.4g} g at "
+                f"object mass {mass * 1e3:.6g} g exceeds the holdable {m_max * 1e3:.4g} g at "
                 f"{P_max / 1e3:g} kPa with friction {mu:g} (diameter {diameter * 1e3:.4g} mm)")
         weight = mass * G0
         if pressure is None:
@@ -154,7 +154,7 @@ class Gripper:
             if self.holdable_mass(phi_c, P, mu) < mass:
                 raise RangeError(
                     f"at {P / 1e3:g} kPa the gripper holds {self.holdable_mass(phi_c, P, mu) * 1e3:.4g} g, "
-                    f"less than the object's {mass * 1e3:.4g} g")
+                    f"less than the object's {mass * 1e3:.6g} g")
         N = self.normal_force(phi_c, P)
         pose = f.pose(phi_c)
         # the gripper hangs: +z (along the fingers) points down, so the weight is +m g along z
