@@ -128,3 +128,30 @@ def test_bad_input_gets_a_message_naming_the_flag(case, monkeypatch, capsys, tmp
         assert w in text, (w, text)
     assert not LEAK.search(text) and len(text.strip().splitlines()) <= 4, text
     assert not any(tmp_path.iterdir())  # refused before anything was written
+
+
+def test_chain_twin_state_is_the_equilibrium_at_its_pressures_and_loads():
+    """Warm-started at FK_TOL_M, reused while the inputs stay bit-equal: the twin's tool point is
+    the truth robot's equilibrium solved from rest to 1e-12 m, within 1e-9 m, through a command
+    step, the regulators' settling (where the pressures stop changing) and a payload change."""
+    from ocm.twin.chain import ChainTwin
+
+    twin = ChainTwin(dt_s=0.01)
+    R = twin.truth_robot
+
+    def fresh():
+        return R.fk(twin.pressure[:-1] * twin.gain, payload_kg=twin.payload_kg, saturate=True, tol=1e-12)
+
+    twin.send_pressures(np.array([18e3, 12e3, 15e3, 12e3, 16e3, 9e3, 0.0]))
+    for n in range(400):
+        twin.step()
+        if n in (0, 3, 30, 399):
+            np.testing.assert_allclose(twin.position, fresh().position, rtol=0, atol=1e-9)
+    settled = twin.pressure.copy()
+    twin.step()
+    assert np.array_equal(twin.pressure, settled)  # settled to the last bit: the state is reused
+    x0 = twin.position.copy()
+    twin.set_load(payload_kg=0.05)
+    twin.step()
+    np.testing.assert_allclose(twin.position, fresh().position, rtol=0, atol=1e-9)
+    assert x0[2] - twin.position[2] > 1e-4  # the payload pulls the tool down: solved again

@@ -41,12 +41,13 @@ class ChainEstimate:
 
 
 def _unit(q, i):
-    q = [float(v) for v in q]
-    n2 = sum(v * v for v in q)
+    """Quaternion ``q`` (4 floats) normalised; DataError unless its norm is near 1."""
+    w, x, y, z = q
+    n2 = w * w + x * x + y * y + z * z
     if not 0.5 < n2 < 2.0:  # also NaN, inf
-        raise DataError(f"IMU {i + 1} quaternion {q} is not a finite unit quaternion: sensor fault")
+        raise DataError(f"IMU {i + 1} quaternion {list(q)} is not a finite unit quaternion: sensor fault")
     n = math.sqrt(n2)
-    return tuple(v / n for v in q)
+    return w / n, x / n, y / n, z / n
 
 
 class ChainEstimator:

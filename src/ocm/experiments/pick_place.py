@@ -152,12 +152,16 @@ def _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass
     rows, steps, state = [], [], {"held": False, "g": 0.0, "status": "completed", "tick": 0}
     t_start = plant.time()
 
+    cmd = np.zeros(3 * model.K + 1)  # the command buffer: columns, then the gripper (the plants copy it)
+
     def ticks(n, sp):
         target = sp.target.tolist()
         for _ in range(n):
             m = plant.read()
             e = est.update(m.t, m.seq, m.hall_V, m.quat_wxyz)
-            plant.send_pressures(np.append(ctl.step(e.su), state["g"]))
+            cmd[:-1] = ctl.step(e.su)
+            cmd[-1] = state["g"]
+            plant.send_pressures(cmd)
             state["tick"] += 1
             plant.wait_until(t_start + state["tick"] * dt)
             imu1 = plant.read().quat_wxyz[0].tolist()

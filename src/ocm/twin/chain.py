@@ -28,6 +28,11 @@ from ocm.twin.plant import twin_lut
 from ocm.twin.sensors import HallParams, ImuParams, SensorBank, SensorFaults, SensorSuite, hall_calibration_data
 
 _TRUTHS: dict = {}  # truth robots by (config, mismatch): they do not depend on the seed
+#: Newton tolerance of the truth's equilibrium per tick (m of column length, ``Robot.fk``'s ``tol``),
+#: warm-started from the previous tick's state. Over a pick-and-place run (2 s steps, open and closed
+#: loop) it moves the tool by at most 0.8 nm and the configuration by 2.4e-9 against 1e-9 m, and takes
+#: 1.8 Newton iterations per tick instead of 2.6 (docs/model.md section 13, "Pick-and-place").
+FK_TOL_M = 1e-7
 
 
 def truth_robot(nominal: RobotConfig, mismatch: MismatchParams) -> Robot:
@@ -73,6 +78,7 @@ class ChainTwin:
         self.vented = False
         self._limiter = Limiter(self.limits, 3 * self.K)
         self._z = None
+        self._solved = None  # (pressures, payload, tool force) of the equilibrium held in the state
         self._state()
 
     # --- the plant side ---------------------------------------------------------------
@@ -135,18 +141,25 @@ class ChainTwin:
 
     # --- truth ------------------------------------------------------------------------
     def _state(self) -> None:
+        """The equilibrium at the regulated pressures and loads (solved again only when one of them
+        changed: the same inputs give the same state), then one sensor sample."""
         P = self.pressure[:-1] * self.gain
-        fk = self.truth_robot.fk(P, payload_kg=self.payload_kg, f_ext=self._fe, saturate=True, z0=self._z)
-        # the FK's arrays are fresh per call: kept without copies
-        self._z = self.su = fk.su
-        self.position, self.quaternion = fk.position, fk.quaternion
-        q, tips = (1.0, 0.0, 0.0, 0.0), []
-        for k, su in enumerate(fk.su.tolist()):
-            qk = su_to_quaternion(tuple(su))
-            q = qk if k == 0 else quaternion_product(q, qk)  # tip plate k in the base frame
-            tips.append(q)
-        self.tip_quats = q
-        hall, quats = self._bank.sample(fk.lengths.reshape(-1).tolist(), tips)  # (K, 3) truth column lengths
+        key = (P.tobytes(), self.payload_kg, None if self._fe is None else self._fe.tobytes())
+        if key != self._solved:
+            fk = self.truth_robot.fk(P, payload_kg=self.payload_kg, f_ext=self._fe, saturate=True, z0=self._z,
+                                     tol=FK_TOL_M)
+            # the FK's arrays are fresh per call: kept without copies
+            self._z = self.su = fk.su
+            self.position, self.quaternion = fk.position, fk.quaternion
+            q, tips = (1.0, 0.0, 0.0, 0.0), []
+            for k, su in enumerate(fk.su.tolist()):
+                qk = su_to_quaternion(tuple(su))
+                q = qk if k == 0 else quaternion_product(q, qk)  # tip plate k in the base frame
+                tips.append(q)
+            self.tip_quats, self._tips = q, tips
+            self._lengths = fk.lengths.reshape(-1).tolist()  # (K, 3) truth column lengths
+            self._solved = key
+        hall, quats = self._bank.sample(self._lengths, self._tips)
         if self.faults.nan_from_s is not None and self.t >= self.faults.nan_from_s:
             hall = np.full_like(hall, np.nan)
         self._meas = Measurement(t=self.t, seq=self.seq, hall_V=hall, quat_wxyz=np.array(quats),

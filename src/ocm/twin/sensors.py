@@ -159,14 +159,21 @@ class SensorBank:
 
     def sample(self, lengths, q_true) -> tuple[np.ndarray, list]:
         """Hall voltages (K C,) (V) at column lengths (K C floats, m) and the K IMU quaternions (list of
-        (w, x, y, z) tuples) for the true tip orientations ``q_true`` (K quaternions)."""
-        C = self.C
-        n = self.rng.standard_normal((self.K, C + 6))
-        noise = (self.hall.noise_V * n[:, :C]).reshape(-1).tolist()
+        (w, x, y, z) tuples) for the true tip orientations ``q_true`` (K quaternions). On floats (the
+        same operations as on the (K, C + 6) draw's rows, so the same numbers; tested)."""
+        C, w = self.C, self.C + 6
+        n = self.rng.standard_normal(self.K * w).tolist()  # the (K, C + 6) draw, row by row
+        nv = self.hall.noise_V
+        noise = [nv * n[k * w + c] for k in range(self.K) for c in range(C)]
         v = np.array(hall_voltage_floats(lengths, self._gs, self._off, noise, self.hall))
-        self.bias += self._walk * n[:, C:C + 3]
-        e = (self.bias + self.imu.noise_rad * n[:, C + 3:]).tolist()
-        return v, [imu_quaternion(q, ek) for q, ek in zip(q_true, e)]
+        walk, ni = self._walk, self.imu.noise_rad
+        bias, quats = self.bias.tolist(), []
+        for k, (b, q) in enumerate(zip(bias, q_true)):
+            o = k * w + C
+            b[0], b[1], b[2] = b[0] + walk * n[o], b[1] + walk * n[o + 1], b[2] + walk * n[o + 2]
+            quats.append(imu_quaternion(q, (b[0] + ni * n[o + 3], b[1] + ni * n[o + 4], b[2] + ni * n[o + 5])))
+        self.bias[...] = bias  # in place: the suites' rows
+        return v, quats
 
 
 def hall_calibration_data(sensors: SensorSuite, lengths, reference_noise_m: float = 5e-5, n_average: int = 16):
