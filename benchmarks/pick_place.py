@@ -76,6 +76,10 @@ def main() -> None:
     print(f"{task / wall:8.1f} x   real time: open + closed loop, {task:.0f} s of task in {wall:.1f} s wall "
           f"(target >= 20x; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     print(f"{task / cpu:8.1f} x   real time in this process's CPU time ({cpu:.2f} s): the figure on an idle core")
+    t0, c0 = time.perf_counter(), time.process_time()
+    run_experiment_pick_place(None)  # again in this process: the set points and the gripper's grasp cached
+    wall2, cpu2 = time.perf_counter() - t0, time.process_time() - c0
+    print(f"{task / wall2:8.1f} x   real time, a second experiment in this process ({task / cpu2:.1f} x in CPU time)")
     o, c = m["open_loop"], m["closed_loop"]
     for a, b in zip(o["steps"], c["steps"]):
         print(f"  step {a['step']} {a['name']:9s}: open {a['position_error_m'] * 1e3:6.2f} mm, "
@@ -84,6 +88,8 @@ def main() -> None:
     print(f"  grasp: open loop {'held' if o['grasp_success'] else 'failed'}, "
           f"closed loop {'held' if c['grasp_success'] else 'failed'}")
     print(json.dumps({"control_step_median_us": us, "realtime_factor": task / wall, "realtime_factor_cpu": task / cpu,
+                      "second_run_realtime_factor": task / wall2, "second_run_realtime_factor_cpu": task / cpu2,
+                      "load_average": os.getloadavg()[0],
                       "open_step_errors_m": [s["position_error_m"] for s in o["steps"]],
                       "closed_step_errors_m": [s["position_error_m"] for s in c["steps"]],
                       "open_grasp": o["grasp_success"], "closed_grasp": c["grasp_success"],

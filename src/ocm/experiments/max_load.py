@@ -54,6 +54,7 @@ class VacuumLift:
                                            strain_max=des.strain_max)
                          for s, des in zip(self.robot.segments, self.robot.designs)]
         self._tables: dict[float, list] = {}
+        self._rest = None  # the unloaded, unpressurised length (m), once known
 
     def check_vacuum(self, P) -> float:
         P = float(P)
@@ -100,14 +101,17 @@ class VacuumLift:
             out.append((e, lo | hi))
         return out
 
-    def length(self, P: float, mass: float) -> float:
-        """Axis length of the hanging robot (m) from base plate to tip plate."""
-        return float(sum(np.sum(seg.l0 * (1 + e) + seg.spacer)
-                         for seg, (e, _) in zip(self.segments, self.strains(P, mass))))
+    def length(self, P: float, mass: float, strains=None) -> float:
+        """Axis length of the hanging robot (m) from base plate to tip plate (``strains``: those of
+        :meth:`strains` at P and ``mass`` if already known)."""
+        strains = self.strains(P, mass) if strains is None else strains
+        return float(sum(np.sum(seg.l0 * (1 + e) + seg.spacer) for seg, (e, _) in zip(self.segments, strains)))
 
-    def lift(self, P: float, mass: float) -> float:
+    def lift(self, P: float, mass: float, strains=None) -> float:
         """Height (m) of the tool above its unloaded, unpressurised pose with ``mass`` hanging at P."""
-        return self.length(0.0, 0.0) - self.length(P, mass)
+        if self._rest is None:
+            self._rest = self.length(0.0, 0.0)
+        return self._rest - self.length(P, mass, strains)
 
     def max_mass(self, P: float, stroke: float = STROKE_M, m_hi: float = 50.0) -> float:
         """Largest mass (kg) lifted by at least ``stroke`` (m) at vacuum P (0 if none)."""
@@ -150,8 +154,9 @@ def run_max_load(robot="paper_fit", out_dir=None, vacuums_Pa=None, masses_kg=Non
     M = np.linspace(0.0, 1.25 * m_max.max(), 11) if masses_kg is None else np.asarray(masses_kg, float)
     if np.any(~np.isfinite(M) | (M < 0)):
         raise RangeError("masses must be finite and >= 0 kg")
-    H = np.array([[lift.lift(p, m) for m in M] for p in V])
-    at_stop = np.array([[any(s.any() for _, s in lift.strains(p, m)) for m in M] for p in V])
+    states = [[lift.strains(p, m) for m in M] for p in V]  # one statics solve per grid point
+    H = np.array([[lift.lift(p, m, s) for m, s in zip(M, row)] for p, row in zip(V, states)])
+    at_stop = np.array([[any(stop.any() for _, stop in s) for s in row] for row in states])
     deepest = int(np.argmin(V))
     metrics = {
         "robot": lift.robot.name,

@@ -249,7 +249,9 @@ def plot_pick_place(runs: dict, path) -> None:
     axes[0].legend(fontsize=8, loc="best")
     axes[3].set_ylabel("trunk 1, IMU (deg)")
     axes[3].set_xlabel("time (s)")
-    axes[3].legend(fontsize=7, ncol=3, loc="best")
+    lo, hi = axes[3].get_ylim()
+    axes[3].set_ylim(lo, hi + 0.45 * (hi - lo))  # headroom: the legend above the traces
+    axes[3].legend(fontsize=7, ncol=3, loc="upper left")
     axes[0].set_title("pick-and-place: tool position (truth of the mismatched chain twin) and set points")
     fig.savefig(path, dpi=120)
     plt.close(fig)
