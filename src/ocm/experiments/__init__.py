@@ -46,11 +46,13 @@ def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool 
 
 def run_system(name: str, out_dir, seed: int = 0, quick: bool = False) -> dict:
     """One of :data:`SYSTEMS` on its defaults into ``out_dir``: the vacuum lifting test on ``paper_fit``
-    (no twin), the pick-and-place on ``two_segment_gripper_fit``'s chain twin (``quick``: 2 s steps)."""
+    (no twin; without the full N-layer model's check, whose kernels the install does not compile:
+    ``ocm experiment max-load`` runs it), the pick-and-place on ``two_segment_gripper_fit``'s chain
+    twin (``quick``: 2 s steps)."""
     if name == "max_load":
         from ocm.experiments.max_load import run_max_load
 
-        return run_max_load(out_dir=out_dir)
+        return run_max_load(out_dir=out_dir, check=False)
     if name == "pick_place":
         from ocm.experiments.pick_place import run_experiment_pick_place
 

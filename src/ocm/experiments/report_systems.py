@@ -40,6 +40,10 @@ def _max_load(m: dict, fig: str | None) -> list[str]:
                   "(fold stiffening on): " + "; ".join(
                       f"eps = {c['strain']:g}: {c['per_layer_N']:.1f} N against {c['full_model_N']:.1f} N"
                       for c in chk) + " (docs/model.md section 13, \"Vacuum lifting\", explains the gap to 10 N).", ""]
+    else:
+        lines += ["The per-layer model against the full N-layer model on the compression side: "
+                  "`ocm experiment max-load` (6-20 % less pull in the full model at 40 kPa; docs/model.md section "
+                  "13, \"Vacuum lifting\", which also explains the gap to 10 N).", ""]
     return lines + ([f"![max-load]({fig})", ""] if fig else [])
 
 
