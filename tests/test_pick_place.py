@@ -109,6 +109,8 @@ BAD_INPUT = {
                                                   ["--object", "outside the gripper's span"]),
     "a mass the gripper cannot hold": (["experiment", "pick-place", "--mass", "20"],
                                        ["20 kg", "exceeds the holdable", "--mass", "--friction"]),
+    "a one-segment robot without the object's position": (["experiment", "pick-place", "--robot", "paper_fit"],
+                                                          ["1 segment(s)", "two-segment", "--robot", "--object-at"]),
     "a grasp outside the span": (["gripper", "grasp", "--object", "sphere:0.06", "--mass", "0.1"],
                                  ["span", "--object"]),
     "more vacuum than the regulator gives": (["experiment", "max-load", "--vacuum", "20000,50000"],

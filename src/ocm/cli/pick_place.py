@@ -65,7 +65,8 @@ def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, ser
                                       object_position=at, serial=serial)
     except RangeError as exc:
         hint = ("--object-at places the object, the steps are offsets from it; --mass loads steps 4-5; --robot"
-                if str(exc).startswith("step ") else "--mass, --friction, --object")
+                if str(exc).startswith("step ") else "--robot, --object-at" if str(exc).startswith("robot ")
+                else "--mass, --friction, --object")
         raise RangeError(f"{exc} ({hint})") from None
     if as_json:
         click.echo(json.dumps(m, indent=2))

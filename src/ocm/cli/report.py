@@ -37,8 +37,12 @@ def command(out: Path, rerun: bool, seed: int, quick: bool) -> None:
         raise click.UsageError(f"--out {out}: no metrics files ({', '.join(FILES.values())}){hint}. Run the "
                                f"experiments first (ocm experiment all --out {out}) or give --run")
     else:
+        from ocm.experiments.report_systems import FILES as SYSTEM_FILES
+        from ocm.experiments.report_systems import load_systems
+
         missing = [n for n in FILES if n not in found]
-        click.echo(f"reading {', '.join(FILES[n] for n in found)} from {out}"
+        click.echo(f"reading {', '.join([*(FILES[n] for n in found), *(SYSTEM_FILES[n] for n in load_systems(out))])} "
+                   f"from {out}"
                    + (f" (not found: {', '.join(FILES[n] for n in missing)})" if missing else ""))
         path = write_report(out, out)
     click.echo(f"report: {path}")

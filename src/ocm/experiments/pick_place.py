@@ -45,7 +45,11 @@ GRASP_SAFETY = 1.5  # the gripper is commanded the pressure that holds this mult
 
 
 def plan(model: Robot, object_position=None):
-    """The object's position and the five tool set points (m), world frame."""
+    """The object's position and the five tool set points (m), world frame; RangeError for the
+    predefined position on a robot that is not two-segment."""
+    if object_position is None and 3 * model.K != len(OBJECT_PRESSURES):
+        raise RangeError(f"robot {model.config.name!r} has {model.K} segment(s): the predefined object position "
+                         "is for a two-segment robot; give the object's position")
     X = (np.asarray(model.fk(np.array(OBJECT_PRESSURES)).position, float) if object_position is None
          else np.asarray(object_position, float))
     return X, [X + np.array(o) for o in OFFSETS]
