@@ -22,27 +22,26 @@ def command(out: Path, rerun: bool, seed: int, quick: bool) -> None:
 
     It says which metrics files it reads and what it runs. Example: ocm report --out out/experiments
     """
-    from ocm.experiments import EXPERIMENTS, run_all_experiments
+    from ocm.experiments import EXPERIMENTS, SYSTEMS, run_all_experiments
     from ocm.experiments.report import FILES, load_metrics, write_report
+    from ocm.experiments.report_systems import FILES as SYSTEM_FILES
+    from ocm.experiments.report_systems import load_systems
 
-    found = {} if rerun else load_metrics(out)
+    names = {**FILES, **SYSTEM_FILES}  # what the report reads: Table 2's experiments, then max-load and pick-place
+    found = {} if rerun else {**load_metrics(out), **load_systems(out)}
     if rerun:
-        click.echo(f"running the OCM fit and every experiment ({', '.join(EXPERIMENTS)}) on the digital twin "
-                   f"(seed {seed}{', quick' if quick else ''}) into {out}, then the report...")
+        click.echo(f"running the OCM fit and every experiment ({', '.join((*EXPERIMENTS, *SYSTEMS))}) on the "
+                   f"digital twin (seed {seed}{', quick' if quick else ''}) into {out}, then the report...")
         run_all_experiments(out, seed, quick, experiments_dir=out)
         path = out / "report.md"
     elif not found:
         hint = (f"; {out / 'experiments'} has them (the layout of `ocm demo`): give --out {out / 'experiments'}"
                 if load_metrics(out / "experiments") else "")
-        raise click.UsageError(f"--out {out}: no metrics files ({', '.join(FILES.values())}){hint}. Run the "
+        raise click.UsageError(f"--out {out}: no metrics files ({', '.join(names.values())}){hint}. Run the "
                                f"experiments first (ocm experiment all --out {out}) or give --run")
     else:
-        from ocm.experiments.report_systems import FILES as SYSTEM_FILES
-        from ocm.experiments.report_systems import load_systems
-
-        missing = [n for n in FILES if n not in found]
-        click.echo(f"reading {', '.join([*(FILES[n] for n in found), *(SYSTEM_FILES[n] for n in load_systems(out))])} "
-                   f"from {out}"
-                   + (f" (not found: {', '.join(FILES[n] for n in missing)})" if missing else ""))
+        missing = [n for n in names if n not in found]
+        click.echo(f"reading {', '.join(names[n] for n in found)} from {out}"
+                   + (f" (not found: {', '.join(names[n] for n in missing)})" if missing else ""))
         path = write_report(out, out)
     click.echo(f"report: {path}")
