@@ -157,3 +157,17 @@ def test_chain_twin_state_is_the_equilibrium_at_its_pressures_and_loads():
     twin.step()
     np.testing.assert_allclose(twin.position, fresh().position, rtol=0, atol=1e-9)
     assert x0[2] - twin.position[2] > 1e-4  # the payload pulls the tool down: solved again
+
+
+def test_ocm_report_reads_a_folder_of_pick_place_results(runs, monkeypatch, capsys, tmp_path):
+    """`ocm experiment pick-place --out DIR` then `ocm report --out DIR`: the report has the section."""
+    import shutil
+
+    from test_cli_messages import ocm
+
+    m, out = runs
+    shutil.copy(out / "pick_place.json", tmp_path)
+    code, text = ocm(monkeypatch, capsys, "report", "--out", tmp_path)
+    assert code == 0 and f"reading pick_place.json from {tmp_path}" in text, text
+    step1 = m["closed_loop"]["steps"][0]
+    assert f"| {step1['position_error_m'] * 1e3:.2f} mm / " in (tmp_path / "report.md").read_text()
