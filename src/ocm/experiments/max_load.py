@@ -54,7 +54,7 @@ class VacuumLift:
                                            strain_max=des.strain_max)
                          for s, des in zip(self.robot.segments, self.robot.designs)]
         self._tables: dict[float, list] = {}
-        self._rest = None  # the unloaded, unpressurised length (m), once known
+        self._rest: float | None = None  # the unloaded, unpressurised length (m), once known
 
     def check_vacuum(self, P) -> float:
         P = float(P)
@@ -109,9 +109,10 @@ class VacuumLift:
 
     def lift(self, P: float, mass: float, strains=None) -> float:
         """Height (m) of the tool above its unloaded, unpressurised pose with ``mass`` hanging at P."""
-        if self._rest is None:
-            self._rest = self.length(0.0, 0.0)
-        return self._rest - self.length(P, mass, strains)
+        rest = self._rest
+        if rest is None:
+            rest = self._rest = self.length(0.0, 0.0)
+        return rest - self.length(P, mass, strains)
 
     def max_mass(self, P: float, stroke: float = STROKE_M, m_hi: float = 50.0) -> float:
         """Largest mass (kg) lifted by at least ``stroke`` (m) at vacuum P (0 if none)."""
