@@ -14,7 +14,9 @@ from ocm.cli.values import NonNegative
 
 #: the twin's truth model (ocm.twin.plant.PLANTS; click names the flag and the choices on a bad value)
 PLANT = click.option("--plant", type=click.Choice(["quasi-static", "dynamic", "stack"]), default="quasi-static",
-                     show_default=True, help="The twin's truth model (docs/model.md section 11).")
+                     show_default=True,
+                     help="The twin's truth model (docs/model.md section 11); under `all`, for the five paper "
+                          "experiments (max-load runs on the per-layer model, pick-place on its two-segment truth).")
 
 
 def _options(f):
@@ -135,7 +137,7 @@ command.add_command(pick_place_cmd)
 @click.option("--quick", is_flag=True, help="Shorter runs.")
 @PLANT
 def all_cmd(out, seed, quick, plant):
-    """Every experiment on the twin, then the report.
+    """Every experiment on the twin, the vacuum lifting test and the two-segment pick-and-place, then the report.
 
     Example: ocm experiment all --plant dynamic --out out
     """
@@ -146,5 +148,11 @@ def all_cmd(out, seed, quick, plant):
         if isinstance(m, dict):
             parts = [shown(k, m[k]) for k in ("rmse_open_loop_m", "rmse_closed_loop_m", "rmse_position_m")
                      if isinstance(m.get(k), float)]
+            if name == "pick_place":
+                parts = [f"mean step error {k.replace('_', ' ')} = {m[k]['mean_position_error_m'] * 1e3:.2f} mm, "
+                         f"grasp {'held' if m[k]['grasp_success'] else 'failed'}" for k in ("open_loop", "closed_loop")]
+            elif name == "max_load":
+                parts = [f"{m['max_payload_at_deepest_N']:.1f} N lifted at {-min(m['vacuum_Pa']) / 1e3:g} kPa "
+                         f"(Table 3: {m['paper_table3_payload_N']:g} N)"]
             click.echo(f"{name}: {', '.join(parts)} ({m['runtime_s']:.1f} s)")
     click.echo(f"report: {out / 'report.md'} (total {res['runtime_s']:.1f} s)")

@@ -45,7 +45,11 @@ GRASP_SAFETY = 1.5  # the gripper is commanded the pressure that holds this mult
 
 
 def plan(model: Robot, object_position=None):
-    """The object's position and the five tool set points (m), world frame."""
+    """The object's position and the five tool set points (m), world frame; RangeError for the
+    predefined position on a robot that is not two-segment."""
+    if object_position is None and 3 * model.K != len(OBJECT_PRESSURES):
+        raise RangeError(f"robot {model.config.name!r} has {model.K} segment(s): the predefined object position "
+                         "is for a two-segment robot; give the object's position")
     X = (np.asarray(model.fk(np.array(OBJECT_PRESSURES)).position, float) if object_position is None
          else np.asarray(object_position, float))
     return X, [X + np.array(o) for o in OFFSETS]
@@ -54,11 +58,23 @@ def plan(model: Robot, object_position=None):
 _SET_POINTS: dict = {}  # the model's set points (IK + sensitivity) by (config, limit, target, payload)
 
 
+@functools.lru_cache(maxsize=1)
+def grasp_span() -> tuple[float, float]:
+    """(smallest, largest) sphere diameter (m) the task's gripper can grasp (:meth:`Gripper.span`)."""
+    return Gripper().span()
+
+
 @functools.lru_cache(maxsize=8)
 def _gripper(diameter, mass, mu):
-    """(Gripper, its grasp of the sphere for GRASP_SAFETY x ``mass``, the open fingertip radius (m))."""
+    """(Gripper, its grasp of the sphere for GRASP_SAFETY x ``mass``, the open fingertip radius (m));
+    RangeError naming the object if the gripper cannot hold it."""
     gripper = Gripper()
-    return gripper, gripper.grasp("sphere", diameter, GRASP_SAFETY * mass, mu), gripper.span()[1] / 2
+    try:
+        grasp = gripper.grasp("sphere", diameter, GRASP_SAFETY * mass, mu)
+    except RangeError as exc:
+        raise RangeError(f"the grasp of the {mass:g} kg, {diameter * 1e3:.4g} mm sphere (planned for "
+                         f"{GRASP_SAFETY:g} x its mass): {exc}") from None
+    return gripper, grasp, gripper.span()[1] / 2
 
 
 def _direct(robot, seed, dt, faults):
@@ -133,18 +149,23 @@ def _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass
             try:
                 _SET_POINTS[key] = ctl.set_point(X, payload_kg=key[-1])
             except RangeError as exc:
-                raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}): {exc}") from None
+                load = f" with the {mass:g} kg object held" if i >= 3 else ""
+                raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}){load}: {exc}") from None
         sps.append(_SET_POINTS[key])
     n_step = int(round(step_s * rate_Hz))
     rows, steps, state = [], [], {"held": False, "g": 0.0, "status": "completed", "tick": 0}
     t_start = plant.time()
+
+    cmd = np.zeros(3 * model.K + 1)  # the command buffer: columns, then the gripper (the plants copy it)
 
     def ticks(n, sp):
         target = sp.target.tolist()
         for _ in range(n):
             m = plant.read()
             e = est.update(m.t, m.seq, m.hall_V, m.quat_wxyz)
-            plant.send_pressures(np.append(ctl.step(e.su), state["g"]))
+            cmd[:-1] = ctl.step(e.su)
+            cmd[-1] = state["g"]
+            plant.send_pressures(cmd)
             state["tick"] += 1
             plant.wait_until(t_start + state["tick"] * dt)
             imu1 = plant.read().quat_wxyz[0].tolist()
@@ -232,7 +253,9 @@ def plot_pick_place(runs: dict, path) -> None:
     axes[0].legend(fontsize=8, loc="best")
     axes[3].set_ylabel("trunk 1, IMU (deg)")
     axes[3].set_xlabel("time (s)")
-    axes[3].legend(fontsize=7, ncol=3, loc="best")
+    lo, hi = axes[3].get_ylim()
+    axes[3].set_ylim(lo, hi + 0.45 * (hi - lo))  # headroom: the legend above the traces
+    axes[3].legend(fontsize=7, ncol=3, loc="upper left")
     axes[0].set_title("pick-and-place: tool position (truth of the mismatched chain twin) and set points")
     fig.savefig(path, dpi=120)
     plt.close(fig)
