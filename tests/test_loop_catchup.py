@@ -12,6 +12,7 @@ import pytest
 
 from ocm.control.loop import SafetyParams, run
 from ocm.control.openloop import OpenLoopController
+from ocm.experiments.common import Run, write_log
 from ocm.plant import Measurement
 from ocm.twin.plant import TwinConfig
 
@@ -64,6 +65,7 @@ class Ramp:
         self.t, self.dt = np.arange(N) * DT, DT
         k = np.arange(N, dtype=float)[:, None]
         self.rows = {"pressures": 1e3 + 100.0 * k * np.array([1.0, 2.0, 3.0]), "su": np.zeros((N, 3))}
+        self.su, self.position = self.rows["su"], np.zeros((N, 3))  # what write_log reads
 
     def __len__(self):
         return N
@@ -100,6 +102,22 @@ def test_owed_ticks_are_skipped_and_counted_not_run_back_to_back(ref):
     # the commands that were sent follow the reference's ticks without the skipped ones
     run_ticks = [k for k in range(N) if k not in skipped]
     np.testing.assert_array_equal(np.array([p for _, p in plant.sent]), res.log["p_cmd"][run_ticks])
+
+
+def test_the_experiment_log_marks_the_skipped_ticks(ref, tmp_path):
+    """The CSV an experiment writes carries the loop's ``skipped`` column: 1 on exactly the two
+    ticks the pause overtook, with their held command; a reader can drop them."""
+    res = _run(PausingPlant(3.5 * DT), ref)
+    path = tmp_path / "log.csv"
+    write_log(path, Run(res, None), ref)
+    csv = np.genfromtxt(path, delimiter=",", names=True)
+    assert csv.size == N
+    assert np.flatnonzero(csv["skipped"]).tolist() == [PAUSE_TICK + 1, PAUSE_TICK + 2]
+    assert set(np.unique(csv["skipped"])) == {0.0, 1.0}
+    np.testing.assert_array_equal(csv["t_s"], np.arange(N) * DT)
+    held = csv["p1_cmd_Pa"][PAUSE_TICK + 1:PAUSE_TICK + 3]
+    np.testing.assert_array_equal(held, [res.log["p_cmd"][PAUSE_TICK, 0]] * 2)
+    assert csv["p1_cmd_Pa"][PAUSE_TICK + 3] != held[0]
 
 
 def test_no_pause_no_skip(ref):

@@ -4,13 +4,17 @@ the key, the value and the rule, and a port that cannot be opened says so."""
 from __future__ import annotations
 
 import copy
+import math
+import sys
 import tomllib
 from pathlib import Path
 
 import pytest
 
+from ocm.cli import main
 from ocm.errors import DesignError
 from ocm.hardware.rig import RigConfig, SerialRig, load_rig, sens_line_bytes
+from ocm.hardware.rig_config import LINK_BUDGET
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "rig.toml"
 
@@ -94,6 +98,40 @@ def test_imu_and_hall_tables_are_checked(example):
     del data["hall"][1]["coefficients"]
     with pytest.raises(DesignError, match="missing key"):
         load_rig(data)
+
+
+def _without_channels(example: dict, board: dict) -> str:
+    """The example as TOML text with ``board`` patched and no [channels] table (its Hall
+    calibrations then count against the board's n_hall)."""
+    lines = ["[board]", *(f"{k} = {v!r}".replace("'", '"') for k, v in {**example["board"], **board}.items())]
+    for cal in example["hall"]:
+        lines += ["[[hall]]", *(f"{k} = {v!r}".replace("'", '"') for k, v in cal.items())]
+    return "\n".join(lines) + "\n"
+
+
+def test_a_board_error_is_reported_with_its_keys_not_hidden_by_the_hall_check(example, tmp_path, monkeypatch,
+                                                                              capsys):
+    """A [board] table that fails its link budget, in a file with Hall calibrations and no
+    [channels]: the message is the board's (its keys and the baud it needs), from the
+    library and from `ocm run --rig`, with no traceback."""
+    path = tmp_path / "rig.toml"
+    path.write_text(_without_channels(example, {"baud": 9600, "sample_rate_Hz": 100.0}))
+    assert len(tomllib.loads(path.read_text())["hall"]) == 3
+    need = math.ceil(sens_line_bytes(3, 3) * 10 * 100.0 / LINK_BUDGET)
+    with pytest.raises(DesignError) as info:
+        load_rig(path)
+    msg = str(info.value)
+    assert "board" in msg and "sample_rate_Hz = 100" in msg and f"needs baud >= {need}" in msg
+    assert "baud = 9600" in msg and "calibrations" not in msg
+    monkeypatch.setattr(sys, "argv", ["ocm", "run", "--rig", str(path), "hold"])
+    with pytest.raises(SystemExit) as done:
+        main()
+    err = capsys.readouterr().err
+    assert done.value.code not in (0, None) and f"needs baud >= {need}" in err and "baud = 9600" in err
+    assert "Traceback" not in err and "TypeError" not in err
+    # the same board with enough baud loads, and its three calibrations count against n_hall = 3
+    path.write_text(_without_channels(example, {"baud": 115200}))
+    assert len(load_rig(path).hall_calibrations()) == 3
 
 
 def test_unreadable_file_and_link_budget_helper(tmp_path):

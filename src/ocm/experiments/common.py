@@ -179,7 +179,9 @@ def position_rmse(run_: Run, ref: Reference, start: int) -> float:
 
 def write_log(path: Path, run_: Run, ref: Reference, extra: dict | None = None) -> None:
     """CSV of one run (SI units in the column names; positions ``*_world_m`` in the world frame,
-    tip orientations ``*_q{w,x,y,z}_base`` in the base frame, as ``workspace.csv``)."""
+    tip orientations ``*_q{w,x,y,z}_base`` in the base frame, as ``workspace.csv``). ``skipped``
+    is 1 on a tick the loop's catch-up policy skipped (no read, no command: the row holds the
+    last command and estimate; :mod:`ocm.control.loop`), so a reader can leave those rows out."""
     log, n = run_.log, run_.log["t"].size
     cols = {"t_s": log["t"]}
     for j, a in enumerate("xyz"):
@@ -203,6 +205,7 @@ def write_log(path: Path, run_: Run, ref: Reference, extra: dict | None = None) 
         cols[f"p{j + 1}_meas_Pa"] = log["p_meas"][:, j]
     cols["saturated"] = log["saturated"]
     cols["compute_s"] = log["compute_s"]
+    cols["skipped"] = log["skipped"]
     for k, v in (extra or {}).items():
         cols[k] = np.asarray(v)[:n]
     write_csv(path, cols)

@@ -186,8 +186,8 @@ class RigConfig(Frozen):
                 HallCalibration.from_dict(d)
             except DataError as exc:
                 raise _fail(f"[{i + 1}]: {exc}") from None
-        channels = info.data.get("channels")
-        if v and channels is not None and len(v) != len(channels.hall):
+        channels = info.data.get("channels")  # its hall list is None if [board] failed (reported there)
+        if v and channels is not None and channels.hall is not None and len(v) != len(channels.hall):
             raise _fail(f"{len(v)} calibrations for {len(channels.hall)} Hall channels (channels.hall): "
                         "give one per channel or none")
         return v
