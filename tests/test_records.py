@@ -143,3 +143,42 @@ def test_a_tripped_loop_ends_its_streamed_log_with_the_fault_line_after_every_ro
     lines = _data_lines(tmp_path / "loop.csv")
     assert len(lines) == 31 and lines[-1] == "# fault: " + " ".join(res.message.split())  # one line
     assert float(lines[29].split(",")[0]) == pytest.approx(0.29, abs=1e-9)
+
+
+def test_the_loop_freezes_what_existed_and_its_own_objects_do_not_grow_with_the_ticks(tmp_path):
+    """What a full collection walks during a bounded run (the objects the collector tracks
+    outside the frozen generation, counted after a collection) is the same at tick 350 as at
+    tick 50: nothing kept per tick (a leak of one tracked object per tick would add 300).
+    Everything that existed before the run is frozen meanwhile, and thawed when it returns."""
+    import gc
+
+    from ocm.control.loop import run
+    from ocm.control.openloop import OpenLoopController
+    from ocm.control.reference import configuration_reference
+    from ocm.twin.plant import DigitalTwin
+
+    class Counting(DigitalTwin):
+        ticks, seen = 0, {}
+
+        def wait_until(self, t):
+            if self.ticks in (50, 350):
+                gc.collect()
+                self.seen[self.ticks] = (gc.get_freeze_count(), len(gc.get_objects()))
+            self.ticks += 1
+            super().wait_until(t)
+
+    tw = Counting(seed=3, truth_window=50, truth_path=tmp_path / "truth.csv")
+    t = np.arange(400) * 0.01
+    rest = tw.model.equilibrium(np.zeros(3)).su
+    su = rest + (0.5 - 0.5 * np.cos(2 * np.pi * t / 2.0))[:, None] * np.array([0.01, 0.1, -0.05])
+    ref = configuration_reference(tw.model, t, su, limits=tw.limits)
+    gc.collect()
+    frozen_before, tracked_before = gc.get_freeze_count(), len(gc.get_objects())
+    res = run(tw, OpenLoopController(tw.limits, 0.01), ref, log_window=50, log_path=tmp_path / "loop.csv")
+    tw.close()
+    assert res.completed and res.ticks == 400
+    (frozen_50, tracked_50), (frozen_350, tracked_350) = tw.seen[50], tw.seen[350]
+    assert frozen_50 == frozen_350 >= frozen_before + tracked_before - 100
+    assert tracked_50 < tracked_before / 10
+    assert abs(tracked_350 - tracked_50) < 100
+    assert gc.get_freeze_count() == frozen_before
