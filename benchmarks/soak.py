@@ -28,6 +28,8 @@ from __future__ import annotations
 import argparse
 import gc
 import json
+import signal
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -179,6 +181,8 @@ def main() -> None:
                     help="one tick of the young loop every this many ticks (0: none; then only the raw figures)")
     args = ap.parse_args()
     n = args.ticks
+    # a kill (timeout, SIGTERM) unwinds like Ctrl-C, so the streamed files' folder is removed
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     if n < 1000 or args.window < 1 or args.probe_every < 0:
         ap.error(f"--ticks {n} must be >= 1000, --window {args.window} >= 1, --probe-every {args.probe_every} >= 0")
 
