@@ -108,8 +108,8 @@ def test_replay_refuses_what_is_not_a_run_log(tmp_path):
     with pytest.raises(DataError, match="no run log found.*circle_closed_loop.csv"):
         replay.find_logs(tmp_path)
     bad = tmp_path / "bad.csv"
-    bad.write_text("t_s,ref_x_m\n0,1\n")
-    with pytest.raises(DataError, match="lacks ref_y_m"):
+    bad.write_text("t_s,ref_x_world_m\n0,1\n")
+    with pytest.raises(DataError, match="lacks ref_y_world_m"):
         replay.read_log(bad)
 
 

@@ -131,11 +131,11 @@ def _log(robot, path, n=60, dt=0.05):
     cols = {"t_s": t}
     for pre, su in (("ref", su_ref), ("est", su_est)):
         for j, a in enumerate("xyz"):
-            cols[f"{pre}_{a}_m"] = tool(su)[:, j]
+            cols[f"{pre}_{a}_world_m"] = tool(su)[:, j]
         for j, a in enumerate(("S_m", "ux_rad", "uy_rad")):
             cols[f"{pre}_{a}"] = su[:, j]
     for j, a in enumerate("xyz"):
-        cols[f"true_{a}_m"] = tool(su_ref)[:, j] + 0.002
+        cols[f"true_{a}_world_m"] = tool(su_ref)[:, j] + 0.002
     for j in range(3):
         cols[f"p{j + 1}_cmd_Pa"] = 10e3 + 5e3 * np.sin(t + j)
         cols[f"p{j + 1}_meas_Pa"] = 10e3 + 5e3 * np.sin(t + j - 0.1)

@@ -2,8 +2,9 @@
 
 A run log is a CSV written by ``ocm experiment`` (``experiments.common.write_log``; on the twin or
 through a rig, e.g. ``circle_closed_loop.csv``): SI units in the column names, ``t_s``, the reference
-``ref_{x,y,z}_m``, the estimate ``est_{x,y,z}_m`` and configuration ``est_{S_m,ux_rad,uy_rad}``, the
-twin's truth ``true_{x,y,z}_m`` when the plant had one, the pressures ``p{1,2,3}_{cmd,meas}_Pa``.
+``ref_{x,y,z}_world_m``, the estimate ``est_{x,y,z}_world_m`` and configuration ``est_{S_m,ux_rad,uy_rad}``,
+the twin's truth ``true_{x,y,z}_world_m`` when the plant had one (positions in the world frame), the
+pressures ``p{1,2,3}_{cmd,meas}_Pa``.
 
 The robot drawn in a frame is the estimated configuration (the measured robot: what the sensors
 and the estimator saw); the reference where there is no estimate. Frames are taken at ``fps``
@@ -22,7 +23,7 @@ from ocm.errors import DataError
 from ocm.robot.segment import RobotModel
 from ocm.viewer import scene
 
-REQUIRED = ("t_s", "ref_x_m", "ref_y_m", "ref_z_m", "ref_S_m", "ref_ux_rad", "ref_uy_rad",
+REQUIRED = ("t_s", "ref_x_world_m", "ref_y_world_m", "ref_z_world_m", "ref_S_m", "ref_ux_rad", "ref_uy_rad",
             "p1_cmd_Pa", "p2_cmd_Pa", "p3_cmd_Pa")
 MAX_FRAMES = 1200
 CHANNEL_COLORS = ("#1f5fbf", "#e08a00", "#1a9a3a")  # p1, p2, p3 in the pressure plot
@@ -67,7 +68,7 @@ def find_logs(log_dir) -> list[Path]:
 
 
 def _xyz(cols, prefix):
-    names = [f"{prefix}_{a}_m" for a in "xyz"]
+    names = [f"{prefix}_{a}_world_m" for a in "xyz"]
     if not all(n in cols for n in names):
         return None
     return np.column_stack([cols[n] for n in names])
