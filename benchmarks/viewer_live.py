@@ -1,21 +1,33 @@
 """Live streaming to the viewer during a 100 Hz closed-loop run on the twin, paced to real time.
 
-Two runs of the same closed-loop circle (the twin of paper_fit, seed 0, one lap of 10 s after the
-approach), each paced to wall-clock time (the twin is advanced, then the loop sleeps until the tick's
-wall time): one without a viewer, one with `ocm view --live-port` running in its own process and an
-SSE client reading its /stream. Printed: the frames per second the client received, and the loop's
-deadline misses (the loop's own count: controller step longer than the period) and the ticks that
-started more than one period late on the wall clock, with and without the viewer.
+The same closed-loop circle (the twin of paper_fit, seed 0: 3 s approach, one 10 s lap) is run
+``--pairs`` times without and with a viewer, alternating (without, with, without, with, ...), so a
+change of the machine's load during the benchmark hits both. Each run is paced to wall-clock time
+(the twin is advanced, then the loop sleeps until the tick's wall time). With a viewer: `ocm view
+--live-port` in its own process (as `ocm experiment ... --view` starts it) and a client on its page.
+
+The client is, by default, Debian's headless chromium on the viewer's page (driven by playwright):
+the figure is the frames the page drew (its ``liveFrames`` counter: each frame parsed and the robot
+redrawn), per second of the run. Without chromium, ``--client sse`` counts the frames an HTTP client
+read from ``/stream`` (no drawing), and the output says which client it was.
+
+Printed per run: the loop's deadline misses (its own count: a controller step longer than the
+period, or a skipped tick), the ticks that began more than a period late on the wall clock, the
+controller step's median / 99th percentile / longest time, and the processor time of the loop's
+process, the viewer's process, the browser's processes and the whole machine (all cores, busy
+seconds per wall second) over the run, to tell the code from the load.
 
 Truth: the digital twin (ocm.twin), not the controller's model. Last line: one JSON object.
 
-Run: .venv/bin/python benchmarks/viewer_live.py [--laps 1]
+Run: .venv/bin/python benchmarks/viewer_live.py [--pairs 2] [--client browser|sse]   (about 1-2 min)
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
+import shutil
 import sys
 import threading
 import time
@@ -32,14 +44,16 @@ from ocm.control.reference import positions_to_su  # noqa: E402
 from ocm.experiments import common  # noqa: E402
 from ocm.experiments.trajectories import CIRCLE_RADIUS_M, PERIOD_S, PLANE_Z_M, circle  # noqa: E402
 from ocm.twin.mechanics import LoadSchedule  # noqa: E402
-from ocm.viewer import live  # noqa: E402
+from ocm.viewer import live, page  # noqa: E402
+
+TICK = os.sysconf("SC_CLK_TCK")
 
 
 class Paced:
     """The twin, its ticks held to wall-clock time; counts the ticks that began a period late."""
 
     def __init__(self, plant, dt):
-        self._plant, self.dt, self.late = plant, dt, 0
+        self._plant, self.dt, self.late, self.worst_lag = plant, dt, 0, 0.0
         self._t0 = self._w0 = None
 
     def wait_until(self, t):
@@ -49,63 +63,178 @@ class Paced:
         lag = time.perf_counter() - (self._w0 + t - self._t0)
         if lag < 0:
             time.sleep(-lag)
-        elif lag > self.dt:
-            self.late += 1
+        else:
+            self.worst_lag = max(self.worst_lag, lag)
+            if lag > self.dt:
+                self.late += 1
 
     def __getattr__(self, name):
         return getattr(self._plant, name)
 
 
-def frames_reader(url, counter, stop):
-    with urllib.request.urlopen(url + "stream", timeout=30) as r:
-        for line in r:
-            if stop.is_set():
-                return
-            if line.startswith(b"data:"):
-                counter.append(time.perf_counter())
+def cpu_s(pid: int) -> float:
+    """User + system processor seconds of process ``pid`` (0 once it is gone)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / TICK
+
+
+def tree(root: int) -> list[int]:
+    """``root`` and every process below it."""
+    parents = {}
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                parents[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                pass
+    out, todo = [], [root]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += [c for c, pp in parents.items() if pp == p]
+    return out
+
+
+def machine_busy_s() -> float:
+    """Busy processor seconds of the whole machine (all cores) since boot (/proc/stat)."""
+    v = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
+    return (sum(v[:8]) - v[3] - v[4]) / TICK
+
+
+class SSEClient:
+    """Counts the frames read from /stream (no drawing)."""
+
+    name = "sse (an HTTP client reading /stream, no drawing)"
+
+    def __init__(self, url):
+        self.frames, self._stop = 0, threading.Event()
+        self._t = threading.Thread(target=self._read, args=(url,), daemon=True)
+        self._t.start()
+        time.sleep(1.0)
+
+    def _read(self, url):
+        with urllib.request.urlopen(url + "stream", timeout=30) as r:
+            for line in r:
+                if self._stop.is_set():
+                    return
+                if line.startswith(b"data:"):
+                    self.frames += 1
+
+    def count(self) -> int:
+        return self.frames
+
+    def pids(self) -> list[int]:
+        return []
+
+    def close(self):
+        self._stop.set()
+
+
+class BrowserClient:
+    """Headless chromium on the viewer's page; counts the frames the page drew."""
+
+    name = "headless chromium on the viewer's page (frames drawn)"
+
+    def __init__(self, url, exe):
+        from playwright.sync_api import sync_playwright
+
+        self._pw = sync_playwright().start()
+        self._browser = self._pw.chromium.launch(executable_path=exe, args=list(page.CHROMIUM_FLAGS))
+        self.page = self._browser.new_page(viewport={"width": 800, "height": 520})
+        self.page.goto(url)
+        self.page.wait_for_selector("body[data-ready='1']", timeout=30_000)
+
+    def count(self) -> int:
+        return int(self.page.evaluate("window.ocmViewer.state.liveFrames || 0"))
+
+    def pids(self) -> list[int]:
+        return [p for p in tree(os.getpid()) if "chrom" in Path(f"/proc/{p}/comm").read_text(errors="replace")]
+
+    def close(self):
+        self._browser.close()
+        self._pw.stop()
+
+
+def one_run(setup, ref, table, dt, viewer):
+    plant = Paced(setup.make_plant(LoadSchedule.constant()), dt)
+    ctrl = PDController(setup.estimator(), table, setup.gains, setup.limits, dt)
+    loop_plant = plant if viewer is None else live.ViewedPlant(plant, viewer["stream"])
+    pids = [] if viewer is None else [viewer["proc"].pid]
+    client_pids = [] if viewer is None else viewer["client"].pids()
+    f0 = 0 if viewer is None else viewer["client"].count()
+    c_loop, c_view, c_client, c_all = time.process_time(), sum(map(cpu_s, pids)), \
+        sum(map(cpu_s, client_pids)), machine_busy_s()
+    w0 = time.perf_counter()
+    res = run(loop_plant, ctrl, ref, setup.safety)
+    wall = time.perf_counter() - w0
+    out = {"ticks": int(res.ticks), "completed": bool(res.completed), "deadline_misses": int(res.deadline_misses),
+           "late_ticks": int(plant.late), "worst_lag_ms": 1e3 * plant.worst_lag, "wall_s": wall,
+           "loop_cpu_s": time.process_time() - c_loop, "viewer_cpu_s": sum(map(cpu_s, pids)) - c_view,
+           "browser_cpu_s": sum(map(cpu_s, client_pids)) - c_client,
+           "machine_busy_cores": (machine_busy_s() - c_all) / wall}
+    comp = np.asarray(res.log["compute_s"])
+    comp = comp[comp > 0]
+    out.update(step_median_ms=1e3 * float(np.median(comp)), step_p99_ms=1e3 * float(np.percentile(comp, 99)),
+               step_max_ms=1e3 * float(res.compute_max_s))
+    if viewer is not None:
+        out["fps"] = (viewer["client"].count() - f0) / wall
+    plant.close()
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--laps", type=int, default=1)
+    ap.add_argument("--pairs", type=int, default=2, help="runs without and with the viewer, alternating")
+    ap.add_argument("--client", choices=("browser", "sse"), default="browser")
     args = ap.parse_args()
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if args.client == "browser" and exe is None:
+        sys.exit("benchmarks/viewer_live.py: chromium is missing (`make browser`), or give --client sse")
     setup = common.twin_setup("paper_fit", 0)
     dt = setup.dt
-    t_main = np.arange(int(round(args.laps * PERIOD_S / dt))) * dt
+    t_main = np.arange(int(round(PERIOD_S / dt))) * dt
     su_main = positions_to_su(setup.model, t_main, circle(t_main, CIRCLE_RADIUS_M, PLANE_Z_M), "circle")
     t, su, _ = common.with_approach(t_main, su_main, common.rest_su(setup.model), dt=dt)
     ref = common.build_reference(setup, t, su, what="circle")
     table = common.inverse_table(setup, ref)
-    out = {}
-    for viewer in (False, True):
-        plant = Paced(setup.make_plant(LoadSchedule.constant()), dt)
-        frames, stop = [], threading.Event()
-        if viewer:
-            proc, stream, url = live.start_viewer("paper_fit", http_port=0)
-            reader = threading.Thread(target=frames_reader, args=(url, frames, stop), daemon=True)
-            reader.start()
-            time.sleep(1.0)  # the client connected
-            loop_plant = live.ViewedPlant(plant, stream)
-        else:
-            loop_plant = plant
-        ctrl = PDController(setup.estimator(), table, setup.gains, setup.limits, dt)
-        w0 = time.perf_counter()
-        res = run(loop_plant, ctrl, ref, setup.safety)
-        w1 = time.perf_counter()
-        plant.close()
-        key = "with_viewer" if viewer else "without_viewer"
-        out[f"deadline_misses_{key}"] = int(res.deadline_misses)
-        out[f"late_ticks_{key}"] = int(plant.late)
-        out[f"ticks_{key}"] = int(res.ticks)
-        out[f"completed_{key}"] = bool(res.completed)
-        if viewer:
-            in_run = [f for f in frames if w0 <= f <= w1]
-            out["stream_fps"] = len(in_run) / (w1 - w0)
-            out["frames_sent"] = stream.sent
-            stop.set()
-            live.stop_viewer(proc, stream)
-        print(f"{key}: {res.ticks} ticks at 100 Hz in {w1 - w0:.2f} s, deadline misses {res.deadline_misses}, "
-              f"ticks a period late {plant.late}" + (f", stream {out['stream_fps']:.1f} frames/s" if viewer else ""))
+    print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start; "
+          f"{len(t)} ticks per run at {1 / dt:.0f} Hz; client: {args.client}")
+    proc, stream, url = live.start_viewer("paper_fit", http_port=0)
+    client = BrowserClient(url, exe) if args.client == "browser" else SSEClient(url)
+    viewer = {"proc": proc, "stream": stream, "client": client}
+    runs = {"without_viewer": [], "with_viewer": []}
+    try:
+        for _ in range(args.pairs):
+            for key, v in (("without_viewer", None), ("with_viewer", viewer)):
+                r = one_run(setup, ref, table, dt, v)
+                runs[key].append(r)
+                print(f"{key}: {r['ticks']} ticks in {r['wall_s']:.2f} s, deadline misses {r['deadline_misses']}, "
+                      f"ticks a period late {r['late_ticks']} (worst lag {r['worst_lag_ms']:.1f} ms), step "
+                      f"median/p99/max {r['step_median_ms']:.2f}/{r['step_p99_ms']:.2f}/{r['step_max_ms']:.2f} ms; "
+                      f"CPU s: loop {r['loop_cpu_s']:.2f}, viewer {r['viewer_cpu_s']:.2f}, browser "
+                      f"{r['browser_cpu_s']:.2f}, machine {r['machine_busy_cores']:.2f} cores busy"
+                      + (f"; {r['fps']:.1f} frames/s" if v else ""))
+    finally:
+        client.close()
+        live.stop_viewer(proc, stream)
+    w = runs["with_viewer"]
+    out = {"client": args.client, "pairs": args.pairs, "stream_fps_min": min(r["fps"] for r in w),
+           "stream_fps_mean": float(np.mean([r["fps"] for r in w])), "frames_sent": stream.sent,
+           "frames_dropped": stream.dropped, "sender_fps": live.FPS}
+    for key, rs in runs.items():
+        out[f"deadline_misses_{key}"] = sum(r["deadline_misses"] for r in rs)
+        out[f"late_ticks_{key}"] = sum(r["late_ticks"] for r in rs)
+        out[f"completed_{key}"] = all(r["completed"] for r in rs)
+        out[f"step_p99_ms_{key}"] = max(r["step_p99_ms"] for r in rs)
+        out[f"loop_cpu_s_{key}"] = sum(r["loop_cpu_s"] for r in rs)
+        out[f"machine_busy_cores_{key}"] = float(np.mean([r["machine_busy_cores"] for r in rs]))
+    out["viewer_cpu_s"] = sum(r["viewer_cpu_s"] for r in w)
+    out["browser_cpu_s"] = sum(r["browser_cpu_s"] for r in w)
+    out["wall_s_with_viewer"] = sum(r["wall_s"] for r in w)
+    out["load_average_end"] = os.getloadavg()[0]
     print(json.dumps(out))
 
 

@@ -115,11 +115,13 @@ def test_replay_refuses_what_is_not_a_run_log(tmp_path):
 
 def test_cli_errors_name_the_flag(tmp_path):
     r = CliRunner().invoke(cli, ["view", "--robot", str(tmp_path / "no.toml"), "--export", str(tmp_path / "a.html")])
-    assert r.exit_code != 0 and "no.toml" in str(r.exception or r.output)
+    assert r.exit_code == 2 and "--robot" in r.output and "no.toml" in r.output and "neither a built-in" in r.output
+    (tmp_path / "rom.csv").write_text("x_world_m,y_world_m\n1,2\n")  # a CSV, but no run log
     r = CliRunner().invoke(cli, ["view", "--pressures", "1,2", "--export", str(tmp_path / "a.html")])
     assert r.exit_code != 0 and "--pressures" in r.output and "expected 3" in r.output
     r = CliRunner().invoke(cli, ["view", "--log", str(tmp_path), "--export", str(tmp_path / "a.html")])
-    assert r.exit_code != 0 and "--log" in str(r.exception)
+    assert r.exit_code != 0 and "--log" in str(r.exception) and "no run log found" in str(r.exception)
+    assert "ref_x_world_m" in str(r.exception)  # what was expected
     r = CliRunner().invoke(cli, ["view", "--export", str(tmp_path / "a.png")])
     assert r.exit_code != 0 and "--export" in str(r.exception) and ".html" in str(r.exception)
 
@@ -165,7 +167,11 @@ def test_two_segment_robot_through_the_viewer_endpoints(two):
 
 def test_a_robot_file_that_does_not_load_is_named(tmp_path):
     bad = tmp_path / "robot.toml"
-    bad.write_text("[robot]\nsegments = 3\n")
+    bad.write_text("[robot]\nsegments = 3\nfloors = 2\n")
     r = CliRunner().invoke(cli, ["view", "--robot", str(bad), "--export", str(tmp_path / "a.html")])
-    assert r.exit_code != 0 and "segments" in str(r.exception)
+    assert r.exit_code == 2 and "Invalid value for --robot" in r.output
+    assert "segments" in r.output and "floors" in r.output  # what is wrong, and the unknown key
+    bad.write_text("[robot\n")
+    r = CliRunner().invoke(cli, ["view", "--robot", str(bad), "--export", str(tmp_path / "a.html")])
+    assert r.exit_code == 2 and "--robot" in r.output and "not valid TOML" in r.output
 

@@ -113,6 +113,7 @@ def command(out: Path, seed: int, quick: bool) -> None:
     """
     from ocm.experiments import finish_experiments, submit_experiments, worker_pool
     from ocm.lut import default_lut
+    from ocm.viewer import views
 
     out.mkdir(parents=True, exist_ok=True)
     t = {}
@@ -123,6 +124,7 @@ def command(out: Path, seed: int, quick: bool) -> None:
         f_act = pool.submit(actuator_step, out)
         futures = submit_experiments(pool, out / "experiments", seed, quick)
         f_ws = pool.submit(workspace_step, out)
+        f_views = pool.submit(views.export_static, out / "views")
 
         t0 = time.perf_counter()
         lut = default_lut(PAPER, progress=False)  # built at install (python -m ocm.warm), cached
@@ -146,6 +148,10 @@ def command(out: Path, seed: int, quick: bool) -> None:
     rest = "## Table 2, side by side" + rest
     section = _pipeline_section(act_info, fit_info, lut.summary(), rom, t)
     report.write_text(head + "\n".join(section) + "\n" + rest)
+    t0 = time.perf_counter()  # the 3-D views linked from the report (the pose and the OCM made in a worker)
+    v = views.add_to_report(report, out / "experiments", out / "views", static=f_views.result())
+    t["views_after_experiments"] = time.perf_counter() - t0
+    click.echo(f"views: {views.summary(v)}; {t['views_after_experiments']:.1f} s after the experiments")
     t["wall"] = time.perf_counter() - t_start
     (out / "demo_metrics.json").write_text(json.dumps({"timings_s": t, "workers": workers, "rom": rom}, indent=2))
     click.echo(f"report: {report} (total {t['wall']:.1f} s wall, {workers} processes)")

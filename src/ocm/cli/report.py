@@ -18,7 +18,9 @@ from ocm.cli.out import out_dir
 @click.option("--seed", type=int, default=0, show_default=True, help="Twin seed when running.")
 @click.option("--quick", is_flag=True, help="Shorter runs when running.")
 def command(out: Path, rerun: bool, seed: int, quick: bool) -> None:
-    """Write DIR/report.md from the metrics in DIR; with --run, run every experiment first.
+    """Write DIR/report.md from the metrics in DIR; with --run, run every experiment first. The report
+    links self-contained 3-D views (DIR/views/*.html: a replay per experiment, a pose, an OCM) and shows
+    a still of each kind (headless chromium; without it the report says so).
 
     It says which metrics files it reads and what it runs. Example: ocm report --out out/experiments
     """
@@ -41,4 +43,7 @@ def command(out: Path, rerun: bool, seed: int, quick: bool) -> None:
         click.echo(f"reading {', '.join(FILES[n] for n in found)} from {out}"
                    + (f" (not found: {', '.join(FILES[n] for n in missing)})" if missing else ""))
         path = write_report(out, out)
+    from ocm.viewer import views
+
+    click.echo(views.summary(views.add_to_report(path, out, out / "views")))
     click.echo(f"report: {path}")

@@ -11,6 +11,7 @@ import time
 import click
 
 from ocm.cli.robot import payload_option
+from ocm.errors import OcmError
 
 
 def _pressures(text: str, n: int) -> list[float]:
@@ -65,7 +66,10 @@ def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_
         raise click.UsageError("--still goes with --export FILE.html (it is a picture of that file)")
     if ocm_design is not None:
         return _ocm(ocm_design, export_file, still_file, host, port, duration)
-    robot = Robot(robot_src)
+    try:
+        robot = Robot(robot_src)
+    except OcmError as exc:  # a file that does not load: say so against the flag
+        raise click.BadParameter(str(exc), param_hint="--robot") from None
     n = 3 * robot.K
     P = _pressures(pressures, n) if pressures else [robot.p_min] * n
     if pressures:

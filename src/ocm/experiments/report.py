@@ -192,3 +192,34 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def views_section(views: dict, report_dir) -> list[str]:
+    """Report lines linking the exported 3-D views (:func:`ocm.viewer.views.export_views`'s result:
+    self-contained HTML files) with the still image of each kind, or the reason there is none."""
+    def rel(p) -> str:
+        return Path(os.path.relpath(p, report_dir)).as_posix()
+
+    lines = ["## 3-D views", "",
+             "Self-contained pages (`ocm view --export`): open one in a browser, no server and no network needed.", ""]
+    if views.get("replay_note"):
+        lines += [f"No replays: {views['replay_note']}.", ""]
+    if views.get("stills_note"):
+        lines += [f"**No still images:** {views['stills_note']}.", ""]
+    for v in views["views"]:
+        lines.append(f"- [{v['title']}]({rel(v['html'])})")
+    lines.append("")
+    for v in views["views"]:
+        if v.get("png"):
+            lines += [f"[![still of the {v['kind']} view]({rel(v['png'])})]({rel(v['html'])})", ""]
+    s = views["seconds"]
+    lines += [f"(Pages written in {s['export']:.1f} s, stills taken in {s['stills']:.1f} s; {s['cpu']:.1f} s of "
+              "processor time, chromium included.)", ""]
+    return lines
+
+
+def add_views(report_path, views: dict) -> Path:
+    """Append :func:`views_section` to the report at ``report_path``."""
+    path = Path(report_path)
+    path.write_text(path.read_text().rstrip("\n") + "\n\n" + "\n".join(views_section(views, path.parent)) + "\n")
+    return path

@@ -69,8 +69,10 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--use-angle=sw
                   "--disable-sync", "--no-first-run", "--disable-quic", "--hide-scrollbars")
 
 
-def still(html_file, png_file, size=(960, 640), chromium: str | None = None, timeout_s: float = 120.0) -> Path:
-    """A still image (PNG) of an exported page, taken by headless chromium from the file (no server)."""
+def still(html_file, png_file, size=(960, 640), chromium: str | None = None, timeout_s: float = 120.0,
+          fragment: str = "") -> Path:
+    """A still image (PNG) of an exported page, taken by headless chromium from the file (no server);
+    ``fragment``: the address's ``#...`` part (a replay opens at ``t=SECONDS``)."""
     import shutil
     import subprocess
     import tempfile
@@ -83,9 +85,13 @@ def still(html_file, png_file, size=(960, 640), chromium: str | None = None, tim
         raise RangeError(f"--still {png_file}: the file name must end in .png")
     png.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as profile:
+        address = Path(html_file).resolve().as_uri() + (f"#{fragment}" if fragment else "")
         cmd = [exe, *CHROMIUM_FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-               "--virtual-time-budget=5000", f"--screenshot={png}", Path(html_file).resolve().as_uri()]
-        done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+               "--virtual-time-budget=5000", f"--screenshot={png}", address]
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            raise RangeError(f"chromium took more than {timeout_s:g} s for the still of {html_file}") from None
     if done.returncode != 0 or not png.exists():
         raise RangeError(f"chromium could not take the still of {html_file} (exit code {done.returncode}): "
                          f"{done.stderr.strip()[-300:]}")

@@ -14,7 +14,6 @@ and the estimator saw); the reference where there is no estimate. Frames are tak
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
@@ -79,11 +78,17 @@ def _thin(n: int, most: int) -> np.ndarray:
 
 
 def _series(values) -> list:
-    return [None if not math.isfinite(v) else round(float(v), 4) for v in values]
+    v = np.asarray(values, dtype=float)
+    good = np.isfinite(v)
+    return [x if ok else None for x, ok in zip(np.where(good, v, 0.0).round(4).tolist(), good.tolist())]
 
 
 def _path(xyz, idx):
-    return None if xyz is None else [[None] * 3 if not np.all(np.isfinite(p)) else scene.rounded(p) for p in xyz[idx]]
+    if xyz is None:
+        return None
+    pts = xyz[idx]
+    good = np.isfinite(pts).all(axis=1)
+    return [p if ok else [None] * 3 for p, ok in zip(scene.rounded(np.where(good[:, None], pts, 0.0)), good)]
 
 
 def run_data(robot, path, fps: float = 20.0) -> dict:
@@ -103,16 +108,17 @@ def run_data(robot, path, fps: float = 20.0) -> dict:
     span = float(t[-1] - t[0])
     n_frames = min(MAX_FRAMES, max(2, int(span * fps) + 1))
     frame_idx = np.searchsorted(t, np.linspace(t[0], t[-1], n_frames)).clip(0, len(t) - 1)
-    frames = []
-    for i in frame_idx:
-        g = scene.geometry(robot, su[i][None])
-        lengths = robot.lengths_from_su(su[i][None])[0]
-        e = model.ocm_strain(lengths)  # mean strain per column, the same on every floor
-        g.update(pressures_Pa=scene.rounded([cols.get(f"p{j}_meas_Pa", cols[f"p{j}_cmd_Pa"])[i] for j in (1, 2, 3)]),
-                 payload_kg=float(robot.config.payload_kg), saturated=bool(cols.get("saturated", t * 0)[i] > 0),
-                 strains=scene.column_strains(robot, [np.broadcast_to(e, (robot.segments[0].floors, 3))]),
-                 strain_range=scene.strain_range(robot))
-        frames.append(g)
+    lengths = robot.lengths_from_su(su[frame_idx][:, None])[:, 0]  # (frames, 3)
+    strain = model.ocm_strain(lengths)  # mean strain per column, the same on every floor
+    pressures = scene.rounded(np.column_stack([cols.get(f"p{j}_meas_Pa", cols[f"p{j}_cmd_Pa"])[frame_idx]
+                                               for j in (1, 2, 3)]))
+    saturated = cols.get("saturated", t * 0)[frame_idx] > 0
+    floors, s_range = robot.segments[0].floors, scene.strain_range(robot)
+    frames = scene.geometries(robot, su[frame_idx][:, None])
+    for f, g in enumerate(frames):
+        g.update(pressures_Pa=pressures[f], payload_kg=float(robot.config.payload_kg), saturated=bool(saturated[f]),
+                 strains=scene.column_strains(robot, [np.broadcast_to(strain[f], (floors, 3))]),
+                 strain_range=s_range)
     idx = _thin(len(t), MAX_POINTS)
     measured = true if true is not None else est
     pressure = [{"name": f"p{j}", "t": _series(t[idx]), "y": _series(cols[f"p{j}_cmd_Pa"][idx] / 1e3),

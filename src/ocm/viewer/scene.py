@@ -57,28 +57,36 @@ def mesh_count(robot, payload_kg: float, ik_target: bool = False) -> int:
 
 def geometry(robot, su) -> dict:
     """Polylines and frames of the robot at configuration ``su`` (K, 3) = (S, ux, uy) per segment."""
-    su = np.asarray(su, dtype=float).reshape(robot.K, 3)
-    base = robot.base
-    columns, backbone, plates = [], [], [rounded(base)]
+    return geometries(robot, np.asarray(su, dtype=float).reshape(1, robot.K, 3))[0]
+
+
+def geometries(robot, su) -> list[dict]:
+    """:func:`geometry` of each of ``n`` configurations ``su`` (n, K, 3), computed as one batch."""
+    su = np.asarray(su, dtype=float).reshape(-1, robot.K, 3)
+    n = len(su)
+    base = np.broadcast_to(robot.base, (n, 4, 4))
+    columns, backbone, plates = [], [], [np.broadcast_to(base[:, None], (n, 1, 4, 4))]
     for k, seg in enumerate(robot.segments):
-        S, ux, uy = su[k]
         F = seg.floors
         s = np.linspace(0.0, 1.0, SAMPLES_PER_FLOOR * F + 1)
         s[0] = 1e-12  # segment_transform needs S > 0: the base frame itself to 1e-12 m
-        T = base @ kin.segment_transform(s * S, s * ux, s * uy)  # (n, 4, 4)
-        backbone.append(rounded(T[:, :3, 3]))
+        T = base[:, None] @ kin.segment_transform(*(s[None, :] * su[:, k, i, None] for i in range(3)))  # (n, m, 4, 4)
+        backbone.append(T[:, :, :3, 3])
         for i in range(3):
             g = seg.gamma1 + i * 2.0 * math.pi / 3.0
             off = np.array([seg.d * math.cos(g), seg.d * math.sin(g), 0.0, 1.0])
-            pts = (T @ off)[:, :3]
+            pts = (T @ off)[..., :3]  # (n, m, 3)
             for j in range(F):  # one piece per floor: one OCM (and its caps)
-                columns.append(rounded(pts[j * SAMPLES_PER_FLOOR:(j + 1) * SAMPLES_PER_FLOOR + 1]))
-        for j in range(1, F + 1):
-            plates.append(rounded(T[j * SAMPLES_PER_FLOOR]))
-        base = T[-1]
-    tool = base @ robot.tool
-    return {"columns": columns, "backbone": backbone, "plates": plates, "tool": rounded(tool[:3, 3]),
-            "tip_frame": rounded(base)}
+                columns.append(pts[:, j * SAMPLES_PER_FLOOR:(j + 1) * SAMPLES_PER_FLOOR + 1])
+        plates.append(T[:, SAMPLES_PER_FLOOR::SAMPLES_PER_FLOOR])
+        base = T[:, -1]
+    tool = (base @ robot.tool)[:, :3, 3]
+    cols = rounded(np.stack(columns, axis=1))  # (n, pieces, samples, 3)
+    bones = [rounded(b) for b in backbone]
+    plts = rounded(np.concatenate(plates, axis=1))
+    tools, tips = rounded(tool), rounded(base)
+    return [{"columns": cols[f], "backbone": [b[f] for b in bones], "plates": plts[f], "tool": tools[f],
+             "tip_frame": tips[f]} for f in range(n)]
 
 
 def column_strains(robot, strains) -> list:

@@ -333,8 +333,12 @@
       requestAnimationFrame(tick);
     }
     const plots = [plot2d("plot-pressure", "pressure (kPa), meas dashed:", (r) => r.series.pressure), plot2d("plot-error", "error (mm):", (r) => r.series.error)];
-    plots.forEach((pl) => pl.onseek((t) => { let i = 0; while (i < run.frame_t.length - 1 && run.frame_t[i] < t) i++; seek(i); }));
+    const seekTime = (t) => { let i = 0; while (i < run.frame_t.length - 1 && run.frame_t[i] < t) i++; seek(i); };
+    plots.forEach((pl) => pl.onseek(seekTime));
     choose(0);
+    // "#t=12.5" in the page's address: open at that log time (s; a still or a link to a moment)
+    const at = /(?:^#|&)t=([0-9.]+)/.exec(location.hash);
+    if (at) seekTime(Number(at[1]));
   }
   // A small 2-D plot on a canvas: lines of {name, t, y, dash}, a cursor at the replay time, click to seek.
   function plot2d(id, ylabel, pick) {
