@@ -7,9 +7,10 @@ change of the machine's load during the benchmark hits both. Each run is paced t
 --live-port` in its own process (as `ocm experiment ... --view` starts it) and a client on its page.
 
 The client is, by default, Debian's headless chromium on the viewer's page (driven by playwright):
-the figure is the frames the page drew (its ``liveFrames`` counter: each frame parsed and the robot
-redrawn), per second of the run. Without chromium, ``--client sse`` counts the frames an HTTP client
-read from ``/stream`` (no drawing), and the output says which client it was.
+the figures are the frames the page received (its ``liveFrames``: the streaming rate) and the frames
+it drew (``liveDrawn``: the page draws the newest frame once per animation frame and skips the rest;
+in software WebGL on a loaded machine this is the browser's speed, not the stream's), per second of
+the run. Without chromium, ``--client sse`` counts the frames an HTTP client read from ``/stream``.
 
 Printed per run: the loop's deadline misses (its own count: a controller step longer than the
 period, or a skipped tick), the ticks that began more than a period late on the wall clock, the
@@ -28,6 +29,7 @@ import argparse
 import json
 import os
 import shutil
+import signal
 import sys
 import threading
 import time
@@ -123,8 +125,8 @@ class SSEClient:
                 if line.startswith(b"data:"):
                     self.frames += 1
 
-    def count(self) -> int:
-        return self.frames
+    def count(self) -> tuple[int, int]:
+        return self.frames, 0
 
     def pids(self) -> list[int]:
         return []
@@ -134,28 +136,54 @@ class SSEClient:
 
 
 class BrowserClient:
-    """Headless chromium on the viewer's page; counts the frames the page drew."""
+    """Headless chromium on the viewer's page, driven from its own thread (playwright's sync API stays in
+    the thread that started it); ``count()`` is the page's frames drawn, polled every 0.2 s."""
 
     name = "headless chromium on the viewer's page (frames drawn)"
 
     def __init__(self, url, exe):
+        self.frames, self.drawn, self.error, self._pids = 0, 0, None, []
+        self._ready, self._stop = threading.Event(), threading.Event()
+        self._t = threading.Thread(target=self._drive, args=(url, exe), daemon=True)
+        self._t.start()
+        if not self._ready.wait(120) or self.error:
+            raise RuntimeError(f"the browser client did not start: {self.error}")
+
+    def _drive(self, url, exe):
         from playwright.sync_api import sync_playwright
 
-        self._pw = sync_playwright().start()
-        self._browser = self._pw.chromium.launch(executable_path=exe, args=list(page.CHROMIUM_FLAGS))
-        self.page = self._browser.new_page(viewport={"width": 800, "height": 520})
-        self.page.goto(url)
-        self.page.wait_for_selector("body[data-ready='1']", timeout=30_000)
+        try:
+            with sync_playwright() as pw:
+                browser = pw.chromium.launch(executable_path=exe, args=list(page.CHROMIUM_FLAGS))
+                pg = browser.new_page(viewport={"width": 800, "height": 520})
+                pg.goto(url)
+                pg.wait_for_selector("body[data-ready='1']", timeout=60_000)
+                self._pids = [p for p in tree(os.getpid()) if "chrom" in _comm(p)]
+                self._ready.set()
+                while not self._stop.is_set():
+                    self.frames, self.drawn = pg.evaluate("[ocmViewer.state.liveFrames, ocmViewer.state.liveDrawn]")
+                    self._stop.wait(0.2)
+                browser.close()
+        except Exception as exc:  # reported by __init__ or by the figures' absence
+            self.error = f"{type(exc).__name__}: {exc}"
+            self._ready.set()
 
-    def count(self) -> int:
-        return int(self.page.evaluate("window.ocmViewer.state.liveFrames || 0"))
+    def count(self) -> tuple[int, int]:
+        return self.frames, self.drawn
 
     def pids(self) -> list[int]:
-        return [p for p in tree(os.getpid()) if "chrom" in Path(f"/proc/{p}/comm").read_text(errors="replace")]
+        return self._pids
 
     def close(self):
-        self._browser.close()
-        self._pw.stop()
+        self._stop.set()
+        self._t.join(timeout=30)
+
+
+def _comm(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/comm").read_text(errors="replace")
+    except OSError:
+        return ""
 
 
 def one_run(setup, ref, table, dt, viewer):
@@ -164,12 +192,13 @@ def one_run(setup, ref, table, dt, viewer):
     loop_plant = plant if viewer is None else live.ViewedPlant(plant, viewer["stream"])
     pids = [] if viewer is None else [viewer["proc"].pid]
     client_pids = [] if viewer is None else viewer["client"].pids()
-    f0 = 0 if viewer is None else viewer["client"].count()
+    f0 = (0, 0) if viewer is None else viewer["client"].count()
     c_loop, c_view, c_client, c_all = time.process_time(), sum(map(cpu_s, pids)), \
         sum(map(cpu_s, client_pids)), machine_busy_s()
     w0 = time.perf_counter()
     res = run(loop_plant, ctrl, ref, setup.safety)
     wall = time.perf_counter() - w0
+    f1 = None if viewer is None else viewer["client"].count()  # (the browser's count is at most 0.2 s old)
     out = {"ticks": int(res.ticks), "completed": bool(res.completed), "deadline_misses": int(res.deadline_misses),
            "late_ticks": int(plant.late), "worst_lag_ms": 1e3 * plant.worst_lag, "wall_s": wall,
            "loop_cpu_s": time.process_time() - c_loop, "viewer_cpu_s": sum(map(cpu_s, pids)) - c_view,
@@ -180,12 +209,14 @@ def one_run(setup, ref, table, dt, viewer):
     out.update(step_median_ms=1e3 * float(np.median(comp)), step_p99_ms=1e3 * float(np.percentile(comp, 99)),
                step_max_ms=1e3 * float(res.compute_max_s))
     if viewer is not None:
-        out["fps"] = (viewer["client"].count() - f0) / wall
+        out["fps"] = (f1[0] - f0[0]) / wall  # frames the client received
+        out["fps_drawn"] = (f1[1] - f0[1]) / wall  # frames the page drew (browser client; 0 for sse)
     plant.close()
     return out
 
 
 def main():
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the viewer and the browser are stopped (finally)
     ap = argparse.ArgumentParser()
     ap.add_argument("--pairs", type=int, default=2, help="runs without and with the viewer, alternating")
     ap.add_argument("--client", choices=("browser", "sse"), default="browser")
@@ -203,10 +234,10 @@ def main():
     print(f"{os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the start; "
           f"{len(t)} ticks per run at {1 / dt:.0f} Hz; client: {args.client}")
     proc, stream, url = live.start_viewer("paper_fit", http_port=0)
-    client = BrowserClient(url, exe) if args.client == "browser" else SSEClient(url)
-    viewer = {"proc": proc, "stream": stream, "client": client}
-    runs = {"without_viewer": [], "with_viewer": []}
+    runs, client = {"without_viewer": [], "with_viewer": []}, None
     try:
+        client = BrowserClient(url, exe) if args.client == "browser" else SSEClient(url)
+        viewer = {"proc": proc, "stream": stream, "client": client}
         for _ in range(args.pairs):
             for key, v in (("without_viewer", None), ("with_viewer", viewer)):
                 r = one_run(setup, ref, table, dt, v)
@@ -216,13 +247,15 @@ def main():
                       f"median/p99/max {r['step_median_ms']:.2f}/{r['step_p99_ms']:.2f}/{r['step_max_ms']:.2f} ms; "
                       f"CPU s: loop {r['loop_cpu_s']:.2f}, viewer {r['viewer_cpu_s']:.2f}, browser "
                       f"{r['browser_cpu_s']:.2f}, machine {r['machine_busy_cores']:.2f} cores busy"
-                      + (f"; {r['fps']:.1f} frames/s" if v else ""))
+                      + (f"; {r['fps']:.1f} frames/s received, {r['fps_drawn']:.1f} drawn" if v else ""))
     finally:
-        client.close()
+        if client is not None:
+            client.close()
         live.stop_viewer(proc, stream)
     w = runs["with_viewer"]
     out = {"client": args.client, "pairs": args.pairs, "stream_fps_min": min(r["fps"] for r in w),
-           "stream_fps_mean": float(np.mean([r["fps"] for r in w])), "frames_sent": stream.sent,
+           "stream_fps_mean": float(np.mean([r["fps"] for r in w])),
+           "drawn_fps_min": min(r["fps_drawn"] for r in w), "frames_sent": stream.sent,
            "frames_dropped": stream.dropped, "sender_fps": live.FPS}
     for key, rs in runs.items():
         out[f"deadline_misses_{key}"] = sum(r["deadline_misses"] for r in rs)

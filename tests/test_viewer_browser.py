@@ -9,6 +9,7 @@ own camera matrices (read from the page), within a few pixels.
 from __future__ import annotations
 
 import io
+import re
 import shutil
 from pathlib import Path
 
@@ -45,8 +46,8 @@ def robot():
 class Page:
     """One page with its console errors and page errors collected."""
 
-    def __init__(self, browser, url):
-        self.page = browser.new_page(viewport={"width": 800, "height": 520}, device_scale_factor=1)
+    def __init__(self, browser, url, size=(800, 520)):
+        self.page = browser.new_page(viewport={"width": size[0], "height": size[1]}, device_scale_factor=1)
         self.errors, self.requests = [], []
         self.page.on("request", lambda r: self.requests.append(r.url))
         self.page.on("console", lambda m: self.errors.append(m.text) if m.type == "error" else None)
@@ -291,15 +292,59 @@ def test_live_page_draws_the_streamed_frames(browser, robot):
         httpd.server_close()
 
 
-def test_still_image_of_an_exported_pose(robot, tmp_path):
+def _magenta(img):
+    return (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] > 200)
+
+
+def test_report_links_self_contained_views_and_the_pose_still_shows_the_tool_where_fk_puts_it(browser, robot,
+                                                                                               tmp_path, monkeypatch):
+    """The report's views: every link resolves, every page loads from disk asking for nothing but itself,
+    and the pose's still (chromium from the command line) has the tool where the page's camera projects
+    the FK tool point. Without chromium: pages, no stills, and the report says why."""
     from PIL import Image
 
-    f = page.export(tmp_path / "pose.html", _pose_data(robot, [20e3, 0.0, 10e3]))
-    png = page.still(f, tmp_path / "pose.png", size=(800, 520))
-    img = np.asarray(Image.open(png).convert("RGB")).astype(int)
-    assert img.shape == (520, 800, 3)
-    tool = (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] > 200)
-    assert tool.sum() > 20  # the scene was drawn (the magenta tool is in the picture)
-    with pytest.raises(RangeError, match=r"\.png"):
-        page.still(f, tmp_path / "pose.jpg")
+    from ocm.experiments.report import add_views, views_section
+    from ocm.viewer import views
 
+    exp = tmp_path / "exp"
+    _log(robot, exp)
+    shutil.copy(exp / "circle_closed_loop.csv", exp / "circle_open_loop.csv")  # two runs of one experiment
+    report = tmp_path / "report.md"
+    report.write_text("# report\n")
+    v = views.add_to_report(report, exp, tmp_path / "views", robot=robot)
+    text = report.read_text()
+    links = re.findall(r"\]\(([^)]+)\)", text)
+    assert {ln for ln in links if ln.endswith(".html")} == {"views/circle.html", "views/robot_pose.html",
+                                                            "views/ocm.html"}
+    assert {ln for ln in links if ln.endswith(".png")} == {"views/circle.png", "views/robot_pose.png",
+                                                           "views/ocm.png"}
+    assert all((tmp_path / ln).is_file() for ln in links) and v["stills_note"] is None
+    cams = {}
+    for name in ("circle", "robot_pose", "ocm"):
+        f = tmp_path / "views" / f"{name}.html"
+        pg = Page(browser, f.as_uri(), size=views.STILL_SIZE)
+        pg.settle()
+        assert pg.errors == [] and pg.requests == [f.as_uri()], name  # itself and nothing else: no network
+        cams[name] = pg.page.evaluate("window.ocmViewer.camera()")
+        if name == "circle":  # one page per experiment, its runs to choose from
+            runs = pg.page.eval_on_selector_all("#run option", "os => os.map((o) => o.textContent)")
+            assert runs == ["circle_closed_loop", "circle_open_loop"]
+        pg.close()
+    img = np.asarray(Image.open(tmp_path / "views" / "robot_pose.png").convert("RGB")).astype(int)
+    assert img.shape == (views.STILL_SIZE[1], views.STILL_SIZE[0], 3)
+    ys, xs = np.nonzero(_magenta(img))
+    assert len(xs) > 20, "no magenta tool in the still"
+    cam = cams["robot_pose"]
+    want = project(cam, robot.fk(np.array(views.POSE_PRESSURES_PA), saturate=True).position)
+    want += [cam["rect"]["x"], cam["rect"]["y"]]  # the canvas in the page
+    assert np.linalg.norm(np.array([xs.mean() + 0.5, ys.mean() + 0.5]) - want) < PROBE_PX
+    # no chromium: the replay page is written, no still, and the report's section says why
+    monkeypatch.setattr(views.shutil, "which", lambda name: None)
+    bare = views.export_replays(exp, tmp_path / "bare", robot)
+    assert bare["views"][0]["html"].is_file() and bare["views"][0]["png"] is None
+    section = "\n".join(views_section(bare, tmp_path))
+    assert "**No still images:** chromium was not found" in section and ".png" not in section
+    add_views(report, bare)
+    assert report.read_text().count("## 3-D views") == 2
+    with pytest.raises(RangeError, match=r"\.png"):
+        page.still(tmp_path / "views" / "ocm.html", tmp_path / "ocm.jpg", chromium="/usr/bin/chromium")

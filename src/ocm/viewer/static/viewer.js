@@ -55,37 +55,51 @@
     m.set(...rows[0], ...rows[1], ...rows[2], ...rows[3]);
     return m;
   }
+  // Geometries are freed, materials are not: disposing the last material of a kind releases its shader
+  // program, and the next frame would compile it again (hundreds of ms in software WebGL, per frame).
+  // The robot's materials are made once and reused; any other one is left to the garbage collector.
   function clearGroup(g) {
     for (const c of [...g.children]) {
       g.remove(c);
       if (c.geometry) c.geometry.dispose();
-      if (c.material) c.material.dispose();
     }
   }
   // transparent (opacity 1) so that it is drawn after the translucent plates, on top of everything
   const toolMaterial = new THREE.MeshBasicMaterial({ color: TOOL_COLOR, depthTest: false, depthWrite: false, transparent: true });
+  const robotMaterials = {
+    columns: [], // one per OCM piece, recoloured each frame
+    backbone: new THREE.MeshStandardMaterial({ color: 0x777777 }),
+    plate: new THREE.MeshStandardMaterial({ color: 0xb8b8b8, transparent: true, opacity: 0.85 }),
+    payload: new THREE.MeshStandardMaterial({ color: 0x333a40 }),
+  };
+  function columnMaterial(n, color) {
+    const mats = robotMaterials.columns;
+    if (!mats[n]) mats[n] = new THREE.MeshStandardMaterial({ roughness: 0.6 });
+    mats[n].color.copy(color);
+    return mats[n];
+  }
   function drawRobot(p) {
     clearGroup(robotGroup);
     p.columns.forEach((pts, n) => { // one OCM per piece, coloured by its strain
-      const mat = new THREE.MeshStandardMaterial({ color: strainColor(p.strains[n], p.strain_range), roughness: 0.6 });
+      const mat = columnMaterial(n, strainColor(p.strains[n], p.strain_range));
       robotGroup.add(tube(pts, 0.4 * ROBOT.ocm_radius_m[segmentOfPiece(n)], mat));
     });
-    p.backbone.forEach((pts) => robotGroup.add(tube(pts, 3e-3, new THREE.MeshStandardMaterial({ color: 0x777777 }))));
+    p.backbone.forEach((pts) => robotGroup.add(tube(pts, 3e-3, robotMaterials.backbone)));
     p.plates.forEach((T) => {
       const g = new THREE.CylinderGeometry(ROBOT.plate_radius_m, ROBOT.plate_radius_m, 3e-3, 48);
       g.rotateX(Math.PI / 2); // axis along the plate frame's z
-      const m = new THREE.Mesh(g, new THREE.MeshStandardMaterial({ color: 0xb8b8b8, transparent: true, opacity: 0.85 }));
+      const m = new THREE.Mesh(g, robotMaterials.plate);
       m.applyMatrix4(matrix(T));
       robotGroup.add(m);
     });
-    const tool = new THREE.Mesh(new THREE.SphereGeometry(6e-3, 24, 16), toolMaterial.clone());
+    const tool = new THREE.Mesh(new THREE.SphereGeometry(6e-3, 24, 16), toolMaterial);
     tool.position.copy(v3(p.tool));
     tool.renderOrder = 999;
     tool.name = "tool";
     robotGroup.add(tool);
     if (p.payload_kg > 0) {
       const s = 0.012 + 0.02 * Math.cbrt(p.payload_kg / 0.25); // a box whose size grows with the mass
-      const box = new THREE.Mesh(new THREE.BoxGeometry(s, s, s), new THREE.MeshStandardMaterial({ color: 0x333a40 }));
+      const box = new THREE.Mesh(new THREE.BoxGeometry(s, s, s), robotMaterials.payload);
       const down = new THREE.Vector3(0, 0, -1);
       box.position.copy(v3(p.tool).addScaledVector(down, 0.01 + s / 2));
       box.name = "payload";
@@ -448,24 +462,37 @@
   }
 
   // ------------------------------------------------------------------ live: frames pushed by the server
+  // Frames are drawn at most once per animation frame: a slow browser draws the newest frame and skips
+  // the ones in between, it never falls behind the loop. state.liveFrames: frames received;
+  // state.liveDrawn: frames drawn; state.liveDrawMs: page time spent drawing them (ms).
   function setupLive() {
     const trail = { ref: [], est: [] };
     const src = new EventSource("stream");
-    let frames = 0;
-    src.onmessage = (ev) => {
-      const f = JSON.parse(ev.data);
-      frames += 1;
-      state.liveFrames = frames;
-      drawRobot(f.pose);
-      for (const key of ["ref", "est"]) {
-        if (!f[key]) continue;
-        trail[key].push(f[key]);
-        if (trail[key].length > 2000) trail[key].shift();
-      }
+    let latest = null;
+    Object.assign(state, { liveFrames: 0, liveDrawn: 0, liveDrawMs: 0, livePending: false });
+    function draw() {
+      const start = performance.now();
+      const f = latest;
+      state.livePending = false;
       clearGroup(pathGroup);
       for (const key of ["ref", "est"]) if (trail[key].length > 1) pathGroup.add(line(trail[key], PATH_COLORS[key]));
-      document.getElementById("time").textContent = `t = ${f.t.toFixed(2)} s, ${frames} frames`;
-      render();
+      document.getElementById("time").textContent = `t = ${f.t.toFixed(2)} s, ${state.liveFrames} frames`;
+      drawRobot(f.pose); // renders
+      state.liveDrawn += 1;
+      state.liveDrawMs += performance.now() - start;
+    }
+    src.onmessage = (ev) => {
+      latest = JSON.parse(ev.data);
+      state.liveFrames += 1;
+      for (const key of ["ref", "est"]) {
+        if (!latest[key]) continue;
+        trail[key].push(latest[key]);
+        if (trail[key].length > 2000) trail[key].shift();
+      }
+      if (!state.livePending) {
+        state.livePending = true;
+        requestAnimationFrame(draw);
+      }
     };
     src.onerror = () => showError("live stream closed");
   }
@@ -502,7 +529,7 @@
       return { projection: camera.projectionMatrix.elements.slice(), view: camera.matrixWorldInverse.elements.slice(),
         width: canvas.width, height: canvas.height, rect: canvas.getBoundingClientRect().toJSON() };
     },
-    busy() { return busy || state.requests > 0; },
+    busy() { return busy || state.requests > 0 || Boolean(state.livePending); },
     render,
   };
   document.body.dataset.ready = "1";
