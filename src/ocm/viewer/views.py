@@ -90,9 +90,9 @@ def export_static(views_dir, robot="paper_fit", design="paper", stills: bool = T
     rob, out = _robot(robot), Path(views_dir)
     P = list(POSE_PRESSURES_PA) + [0.0] * (3 * rob.K - 3)
     kpa = ", ".join(f"{p / 1e3:g}" for p in P)
-    data = {"mode": "pose", "robot": scene.robot_info(rob), "pose": scene.pose(rob, P),
+    data: dict = {"mode": "pose", "robot": scene.robot_info(rob), "pose": scene.pose(rob, P),
             "workspace": scene.workspace_cloud(rob), "title": f"ocm view: {rob.config.name} at {kpa} kPa"}
-    views = [{"kind": "pose", "title": f"robot `{rob.config.name}` at {kpa} kPa, with its workspace cloud",
+    views: list[dict] = [{"kind": "pose", "title": f"robot `{rob.config.name}` at {kpa} kPa, with its workspace cloud",
               "html": page.export(out / "robot_pose.html", data)}]
     oc = OCMScene(load_design(design))
     data = {"mode": "ocm_pose", "robot": None, "ocm": oc.info(), "ocm_state": oc.state(-0.2, 20e3, 0.0),
