@@ -15,8 +15,10 @@ the run. Without chromium, ``--client sse`` counts the frames an HTTP client rea
 Printed per run: the loop's deadline misses (its own count: a controller step longer than the
 period, or a skipped tick), the ticks that began more than a period late on the wall clock, the
 controller step's median / 99th percentile / longest time, and the processor time of the loop's
-process, the viewer's process, the browser's processes and the whole machine (all cores, busy
-seconds per wall second) over the run, to tell the code from the load.
+process, the viewer's process, the client's processes (the client runs in a process of its own, so
+it does not share the loop's interpreter) and the whole machine (all cores, busy seconds per wall
+second) over the run, to tell the code from the load. Note: on a 2-core machine the browser's
+software WebGL takes most of a core, which a real browser on a GPU would not.
 
 Truth: the digital twin (ocm.twin), not the controller's model. Last line: one JSON object.
 
@@ -106,84 +108,64 @@ def machine_busy_s() -> float:
     return (sum(v[:8]) - v[3] - v[4]) / TICK
 
 
-class SSEClient:
-    """Counts the frames read from /stream (no drawing)."""
+def _client_main(kind, url, exe, frames, drawn, ready, stop):
+    """The client, in its own process (not competing with the loop for its interpreter): counts the
+    frames into the shared ``frames`` / ``drawn``."""
+    if kind == "sse":
+        def read():
+            with urllib.request.urlopen(url + "stream", timeout=30) as r:
+                ready.set()
+                for line in r:
+                    if line.startswith(b"data:"):
+                        frames.value += 1
 
-    name = "sse (an HTTP client reading /stream, no drawing)"
+        threading.Thread(target=read, daemon=True).start()
+        stop.wait()
+        return
+    from playwright.sync_api import sync_playwright
 
-    def __init__(self, url):
-        self.frames, self._stop = 0, threading.Event()
-        self._t = threading.Thread(target=self._read, args=(url,), daemon=True)
-        self._t.start()
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=exe, args=list(page.CHROMIUM_FLAGS))
+        pg = browser.new_page(viewport={"width": 800, "height": 520})
+        pg.goto(url)
+        pg.wait_for_selector("body[data-ready='1']", timeout=60_000)
+        ready.set()
+        while not stop.is_set():
+            frames.value, drawn.value = pg.evaluate("[ocmViewer.state.liveFrames, ocmViewer.state.liveDrawn]")
+            stop.wait(0.2)
+        browser.close()
+
+
+class Client:
+    """The viewer's client in a process of its own: ``sse`` reads /stream (no drawing); ``browser`` is
+    headless chromium on the viewer's page (frames received and drawn, polled every 0.2 s)."""
+
+    def __init__(self, kind, url, exe):
+        import multiprocessing
+
+        ctx = multiprocessing.get_context("spawn")
+        self.frames, self.drawn = ctx.Value("l", 0), ctx.Value("l", 0)
+        self.stop, ready = ctx.Event(), ctx.Event()
+        self.proc = ctx.Process(target=_client_main, args=(kind, url, exe, self.frames, self.drawn, ready, self.stop),
+                                daemon=True)
+        self.proc.start()
+        if not ready.wait(120):
+            self.close()
+            raise RuntimeError(f"the {kind} client did not connect to the viewer")
         time.sleep(1.0)
 
-    def _read(self, url):
-        with urllib.request.urlopen(url + "stream", timeout=30) as r:
-            for line in r:
-                if self._stop.is_set():
-                    return
-                if line.startswith(b"data:"):
-                    self.frames += 1
-
     def count(self) -> tuple[int, int]:
-        return self.frames, 0
+        return self.frames.value, self.drawn.value
 
     def pids(self) -> list[int]:
-        return []
+        return tree(self.proc.pid)
 
     def close(self):
-        self._stop.set()
-
-
-class BrowserClient:
-    """Headless chromium on the viewer's page, driven from its own thread (playwright's sync API stays in
-    the thread that started it); ``count()`` is the page's frames drawn, polled every 0.2 s."""
-
-    name = "headless chromium on the viewer's page (frames drawn)"
-
-    def __init__(self, url, exe):
-        self.frames, self.drawn, self.error, self._pids = 0, 0, None, []
-        self._ready, self._stop = threading.Event(), threading.Event()
-        self._t = threading.Thread(target=self._drive, args=(url, exe), daemon=True)
-        self._t.start()
-        if not self._ready.wait(120) or self.error:
-            raise RuntimeError(f"the browser client did not start: {self.error}")
-
-    def _drive(self, url, exe):
-        from playwright.sync_api import sync_playwright
-
-        try:
-            with sync_playwright() as pw:
-                browser = pw.chromium.launch(executable_path=exe, args=list(page.CHROMIUM_FLAGS))
-                pg = browser.new_page(viewport={"width": 800, "height": 520})
-                pg.goto(url)
-                pg.wait_for_selector("body[data-ready='1']", timeout=60_000)
-                self._pids = [p for p in tree(os.getpid()) if "chrom" in _comm(p)]
-                self._ready.set()
-                while not self._stop.is_set():
-                    self.frames, self.drawn = pg.evaluate("[ocmViewer.state.liveFrames, ocmViewer.state.liveDrawn]")
-                    self._stop.wait(0.2)
-                browser.close()
-        except Exception as exc:  # reported by __init__ or by the figures' absence
-            self.error = f"{type(exc).__name__}: {exc}"
-            self._ready.set()
-
-    def count(self) -> tuple[int, int]:
-        return self.frames, self.drawn
-
-    def pids(self) -> list[int]:
-        return self._pids
-
-    def close(self):
-        self._stop.set()
-        self._t.join(timeout=30)
-
-
-def _comm(pid: int) -> str:
-    try:
-        return Path(f"/proc/{pid}/comm").read_text(errors="replace")
-    except OSError:
-        return ""
+        self.stop.set()
+        self.proc.join(timeout=30)
+        if self.proc.is_alive():
+            self.proc.terminate()
+            self.proc.join()
 
 
 def one_run(setup, ref, table, dt, viewer):
@@ -202,7 +184,7 @@ def one_run(setup, ref, table, dt, viewer):
     out = {"ticks": int(res.ticks), "completed": bool(res.completed), "deadline_misses": int(res.deadline_misses),
            "late_ticks": int(plant.late), "worst_lag_ms": 1e3 * plant.worst_lag, "wall_s": wall,
            "loop_cpu_s": time.process_time() - c_loop, "viewer_cpu_s": sum(map(cpu_s, pids)) - c_view,
-           "browser_cpu_s": sum(map(cpu_s, client_pids)) - c_client,
+           "client_cpu_s": sum(map(cpu_s, client_pids)) - c_client,
            "machine_busy_cores": (machine_busy_s() - c_all) / wall}
     comp = np.asarray(res.log["compute_s"])
     comp = comp[comp > 0]
@@ -236,7 +218,7 @@ def main():
     proc, stream, url = live.start_viewer("paper_fit", http_port=0)
     runs, client = {"without_viewer": [], "with_viewer": []}, None
     try:
-        client = BrowserClient(url, exe) if args.client == "browser" else SSEClient(url)
+        client = Client(args.client, url, exe)
         viewer = {"proc": proc, "stream": stream, "client": client}
         for _ in range(args.pairs):
             for key, v in (("without_viewer", None), ("with_viewer", viewer)):
@@ -245,8 +227,8 @@ def main():
                 print(f"{key}: {r['ticks']} ticks in {r['wall_s']:.2f} s, deadline misses {r['deadline_misses']}, "
                       f"ticks a period late {r['late_ticks']} (worst lag {r['worst_lag_ms']:.1f} ms), step "
                       f"median/p99/max {r['step_median_ms']:.2f}/{r['step_p99_ms']:.2f}/{r['step_max_ms']:.2f} ms; "
-                      f"CPU s: loop {r['loop_cpu_s']:.2f}, viewer {r['viewer_cpu_s']:.2f}, browser "
-                      f"{r['browser_cpu_s']:.2f}, machine {r['machine_busy_cores']:.2f} cores busy"
+                      f"CPU s: loop {r['loop_cpu_s']:.2f}, viewer {r['viewer_cpu_s']:.2f}, client "
+                      f"{r['client_cpu_s']:.2f}, machine {r['machine_busy_cores']:.2f} cores busy"
                       + (f"; {r['fps']:.1f} frames/s received, {r['fps_drawn']:.1f} drawn" if v else ""))
     finally:
         if client is not None:
@@ -265,7 +247,7 @@ def main():
         out[f"loop_cpu_s_{key}"] = sum(r["loop_cpu_s"] for r in rs)
         out[f"machine_busy_cores_{key}"] = float(np.mean([r["machine_busy_cores"] for r in rs]))
     out["viewer_cpu_s"] = sum(r["viewer_cpu_s"] for r in w)
-    out["browser_cpu_s"] = sum(r["browser_cpu_s"] for r in w)
+    out["client_cpu_s"] = sum(r["client_cpu_s"] for r in w)
     out["wall_s_with_viewer"] = sum(r["wall_s"] for r in w)
     out["load_average_end"] = os.getloadavg()[0]
     print(json.dumps(out))
