@@ -78,16 +78,28 @@ def test_every_workspace_row_solves(robots, name, payload):
         assert np.abs(ik.pressures[free] - grid[free]).max() < 1e-3
 
 
-def test_ik_of_fk_with_every_channel_pressurised_on_the_stiff_two_segment_robot(robots):
+@pytest.mark.parametrize("name", ["stiff_two", "two_segment_gripper"])
+def test_ik_of_fk_with_every_channel_pressurised_on_two_segments(robots, name):
     """Tool points of random pressures on all six channels (not only the base sweep's): IK finds
-    every one (the descent is local: it restarts from several grid points where one start misses)."""
-    robot = robots["stiff_two"]
+    every one, on the stiff robot and on the literal one (almost every column at a stop, where the
+    pressures have no slope: the last stage descends on the column lengths), with least pressures:
+    lowering any pressure by 5 Pa moves the point."""
+    robot = robots[name]
     P = np.random.default_rng(0).uniform(robot.p_min, robot.p_max, (60, 6))
     P[0] = [5e3, 0.0, 0.0, 0.0, 0.0, 5e3]  # a target the viewer's user dragged to, once refused
-    x = robot.fk(P, saturate=True).position
+    fk = robot.fk(P, saturate=True)
+    x = fk.position
+    if name == "two_segment_gripper":
+        assert fk.saturated.mean() > 0.9
     ik = robot.ik(x, strict=False)
     assert ik.reachable.all(), ik.reason[~ik.reachable][:3]
     assert np.linalg.norm(robot.fk(ik.pressures, saturate=True).position - x, axis=-1).max() < 1e-6
+    for i in range(6):
+        lower = ik.pressures.copy()
+        movable = lower[:, i] > robot.p_min + 5.0
+        lower[:, i] -= 5.0
+        moved = np.linalg.norm(robot.fk(lower[movable], saturate=True).position - x[movable], axis=-1)
+        assert np.all(moved > 1e-7), (i, moved.min())
 
 
 @pytest.mark.parametrize("name", ["paper", "two_segment_gripper"])

@@ -167,6 +167,72 @@ def descend(robot, target, P, args, tol=1e-10, max_iter=80, damping=1e-4, movabl
     return P, pos, su, err
 
 
+def length_range(robot, su, args):
+    """(lo, hi), each (N, K, 3) m: every column's length at pressure_min and at pressure_max under
+    the column forces of configuration su (N, K, 3) (statics: the forces depend on the configuration
+    only), strains clipped at the stops as in the FK: ``l = sum_j (l0 (1 + clip(eps(F_ij, P))) +
+    spacer)`` (eq. 34). A column of that configuration is held by a pressure in the regulator range
+    exactly where its length lies in [lo, hi] (the length is nondecreasing in P)."""
+    m, fe, me = args
+    mass = robot._payload(m)
+    forces = robot.column_forces(su, mass, fe, me)
+    out = np.empty((2,) + su.shape)
+    for k, (seg, lut, F) in enumerate(zip(robot.segments, robot.luts, forces)):
+        for b, p in enumerate((robot.p_min, robot.p_max)):
+            e = np.clip(lut.strain(F, np.full(F.shape, float(p)), clamp=True).value, seg.strain_min, seg.strain_max)
+            out[b, :, k] = (seg.l0 * (1.0 + e) + seg.spacer).sum(axis=-2)
+    return out[0], out[1]
+
+
+def descend_lengths(robot, target, su, args, tol=1e-10, max_iter=60, damping=1e-6, step_m=0.01):
+    """Projected damped least squares on the column lengths (the configuration) toward the tool-point
+    targets (N, 3), from configurations su (N, K, 3): every iterate inside the lengths that pressures
+    in the regulator range can hold (:func:`length_range`, recomputed at each iterate: the box moves
+    with the loads), a step kept only where it brings the point closer (else halved). Unlike
+    :func:`descend` a column at a stop keeps its slope here (its length, not its pressure, is the
+    unknown; the stop is a bound of the box), so the flat part of a stop does not hold the descent.
+    Returns (su, distance (N,) m)."""
+    K = robot.K
+    Lm = [np.asarray(robot._Lmat[k]) for k in range(K)]
+    Sm = [np.linalg.inv(a) for a in Lm]
+
+    def su_of(L):
+        return np.stack([L[:, k] @ Sm[k].T for k in range(K)], axis=1)
+
+    def pos_of(L):
+        return robot._chain(L)[:, :3, 3]
+
+    L = robot.lengths_from_su(np.asarray(su, dtype=float))
+    lo, hi = length_range(robot, su_of(L), args)
+    L = np.clip(L, lo, hi)
+    err = np.linalg.norm(target - pos_of(L), axis=-1)
+    trust = np.ones(len(L))
+    for _ in range(max_iter):
+        live = np.flatnonzero((err > tol) & (trust > 1e-8))
+        if not len(live):
+            break
+        sub = _select(args, live)
+        Ll = L[live]
+        lo, hi = length_range(robot, su_of(Ll), sub)
+        Ll = np.clip(Ll, lo, hi)
+        e = target[live] - pos_of(Ll)
+        err[live] = np.linalg.norm(e, axis=-1)
+        J = robot.chain_jacobian(Ll)[:, :3]
+        g = np.einsum("nij,ni->nj", J, e).reshape(Ll.shape)
+        free = ~(((Ll <= lo) & (g < 0)) | ((Ll >= hi) & (g > 0))).reshape(len(live), -1)
+        Jf = J * free[:, None, :]
+        A = Jf @ np.swapaxes(Jf, -1, -2) + damping ** 2 * np.eye(3)
+        dl = np.einsum("nij,ni->nj", Jf, np.linalg.solve(A, e[..., None])[..., 0])
+        dl *= (np.minimum(1.0, step_m / np.maximum(np.abs(dl).max(-1), 1e-300)) * trust[live])[:, None]
+        Ln = np.clip(Ll + dl.reshape(Ll.shape), lo, hi)
+        errn = np.linalg.norm(target[live] - pos_of(Ln), axis=-1)
+        better = errn < err[live]
+        L[live] = np.where(better[:, None, None], Ln, Ll)
+        err[live] = np.where(better, errn, err[live])
+        trust[live] = np.where(better, np.minimum(2 * trust[live], 1.0), 0.5 * trust[live])
+    return su_of(L), err
+
+
 class _Rows:
     """The rows ``sel`` of an FKResult's fields (for :func:`descend` and :func:`fill_rows`)."""
 
@@ -204,10 +270,25 @@ def ik_redundant(robot, target, payload_kg=None, f_ext=None, m_ext=None, starts=
         fkg = robot.fk(grid, *_select(args, [0]), saturate=True) if np.ndim(args[0]) else robot.fk(
             grid, *args, saturate=True)
         near = np.argsort(((fkg.position[None] - x[miss, None]) ** 2).sum(-1), axis=1)[:, :starts]
+        gridded = miss
         rows = np.repeat(miss, near.shape[1])
         P2, _, su2, err2 = descend(robot, x[rows], grid[near.ravel()], _select(args, rows), least=True)
         pick = np.argmin(err2.reshape(near.shape), axis=1) + np.arange(len(miss)) * near.shape[1]
         P2, su2, err2 = P2[pick], su2[pick], err2[pick]
+        better = err2 < err[miss]
+        P[miss[better]], su[miss[better]], err[miss[better]] = P2[better], su2[better], err2[better]
+        miss = np.flatnonzero(err > REACH_TOL)
+    if len(miss):  # on the column lengths, from the best so far and from the grid points
+        starts_su = np.concatenate([su[miss, None], fkg.su[near[np.searchsorted(gridded, miss)]]], axis=1)
+        m = starts_su.shape[1]
+        rows = np.repeat(miss, m)
+        sub = _select(args, rows)
+        su2, err2 = descend_lengths(robot, x[rows], starts_su.reshape(-1, robot.K, 3), sub)
+        pick = np.argmin(err2.reshape(len(miss), m), axis=1) + np.arange(len(miss)) * m
+        sub = _select(args, rows[pick])
+        P2 = np.clip(robot._pressures(su2[pick], *sub)[0], robot.p_min, robot.p_max)
+        # the box's lower ends move with the loads (a column at pressure_min): the pressures finish it
+        P2, _, su2, err2 = descend(robot, x[miss], P2, sub, least=True)
         better = err2 < err[miss]
         P[miss[better]], su[miss[better]], err[miss[better]] = P2[better], su2[better], err2[better]
     Pl, _, _, okl, _, _ = robot._pressures(su, *args)
