@@ -128,7 +128,10 @@ def designs_section() -> list[str]:
 
     fit = tomllib.loads(PAPER_FIT_FILE.read_text())["fit"]
     s = fit["parameters"].get("stiffness_scale", 1.0)
-    spacer = load_robot("paper_fit").segments[0].spacer_m
+    seg = load_robot("paper_fit").segments[0]
+    spacer = seg.spacer_m
+    theta = next(r for r in fit["residuals"] if r["name"].startswith("theta_max"))
+    dz = next(r for r in fit["residuals"] if r["name"] == "extent dz (m)")
     return ["## Designs", "",
             f"`paper` is Table 1 read as printed (k_b = {PAPER.k_b_N_per_m:g} N/m, k_h = {PAPER.k_h_N:g} N) and gives "
             f"the actuator-level results, but with it a hanging OCM reaches its +0.6 strain stop at 4-5 kPa, so "
@@ -136,7 +139,12 @@ def designs_section() -> list[str]:
             f"stiffnesses by {s:.3g} (k_b = {PAPER_FIT.k_b_N_per_m:.4g} N/m, k_h = {PAPER_FIT.k_h_N:.4g} N) and sets "
             f"the caps' rigid length to {spacer * 1e3:.1f} mm per floor, fitted by `ocm fit robot paper` to Table 3's "
             "workspace and Table 2's theta_max over 0-30 kPa, and runs every robot-level step and experiment here "
-            "(docs/model.md section 7, \"Calibrated design\").", ""]
+            f"(docs/model.md section 7, \"Calibrated design\"). Its workspace depth ({dz['model'] * 1e3:.0f} mm) "
+            f"misses Table 3's {dz['target'] * 1e3:.0f} mm: "
+            "in a three-column constant-curvature segment the depth is the stroke that also sets the largest bend, "
+            f"and Table 2's theta_max of {theta['target']:.3f} rad allows only 3 d theta / 2 = "
+            f"{1.5 * seg.d_m * theta['target'] * 1e3:.0f} mm, so the fit is a compromise between the two (section 7, "
+            "\"Which figures conflict\").", ""]
 
 
 def _status(mm: dict) -> str:
