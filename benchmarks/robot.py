@@ -4,7 +4,9 @@ Prints: the 16^3 workspace sweep with a 250 g payload (target <= 20 ms; on ocm's
 one thread for comparison), one FK and one IK query (targets <= 50 us), the IK speed-up against
 scipy.optimize.least_squares on the same FK (target >= 100x), and the IK of all 4096 rows of that
 workspace as workspace.csv writes them (target <= 50 ms; every row reachable, FK of the IK within
-1e-6 m). The last line is one JSON object with every figure. Every figure is the best of several
+1e-6 m), and the IK on the literal two-segment robot: its 4096 workspace rows and the tool points
+of 200 random six-channel pressures (every one reachable, FK of the IK within 1e-6 m). The last
+line is one JSON object with every figure. Every figure but the two-segment ones is the best of several
 repeats (the development machine is a loaded 2-core box: the median is up to 2x slower). The
 compiled kernels (ocm.robot.fast) are built or loaded from numba's cache before timing.
 Run: .venv/bin/python benchmarks/robot.py
@@ -74,10 +76,35 @@ def main():
     print(f"{t_batch * 1e3:10.1f} ms  IK of the 4096 workspace rows, payload {payload} kg: "
           f"{int(ik.reachable.sum())}/4096 reachable, FK(IK) within {err:.2g} m, "
           f"{100 * fk.saturated.mean():.1f} % at a strain stop (target <= 50 ms)")
+    two = two_segments()
     print(json.dumps({"workspace_ms": t_ws * 1e3, "workspace_one_thread_ms": t_ws1 * 1e3, "fk_us": t_fk * 1e6,
                       "ik_us": t_ik * 1e6, "scipy_ik_us": t_gen * 1e6, "ik_speedup": t_gen / t_ik,
                       "ik_4096_ms": t_batch * 1e3, "ik_4096_reachable": int(ik.reachable.sum()),
-                      "ik_4096_fk_error_m": err, "threads": threads}))
+                      "ik_4096_fk_error_m": err, "threads": threads, **two}))
+
+
+def two_segments() -> dict:
+    """IK on the literal two-segment robot (``two_segment_gripper``, Table 1 OCMs: almost every column
+    at a strain stop): the 4096 rows of its workspace sweep (base segment swept, the upper one at
+    pressure_min) and the tool points of 200 random pressures on all six channels. One run each
+    (the redundant IK is numpy around the compiled FK: no best-of)."""
+    robot = Robot("two_segment_gripper")
+    out = {}
+    P = np.random.default_rng(0).uniform(robot.p_min, robot.p_max, (200, 6))
+    for name, pressures in (("workspace_4096", pressure_grid(2)), ("random_200", P)):
+        fk = robot.fk(pressures, saturate=True)
+        x = np.array([[float(f"{v:.9g}") for v in p] for p in fk.position])
+        t, c = time.perf_counter(), time.process_time()
+        ik = robot.ik(x, strict=False)
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+        back = robot.fk(ik.pressures, saturate=True).position
+        err = float(np.linalg.norm(back - x, axis=-1)[ik.reachable].max(initial=0.0))
+        print(f"{wall * 1e3:10.1f} ms  two_segment_gripper IK of {len(x)} {name} points ({cpu * 1e3:.0f} ms CPU; "
+              f"{100 * fk.saturated.mean():.1f} % at a strain stop): {int(ik.reachable.sum())}/{len(x)} reachable, "
+              f"FK(IK) within {err:.2g} m")
+        out.update({f"two_segment_{name}_ms": wall * 1e3, f"two_segment_{name}_cpu_ms": cpu * 1e3,
+                    f"two_segment_{name}_reachable": int(ik.reachable.sum()), f"two_segment_{name}_fk_error_m": err})
+    return out
 
 
 if __name__ == "__main__":
