@@ -18,6 +18,7 @@ pool (:func:`ocm.robot.fast.in_parts`): nothing more to compile.
 from __future__ import annotations
 
 import os
+import resource
 import sys
 import time
 import warnings
@@ -140,36 +141,36 @@ def dynamics() -> None:
 LANES = {"fk": fk, "ik": ik, "tables": tables, "dynamics": dynamics, "queries": queries}
 
 
-def _lane(name: str) -> float:
-    t = time.perf_counter()
-    LANES[name]()
-    return time.perf_counter() - t
+def _timed(fn) -> tuple[float, float]:
+    """(wall, CPU) seconds of fn() in this process (on a shared machine the wall time also counts
+    the waits for a core)."""
+    t, c = time.perf_counter(), time.process_time()
+    fn()
+    return time.perf_counter() - t, time.process_time() - c
 
 
-def warm(progress: bool = True, jobs: int | None = None) -> dict[str, float]:
+def warm(progress: bool = True, jobs: int | None = None) -> dict[str, tuple[float, float]]:
     """Compile (or load from the cache) every kernel, build the default tables (module doc); ``jobs``
     lanes at a time (default: this process's CPUs, at most 4; 1 runs them here, one after the
-    other). Returns the seconds per step."""
-    times: dict[str, float] = {}
+    other). Returns (wall, CPU) seconds per step."""
+    times: dict[str, tuple[float, float]] = {}
 
     def done(name, seconds):
-        times[name] = round(seconds, 2)
+        times[name] = (round(seconds[0], 2), round(seconds[1], 2))
         if progress:
-            print(f"  {name}: {seconds:.1f} s", file=sys.stderr, flush=True)
+            print(f"  {name}: {seconds[0]:.1f} s ({seconds[1]:.1f} s CPU)", file=sys.stderr, flush=True)
 
-    t = time.perf_counter()
-    actuator()
-    done("actuator model", time.perf_counter() - t)
+    done("actuator model", _timed(actuator))
     jobs = jobs or max(1, min(4, len(os.sched_getaffinity(0))))
     if jobs == 1:
         for name in LANES:
-            done(name, _lane(name))
+            done(name, _timed(LANES[name]))
         return times
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_lane, name): name for name in LANES}
+        futures = {pool.submit(_timed, LANES[name]): name for name in LANES}
         for f in as_completed(futures):
             done(futures[f], f.result())
     return times
@@ -180,7 +181,10 @@ def main() -> None:
           "(1-3 minutes on a fresh install; later runs load them from the cache)...", file=sys.stderr, flush=True)
     t = time.perf_counter()
     warm()
-    print(f"ocm: warm in {time.perf_counter() - t:.1f} s", file=sys.stderr, flush=True)
+    cpu = sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
+              for f in ("ru_utime", "ru_stime"))  # the lanes' processes have ended: children
+    print(f"ocm: warm in {time.perf_counter() - t:.1f} s ({cpu:.1f} s CPU, every process)", file=sys.stderr,
+          flush=True)
 
 
 if __name__ == "__main__":
