@@ -10,8 +10,8 @@ exist, and counts the compile notices printed during the demo itself (``OCM_COMP
 a kernel the warm-up did not compile).
 
 Prints the wall time of each phase (from the make output's time stamps), the CPU time of the
-whole run, and the load average (the machine may be shared: the figures are wall times under
-that load). Target (the paper's regime work): under 3 minutes.
+whole run, the wall and CPU time of each warm-up lane, and the load average (the machine may be
+shared: the figures are wall times under that load). Target (the paper's regime work): under 3 minutes.
 Run: .venv/bin/python benchmarks/demo.py [--ref HEAD] [--shared-lut-cache] [--keep]
 Last line: one JSON object.
 """
@@ -79,6 +79,8 @@ def main() -> None:
     if missing:
         raise SystemExit(f"report.md links missing figures: {missing}")
     demo_t = json.loads((out / "demo_metrics.json").read_text())["timings_s"]
+    lanes = {m[1]: [float(m[2]), float(m[3])] for m in  # python -m ocm.warm's "  name: wall s (cpu s CPU)"
+             (re.match(r"  ([a-z ]+): ([0-9.]+) s \(([0-9.]+) s CPU\)", ln) for ln in lines) if m}
     phases = {"install_s": stamps.get("warm", wall), "warm_s": stamps.get("demo", wall) - stamps.get("warm", 0.0),
               "demo_s": wall - stamps.get("demo", 0.0)}
     print(f"clone {rev}: make demo {wall:.1f} s wall ({int(wall // 60)}:{wall % 60:04.1f}), {cpu:.0f} s CPU, "
@@ -86,6 +88,7 @@ def main() -> None:
           f"LUT cache {'shared' if args.shared_lut_cache else 'fresh'}")
     print("phases: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in phases.items()))
     print("demo steps: " + ", ".join(f"{k} {v:.1f} s" for k, v in demo_t.items()))
+    print("warm-up lanes (wall, CPU s): " + ", ".join(f"{k} {w:.1f}, {c:.1f}" for k, (w, c) in lanes.items()))
     print(f"compile notices during the demo (kernels the warm-up missed): {demo_compiles}")
     print(f"report: {len(pngs)} PNGs, every linked figure present; target < {TARGET_S:.0f} s: "
           f"{'met' if wall < TARGET_S else 'NOT met'}")
@@ -96,7 +99,8 @@ def main() -> None:
     print(json.dumps({"benchmark": "demo", "commit": rev, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
                       "target_s": TARGET_S, "met": wall < TARGET_S, "lut_cache": "shared" if args.shared_lut_cache
                       else "fresh", **{k: round(v, 1) for k, v in phases.items()},
-                      "demo_steps_s": {k: round(v, 1) for k, v in demo_t.items()}, "pngs": len(pngs),
+                      "demo_steps_s": {k: round(v, 1) for k, v in demo_t.items()}, "warm_lanes_wall_cpu_s": lanes,
+                      "pngs": len(pngs),
                       "demo_compile_notices": demo_compiles,
                       "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)], "cpus": os.cpu_count()}))
 
