@@ -23,7 +23,8 @@ item           columns (and the function they come from)
                metric, JSON): :func:`ocm.experiments.run_experiment` of the spec's
                ``[experiment]`` on the digital twin of the point's robot (twin seed: the point's
                ``seed`` axis, else the spec's seed; the twin's truth is its own model with the
-               mismatch it draws from that seed, not the controller's model). The loop's
+               mismatch it draws from that seed, not the controller's model; the mismatch and
+               noise axes set the twin's :class:`ocm.twin.plant.TwinConfig`). The loop's
                deadline-miss counts are left out (wall clock); a loop that trips on its deadline
                (20 overruns in a row, a loaded machine) says so in the metrics' status
 =============  ======================================================================
@@ -167,7 +168,7 @@ def experiment_item(ctx: Context) -> dict:
 
     opt = ctx.sweep.spec.experiment
     seed = int(ctx.point.values.get("seed", ctx.sweep.spec.seed))
-    setup = twin_setup(ctx.robot_config, seed)
+    setup = twin_setup(ctx.robot_config, seed, config=ctx.sweep.twin_config(ctx.point))
     with tempfile.TemporaryDirectory() as tmp:  # the experiment's own logs and plots are not kept
         m = run_experiment(opt.name, setup, tmp, seed=seed, quick=opt.quick)
     m = {k: v for k, v in m.items() if not k.startswith(WALL_CLOCK_METRICS)}

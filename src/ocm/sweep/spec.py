@@ -28,11 +28,14 @@ them (the last varies fastest); the random axes are drawn together ``samples`` t
 spec has ``product(grid sizes) x samples`` points (x 1 without random axes). The draws are
 made once, here, from ``numpy.random.default_rng(seed)``, so a point's inputs never depend
 on where or in what order it runs. An axis key is a design key, a robot segment key (set on
-every segment) or a robot key; its column in the results has the key's name.
+every segment), a robot key, or a setting of the experiment item's digital twin (its seed, its
+model mismatch, its sensors' noise: :meth:`Sweep.twin_config`); its column in the results has
+the key's name.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import json
@@ -48,20 +51,28 @@ from ocm.design import Design, load_design, make_design
 from ocm.errors import DesignError
 from ocm.lut.table import LUTGrid
 from ocm.robot.config import SegmentConfig, load_robot, make_robot
+from ocm.twin.mismatch import MismatchParams
 
 #: axis keys by where they go (the design's, each robot segment's, the robot's); ``name``,
 #: ``design`` and the vector keys are not numbers and cannot be axes
 DESIGN_KEYS = tuple(k for k in Design.model_fields if k != "name")
 SEGMENT_KEYS = tuple(k for k in SegmentConfig.model_fields if k not in ("design", "backbone"))
 ROBOT_KEYS = ("payload_kg", "tool_mass_kg", "pressure_min_Pa", "pressure_max_Pa")
-#: the digital twin's seed of the experiment item (default: the spec's seed)
-TWIN_KEYS = ("seed",)
+#: the digital twin of the experiment item: its model mismatch (the fields of
+#: :class:`ocm.twin.mismatch.MismatchParams`) and its sensors' noise (axis key -> (TwinConfig field,
+#: field of its parameters)); the twin's seed is the ``seed`` axis (default: the spec's seed)
+MISMATCH_KEYS = tuple(f.name for f in dataclasses.fields(MismatchParams))
+NOISE_KEYS = {"hall_noise_V": ("hall", "noise_V"), "imu_noise_rad": ("imu", "noise_rad"),
+              "imu_bias0_rad": ("imu", "bias0_rad"),
+              "imu_bias_walk_rad_per_sqrt_s": ("imu", "bias_walk_rad_per_sqrt_s")}
+TWIN_KEYS = ("seed", *MISMATCH_KEYS, *NOISE_KEYS)
 INTEGER_KEYS = ("N", "n", "floors", "seed")
 
 
 def _key_list() -> str:
     return (f"design keys {', '.join(DESIGN_KEYS)}; robot segment keys {', '.join(SEGMENT_KEYS)}; "
-            f"robot keys {', '.join(ROBOT_KEYS)}; the twin's seed")
+            f"robot keys {', '.join(ROBOT_KEYS)}; the experiment twin's seed, mismatch keys "
+            f"{', '.join(MISMATCH_KEYS)} and noise keys {', '.join(NOISE_KEYS)}")
 
 
 class Values(Frozen):
@@ -216,6 +227,10 @@ class Sweep:
                               f"(the number of draws, >= 1)")
         if spec.samples and not self.random_axes:
             raise DesignError(f"{source}: samples = {spec.samples} but no axis is a random draw")
+        settings = [k for k in self.axis_keys if k in TWIN_KEYS[1:]]
+        if settings and "experiment" not in spec.compute:
+            raise DesignError(f"{source}: axes {', '.join(settings)} are settings of the experiment item's digital "
+                              f"twin: add \"experiment\" to compute, or drop them")
         self.points = self._expand()
         self._check_points()
 
@@ -291,14 +306,36 @@ class Sweep:
                     seg[k] = v
         return data
 
+    def twin_config(self, point: Point):
+        """The :class:`ocm.twin.plant.TwinConfig` of the point's experiment: the default twin with the
+        point's mismatch and noise keys (DesignError naming the bad value)."""
+        from ocm.twin.plant import TwinConfig
+
+        cfg = TwinConfig()
+        mismatch = {k: float(v) for k, v in point.values.items() if k in MISMATCH_KEYS}
+        changes = {"mismatch": dataclasses.replace(cfg.mismatch, **mismatch)} if mismatch else {}
+        sensors: dict[str, dict] = {}
+        for k, v in point.values.items():
+            if k in NOISE_KEYS:
+                part, name = NOISE_KEYS[k]
+                sensors.setdefault(part, {})[name] = float(v)
+        for part, fields in sensors.items():
+            changes[part] = dataclasses.replace(getattr(cfg, part), **fields)
+        return cfg.with_(**changes)
+
     def _check_points(self) -> None:
-        """Every point's design and robot are valid; else one error naming each bad point (up to 10)."""
+        """Every point's design, robot and twin are valid; else one error naming each bad point (up to 10)."""
         bad = []
         for p in self.points:
             try:
                 self.design_of(p)
                 if any(k in SEGMENT_KEYS + ROBOT_KEYS for k in p.values):
                     make_robot(self.robot_data(p))
+                if any(k in TWIN_KEYS[1:] for k in p.values):
+                    try:
+                        self.twin_config(p)
+                    except DesignError as exc:
+                        raise DesignError(f"twin: {exc}") from None
             except DesignError as exc:
                 bad.append(f"point {p.index} ({describe(p)}): {exc}".replace("\n", "; "))
         if bad:
