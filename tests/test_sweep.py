@@ -298,9 +298,15 @@ def test_local_cluster_listens_on_localhost_only():
         cluster.close()
 
 
-def test_cli_errors():
+def test_cli_errors(tmp_path):
     r = CliRunner().invoke(cli, ["sweep", "nothing.toml", "--out", "x.parquet"])
     assert r.exit_code != 0 and "nothing.toml: file not found" in str(r.exception)
+    spec = tmp_path / "s.toml"
+    spec.write_text('compute = ["actuator"]\n[axes]\nN = [9, 10]\n')
+    r = CliRunner().invoke(cli, ["sweep", str(spec), "--out", str(tmp_path / "s.parquet"), "--scheduler",
+                                 "tcp://127.0.0.1:9", "--timeout", "1"])
+    assert "--scheduler tcp://127.0.0.1:9: no dask scheduler answered within 1 s" in str(r.exception)
+    assert not (tmp_path / "s.parquet").exists()
     r = CliRunner().invoke(cli, ["sweep", "nothing.toml", "--out", "x.parquet", "--workers", "2", "--scheduler",
                                  "tcp://127.0.0.1:9"])
     assert r.exit_code == 2 and "--workers sizes the LocalCluster" in r.output
