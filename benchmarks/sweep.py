@@ -51,6 +51,25 @@ def _warm(spec: dict) -> float:
     return row["elapsed_s"]
 
 
+def _threads_in_a_task() -> dict:
+    """In a task (a worker's task thread): the threads ocm's kernels would use there, and the BLAS
+    setting. numba's parallel FK/IK run only on a main thread (1 here); ocm's kernel pool
+    (:mod:`ocm.threads`) would split a batch of a million points over this many threads."""
+    from ocm import threads
+    from ocm.robot import fast
+
+    return {"numba_fk": fast.threads(), "ocm_pool_big_batch": threads.count(10**6, 1),
+            "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
+            "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}
+
+
+def _pool_started() -> bool:
+    """On a worker: did any point split a batch over ocm's kernel threads?"""
+    from ocm import threads
+
+    return threads._POOL is not None
+
+
 def timed(spec: dict, client, tmp: str) -> dict:
     """Best of REPEAT runs of ``spec``: wall (s), the rows, per-worker CPU (s), the client's CPU (s)."""
     best = None
@@ -84,7 +103,11 @@ def main():
             try:
                 warm = client.run(_warm, HEAVY)
                 print(f"{n} worker(s) warm: first point {', '.join(f'{v:.2f} s' for v in warm.values())}")
+                if n == 2:
+                    print(f"threads in a task: {client.submit(_threads_in_a_task, pure=False).result()}")
                 results[n] = timed(HEAVY, client, tmp)
+                pools = client.run(_pool_started)
+                print(f"{n} worker(s): a point split a batch over ocm's kernel threads: {any(pools.values())}")
                 if n == 1:
                     light = timed(LIGHT, client, tmp)
             finally:
