@@ -15,12 +15,13 @@ workers together get about one core, the machine had no second core to give and 
 says nothing about the code. The client's own CPU time (scheduling, the file rewrites) is
 printed too. Overhead per task: 64 points of the actuator figures only (a few ms each) on one
 worker: wall time / 64 minus the mean time inside a point.
-Run: .venv/bin/python benchmarks/sweep.py   (about 2 minutes on a quiet 2-core machine)
+Run: .venv/bin/python benchmarks/sweep.py [POINTS]   (64 points: about 2 minutes on a quiet 2-core machine)
 """
 
 import json
 import os
 import resource
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -31,10 +32,13 @@ from ocm.sweep import runner, sweep_from_dict
 from ocm.sweep.menu import run_point
 
 REPEAT = 2
-D_M = np.linspace(0.04, 0.08, 64).tolist()
-HEAVY = {"name": "bench", "compute": ["workspace", "payload", "actuator"], "axes": {"d_m": D_M},
-         "workspace": {"step_Pa": 1000.0}}
-LIGHT = {"name": "overhead", "compute": ["actuator"], "axes": {"d_m": D_M}}
+
+
+def specs(points: int) -> tuple[dict, dict]:
+    """The heavy spec (the speed-up) and the light one (the overhead per task), of ``points`` points."""
+    d_m = np.linspace(0.04, 0.08, points).tolist()
+    return ({"name": "bench", "compute": ["workspace", "payload", "actuator"], "axes": {"d_m": d_m},
+             "workspace": {"step_Pa": 1000.0}}, {"name": "overhead", "compute": ["actuator"], "axes": {"d_m": d_m}})
 
 
 def _cpu_s() -> float:
@@ -95,21 +99,22 @@ def describe(name: str, r: dict) -> str:
             f"client CPU {r['client_cpu']:.2f} s")
 
 
-def main():
+def main(points: int = 64):
+    heavy, light_spec = specs(points)
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         for n in (1, 2):
             client, cluster = runner.connect(None, n, processes=True)
             try:
-                warm = client.run(_warm, HEAVY)
+                warm = client.run(_warm, heavy)
                 print(f"{n} worker(s) warm: first point {', '.join(f'{v:.2f} s' for v in warm.values())}")
                 if n == 2:
                     print(f"threads in a task: {client.submit(_threads_in_a_task, pure=False).result()}")
-                results[n] = timed(HEAVY, client, tmp)
+                results[n] = timed(heavy, client, tmp)
                 pools = client.run(_pool_started)
                 print(f"{n} worker(s): a point split a batch over ocm's kernel threads: {any(pools.values())}")
                 if n == 1:
-                    light = timed(LIGHT, client, tmp)
+                    light = timed(light_spec, client, tmp)
             finally:
                 client.close()
                 cluster.close()
@@ -118,12 +123,14 @@ def main():
     assert drop(r1["rows"]) == drop(r2["rows"]), "1 and 2 workers gave different rows"
     inside = float(np.sum(r1["rows"].column("elapsed_s").to_numpy()))
     light_inside = float(np.mean(light["rows"].column("elapsed_s").to_numpy()))
-    overhead = light["wall"] / 64 - light_inside
+    overhead = light["wall"] / points - light_inside
     speedup = r1["wall"] / r2["wall"]
     cores1, cores2 = sum(r1["cpu"]) / r1["wall"], sum(r2["cpu"]) / r2["wall"]
-    # the speed-up the CPU time allows: the same work on the cores the 2 workers got, against 1
+    # the CPU time of 2 workers against 1 worker's for the same points (1.0: no parallel overhead)
     cpu_ratio = sum(r2["cpu"]) / sum(r1["cpu"])
-    print(f"64-point spec (workspace on a 1 kPa grid, payload, actuator); sum of the times inside the points "
+    # what the CPU time allows if each worker had a core of its own: an estimate, not a measurement
+    cpu_bound = sum(r1["cpu"]) / max(r2["cpu"])
+    print(f"{points}-point spec (workspace on a 1 kPa grid, payload, actuator); sum of the times inside the points "
           f"with 1 worker {inside:.2f} s")
     print(describe("1 worker ", r1))
     print(describe("2 workers", r2))
@@ -131,19 +138,21 @@ def main():
           f"(1 worker: {cores1:.2f}) and used {cpu_ratio:.2f}x the CPU time of 1 worker for the same points"
           + ("" if cores2 > 1.7 else ": the machine did not give the 2 workers two cores, so this speed-up "
                                        "measures the load, not the code"))
-    print(f"overhead per task (64 actuator points, 1 worker): {overhead * 1e3:.1f} ms "
+    print(f"speed-up the CPU time allows with a core per worker (1 worker's CPU time / the busier of the 2 "
+          f"workers'): {cpu_bound:.2f}x (an estimate for a loaded machine, not the measured figure)")
+    print(f"overhead per task ({points} actuator points, 1 worker): {overhead * 1e3:.1f} ms "
           f"(wall {light['wall']:.2f} s, {light_inside * 1e3:.1f} ms inside a point; includes the scatter of the "
           f"spec and writing the file); load average {os.getloadavg()[0]:.1f}")
-    print(json.dumps({"bench": "sweep", "points": 64, "wall_1_worker_s": round(r1["wall"], 3),
+    print(json.dumps({"bench": "sweep", "points": points, "wall_1_worker_s": round(r1["wall"], 3),
                       "wall_2_workers_s": round(r2["wall"], 3), "speedup_1_to_2": round(speedup, 3),
                       "target_speedup": 1.7, "cores_used_1_worker": round(cores1, 2),
                       "cores_used_2_workers": round(cores2, 2),
                       "worker_cpu_s_1": [round(c, 2) for c in r1["cpu"]],
                       "worker_cpu_s_2": [round(c, 2) for c in r2["cpu"]],
-                      "cpu_time_ratio_2_vs_1": round(cpu_ratio, 3),
+                      "cpu_time_ratio_2_vs_1": round(cpu_ratio, 3), "cpu_bound_speedup_estimate": round(cpu_bound, 3),
                       "overhead_per_task_ms": round(overhead * 1e3, 2), "load_average": round(os.getloadavg()[0], 1),
                       "identical_rows_1_vs_2": True}))
 
 
 if __name__ == "__main__":
-    main()
+    main(int(sys.argv[1]) if len(sys.argv) > 1 else 64)
