@@ -65,7 +65,8 @@ MISMATCH_KEYS = tuple(f.name for f in dataclasses.fields(MismatchParams))
 NOISE_KEYS = {"hall_noise_V": ("hall", "noise_V"), "imu_noise_rad": ("imu", "noise_rad"),
               "imu_bias0_rad": ("imu", "bias0_rad"),
               "imu_bias_walk_rad_per_sqrt_s": ("imu", "bias_walk_rad_per_sqrt_s")}
-TWIN_KEYS = ("seed", *MISMATCH_KEYS, *NOISE_KEYS)
+TWIN_SETTINGS = (*MISMATCH_KEYS, *NOISE_KEYS)
+TWIN_KEYS = ("seed", *TWIN_SETTINGS)
 INTEGER_KEYS = ("N", "n", "floors", "seed")
 
 
@@ -227,7 +228,7 @@ class Sweep:
                               f"(the number of draws, >= 1)")
         if spec.samples and not self.random_axes:
             raise DesignError(f"{source}: samples = {spec.samples} but no axis is a random draw")
-        settings = [k for k in self.axis_keys if k in TWIN_KEYS[1:]]
+        settings = [k for k in self.axis_keys if k in TWIN_SETTINGS]
         if settings and "experiment" not in spec.compute:
             raise DesignError(f"{source}: axes {', '.join(settings)} are settings of the experiment item's digital "
                               f"twin: add \"experiment\" to compute, or drop them")
@@ -331,7 +332,7 @@ class Sweep:
                 self.design_of(p)
                 if any(k in SEGMENT_KEYS + ROBOT_KEYS for k in p.values):
                     make_robot(self.robot_data(p))
-                if any(k in TWIN_KEYS[1:] for k in p.values):
+                if any(k in TWIN_SETTINGS for k in p.values):
                     try:
                         self.twin_config(p)
                     except DesignError as exc:
