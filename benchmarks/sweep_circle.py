@@ -5,7 +5,7 @@ ocm.experiments.run_experiment run directly with the same seed.
 Two modes:
 - ``benchmarks/sweep_circle.py [SEEDS]``: runs the first SEEDS seeds (default 8) of
   examples/sweep_circle_seeds.toml on 2 workers and checks that the row of seed 0 equals the
-  experiment run directly;
+  experiment run directly, on the default twin and on a twin without hysteresis (a mismatch axis);
 - ``benchmarks/sweep_circle.py --results RESULTS.parquet``: the figures of a run of the spec made
   with `ocm sweep` (the 200 seeds: ``ocm sweep examples/sweep_circle_seeds.toml --out
   out/sweep_circle.parquet --workers 2``, about 200 x 7 s of CPU), complete or interrupted.
@@ -23,6 +23,7 @@ import numpy as np
 
 from ocm.experiments import run_experiment, twin_setup
 from ocm.sweep import load_spec, runner, sweep_from_dict
+from ocm.twin import MismatchParams, TwinConfig
 
 SPEC = Path(__file__).resolve().parents[1] / "examples" / "sweep_circle_seeds.toml"
 
@@ -72,17 +73,29 @@ def from_results(path: str) -> None:
 def main(seeds: int = 8):
     spec = load_spec(SPEC).spec.model_dump()
     spec["axes"] = {"seed": list(range(seeds))}
+    # one more point: seed 0 on a twin without hysteresis (a mismatch axis)
+    plain = spec | {"name": "circle without hysteresis", "axes": {"seed": [0], "hysteresis": [0.0]}}
     with tempfile.TemporaryDirectory() as tmp:
         s = runner.run(sweep_from_dict(spec, "circle seeds"), Path(tmp) / "c.parquet", workers=2, progress=False)
+        runner.run(sweep_from_dict(plain), Path(tmp) / "h.parquet", workers=1, progress=False)
         table, _ = runner.read_results(Path(tmp) / "c.parquet")
+        row_h = runner.read_results(Path(tmp) / "h.parquet")[0].to_pylist()[0]
         direct = run_experiment("circle", twin_setup("paper_fit", 0), tmp, seed=0, quick=True)
+        cfg = TwinConfig(mismatch=MismatchParams(hysteresis=0.0))
+        direct_h = run_experiment("circle", twin_setup("paper_fit", 0, config=cfg), tmp, seed=0, quick=True)
     rows = table.to_pylist()
-    assert s.failed == 0, [r["error"] for r in rows]
-    same = (rows[0]["rmse_open_loop_m"], rows[0]["rmse_closed_loop_m"]) == \
-           (direct["rmse_open_loop_m"], direct["rmse_closed_loop_m"])
+    assert s.failed == 0 and row_h["error"] is None, [r["error"] for r in rows + [row_h]]
+
+    def rmse(m):
+        return m["rmse_open_loop_m"], m["rmse_closed_loop_m"]
+
+    same = rmse(rows[0]) == rmse(direct) and rmse(row_h) == rmse(direct_h)
+    (ho, hc), (do, dc) = (np.array(rmse(r)) * 1e3 for r in (row_h, rows[0]))
+    print(f"seed 0 without hysteresis: open loop {ho:.2f} mm, closed loop {hc:.2f} mm "
+          f"(with the default band: {do:.2f}, {dc:.2f} mm)")
     figures = summary(rows, seeds)
     show(figures)
-    print(f"seed 0 row == run_experiment directly: {same}; {s.wall_s:.0f} s")
+    print(f"seed 0 rows (default twin, no hysteresis) == run_experiment directly: {same}; {s.wall_s:.0f} s")
     print(json.dumps({"bench": "sweep_circle", **rounded(figures), "row_equals_direct_run": same,
                       "wall_s": round(s.wall_s, 1)}))
 
