@@ -94,9 +94,13 @@ def timed(spec: dict, client, tmp: str) -> dict:
 
 
 def describe(name: str, r: dict) -> str:
+    """The run's wall time, each worker's CPU time and share of a core, and the workers' busy fraction:
+    the time inside points over workers x wall (near 1: the workers always had a point; their CPU share
+    below it: they had a point but not a core)."""
     per = ", ".join(f"{c:.1f} s ({c / r['wall']:.2f} of a core)" for c in r["cpu"])
+    busy = float(np.sum(r["rows"].column("elapsed_s").to_numpy())) / (len(r["cpu"]) * r["wall"])
     return (f"{name}: wall {r['wall']:.2f} s; worker CPU {per}; together {sum(r['cpu']) / r['wall']:.2f} cores; "
-            f"client CPU {r['client_cpu']:.2f} s")
+            f"workers inside a point {busy:.2f} of the time; client CPU {r['client_cpu']:.2f} s")
 
 
 def main(points: int = 64):
