@@ -6,6 +6,7 @@ import pytest
 from ocm.errors import DesignError
 from ocm.twin.mismatch import MismatchParams
 from ocm.twin.plant import DigitalTwin, TwinConfig
+from test_cli_messages import ocm  # runs `ocm ARGS` in this process: (exit code, output)
 
 
 def test_an_unknown_truth_model_is_refused_with_the_choices():
@@ -108,25 +109,9 @@ def test_the_stack_truth_uses_tables_of_the_n_layer_model_and_the_controller_kee
     assert abs(stack - layer) > 0.01  # N: the truth's OCMs differ from the controller's by physics
 
 
-def _ocm(monkeypatch, capsys, *args) -> tuple[int, str]:
-    """Run ``ocm ARGS`` in this process: (exit code, stdout + stderr)."""
-    import sys
-
-    from ocm.cli import main
-
-    monkeypatch.setattr(sys, "argv", ["ocm", *args])
-    code = 0
-    try:
-        main()
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else 1
-    out = capsys.readouterr()
-    return code, out.out + out.err
-
-
 @pytest.mark.parametrize("args", [["experiment", "all", "--plant", "rigid"], ["emulate", "--plant", "rigid"]])
 def test_a_bad_plant_on_the_command_line_names_the_flag_and_the_choices(monkeypatch, capsys, args):
-    code, text = _ocm(monkeypatch, capsys, *args)
+    code, text = ocm(monkeypatch, capsys, *args)
     assert code == 2
     assert "--plant" in text and all(c in text for c in ("quasi-static", "dynamic", "stack")), text
 
@@ -139,7 +124,7 @@ def test_experiment_all_and_the_emulator_pass_the_truth_on(monkeypatch, capsys, 
 
     seen = {}
     monkeypatch.setattr(ex, "run_all_experiments", lambda out, seed, quick, **kw: seen.update(kw) or {"runtime_s": 0.0})
-    code, text = _ocm(monkeypatch, capsys, "experiment", "all", "--plant", "stack", "--out", str(tmp_path))
+    code, text = ocm(monkeypatch, capsys, "experiment", "all", "--plant", "stack", "--out", str(tmp_path))
     assert code == 0 and seen["plant"] == "stack", text
     monkeypatch.setattr(ex, "twin_setup", lambda robot, seed, config: seen.update(config=config))
     monkeypatch.setattr(ex, "run_experiment", lambda *a: {})
@@ -151,9 +136,9 @@ def test_experiment_all_and_the_emulator_pass_the_truth_on(monkeypatch, capsys, 
         raise DesignError("stop here")
 
     monkeypatch.setattr(devices, "twin_device_model", fake)
-    code, text = _ocm(monkeypatch, capsys, "emulate", "--model", "twin", "--plant", "dynamic")
+    code, text = ocm(monkeypatch, capsys, "emulate", "--model", "twin", "--plant", "dynamic")
     assert code == 2 and seen["emulated"] == "dynamic", text
-    code, text = _ocm(monkeypatch, capsys, "emulate", "--model", "first-order", "--plant", "dynamic")
+    code, text = ocm(monkeypatch, capsys, "emulate", "--model", "first-order", "--plant", "dynamic")
     assert code == 2 and "--plant dynamic" in text and "--model first-order" in text, text
 
 

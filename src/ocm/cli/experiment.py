@@ -137,7 +137,7 @@ command.add_command(pick_place_cmd)
 @click.option("--quick", is_flag=True, help="Shorter runs.")
 @PLANT
 def all_cmd(out, seed, quick, plant):
-    """Every experiment on the twin, the vacuum lifting test and the two-segment pick-and-place, then the report.
+    """Every experiment, max-load and pick-place on the twin, then the report.
 
     Example: ocm experiment all --plant dynamic --out out
     """

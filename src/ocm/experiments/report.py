@@ -4,12 +4,11 @@ experiments write, so it can be regenerated without rerunning anything."""
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
 
-from ocm.experiments.report_systems import systems_section
+from ocm.experiments.report_systems import read_json, systems_section
 
 FILES = {"ocm": "ocm_metrics.json", "rom": "rom_metrics.json", "triangle": "triangle_metrics.json",
          "circle": "circle_metrics.json", "points": "points_metrics.json", "load_ramp": "load_ramp_metrics.json"}
@@ -20,12 +19,7 @@ FIGURES = {"ocm": [], "rom": ["rom.png"], "triangle": ["triangle_xy.png", "trian
 
 def load_metrics(exp_dir) -> dict:
     """{experiment: metrics} of every metrics JSON present in ``exp_dir``."""
-    out = {}
-    for name, f in FILES.items():
-        p = Path(exp_dir) / f
-        if p.exists():
-            out[name] = json.loads(p.read_text())
-    return out
+    return read_json(exp_dir, FILES)
 
 
 def _mm(x, digits=2) -> str:

@@ -13,14 +13,19 @@ FILES = {"max_load": "max_load.json", "pick_place": "pick_place.json"}
 FIGURES = {"max_load": "max_load.png", "pick_place": "pick_place.png"}
 
 
-def load_systems(exp_dir) -> dict:
-    """{name: metrics} of the systems' JSON files present in ``exp_dir``."""
+def read_json(exp_dir, files: dict) -> dict:
+    """{name: contents} of the JSON files ``files`` ({name: file name}) present in ``exp_dir``."""
     out = {}
-    for name, f in FILES.items():
+    for name, f in files.items():
         p = Path(exp_dir) / f
         if p.exists():
             out[name] = json.loads(p.read_text())
     return out
+
+
+def load_systems(exp_dir) -> dict:
+    """{name: metrics} of the systems' JSON files present in ``exp_dir``."""
+    return read_json(exp_dir, FILES)
 
 
 def _max_load(m: dict, fig: str | None) -> list[str]:
