@@ -57,12 +57,13 @@ def _warm(spec: dict) -> float:
 
 def _threads_in_a_task() -> dict:
     """In a task (a worker's task thread): the threads ocm's kernels would use there, and the BLAS
-    setting. numba's parallel FK/IK run only on a main thread (1 here); ocm's kernel pool
-    (:mod:`ocm.threads`) would split a batch of a million points over this many threads."""
+    setting. ocm's kernel pool (:mod:`ocm.threads`) would split a batch of a million points over
+    ``ocm_pool_big_batch`` threads, and does not inside a point (``threads.serial``, as run_point)."""
     from ocm import threads
-    from ocm.robot import fast
 
-    return {"numba_fk": fast.threads(), "ocm_pool_big_batch": threads.count(10**6, 1),
+    with threads.serial():
+        in_point = threads.count(10**6, 1)
+    return {"ocm_pool_in_a_point": in_point, "ocm_pool_big_batch": threads.count(10**6, 1),
             "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
             "OPENBLAS_NUM_THREADS": os.environ.get("OPENBLAS_NUM_THREADS")}
 

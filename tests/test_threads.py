@@ -24,6 +24,23 @@ def test_parts_cover_the_batch_in_order_and_never_nest(three_cpus):
     assert threads.map_parts(lambda a, b: (a, b), 5, 10) == [(0, 5)]
 
 
+def test_serial_blocks_and_the_process_limit_run_batches_on_one_thread(three_cpus):
+    with threads.serial():
+        assert threads.count(1000, 10) == 1
+        assert threads.map_parts(lambda a, b: (a, b), 1000, 10, parts=7) == [(0, 1000)]  # forced parts too
+        with threads.serial():
+            pass
+        assert threads.count(1000, 10) == 1  # a nested block leaves the outer one serial
+    assert threads.count(1000, 10) == 3
+    threads.set_limit(2)
+    try:
+        assert threads.count(1000, 10) == 2
+        assert len(threads.map_parts(lambda a, b: (a, b), 1000, 10, parts=7)) == 7  # tests force parts
+    finally:
+        threads.set_limit(threads.MAX_THREADS)
+    assert threads.count(1000, 10) == 3
+
+
 def test_threaded_axial_and_bending_batches_equal_serial(monkeypatch, three_cpus):
     act = Actuator(PAPER)
     eps = np.linspace(-0.5, 0.5, 64)[:, None]

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import threading
+from contextlib import contextmanager
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,6 +29,18 @@ def set_limit(n: int) -> None:
     worker processes, whose parallelism is the processes)."""
     global _LIMIT
     _LIMIT = max(1, int(n))
+
+
+@contextmanager
+def serial():
+    """Inside the block, every batch this thread starts runs serially (as inside a part): for the
+    tasks of a scheduler whose workers are the parallelism (a dask worker's thread)."""
+    before = getattr(_IN_PART, "active", False)
+    _IN_PART.active = True
+    try:
+        yield
+    finally:
+        _IN_PART.active = before
 
 
 def count(n: int, min_size: int) -> int:

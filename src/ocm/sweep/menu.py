@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from ocm import threads
 from ocm.errors import RangeError
 
 #: pressures of the blocked-force columns (Pa): those of :func:`ocm.actuator.info`
@@ -211,7 +212,8 @@ def run_point(sweep, point) -> dict:
     for name in sweep.spec.compute:
         item = MENU[name]
         try:
-            values = item.run(ctx)
+            with threads.serial():  # one thread per point: the workers are the parallelism
+                values = item.run(ctx)
         except Exception as exc:  # recorded in the row: one failing point never stops a sweep
             frame = traceback.extract_tb(exc.__traceback__)[-1]
             errors.append(f"{name}: {type(exc).__name__}: {exc} ({Path(frame.filename).name}:{frame.lineno})")
