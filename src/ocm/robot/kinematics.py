@@ -160,25 +160,26 @@ def config_to_lengths(S, theta, phi, d, gamma1=0.0):
 # ----------------------------------------------------------------------------- transforms
 
 @register_jitable
+def _horner_pair(t, C):
+    """Two series in -t evaluated together by Horner's rule, coefficients C ((c_a, c_b), ...) highest first."""
+    mt = -t
+    a = b = 0.0
+    for ca, cb in C:
+        a = a * mt + ca
+        b = b * mt + cb
+    return a, b
+
+
+@register_jitable
 def series12(t):
     """(f1, f2) of t = theta^2 by their Taylor series (Horner); for t <= T_SERIES. Floats or arrays."""
-    mt = -t
-    f1 = f2 = 0.0
-    for c1, c2 in _C12:
-        f1 = f1 * mt + c1
-        f2 = f2 * mt + c2
-    return f1, f2
+    return _horner_pair(t, _C12)
 
 
 @register_jitable
 def series34(t):
     """(f3, f4) of t = theta^2 by their Taylor series (Horner); for t <= T_SERIES. Floats or arrays."""
-    mt = -t
-    f3 = f4 = 0.0
-    for c3, c4 in _C34:
-        f3 = f3 * mt + c3
-        f4 = f4 * mt + c4
-    return f3, f4
+    return _horner_pair(t, _C34)
 
 
 @register_jitable
