@@ -159,15 +159,21 @@ def test_small_oscillations_have_the_frequencies_of_the_linearised_model(dyn, ga
         # the modal coordinate: M-orthogonal projection on the mode
         w = dyn.M @ shape
         y = np.empty(n)
+        off = 0.0  # the largest part of the motion outside the mode's shape (m)
         for i in range(n):
             dyn.step(l, v, q, gas, damping=False)
-            y[i] = w @ (l - l_eq)
+            x = l - l_eq
+            y[i] = w @ x
+            off = max(off, np.abs(x - (x @ shape) / (shape @ shape) * shape).max())
         s = np.sign(y)
         idx = np.flatnonzero(s[1:] != s[:-1])
         tz = (idx + y[idx] / (y[idx] - y[idx + 1])) * dt  # interpolated zero crossings
         assert len(tz) >= 11  # six periods simulated: twelve crossings, one may fall on the ends
         period = 2.0 * (tz[-1] - tz[0]) / (len(tz) - 1)
-        assert 1.0 / period == pytest.approx(f_lin[k], rel=0.01)
+        assert abs(1.0 / period / f_lin[k] - 1.0) < 0.01
+        # started on the mode's shape, the motion stays on it (a wrong or mixed shape would not: the
+        # two bending modes are 0.3 % apart, and six periods shift them by 0.1 rad): below 1 % of 1e-6 m
+        assert off < 1e-8, off
     # the modes are eigenpairs of K x = (2 pi f)^2 M x with the finite-difference Hessian K
     K = dyn.hessian(l_eq, q, gas)
     for k in range(3):
