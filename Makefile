@@ -1,6 +1,6 @@
 # Two entry points that set themselves up on a fresh machine:
 #   make demo   the paper's pipeline (Table 1 actuator, calibrated paper_fit robot) -> out/
-#   make test   ruff, mypy, then the test suite
+#   make test   ruff, mypy, then the test suite on every core (pytest-xdist)
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -29,9 +29,9 @@ browser:
 test: $(STAMP) browser
 	$(BIN)/ruff check src tests benchmarks firmware
 	$(BIN)/mypy
-	MPLBACKEND=Agg $(BIN)/python -m pytest
+	MPLBACKEND=Agg $(BIN)/python -m pytest -n auto
 
-# The suite RUNS times beside two CPU-bound processes (a loaded shared machine, as CI);
+# The suite (on every core, as make test) RUNS times beside two CPU-bound processes (a loaded shared machine);
 # SELECT narrows it, e.g. make stress RUNS=10 SELECT='-k "serial or emulat or twin"'.
 # Logs: out/stress/run_<n>.log.
 RUNS   ?= 5
@@ -41,7 +41,7 @@ stress: $(STAMP)
 	trap "kill $$h1 $$h2" EXIT; trap "exit 130" INT TERM; ok=0; \
 	for i in $$(seq $(RUNS)); do \
 	  t0=$$(date +%s); log=out/stress/run_$$i.log; \
-	  if MPLBACKEND=Agg $(BIN)/python -m pytest $(SELECT) >$$log 2>&1; then ok=$$((ok + 1)); r=passed; else r=FAILED; fi; \
+	  if MPLBACKEND=Agg $(BIN)/python -m pytest -n auto $(SELECT) >$$log 2>&1; then ok=$$((ok + 1)); r=passed; else r=FAILED; fi; \
 	  echo "run $$i: $$r in $$(( $$(date +%s) - t0 )) s: $$(tail -n 1 $$log)"; \
 	done; echo "stress: $$ok of $(RUNS) runs passed"; test $$ok -eq $(RUNS)
 
