@@ -5,6 +5,7 @@ and what a full disk does to the log and the message."""
 from __future__ import annotations
 
 import errno
+import sys
 import threading
 import time
 
@@ -67,6 +68,11 @@ class FakePort:
             del self._rx[:n]
             return out
 
+    def cancel_read(self) -> None:
+        """As pyserial's: the read that waits returns at once (with what it has)."""
+        with self._cond:
+            self._cond.notify_all()
+
     def close(self) -> None:
         with self._cond:
             self.closed = True
@@ -106,10 +112,21 @@ def sens(k: int, monitor_V=(1.0, 1.0, 1.0), hall_V=(2.0, 2.0, 2.0)) -> bytes:
 # --------------------------------------------------------------------------- no SET after a trip
 
 
-def test_no_set_leaves_the_host_once_a_trip_starts(fake_port):
+@pytest.fixture()
+def fast_switching():
+    """The interpreter switches threads every 50 us (instead of 5 ms) for the test."""
+    previous = sys.getswitchinterval()
+    sys.setswitchinterval(5e-5)
+    yield
+    sys.setswitchinterval(previous)
+
+
+def test_no_set_leaves_the_host_once_a_trip_starts(fake_port, fast_switching):
     """A control thread sends as fast as it can while another thread trips the latch; over
     10^3 trips the bytes on the wire never hold a SET after the trip's VENT, and the fault
-    handler (which exits the process in `ocm run`) runs with no SET after it either."""
+    handler (which exits the process in `ocm run`) runs with no SET after it either. The
+    interpreter switches threads every 50 us instead of 5 ms: more interleavings per trip, and
+    a thread's start is not kept waiting a whole switch interval by the sending one."""
     config = rig_config()
     late = []
     for trial in range(1000):
