@@ -26,6 +26,8 @@ import os
 import sys
 import threading
 
+import numpy as np
+
 ENV = "OCM_COMPILE_NOTICE"
 
 _LOCK = threading.RLock()
@@ -209,3 +211,13 @@ def _locked_save(original):
 
     save.original = original
     return save
+
+
+def kernel_array(a, shape=None, dtype=float) -> np.ndarray:
+    """``a`` (broadcast to ``shape``) as the kernels take it: C-contiguous and writable, a copy only
+    where it is not. numba compiles (and caches) one specialisation per argument layout and
+    read-only flag: a read-only view such as ``np.broadcast_to``'s would cost a compile of its own."""
+    a = np.asarray(a, dtype=dtype)
+    if shape is not None:
+        a = np.broadcast_to(a, shape)
+    return np.require(a, requirements=("C", "W"))

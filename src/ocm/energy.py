@@ -21,6 +21,7 @@ import numpy as np
 
 from ocm import elements as el
 from ocm import kernels
+from ocm.compiling import kernel_array
 from ocm.elements import Mesh
 
 
@@ -78,13 +79,13 @@ def evaluate(X, mesh: Mesh, ref: Reference, k_b, k_h, P, D=None, D2=None, order:
     nq = D.shape[-3]
     batch = np.broadcast_shapes(X.shape[:-2], D.shape[:-3], np.shape(P), () if D2 is None else D2.shape[:-4])
     B = int(np.prod(batch))
-    Xb = np.ascontiguousarray(np.broadcast_to(X, batch + X.shape[-2:]).reshape(B, nn, 3))
-    Db = np.ascontiguousarray(np.broadcast_to(D, batch + D.shape[-3:]).reshape(B, nq, nn, 3))
+    Xb = kernel_array(X, batch + X.shape[-2:]).reshape(B, nn, 3)
+    Db = kernel_array(D, batch + D.shape[-3:]).reshape(B, nq, nn, 3)
     if D2 is None:
         D2b = np.zeros((1, 1, 1, 1, 3))  # not read: X is affine in q
     else:
-        D2b = np.ascontiguousarray(np.broadcast_to(D2, batch + D2.shape[-4:]).reshape(B, nq, nq, nn, 3))
-    Pb = np.ascontiguousarray(np.broadcast_to(np.asarray(P, float), batch).reshape(B))
+        D2b = kernel_array(D2, batch + D2.shape[-4:]).reshape(B, nq, nq, nn, 3)
+    Pb = kernel_array(P, batch).reshape(B)
     out, grad, hess, dvol, d2vol = kernels.energy_batch(
         Xb, Db, D2b, mesh.bars, mesh.hinges, mesh.tets, mesh.bar_weight, mesh.hinge_weight, mesh.tet_weight,
         ref.bar_length, ref.hinge_angle, ref.volume, float(k_b), float(k_h), Pb, order, D2 is not None,

@@ -27,7 +27,7 @@ import numpy as np
 
 from ocm import lut_kernels as lk
 from ocm import threads
-from ocm.compiling import njit
+from ocm.compiling import kernel_array, njit
 from ocm.lut_kernels import force, moment, strain, strain_f, strain_p
 from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
@@ -60,8 +60,10 @@ PARALLEL_MIN = 512
 
 def in_parts(kernel, args, rows, parts=None) -> list:
     """[kernel(*args) on each contiguous part] of a batch whose points are ``args[0]``'s rows: the
-    arguments at the indices ``rows`` (leading dimension 1, broadcast, or the batch's) are sliced
-    per part; one part below PARALLEL_MIN points (``parts``: :func:`ocm.threads.map_parts`)."""
+    arguments at the indices ``rows`` (leading dimension 1, broadcast, or the batch's; made
+    :func:`kernel_array`) are sliced per part; one part below PARALLEL_MIN points (``parts``:
+    :func:`ocm.threads.map_parts`)."""
+    args = [kernel_array(x, dtype=x.dtype) if i in rows else x for i, x in enumerate(args)]
     n = args[0].shape[0]
 
     def part(a, b):

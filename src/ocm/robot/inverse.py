@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 
+from ocm.compiling import kernel_array
 from ocm.errors import RangeError
 from ocm.robot import fast_ik
 from ocm.robot import kinematics as kin
@@ -388,7 +389,7 @@ def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, near
         held, mass = robot._held_mass(payload_kg, batch)
         fe, me = robot._external("f_ext", f_ext, batch, False), robot._external("m_ext", m_ext, batch, False)
         robot.check_hold(held, None if f_ext is None else fe)
-        x = np.ascontiguousarray(target.reshape(-1, 3))
+        x = kernel_array(target.reshape(-1, 3))
         su, lengths, P, forces, strains, position, quaternion, info, value, gap, bad = fast_ik.ik_run(
             x, mass, fe, me, robot._rest, robot._sg, robot._fr, *robot._tables, robot.base, robot._has_tool,
             float(robot.p_min), float(robot.p_max), 1e-12, REACH_TOL, 100)

@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ocm.compiling import kernel_array
 from ocm.errors import ConvergenceError, DesignError, RangeError
 from ocm.robot import fast, fast_ik
 from ocm.robot import inverse as inv
@@ -226,9 +227,9 @@ class Robot:
         """
         su = np.asarray(su, dtype=float)
         batch = su.shape[:-2]
-        m = np.ascontiguousarray(np.broadcast_to(np.asarray(mass, dtype=float), batch).reshape(-1))
+        m = kernel_array(mass, batch).reshape(-1)
         fe, me = self._external("f_ext", f_ext, batch), self._external("m_ext", m_ext, batch)
-        forces = fast.forces_batch(np.ascontiguousarray(su.reshape(-1, self.K, 3)), m, fe, me, self._sg, self._fr,
+        forces = fast.forces_batch(kernel_array(su.reshape(-1, self.K, 3)), m, fe, me, self._sg, self._fr,
                                    *self._tables)
         return [forces[:, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)]
 
@@ -239,7 +240,7 @@ class Robot:
         a = st.check_shapes(name, value, (3,)) if check else np.asarray(value, dtype=float)
         if a.ndim == 1:
             return a.reshape(1, 3)
-        return np.ascontiguousarray(np.broadcast_to(a, batch + (3,)).reshape(-1, 3))
+        return kernel_array(a, batch + (3,)).reshape(-1, 3)
 
     # ------------------------------------------------------------------ FK (eq. 35)
     def fk(self, pressures, payload_kg=None, f_ext=None, m_ext=None, saturate=False, tol=1e-9,
@@ -263,7 +264,7 @@ class Robot:
         try:  # the argument checks, pressures first
             pm = self._payload_scalar(payload_kg)
             if pm is None:
-                mass = np.ascontiguousarray(np.broadcast_to(self._payload(payload_kg), batch).reshape(-1))
+                mass = kernel_array(self._payload(payload_kg), batch).reshape(-1)
                 held = mass - self.config.tool_mass_kg
             else:
                 held, mass = pm[0], self._mass1(pm[1])
@@ -277,10 +278,10 @@ class Robot:
         else:
             zs = np.asarray(z0, dtype=float)
             zs = zs.reshape(1, self.K, 3) if zs.ndim == 2 else \
-                np.ascontiguousarray(np.broadcast_to(zs, (N, self.K, 3)))
+                kernel_array(zs, (N, self.K, 3))
         B, LM = self._tables
         zl, FS, J2, T, quat, sat, code, iters, step, fail, anysat = fast.fk_run(
-            np.ascontiguousarray(Pf), mass, fe, me, zs, z0 is None, float(tol), int(max_iter), self._sg, self._fr,
+            kernel_array(Pf), mass, fe, me, zs, z0 is None, float(tol), int(max_iter), self._sg, self._fr,
             B, LM, self.base, float(self.p_min), float(self.p_max))
         if code == 1:
             self.check_pressures(P)
@@ -379,10 +380,10 @@ class Robot:
             fk = self.fk(pressures, payload_kg, f_ext, m_ext, saturate=True)
         batch = fk.pressures.shape[:-1]
         N, n = int(np.prod(batch, dtype=int)), 3 * self.K
-        z = np.ascontiguousarray(fk.su.reshape(N, self.K, 3))
+        z = kernel_array(fk.su.reshape(N, self.K, 3))
         _, mass = self._held_mass(payload_kg, batch)
         fe, me = self._external("f_ext", f_ext, batch), self._external("m_ext", m_ext, batch)
-        J = fast.jacobian_batch(z, np.ascontiguousarray(fk.pressures.reshape(N, n)), mass, fe, me, self._sg, self._fr,
+        J = fast.jacobian_batch(z, kernel_array(fk.pressures.reshape(N, n)), mass, fe, me, self._sg, self._fr,
                                 *self._tables)
         dG, dGP = J[:, 0], J[:, 1]
         dz = np.linalg.solve(np.eye(n) - dG, dGP) if exact else dGP
@@ -429,7 +430,7 @@ class Robot:
         fe, me = self._external("f_ext", f_ext, batch, False), self._external("m_ext", m_ext, batch, False)
         self.check_hold(held, None if f_ext is None else fe)
         P, FS, info, value, gap, bad = fast_ik.pressures_batch(
-            np.ascontiguousarray(z), mass, fe, me, self._sg, self._fr, *self._tables, float(self.p_min),
+            kernel_array(z), mass, fe, me, self._sg, self._fr, *self._tables, float(self.p_min),
             float(self.p_max), float(tol), inv.REACH_TOL, int(max_iter))
         ok, reason = inv.reasons(self, info, value, batch, bad)
         return (P.reshape(batch + (3 * self.K,)),
@@ -442,7 +443,7 @@ class Robot:
         pm = self._payload_scalar(payload_kg)
         if pm is not None:
             return pm[0], self._mass1(pm[1])
-        mass = np.ascontiguousarray(np.broadcast_to(self._payload(payload_kg), batch).reshape(-1))
+        mass = kernel_array(self._payload(payload_kg), batch).reshape(-1)
         return mass - self.config.tool_mass_kg, mass
 
     def su_for_position(self, target):
@@ -457,7 +458,7 @@ class Robot:
                              f"segment only (use ik_pose or pressures_for with a configuration per segment)")
         target = np.asarray(target, dtype=float)
         batch = target.shape[:-1]
-        su, ok = fast_ik.su_batch(np.ascontiguousarray(target.reshape(-1, 3)), self._sg, self._fr, self.base,
+        su, ok = fast_ik.su_batch(kernel_array(target.reshape(-1, 3)), self._sg, self._fr, self.base,
                                self._has_tool)
         return su.reshape(batch + (1, 3)), ok.reshape(batch)
 
