@@ -133,7 +133,7 @@ def test_compiled_pressure_jacobian_equals_numpy(lut, name):
 
 def test_compiled_workspace_equals_numpy_and_threaded_equals_serial(lut):
     fast_robot, numpy_robot = _pair("paper", lut)
-    grid = pressure_grid()[::3]  # 1366 points: the threaded kernel
+    grid = np.ascontiguousarray(pressure_grid()[::3])  # 1366 points: the threaded kernel (contiguous, as Robot.fk passes them)
     a, b = sweep(fast_robot, grid, payload_kg=0.25), sweep(numpy_robot, grid, payload_kg=0.25)
     _close(a.position, b.position, 1e-9)
     _close(a.tilt, b.tilt, 1e-9)
