@@ -157,11 +157,11 @@ def test_reach_tolerance_at_a_stop(robots):
     assert 0.0 < dist_mm <= 0.1 + 1e-6
 
 
-def _brute_force_nearest(robot, target, levels):
+def _brute_force_points(robot, levels):
+    """Tool points (M, 3) of the FK of every point of a pressure grid with ``levels`` per channel."""
     axis = np.linspace(robot.p_min, robot.p_max, levels)
     grid = np.stack(np.meshgrid(*([axis] * (3 * robot.K)), indexing="ij"), -1).reshape(-1, 3 * robot.K)
-    pos = robot.fk(grid, saturate=True).position
-    return float(np.linalg.norm(pos - target, axis=-1).min())
+    return robot.fk(grid, saturate=True).position
 
 
 @pytest.mark.parametrize("name", ["paper", "stiff", "two_segment_gripper"])
@@ -174,11 +174,11 @@ def test_nearest_point_against_brute_force(robots, name):
     targets = rest + rng.normal(size=(12, 3)) * [0.1, 0.1, 0.06]
     refused = ~robot.ik(targets, strict=False).reachable
     assert refused.sum() >= 4
-    levels = 61 if robot.K == 1 else 7
+    grid_points = _brute_force_points(robot, 61 if robot.K == 1 else 7)
     for t in targets[refused][:4]:
         P, pt = robot.nearest_reachable(t)
         assert np.linalg.norm(robot.fk(P, saturate=True).position - pt) < 1e-9
-        d, d_bf = float(np.linalg.norm(pt - t)), _brute_force_nearest(robot, t, levels)
+        d, d_bf = float(np.linalg.norm(pt - t)), float(np.linalg.norm(grid_points - t, axis=-1).min())
         assert inv.REACH_TOL < d <= d_bf + 0.5e-3, (t, d, d_bf)
 
 
