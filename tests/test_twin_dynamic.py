@@ -153,3 +153,49 @@ def test_without_mismatch_the_dynamic_truth_settles_at_the_fk_pose_of_its_robot(
     fk = tw.model.equilibrium(np.array(tw.p))
     assert np.abs(np.array(tw.l) - fk.lengths).max() < 1e-6
     assert np.abs(tw.truth.position[-1] - fk.position).max() < 1e-6
+
+
+COARSE_STACK_GRID = dict(n_strain=9, pressure_step_Pa=20000.0, n_force=9, n_bend_strain=5, n_bend_angle=5,
+                         bend_pressure_step_Pa=40000.0, n_bend_moment=9)
+
+
+def _points_step(truth, gains, monkeypatch):
+    """Seed 0's points targets 7 -> 8 (the step that rang the old gains into the oscillation check: column 3
+    from 228 to 255 mm, its command peaking at the 35 kPa limit) with the 250 g payload, closed loop, on a
+    twin of ``truth`` without hysteresis (the play's damping would hide an under-damped loop); the
+    quasi-static truth without any mismatch (it is then the controller's own model: only the loop is judged).
+    1.5 s on target 7, 2.5 s on target 8. Returns (RunResult, t of the step, pressure 3's command)."""
+    import ocm.twin.plant as tp
+    from ocm.experiments import common
+    from ocm.experiments.points import PAYLOAD_KG, random_targets
+    from ocm.twin.mechanics import LoadSchedule
+
+    if truth == "stack":  # a coarse N-layer table keeps the test short; the loop's damping is the mechanics'
+        monkeypatch.setattr(tp, "TWIN_LUT_GRID", COARSE_STACK_GRID)
+        monkeypatch.setattr(tp, "_MODELS", {})
+    mismatch = MismatchParams.none() if truth == "quasi-static" else MismatchParams(hysteresis=0.0)
+    setup = common.twin_setup("paper_fit", 0, TwinConfig(plant=truth, mismatch=mismatch), gains=gains, lead_s=0.0)
+    su_7, su_8 = random_targets(setup, 10, np.random.default_rng(0))[6:8]
+    n1, n2 = int(1.5 / setup.dt), int(2.5 / setup.dt)
+    su = np.concatenate([np.repeat(su_7[None], n1, 0), np.repeat(su_8[None], n2, 0)])
+    ref = common.build_reference(setup, np.arange(n1 + n2) * setup.dt, su, PAYLOAD_KG)
+    run = common.run_controllers(setup, ref, LoadSchedule.constant(PAYLOAD_KG), which=("closed_loop",))["closed_loop"]
+    return run.result, n1 * setup.dt, run.log["t"], run.log["p_cmd"][:, 2]
+
+
+@pytest.mark.parametrize("truth", ["quasi-static", "dynamic", "stack"])
+def test_the_default_gains_settle_a_large_step_on_every_truth(truth, monkeypatch):
+    """The default gains complete the step and its ring has died out 1.3 s after it: over the next
+    second pressure 3's command scatters about its trend by less than 0.4 kPa RMS (0.30 kPa
+    quasi-static, 0.16 stack, 0.06 dynamic). The old defaults (kp 0.8, kd 0.1 s: gain margin 1.65)
+    rang at 2.7 Hz there and were vented by the oscillation check on the quasi-static and stack truths."""
+    from ocm.control.pd import Gains
+
+    res, t_step, t, p3 = _points_step(truth, Gains(), monkeypatch)
+    assert res.status == "completed", res.message
+    late = (t >= t_step + 1.3) & (t < t_step + 2.3)
+    trend = np.polyval(np.polyfit(t[late], p3[late], 1), t[late])
+    assert late.sum() == 100 and np.std(p3[late] - trend) < 400.0
+    if truth != "dynamic":
+        res, *_ = _points_step(truth, Gains(kp=(0.8,) * 3, ki=(6.0,) * 3, kd=(0.1,) * 3), monkeypatch)
+        assert res.status == "tripped" and "oscillating" in res.message and "vented" in res.message

@@ -28,9 +28,9 @@ def _options(f):
         click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE",
                      help="Robot config (built-in name or TOML file)."),
         click.option("--quick", is_flag=True, help="Shorter runs (1 cycle, 4 targets, 8^3 sweep, short ramp)."),
-        click.option("--kp", type=NonNegative(), default=None, help="Proportional gain, all axes (default 0.8)."),
+        click.option("--kp", type=NonNegative(), default=None, help="Proportional gain, all axes (default 0.4)."),
         click.option("--ki", type=NonNegative("1/s"), default=None, help="Integral gain 1/s, all axes (default 6)."),
-        click.option("--kd", type=NonNegative("s"), default=None, help="Derivative gain s, all axes (default 0.1)."),
+        click.option("--kd", type=NonNegative("s"), default=None, help="Derivative gain s, all axes (default 0.05)."),
         click.option("--lead", type=NonNegative("s"), default=None, help="Feed-forward lead in s (default 0.2)."),
         click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON."),
         click.option("--view", is_flag=True,
@@ -114,7 +114,7 @@ def _make(name, doc):
 _make("rom", "16^3 pressure sweep: model estimate vs measured tool pose (eqs. 40-43).\n\n"
              "Example: ocm experiment rom --out out/experiments")
 _make("triangle", "Triangle on the z = -220 mm plane, 10 s per cycle, open vs closed loop.\n\n"
-                  "Example: ocm experiment triangle --kp 0.8 --ki 6")
+                  "Example: ocm experiment triangle --kp 0.4 --ki 6")
 _make("circle", "Circle on the z = -220 mm plane, 10 s per cycle, open vs closed loop.\n\n"
                 "Example: ocm experiment circle --quick")
 _make("points", "10 random reachable targets with a 250 g payload, 10 s each; rise and settling times.\n\n"

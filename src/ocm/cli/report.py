@@ -17,12 +17,16 @@ from ocm.cli.out import out_dir
               "minutes; as `ocm experiment all`).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Twin seed when running.")
 @click.option("--quick", is_flag=True, help="Shorter runs when running.")
-def command(out: Path, rerun: bool, seed: int, quick: bool) -> None:
+@click.option("--compare", multiple=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
+              metavar="DIR", help="Another run's folder (e.g. `ocm experiment all --plant stack --out DIR`), tabled "
+                                  "beside this one per truth (when reading, not with --run); repeatable.")
+def command(out: Path, rerun: bool, seed: int, quick: bool, compare: tuple) -> None:
     """Write DIR/report.md from the metrics in DIR; with --run, run every experiment first. The report
     links self-contained 3-D views (DIR/views/*.html: a replay per experiment, a pose, an OCM) and shows
     a still of each kind (headless chromium; without it the report says so).
 
-    It says which metrics files it reads and what it runs. Example: ocm report --out out/experiments
+    It says which metrics files it reads and what it runs. Example: ocm report --out out/experiments;
+    the three truths side by side: ocm report --out out/quasi --compare out/dynamic --compare out/stack
     """
     from ocm.experiments import EXPERIMENTS, SYSTEMS, run_all_experiments
     from ocm.experiments.report import FILES, load_metrics, write_report
@@ -45,7 +49,7 @@ def command(out: Path, rerun: bool, seed: int, quick: bool) -> None:
         missing = [n for n in names if n not in found]
         click.echo(f"reading {', '.join(names[n] for n in found)} from {out}"
                    + (f" (not found: {', '.join(names[n] for n in missing)})" if missing else ""))
-        path = write_report(out, out)
+        path = write_report(out, out, compare=compare)
     from ocm.viewer import views
 
     click.echo(views.summary(views.add_to_report(path, out, out / "views")))

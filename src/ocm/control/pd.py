@@ -38,11 +38,16 @@ from ocm.plant import Limiter
 @dataclass(frozen=True)
 class Gains:
     """PD(+I) gains per configuration axis (S, ux, uy): ``kp`` (1), ``ki`` (1/s), ``kd`` (s);
-    ``feedback`` switches an axis' feedback off (feed-forward only)."""
+    ``feedback`` switches an axis' feedback off (feed-forward only).
 
-    kp: tuple = (0.8, 0.8, 0.8)
+    The defaults leave a gain margin of 2.8 (phase margin 65 deg) on the loop through the 80 ms
+    regulators, the twin's 2 Hz / 0.45 mechanics and 15 ms of delay; the earlier (0.8, 6, 0.1)
+    left 1.65 and rang at 2.7 Hz after large steps (docs/model.md section 11, "Default gains").
+    """
+
+    kp: tuple = (0.4, 0.4, 0.4)
     ki: tuple = (6.0, 6.0, 6.0)
-    kd: tuple = (0.1, 0.1, 0.1)
+    kd: tuple = (0.05, 0.05, 0.05)
     derivative_tau_s: float = 0.05
     response_tau_s: float = 0.2
     max_correction: tuple = (0.03, 0.4, 0.4)

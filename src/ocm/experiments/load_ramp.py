@@ -113,5 +113,5 @@ def run_load_ramp(setup, out_dir, settle_s: float = 5.0, hold_s: float = 5.0, ra
             metrics[f"force_bias_{name}_N"] = float(np.mean(ew))
             metrics[f"force_raw_bias_{name}_N"] = float(np.mean(w_raw[sel] - r.truth["tool_load_N"][sel]))
     common.write_metrics(out / "load_ramp_metrics.json", metrics)
-    plots.load_ramp(out / "load_ramp.png", ref, runs, angle, force, t_ramp)
+    plots.load_ramp(out / "load_ramp.png", ref, runs, angle, force, t_ramp, setup.source)
     return metrics

@@ -12,13 +12,17 @@ STYLE = {"open_loop": dict(color="tab:orange", label="open loop (OL)"),
          "closed_loop": dict(color="tab:blue", label="closed loop (CL)")}
 
 
-def _save(fig, path, rect=None):
+def _save(fig, path, rect=None, source=None):
+    """Lay out and write ``fig``; ``source`` (the plant that produced the data, e.g. "digital twin
+    (stack truth, seed 0)") goes in a line of its own above the panels, so every figure names its truth."""
+    if source:
+        fig.suptitle(f"plant: {source}", fontsize=8, color="0.3")
     fig.tight_layout(rect=rect)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-def trajectory(path, shape, ref, runs, start):
+def trajectory(path, shape, ref, runs, start, source=None):
     """x-y path of reference, OL and CL (Fig. 7B/C)."""
     fig, ax = plt.subplots(figsize=(5.2, 5))
     ax.plot(ref.position[start:, 0] * 1e3, ref.position[start:, 1] * 1e3, "k--", lw=1.2, label="reference")
@@ -29,7 +33,7 @@ def trajectory(path, shape, ref, runs, start):
     ax.set(xlabel="x (mm)", ylabel="y (mm)", title=f"{shape} on z = {ref.position[start, 2] * 1e3:.0f} mm (Fig. 7B/C)",
            aspect="equal")
     ax.legend(fontsize=8)
-    _save(fig, path)
+    _save(fig, path, source=source)
 
 
 CHANNELS = ("-", "--", ":")  # line style of pressure P1, P2, P3
@@ -63,7 +67,7 @@ def _shade_saturated(ax, r):
     return bool(sat.any())
 
 
-def z_and_pressures(path, shape, ref, runs):
+def z_and_pressures(path, shape, ref, runs, source=None):
     """z against time (Fig. 7D) and the pressure commands."""
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.4), sharex=True)
     a1.plot(ref.t, ref.position[:, 2] * 1e3, "k--", lw=1, label="reference")
@@ -74,10 +78,10 @@ def z_and_pressures(path, shape, ref, runs):
     a2.set(xlabel="t (s)", ylabel="pressure command (kPa)")
     a1.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     _pressure_legend(a2, list(runs))
-    _save(fig, path)
+    _save(fig, path, source=source)
 
 
-def points(path, ref, runs, targets, windows):
+def points(path, ref, runs, targets, windows, source=None):
     """Targets and paths (Fig. 7E, x-y and x-z) and the three axes against time (Fig. 7F)."""
     fig = plt.figure(figsize=(10, 7))
     gs = fig.add_gridspec(2, 6)
@@ -101,7 +105,7 @@ def points(path, ref, runs, targets, windows):
             ax.axvline(ref.t[w], color="0.85", lw=0.5)
         ax.set(xlabel="t (s)", ylabel=f"{lab} (mm)", title=f"{lab} (Fig. 7F)")
     fig.legend(*ax.get_legend_handles_labels(), loc="lower center", ncol=3, fontsize=8, frameon=False)
-    _save(fig, path, rect=(0, 0.04, 1, 1))
+    _save(fig, path, rect=(0, 0.04, 1, 1), source=source)
 
 
 def _number(ax, x, y):
@@ -121,7 +125,7 @@ def _number(ax, x, y):
                     bbox=dict(boxstyle="round,pad=0.1", fc="white", ec="none", alpha=0.8))
 
 
-def load_ramp(path, ref, runs, angle_error, force, t_ramp):
+def load_ramp(path, ref, runs, angle_error, force, t_ramp, source=None):
     """Pressures (Fig. 7H), orientation error (Fig. 7I) and estimated vs true tool force; the
     ramp's start and end as grey lines, the closed loop's saturated ticks shaded. The first half of
     the settling time before the ramp (the step onto the target) is left out of the error and
@@ -160,10 +164,10 @@ def load_ramp(path, ref, runs, angle_error, force, t_ramp):
     _pressure_legend(a1, list(runs), saturated)
     a2.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
     a3.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-    _save(fig, path)
+    _save(fig, path, source=source)
 
 
-def rom(path, model_xyz, measured_xyz, error):
+def rom(path, model_xyz, measured_xyz, error, source=None):
     """Workspace: model estimate against measured points, coloured by the error (Fig. 7A)."""
     fig = plt.figure(figsize=(10, 4.5))
     ax = fig.add_subplot(1, 2, 1, projection="3d")
@@ -178,4 +182,4 @@ def rom(path, model_xyz, measured_xyz, error):
     ax2.scatter(measured_xyz[:, 0] * 1e3, measured_xyz[:, 2] * 1e3, s=2, color="tab:blue", label="measured (X_hat)")
     ax2.set(xlabel="x (mm)", ylabel="z (mm)", title="x-z projection")
     ax2.legend(fontsize=7, markerscale=4)
-    _save(fig, path)
+    _save(fig, path, source=source)

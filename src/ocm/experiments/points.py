@@ -92,5 +92,5 @@ def run_points(setup, out_dir, n_targets: int = 10, seed: int = 0, window_s: flo
             metrics[f"mean_{key}_time_{name}_s"] = float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
         metrics[f"settled_targets_{name}"] = int(np.isfinite(settle).sum())
     common.write_metrics(out / "points_metrics.json", metrics)
-    plots.points(out / "points.png", ref, runs, targets, windows)
+    plots.points(out / "points.png", ref, runs, targets, windows, setup.source)
     return metrics

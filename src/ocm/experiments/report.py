@@ -115,6 +115,64 @@ def table2(m: dict) -> list[str]:
     return rows
 
 
+def _truth_cells(m: dict) -> list[tuple[str, str, str, str]]:
+    """(metric, paper, open loop, closed loop) cells of one truth's metrics, for :func:`truths_section`."""
+    rows = []
+    for shape in ("triangle", "circle"):
+        t = m.get(shape)
+        if t:
+            p = t["paper"]
+            rows.append((f"{shape.capitalize()} RMSE", f"{_mm(p['rmse_open_loop_m'])} / {_mm(p['rmse_closed_loop_m'])}",
+                         _mm(t.get("rmse_open_loop_m")), _mm(t.get("rmse_closed_loop_m"))))
+    pt = m.get("points")
+    if pt:
+        p = pt["paper"]
+        rows.append(("10 points, 250 g, RMSE", f"{_mm(p['rmse_open_loop_m'])} / {_mm(p['rmse_closed_loop_m'])}",
+                     _mm(pt.get("rmse_open_loop_m")), _mm(pt.get("rmse_closed_loop_m"))))
+        rows.append(("Points: mean rise / settling", f"- / {p['rise_time_s']} s, {p['settling_time_s']} s",
+                     *(f"{_num(pt.get(f'mean_rise_time_{c}_s'), ' s')}, "
+                       f"{_num(pt.get(f'mean_settling_time_{c}_s'), ' s')}" for c in ("open_loop", "closed_loop"))))
+    lr = m.get("load_ramp")
+    if lr:
+        p = lr["paper"]
+        rows.append(("Load ramp RMSE(q)", f"- / {p['orientation_rmse_closed_loop_rad']} rad",
+                     *(_num(lr.get(f"orientation_rmse_{c}_rad"), " rad") for c in ("open_loop", "closed_loop"))))
+        rows.append(("Load ramp: rise / settling", f"- / {p['rise_time_s']} s, {p['settling_time_s']} s",
+                     *(f"{_num(lr.get(f'rise_time_{c}_s'), ' s')}, {_num(lr.get(f'settling_time_{c}_s'), ' s')}"
+                       for c in ("open_loop", "closed_loop"))))
+    r = m.get("rom")
+    if r:
+        rows.append(("ROM RMSE(X, X_hat)", f"{_mm(r['paper']['rmse_position_m'])} / -", _mm(r["rmse_position_m"]), "-"))
+    return rows
+
+
+def truths_section(by_source: dict) -> list[str]:
+    """A table of the open- and closed-loop figures of several runs side by side, one pair of columns
+    per run (``by_source``: {plant label: {experiment: metrics}}, e.g. the three truths of the twin),
+    the paper's (open / closed loop) beside them. A run that tripped shows its figure as n/a and is
+    named below the table."""
+    cells = {src: dict((row[0], row[2:]) for row in _truth_cells(m)) for src, m in by_source.items()}
+    metrics, paper = [], {}
+    for m in by_source.values():
+        for name, pap, *_ in _truth_cells(m):
+            if name not in paper:
+                metrics.append(name)
+                paper[name] = pap
+    head = "| Metric | Paper (open / closed loop) | " + " | ".join(f"{s}: open loop | {s}: closed loop"
+                                                             for s in by_source) + " |"
+    lines = ["## The truths side by side", "",
+             "The same experiments on each plant (columns: the plant's label, as its metrics name it). Lengths "
+             "in mm; rise (10-90 %) and settling (5 % band) times in s.", "", head,
+             "|---|---|" + "---|---|" * len(by_source)]
+    for name in metrics:
+        row = [name, paper[name]]
+        for src in by_source:
+            row += list(cells[src].get(name, ("-", "-")))
+        lines.append("| " + " | ".join(row) + " |")
+    bad = [f"{src}, {k}: {_status(mm)}" for src, m in by_source.items() for k, mm in m.items() if _status(mm)]
+    return lines + [""] + ([f"- {b}" for b in bad] + [""] if bad else [])
+
+
 def designs_section() -> list[str]:
     """The two built-in designs and why both exist (two sentences)."""
     import tomllib
@@ -151,8 +209,9 @@ def _status(mm: dict) -> str:
     return "" if not bad else "**Not completed:** " + "; ".join(f"{k}: {v}" for k, v in bad.items())
 
 
-def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
-    """Write ``out_dir/report.md`` from the metrics in ``exp_dir`` (or ``results``)."""
+def write_report(out_dir, exp_dir, results: dict | None = None, compare=()) -> Path:
+    """Write ``out_dir/report.md`` from the metrics in ``exp_dir`` (or ``results``); ``compare``: more
+    folders of metrics (runs on other truths), tabled beside this one (:func:`truths_section`)."""
     out, exp_dir = Path(out_dir), Path(exp_dir)
     out.mkdir(parents=True, exist_ok=True)
     m = {k: v for k, v in (results or load_metrics(exp_dir)).items() if isinstance(v, dict) and k in FILES}
@@ -166,6 +225,13 @@ def write_report(out_dir, exp_dir, results: dict | None = None) -> Path:
         lines += [f"Total runtime of the experiments: {results['runtime_s']:.1f} s.", ""]
     lines += designs_section()
     lines += ["## Table 2, side by side", ""] + table2(m) + [""]
+    if compare:
+        runs = {src: m}
+        for d in compare:
+            other = load_metrics(d)
+            label = next((v.get("source") for k, v in other.items() if k != "ocm" and v.get("source")), str(d))
+            runs[label if label not in runs else f"{label} ({d})"] = other
+        lines += truths_section(runs)
     rel = os.path.relpath(exp_dir, out)
     for name, mm in m.items():
         lines += [f"## {name.replace('_', ' ')}", ""]

@@ -106,5 +106,5 @@ def run_rom(setup, out_dir, n_levels: int = 16) -> dict:
     cols["quaternion_error_rad"] = e_q
     common.write_csv(out / "rom.csv", cols)
     common.write_metrics(out / "rom_metrics.json", metrics)
-    plots.rom(out / "rom.png", X, X_hat, err)
+    plots.rom(out / "rom.png", X, X_hat, err, setup.source)
     return metrics

@@ -81,7 +81,7 @@ def run_trajectory(setup, shape: str, out_dir, cycles: int = 3, plane_z_m: float
         metrics[f"deadline_misses_{name}"] = r.result.deadline_misses
         common.write_log(out / f"{shape}_{name}.csv", r, ref)
     common.write_metrics(out / f"{shape}_metrics.json", metrics)
-    plots.trajectory(out / f"{shape}_xy.png", shape, ref, runs, start)
-    plots.z_and_pressures(out / f"{shape}_z_pressures.png", shape, ref, runs)
+    plots.trajectory(out / f"{shape}_xy.png", shape, ref, runs, start, setup.source)
+    plots.z_and_pressures(out / f"{shape}_z_pressures.png", shape, ref, runs, setup.source)
     return metrics
 

@@ -33,10 +33,13 @@ def _positive(what: str, **values):
 @dataclass(frozen=True)
 class HallParams:
     """Nominal Hall map and its imperfections (V, m). ``gain_spread``/``offset_spread_V`` are
-    the standard deviations of each sensor's gain (fraction) and offset (V) around nominal."""
+    the standard deviations of each sensor's gain (fraction) and offset (V) around nominal.
+    The offset puts a column's whole stroke (118-262 mm for the built-in robots) at 1.3-4.1 V,
+    inside the 0-5 V ADC with 3 sigma of spread: a reading at the rail would bias the bench
+    calibration's linear fit (docs/model.md section 11, "Default gains")."""
 
     slope_V_per_m: float = -20.0
-    offset_V: float = 7.3
+    offset_V: float = 6.5
     gain_spread: float = 0.05
     offset_spread_V: float = 0.1
     noise_V: float = 0.002
