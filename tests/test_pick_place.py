@@ -22,7 +22,9 @@ def test_closed_loop_succeeds_and_beats_open_loop_at_every_step(runs):
     assert c["grasp_success"] and c["slip_m"] == 0.0
     for a, b in zip(o["steps"], c["steps"]):
         assert b["position_error_m"] < a["position_error_m"]
-    assert c["mean_position_error_m"] < 0.5 * o["mean_position_error_m"]
+    # 3.4 against 5.9 mm on these 1 s steps (seed 0); below half only while two of the twin's Hall sensors read
+    # at the ADC rail and their biased calibrations happened to offset the chain's own estimate error
+    assert c["mean_position_error_m"] < 0.65 * o["mean_position_error_m"]
     assert m["closed_beats_open_every_step"]
     # the truth is not the model: open loop on the model's own pressures misses by millimetres
     assert o["mean_position_error_m"] > 2e-3
