@@ -107,6 +107,28 @@ def test_report_has_the_table_and_figures(out):
     assert "triangle_xy.png" in text
 
 
+def test_the_report_tables_the_truths_side_by_side(out, tmp_path):
+    """`ocm report --compare`: one pair of columns per run, named by its plant, with the figures of its
+    metrics; a copy of the run with another truth's label stands beside it."""
+    other = tmp_path / "stack"
+    other.mkdir()
+    for f in out.glob("*_metrics.json"):
+        m = json.loads(f.read_text())
+        m["source"] = m.get("source", "").replace("quasi-static", "stack")
+        m["rmse_closed_loop_m"] = 0.5e-3 if "rmse_closed_loop_m" in m else None
+        (other / f.name).write_text(json.dumps(m))
+    text = write_report(tmp_path / "here", out, compare=[other]).read_text()
+    assert "## The truths side by side" in text
+    head = next(line for line in text.splitlines() if line.startswith("| Metric | Paper (open / closed loop) |"))
+    assert "digital twin (quasi-static truth, seed 0): closed loop" in head
+    assert "digital twin (stack truth, seed 0): closed loop" in head
+    tri = json.loads((out / "triangle_metrics.json").read_text())
+    row = next(line for line in text.splitlines() if line.startswith("| Triangle RMSE |"))
+    assert row == (f"| Triangle RMSE | 15.30 mm / 7.22 mm | {tri['rmse_open_loop_m'] * 1e3:.2f} mm | "
+                   f"{tri['rmse_closed_loop_m'] * 1e3:.2f} mm | {tri['rmse_open_loop_m'] * 1e3:.2f} mm | 0.50 mm |")
+    assert any(line.startswith("| Points: mean rise / settling | - / 3.48 s, 7.32 s |") for line in text.splitlines())
+
+
 def test_unreachable_experiment_is_refused_before_running(setup, out):
     from ocm.errors import RangeError
 

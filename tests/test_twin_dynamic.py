@@ -188,7 +188,8 @@ def test_the_default_gains_settle_a_large_step_on_every_truth(truth, monkeypatch
     """The default gains complete the step and its ring has died out 1.3 s after it: over the next
     second pressure 3's command scatters about its trend by less than 0.4 kPa RMS (0.30 kPa
     quasi-static, 0.16 stack, 0.06 dynamic). The old defaults (kp 0.8, kd 0.1 s: gain margin 1.65)
-    rang at 2.7 Hz there and were vented by the oscillation check on the quasi-static and stack truths."""
+    rang at 2.7 Hz there and were vented by the oscillation check on the quasi-static and stack truths
+    (checked here on the stack truth: the unstable-gain detection vents on it too)."""
     from ocm.control.pd import Gains
 
     res, t_step, t, p3 = _points_step(truth, Gains(), monkeypatch)
@@ -196,6 +197,26 @@ def test_the_default_gains_settle_a_large_step_on_every_truth(truth, monkeypatch
     late = (t >= t_step + 1.3) & (t < t_step + 2.3)
     trend = np.polyval(np.polyfit(t[late], p3[late], 1), t[late])
     assert late.sum() == 100 and np.std(p3[late] - trend) < 400.0
-    if truth != "dynamic":
+    if truth == "stack":
         res, *_ = _points_step(truth, Gains(kp=(0.8,) * 3, ki=(6.0,) * 3, kd=(0.1,) * 3), monkeypatch)
         assert res.status == "tripped" and "oscillating" in res.message and "vented" in res.message
+        assert res.kind == "instability"
+
+
+def test_the_closed_loop_beats_the_open_loop_on_every_experiment_of_the_dynamic_truth(tmp_path):
+    """Short runs of the paper's closed-loop experiments (one circle, two points, a short load ramp) on
+    the dynamic truth with the default mismatch: the closed loop's error is below half the open loop's on
+    each (full runs, docs/model.md section 11: 0.4-0.9 mm against 4.6-5.0 mm, 0.003 against 0.013 rad;
+    the stack truth's mechanics are the quasi-static twin's, whose short runs test_experiments.py checks)."""
+    from ocm.experiments import common, run_load_ramp, run_points, run_trajectory
+
+    truth = "dynamic"
+    setup = common.twin_setup("paper_fit", 0, TwinConfig(plant=truth))
+    c = run_trajectory(setup, "circle", tmp_path, cycles=1)
+    p = run_points(setup, tmp_path, n_targets=2, window_s=4.0)
+    r = run_load_ramp(setup, tmp_path, settle_s=2.0, ramp_s=4.0, hold_s=1.0)
+    for m in (c, p, r):
+        assert set(m["status"].values()) == {"completed"} and f"{truth} truth" in m["source"]
+    assert c["rmse_closed_loop_m"] < 0.5 * c["rmse_open_loop_m"]
+    assert p["rmse_closed_loop_m"] < 0.5 * p["rmse_open_loop_m"]
+    assert r["orientation_rmse_closed_loop_rad"] < 0.5 * r["orientation_rmse_open_loop_rad"]
