@@ -107,26 +107,37 @@ def test_report_has_the_table_and_figures(out):
     assert "triangle_xy.png" in text
 
 
-def test_the_report_tables_the_truths_side_by_side(out, tmp_path):
+def test_the_report_tables_the_truths_side_by_side(tmp_path):
     """`ocm report --compare`: one pair of columns per run, named by its plant, with the figures of its
-    metrics; a copy of the run with another truth's label stands beside it."""
-    other = tmp_path / "stack"
-    other.mkdir()
-    for f in out.glob("*_metrics.json"):
-        m = json.loads(f.read_text())
-        m["source"] = m.get("source", "").replace("quasi-static", "stack")
-        m["rmse_closed_loop_m"] = 0.5e-3 if "rmse_closed_loop_m" in m else None
-        (other / f.name).write_text(json.dumps(m))
-    text = write_report(tmp_path / "here", out, compare=[other]).read_text()
+    metrics beside the paper's; a run that tripped shows n/a and is named below the table."""
+    from ocm.experiments import points, trajectories
+
+    def run(truth, tri_cl, pts_cl, status="completed"):
+        d = tmp_path / truth
+        d.mkdir()
+        src = f"digital twin ({truth} truth, seed 0)"
+        (d / "triangle_metrics.json").write_text(json.dumps(
+            {"source": src, "paper": trajectories.PAPER["triangle"], "rmse_open_loop_m": 5.2e-3,
+             "rmse_closed_loop_m": tri_cl, "status": {"open_loop": "completed", "closed_loop": "completed"}}))
+        (d / "points_metrics.json").write_text(json.dumps(
+            {"source": src, "paper": points.PAPER, "rmse_open_loop_m": 4.3e-3, "rmse_closed_loop_m": pts_cl,
+             "mean_rise_time_closed_loop_s": 0.25, "mean_settling_time_closed_loop_s": 0.75,
+             "status": {"open_loop": "completed", "closed_loop": status}}))
+        return d
+
+    here = run("quasi-static", 0.62e-3, 0.92e-3)
+    text = write_report(here, here, compare=[run("stack", 0.71e-3, None, "safe state (vented)")]).read_text()
+    lines = text.splitlines()
     assert "## The truths side by side" in text
-    head = next(line for line in text.splitlines() if line.startswith("| Metric | Paper (open / closed loop) |"))
-    assert "digital twin (quasi-static truth, seed 0): closed loop" in head
-    assert "digital twin (stack truth, seed 0): closed loop" in head
-    tri = json.loads((out / "triangle_metrics.json").read_text())
-    row = next(line for line in text.splitlines() if line.startswith("| Triangle RMSE |"))
-    assert row == (f"| Triangle RMSE | 15.30 mm / 7.22 mm | {tri['rmse_open_loop_m'] * 1e3:.2f} mm | "
-                   f"{tri['rmse_closed_loop_m'] * 1e3:.2f} mm | {tri['rmse_open_loop_m'] * 1e3:.2f} mm | 0.50 mm |")
-    assert any(line.startswith("| Points: mean rise / settling | - / 3.48 s, 7.32 s |") for line in text.splitlines())
+    assert next(x for x in lines if x.startswith("| Metric | Paper (open / closed loop) |")) == (
+        "| Metric | Paper (open / closed loop) | digital twin (quasi-static truth, seed 0): open loop | digital twin "
+        "(quasi-static truth, seed 0): closed loop | digital twin (stack truth, seed 0): open loop | digital twin "
+        "(stack truth, seed 0): closed loop |")
+    assert "| Triangle RMSE | 15.30 mm / 7.22 mm | 5.20 mm | 0.62 mm | 5.20 mm | 0.71 mm |" in lines
+    assert "| 10 points, 250 g, RMSE | 14.29 mm / 5.86 mm | 4.30 mm | 0.92 mm | 4.30 mm | n/a |" in lines
+    assert "| Points: mean rise / settling | - / 3.48 s, 7.32 s | n/a, n/a | 0.25 s, 0.75 s | n/a, n/a | " \
+           "0.25 s, 0.75 s |" in lines
+    assert "- digital twin (stack truth, seed 0), points: **Not completed:** closed_loop: safe state (vented)" in lines
 
 
 def test_unreachable_experiment_is_refused_before_running(setup, out):
