@@ -187,7 +187,7 @@ def _points_step(truth, gains, monkeypatch):
 def test_the_default_gains_settle_a_large_step_on_every_truth(truth, monkeypatch):
     """The default gains complete the step and its ring has died out 1.3 s after it: over the next
     second pressure 3's command scatters about its trend by less than 0.4 kPa RMS (0.30 kPa
-    quasi-static, 0.16 stack, 0.06 dynamic). The old defaults (kp 0.8, kd 0.1 s: gain margin 1.65)
+    quasi-static, 0.16 stack, 0.06 dynamic). The old defaults (kp 0.8, kd 0.1 s: gain margin 1.7)
     rang at 2.7 Hz there and were vented by the oscillation check on the quasi-static and stack truths
     (checked here on the stack truth: the unstable-gain detection vents on it too)."""
     from ocm.control.pd import Gains

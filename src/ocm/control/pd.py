@@ -40,9 +40,10 @@ class Gains:
     """PD(+I) gains per configuration axis (S, ux, uy): ``kp`` (1), ``ki`` (1/s), ``kd`` (s);
     ``feedback`` switches an axis' feedback off (feed-forward only).
 
-    The defaults leave a gain margin of 2.8 (phase margin 65 deg) on the loop through the 80 ms
-    regulators, the twin's 2 Hz / 0.45 mechanics and 15 ms of delay; the earlier (0.8, 6, 0.1)
-    left 1.65 and rang at 2.7 Hz after large steps (docs/model.md section 11, "Default gains").
+    The defaults leave a gain margin of 3.0 (phase margin 66 deg) on the loop through the 80 ms
+    regulators, the twin's 2 Hz / 0.45 mechanics and 12.5 ms of delay; the earlier (0.8, 6, 0.1)
+    left 1.7 and rang at 2.7 Hz after large steps (benchmarks/gain_margins.py; docs/model.md
+    section 11, "Default gains").
     """
 
     kp: tuple = (0.4, 0.4, 0.4)
