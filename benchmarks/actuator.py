@@ -28,7 +28,7 @@ def main():
         t_f = best_of(lambda act=act: act.force(eps, P))
         s = PAPER.l0_m * 1.3
         t_m = best_of(lambda act=act, s=s: act.moment(phi, s, 0.0))
-        t_b = best_of(lambda act=act: act.bend(0.3, phi, 0.0))
+        t_b = best_of(lambda act=act, s=s: act.bend(phi, s, 0.0))
         print(f"[{inner}] F_A 1000 strains x 16 pressures: {t_f * 1e3:.1f} ms = "
               f"{t_f / 1000 * 1e6:.1f} us per strain value ({t_f / 16000 * 1e6:.2f} us per (eps, P) pair)")
         print(f"[{inner}] M over 1000 bending states (Actuator.moment): {t_m * 1e3:.1f} ms = "

@@ -47,7 +47,7 @@ def main() -> None:
     n = args.points
     act = Actuator(PAPER)
     act.axial(0.0, 0.0)  # compile / warm the model
-    act.bend(0.0, 0.1, 0.0)
+    act.bend(0.1, PAPER.l0_m, 0.0)
 
     t0 = time.perf_counter()
     lut = build_lut(PAPER, LUTGrid(), progress=False)
@@ -128,9 +128,9 @@ def main() -> None:
     s = PAPER.l0_m * (1 + e0)
     phi = rng.uniform(0, lut._bw[2], n) * s / PAPER.ring_radius
     pb = rng.uniform(lut._bp[0], lut._bp[2], n)
-    Mt = act.bend(e0, phi, pb).moment
+    Mt = act.bend(phi, s, pb).moment
     ph = lut.phi(Mt, s, pb).value
-    print(f"  bend   |F_B(F_B*(M, s), s) - M|  max {np.abs(act.bend(e0, ph, pb).moment - Mt).max():.2e} N m "
+    print(f"  bend   |F_B(F_B*(M, s), s) - M|  max {np.abs(act.bend(ph, s, pb).moment - Mt).max():.2e} N m "
           f"(target 1e-5 N m)")
     print(f"         |phi_LUT - phi|           max {np.abs(ph - phi).max():.2e} rad (target 1e-4 rad; "
           "phi is the root: M is increasing in phi)")

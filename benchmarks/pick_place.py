@@ -24,13 +24,14 @@ from ocm.calibration.hall import fit_hall  # noqa: E402
 from ocm.control.chain_estimator import ChainEstimator  # noqa: E402
 from ocm.control.chain_pd import ChainPD  # noqa: E402
 from ocm.experiments.pick_place import plan, run_experiment_pick_place, run_pick_place  # noqa: E402
+from ocm.lut import default_lut  # noqa: E402
 from ocm.robot.model import Robot  # noqa: E402
 from ocm.twin.chain import ChainTwin  # noqa: E402
 
 
 def control_step_us(n: int = 2000) -> float:
     twin = ChainTwin(dt_s=0.01)
-    model = Robot(twin.nominal)
+    model = Robot(twin.nominal, lut=default_lut)
     cals = [fit_hall(V[i], L[i]) for V, L in twin.hall_calibration() for i in range(3)]
     est, ctl = ChainEstimator(cals, twin.nominal.segments), ChainPD(model, 35e3, 0.01)
     ctl.start(ctl.set_point(plan(model)[1][1]))

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from ocm import threads as ocm_threads
+from ocm.lut import default_lut
 from ocm.robot.model import Robot
 from ocm.robot.workspace import pressure_grid
 
@@ -35,7 +36,7 @@ def best(fn, repeat=REPEAT, number=None):
 
 def main():
     t0 = time.perf_counter()
-    robot = Robot("paper")
+    robot = Robot("paper", lut=default_lut)
     print(f"robot + LUT ready in {time.perf_counter() - t0:.2f} s")
     payload = 0.25
     grid = pressure_grid()
@@ -88,7 +89,7 @@ def two_segments() -> dict:
     at a strain stop): the 4096 rows of its workspace sweep (base segment swept, the upper one at
     pressure_min) and the tool points of 200 random pressures on all six channels. One run each
     (the redundant IK is numpy around the compiled FK: no best-of)."""
-    robot = Robot("two_segment_gripper")
+    robot = Robot("two_segment_gripper", lut=default_lut)
     out = {}
     P = np.random.default_rng(0).uniform(robot.p_min, robot.p_max, (200, 6))
     for name, pressures in (("workspace_4096", pressure_grid(2)), ("random_200", P)):

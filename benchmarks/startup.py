@@ -76,7 +76,7 @@ def main() -> None:
     args = ap.parse_args()
     import ocm
     from ocm.lut.cache import cache_path
-    from ocm.lut.table import LUTGrid
+    from ocm.lut.grid import LUTGrid
 
     lut_file = cache_path(ocm.PAPER, LUTGrid())
     if not lut_file.exists():  # build it (and warm the kernels) first

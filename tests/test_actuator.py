@@ -192,7 +192,7 @@ def test_bending_at_zero_angle_is_the_axial_geometry(act):
     g = act.geometry
     for h, r, rho in ((0.003, 0.0212, 0.017), (0.009, 0.0199, 0.0195)):
         np.testing.assert_allclose(g.nodes(h, r, rho, psi=0.0), g.nodes(h, r, rho), atol=1e-15)
-    b = act.bend(0.3, 0.0, 1e4)
+    b = act.bend(0.0, PAPER.l0_m * 1.3, 1e4)
     assert b.moment == pytest.approx(0.0, abs=1e-15)
     assert b.s == pytest.approx(PAPER.l0_m * 1.3, rel=1e-14)
     assert b.energy == pytest.approx(act.axial(0.3, 1e4).energy, rel=1e-12)
@@ -202,19 +202,20 @@ def test_moment_is_the_angle_derivative_of_the_energy(act):
     phi = np.array([0.2, 0.6, 1.2])
     d = 1e-6
     for eps0, P in ((0.3, 0.0), (0.6, 2e4)):
-        b = act.bend(eps0, phi, P)
-        up, dn = act.bend(eps0, phi + d, P), act.bend(eps0, phi - d, P)
+        s = PAPER.l0_m * (1 + eps0)
+        b = act.bend(phi, s, P)
+        up, dn = act.bend(phi + d, s, P), act.bend(phi - d, s, P)
         np.testing.assert_allclose(b.moment, (up.energy - dn.energy) / (2 * d), rtol=1e-6)
         np.testing.assert_allclose(b.dmoment_dphi, (up.moment - dn.moment) / (2 * d), rtol=1e-5)
         assert np.all(b.moment > 0) and np.all(np.diff(b.moment) > 0)
 
 
 def test_bending_broadcasts_over_two_dimensional_batches(act):
-    eps0 = np.array([[0.1], [0.3]])
+    s = PAPER.l0_m * np.array([[1.1], [1.3]])
     phi = np.array([[0.2, 0.5, 0.9]])
-    grid = act.bend(eps0, phi, 1e4).moment
+    grid = act.bend(phi, s, 1e4).moment
     assert grid.shape == (2, 3)
-    assert grid[1, 2] == pytest.approx(act.bend(0.3, 0.9, 1e4).moment, rel=1e-12)
+    assert grid[1, 2] == pytest.approx(act.bend(0.9, PAPER.l0_m * 1.3, 1e4).moment, rel=1e-12)
 
 
 def test_backbone_length_during_bending_matches_the_derivation(act):
@@ -256,7 +257,7 @@ def test_bending_volume_is_invariant_at_fixed_chord_and_falls_at_fixed_backbone(
     np.testing.assert_allclose(vols, vols[0], rtol=1e-12)
 
     phi = np.array([0.3, 0.9])
-    b = act.bend(0.5, phi, 0.0)
+    b = act.bend(phi, PAPER.l0_m * 1.5, 0.0)
     x = phi / (2 * PAPER.N)
     dl = b.s * (1 - np.sin(x) / x)  # shortening of the whole actuator's chord sum
     area = act.axial(0.5, 0.0).area
@@ -265,8 +266,8 @@ def test_bending_volume_is_invariant_at_fixed_chord_and_falls_at_fixed_backbone(
 
 
 def test_pressure_stiffens_bending_at_fixed_backbone(act):
-    m0 = act.bend(0.3, 0.8, 0.0).moment
-    m3 = act.bend(0.3, 0.8, 3e4).moment
+    m0 = act.bend(0.8, PAPER.l0_m * 1.3, 0.0).moment
+    m3 = act.bend(0.8, PAPER.l0_m * 1.3, 3e4).moment
     assert m3 > m0
 
 
@@ -328,11 +329,32 @@ def test_a_pattern_turned_by_one_sector_bends_like_the_unturned_one(act):
     """beta = 2 pi/n maps the pattern onto itself: the full-mesh path at that beta equals the
     mirror-mesh path at beta = 0 (two evaluation routes through Actuator.bend)."""
     phi = np.array([0.1, 0.5, 0.9])
-    a = act.bend(0.2, phi, 1.5e4)
-    b = act.bend(0.2, phi, 1.5e4, beta=2 * np.pi / act.design.n)
+    s = act.design.l0_m * 1.2
+    a = act.bend(phi, s, 1.5e4)
+    b = act.bend(phi, s, 1.5e4, beta=2 * np.pi / act.design.n)
     np.testing.assert_allclose(b.moment, a.moment, rtol=1e-10, atol=1e-14)
     np.testing.assert_allclose(b.dmoment_dphi, a.dmoment_dphi, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(b.energy, a.energy, rtol=1e-10, atol=1e-16)
     # moment() is the gradient-only route to the same value
-    s = act.design.l0_m * 1.2
     np.testing.assert_allclose(act.moment(phi, s, 1.5e4), a.moment, rtol=1e-12, atol=1e-16)
+
+
+def test_bending_calls_take_angle_then_backbone_length_then_pressure(act):
+    """One argument order for every bending call (docs/model.md "Argument order"): at (phi, s) =
+    (0.03 rad, 45 mm) the swapped call (0.045 rad, 30 mm) is also inside the ranges, and differs."""
+    import inspect
+
+    from ocm.lut.query import ActuatorLUT
+    from ocm.stack.solve import Stack
+
+    phi, s, P = 0.03, 0.045, 1e4
+    M = float(act.moment(phi, s, P))
+    b = act.bend(phi, s, P)
+    assert (float(b.phi), float(b.s)) == (phi, s)
+    assert float(b.moment) == pytest.approx(M, rel=1e-12)
+    assert float(act.moment(P=P, s=s, phi=phi)) == M
+    assert abs(float(act.moment(s, phi, P)) - M) > 0.2 * abs(M)
+    for fn, names in ((Actuator.bend, ["phi", "s", "P"]), (Actuator.moment, ["phi", "s", "P"]),
+                      (ActuatorLUT.moment, ["phi", "s", "pressure"]), (ActuatorLUT.phi, ["moment", "s", "pressure"]),
+                      (Stack.bend, ["phis", "length", "pressure"])):
+        assert list(inspect.signature(fn).parameters)[1:4] == names, fn.__qualname__

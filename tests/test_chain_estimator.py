@@ -16,6 +16,7 @@ import pytest
 
 from ocm.calibration.hall import fit_hall
 from ocm.control.chain_estimator import ChainEstimator
+from ocm.lut import default_lut
 from ocm.robot.config import BUILTIN
 from ocm.robot.kinematics import quaternion_conjugate, quaternion_multiply, su_to_lengths
 from ocm.robot.model import Robot
@@ -27,7 +28,7 @@ CFG = BUILTIN["two_segment_gripper_fit"]
 
 @pytest.fixture(scope="module")
 def truth():
-    r = Robot(CFG)
+    r = Robot(CFG, lut=default_lut)
     P = np.random.default_rng(5).uniform(0.0, 30e3, (3, 6))
     return r.fk(P).su  # (3, 2, 3)
 

@@ -45,7 +45,7 @@ def test_single_queries_do_not_load_numba_and_agree_with_the_compiled_kernels(tm
 
     lut = default_lut(PAPER, progress=False)
     lut.save(tmp_path / "paper.npz")
-    robot = Robot("paper")
+    robot = Robot("paper", lut=lut)
     want = robot.fk(np.array([1000.0, 2000.0, 4000.0]))
     target = ",".join(repr(float(v)) for v in want.position)
     runs = [["ocm", "robot", "fk", "--pressures", "1000,2000,4000", "--json"],

@@ -51,8 +51,8 @@ def act():
         (lambda a: a.force(np.nan, 0.0), ["strain", "NaN"]),
         (lambda a: a.force(0.0, -2e5), ["pressure", "vacuum"]),
         (lambda a: a.force(0.0, np.inf), ["pressure", "finite"]),
-        (lambda a: a.bend(0.0, 2.0), ["bending angle 2", "[0, 1.88", "delta_l", "h/2"]),
-        (lambda a: a.bend(0.0, -0.1), ["bending angle -0.1"]),
+        (lambda a: a.bend(2.0, a.design.l0_m), ["bending angle 2", "[0, 1.88", "delta_l", "h/2"]),
+        (lambda a: a.bend(-0.1, a.design.l0_m), ["bending angle -0.1"]),
         (lambda a: a.check_strain(0.7, limit="operating"), ["0.7", "operating range", "[-0.6, 0.6]"]),
     ],
 )

@@ -19,6 +19,7 @@ from ocm.errors import DataError, DesignError, RangeError
 from ocm.lut import ActuatorLUT, LUTGrid, MonotonicityWarning, Query, build_lut, default_lut
 from ocm.lut import build as lutbuild
 from ocm.lut import cache as lutcache
+from ocm.lut import grid as lutgrid
 
 SMALL = LUTGrid(n_strain=33, pressure_step_Pa=10e3, n_force=33, n_bend_strain=9, n_bend_angle=9,
                 bend_pressure_step_Pa=20e3, n_bend_moment=9)
@@ -92,10 +93,10 @@ def test_bending_round_trip_on_10k_random_points(lut, act):
     s = PAPER.l0_m * (1 + e0)
     phi = rng.uniform(0.0, lut._bw[2], 10_000) * s / PAPER.ring_radius
     P = rng.uniform(lut._bp[0], lut._bp[2], 10_000)
-    M = act.bend(e0, phi, P).moment
+    M = act.bend(phi, s, P).moment
     q = lut.phi(M, s, P)
     assert q.inside.all()
-    assert np.max(np.abs(act.bend(e0, q.value, P).moment - M)) <= 1e-5  # N m
+    assert np.max(np.abs(act.bend(q.value, s, P).moment - M)) <= 1e-5  # N m
     assert np.max(np.abs(q.value - phi)) <= 1e-4  # rad (the moment increases with phi: phi is the root)
     assert np.max(np.abs(lut.moment(phi, s, P).value - M)) <= 1e-5
 
@@ -403,7 +404,7 @@ def test_default_lut_is_memoised_and_cached_on_disk(lut, tmp_path, monkeypatch):
     assert files == []
     # a cache entry that fails validation is rebuilt (small grid to stay fast)
     monkeypatch.setenv("OCM_CACHE", str(tmp_path / "c"))
-    monkeypatch.setattr(lutcache, "LUTGrid", lambda: SMALL)
+    monkeypatch.setattr(lutgrid, "LUTGrid", lambda: SMALL)  # (default_lut reads it on each call)
     lutcache._MEMO.clear()
     try:
         with warnings.catch_warnings():

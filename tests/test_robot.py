@@ -396,3 +396,11 @@ def test_lut_for_another_design_or_without_tables_is_refused(paper):
 
     with pytest.raises(DesignError, match=r"needs an ocm.lut.ActuatorLUT with bending tables"):
         Robot("paper", lut=QueriesOnly())
+
+
+def test_a_robot_without_a_lut_is_refused_and_a_callable_lut_is_called_per_design(paper):
+    with pytest.raises(TypeError, match=r"LUT is required. Pass lut=ocm.default_lut"):
+        Robot("paper")
+    asked = []
+    robot = Robot("paper", lut=lambda design: asked.append(design.name) or paper.luts[0])
+    assert asked == ["paper"] and robot.luts[0] is paper.luts[0]

@@ -43,7 +43,7 @@ def test_scaled_robot_on_the_start_lut_matches_the_fitted_design_own_lut():
     P = pressure_grid(1, 0.0, 30e3, 6e3)
     sr = ScaledRobot(load_robot("paper"), default_lut(PAPER, progress=False), s, 1.0, fitted.segments[0].spacer_m)
     ws_id, _ = sr.sweep(P, 0.0)
-    ws = sweep(Robot(fitted), P)
+    ws = sweep(Robot(fitted, lut=default_lut), P)
     np.testing.assert_allclose(ws_id.position, ws.position, rtol=0, atol=2e-6)
     assert np.array_equal(ws_id.saturated, ws.saturated)
 

@@ -108,10 +108,11 @@ def test_failing_points_record_their_error_and_the_sweep_goes_on(two_workers):
 
 def test_payload_capacity_is_the_hold_limit(two_workers):
     """At the capacity the straight robot holds; one resolution step (0.01 kg) above it, it does not."""
+    from ocm.lut import default_lut
     from ocm.robot.model import Robot
 
     cap = runner.read_results(two_workers[0])[0].to_pylist()[1]["payload_capacity_kg"]
-    robot = Robot("paper")
+    robot = Robot("paper", lut=default_lut)
     robot.check_hold(cap)
     with pytest.raises(RangeError, match="beyond what robot"):
         robot.check_hold(cap + 0.01)

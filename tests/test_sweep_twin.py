@@ -46,8 +46,8 @@ def test_axes_set_the_points_twin_and_nothing_else():
      r"point 3 \(seed = 1, hysteresis = 1\.2\): twin: mismatch"),
     ({"k_h_scale": {"start": -0.5, "stop": 1.0, "num": 2}},
      r"point 0 \(k_h_scale = -0\.5\): twin: mismatch: k_h_scale = -0\.5 must be a finite number > 0"),
-    ({"hall_noise_V": [0.002, 0.0]}, r"point 1 \(hall_noise_V = 0\): twin: hall sensor: noise_V = 0\.0 must be"),
-    ({"imu_bias_walk_rad_per_sqrt_s": [-1e-4]}, r"point 0 .*twin: imu: bias0_rad and bias_walk_rad_per_sqrt_s"),
+    ({"hall_noise_V": [0.002, 0.0]}, r"point 1 \(hall_noise_V = 0\): twin: hall sensor: hall_noise_V = 0\.0 must be"),
+    ({"imu_bias_walk_rad_per_sqrt_s": [-1e-4]}, r"point 0 .*twin: imu: imu_bias0_rad and imu_bias_walk_rad_per_sqrt_s"),
 ])
 def test_twin_axis_errors_name_the_key_or_the_point(axes, message):
     with pytest.raises(DesignError, match=message):

@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from ocm.lut import default_lut
 from ocm.robot.config import BUILTIN
 from ocm.robot.model import Robot
 from ocm.robot.workspace import pressure_grid, sweep
@@ -39,7 +40,7 @@ def test_built_on_the_calibrated_segment(robots):
 def test_base_segment_sweep_is_not_saturated(robots):
     """The literal-paper two-segment robot sits at a strain stop over 99 % of this sweep; the
     calibrated one nowhere (5 levels of 0-30 kPa on the base segment, the upper one at 0)."""
-    ws = sweep(Robot(robots[0]), pressure_grid(2, 0.0, 30e3, 7.5e3))
+    ws = sweep(Robot(robots[0], lut=default_lut), pressure_grid(2, 0.0, 30e3, 7.5e3))
     assert ws.saturated.mean() == 0.0
     assert np.ptp(ws.position[:, 0]) > 0.2  # the upper segment amplifies the base's swing
 
@@ -47,7 +48,7 @@ def test_base_segment_sweep_is_not_saturated(robots):
 def test_unloaded_upper_segment_reduces_to_one_segment(robots):
     two, one = robots
     g0 = dict(gravity_m_per_s2=(0.0, 0.0, 0.0), tool_mass_kg=0.0, tool_offset_m=(0.0, 0.0, 0.0))
-    r2, r1 = Robot(two.replace(**g0)), Robot(one.replace(**g0))
+    r2, r1 = Robot(two.replace(**g0), lut=default_lut), Robot(one.replace(**g0), lut=default_lut)
     rng = np.random.default_rng(3)
     P = rng.uniform(0.0, 30e3, (6, 3))
     fk2 = r2.fk(np.concatenate([P, np.zeros((6, 3))], axis=1))
@@ -68,9 +69,9 @@ def kin_axis(q):
 
 def test_upper_segment_weight_is_the_base_segments_axial_load(robots):
     two, one = robots
-    r2 = Robot(two)
+    r2 = Robot(two, lut=default_lut)
     upper = two.segment_mass(1) + two.tool_mass_kg
-    r1 = Robot(one.replace(tool_mass_kg=0.0, payload_kg=upper))
+    r1 = Robot(one.replace(tool_mass_kg=0.0, payload_kg=upper), lut=default_lut)
     for p in (0.0, 12e3, 30e3):
         fk2 = r2.fk(np.array([p, p, p, 0.0, 0.0, 0.0]))
         fk1 = r1.fk(np.array([p, p, p]))

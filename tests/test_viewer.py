@@ -14,6 +14,7 @@ from click.testing import CliRunner
 
 from ocm.cli import cli
 from ocm.errors import DataError, RangeError
+from ocm.lut import default_lut
 from ocm.robot import kinematics as kin
 from ocm.robot.model import Robot
 from ocm.viewer import page, replay, scene, server
@@ -21,7 +22,7 @@ from ocm.viewer import page, replay, scene, server
 
 @pytest.fixture(scope="module")
 def robot():
-    return Robot("paper_fit")
+    return Robot("paper_fit", lut=default_lut)
 
 
 @pytest.fixture(scope="module")
@@ -43,11 +44,11 @@ def get(url):
 
 @pytest.fixture(scope="module")
 def two():
-    return Robot("two_segment_gripper")
+    return Robot("two_segment_gripper", lut=default_lut)
 
 
 def test_geometry_puts_the_tool_where_fk_does_and_columns_at_d_on_every_plate(robot, two):
-    for rob, P in ((robot, [25e3, 3e3, 10e3]), (Robot(), [10e3, 20e3, 0.0]), (two, [20e3, 0, 0, 0, 0, 15e3])):
+    for rob, P in ((robot, [25e3, 3e3, 10e3]), (Robot(lut=default_lut), [10e3, 20e3, 0.0]), (two, [20e3, 0, 0, 0, 0, 15e3])):
         fk = rob.fk(np.array(P), saturate=True)
         g = scene.geometry(rob, fk.su)
         assert np.allclose(g["tool"], fk.position, atol=2e-6)

@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from ocm.errors import RangeError
+from ocm.lut import default_lut
 from ocm.robot import kinematics as kin
 from ocm.robot.model import Robot
 from ocm.viewer import page, replay, scene, server
@@ -40,7 +41,7 @@ def browser():
 
 @pytest.fixture(scope="module")
 def robot():
-    return Robot("paper_fit")
+    return Robot("paper_fit", lut=default_lut)
 
 
 class Page:
@@ -107,7 +108,7 @@ def test_exported_pose_loads_offline_with_its_meshes_and_the_tool_where_fk_puts_
 
 
 def test_exported_two_segment_pose_has_its_meshes(browser, tmp_path):
-    two = Robot("two_segment_gripper")
+    two = Robot("two_segment_gripper", lut=default_lut)
     P = [10e3, 0.0, 0.0, 0.0, 10e3, 0.0]
     pg = Page(browser, page.export(tmp_path / "two.html", _pose_data(two, P)).as_uri())
     pg.settle()

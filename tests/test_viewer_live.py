@@ -65,9 +65,10 @@ def test_a_stuck_viewer_neither_blocks_nor_changes_the_loop():
 
 
 def test_the_hub_draws_the_fk_of_the_streamed_pressures():
+    from ocm.lut import default_lut
     from ocm.robot.model import Robot
 
-    robot = Robot("paper_fit")
+    robot = Robot("paper_fit", lut=default_lut)
     hub = live.Hub(robot)
     stream = live.Stream(hub.port, start=False)
     try:

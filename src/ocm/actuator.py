@@ -287,23 +287,23 @@ class Actuator:
                                       ref.bar_length, ref.hinge_angle, ref.volume, d.k_b_N_per_m, d.k_h_N)
         return self._bend_cache[beta]
 
-    def _bent(self, eps0, phi, P, beta: float, order: int):
-        """Bent states at constant backbone length: checked inputs, then per state
-        (s, h, total, V, dPi/dpsi, d2Pi/dpsi2, V(0)) of one layer, arrays of the broadcast shape."""
-        eps0 = self.check_strain(eps0)
+    def _bent(self, phi, s, P, beta: float, order: int):
+        """Bent states at constant backbone length s (m): checked inputs, then per state
+        (phi, s, h, total, V, dPi/dpsi, d2Pi/dpsi2, V(0)) of one layer, arrays of the broadcast shape."""
         phi = _check_finite("bending angle phi", phi)
-        P = self.check_pressure(P)
-        eps0, phi, P = np.broadcast_arrays(eps0, phi, P)
+        s = _check_finite("backbone length s", s)
         d = self.design
-        s = d.l0_m * (1.0 + eps0)
+        eps0 = self.check_strain(s / d.l0_m - 1.0)
+        P = self.check_pressure(P)
+        phi, s, eps0, P = np.broadcast_arrays(phi, s, eps0, P)
         pmax = self.phi_max(s)
         bad = (phi < 0) | (phi >= pmax)
         if np.any(bad):
             i = np.flatnonzero(bad.ravel())[0]
             raise RangeError(
-                f"bending angle {phi.ravel()[i]:.6g} rad outside [0, {pmax.ravel()[i]:.6g}) at strain "
-                f"{eps0.ravel()[i]:.6g}: delta_l = R sin(phi/2N) must stay below h/2 (eq. 15 text), "
-                f"i.e. phi < s/R"
+                f"bending angle {phi.ravel()[i]:.6g} rad outside [0, {pmax.ravel()[i]:.6g}) at backbone length "
+                f"{s.ravel()[i]:.6g} m (strain {eps0.ravel()[i]:.6g}): delta_l = R sin(phi/2N) must stay below "
+                f"h/2 (eq. 15 text), i.e. phi < s/R"
             )
         # the unbent equilibrium, once per distinct (s, P)
         key = np.stack([s.ravel() / d.N, P.ravel().astype(float)], 1)
@@ -320,8 +320,10 @@ class Actuator:
         out = [np.concatenate(z) for z in zip(*threads.map_parts(part, phi.size, PARALLEL_MIN // 4))]
         return (phi, s) + tuple(a.reshape(phi.shape) for a in out) + (V0[inv].reshape(phi.shape),)
 
-    def bend(self, eps0, phi, P=0.0, beta: float = 0.0) -> BendState:
-        """Bending by angle ``phi`` at constant backbone length s = l0 (1 + eps0).
+    def bend(self, phi, s, P=0.0, beta: float = 0.0) -> BendState:
+        """Bending by angle ``phi`` (rad) at constant backbone length ``s`` (m), gauge pressure ``P`` (Pa):
+        the whole state of F_B(phi, s) (eq. 21), in the order of :meth:`moment` (docs/model.md
+        "Argument order": bend quantity, backbone length, pressure).
 
         The inner radii stay at the axial equilibrium of the unbent state (s, P) (the
         paper's "same geometric constraints as in the axial kinematics"); the moment is
@@ -331,7 +333,7 @@ class Actuator:
         plane is a mirror plane and one element of each mirror pair is evaluated).
         """
         d = self.design
-        phi, s, h, total, V, dPi, d2Pi, V0 = self._bent(eps0, phi, P, beta, 2)
+        phi, s, h, total, V, dPi, d2Pi, V0 = self._bent(phi, s, P, beta, 2)
         psi = phi / d.N
         dl, radius, _ = self.bend_geometry(h, psi)
         return BendState(
@@ -347,17 +349,18 @@ class Actuator:
         )
 
     def moment(self, phi, s, P=0.0) -> np.ndarray:
-        """F_B(phi, s) (N m), eq. 21: the moment at bending angle phi and backbone length s (m)
-        (the gradient only: cheaper than :meth:`bend`)."""
-        return self._bent(np.asarray(s, float) / self.design.l0_m - 1.0, phi, P, 0.0, 1)[5]
+        """F_B(phi, s) (N m), eq. 21: the moment at bending angle phi (rad), backbone length s (m) and
+        gauge pressure P (Pa); ``bend(phi, s, P).moment`` (the gradient only: cheaper than :meth:`bend`)."""
+        return self._bent(phi, s, P, 0.0, 1)[5]
 
 
-def surface(act: Actuator, eps0=0.0, phi=0.0, P=0.0):
-    """Points (m) and outward facets of the whole N-layer cylinder bent by phi at constant
-    backbone length l0 (1 + eps0): each layer is the same bent layer, placed along the arc."""
+def surface(act: Actuator, phi=0.0, s=None, P=0.0):
+    """Points (m) and outward facets of the whole N-layer cylinder bent by phi (rad) at constant
+    backbone length s (m; default the rest length l0): each layer is the same bent layer, placed along the arc."""
     d = act.design
-    st = act.bend(eps0, phi, P)
-    r, rho, _ = act.inner_radii(d.l0_m * (1 + eps0) / d.N, P)
+    s = d.l0_m if s is None else s
+    st = act.bend(phi, s, P)
+    r, rho, _ = act.inner_radii(s / d.N, P)
     psi = phi / d.N
     g = act.geometry
     X = g.nodes(st.h, r, rho, psi)[: 4 * d.n]

@@ -46,7 +46,7 @@ def actuator() -> None:
 
     act = Actuator(ocm.PAPER)
     act.axial(np.array([0.1, 0.2]), np.array([0.0, 1e4]))
-    act.bend(np.array([0.1]), np.array([0.2]), np.array([1e4]))
+    act.bend(np.array([0.2]), np.array([0.044]), np.array([1e4]))
 
 
 def tables() -> None:

@@ -532,7 +532,7 @@ def fit_bending(
     sign = np.sign(x)
 
     def model(xv):
-        return sign * _stiffness(design, xv, inner).bend(ee, np.abs(x), pp).moment
+        return sign * _stiffness(design, xv, inner).bend(np.abs(x), design.l0_m * (1 + ee), pp).moment
 
     problem = _Problem("bending", ["k_b_N_per_m", "k_h_N"], [design.k_b_N_per_m, design.k_h_N], curves,
                        np.concatenate([c.mean for c in curves]), model, "N m")
@@ -624,7 +624,7 @@ def synthetic_bending(
     curves = []
     for e, p in cases:
         phi = np.asarray(fractions, float) * design.l0_m * (1 + e) / design.ring_radius
-        curves.append((e, p, phi, act.bend(np.full(phi.size, e), phi, np.full(phi.size, p)).moment))
+        curves.append((e, p, phi, act.bend(phi, np.full(phi.size, design.l0_m * (1 + e)), np.full(phi.size, p)).moment))
     scale = max(float(np.abs(m).max()) for *_, m in curves)
     rows: dict[str, list[np.ndarray]] = {k: [] for k in ("strain0", "pressure_Pa", "phi_rad", "moment_Nm", "loading")}
     for e, p, phi, m in curves:

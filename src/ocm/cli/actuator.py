@@ -78,7 +78,7 @@ def write_curves(act: Actuator, out: Path) -> dict:
     curves = []
     for e0 in np.linspace(-0.6, 0.6, 16):
         phi = np.linspace(0.0, min(1.5, 0.95 * float(act.phi_max(d.l0_m * (1 + e0)))), 41)
-        curves.append((e0, phi, act.bend(e0, phi, 0.0).moment))
+        curves.append((e0, phi, act.bend(phi, d.l0_m * (1 + e0), 0.0).moment))
     _write_csv(out / "bending.csv", ["strain0", "phi_rad", "moment_Nm"],
                ((f"{e0:.6g}", f"{p:.6g}", f"{m:.9g}") for e0, phi, m in curves for p, m in zip(phi, m)))
     plots.bending_curves(curves, out / "bending.png")
@@ -86,7 +86,7 @@ def write_curves(act: Actuator, out: Path) -> dict:
     vol = []
     for e0 in np.linspace(-0.9, d.eps_star * 0.999, 12):
         phi = np.linspace(0.0, 0.99 * float(act.phi_max(d.l0_m * (1 + e0))), 31)
-        vol.append((e0, phi / d.N, act.bend(e0, phi, 0.0).volume_change / d.N))
+        vol.append((e0, phi / d.N, act.bend(phi, d.l0_m * (1 + e0), 0.0).volume_change / d.N))
     _write_csv(out / "volume.csv", ["strain0", "psi_rad", "volume_change_m3"],
                ((f"{e0:.6g}", f"{p:.6g}", f"{v:.9g}") for e0, psi, dv in vol for p, v in zip(psi, dv)))
     plots.volume_curves(vol, out / "volume.png")
@@ -125,7 +125,7 @@ def show_cmd(design_src, eps0, phi, pressure, out):
     Example: ocm actuator show --strain 0.3 --bend 0.8 --out c.png
     """
     act = Actuator(load_design(design_src))
-    points, facets = surface(act, eps0, phi, pressure)
+    points, facets = surface(act, phi, act.design.l0_m * (1 + eps0), pressure)
     plots.cylinder(points, facets, made_file(out),
                    title=f"eps0 = {eps0:g}, phi = {phi:g} rad, P = {pressure / 1e3:g} kPa")
     click.echo(f"wrote {out}")

@@ -186,11 +186,11 @@ def _query(lut, force, pressure, strain, moment, length, phi, clamp, as_json):
         lo, hi = lut.operating_strain_range
         eps = {"strain": value, "force_N": strain, "pressure_Pa": strain}.get(name)
         if eps is None:  # a bending query: the initial strain of --length
-            what = f"initial strain {length / lut.design.l0_m - 1:.6g} (--length)"
+            what = f"initial strain {length / lut.meta['design']['l0_m'] - 1:.6g} (--length)"
         else:
             what = f"strain {eps:.6g}"
         click.echo(f"warning: {what} is outside the design's operating range [{lo:g}, {hi:g}] "
-                   f"(design {lut.design.name!r}: strain_min, strain_max); the table extends beyond it", err=True)
+                   f"(design {lut.design_name!r}: strain_min, strain_max); the table extends beyond it", err=True)
     if as_json:
         click.echo(json.dumps({name: value, "inside": inside, "in_operating_range": operating}))
     else:

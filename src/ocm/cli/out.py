@@ -13,48 +13,36 @@ from pathlib import Path
 import click
 
 
-class OutFile(click.ParamType):
-    """``--out FILE``: the one file a command writes (``example``: a name to suggest)."""
+class OutPath(click.ParamType):
+    """``--out FILE`` (``name="file"``; ``hint``: a file name to suggest) or ``--out DIR``
+    (``name="directory"``; ``hint``: what the command writes there): refuses the other kind."""
 
-    name = "file"
-
-    def __init__(self, example: str):
-        self.example = example
-
-    def convert(self, value, param, ctx):
-        path = Path(value)
-        if path.is_dir() or str(value).endswith(("/", "\\")):
-            self.fail(f"{value} is a directory; this command writes one file: give its name, e.g. "
-                      f"{path / self.example}", param, ctx)
-        if path.parent.exists() and not path.parent.is_dir():
-            self.fail(f"{value}: {path.parent} is a file, not a folder", param, ctx)
-        return path
-
-
-class OutDir(click.ParamType):
-    """``--out DIR``: the folder a command writes its files into (``files``: what it writes)."""
-
-    name = "directory"
-
-    def __init__(self, files: str):
-        self.files = files
+    def __init__(self, name: str, hint: str):
+        self.name, self.hint = name, hint
 
     def convert(self, value, param, ctx):
         path = Path(value)
-        if path.exists() and not path.is_dir():
-            self.fail(f"{value} is a file; this command writes several files ({self.files}) into a folder: "
-                      f"give a folder (created if missing)", param, ctx)
+        if self.name == "directory":
+            wrong = path.exists() and not path.is_dir()
+            why = f"a file; this command writes several files ({self.hint}) into a folder (created if missing)"
+        else:
+            wrong = path.is_dir() or str(value).endswith(("/", "\\"))
+            why = f"a directory; this command writes one file: give its name, e.g. {path / self.hint}"
+            if not wrong and path.parent.exists() and not path.parent.is_dir():
+                wrong, why = True, f"in {path.parent}, a file, not a folder"
+        if wrong:
+            self.fail(f"{value} is {why}", param, ctx)
         return path
 
 
 def out_file(example: str, help: str, **kw):
     """The ``--out FILE`` option (metavar FILE); ``example``: a file name for the error message."""
-    return click.option("--out", "out", type=OutFile(example), metavar="FILE", help=help, **kw)
+    return click.option("--out", "out", type=OutPath("file", example), metavar="FILE", help=help, **kw)
 
 
 def out_dir(files: str, help: str, **kw):
     """The ``--out DIR`` option (metavar DIR); ``files``: what the command writes there."""
-    return click.option("--out", "out", type=OutDir(files), metavar="DIR", help=help, **kw)
+    return click.option("--out", "out", type=OutPath("directory", files), metavar="DIR", help=help, **kw)
 
 
 def made_file(path: Path) -> Path:

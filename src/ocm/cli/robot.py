@@ -37,9 +37,10 @@ def _floats(text: str, n: int | None, what: str):
 
 
 def _robot(src):
+    from ocm.lut import default_lut
     from ocm.robot.model import Robot
 
-    return Robot(src)
+    return Robot(src, lut=default_lut)
 
 
 def _pose(robot, position, quaternion, su):

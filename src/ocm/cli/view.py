@@ -59,6 +59,7 @@ def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_
     """3-D viewer in the browser: the manipulator with pressure and payload sliders (live FK), a
     draggable IK target (refusals shown), the workspace cloud; `--log DIR` replays an experiment;
     `--export FILE.html` writes one self-contained file of the pose or the replay."""
+    from ocm.lut import default_lut
     from ocm.robot.model import Robot
     from ocm.viewer import replay, scene, server
 
@@ -67,7 +68,7 @@ def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_
     if ocm_design is not None:
         return _ocm(ocm_design, export_file, still_file, host, port, duration)
     try:
-        robot = Robot(robot_src)
+        robot = Robot(robot_src, lut=default_lut)
     except OcmError as exc:  # a file that does not load: say so against the flag
         raise click.BadParameter(str(exc), param_hint="--robot") from None
     n = 3 * robot.K

@@ -30,6 +30,7 @@ from ocm.control.chain_estimator import ChainEstimator
 from ocm.control.chain_pd import ChainGains, ChainPD
 from ocm.errors import DataError, RangeError, SafetyError
 from ocm.gripper.grasp import Gripper
+from ocm.lut import default_lut
 from ocm.robot.kinematics import quaternion_angle_error
 from ocm.robot.model import Robot
 from ocm.twin.chain import ChainTwin
@@ -137,7 +138,7 @@ def _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass
          grasp_s, t_wall) -> dict:
     """The task on ``plant``; ``truth`` (the chain twin, read under ``lock``) for the metrics."""
     dt = 1.0 / rate_Hz
-    model = Robot(truth.nominal)
+    model = Robot(truth.nominal, lut=default_lut)
     est = ChainEstimator(cals, truth.nominal.segments)
     ctl = ChainPD(model, plant.limits.max_Pa, dt, gains, closed)
     gripper, grasp, open_radius = _gripper(diameter, mass, mu)

@@ -113,8 +113,7 @@ class Finger:
     def energy(self, phi, P: float):
         """Pi(s(phi), phi; P) (J) of the per-layer model along the held-side path."""
         phi = np.asarray(phi, float)
-        eps0 = self.s_of(phi) / self.design.l0_m - 1.0
-        return self.act.bend(eps0, phi, P).energy
+        return self.act.bend(phi, self.s_of(phi), P).energy
 
     def generalised_force(self, phi: float, P: float) -> float:
         """G = dPi/dphi (N m) along the held-side path; negative: pressure bends the finger further."""

@@ -31,7 +31,7 @@ False where the query's strain leaves the design's operating limits. Scalars in 
 float and bools out. Every query runs the compiled evaluators of :mod:`ocm.lut_kernels`
 (a few microseconds per scalar call, tens of nanoseconds per query in a batch).
 
-The package, by job: :mod:`ocm.lut.table` (grid schema, Hermite tables), :mod:`ocm.lut.build`
+The package, by job: :mod:`ocm.lut.grid` (grid schema), :mod:`ocm.lut.table` (Hermite tables), :mod:`ocm.lut.build`
 (tabulation, monotone branches, inversion, self-check), :mod:`ocm.lut.query` (``ActuatorLUT``:
 queries and their error messages), :mod:`ocm.lut.io` (file format, checksums over arrays and
 metadata), :mod:`ocm.lut.cache` (the shared, locked disk cache and ``default_lut``).
@@ -43,15 +43,16 @@ from ocm import lazy_attribute
 from ocm.lut.cache import cache_dir, cached_lut, default_lut
 from ocm.lut.io import FORMAT
 from ocm.lut.query import ActuatorLUT, Query
-from ocm.lut.table import PRESCRIBED_STRAIN_MAX, LUTGrid
 
-#: names of :mod:`ocm.lut.build`, imported on first use (loading a cached table does not need it)
-_BUILD = {name: "ocm.lut.build" for name in ("MODELS", "TOLERANCES", "AccuracyWarning", "MonotonicityWarning",
-                                              "build_lut")}
+#: names imported on first use: loading and querying a table needs neither the build
+#: (:mod:`ocm.lut.build`) nor the grid schema (:mod:`ocm.lut.grid`, which loads pydantic)
+_LAZY = {name: "ocm.lut.build" for name in ("MODELS", "TOLERANCES", "AccuracyWarning", "MonotonicityWarning",
+                                             "build_lut")} | {"LUTGrid": "ocm.lut.grid",
+                                                               "PRESCRIBED_STRAIN_MAX": "ocm.lut.grid"}
 
 
 def __getattr__(name: str):
-    return lazy_attribute(__name__, _BUILD, name)
+    return lazy_attribute(__name__, _LAZY, name)
 
 
 def load_lut(path, design=None) -> ActuatorLUT:

@@ -13,9 +13,10 @@ import numpy as np
 import ocm
 from ocm.design import Design
 from ocm.errors import ConvergenceError, DesignError, RangeError
+from ocm.lut.grid import LUTGrid
 from ocm.lut.io import FORMAT
 from ocm.lut.query import ActuatorLUT
-from ocm.lut.table import HermiteTable, LUTGrid, fmt, hermite_data, index_key, pressure_nodes
+from ocm.lut.table import HermiteTable, fmt, hermite_data, index_key, pressure_nodes
 
 #: Forward models a table can be built from.
 MODELS = ("layer", "stack")
@@ -496,7 +497,7 @@ def _bending_tables(design, inner, grid, erange, bP, bar, notes) -> dict[str, He
 
     def fn(sl):
         s = design.l0_m * (1.0 + Ef[sl])
-        st = act.bend(Ef[sl], Wf[sl] * s / R, Pf[sl])
+        st = act.bend(Wf[sl] * s / R, s, Pf[sl])
         return {"M": st.moment, "Mw": st.dmoment_dphi * s / R}
 
     res = _evaluate(fn, Ef.size, 1024 if inner == "relaxed" else 2048, bar)
@@ -551,7 +552,7 @@ def _selfcheck(lut: ActuatorLUT, inner: str, n: int) -> dict[str, float]:
         w = rng.uniform(0, lut._bw[2], n)
         pb = rng.uniform(lut._bp[0], lut._bp[2], n)
         phi = w * s / lut.design.ring_radius
-        M = act.bend(e0, phi, pb).moment
+        M = act.bend(phi, s, pb).moment
         out["moment_err_Nm"] = float(np.max(np.abs(lut.moment(phi, s, pb).value - M)))
         out["phi_err_rad"] = float(np.max(np.abs(lut.phi(M, s, pb).value - phi)))
     return out

@@ -19,15 +19,18 @@ import os
 import tempfile
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 import ocm
-from ocm.design import Design
 from ocm.errors import DataError
 from ocm.lut.io import FORMAT
 from ocm.lut.query import ActuatorLUT
-from ocm.lut.table import LUTGrid
+
+if TYPE_CHECKING:  # (the query path loads no pydantic model: these are only annotations here)
+    from ocm.design import Design
+    from ocm.lut.grid import LUTGrid
 
 _MEMO: dict[tuple, ActuatorLUT] = {}
 
@@ -165,6 +168,8 @@ def store_pack(path, meta: dict, blob: np.ndarray, row: np.ndarray) -> None:
 def default_lut(design: Design | None = None, inner: str = "relaxed", progress: bool = True) -> ActuatorLUT:
     """The default-grid LUT of ``design`` (default: the paper design), built once per machine
     and cached (:func:`cached_lut`)."""
+    from ocm.lut.grid import LUTGrid
+
     if design is None:
         from ocm.design import PAPER
 

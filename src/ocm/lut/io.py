@@ -16,13 +16,16 @@ import tempfile
 import zipfile
 import zlib
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 import ocm
-from ocm.design import Design, make_design
 from ocm.errors import DataError, DesignError
 from ocm.lut.table import REBUILD, HermiteTable
+
+if TYPE_CHECKING:
+    from ocm.design import Design
 
 #: File format tag stored in every LUT file (2: the checksum covers the metadata).
 FORMAT = "ocm-lut/2"
@@ -82,10 +85,14 @@ def save_lut(lut, path) -> None:
     lut.meta = meta
 
 
-def read_lut(path, design: Design | None = None) -> tuple[Design, dict, dict[str, HermiteTable]]:
+def read_lut(path, design: Design | None = None) -> tuple[Design | None, dict, dict[str, HermiteTable]]:
     """(design, meta, tables) of a LUT file; refuse another design (if given), model version or
     format, edited metadata or arrays, or a corrupt file with a :class:`DataError` saying what
-    is wrong and how to rebuild."""
+    is wrong and how to rebuild.
+
+    Without ``design`` the design record is not validated here (that loads pydantic, a tenth of a
+    second that a single query need not pay): the returned design is None and
+    :func:`stored_design` makes it on first use; the metadata checksum already guards the record."""
     path = Path(path)
     if not path.exists():
         raise DataError(f"{path}: LUT file not found; build one with `ocm lut build --out {path}`")
@@ -122,12 +129,9 @@ def read_lut(path, design: Design | None = None) -> tuple[Design, dict, dict[str
         raise DataError(f"{path}: LUT arrays missing: {missing[:5]}; {REBUILD}")
     if arrays_checksum(arrays) != meta.get("arrays_sha256"):
         raise DataError(f"{path}: LUT checksum mismatch (the arrays were modified or damaged); {REBUILD}")
-    try:
-        stored = make_design(meta["design"])
-    except (KeyError, TypeError, DesignError) as exc:
-        raise DataError(f"{path}: LUT design parameters unreadable ({exc}); {REBUILD}") from None
-    if stored.digest != meta.get("design_digest"):
-        raise DataError(f"{path}: LUT design digest does not match its parameters; {REBUILD}")
+    if not isinstance(meta.get("design"), dict):
+        raise DataError(f"{path}: LUT metadata has no design record; {REBUILD}")
+    stored = None if design is None else stored_design(path, meta)
     if design is not None and design.digest != stored.digest:
         a, b = stored.model_dump(), design.model_dump()
         diff = ", ".join(f"{k}: LUT {a.get(k)!r} vs requested {b.get(k)!r}" for k in sorted(set(a) | set(b))
@@ -143,3 +147,16 @@ def read_lut(path, design: Design | None = None) -> tuple[Design, dict, dict[str
         if need not in tables:
             raise DataError(f"{path}: LUT lacks table {need!r}; {REBUILD}")
     return stored, meta, tables
+
+
+def stored_design(path, meta: dict) -> Design:
+    """The validated design a LUT file was built for (its metadata's record), or a DataError."""
+    from ocm.design import make_design
+
+    try:
+        stored = make_design(meta["design"])
+    except (KeyError, TypeError, DesignError) as exc:
+        raise DataError(f"{path}: LUT design parameters unreadable ({exc}); {REBUILD}") from None
+    if stored.digest != meta.get("design_digest"):
+        raise DataError(f"{path}: LUT design digest does not match its parameters; {REBUILD}")
+    return stored

@@ -12,15 +12,17 @@ Python floats and bools out. Every query runs the compiled evaluators of :mod:`o
 from __future__ import annotations
 
 import math
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
 from ocm import lut_kernels as lk
-from ocm.design import Design
 from ocm.errors import RangeError
 from ocm.lut.table import REBUILD, HermiteTable
 from ocm.lut.table import fmt as _fmt
+
+if TYPE_CHECKING:  # (a query loads no pydantic model: the design record is validated on first use)
+    from ocm.design import Design
 
 _NUM = (float, int)
 
@@ -58,13 +60,31 @@ class ActuatorLUT:
     version, model name, inner mode, units, build time, grid, notes).
     """
 
-    def __init__(self, design: Design, meta: dict, tables: dict[str, HermiteTable], packed=None):
-        """``packed``: (blob, row) of these tables if known (the pack cache of :meth:`load`), else
-        packed here (:func:`ocm.lut_kernels.pack`)."""
-        self.design = design
+    def __init__(self, design: Design | None, meta: dict, tables: dict[str, HermiteTable], packed=None,
+                 source: str = "LUT"):
+        """``design``: the design of the tables, or None: made from ``meta['design']`` on first use of
+        :attr:`design` (:func:`ocm.lut.io.stored_design`, whose errors name ``source``), so that a query
+        on a loaded table loads no pydantic model. ``packed``: (blob, row) of these tables if known
+        (the pack cache of :meth:`load`), else packed here (:func:`ocm.lut_kernels.pack`)."""
+        self._design = design
+        self._source = source
         self.meta = meta
         self._t = tables
         self._setup(packed)
+
+    @property
+    def design(self) -> Design:
+        """The design the tables were built for (validated)."""
+        if self._design is None:
+            from ocm.lut.io import stored_design
+
+            self._design = stored_design(self._source, self.meta)
+        return self._design
+
+    @property
+    def design_name(self) -> str:
+        """The name of that design (from the metadata record: for messages)."""
+        return str(self.meta["design"].get("name"))
 
     # ---------------------------------------------------------------- set-up
     def _setup(self, packed=None) -> None:
@@ -87,11 +107,12 @@ class ActuatorLUT:
             self._be = (bm.lo[0], bm.inv[0], bm.hi[0], bm.n[0] - 1.0)
             self._bw = (bm.lo[1], bm.inv[1], bm.hi[1], bm.n[1] - 1.0)
             self._bp = (bm.lo[2], bm.inv[2], bm.hi[2], bm.n[2] - 1.0)
-        self._R = self.design.ring_radius
-        self._l0 = self.design.l0_m
+        d = self.meta["design"]
+        self._operating_range = (float(d["strain_min"]), float(d["strain_max"]))
         self._B: np.ndarray
         self._B, row = lk.pack(self) if packed is None else packed
         self._LM = row[None]
+        self._R, self._l0 = float(row[lk.L_R]), float(row[lk.L_BL0])  # ring radius, rest length (m)
 
     @property
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
@@ -145,13 +166,20 @@ class ActuatorLUT:
     @property
     def operating_strain_range(self) -> tuple[float, float]:
         """The design's operating strain limits (strain_min, strain_max), inside the table."""
-        return self.design.strain_min, self.design.strain_max
+        return self._operating_range
 
     def _operating(self, eps):
         """Whether strain(s) ``eps`` lie inside the design's operating limits (bool or array)."""
         lo, hi = self.operating_strain_range
         ok = (eps >= lo) & (eps <= hi)
         return bool(ok) if isinstance(eps, float) else ok
+
+    def _query(self, kernel, batch_kernel, error, clamp, strain_of, *x):
+        """A query: Python numbers through the scalar evaluator ``kernel``, anything else through
+        ``batch_kernel``; ``error(*x, inside)`` raises the query's RangeError."""
+        if all(isinstance(v, _NUM) for v in x):
+            return self._scalar(kernel, error, clamp, strain_of, *map(float, x))
+        return self._batch(batch_kernel, error, clamp, strain_of, *x)
 
     def _scalar(self, kernel, error, clamp, strain_of, *x):
         """One scalar query through a compiled evaluator: Query(float, bool, bool);
@@ -184,7 +212,11 @@ class ActuatorLUT:
 
     # ---------------------------------------------------------------- errors
     @staticmethod
-    def _first_bad(mask, *arrays):
+    def _first_bad(what: str, mask, *arrays):
+        """(how many queries are outside, the first one's inputs) of a failed query named ``what``
+        (a RangeError first if an input is NaN or inf)."""
+        if not all(np.all(np.isfinite(a)) for a in arrays):
+            raise RangeError(f"{what}: inputs must be finite; got NaN or inf")
         i = int(np.flatnonzero(~mask.ravel())[0])
         return int((~mask).sum()), [float(np.ravel(a)[i]) for a in arrays]
 
@@ -195,23 +227,15 @@ class ActuatorLUT:
             remedy=("clamp", "pass clamp=True to clamp to the table (inside=False reports it), or build a LUT "
                              "with a larger grid (`ocm lut build --help`)"))
 
-    @staticmethod
-    def _check_finite(what: str, *arrays):
-        if not all(np.all(np.isfinite(a)) for a in arrays):
-            raise RangeError(f"{what}: inputs must be finite; got NaN or inf")
-
     # ---------------------------------------------------------------- eq. 24
     def strain(self, force, pressure, clamp: bool = False) -> Query:
         """eq. 24: strain eps with F_A(eps, P) = force (N) at gauge pressure (Pa)."""
-        if isinstance(force, _NUM) and isinstance(pressure, _NUM):
-            return self._scalar(lk.strain, self._strain_error, clamp, _value, float(force), float(pressure))
-        return self._batch(lk.strain_batch, self._strain_error, clamp, _value, force, pressure)
+        return self._query(lk.strain, lk.strain_batch, self._strain_error, clamp, _value, force, pressure)
 
     def _strain_error(self, F, P, inside):
         what = "strain query (eq. 24)"
-        self._check_finite(what, F, P)
+        n_bad, (f, p) = self._first_bad(what, inside, F, P)
         p0, p1 = self._p[0], self._p[2]
-        n_bad, (f, p) = self._first_bad(inside, F, P)
         point = f"force {_fmt(f, 'N')} at pressure {_fmt(p, 'Pa')}"
         if not (p0 <= p <= p1):
             why = f"the table's pressure range is [{_fmt(p0)}, {_fmt(p1)}] Pa"
@@ -241,31 +265,25 @@ class ActuatorLUT:
     # ---------------------------------------------------------------- forward F_A
     def force(self, strain, pressure, clamp: bool = False) -> Query:
         """F_A(eps, P) (N, push positive) from the table (cubic Hermite in eps and P)."""
-        if isinstance(strain, _NUM) and isinstance(pressure, _NUM):
-            return self._scalar(lk.force, self._force_error, clamp, _first, float(strain), float(pressure))
-        return self._batch(lk.force_batch, self._force_error, clamp, _first, strain, pressure)
+        return self._query(lk.force, lk.force_batch, self._force_error, clamp, _first, strain, pressure)
 
     def _force_error(self, E, P, inside):
         what = "force query"
-        self._check_finite(what, E, P)
+        n_bad, (e, p) = self._first_bad(what, inside, E, P)
         e0, e1 = self._e[0], self._e[2]
         p0, p1 = self._p[0], self._p[2]
-        n_bad, (e, p) = self._first_bad(inside, E, P)
         self._raise(what, n_bad, E.size, f"strain {_fmt(e)} at pressure {_fmt(p, 'Pa')}",
                     f"it covers strain [{_fmt(e0)}, {_fmt(e1)}] and pressure [{_fmt(p0)}, {_fmt(p1)}] Pa")
 
     # ---------------------------------------------------------------- eq. 36
     def pressure(self, force, strain, clamp: bool = False) -> Query:
         """eq. 36 for one actuator: gauge pressure P (Pa) with F_A(strain, P) = force (N)."""
-        if isinstance(force, _NUM) and isinstance(strain, _NUM):
-            return self._scalar(lk.pressure, self._pressure_error, clamp, _second, float(force), float(strain))
-        return self._batch(lk.pressure_batch, self._pressure_error, clamp, _second, force, strain)
+        return self._query(lk.pressure, lk.pressure_batch, self._pressure_error, clamp, _second, force, strain)
 
     def _pressure_error(self, F, E, inside):
         what = "pressure query (eq. 36)"
-        self._check_finite(what, F, E)
+        n_bad, (f, e) = self._first_bad(what, inside, F, E)
         e0, e1 = self._pe[0], self._pe[2]
-        n_bad, (f, e) = self._first_bad(inside, F, E)
         a, b = np.empty(1), np.empty(1)
         lk.pressure_edges_batch(self._LM, 0, self._B, np.array([e]), a, b)
         point = f"force {_fmt(f, 'N')} at strain {_fmt(e)}"
@@ -280,12 +298,10 @@ class ActuatorLUT:
 
     # ---------------------------------------------------------------- eq. 25
     def _bend_error(self, what, xname, X, S, P, inside):
-        self._check_finite(what, X, S, P)
-        X, S, P = np.broadcast_arrays(X, S, P)
+        n_bad, (x, s, p) = self._first_bad(what, inside, X, S, P)
         e0, e1 = self._be[0], self._be[2]
         p0, p1 = self._bp[0], self._bp[2]
         s0, s1 = self._l0 * (1 + e0), self._l0 * (1 + e1)
-        n_bad, (x, s, p) = self._first_bad(inside, X, S, P)
         point = (f"{xname} {_fmt(x, 'N m' if xname == 'moment' else 'rad')} at backbone length {_fmt(s, 'm')} "
                  f"and pressure {_fmt(p, 'Pa')}")
         if not (s0 <= s <= s1 and p0 <= p <= p1):
@@ -310,26 +326,21 @@ class ActuatorLUT:
         """eq. 25: bending angle phi (rad) carrying ``moment`` (N m) at backbone length s (m)."""
         if not self._bend:
             self._need_bend()
-        if isinstance(moment, _NUM) and isinstance(s, _NUM) and isinstance(pressure, _NUM):
-            return self._scalar(lk.phi, self._phi_error, clamp, self._bend_strain, float(moment), float(s),
-                                float(pressure))
-        return self._batch(lk.phi_batch, self._phi_error, clamp, self._bend_strain, moment, s, pressure)
+        return self._query(lk.phi, lk.phi_batch, self._phi_error, clamp, self._bend_strain, moment, s, pressure)
 
     def moment(self, phi, s, pressure=0.0, clamp: bool = False) -> Query:
         """F_B(phi, s) (N m) from the table: the moment at bending angle phi and backbone length s."""
         if not self._bend:
             self._need_bend()
-        if isinstance(phi, _NUM) and isinstance(s, _NUM) and isinstance(pressure, _NUM):
-            return self._scalar(lk.moment, self._moment_error, clamp, self._bend_strain, float(phi), float(s),
-                                float(pressure))
-        return self._batch(lk.moment_batch, self._moment_error, clamp, self._bend_strain, phi, s, pressure)
+        return self._query(lk.moment, lk.moment_batch, self._moment_error, clamp, self._bend_strain, phi, s,
+                           pressure)
 
     # ---------------------------------------------------------------- info
     def summary(self) -> str:
         """A few human-readable lines: provenance, ranges, notes."""
         m = self.meta
         lines = [
-            f"OCM lookup table ({m.get('format')}) for design {self.design.name!r} "
+            f"OCM lookup table ({m.get('format')}) for design {self.design_name!r} "
             f"(digest {m['design_digest'][:12]}), model {m['model']!r} (inner {m['inner']!r}), "
             f"model version {m['model_version']}, ocm {m.get('ocm_version')}",
             f"  built {m.get('built_utc')} in {m.get('build_seconds', float('nan')):.1f} s",
@@ -371,7 +382,7 @@ class ActuatorLUT:
 
         stored, meta, tables = read_lut(path, design)
         packed = cached_pack(path, meta)
-        lut = cls(stored, meta, tables, packed)
+        lut = cls(stored, meta, tables, packed, source=str(path))
         if packed is None:
             store_pack(path, meta, *lut.packed)
         return lut

@@ -305,7 +305,7 @@ def ik_redundant(robot, target, payload_kg=None, f_ext=None, m_ext=None, starts=
     reason = np.array(res.reason, dtype=object)
     for r in np.flatnonzero(~ok):
         reason[r] = (f"the pressures within the regulator range come no closer than {format_mm(dist[r])} "
-                     f"(damped least squares from pressure_min)")
+                     f"(damped least squares from pressure_min_Pa = {robot.p_min:g} Pa)")
     b = (lambda a: a[0]) if not batch else (lambda a: a.reshape(batch + a.shape[1:]))
     return IKResult(pressures=b(res.pressures), lengths=b(res.lengths), su=b(res.su), position=b(res.position),
                     quaternion=b(res.quaternion), forces=[b(f) for f in res.forces],
@@ -425,8 +425,9 @@ def ik(robot, target, payload_kg=None, f_ext=None, m_ext=None, strict=True, near
 def reason_text(robot, code, k, i=0, j=0, value=0.0):
     """Why a configuration is not reachable, from the codes of fast_ik.pressures_point."""
     if code in (1, 2):
-        side = "below pressure_min" if code == 1 else "above pressure_max"
-        return f"segment {k + 1} column {i + 1} would need a pressure {side} ({robot.p_min:g}..{robot.p_max:g} Pa)"
+        side = "below pressure_min_Pa" if code == 1 else "above pressure_max_Pa"
+        return (f"segment {k + 1} column {i + 1} would need a pressure {side} (the robot file's range "
+                f"{robot.p_min:g}..{robot.p_max:g} Pa)")
     if code == 3:
         seg = robot.segments[k]
         return (f"segment {k + 1} column {i + 1} would need a mean strain of {value:.4g} per floor, beyond "

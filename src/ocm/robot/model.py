@@ -39,13 +39,6 @@ from ocm.robot import statics as st
 from ocm.robot.config import RobotConfig, load_robot
 
 
-def default_lut(design):
-    """The project's LUT for a design (``ocm.lut.default_lut``), imported on first use."""
-    from ocm.lut import default_lut as build
-
-    return build(design)
-
-
 @dataclass
 class FKResult:
     """Equilibrium configuration for a batch of pressures (batch shape ``B``)."""
@@ -112,9 +105,19 @@ def _distinct(values):
 
 
 class Robot:
-    """A manipulator model: a :class:`RobotConfig` and one OCM LUT per segment design."""
+    """A manipulator model: a :class:`RobotConfig` and one OCM LUT per segment design.
+
+    ``config``: a config, a built-in name or a robot TOML file (default ``paper``). ``lut`` (required:
+    the tables are a choice, never built behind the caller's back): an ``ActuatorLUT`` (``ocm.load_lut``,
+    ``ocm.build_lut``) for robots of one design, or a callable design -> LUT, such as ``ocm.default_lut``
+    (the project's table of each segment's design, cached on disk, built once per machine).
+    """
 
     def __init__(self, config: RobotConfig | str | None = None, lut=None):
+        if lut is None:
+            raise TypeError("Robot(config, lut=...): the LUT is required. Pass lut=ocm.default_lut (the cached "
+                            "default table of each segment's design, built once per machine), "
+                            "lut=ocm.load_lut(path) or lut=ocm.build_lut(design)")
         self.config = config if isinstance(config, RobotConfig) else load_robot(config)
         cfg = self.config
         self.K = cfg.n_segments
@@ -128,9 +131,7 @@ class Robot:
         self.luts = []  # one LUT per segment (segments of one design share it)
         for des in cfg.designs:
             if des.digest not in tables:
-                if lut is None:
-                    table = default_lut(des)
-                elif callable(lut) and not hasattr(lut, "strain"):
+                if callable(lut) and not hasattr(lut, "strain"):
                     table = lut(des)
                 else:
                     table = lut
@@ -139,8 +140,8 @@ class Robot:
                                           f"uses {des.name!r}: pass a LUT per design (a callable design -> LUT)")
                 if not fast.usable(table):
                     raise DesignError(f"the LUT for design {des.name!r} ({type(table).__name__}) cannot be used: the "
-                                      f"robot model needs an ocm.lut.ActuatorLUT with bending tables (build_lut or "
-                                      f"load_lut; the default LUT of the design if none is given)")
+                                      f"robot model needs an ocm.lut.ActuatorLUT with bending tables (build_lut, "
+                                      f"load_lut or default_lut)")
                 tables[des.digest] = table
             self.luts.append(tables[des.digest])
         self.base = cfg.base_transform
@@ -359,9 +360,10 @@ class Robot:
             bad = flags[:, k].any(-1)
             if bad.any():
                 n = int(np.argmax(bad))
-                side = (f"stretches an OCM beyond strain {seg.strain_max:g} even at pressure_min = {self.p_min:g} Pa"
-                        if flags[n, k, 0] else
-                        f"compresses an OCM below strain {seg.strain_min:g} even at pressure_max = {self.p_max:g} Pa")
+                side = (f"stretches an OCM beyond strain {seg.strain_max:g} even at pressure_min_Pa = "
+                        f"{self.p_min:g} Pa" if flags[n, k, 0] else
+                        f"compresses an OCM below strain {seg.strain_min:g} even at pressure_max_Pa = "
+                        f"{self.p_max:g} Pa")
                 raise RangeError(f"payload {worst[n]:g} kg is beyond what robot {self.config.name!r} can hold: "
                                  f"segment {k + 1}'s load ({fmax[n, k]:.3g} N per column at most) {side}")
 

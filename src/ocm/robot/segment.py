@@ -123,12 +123,15 @@ class RobotModel:
     """A one-segment manipulator model (see the module docstring).
 
     ``robot``: a config, a built-in name or file (default ``paper``); ``lut``: as for
-    :class:`ocm.robot.model.Robot` (default: the project's LUT of the segment's design).
+    :class:`ocm.robot.model.Robot`; None is the project's cached LUT of the segment's design
+    (``ocm.lut.default_lut``, the twin's and the controllers' documented default).
     """
 
     def __init__(self, robot: RobotConfig | str | None = None, lut=None):
         from ocm.robot.model import Robot
 
+        if lut is None:
+            from ocm.lut import default_lut as lut
         self.robot = Robot(robot if isinstance(robot, RobotConfig) else load_robot(robot), lut=lut)
         if self.robot.K != 1:
             raise DesignError(f"robot {self.robot.config.name!r} has {self.robot.K} segments: the controllers "

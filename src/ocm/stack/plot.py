@@ -145,7 +145,7 @@ def comparison(design, out_dir, pressures=(0.0, 10e3, 20e3, 30e3)) -> dict:
     phis = np.linspace(0.0, 0.5 * full.phi_max(l0), 11)
     bent = full.bend(phis, l0, 0.0)
     bent_nc = stacks["no ring creases, free rings"].bend(phis, l0, 0.0)
-    pl = act.bend(0.0, phis, 0.0)
+    pl = act.bend(phis, l0, 0.0)
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 4))
     a1.plot(phis, pl.moment, "k--", label="per-layer M = dPi/dphi at fixed s")
     a1.plot(phis, [s.dpi_dphi for s in bent], "o-", ms=3, label="full, ring creases: dPi/dphi")

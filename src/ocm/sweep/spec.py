@@ -40,6 +40,7 @@ import hashlib
 import itertools
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +50,7 @@ import pydantic
 from ocm.config import Frozen, build, read_toml
 from ocm.design import Design, load_design, make_design
 from ocm.errors import DesignError
-from ocm.lut.table import LUTGrid
+from ocm.lut.grid import LUTGrid
 from ocm.robot.config import SegmentConfig, load_robot, make_robot
 from ocm.twin.mismatch import MismatchParams
 
@@ -315,13 +316,15 @@ class Sweep:
         cfg = TwinConfig()
         mismatch = {k: float(v) for k, v in point.values.items() if k in MISMATCH_KEYS}
         changes = {"mismatch": dataclasses.replace(cfg.mismatch, **mismatch)} if mismatch else {}
-        sensors: dict[str, dict] = {}
         for k, v in point.values.items():
             if k in NOISE_KEYS:
                 part, name = NOISE_KEYS[k]
-                sensors.setdefault(part, {})[name] = float(v)
-        for part, fields in sensors.items():
-            changes[part] = dataclasses.replace(getattr(cfg, part), **fields)
+                try:  # one key at a time, so that the error names the axis key the spec wrote
+                    changes[part] = dataclasses.replace(changes.get(part, getattr(cfg, part)), **{name: float(v)})
+                except DesignError as exc:
+                    keys = {f: key for key, (pt, f) in NOISE_KEYS.items() if pt == part}
+                    named = re.sub(r"\b(" + "|".join(keys) + r")\b", lambda found, keys=keys: keys[found[1]], str(exc))
+                    raise DesignError(named) from None
         return cfg.with_(**changes)
 
     def _check_points(self) -> None:

@@ -49,8 +49,8 @@ class OCMScene:
         mesh = self.stack.mesh
         per_layer = len(mesh.facets) // d.N
         layer_strain = st.heights / (d.l0_m / d.N) - 1.0
-        pts, facets = surface(self.actuator, strain, bend_rad, pressure_Pa)
-        per = self.actuator.bend(strain, bend_rad, pressure_Pa) if bend_rad > 0 else None
+        pts, facets = surface(self.actuator, bend_rad, length, pressure_Pa)
+        per = self.actuator.bend(bend_rad, length, pressure_Pa) if bend_rad > 0 else None
         return {
             "strain": strain, "pressure_Pa": pressure_Pa, "bend_rad": bend_rad, "phi_max_rad": phi_max,
             "full": {"points": rounded(st.X), "facets": mesh.facets.tolist(),

@@ -43,9 +43,10 @@ def _clock() -> tuple[float, float]:
 
 
 def _robot(robot):
+    from ocm.lut import default_lut
     from ocm.robot.model import Robot
 
-    return robot if not isinstance(robot, (str, Path)) else Robot(robot)
+    return robot if not isinstance(robot, (str, Path)) else Robot(robot, lut=default_lut)
 
 
 def _take_stills(views: list[dict], stills: bool) -> str | None:
