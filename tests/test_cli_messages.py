@@ -74,6 +74,13 @@ CASES = {
     "workspace --out a file": (lambda t, lut: ["robot", "workspace", "--out", lut],
                                ["--out", "is a file", "folder"]),
     "lut build --out a folder": (lambda t, lut: ["lut", "build", "--out", t], ["--out", "one file"]),
+    "lut build grid flags": (lambda t, lut: ["lut", "build", "--out", t / "x.npz", "--pressure-min", "5kPa",
+                                             "--pressure-max", "1kPa", "--quiet"],
+                             ["pressure_max_Pa (--pressure-max) = 1000.0 must exceed pressure_min_Pa (--pressure-min)"]),
+    "robot fk above the regulator range": (lambda t, lut: ["robot", "fk", "--pressures", "0,50000,0"],
+                                           ["50000 Pa of segment 1 column 2", "[0, 40000] Pa", "pressure_max_Pa"]),
+    "robot ik below the lowest pressure": (lambda t, lut: ["robot", "ik", "--target", "0,0,-0.1"],
+                                           ["pressure below pressure_min_Pa", "0..40000 Pa"]),
     "report on an empty folder": (lambda t, lut: ["report", "--out", t],
                                   ["--out", "no metrics files", "ocm experiment all --out", "--run"]),
 }

@@ -346,6 +346,8 @@ def test_pressures_outside_regulator_range(paper):
         paper.fk([1000.0, -5.0, 0.0])
     with pytest.raises(RangeError, match="regulator range"):
         paper.fk([1000.0, 45000.0, 0.0])
+    with pytest.raises(RangeError, match=r"45000 Pa of segment 1 column 3 of point \[1\] is outside"):
+        paper.fk([[0.0, 0.0, 0.0], [0.0, 0.0, 45000.0]])
     with pytest.raises(RangeError, match=r"expected \(\.\.\., 3\)"):
         paper.fk([1000.0, 0.0])
     with pytest.raises(RangeError):

@@ -151,8 +151,8 @@ def test_fk_errors_name_what_is_wrong(lut):
     for call, message in (
             (lambda r: r.fk([20000.0, 0.0, 0.0]), r"column 1 floor \d would reach strain .* outside the operating"),
             (lambda r: r.fk([0.0, 0.0, 0.0], payload_kg=3.0), "payload 3 kg is beyond what robot 'paper' can hold"),
-            (lambda r: r.fk([1000.0, -5.0, 0.0]), r"pressure -5 Pa at index \(1,\) is outside the regulator range"),
-            (lambda r: r.fk([np.nan, 0.0, 0.0], payload_kg=-1.0), "pressure nan Pa at index"),  # pressures first
+            (lambda r: r.fk([1000.0, -5.0, 0.0]), r"pressure -5 Pa of segment 1 column 2 is outside the regulator range"),
+            (lambda r: r.fk([np.nan, 0.0, 0.0], payload_kg=-1.0), "pressure nan Pa of segment 1 column 1"),  # pressures first
             (lambda r: r.fk([0.0, 0.0, 0.0], f_ext=[0.0, 0.0, -30.0]), "beyond what robot 'paper' can hold"),
             (lambda r: r.fk([0.0, 0.0, 0.0], f_ext=[1.0, 0.0]), r"f_ext has shape \(2,\)"),
             (lambda r: r.fk([1000.0, 0.0]), r"pressures have shape \(2,\): expected \(\.\.\., 3\)"),

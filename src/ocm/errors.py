@@ -39,3 +39,14 @@ class DataError(OcmError, ValueError):
 
 class SafetyError(OcmError, RuntimeError):
     """A safety limit tripped or a device was lost; the plant has been vented."""
+
+
+def renamed(message: str, names: dict[str, str]) -> str:
+    """``message`` with every whole-word occurrence of a key of ``names`` replaced by its value: an
+    error raised in one vocabulary (a dataclass field, a config key) retold in the words the user
+    wrote (a sweep axis, a command-line flag)."""
+    if not names:
+        return message
+    import re
+
+    return re.sub(r"\b(" + "|".join(map(re.escape, names)) + r")\b", lambda found: names[found[1]], message)

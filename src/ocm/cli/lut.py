@@ -87,21 +87,27 @@ def build_cmd(design_src, out, model, inner, grid_file, strain_min, strain_max, 
     """
     from ocm.config import build, read_toml
     from ocm.design import load_design
+    from ocm.errors import DesignError, renamed
     from ocm.lut import LUTGrid, build_lut
 
     design = load_design(design_src)
     spec = dict(read_toml(grid_file, "lut")) if grid_file else {}
+    flags = {}  # grid key -> the key and the flag that set it, for the messages
     for key, val in (("strain_min", strain_min), ("strain_max", strain_max), ("n_strain", n_strain),
                      ("pressure_min_Pa", pressure_min), ("pressure_max_Pa", pressure_max),
                      ("pressure_step_Pa", pressure_step), ("n_force", n_force)):
         if val is not None:
             spec[key] = val
+            flags[key] = f"{key} (--{key.removesuffix('_Pa').replace('_', '-')})"
     if no_bending:
         spec["bending"] = False
-    grid = build(LUTGrid, spec, "lut grid")
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        lut = build_lut(design, grid, model=model, progress=not quiet, inner=inner)
+    try:
+        grid = build(LUTGrid, spec, "lut grid")
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            lut = build_lut(design, grid, model=model, progress=not quiet, inner=inner)
+    except DesignError as exc:
+        raise DesignError(renamed(str(exc), flags)) from None
     lut.save(made_file(out))
     for w in caught:
         click.echo(f"warning: {w.message}", err=True)

@@ -208,9 +208,10 @@ class Robot:
                              f"(three per segment, Pa, base segment first)")
         bad = ~np.isfinite(P) | (P < self.p_min) | (P > self.p_max)
         if bad.any():
-            idx = tuple(int(i) for i in np.argwhere(bad)[0])
-            raise RangeError(f"pressure {float(P[idx]):g} Pa at index {idx} is outside the regulator range "
-                             f"[{self.p_min:g}, {self.p_max:g}] Pa (pressure_min_Pa, pressure_max_Pa)")
+            *point, j = (int(i) for i in np.argwhere(bad)[0])
+            where = f"segment {j // 3 + 1} column {j % 3 + 1}" + (f" of point {point}" if point else "")
+            raise RangeError(f"pressure {float(P[(*point, j)]):g} Pa of {where} is outside the regulator range "
+                             f"[{self.p_min:g}, {self.p_max:g}] Pa (the robot's pressure_min_Pa, pressure_max_Pa)")
         return P
 
     def lengths_from_su(self, su):

@@ -40,7 +40,6 @@ import hashlib
 import itertools
 import json
 import math
-import re
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +48,7 @@ import pydantic
 
 from ocm.config import Frozen, build, read_toml
 from ocm.design import Design, load_design, make_design
-from ocm.errors import DesignError
+from ocm.errors import DesignError, renamed
 from ocm.lut.grid import LUTGrid
 from ocm.robot.config import SegmentConfig, load_robot, make_robot
 from ocm.twin.mismatch import MismatchParams
@@ -323,8 +322,7 @@ class Sweep:
                     changes[part] = dataclasses.replace(changes.get(part, getattr(cfg, part)), **{name: float(v)})
                 except DesignError as exc:
                     keys = {f: key for key, (pt, f) in NOISE_KEYS.items() if pt == part}
-                    named = re.sub(r"\b(" + "|".join(keys) + r")\b", lambda found, keys=keys: keys[found[1]], str(exc))
-                    raise DesignError(named) from None
+                    raise DesignError(renamed(str(exc), keys)) from None
         return cfg.with_(**changes)
 
     def _check_points(self) -> None:
