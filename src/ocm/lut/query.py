@@ -25,6 +25,9 @@ if TYPE_CHECKING:  # (a query loads no pydantic model: the design record is vali
     from ocm.design import Design
 
 _NUM = (float, int)
+#: each query's name in its error messages
+_WHAT = {"strain": "strain query (eq. 24)", "force": "force query", "pressure": "pressure query (eq. 36)",
+         "phi": "bending-angle query (eq. 25)", "moment": "moment query"}
 
 
 def _value(value, *x):
@@ -174,22 +177,22 @@ class ActuatorLUT:
         ok = (eps >= lo) & (eps <= hi)
         return bool(ok) if isinstance(eps, float) else ok
 
-    def _query(self, kernel, batch_kernel, error, clamp, strain_of, *x):
-        """A query: Python numbers through the scalar evaluator ``kernel``, anything else through
-        ``batch_kernel``; ``error(*x, inside)`` raises the query's RangeError."""
+    def _query(self, kernel, batch_kernel, name, clamp, strain_of, *x):
+        """The query ``name`` (a key of ``_WHAT``): Python numbers through the scalar evaluator
+        ``kernel``, anything else through ``batch_kernel``; outside the table :meth:`_refuse`."""
         if all(isinstance(v, _NUM) for v in x):
-            return self._scalar(kernel, error, clamp, strain_of, *map(float, x))
-        return self._batch(batch_kernel, error, clamp, strain_of, *x)
+            return self._scalar(kernel, name, clamp, strain_of, *map(float, x))
+        return self._batch(batch_kernel, name, clamp, strain_of, *x)
 
-    def _scalar(self, kernel, error, clamp, strain_of, *x):
+    def _scalar(self, kernel, name, clamp, strain_of, *x):
         """One scalar query through a compiled evaluator: Query(float, bool, bool);
         ``strain_of(value, *x)`` is the query's strain, for the operating-range flag."""
         value, *_, inside = kernel(self._LM, 0, self._B, *x)
         if not inside and (not clamp or not all(map(math.isfinite, x))):
-            error(*(np.array(v) for v in x), inside=np.array(False))
+            self._refuse(name, np.array(False), *x)
         return Query(value, inside, self._operating(float(strain_of(value, *x))))
 
-    def _batch(self, kernel, error, clamp, strain_of, *x, n_values: int = 1):
+    def _batch(self, kernel, name, clamp, strain_of, *x, n_values: int = 1):
         """A vectorised query through a compiled batch kernel: Query(array, bool array, bool array),
         the value a tuple of ``n_values`` arrays when the kernel gives more than one
         (``strain_of`` then gets that tuple)."""
@@ -200,7 +203,7 @@ class ActuatorLUT:
         bad = lk.run(kernel, self._LM, 0, self._B, args, (inside, *values))
         inside = inside.reshape(shape)
         if bad or (not clamp and not inside.all()):
-            error(*np.broadcast_arrays(*(np.asarray(v, float) for v in x)), inside=inside)
+            self._refuse(name, inside, *np.broadcast_arrays(*(np.asarray(v, float) for v in x)))
         shaped = tuple(v.reshape(shape) for v in values)
         value = shaped[0] if n_values == 1 else shaped
         eps = strain_of(value, *(a.reshape(shape) for a in args))
@@ -211,16 +214,16 @@ class ActuatorLUT:
         return s / self._l0 - 1.0
 
     # ---------------------------------------------------------------- errors
-    @staticmethod
-    def _first_bad(what: str, mask, *arrays):
-        """(how many queries are outside, the first one's inputs) of a failed query named ``what``
-        (a RangeError first if an input is NaN or inf)."""
+    def _refuse(self, name: str, inside, *arrays):
+        """The RangeError of the query ``name`` whose inputs ``arrays`` left the table where ``inside``
+        is False: NaN or inf named as such, else the first such point and what the table covers there
+        (``_<name>_why(*point)`` -> (point, reason))."""
+        what = _WHAT[name]
         if not all(np.all(np.isfinite(a)) for a in arrays):
             raise RangeError(f"{what}: inputs must be finite; got NaN or inf")
-        i = int(np.flatnonzero(~mask.ravel())[0])
-        return int((~mask).sum()), [float(np.ravel(a)[i]) for a in arrays]
-
-    def _raise(self, what: str, n_bad: int, n_all: int, point: str, why: str):
+        i = int(np.flatnonzero(~np.ravel(inside))[0])
+        point, why = getattr(self, f"_{name}_why")(*(float(np.ravel(a)[i]) for a in arrays))
+        n_bad, n_all = int(np.size(inside) - np.count_nonzero(inside)), int(np.size(inside))
         count = "" if n_all == 1 else f"{n_bad} of {n_all} queries outside the table, first: "
         raise RangeError(
             f"{what}: {count}{point} is outside the table: {why}",
@@ -230,11 +233,9 @@ class ActuatorLUT:
     # ---------------------------------------------------------------- eq. 24
     def strain(self, force, pressure, clamp: bool = False) -> Query:
         """eq. 24: strain eps with F_A(eps, P) = force (N) at gauge pressure (Pa)."""
-        return self._query(lk.strain, lk.strain_batch, self._strain_error, clamp, _value, force, pressure)
+        return self._query(lk.strain, lk.strain_batch, "strain", clamp, _value, force, pressure)
 
-    def _strain_error(self, F, P, inside):
-        what = "strain query (eq. 24)"
-        n_bad, (f, p) = self._first_bad(what, inside, F, P)
+    def _strain_why(self, f, p):
         p0, p1 = self._p[0], self._p[2]
         point = f"force {_fmt(f, 'N')} at pressure {_fmt(p, 'Pa')}"
         if not (p0 <= p <= p1):
@@ -244,7 +245,7 @@ class ActuatorLUT:
             a, b = max(a, self._fmin), min(b, self._fmax)
             why = (f"at that pressure it covers force [{_fmt(a)}, {_fmt(b)}] N (strain "
                    f"[{_fmt(self._e[0])}, {_fmt(self._e[2])}])")
-        self._raise(what, n_bad, F.size, point, why)
+        return point, why
 
     def dstrain(self, force, pressure, clamp: bool = False) -> Query:
         """Query((d eps/dF in 1/N, d eps/dP in 1/Pa), inside, in_operating_range) of :meth:`strain`
@@ -256,33 +257,29 @@ class ActuatorLUT:
             F, P = float(force), float(pressure)
             e, dF, dP, inside = lk.dstrain(self._LM, 0, self._B, F, P)
             if not inside and (not clamp or not (math.isfinite(F) and math.isfinite(P))):
-                self._strain_error(np.array(F), np.array(P), inside=np.array(False))
+                self._refuse("strain", np.array(False), F, P)
             return Query((dF, dP), inside, self._operating(e))
-        q = self._batch(lk.dstrain_batch, self._strain_error, clamp, lambda v, F, P: v[0], force, pressure,
+        q = self._batch(lk.dstrain_batch, "strain", clamp, lambda v, F, P: v[0], force, pressure,
                         n_values=3)
         return q._replace(value=q.value[1:])
 
     # ---------------------------------------------------------------- forward F_A
     def force(self, strain, pressure, clamp: bool = False) -> Query:
         """F_A(eps, P) (N, push positive) from the table (cubic Hermite in eps and P)."""
-        return self._query(lk.force, lk.force_batch, self._force_error, clamp, _first, strain, pressure)
+        return self._query(lk.force, lk.force_batch, "force", clamp, _first, strain, pressure)
 
-    def _force_error(self, E, P, inside):
-        what = "force query"
-        n_bad, (e, p) = self._first_bad(what, inside, E, P)
+    def _force_why(self, e, p):
         e0, e1 = self._e[0], self._e[2]
         p0, p1 = self._p[0], self._p[2]
-        self._raise(what, n_bad, E.size, f"strain {_fmt(e)} at pressure {_fmt(p, 'Pa')}",
-                    f"it covers strain [{_fmt(e0)}, {_fmt(e1)}] and pressure [{_fmt(p0)}, {_fmt(p1)}] Pa")
+        return (f"strain {_fmt(e)} at pressure {_fmt(p, 'Pa')}",
+                f"it covers strain [{_fmt(e0)}, {_fmt(e1)}] and pressure [{_fmt(p0)}, {_fmt(p1)}] Pa")
 
     # ---------------------------------------------------------------- eq. 36
     def pressure(self, force, strain, clamp: bool = False) -> Query:
         """eq. 36 for one actuator: gauge pressure P (Pa) with F_A(strain, P) = force (N)."""
-        return self._query(lk.pressure, lk.pressure_batch, self._pressure_error, clamp, _second, force, strain)
+        return self._query(lk.pressure, lk.pressure_batch, "pressure", clamp, _second, force, strain)
 
-    def _pressure_error(self, F, E, inside):
-        what = "pressure query (eq. 36)"
-        n_bad, (f, e) = self._first_bad(what, inside, F, E)
+    def _pressure_why(self, f, e):
         e0, e1 = self._pe[0], self._pe[2]
         a, b = np.empty(1), np.empty(1)
         lk.pressure_edges_batch(self._LM, 0, self._B, np.array([e]), a, b)
@@ -294,11 +291,10 @@ class ActuatorLUT:
         else:
             why = (f"at that strain pressures [{_fmt(self._p[0])}, {_fmt(self._p[2])}] Pa give "
                    f"force [{_fmt(a[0])}, {_fmt(b[0])}] N")
-        self._raise(what, n_bad, F.size, point, why)
+        return point, why
 
     # ---------------------------------------------------------------- eq. 25
-    def _bend_error(self, what, xname, X, S, P, inside):
-        n_bad, (x, s, p) = self._first_bad(what, inside, X, S, P)
+    def _bend_why(self, xname, x, s, p):
         e0, e1 = self._be[0], self._be[2]
         p0, p1 = self._bp[0], self._bp[2]
         s0, s1 = self._l0 * (1 + e0), self._l0 * (1 + e1)
@@ -314,26 +310,25 @@ class ActuatorLUT:
             top = np.empty(1)
             lk.bend_top_batch(self._LM, 0, self._B, np.array([s]), np.array([p]), top)
             why = f"at that length and pressure it covers moment [0, {_fmt(top[0])}] N m"
-        self._raise(what, n_bad, S.size, point, why)
+        return point, why
 
-    def _phi_error(self, M, S, P, inside):
-        self._bend_error("bending-angle query (eq. 25)", "moment", M, S, P, inside)
+    def _phi_why(self, m, s, p):
+        return self._bend_why("moment", m, s, p)
 
-    def _moment_error(self, A, S, P, inside):
-        self._bend_error("moment query", "bending angle", A, S, P, inside)
+    def _moment_why(self, phi, s, p):
+        return self._bend_why("bending angle", phi, s, p)
 
     def phi(self, moment, s, pressure=0.0, clamp: bool = False) -> Query:
         """eq. 25: bending angle phi (rad) carrying ``moment`` (N m) at backbone length s (m)."""
         if not self._bend:
             self._need_bend()
-        return self._query(lk.phi, lk.phi_batch, self._phi_error, clamp, self._bend_strain, moment, s, pressure)
+        return self._query(lk.phi, lk.phi_batch, "phi", clamp, self._bend_strain, moment, s, pressure)
 
     def moment(self, phi, s, pressure=0.0, clamp: bool = False) -> Query:
         """F_B(phi, s) (N m) from the table: the moment at bending angle phi and backbone length s."""
         if not self._bend:
             self._need_bend()
-        return self._query(lk.moment, lk.moment_batch, self._moment_error, clamp, self._bend_strain, phi, s,
-                           pressure)
+        return self._query(lk.moment, lk.moment_batch, "moment", clamp, self._bend_strain, phi, s, pressure)
 
     # ---------------------------------------------------------------- info
     def summary(self) -> str:
