@@ -6,7 +6,8 @@ Prints:
   compile time, which ``make`` spends once at install);
 * warm start-up of single CLI commands (wall time of the whole process, best and median of
   ``--repeat`` runs, and its CPU time, user + system): ``ocm lut query`` on the default LUT,
-  ``ocm robot fk`` and ``ocm robot ik`` (target <= 0.5 s each), with three floors for scale:
+  ``ocm robot fk`` and ``ocm robot ik`` (target <= 0.5 s each; and ``ocm robot ik`` on the
+  two-segment robot, which runs compiled), with three floors for scale:
   ``python -c "import ocm"``, the libraries every single query loads (numpy, click and pydantic
   with its model class, what ``ocm.config`` needs), and a process that imports numba and calls
   one cached kernel (numba's own start-up, which a single query no longer pays: it runs the
@@ -101,6 +102,9 @@ def main() -> None:
         "lut_query": [str(BIN / "ocm"), "lut", "query", str(lut_file), "--force", "1", "--pressure", "10kPa"],
         "robot_fk": [str(BIN / "ocm"), "robot", "fk", "--pressures", "0,2000,4000"],
         "robot_ik": [str(BIN / "ocm"), "robot", "ik", "--target", "0.0346,-0.0299,-0.2417"],
+        # several segments run compiled (numba's start-up, no target): a missed descent restarts from a grid
+        "robot_ik_two_segment": [str(BIN / "ocm"), "robot", "ik", "--robot", "two_segment_gripper",
+                                 "--target", "0.054029,-0.031251,-0.509401"],
     }
     warm = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
     for name, cmd in cases.items():

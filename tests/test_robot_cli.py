@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-import ocm.robot.model as model
+import ocm.lut
 from ocm.cli import cli
 from robot_oracle import coarse_lut
 
 
 @pytest.fixture(autouse=True)
 def _coarse_lut(monkeypatch):
-    monkeypatch.setattr(model, "default_lut", coarse_lut)
+    monkeypatch.setattr(ocm.lut, "default_lut", coarse_lut)  # the LUT `ocm robot` passes to Robot
 
 
 def _run(*args):
@@ -92,3 +92,31 @@ def test_workspace_files(tmp_path):
     assert rom["l_max_m"] == pytest.approx(np.linalg.norm(ext), rel=1e-6)
     assert 0.1 < rom["theta_max_rad"] < 1.5
     assert (out / "workspace.png").stat().st_size > 1000
+
+
+def test_ik_interprets_one_segment_and_compiles_several(monkeypatch):
+    """One segment's IK is closed form: one target runs the kernels' Python source (no numba start-up).
+    With several segments a missed descent restarts from a grid of 5**(3K) pressures, which takes
+    minutes in Python: compiled, and the answer is the same round trip."""
+    import ocm.cli.robot as robot_cli
+
+    entered = []
+
+    class Spy:  # stands in for compiling.interpret: records that a command entered it
+        def __enter__(self):
+            entered.append(True)
+
+        def __exit__(self, *exc):
+            return False
+
+    monkeypatch.setattr(robot_cli, "interpret", Spy)
+    for name, P in (("paper", [2000.0, 0.0, 1000.0]), ("two_segment_gripper", [0.0, 2000.0, 4000.0, 0.0, 0.0, 0.0])):
+        res = _run("robot", "fk", "--robot", name, "--pressures", ",".join(map(str, P)), "--json")
+        assert res.exit_code == 0, res.output
+        entered.clear()
+        target = ",".join(repr(v) for v in json.loads(res.output)["position_world_m"])
+        res = _run("robot", "ik", "--robot", name, "--target", target, "--json")
+        assert res.exit_code == 0, res.output
+        assert entered == ([True] if name == "paper" else [])
+        ik = json.loads(res.output)
+        assert np.allclose(ik["position_world_m"], [float(v) for v in target.split(",")], atol=1e-9)

@@ -191,11 +191,11 @@ def test_batch_cli_on_the_workspace_output(robots, name, tmp_path, monkeypatch):
 
     from click.testing import CliRunner
 
-    import ocm.robot.model as model
+    import ocm.lut
     from ocm.cli import cli
 
     lut = robots[name].luts[0]
-    monkeypatch.setattr(model, "default_lut", lambda design: lut)
+    monkeypatch.setattr(ocm.lut, "default_lut", lambda design: lut)
     run = CliRunner().invoke
     res = run(cli, ["robot", "workspace", "--robot", name, "--out", str(tmp_path), "--no-plot"])
     assert res.exit_code == 0, res.output
@@ -229,11 +229,11 @@ def test_batch_cli_on_the_workspace_output(robots, name, tmp_path, monkeypatch):
 def test_batch_ik_reports_unreachable_rows_and_bad_files(robots, tmp_path, monkeypatch):
     from click.testing import CliRunner
 
-    import ocm.robot.model as model
+    import ocm.lut
     from ocm.cli import cli
 
     lut = robots["paper"].luts[0]
-    monkeypatch.setattr(model, "default_lut", lambda design: lut)
+    monkeypatch.setattr(ocm.lut, "default_lut", lambda design: lut)
     x = robots["paper"].fk([1000.0, 0.0, 2000.0]).position
     (tmp_path / "t.csv").write_text("x_m,y_m,z_m\n" + ",".join(repr(float(v)) for v in x) + "\n0.5,0,-0.1\n")
     res = CliRunner().invoke(cli, ["robot", "ik", "--targets", str(tmp_path / "t.csv"), "--out",
@@ -271,11 +271,11 @@ def test_compiled_and_numpy_least_pressures_agree(robots):
 def test_cli_warns_when_a_command_is_clamped(robots, tmp_path, monkeypatch):
     from click.testing import CliRunner
 
-    import ocm.robot.model as model
+    import ocm.lut
     from ocm.cli import cli
 
     robot = robots["paper"]
-    monkeypatch.setattr(model, "default_lut", lambda design: robot.luts[0])
+    monkeypatch.setattr(ocm.lut, "default_lut", lambda design: robot.luts[0])
     fk = robot.fk([0.0, 30000.0, 30000.0], saturate=True)
     out = fk.position - robot.fk([0.0, 0.0, 0.0]).position
     near = fk.position + 0.5e-6 * out / np.linalg.norm(out)

@@ -5,6 +5,7 @@ Units (SI): pressures in Pa (gauge), positions in m, masses in kg.
 
 from __future__ import annotations
 
+import contextlib
 import json
 
 import click
@@ -227,7 +228,9 @@ def ik_cmd(target, targets_file, out, robot_src, payload, as_json):
     if out is not None:
         raise click.UsageError("--out goes with --targets (the batch form)")
     x = _floats(target, 3, "--target")
-    with interpret():  # one target: the kernels' Python source, no numba start-up
+    # one target of one segment (closed form): the kernels' Python source, no numba start-up; several
+    # segments: compiled, since a missed descent restarts from a grid of 5**(3K) pressures (minutes in Python)
+    with interpret() if robot.K == 1 else contextlib.nullcontext():
         r = robot.ik(x, payload_kg=payload, strict=False)
     if not r.reachable:  # the nearest reachable point (or the error naming it): a grid search, compiled
         r = robot.ik(x, payload_kg=payload)
