@@ -346,6 +346,8 @@ def test_pressures_outside_regulator_range(paper):
         paper.fk([1000.0, -5.0, 0.0])
     with pytest.raises(RangeError, match="regulator range"):
         paper.fk([1000.0, 45000.0, 0.0])
+    with pytest.raises(RangeError, match=r"45000 Pa of segment 1 column 3 of point \[1\] is outside"):
+        paper.fk([[0.0, 0.0, 0.0], [0.0, 0.0, 45000.0]])
     with pytest.raises(RangeError, match=r"expected \(\.\.\., 3\)"):
         paper.fk([1000.0, 0.0])
     with pytest.raises(RangeError):
@@ -396,3 +398,11 @@ def test_lut_for_another_design_or_without_tables_is_refused(paper):
 
     with pytest.raises(DesignError, match=r"needs an ocm.lut.ActuatorLUT with bending tables"):
         Robot("paper", lut=QueriesOnly())
+
+
+def test_a_robot_without_a_lut_is_refused_and_a_callable_lut_is_called_per_design(paper):
+    with pytest.raises(TypeError, match=r"LUT is required. Pass lut=ocm.default_lut"):
+        Robot("paper")
+    asked = []
+    robot = Robot("paper", lut=lambda design: asked.append(design.name) or paper.luts[0])
+    assert asked == ["paper"] and robot.luts[0] is paper.luts[0]

@@ -48,8 +48,8 @@ import pydantic
 
 from ocm.config import Frozen, build, read_toml
 from ocm.design import Design, load_design, make_design
-from ocm.errors import DesignError
-from ocm.lut.table import LUTGrid
+from ocm.errors import DesignError, renamed
+from ocm.lut.grid import LUTGrid
 from ocm.robot.config import SegmentConfig, load_robot, make_robot
 from ocm.twin.mismatch import MismatchParams
 
@@ -315,13 +315,14 @@ class Sweep:
         cfg = TwinConfig()
         mismatch = {k: float(v) for k, v in point.values.items() if k in MISMATCH_KEYS}
         changes = {"mismatch": dataclasses.replace(cfg.mismatch, **mismatch)} if mismatch else {}
-        sensors: dict[str, dict] = {}
         for k, v in point.values.items():
             if k in NOISE_KEYS:
                 part, name = NOISE_KEYS[k]
-                sensors.setdefault(part, {})[name] = float(v)
-        for part, fields in sensors.items():
-            changes[part] = dataclasses.replace(getattr(cfg, part), **fields)
+                try:  # one key at a time, so that the error names the axis key the spec wrote
+                    changes[part] = dataclasses.replace(changes.get(part, getattr(cfg, part)), **{name: float(v)})
+                except DesignError as exc:
+                    keys = {f: key for key, (pt, f) in NOISE_KEYS.items() if pt == part}
+                    raise DesignError(renamed(str(exc), keys)) from None
         return cfg.with_(**changes)
 
     def _check_points(self) -> None:
