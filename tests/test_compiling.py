@@ -136,3 +136,26 @@ def test_compile_all_leaves_no_declaration_in_any_module():
     assert not left, left
     for kernel in (fast.fk_batch, fast_ik.ik_batch):
         assert isinstance(kernel, numba.core.registry.CPUDispatcher) and kernel.targetoptions["nogil"]
+
+
+def test_kernels_called_with_constants_compile_once_for_the_plain_types():
+    """A kernel called from kernels with different constants (3, 5, True) compiles one machine code
+    for int64 / bool, not one per constant; a kernel that needs the constant (a tuple index) gets
+    the literal, and both give the values of their Python source."""
+    compiling.compile_all()
+
+    @compiling.njit
+    def times(a, n, flag):
+        return a * n if flag else -a
+
+    @compiling.njit
+    def pick(t, i):
+        return t[i]
+
+    @compiling.njit
+    def caller(a):
+        return times(a, 3, True) + times(a, 5, True) + times(a, 5, False) + pick((1, 2.5), 1)
+
+    assert caller(2.0) == 2.0 * 3 + 2.0 * 5 - 2.0 + 2.5
+    assert [str(t) for t in times.signatures[0]] == ["float64", "int64", "bool"] and len(times.signatures) == 1
+    assert len(pick.signatures) == 1 and "Literal" in str(pick.signatures[0][1])

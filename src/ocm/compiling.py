@@ -25,8 +25,10 @@ import fcntl
 import os
 import sys
 import threading
+import time
 
 ENV = "OCM_COMPILE_NOTICE"
+LOG_ENV = "OCM_COMPILE_LOG"
 
 _LOCK = threading.RLock()
 _KERNELS: list[Kernel] = []
@@ -72,7 +74,7 @@ def njit(fn=None, **options):
     def declare(f):
         with _LOCK:
             if _numba is not None:
-                return _numba.njit(**options)(f)
+                return _dispatcher(f, options)
             k = Kernel(f, options)
             _KERNELS.append(k)
             return k
@@ -109,7 +111,7 @@ def compile_all() -> None:
             jitable(fn)
         swap: dict[int, object] = {}
         for k in _KERNELS:
-            k.dispatcher = numba.njit(**k.options)(k.py_func)
+            k.dispatcher = _dispatcher(k.py_func, k.options, numba)
             swap[id(k)] = k.dispatcher
         for name, module in list(sys.modules.items()):
             if module is not None and (name == "ocm" or name.startswith("ocm.")):
@@ -119,6 +121,31 @@ def compile_all() -> None:
                         space[key] = swap[id(value)]
         event.register("numba:compile", _listener(event))
         _numba = numba
+
+
+def _dispatcher(fn, options: dict, numba=None):
+    """``numba.njit(**options)(fn)``, whose calls from other kernels compile for the arguments'
+    plain types: a constant argument (``scratch(3)``, ``_arcs(z, SG, W, True)``) is typed as its
+    value's type (int64, bool), not as a literal of that value, so every call site shares one
+    machine code per argument types instead of one per constant (numba's default). A kernel that
+    cannot be typed without the literal (a tuple index, say) still gets it."""
+    numba = numba or _numba
+    from numba.core import errors, types
+
+    d = numba.njit(**options)(fn)
+    literal = d.get_call_template
+
+    def get_call_template(args, kws):
+        plain = tuple(types.unliteral(a) for a in args)
+        if plain != tuple(args):
+            try:
+                return literal(plain, {k: types.unliteral(v) for k, v in kws.items()})
+            except errors.TypingError:
+                pass
+        return literal(args, kws)
+
+    d.get_call_template = get_call_template
+    return d
 
 
 def loaded() -> bool:
@@ -143,11 +170,14 @@ class interpret:
 
 class _Notice:
     """Prints one line at the first outermost compile of the process (the state of the numba
-    event listener that :func:`_listener` builds when numba loads)."""
+    event listener that :func:`_listener` builds when numba loads). With ``OCM_COMPILE_LOG=FILE``
+    it also appends one line per outermost compile to FILE: process id, kernel, wall and CPU
+    seconds (nested compiles included), argument types (``benchmarks/demo.py`` sums them)."""
 
     def __init__(self):
         self.depth = 0
         self.shown = False
+        self.clock = (0.0, 0.0)
 
     def start(self, ev):
         if self.depth == 0 and not self.shown and wanted():
@@ -156,10 +186,19 @@ class _Notice:
             name = f"{fn.__module__}.{fn.__qualname__}" if fn is not None else "a kernel"
             print(f"ocm: compiling numba kernels for first use (starting with {name}); this takes up to a "
                   f"minute or two once, later runs load them from the cache", file=sys.stderr, flush=True)
+        if self.depth == 0:
+            self.clock = (time.perf_counter(), time.process_time())
         self.depth += 1
 
     def end(self, ev):
         self.depth -= 1
+        log = os.environ.get(LOG_ENV)
+        if self.depth == 0 and log:
+            fn = getattr(ev.data.get("dispatcher"), "py_func", None)
+            name = f"{fn.__module__}.{fn.__qualname__}" if fn is not None else "?"
+            wall, cpu = time.perf_counter() - self.clock[0], time.process_time() - self.clock[1]
+            with open(log, "a") as f:  # one short write per line: lines of processes do not interleave
+                f.write(f"{os.getpid()}\t{name}\t{wall:.3f}\t{cpu:.3f}\t{ev.data.get('args')}\n")
 
 
 def _listener(event):
