@@ -4,20 +4,29 @@
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
+# two install stamps: RUNTIME (ocm and its dependencies, the kernels and tables `ocm demo` uses)
+# for make demo; STAMP (RUNTIME, the test extras, every kernel) for make test and the others
+RUNTIME := $(VENV)/.runtime
 STAMP  := $(VENV)/.installed
 
 .PHONY: demo test bench stress clean firmware test-firmware firmware-deps browser
 
-$(STAMP): pyproject.toml
+$(RUNTIME): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@# pip's own upgrade pays for itself: pip 23.2 installs ocm's dependencies in 43 s CPU, pip 26 in 28 s
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e .
 	@# numba's cache does not see a change in a kernel inlined from another module: compile afresh
 	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
+	$(BIN)/python -m ocm.warm --demo
+	touch $(RUNTIME)
+
+$(STAMP): $(RUNTIME)
+	$(BIN)/python -m pip install --quiet -e '.[test]'
 	$(BIN)/python -m ocm.warm
 	touch $(STAMP)
 
-demo: $(STAMP)
+demo: $(RUNTIME)
 	MPLBACKEND=Agg $(BIN)/ocm demo --out out
 
 # Debian's chromium for the viewer's browser tests (tests/test_viewer_browser.py), as root through

@@ -9,9 +9,11 @@ any machine that has installed Python packages before. Checks that the report an
 exist, and counts the compile notices printed during the demo itself (``OCM_COMPILE_NOTICE=1``:
 a kernel the warm-up did not compile).
 
-Prints the wall time of each phase (from the make output's time stamps), the CPU time of the
-whole run, the wall and CPU time of each warm-up lane, and the load average (the machine may be
-shared: the figures are wall times under that load). Target (the paper's regime work): under 3 minutes.
+Prints the wall and CPU time of each phase (install, warm-up, demo: from the make output's time
+stamps; CPU of make's whole process tree, read from /proc at each stamp), the wall and CPU time of
+each warm-up lane, the CPU numba spent compiling in each phase and the kernels it compiled during
+the demo (``OCM_COMPILE_LOG``), and the load average (the machine may be shared: the wall times are
+under that load, the CPU times much less so). Target (issue "a first run that feels fast"): 90 s.
 Run: .venv/bin/python benchmarks/demo.py [--ref HEAD] [--shared-lut-cache] [--keep]
 Last line: one JSON object.
 """
@@ -30,8 +32,42 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
-TARGET_S = 180.0
+TARGET_S = 90.0
 MARKS = {"warm": "ocm: compiling the numba kernels", "demo": "ocm demo:", "done": "report:"}
+
+
+def tree_cpu(root: int) -> float:
+    """CPU seconds (user + system) of process ``root`` and its descendants so far: the live ones'
+    own time plus their waited-for children's (an ended process's time is in its parent's)."""
+    parent, ticks = {}, {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    fields = f.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue  # ended meanwhile
+            parent[int(d)] = int(fields[1])
+            ticks[int(d)] = sum(int(v) for v in fields[11:15])  # utime stime cutime cstime
+    total, todo, seen = 0, [root], set()
+    children: dict[int, list[int]] = {}
+    for pid, pp in parent.items():
+        children.setdefault(pp, []).append(pid)
+    while todo:
+        pid = todo.pop()
+        if pid in seen or pid not in ticks:
+            continue
+        seen.add(pid)
+        total += ticks[pid]
+        todo.extend(children.get(pid, []))
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def compiles(log: Path) -> list[tuple[str, float]]:
+    """(kernel, CPU s) of every outermost compile in an ``OCM_COMPILE_LOG`` file, in order."""
+    if not log.is_file():
+        return []
+    return [(ln.split("\t")[1], float(ln.split("\t")[3])) for ln in log.read_text().splitlines() if ln.count("\t") >= 4]
 
 
 def main() -> None:
@@ -49,12 +85,16 @@ def main() -> None:
     env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "NUMBA_", "OCM_"))}
     env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if "/.venv/" not in p)
     env["OCM_COMPILE_NOTICE"] = "1"  # a kernel the warm-up missed shows as a compile notice during the demo
+    log = tmp / "compile.log"
+    env["OCM_COMPILE_LOG"] = str(log)
     if not args.shared_lut_cache:
         env["OCM_CACHE"] = str(tmp / "lut-cache")
     load0 = os.getloadavg()[0]
     cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     stamps: dict[str, float] = {}
+    cpu_at: dict[str, float] = {}
+    log_at: dict[str, int] = {}
     lines = []
     with subprocess.Popen(["make", "demo"], cwd=clone, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                           text=True, bufsize=1) as proc:
@@ -65,6 +105,8 @@ def main() -> None:
             for key, mark in MARKS.items():
                 if key not in stamps and line.startswith(mark):
                     stamps[key] = now
+                    cpu_at[key] = tree_cpu(proc.pid)
+                    log_at[key] = len(compiles(log))
     wall = time.perf_counter() - t0
     demo_compiles = sum(1 for ln in lines[next((i for i, ln in enumerate(lines) if ln.startswith(MARKS["demo"])),
                                                len(lines)):] if "compiling numba kernels for first use" in ln)
@@ -83,10 +125,24 @@ def main() -> None:
              (re.match(r"  ([a-z ]+): ([0-9.]+) s \(([0-9.]+) s CPU\)", ln) for ln in lines) if m}
     phases = {"install_s": stamps.get("warm", wall), "warm_s": stamps.get("demo", wall) - stamps.get("warm", 0.0),
               "demo_s": wall - stamps.get("demo", 0.0)}
+    cpu_phases = {"install_cpu_s": cpu_at.get("warm", cpu),
+                  "warm_cpu_s": cpu_at.get("demo", cpu) - cpu_at.get("warm", 0.0),
+                  "demo_cpu_s": cpu - cpu_at.get("demo", 0.0)}
+    done = compiles(log)
+    cut = log_at.get("demo", len(done))
+    compile_cpu = {"warm_compile_cpu_s": sum(c for _, c in done[:cut]),
+                   "demo_compile_cpu_s": sum(c for _, c in done[cut:])}
+    missed: dict[str, float] = {}
+    for name, c in done[cut:]:
+        missed[name] = missed.get(name, 0.0) + c
     print(f"clone {rev}: make demo {wall:.1f} s wall ({int(wall // 60)}:{wall % 60:04.1f}), {cpu:.0f} s CPU, "
           f"load average {load0:.1f} -> {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; "
           f"LUT cache {'shared' if args.shared_lut_cache else 'fresh'}")
-    print("phases: " + ", ".join(f"{k[:-2]} {v:.1f} s" for k, v in phases.items()))
+    print("phases (wall, CPU s): " + ", ".join(f"{k[:-2]} {v:.1f}, {cpu_phases[k[:-2] + '_cpu_s']:.1f}"
+                                            for k, v in phases.items()))
+    print(f"numba compiling (CPU s): warm-up {compile_cpu['warm_compile_cpu_s']:.1f}, demo "
+          f"{compile_cpu['demo_compile_cpu_s']:.1f}" + (" (" + ", ".join(f"{k} {v:.1f}" for k, v in missed.items())
+                                                         + ")" if missed else ""))
     print("demo steps: " + ", ".join(f"{k} {v:.1f} s" for k, v in demo_t.items()))
     print("warm-up lanes (wall, CPU s): " + ", ".join(f"{k} {w:.1f}, {c:.1f}" for k, (w, c) in lanes.items()))
     print(f"compile notices during the demo (kernels the warm-up missed): {demo_compiles}")
@@ -98,10 +154,10 @@ def main() -> None:
         shutil.rmtree(tmp, ignore_errors=True)
     print(json.dumps({"benchmark": "demo", "commit": rev, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
                       "target_s": TARGET_S, "met": wall < TARGET_S, "lut_cache": "shared" if args.shared_lut_cache
-                      else "fresh", **{k: round(v, 1) for k, v in phases.items()},
+                      else "fresh", **{k: round(v, 1) for k, v in {**phases, **cpu_phases, **compile_cpu}.items()},
                       "demo_steps_s": {k: round(v, 1) for k, v in demo_t.items()}, "warm_lanes_wall_cpu_s": lanes,
                       "pngs": len(pngs),
-                      "demo_compile_notices": demo_compiles,
+                      "demo_compile_notices": demo_compiles, "demo_compiled_kernels": sorted(missed),
                       "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)], "cpus": os.cpu_count()}))
 
 

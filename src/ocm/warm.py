@@ -1,11 +1,15 @@
 """``python -m ocm.warm``: compile the numba kernels the CLI, the experiments and the demo use,
 and build the lookup tables their defaults use, so that the first real run starts warm (``make``
 runs this at install). Prints what it does and how long it took; safe to rerun (then it only loads).
+``python -m ocm.warm --demo`` does only what ``ocm demo`` needs (:data:`DEMO`: ``make demo``'s
+install step; ``make test``'s adds the rest).
 
-First, in this process, the actuator model's kernels (every table is built with them). Then the
+First, in this process, the actuator model's kernels (every table is built with them); beside
+them, the lanes that do not need them (:data:`BESIDE_ACTUATOR`: the full N-layer model). Then the
 rest runs in parallel "lanes", one process each, at most as many at a time as this process has
 CPUs (numba compiles on one thread): the tables (the default LUTs of ``paper`` and ``paper_fit``,
-the digital twin's), the robot's FK, its IK and the controllers' model calls, the LUT queries. The
+the digital twin's), the robot's FK, the controllers' and experiments' inverse model calls, the
+dynamic model, the CLI's IK, the LUT queries. The
 compiling lanes do not wait for the tables: a kernel's machine code does not depend on the table
 it reads, only on the types of its arguments, so they compile on a coarse table (:data:`COARSE`,
 built in about a second). Lanes that share a kernel may both compile it; numba's cache writes are
@@ -99,20 +103,28 @@ def fk() -> None:
 
 
 def ik() -> None:
-    """The robot's IK (``ocm robot ik``: one point, a batch) and the one-segment model's inverse
-    calls of the controllers and references: the configuration of tool positions, the pressures
-    holding configurations (with and without payload and tool force), the tool-force estimate.
-    No FK (the other lane's)."""
-    from ocm.control.force_estimation import tool_force
+    """The robot's IK as the CLI calls it (``ocm robot ik``: one point, a batch). No FK (the fk
+    lane's)."""
     from ocm.robot.model import Robot
-    from ocm.robot.segment import RobotModel
 
     r = Robot("paper", lut=_coarse_lut)
     x = np.array([0.01, 0.0, -0.23])
     r.ik(x, strict=False)
     r.ik(np.tile(x, (2, 1)), strict=False)
+
+
+def inverse() -> None:
+    """The one-segment model's inverse calls of the controllers and references (the demo's
+    experiments): the configuration of tool positions, the pressures holding configurations (with
+    and without payload and tool force), the tool-force estimate; and the floor loads of the
+    lifting test (``ocm.experiments.max_load``)."""
+    from ocm.control.force_estimation import tool_force
+    from ocm.experiments.max_load import VacuumLift
+    from ocm.robot.segment import RobotModel
+
     m = RobotModel("paper", lut=_coarse_lut)
     f = 0.75 * m.down
+    x = np.array([0.01, 0.0, -0.23])
     m.su_for_position(np.tile(x, (2, 1)))
     su = np.array([[0.2, 0.0, 0.0], [0.21, 0.1, -0.05]])
     rows = np.broadcast_to(f, su.shape)  # a force per row, read-only as the references pass it
@@ -123,6 +135,18 @@ def ik() -> None:
     P = np.array([[0.0, 2000.0, 4000.0], [3000.0, 0.0, 1000.0]])
     tool_force(m, lengths, P)
     tool_force(m, lengths[0], P[0])
+    VacuumLift("paper").floor_loads(0.1)
+
+
+def stack() -> None:
+    """The full N-layer model (``ocm stack``, the demo's 3-D view of one OCM): a straight and a
+    bent solve of ``paper``. Needs none of the actuator model's kernels."""
+    from ocm.design import PAPER
+    from ocm.stack import Stack
+
+    s = Stack(PAPER)
+    s.solve(0.8 * PAPER.l0_m, 2e4)
+    s.bend([0.05], 0.8 * PAPER.l0_m, 1e4)
 
 
 def dynamics() -> None:
@@ -138,7 +162,13 @@ def dynamics() -> None:
 
 
 #: name -> what the lane runs, the longest first
-LANES = {"fk": fk, "ik": ik, "tables": tables, "dynamics": dynamics, "queries": queries}
+LANES = {"fk": fk, "inverse": inverse, "tables": tables, "stack": stack, "dynamics": dynamics, "ik": ik,
+         "queries": queries}
+#: the lanes ``ocm demo`` needs (``python -m ocm.warm --demo``, ``make demo``'s install step); the
+#: others (the CLI's IK and queries, the dynamic model) only ``make test``'s
+DEMO = ("fk", "inverse", "tables", "stack")
+#: lanes that need none of the actuator model's kernels: they start beside it
+BESIDE_ACTUATOR = ("stack",)
 
 
 def _timed(fn) -> tuple[float, float]:
@@ -149,38 +179,51 @@ def _timed(fn) -> tuple[float, float]:
     return time.perf_counter() - t, time.process_time() - c
 
 
-def warm(progress: bool = True, jobs: int | None = None) -> dict[str, tuple[float, float]]:
-    """Compile (or load from the cache) every kernel, build the default tables (module doc); ``jobs``
-    lanes at a time (default: this process's CPUs, at most 4; 1 runs them here, one after the
-    other). Returns (wall, CPU) seconds per step."""
+def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES)) -> dict[str, tuple[float, float]]:
+    """Compile (or load from the cache) the kernels of ``lanes`` (default all: every kernel) and the
+    actuator model's, build the default tables if asked (module doc); ``jobs`` lanes at a time
+    (default: this process's CPUs, at most 4; 1 runs them here, one after the other). The lanes of
+    :data:`BESIDE_ACTUATOR` start with the actuator model's kernels, the others after them. Returns
+    (wall, CPU) seconds per step."""
     times: dict[str, tuple[float, float]] = {}
+    unknown = sorted(set(lanes) - set(LANES))
+    if unknown:
+        raise ValueError(f"unknown warm-up lanes {unknown}: the lanes are {', '.join(LANES)}")
 
     def done(name, seconds):
         times[name] = (round(seconds[0], 2), round(seconds[1], 2))
         if progress:
             print(f"  {name}: {seconds[0]:.1f} s ({seconds[1]:.1f} s CPU)", file=sys.stderr, flush=True)
 
-    done("actuator model", _timed(actuator))
     jobs = jobs or max(1, min(4, len(os.sched_getaffinity(0))))
     if jobs == 1:
-        for name in LANES:
+        done("actuator model", _timed(actuator))
+        for name in lanes:
             done(name, _timed(LANES[name]))
         return times
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_timed, LANES[name]): name for name in LANES}
+        first = [n for n in lanes if n in BESIDE_ACTUATOR]
+        futures = {pool.submit(_timed, LANES[name]): name for name in first}
+        done("actuator model", _timed(actuator))
+        futures.update({pool.submit(_timed, LANES[name]): name for name in lanes if name not in first})
         for f in as_completed(futures):
             done(futures[f], f.result())
     return times
 
 
 def main() -> None:
-    print("ocm: compiling the numba kernels and building the default lookup tables once "
-          "(1-3 minutes on a fresh install; later runs load them from the cache)...", file=sys.stderr, flush=True)
+    """``python -m ocm.warm``: every lane; ``python -m ocm.warm --demo``: the demo's (:data:`DEMO`)."""
+    demo = sys.argv[1:] == ["--demo"]
+    if sys.argv[1:] and not demo:
+        raise SystemExit(f"python -m ocm.warm: unexpected arguments {' '.join(sys.argv[1:])} (allowed: --demo)")
+    print(f"ocm: compiling the numba kernels{' ocm demo uses' if demo else ''} and building the default lookup "
+          "tables once (1-3 minutes on a fresh install; later runs load them from the cache)...", file=sys.stderr,
+          flush=True)
     t = time.perf_counter()
-    warm()
+    warm(lanes=DEMO if demo else tuple(LANES))
     cpu = sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
               for f in ("ru_utime", "ru_stime"))  # the lanes' processes have ended: children
     print(f"ocm: warm in {time.perf_counter() - t:.1f} s ({cpu:.1f} s CPU, every process)", file=sys.stderr,
