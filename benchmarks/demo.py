@@ -120,7 +120,8 @@ def main() -> None:
     missing = [p for p in re.findall(r"!\[[^]]*\]\(([^)]+)\)", report) if not (out / p).is_file()]
     if missing:
         raise SystemExit(f"report.md links missing figures: {missing}")
-    demo_t = json.loads((out / "demo_metrics.json").read_text())["timings_s"]
+    metrics = json.loads((out / "demo_metrics.json").read_text())
+    demo_t, each = metrics["timings_s"], metrics.get("experiments_s", {})
     lanes = {m[1]: [float(m[2]), float(m[3])] for m in  # python -m ocm.warm's "  name: wall s (cpu s CPU)"
              (re.match(r"  ([a-z ]+): ([0-9.]+) s \(([0-9.]+) s CPU\)", ln) for ln in lines) if m}
     phases = {"install_s": stamps.get("warm", wall), "warm_s": stamps.get("demo", wall) - stamps.get("warm", 0.0),
@@ -144,6 +145,7 @@ def main() -> None:
           f"{compile_cpu['demo_compile_cpu_s']:.1f}" + (" (" + ", ".join(f"{k} {v:.1f}" for k, v in missed.items())
                                                          + ")" if missed else ""))
     print("demo steps: " + ", ".join(f"{k} {v:.1f} s" for k, v in demo_t.items()))
+    print("experiments (wall s in their worker): " + ", ".join(f"{k} {v:.1f}" for k, v in each.items()))
     print("warm-up lanes (wall, CPU s): " + ", ".join(f"{k} {w:.1f}, {c:.1f}" for k, (w, c) in lanes.items()))
     print(f"compile notices during the demo (kernels the warm-up missed): {demo_compiles}")
     print(f"report: {len(pngs)} PNGs, every linked figure present; target < {TARGET_S:.0f} s: "
@@ -155,7 +157,8 @@ def main() -> None:
     print(json.dumps({"benchmark": "demo", "commit": rev, "wall_s": round(wall, 1), "cpu_s": round(cpu, 1),
                       "target_s": TARGET_S, "met": wall < TARGET_S, "lut_cache": "shared" if args.shared_lut_cache
                       else "fresh", **{k: round(v, 1) for k, v in {**phases, **cpu_phases, **compile_cpu}.items()},
-                      "demo_steps_s": {k: round(v, 1) for k, v in demo_t.items()}, "warm_lanes_wall_cpu_s": lanes,
+                      "demo_steps_s": {k: round(v, 1) for k, v in demo_t.items()}, "experiments_s": each,
+                      "warm_lanes_wall_cpu_s": lanes,
                       "pngs": len(pngs),
                       "demo_compile_notices": demo_compiles, "demo_compiled_kernels": sorted(missed),
                       "load_avg_1min": [round(load0, 2), round(os.getloadavg()[0], 2)], "cpus": os.cpu_count()}))

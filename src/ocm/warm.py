@@ -214,16 +214,24 @@ def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES)) -> 
     return times
 
 
+#: ``python -m ocm.warm`` option -> lanes (every one without an option)
+OPTIONS = {"--demo": DEMO, "--first": BESIDE_ACTUATOR}
+
+
 def main() -> None:
-    """``python -m ocm.warm``: every lane; ``python -m ocm.warm --demo``: the demo's (:data:`DEMO`)."""
-    demo = sys.argv[1:] == ["--demo"]
-    if sys.argv[1:] and not demo:
-        raise SystemExit(f"python -m ocm.warm: unexpected arguments {' '.join(sys.argv[1:])} (allowed: --demo)")
-    print(f"ocm: compiling the numba kernels{' ocm demo uses' if demo else ''} and building the default lookup "
-          "tables once (1-3 minutes on a fresh install; later runs load them from the cache)...", file=sys.stderr,
-          flush=True)
+    """``python -m ocm.warm``: every lane; ``--demo``: the demo's (:data:`DEMO`); ``--first``: the
+    actuator model's kernels and the lanes beside them, which need only numpy, scipy, numba and
+    pydantic (``make`` runs this while pip installs the rest)."""
+    args = sys.argv[1:]
+    if len(args) > 1 or (args and args[0] not in OPTIONS):
+        raise SystemExit(f"python -m ocm.warm: unexpected arguments {' '.join(args)} (allowed: one of "
+                         f"{', '.join(OPTIONS)}, or none: every kernel)")
+    what = {"--demo": " ocm demo uses", "--first": " of the actuator model"}.get(args[0] if args else "", "")
+    tables = "" if args == ["--first"] else " and building the default lookup tables"
+    print(f"ocm: compiling the numba kernels{what}{tables} once (1-3 minutes on a fresh install; later runs load "
+          "them from the cache)...", file=sys.stderr, flush=True)
     t = time.perf_counter()
-    warm(lanes=DEMO if demo else tuple(LANES))
+    warm(lanes=OPTIONS[args[0]] if args else tuple(LANES))
     cpu = sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
               for f in ("ru_utime", "ru_stime"))  # the lanes' processes have ended: children
     print(f"ocm: warm in {time.perf_counter() - t:.1f} s ({cpu:.1f} s CPU, every process)", file=sys.stderr,

@@ -153,5 +153,7 @@ def command(out: Path, seed: int, quick: bool) -> None:
     t["views_after_experiments"] = time.perf_counter() - t0
     click.echo(f"views: {views.summary(v)}; {t['views_after_experiments']:.1f} s after the experiments")
     t["wall"] = time.perf_counter() - t_start
-    (out / "demo_metrics.json").write_text(json.dumps({"timings_s": t, "workers": workers, "rom": rom}, indent=2))
+    each = {k: round(results[k]["runtime_s"], 2) for k in results if k != "runtime_s"}  # wall s in its worker
+    (out / "demo_metrics.json").write_text(json.dumps({"timings_s": t, "experiments_s": each, "workers": workers,
+                                                       "rom": rom}, indent=2))
     click.echo(f"report: {report} (total {t['wall']:.1f} s wall, {workers} processes)")
