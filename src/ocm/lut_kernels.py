@@ -124,18 +124,18 @@ def pack_luts(packed):
 
 
 # ----------------------------------------------------------------------------- cell helpers
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _cubic(B, b, t):
     """Cubic with coefficients B[b:b + 4] at t (straight-line: its reference counts are pruned)."""
     return B[b] + t * (B[b + 1] + t * (B[b + 2] + t * B[b + 3]))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _dcubic(B, b, t):
     return (B[b + 3] * (3.0 * t) + 2.0 * B[b + 2]) * t + B[b + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _cell(u, cells):
     i = int(u)
     if i > cells - 1:
@@ -145,7 +145,7 @@ def _cell(u, cells):
     return i
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _clamp(u, hi):
     """(u clamped to [0, hi], whether u was inside [-TOL, hi + TOL]); NaN is outside (and
     clamped to 0)."""
@@ -154,14 +154,14 @@ def _clamp(u, hi):
     return (c if c == c else 0.0), ok
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _bicubic(B, b, s, t):
     """2-D cell at offset b at local (s, t)."""
     r0, r1, r2, r3 = _cubic(B, b, t), _cubic(B, b + 4, t), _cubic(B, b + 8, t), _cubic(B, b + 12, t)
     return r0 + s * (r1 + s * (r2 + s * r3))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _tricubic(B, b, s, t, w):
     """3-D cell at offset b at local (s, t, w); on a node of the last axis (w = 0) only its
     constant terms."""
@@ -174,7 +174,7 @@ def _tricubic(B, b, s, t, w):
     return _cells16(B, b, s, t, w)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _row4(B, b, t, w):
     """sum_q t^q c_q(w) over the four cubics in w at B[b + 4 q:]: one row of a 3-D cell."""
     c0 = B[b] + w * (B[b + 1] + w * (B[b + 2] + w * B[b + 3]))
@@ -184,7 +184,7 @@ def _row4(B, b, t, w):
     return c0 + t * (c1 + t * (c2 + t * c3))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _cells16(B, b, s, t, w):
     """The full 3-D cell (64 coefficients), unrolled: four rows combined in s."""
     r0, r1, r2, r3 = _row4(B, b, t, w), _row4(B, b + 16, t, w), _row4(B, b + 32, t, w), _row4(B, b + 48, t, w)
@@ -192,7 +192,7 @@ def _cells16(B, b, s, t, w):
 
 
 # ----------------------------------------------------------------------------- eq. 24
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def strain_p(LM, li, B, P):
     """The pressure part of :func:`strain` at P (shared by every query at that pressure):
     (cell, t, F at strain_min, F span to strain_max, their P-derivatives, inside in P)."""
@@ -208,7 +208,7 @@ def strain_p(LM, li, B, P):
     return j, t, fa, span, _dcubic(B, ba, t) * pi, _dcubic(B, bb, t) * pi, okP
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def strain_parts(LM, li, B, F, j, t, fa, span, dfa, dfb):
     """eps at force F from the pressure part (:func:`strain_p`) and the pieces of its derivatives:
     (eps, d eps/dx, d eps/dP at fixed x, dx/dF, dx/dP, inside in F), x the normalised force."""
@@ -234,7 +234,7 @@ def strain_parts(LM, li, B, F, j, t, fa, span, dfa, dfb):
     return e, X_x, X_P, dxdF, dxdP, okF and okx
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def strain_f(LM, li, B, F, j, t, fa, span, dfa, dfb, okP):
     """(eps, d eps/dF, d eps/dP, inside) at force F from the pressure part; the derivatives
     are zero outside the table (the robot's convention: a saturated column has no slope)."""
@@ -244,7 +244,7 @@ def strain_f(LM, li, B, F, j, t, fa, span, dfa, dfb, okP):
     return e, X_x * dxdF, X_x * dxdP + X_P, True
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def strain(LM, li, B, F, P):
     """``ActuatorLUT.strain(F, P, clamp=True)`` with derivatives zero outside: (eps, d eps/dF,
     d eps/dP, inside)."""
@@ -252,7 +252,7 @@ def strain(LM, li, B, F, P):
     return strain_f(LM, li, B, F, j, t, fa, span, dfa, dfb, okP)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def dstrain(LM, li, B, F, P):
     """(eps, d eps/dF, d eps/dP, inside) with the derivatives of the clamped map: a clamped
     coordinate contributes nothing (``ActuatorLUT.dstrain``)."""
@@ -265,7 +265,7 @@ def dstrain(LM, li, B, F, P):
     return e, X_x * dxdF, X_x * dxdP + X_P, okP and okx
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def strain_edges(LM, li, B, P):
     """(F at strain_min, F at strain_max) at pressure P (clamped to the table): the force range."""
     j, t, fa, span, dfa, dfb, okP = strain_p(LM, li, B, P)
@@ -273,7 +273,7 @@ def strain_edges(LM, li, B, P):
 
 
 # ----------------------------------------------------------------------------- forward F_A
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def force(LM, li, B, e, P):
     """``ActuatorLUT.force(e, P, clamp=True)``: (F_A in N, push positive; inside)."""
     ue, oke = _clamp((e - LM[li, L_E0]) * LM[li, L_EI], LM[li, L_EN])
@@ -285,7 +285,7 @@ def force(LM, li, B, e, P):
 
 
 # ----------------------------------------------------------------------------- eq. 36
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def pressure_edges(LM, li, B, e):
     """(grid cell, t, F at the table's lowest pressure, the second edge table at e, inside in e);
     the second is dF/dP where F is affine in P, else F at the highest pressure."""
@@ -295,7 +295,7 @@ def pressure_edges(LM, li, B, e):
     return i, t, _cubic(B, int(LM[li, L_PA]) + 4 * i, t), _cubic(B, int(LM[li, L_PB]) + 4 * i, t), oke
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def pressure(LM, li, B, F, e):
     """``ActuatorLUT.pressure(F, e, clamp=True)``: (P in Pa with F_A(e, P) = F; inside)."""
     i, t, fa, other, inside = pressure_edges(LM, li, B, e)
@@ -316,7 +316,7 @@ def pressure(LM, li, B, F, e):
 
 
 # ----------------------------------------------------------------------------- bending
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _bend_coords(LM, li, s_len, P):
     """(ue, up, backbone length clamped to the table, inside) of length s_len (m), pressure P."""
     e0, ei = LM[li, L_BE0], LM[li, L_BEI]
@@ -327,7 +327,7 @@ def _bend_coords(LM, li, s_len, P):
     return ue, up, S, oke and okp
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def moment(LM, li, B, phi, s_len, P):
     """``ActuatorLUT.moment(phi, s, P, clamp=True)``: (F_B in N m; inside)."""
     ue, up, S, inside = _bend_coords(LM, li, s_len, P)
@@ -340,7 +340,7 @@ def moment(LM, li, B, phi, s_len, P):
     return _tricubic(B, b, ue - i, uw - j, up - k), inside and okw
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def bend_top(LM, li, B, ue, up):
     """The largest tabulated moment M(w_max) (N m) at grid coordinates (ue, up), inside."""
     c2 = int(LM[li, L_BPN])
@@ -349,7 +349,7 @@ def bend_top(LM, li, B, ue, up):
     return _bicubic(B, int(LM[li, L_BTOP]) + (i * c2 + k) * 16, ue - i, up - k)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def phi(LM, li, B, M, s_len, P):
     """``ActuatorLUT.phi(M, s, P, clamp=True)`` (eq. 25): (bending angle in rad; inside)."""
     ue, up, S, inside = _bend_coords(LM, li, s_len, P)
@@ -364,7 +364,7 @@ def phi(LM, li, B, M, s_len, P):
 
 
 # ----------------------------------------------------------------------------- batches
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _finite2(a, b):
     return math.isfinite(a) and math.isfinite(b)
 

@@ -83,7 +83,7 @@ def pack_luts(luts):
 
 
 # ----------------------------------------------------------------------------- statics at a point
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def passive(z, k, SG, LM, B):
     """(F_bb, dF_bb/dS, kb) of segment k at z (``Robot.passive``)."""
     li = int(SG[k, SG_LUT])
@@ -108,7 +108,7 @@ def passive(z, k, SG, LM, B):
     return fbb, dfbb, kb
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def max_floors(SG):
     """Fmax: the most floors of any segment of SG (the floor dimension of the work and result arrays)."""
     Fmax = 0
@@ -156,7 +156,7 @@ def work(SG):
     return W, W[6], W[7], W[10], G, J2, FS, dl, PP, M, A, Tw, zp, feb, meb
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def prepare(P, p, SG, LM, B, PP):
     """Pressure parts (:func:`strain_p`) of every column of point p of P (N, 3K) into PP (3K, 7)."""
     for k in range(SG.shape[0]):
@@ -168,7 +168,7 @@ def prepare(P, p, SG, LM, B, PP):
             PP[c, 4], PP[c, 5], PP[c, 6] = dfa, dfb, 1.0 if okP else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def forces_at(z, mt, fe, me, SG, FR, B, LM, W, out, dout, fb, forces):
     """Column forces (K, Fmax, 3) at configuration z (``Robot.column_forces``, full passive terms)."""
     point_loads(z, mt, fe, me, SG, FR, False, False, W, out, dout, fb)
@@ -183,7 +183,7 @@ def forces_at(z, mt, fe, me, SG, FR, B, LM, W, out, dout, fb, forces):
                                               SG[k, SG_K2], SG[k, SG_COS + i], SG[k, SG_SIN + i])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def evaluate(z, SG, B, LM, jac, out, dout, PP, G, J2, FS, dl):
     """The FK map at z from its floor loads ``out`` (and with ``jac`` their derivatives ``dout``,
     statics.point_loads) and the pressures prepared in PP (:func:`prepare`): loads -> forces ->
@@ -260,7 +260,7 @@ def evaluate(z, SG, B, LM, jac, out, dout, PP, G, J2, FS, dl):
     return sat
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def solve_in_place(M, n):
     """Solve the n x n system in M[:, :n] with right-hand side M[:, n] in place (partial pivoting);
     the solution ends in M[:, n]. Returns False if singular."""
@@ -288,7 +288,7 @@ def solve_in_place(M, n):
 
 
 # ----------------------------------------------------------------------------- pose
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def pose(z, SG, base, FR, T, quat, p, A, Tw):
     """World pose T[p] (4, 4) of the tool frame, ``base @ T_1 @ ... @ T_K @ tool`` with the segment
     transforms of :func:`ocm.robot.kinematics.segment_transform` at z, and the tip quaternion quat[p]
@@ -337,7 +337,7 @@ def pose(z, SG, base, FR, T, quat, p, A, Tw):
         quat[p, m] = sign * (row[m] / norm)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def rotate_to_base(fe, me, p, FR, feb, meb):
     """World force and moment of point p (rows broadcast) into the robot base frame (``f @ R``)."""
     pf = p if fe.shape[0] > 1 else 0
@@ -347,7 +347,7 @@ def rotate_to_base(fe, me, p, FR, feb, meb):
         meb[j] = me[pm, 0] * FR[FR_RB + j] + me[pm, 1] * FR[FR_RB + 3 + j] + me[pm, 2] * FR[FR_RB + 6 + j]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def load_point(z, fe, me, p, FR, zp, feb, meb):
     """Point p of a batch into the work arrays: its configuration z[p] ((1 or N), K, 3, rows broadcast)
     into zp (K, 3), its world force and moment into the base frame (:func:`rotate_to_base`)."""
@@ -472,7 +472,7 @@ def fk_outputs(N, K, Fmax):
     return zl, FS, J2, T, quat, np.zeros(N, dtype=np.bool_), np.zeros((N, 2), dtype=np.int64), steps
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _summary(sat, info, steps):
     """(largest code, most iterations, largest last step of the converged / unconverged points, any
     saturated) of a batch."""

@@ -23,7 +23,7 @@ from ocm.robot.fast import forces_at, in_parts, load_point, max_floors, pose, ro
 from ocm.robot.statics import SG_BSU, SG_EMAX, SG_EMIN, SG_F, SG_L0, SG_LMAT, SG_LUT, SG_SPACER, point_loads
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def su_point(target, p, SG, FR, base, has_tool, W, su, M, zc, zero):
     """Configuration su[p] (1, 3) of a one-segment robot whose tool point is at target[p] (3,) world
     (``Robot.su_for_position``): closed form, then Newton on the tool offset. Returns ok.
@@ -87,7 +87,7 @@ def su_batch(target, SG, FR, base, has_tool):
     return su, ok
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def column_residual(LM, li, B, forces, k, i, F, l0, sp, emin, emax, P, strains):
     """(r, dr/dP, all floors at a stop) of one column at pressure P: ``r = sum_j l0 (1 + eps_j) + F sp``
     minus nothing (the caller subtracts its target), with every strain clipped at the limits (the stops
@@ -110,7 +110,7 @@ def column_residual(LM, li, B, forces, k, i, F, l0, sp, emin, emax, P, strains):
     return lsum, l0 * ePs, stop
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def least_pressure(LM, li, B, forces, k, i, F, l0, sp, emin, emax, target, P0, pmin, pmax, tol, reach, max_iter,
                    strains):
     """The least pressure in [pmin, pmax] at which column i of segment k reaches length ``target``
@@ -164,7 +164,7 @@ def least_pressure(LM, li, B, forces, k, i, F, l0, sp, emin, emax, target, P0, p
     return P, 4, shift, r
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def pressures_point(z, mt, fe, me, SG, FR, B, LM, pmin, pmax, tol, reach, max_iter, W, out, dout, fb, forces,
                     strains, Pout, info, p):
     """Pressures Pout[p] (3K,) that hold configuration z (K, 3) (``Robot.pressures_for``): the column

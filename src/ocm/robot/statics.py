@@ -169,13 +169,13 @@ def frame_array(base, gravity, tool_offset) -> np.ndarray:
 # ----------------------------------------------------------------------------- compiled geometry
 # The arc frame at fraction a of a segment (S, u) is the tip frame of (a S, a u): the constant-curvature
 # transform of ocm.robot.kinematics (one source), its derivatives w.r.t. (S, u) scaled by a.
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _arc_p(a, f1, f2, S, ux, uy):
     """Arc point at fraction a (f1, f2 of t = a^2 |u|^2)."""
     return kin.arc_position(a * S, a * ux, a * uy, f1, f2)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _arc_dp(a, f1, f2, h1, h2, S, ux, uy):
     """d(arc point)/d(S, ux, uy): three 3-tuples (h1, h2: t-derivatives of f1, f2)."""
     d = kin.arc_position_jac(a * S, a * ux, a * uy, f1, f2, h1, h2)
@@ -183,20 +183,20 @@ def _arc_dp(a, f1, f2, h1, h2, S, ux, uy):
             (a * d[2][0], a * d[2][1], a * d[2][2]))
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _arc_R(a, t, f1, f2, ux, uy):
     """Arc rotation at fraction a, row-major 9-tuple."""
     return kin.arc_rotation(a * ux, a * uy, t, f1, f2)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _arc_dR(a, t, f1, f2, h1, h2, ux, uy, c):
     """d(arc rotation)/du_c, c = 1 (ux) or 2 (uy), row-major 9-tuple."""
     d = kin.arc_rotation_du(a * ux, a * uy, t, f1, f2, h1, h2, c)
     return (a * d[0], a * d[1], a * d[2], a * d[3], a * d[4], a * d[5], a * d[6], a * d[7], a * d[8])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _bend(fb, k, m, a, t, jac):
     """(f1, f2) at t = theta^2 of arc point m, stored with a, t (and with ``jac`` the t-derivatives) in fb[k, m]."""
     f1, f2 = kin.bending_f12(t)
@@ -240,7 +240,7 @@ def load_work(K, Fmax):
     return (pts, dpts, rots, drots, ptool, dptool, out, dout, dca, dcr, fb)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _arcs(z, SG, W, jac):
     """Arc points and plate rotations of every segment in the robot base frame (W[0], W[2]), and the
     bending functions per arc point (W[10], :func:`_bend`)."""
@@ -264,7 +264,7 @@ def _arcs(z, SG, W, jac):
                 _rotate_into(rots, k, m // 2, Fp, r)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _rotate_into(rots, k, j, Fp, r):
     """rots[k, j] = rots[k - 1, Fp] @ r (r row-major 9-tuple; r itself for the base segment k = 0)."""
     for i in range(3):
@@ -273,7 +273,7 @@ def _rotate_into(rots, k, j, Fp, r):
                 rots[k - 1, Fp, i, 0] * r[l] + rots[k - 1, Fp, i, 1] * r[3 + l] + rots[k - 1, Fp, i, 2] * r[6 + l])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _arcs_jac(z, SG, W):
     """Derivatives of the arc points and plate rotations w.r.t. every coordinate (W[1], W[3]), after :func:`_arcs`."""
     dpts, rots, drots, fb = W[1], W[2], W[3], W[10]
@@ -328,26 +328,26 @@ def _arcs_jac(z, SG, W):
 
 
 # one segment, in the plate frames: T(a)^-1 T(b) = T(b - a) on a constant-curvature arc
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _mtv(R, v):
     """R^T v, R a row-major 9-tuple."""
     return (R[0] * v[0] + R[3] * v[1] + R[6] * v[2], R[1] * v[0] + R[4] * v[1] + R[7] * v[2],
             R[2] * v[0] + R[5] * v[1] + R[8] * v[2])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _mv(R, v):
     """R v, R a row-major 9-tuple."""
     return (R[0] * v[0] + R[1] * v[1] + R[2] * v[2], R[3] * v[0] + R[4] * v[1] + R[5] * v[2],
             R[6] * v[0] + R[7] * v[1] + R[8] * v[2])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def loads1(z, mt, fe, me, SG, FR, jac, out, dout, fb):
     """point_loads of a one-segment robot, without the frames: every floor's loads computed in its
     base-plate frame, where a body at arc fraction b sits at the arc point of fraction b - a_j and
@@ -422,7 +422,7 @@ def loads1(z, mt, fe, me, SG, FR, jac, out, dout, fb):
             dout[0, j, 2, c] = e1[1] + e2[1] + e3[1] + e4[1] + dn[1]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def point_loads(z, mt, fe, me, SG, FR, jac, frames, W, out, dout, fb):
     """Floor loads of one configuration ``z`` (K, 3) (``(S, ux, uy)`` per segment), tool mass
     ``mt`` (kg) at the tool point, external force ``fe`` and moment ``me`` (3,) in the robot base
@@ -442,7 +442,7 @@ def point_loads(z, mt, fe, me, SG, FR, jac, frames, W, out, dout, fb):
         _chain_loads(z, mt, fe, me, SG, FR, jac, W)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _chain_loads(z, mt, fe, me, SG, FR, jac, W):
     """point_loads through the frames of every segment in the robot base frame (any K)."""
     pts, dpts, rots, drots, ptool, dptool, out, dout, dca, dcr = W[:10]
