@@ -115,9 +115,9 @@ def table2(m: dict) -> list[str]:
     return rows
 
 
-def _truth_cells(m: dict) -> list[tuple[str, str, str, str]]:
+def _truth_cells(m: dict) -> list[tuple[str, ...]]:
     """(metric, paper, open loop, closed loop) cells of one truth's metrics, for :func:`truths_section`."""
-    rows = []
+    rows: list[tuple[str, ...]] = []
     for shape in ("triangle", "circle"):
         t = m.get(shape)
         if t:

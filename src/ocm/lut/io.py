@@ -131,16 +131,18 @@ def read_lut(path, design: Design | None = None) -> tuple[Design | None, dict, d
         raise DataError(f"{path}: LUT checksum mismatch (the arrays were modified or damaged); {REBUILD}")
     if not isinstance(meta.get("design"), dict):
         raise DataError(f"{path}: LUT metadata has no design record; {REBUILD}")
-    stored = None if design is None else stored_design(path, meta)
-    if design is not None and design.digest != stored.digest:
-        a, b = stored.model_dump(), design.model_dump()
-        diff = ", ".join(f"{k}: LUT {a.get(k)!r} vs requested {b.get(k)!r}" for k in sorted(set(a) | set(b))
-                         if a.get(k) != b.get(k))
-        raise DataError(
-            f"{path}: LUT was built for design {stored.name!r} (digest {stored.digest[:12]}), not for the "
-            f"requested design {design.name!r} (digest {design.digest[:12]}); differences: {diff}. "
-            f"Rebuild it with `ocm lut build --design YOUR_DESIGN.toml --out {path}`"
-        )
+    stored = None
+    if design is not None:
+        stored = stored_design(path, meta)
+        if design.digest != stored.digest:
+            a, b = stored.model_dump(), design.model_dump()
+            diff = ", ".join(f"{k}: LUT {a.get(k)!r} vs requested {b.get(k)!r}" for k in sorted(set(a) | set(b))
+                             if a.get(k) != b.get(k))
+            raise DataError(
+                f"{path}: LUT was built for design {stored.name!r} (digest {stored.digest[:12]}), not for the "
+                f"requested design {design.name!r} (digest {design.digest[:12]}); differences: {diff}. "
+                f"Rebuild it with `ocm lut build --design YOUR_DESIGN.toml --out {path}`"
+            )
     names = sorted({k.split("__")[0] for k in arrays})
     tables = {n: HermiteTable.from_arrays(n, arrays) for n in names}
     for need in REQUIRED:
