@@ -117,23 +117,28 @@ def test_hall_voltage_linear_quantised_and_calibratable():
     assert cal.residual_rms_m < 1e-4
 
 
-@pytest.mark.parametrize("seed", range(6))
-def test_the_bench_calibration_reads_the_whole_stroke_inside_the_adc_range(seed):
+def test_the_bench_calibration_reads_the_whole_stroke_inside_the_adc_range():
     """Over a column's stroke (its OCMs' strain limits, `paper_fit`) no Hall reading of the bench
     calibration sits at an ADC rail, so the fitted slope is the sensor's own and the calibration reads
-    the lengths back to 0.1 mm. (At the old 7.3 V offset seed 0's sensors 2 and 3, gains 0.90 and
-    0.83, saturated at the short end: slopes 7 % off, 2 mm of error at a 255 mm column.)"""
-    tw = DigitalTwin("paper_fit", TwinConfig(), seed)
-    V, L = tw.hall_calibration_data()
-    top = HallParams().adc_range_V - HallParams().adc_quantum_V
-    assert V.min() > 0.2 and V.max() < top - 0.2
-    s = tw.sensors
-    for i in range(3):
-        cal = fit_hall(V[i], L[i])
-        assert cal.coefficients[1] == pytest.approx(1.0 / (s.gain[i] * HallParams().slope_V_per_m), rel=2e-3)
-        lengths = np.linspace(L[i].min(), L[i].max(), 7)
-        v = s.offset_V[i] + s.gain[i] * HallParams().slope_V_per_m * lengths
-        assert np.abs(np.polynomial.polynomial.polyval(v, cal.coefficients) - lengths).max() < 1e-4
+    the lengths back to 0.1 mm: for the sensors of seeds 0-19, drawn as DigitalTwin draws them (the
+    seed's second stream). (At the old 7.3 V offset seed 0's sensors 2 and 3, gains 0.90 and 0.83,
+    saturated at the short end: slopes 7 % off, 2 mm of error at a 255 mm column.)"""
+    from ocm.robot.config import load_robot
+
+    robot = load_robot("paper_fit")
+    seg, d = robot.segments[0], robot.designs[0]
+    stroke = seg.floors * (d.l0_m * (1 + np.array([d.strain_min, d.strain_max])) + seg.spacer_m)
+    hp = HallParams()
+    for seed in range(20):
+        s = SensorSuite(3, hp, ImuParams(), np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[1]))
+        V, L = hall_calibration_data(s, np.linspace(*stroke, 12))
+        assert V.min() > 0.2 and V.max() < hp.adc_range_V - 0.2, seed
+        for i in range(3):
+            cal = fit_hall(V[i], L[i])
+            assert cal.coefficients[1] == pytest.approx(1.0 / (s.gain[i] * hp.slope_V_per_m), rel=2e-3)
+            lengths = np.linspace(*stroke, 7)
+            v = s.offset_V[i] + s.gain[i] * hp.slope_V_per_m * lengths
+            assert np.abs(np.polynomial.polynomial.polyval(v, cal.coefficients) - lengths).max() < 1e-4
 
 
 def test_imu_quaternion_is_unit_and_small_rotation():
