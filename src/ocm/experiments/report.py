@@ -115,6 +115,11 @@ def table2(m: dict) -> list[str]:
     return rows
 
 
+def _both(cell) -> tuple[str, str]:
+    """``cell(controller)`` for the open and the closed loop."""
+    return cell("open_loop"), cell("closed_loop")
+
+
 def _truth_cells(m: dict) -> list[tuple[str, str, str, str]]:
     """(metric, paper, open loop, closed loop) cells of one truth's metrics, for :func:`truths_section`."""
     rows = []
@@ -123,23 +128,23 @@ def _truth_cells(m: dict) -> list[tuple[str, str, str, str]]:
         if t:
             p = t["paper"]
             rows.append((f"{shape.capitalize()} RMSE", f"{_mm(p['rmse_open_loop_m'])} / {_mm(p['rmse_closed_loop_m'])}",
-                         _mm(t.get("rmse_open_loop_m")), _mm(t.get("rmse_closed_loop_m"))))
+                         *_both(lambda c, t=t: _mm(t.get(f"rmse_{c}_m")))))
     pt = m.get("points")
     if pt:
         p = pt["paper"]
         rows.append(("10 points, 250 g, RMSE", f"{_mm(p['rmse_open_loop_m'])} / {_mm(p['rmse_closed_loop_m'])}",
-                     _mm(pt.get("rmse_open_loop_m")), _mm(pt.get("rmse_closed_loop_m"))))
+                     *_both(lambda c: _mm(pt.get(f"rmse_{c}_m")))))
         rows.append(("Points: mean rise / settling", f"- / {p['rise_time_s']} s, {p['settling_time_s']} s",
-                     *(f"{_num(pt.get(f'mean_rise_time_{c}_s'), ' s')}, "
-                       f"{_num(pt.get(f'mean_settling_time_{c}_s'), ' s')}" for c in ("open_loop", "closed_loop"))))
+                     *_both(lambda c: f"{_num(pt.get(f'mean_rise_time_{c}_s'), ' s')}, "
+                                      f"{_num(pt.get(f'mean_settling_time_{c}_s'), ' s')}")))
     lr = m.get("load_ramp")
     if lr:
         p = lr["paper"]
         rows.append(("Load ramp RMSE(q)", f"- / {p['orientation_rmse_closed_loop_rad']} rad",
-                     *(_num(lr.get(f"orientation_rmse_{c}_rad"), " rad") for c in ("open_loop", "closed_loop"))))
+                     *_both(lambda c: _num(lr.get(f"orientation_rmse_{c}_rad"), " rad"))))
         rows.append(("Load ramp: rise / settling", f"- / {p['rise_time_s']} s, {p['settling_time_s']} s",
-                     *(f"{_num(lr.get(f'rise_time_{c}_s'), ' s')}, {_num(lr.get(f'settling_time_{c}_s'), ' s')}"
-                       for c in ("open_loop", "closed_loop"))))
+                     *_both(lambda c: f"{_num(lr.get(f'rise_time_{c}_s'), ' s')}, "
+                                      f"{_num(lr.get(f'settling_time_{c}_s'), ' s')}")))
     r = m.get("rom")
     if r:
         rows.append(("ROM RMSE(X, X_hat)", f"{_mm(r['paper']['rmse_position_m'])} / -", _mm(r["rmse_position_m"]), "-"))
