@@ -19,6 +19,7 @@ import math
 import numpy as np
 
 from ocm.errors import SafetyError
+from ocm.lut import default_lut
 from ocm.plant import Limiter, Measurement, PressureLimits
 from ocm.robot.config import RobotConfig, load_robot
 from ocm.robot.model import Robot
@@ -41,7 +42,7 @@ def truth_robot(nominal: RobotConfig, mismatch: MismatchParams) -> Robot:
     if key not in _TRUTHS:
         cfg = true_robot(nominal, mismatch)
         design = true_design(cfg.designs[0], mismatch)
-        lut = None if design is cfg.designs[0] else (lambda _d: twin_lut(design))
+        lut = default_lut if design is cfg.designs[0] else (lambda _d: twin_lut(design))
         _TRUTHS[key] = Robot(cfg, lut=lut)
     return _TRUTHS[key]
 
