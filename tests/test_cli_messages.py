@@ -21,7 +21,8 @@ SRC = Path(cli_module.__file__).parents[1]
 #: What a Python name looks like in a message: an argument with a Python value, a numpy repr,
 #: a traceback or pydantic's wording.
 LEAK = re.compile(r"\b[a-z_][a-z0-9_]*=(True|False|None)\b|\barray\(|np\.|float64|Traceback|Value error|"
-                  r"\(top level\)|\bkwargs?\b|\bpayload_kg\b|\bsaturate=|\bclamp=|\b[a-z_]+\([a-z_]+(, [a-z_]+)+\)")
+                  r"\(top level\)|\bkwargs?\b|\bpayload_kg\b|\bsaturate=|\bclamp=|\b[a-z_]+\([a-z_]+(, [a-z_]+)+\)|"
+                  r"\bfit_[a-z]+:|\bat index\b")
 
 
 def ocm(monkeypatch, capsys, *args) -> tuple[int, str]:
@@ -54,6 +55,11 @@ def _bad_design(tmp: Path) -> Path:
     return path
 
 
+def _csv(tmp: Path, name: str, text: str) -> Path:
+    (tmp / name).write_text(text)
+    return tmp / name
+
+
 CASES = {
     "lut query outside the table": (lambda t, lut: ["lut", "query", lut, "--force", "500", "--pressure", "10kPa"],
                                     ["outside the table", "--clamp", "ocm lut build --help"]),
@@ -81,6 +87,11 @@ CASES = {
                                            ["50000 Pa of segment 1 column 2", "[0, 40000] Pa", "pressure_max_Pa"]),
     "robot ik below the lowest pressure": (lambda t, lut: ["robot", "ik", "--target", "0,0,-0.1"],
                                            ["pressure below pressure_min_Pa", "0..40000 Pa"]),
+    "fit hall too few rows": (lambda t, lut: ["fit", "hall", _csv(t, "h.csv", "voltage_V,length_m\n1,0.06\n2,0.05\n"),
+                                              "--out", t / "h.toml"],
+                              ["h.csv: 2 point(s) are too few for degree 1"]),
+    "fit hall degree 0": (lambda t, lut: ["fit", "hall", _csv(t, "h.csv", "voltage_V,length_m\n1,0.06\n"),
+                                          "--out", t / "h.toml", "--degree", "0"], ["--degree", "x>=1"]),
     "report on an empty folder": (lambda t, lut: ["report", "--out", t],
                                   ["--out", "no metrics files", "ocm experiment all --out", "--run"]),
 }
