@@ -28,13 +28,13 @@ def _floats(text: str, what: str) -> list[float]:
     return values
 
 
-def _range(text: str, what: str) -> np.ndarray:
-    """START:STOP:COUNT -> COUNT evenly spaced values (both ends included)."""
+def _range(text: str, what: str, example: str) -> np.ndarray:
+    """START:STOP:COUNT -> COUNT evenly spaced values (both ends included); ``example``: one for the flag."""
     parts = text.split(":")
     try:
         start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
     except (IndexError, ValueError):
-        raise RangeError(f"{what} {text!r}: expected START:STOP:COUNT, e.g. 0.04:0.02:21") from None
+        raise RangeError(f"{what} {text!r}: expected START:STOP:COUNT, e.g. {example}") from None
     if len(parts) != 3 or count < 1:
         raise RangeError(f"{what} {text!r}: expected START:STOP:COUNT with COUNT >= 1")
     return np.linspace(start, stop, count)
@@ -99,7 +99,7 @@ def solve_cmd(design_src, ring_creases, ends, rings, pressures, lengths, out):
         lo, hi = d.l0_m * (1 + d.strain_min), d.l0_m * (1 + d.strain_max)
         L = np.linspace(lo, hi, int(np.ceil((hi - lo) / 1e-3 - 1e-9)) + 1)
     else:
-        L = _range(lengths, "--lengths")
+        L = _range(lengths, "--lengths", "0.04:0.02:21 (m)")
     st.check_length(L)
     for p in P:
         st.check_pressure(p)
@@ -145,7 +145,7 @@ def bend_cmd(design_src, ring_creases, ends, rings, length, pressures, phis, out
     length = st.design.l0_m if length is None else length
     st.check_length(length)
     P = _floats(pressures, "--pressures")
-    angles = np.linspace(0.0, 0.5 * st.phi_max(length), 11) if phis is None else _range(phis, "--phis")
+    angles = np.linspace(0.0, 0.5 * st.phi_max(length), 11) if phis is None else _range(phis, "--phis", "0:0.8:9 (rad)")
     made_dir(out)
     t0 = time.perf_counter()
     results = []
