@@ -132,7 +132,7 @@ def read_lut(path, design: Design | None = None) -> tuple[Design | None, dict, d
     if not isinstance(meta.get("design"), dict):
         raise DataError(f"{path}: LUT metadata has no design record; {REBUILD}")
     stored = None if design is None else stored_design(path, meta)
-    if design is not None and design.digest != stored.digest:
+    if stored is not None and design is not None and design.digest != stored.digest:
         a, b = stored.model_dump(), design.model_dump()
         diff = ", ".join(f"{k}: LUT {a.get(k)!r} vs requested {b.get(k)!r}" for k in sorted(set(a) | set(b))
                          if a.get(k) != b.get(k))
