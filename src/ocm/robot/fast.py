@@ -10,7 +10,7 @@ segment's :class:`ocm.lut.ActuatorLUT` (with bending tables):
   linearised in S with its exact stiffness and the OCM bending stiffness frozen per step);
 * Newton's method per point, started (without ``z0``) by one fixed-point step from the rest
   configuration; each point stops when its own last step moves no column by more than ``tol``;
-  batches of at least PARALLEL_MIN points run in contiguous parts on :mod:`ocm.threads`' pool (the
+  batches of at least PARALLEL_MIN points run in contiguous chunks on :mod:`ocm.threads`' pool (the
   kernels release the GIL; identical results: every point is solved on its own, :func:`in_parts`);
 * the IK kernels (the closed-form configuration of a tool position, the per-column least-pressure
   solve) are in :mod:`ocm.robot.fast_ik`, on the helpers here.
@@ -21,6 +21,7 @@ the LUT rows ``LM`` of :mod:`ocm.lut_kernels`. Batch arguments with a leading di
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -56,18 +57,35 @@ FD_STEP = 1e-7  # m and rad: central-difference step of the LUT's passive terms 
 
 #: batches at least this large run in parts on ocm.threads' pool (:func:`in_parts`)
 PARALLEL_MIN = 512
+#: contiguous chunks per thread of a threaded batch, each thread taking the next one left: the
+#: points' Newton costs differ over a pressure grid (the 16^3 sweep's first eighth costs 1.6x another)
+CHUNKS = 4
 
 
 def in_parts(kernel, args, rows, parts=None) -> list:
-    """[kernel(*args) on each contiguous part] of a batch whose points are ``args[0]``'s rows: the
-    arguments at the indices ``rows`` (leading dimension 1, broadcast, or the batch's) are sliced
-    per part; one part below PARALLEL_MIN points (``parts``: :func:`ocm.threads.map_parts`)."""
+    """[kernel(*args) on each contiguous chunk], in order, of a batch whose points are ``args[0]``'s
+    rows: the arguments at the indices ``rows`` (leading dimension 1, broadcast, or the batch's) are
+    sliced per chunk. One chunk below PARALLEL_MIN points (or inside a part); else CHUNKS chunks per
+    thread of :func:`ocm.threads.count` (``parts``: that many threads, :func:`ocm.threads.map_parts`),
+    each thread taking the next chunk not yet taken."""
     n = args[0].shape[0]
 
-    def part(a, b):
+    def run(a, b):
         return kernel(*(x[a:b] if i in rows and x.shape[0] != 1 else x for i, x in enumerate(args)))
 
-    return threads.map_parts(part, n, PARALLEL_MIN, parts)
+    k = threads.count(n, PARALLEL_MIN) if parts is None else max(1, min(parts, n))
+    if k == 1:
+        return [run(0, n)]
+    cuts = np.linspace(0, n, min(CHUNKS * k, n) + 1).astype(int)
+    out: list = [None] * (len(cuts) - 1)
+    order = itertools.count()  # (next() on it is atomic under the GIL)
+
+    def take(a, b):
+        while (c := next(order)) < len(out):
+            out[c] = run(cuts[c], cuts[c + 1])
+
+    threads.map_parts(take, k, 1, k)
+    return out
 
 
 # ----------------------------------------------------------------------------- LUT evaluation
