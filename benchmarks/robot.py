@@ -9,10 +9,13 @@ of 200 random six-channel pressures (every one reachable, FK of the IK within 1e
 line is one JSON object with every figure. Every figure but the two-segment ones is the best of several
 repeats (the development machine is a loaded 2-core box: the median is up to 2x slower). The
 compiled kernels (ocm.robot.fast) are built or loaded from numba's cache before timing.
+The one-thread sweep is also timed in CPU seconds, and the load average is printed: on a shared
+machine the wall times follow the load.
 Run: .venv/bin/python benchmarks/robot.py
 """
 
 import json
+import os
 import time
 import timeit
 
@@ -26,8 +29,8 @@ from ocm.robot.workspace import pressure_grid
 REPEAT = 7
 
 
-def best(fn, repeat=REPEAT, number=None):
-    timer = timeit.Timer(fn)
+def best(fn, repeat=REPEAT, number=None, clock=time.perf_counter):
+    timer = timeit.Timer(fn, timer=clock)
     if number is None:
         number, _ = timer.autorange()
     return min(timer.repeat(repeat=repeat, number=number)) / number
@@ -49,8 +52,10 @@ def main():
           f"({fk.iterations} Newton iterations at most, tol 1e-9 m; target <= 20 ms)")
     ocm_threads.set_limit(1)
     t_ws1 = best(lambda: robot.fk(grid, payload_kg=payload, saturate=True), number=1)
+    c_ws1 = best(lambda: robot.fk(grid, payload_kg=payload, saturate=True), number=1, clock=time.process_time)
     ocm_threads.set_limit(ocm_threads.MAX_THREADS)
-    print(f"{t_ws1 * 1e3:10.1f} ms  the same on one thread")
+    print(f"{t_ws1 * 1e3:10.1f} ms  the same on one thread ({c_ws1 * 1e3:.1f} ms CPU, best of {REPEAT}: the code's "
+          f"cost whatever the load)")
     P = np.array([1500.0, 400.0, 900.0])
     t_fk = best(lambda: robot.fk(P, payload_kg=payload))
     print(f"{t_fk * 1e6:10.1f} us  one FK (target <= 50 us)")
@@ -77,7 +82,10 @@ def main():
           f"{int(ik.reachable.sum())}/4096 reachable, FK(IK) within {err:.2g} m, "
           f"{100 * fk.saturated.mean():.1f} % at a strain stop (target <= 50 ms)")
     two = two_segments()
-    print(json.dumps({"workspace_ms": t_ws * 1e3, "workspace_one_thread_ms": t_ws1 * 1e3, "fk_us": t_fk * 1e6,
+    load = os.getloadavg()[0]
+    print(f"load average {load:.2f} (1 min) at the end")
+    print(json.dumps({"workspace_ms": t_ws * 1e3, "workspace_one_thread_ms": t_ws1 * 1e3,
+                      "workspace_one_thread_cpu_ms": c_ws1 * 1e3, "load_average": load, "fk_us": t_fk * 1e6,
                       "ik_us": t_ik * 1e6, "scipy_ik_us": t_gen * 1e6, "ik_speedup": t_gen / t_ik,
                       "ik_4096_ms": t_batch * 1e3, "ik_4096_reachable": int(ik.reachable.sum()),
                       "ik_4096_fk_error_m": err, "threads": threads, **two}))
