@@ -159,3 +159,24 @@ def test_kernels_called_with_constants_compile_once_for_the_plain_types():
     assert caller(2.0) == 2.0 * 3 + 2.0 * 5 - 2.0 + 2.5
     assert [str(t) for t in times.signatures[0]] == ["float64", "int64", "bool"] and len(times.signatures) == 1
     assert len(pick.signatures) == 1 and "Literal" in str(pick.signatures[0][1])
+
+
+def test_read_only_loads_use_the_compiled_signature_of_writable_ones():
+    """An external force or a mass given as a read-only array (a broadcast view, as the references
+    pass them) runs the machine code compiled for writable arrays: no new signature, same figures."""
+    from ocm.robot import fast
+    from ocm.robot.model import Robot
+
+    robot = Robot("paper")
+    P = np.array([[1000.0, 2000.0, 4000.0], [0.0, 3000.0, 0.0]])
+    f = np.array([0.0, 0.1, -0.2])
+    want = robot.fk(P, f_ext=np.tile(f, (2, 1)))
+    forces = robot.column_forces(want.su, 0.1, f_ext=f)
+    n_fk, n_forces = len(fast.fk_batch.signatures), len(fast.forces_batch.signatures)
+    got = robot.fk(P, f_ext=np.broadcast_to(f, (2, 3)))
+    mass = np.broadcast_to(np.array(0.1), ())
+    read_only = robot.column_forces(want.su, mass, f_ext=np.broadcast_to(f, (3,)))
+    assert (len(fast.fk_batch.signatures), len(fast.forces_batch.signatures)) == (n_fk, n_forces)
+    np.testing.assert_array_equal(got.position, want.position)
+    for a, b in zip(read_only, forces):
+        np.testing.assert_array_equal(a, b)

@@ -226,20 +226,22 @@ class Robot:
         """
         su = np.asarray(su, dtype=float)
         batch = su.shape[:-2]
-        m = np.ascontiguousarray(np.broadcast_to(np.asarray(mass, dtype=float), batch).reshape(-1))
+        m = np.array(np.broadcast_to(np.asarray(mass, dtype=float), batch).reshape(-1), order="C")  # see _external
         fe, me = self._external("f_ext", f_ext, batch), self._external("m_ext", m_ext, batch)
         forces = fast.forces_batch(np.ascontiguousarray(su.reshape(-1, self.K, 3)), m, fe, me, self._sg, self._fr,
                                    *self._tables)
         return [forces[:, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)]
 
     def _external(self, name, value, batch, check=True):
-        """External force/moment as ((1 or N), 3) world rows for the kernels (zeros for None)."""
+        """External force/moment as ((1 or N), 3) world rows for the kernels (zeros for None): always a
+        writable copy, so that the kernels have one compiled signature whether or not the caller's
+        array is read-only (a broadcast view)."""
         if value is None:
             return self._none3
         a = st.check_shapes(name, value, (3,)) if check else np.asarray(value, dtype=float)
         if a.ndim == 1:
-            return a.reshape(1, 3)
-        return np.ascontiguousarray(np.broadcast_to(a, batch + (3,)).reshape(-1, 3))
+            return np.array(a.reshape(1, 3), order="C")
+        return np.array(np.broadcast_to(a, batch + (3,)).reshape(-1, 3), order="C")
 
     # ------------------------------------------------------------------ FK (eq. 35)
     def fk(self, pressures, payload_kg=None, f_ext=None, m_ext=None, saturate=False, tol=1e-9,
@@ -352,7 +354,7 @@ class Robot:
 
     def _check_hold(self, worst, f_ext):
         mass = worst + self.config.tool_mass_kg
-        fe = None if f_ext is None else np.asarray(f_ext, dtype=float).reshape(-1, 3)[:1]
+        fe = None if f_ext is None else np.array(np.asarray(f_ext, float).reshape(-1, 3)[:1], order="C")  # _external
         flags, fmax = fast.hold_batch(mass, self._none3 if fe is None else fe, self._rest, self._sg, self._fr,
                                       *self._tables, float(self.p_min), float(self.p_max))
         for k, seg in enumerate(self.segments):
