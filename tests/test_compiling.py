@@ -180,3 +180,15 @@ def test_read_only_loads_use_the_compiled_signature_of_writable_ones():
     np.testing.assert_array_equal(got.position, want.position)
     for a, b in zip(read_only, forces):
         np.testing.assert_array_equal(a, b)
+
+
+def test_warm_up_lanes_of_the_demo_are_lanes_and_unknown_ones_are_refused():
+    """`python -m ocm.warm --demo` / `--first` warm subsets of every lane; a lane name that does
+    not exist is refused with the list of lanes (nothing compiled)."""
+    from ocm import warm
+
+    assert set(warm.DEMO) < set(warm.LANES) and set(warm.BESIDE_ACTUATOR) <= set(warm.DEMO)
+    with pytest.raises(ValueError, match="unknown warm-up lanes \\['nope'\\]: the lanes are fk, inverse"):
+        warm.warm(progress=False, lanes=("fk", "nope"))
+    r = subprocess.run([sys.executable, "-m", "ocm.warm", "--all"], capture_output=True, text=True)
+    assert r.returncode != 0 and "allowed: one of --demo, --first" in r.stderr
