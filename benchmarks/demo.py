@@ -122,8 +122,11 @@ def main() -> None:
         raise SystemExit(f"report.md links missing figures: {missing}")
     metrics = json.loads((out / "demo_metrics.json").read_text())
     demo_t, each = metrics["timings_s"], metrics.get("experiments_s", {})
-    lanes = {m[1]: [float(m[2]), float(m[3])] for m in  # python -m ocm.warm's "  name: wall s (cpu s CPU)"
-             (re.match(r"  ([a-z ]+): ([0-9.]+) s \(([0-9.]+) s CPU\)", ln) for ln in lines) if m}
+    lanes: dict[str, list[float]] = {}  # python -m ocm.warm's "  name: wall s (cpu s CPU)", each run of it
+    for m in (re.match(r"  ([a-z ]+): ([0-9.]+) s \(([0-9.]+) s CPU\)", ln) for ln in lines):
+        if m:
+            name = m[1] if m[1] not in lanes else f"{m[1]} (again)"  # --first's lanes load from the cache in --demo
+            lanes[name] = [float(m[2]), float(m[3])]
     phases = {"install_s": stamps.get("warm", wall), "warm_s": stamps.get("demo", wall) - stamps.get("warm", 0.0),
               "demo_s": wall - stamps.get("demo", 0.0)}
     cpu_phases = {"install_cpu_s": cpu_at.get("warm", cpu),
