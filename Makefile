@@ -15,20 +15,21 @@ $(RUNTIME): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	@# pip's own upgrade pays for itself: pip 23.2 installs ocm's dependencies in 43 s CPU, pip 26 in 28 s
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	@# --no-compile: Python compiles each module it imports on first use; pip's byte-compiling of every
-	@# installed file (scipy, matplotlib, dask, ...) took half its CPU (28 -> 13 s CPU)
 	@# first what the actuator model's kernels need (pyproject's lower bounds, pip's latest), then
-	@# they compile (python -m ocm.warm --first, from src) while pip installs the rest, mostly waiting
+	@# they compile (python -m ocm.warm --first, from src) while pip installs the rest, mostly waiting.
+	@# --no-compile on the first part only: the warm-up byte-compiles what it imports, once, instead
+	@# of pip all of scipy before any kernel starts; the rest pip byte-compiles beside the kernels
+	@# (without, the demo's three processes each compiled matplotlib's: 40 -> 53 s CPU)
 	$(BIN)/python -m pip install --quiet --no-compile numpy scipy numba pydantic
 	@# numba's cache does not see a change in a kernel inlined from another module: compile afresh
 	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
-	$(BIN)/python -m pip install --quiet --no-compile -e . & pip=$$!; \
+	$(BIN)/python -m pip install --quiet -e . & pip=$$!; \
 	  PYTHONPATH=src $(BIN)/python -m ocm.warm --first; warm=$$?; wait $$pip && test $$warm -eq 0
 	$(BIN)/python -m ocm.warm --demo
 	touch $(RUNTIME)
 
 $(STAMP): $(RUNTIME)
-	$(BIN)/python -m pip install --quiet --no-compile -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[test]'
 	$(BIN)/python -m ocm.warm
 	touch $(STAMP)
 
