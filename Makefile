@@ -25,7 +25,7 @@ $(RUNTIME): pyproject.toml
 	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
 	$(BIN)/python -m pip install --quiet -e . & pip=$$!; \
 	  PYTHONPATH=src $(BIN)/python -m ocm.warm --first; warm=$$?; wait $$pip && test $$warm -eq 0
-	$(BIN)/python -m ocm.warm --demo
+	$(BIN)/python -m ocm.warm --after-first
 	touch $(RUNTIME)
 
 $(STAMP): $(RUNTIME)

@@ -191,4 +191,5 @@ def test_warm_up_lanes_of_the_demo_are_lanes_and_unknown_ones_are_refused():
     with pytest.raises(ValueError, match="unknown warm-up lanes \\['nope'\\]: the lanes are fk, inverse"):
         warm.warm(progress=False, lanes=("fk", "nope"))
     r = subprocess.run([sys.executable, "-m", "ocm.warm", "--all"], capture_output=True, text=True)
-    assert r.returncode != 0 and "allowed: one of --demo, --first" in r.stderr
+    assert r.returncode != 0 and "allowed: one of --demo, --first, --after-first" in r.stderr
+    assert set(warm.OPTIONS["--first"]) | set(warm.OPTIONS["--after-first"]) == set(warm.DEMO)

@@ -179,12 +179,14 @@ def _timed(fn) -> tuple[float, float]:
     return time.perf_counter() - t, time.process_time() - c
 
 
-def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES)) -> dict[str, tuple[float, float]]:
+def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES),
+         with_actuator: bool = True) -> dict[str, tuple[float, float]]:
     """Compile (or load from the cache) the kernels of ``lanes`` (default all: every kernel) and the
     actuator model's, build the default tables if asked (module doc); ``jobs`` lanes at a time
     (default: this process's CPUs, at most 4; 1 runs them here, one after the other). The lanes of
-    :data:`BESIDE_ACTUATOR` start with the actuator model's kernels, the others after them. Returns
-    (wall, CPU) seconds per step."""
+    :data:`BESIDE_ACTUATOR` start with the actuator model's kernels, the others after them
+    (``with_actuator=False``: no actuator step, they are in the cache already). Returns (wall, CPU)
+    seconds per step."""
     times: dict[str, tuple[float, float]] = {}
     unknown = sorted(set(lanes) - set(LANES))
     if unknown:
@@ -197,7 +199,8 @@ def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES)) -> 
 
     jobs = jobs or max(1, min(4, len(os.sched_getaffinity(0))))
     if jobs == 1:
-        done("actuator model", _timed(actuator))
+        if with_actuator:
+            done("actuator model", _timed(actuator))
         for name in lanes:
             done(name, _timed(LANES[name]))
         return times
@@ -207,7 +210,8 @@ def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES)) -> 
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
         first = [n for n in lanes if n in BESIDE_ACTUATOR]
         futures = {pool.submit(_timed, LANES[name]): name for name in first}
-        done("actuator model", _timed(actuator))
+        if with_actuator:
+            done("actuator model", _timed(actuator))
         futures.update({pool.submit(_timed, LANES[name]): name for name in lanes if name not in first})
         for f in as_completed(futures):
             done(futures[f], f.result())
@@ -215,23 +219,27 @@ def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES)) -> 
 
 
 #: ``python -m ocm.warm`` option -> lanes (every one without an option)
-OPTIONS = {"--demo": DEMO, "--first": BESIDE_ACTUATOR}
+OPTIONS = {"--demo": DEMO, "--first": BESIDE_ACTUATOR,
+           "--after-first": tuple(n for n in DEMO if n not in BESIDE_ACTUATOR)}
 
 
 def main() -> None:
     """``python -m ocm.warm``: every lane; ``--demo``: the demo's (:data:`DEMO`); ``--first``: the
     actuator model's kernels and the lanes beside them, which need only numpy, scipy, numba and
-    pydantic (``make`` runs this while pip installs the rest)."""
+    pydantic (``make`` runs this while pip installs the rest); ``--after-first``: what ``--demo``
+    adds to ``--first`` (``make`` runs it next; alone, its lanes would each compile the actuator
+    model's kernels)."""
     args = sys.argv[1:]
     if len(args) > 1 or (args and args[0] not in OPTIONS):
         raise SystemExit(f"python -m ocm.warm: unexpected arguments {' '.join(args)} (allowed: one of "
                          f"{', '.join(OPTIONS)}, or none: every kernel)")
-    what = {"--demo": " ocm demo uses", "--first": " of the actuator model"}.get(args[0] if args else "", "")
+    what = {"--demo": " ocm demo uses", "--first": " of the actuator model",
+            "--after-first": " ocm demo uses"}.get(args[0] if args else "", "")
     tables = "" if args == ["--first"] else " and building the default lookup tables"
     print(f"ocm: compiling the numba kernels{what}{tables} once (1-3 minutes on a fresh install; later runs load "
           "them from the cache)...", file=sys.stderr, flush=True)
     t = time.perf_counter()
-    warm(lanes=OPTIONS[args[0]] if args else tuple(LANES))
+    warm(lanes=OPTIONS[args[0]] if args else tuple(LANES), with_actuator=args != ["--after-first"])
     cpu = sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
               for f in ("ru_utime", "ru_stime"))  # the lanes' processes have ended: children
     print(f"ocm: warm in {time.perf_counter() - t:.1f} s ({cpu:.1f} s CPU, every process)", file=sys.stderr,
