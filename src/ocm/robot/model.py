@@ -236,12 +236,14 @@ class Robot:
         return [forces[:, k, :s.floors].reshape(batch + (s.floors, 3)) for k, s in enumerate(self.segments)]
 
     def _external(self, name, value, batch, check=True):
-        """External force/moment as ((1 or N), 3) world rows for the kernels (zeros for None)."""
+        """External force/moment as ((1 or N), 3) world rows for the kernels (zeros for None): always a
+        :func:`~ocm.compiling.kernel_array`, so that the kernels have one compiled signature whether or
+        not the caller's array is read-only (a broadcast view)."""
         if value is None:
             return self._none3
         a = st.check_shapes(name, value, (3,)) if check else np.asarray(value, dtype=float)
         if a.ndim == 1:
-            return a.reshape(1, 3)
+            return kernel_array(a.reshape(1, 3))
         return kernel_array(a, batch + (3,)).reshape(-1, 3)
 
     # ------------------------------------------------------------------ FK (eq. 35)
@@ -355,7 +357,7 @@ class Robot:
 
     def _check_hold(self, worst, f_ext):
         mass = worst + self.config.tool_mass_kg
-        fe = None if f_ext is None else np.asarray(f_ext, dtype=float).reshape(-1, 3)[:1]
+        fe = None if f_ext is None else kernel_array(np.asarray(f_ext, float).reshape(-1, 3)[:1])
         flags, fmax = fast.hold_batch(mass, self._none3 if fe is None else fe, self._rest, self._sg, self._fr,
                                       *self._tables, float(self.p_min), float(self.p_max))
         for k, seg in enumerate(self.segments):
