@@ -67,7 +67,8 @@ def tables() -> None:
 
 
 def queries() -> None:
-    """Every LUT query, scalar and batch (``ocm lut query``, the force estimate)."""
+    """Every LUT query, scalar and batch (``ocm lut query``, the force estimate), and the refusals of
+    queries outside the table (their messages name its edges)."""
     import ocm
 
     lut = _coarse_lut(ocm.PAPER)
@@ -80,6 +81,13 @@ def queries() -> None:
     M = lut.moment(np.array([0.1, 0.2]), s, P).value
     lut.phi(M, s, P)
     lut.force(e, P, clamp=True)
+    from ocm.errors import RangeError
+
+    for refused in ((lut.pressure, 1e6, 0.1), (lut.phi, 10.0, 0.045, 1e4)):  # the refusals name the table's edges
+        try:
+            refused[0](*refused[1:])
+        except RangeError:
+            pass
 
 
 def fk() -> None:
@@ -103,14 +111,16 @@ def fk() -> None:
 
 
 def ik() -> None:
-    """The robot's IK as the CLI calls it (``ocm robot ik``: one point, a batch). No FK (the fk
-    lane's)."""
+    """The robot's IK as the CLI calls it (``ocm robot ik``: one point, a batch) and the FK Jacobian
+    of the pose IK (``ik_pose``), at an FK the fk lane compiled (``make`` runs this lane after it)."""
     from ocm.robot.model import Robot
 
     r = Robot("paper", lut=_coarse_lut)
     x = np.array([0.01, 0.0, -0.23])
     r.ik(x, strict=False)
     r.ik(np.tile(x, (2, 1)), strict=False)
+    P = np.array([0.0, 2000.0, 4000.0])
+    r.jacobian(P, fk=r.fk(P))
 
 
 def inverse() -> None:

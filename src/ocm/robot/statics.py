@@ -592,7 +592,7 @@ def floor_loads(segments, su, base, gravity, tool_offset, tool_mass, f_ext=None,
     out, dout, pts, rots, ptool = _loads_batch(
         z, np.broadcast_to(m_tool, shape).reshape(N).copy(), np.broadcast_to(fe, shape + (3,)).reshape(N, 3).copy(),
         np.broadcast_to(me, shape + (3,)).reshape(N, 3).copy(), segment_array(segments),
-        frame_array(base, gravity, tool_offset), jac)
+        frame_array(base, gravity, tool_offset), jac, True)
     Fz, M, frames, dFz, dM = [], [], [], [], []
     for k, seg in enumerate(segments):
         F = seg.floors
