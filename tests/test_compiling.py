@@ -164,10 +164,11 @@ def test_kernels_called_with_constants_compile_once_for_the_plain_types():
 def test_read_only_loads_use_the_compiled_signature_of_writable_ones():
     """An external force or a mass given as a read-only array (a broadcast view, as the references
     pass them) runs the machine code compiled for writable arrays: no new signature, same figures."""
+    from ocm.lut import default_lut
     from ocm.robot import fast
     from ocm.robot.model import Robot
 
-    robot = Robot("paper")
+    robot = Robot("paper", lut=default_lut)
     P = np.array([[1000.0, 2000.0, 4000.0], [0.0, 3000.0, 0.0]])
     f = np.array([0.0, 0.1, -0.2])
     want = robot.fk(P, f_ext=np.tile(f, (2, 1)))

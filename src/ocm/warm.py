@@ -68,8 +68,11 @@ def tables() -> None:
 
 def queries() -> None:
     """Every LUT query, scalar and batch (``ocm lut query``, the force estimate), and the refusals of
-    queries outside the table (their messages name its edges)."""
+    queries outside the table (their messages name its edges); and the bar-and-hinge energy of a
+    section's mesh (:func:`ocm.energy.evaluate`, the element tests' route to the kernels)."""
     import ocm
+    from ocm.actuator import Actuator
+    from ocm.energy import evaluate
 
     lut = _coarse_lut(ocm.PAPER)
     e, P, s = np.array([0.1, 0.2]), np.array([1e4, 2e4]), np.array([0.045, 0.046])
@@ -88,6 +91,9 @@ def queries() -> None:
             refused[0](*refused[1:])
         except RangeError:
             pass
+    act = Actuator(ocm.PAPER)
+    g = act.geometry
+    evaluate(g.nodes(np.array([4e-3]), np.array([0.02]), np.array([0.018])), g.mesh, act.reference, 1.0, 1.0, 0.0)
 
 
 def fk() -> None:

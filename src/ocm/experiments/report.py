@@ -120,6 +120,14 @@ def _both(cell) -> tuple[str, str]:
     return cell("open_loop"), cell("closed_loop")
 
 
+def _timing_row(label: str, paper: dict, m: dict, prefix: str) -> tuple[str, str, str, str]:
+    """(label, the paper's rise / settling time, open loop's, closed loop's) of one experiment's metrics
+    ``{prefix}rise_time_{controller}_s`` and ``{prefix}settling_time_{controller}_s``."""
+    return (label, f"- / {paper['rise_time_s']} s, {paper['settling_time_s']} s",
+            *_both(lambda c: f"{_num(m.get(f'{prefix}rise_time_{c}_s'), ' s')}, "
+                             f"{_num(m.get(f'{prefix}settling_time_{c}_s'), ' s')}"))
+
+
 def _truth_cells(m: dict) -> list[tuple[str, str, str, str]]:
     """(metric, paper, open loop, closed loop) cells of one truth's metrics, for :func:`truths_section`."""
     rows = []
@@ -134,17 +142,13 @@ def _truth_cells(m: dict) -> list[tuple[str, str, str, str]]:
         p = pt["paper"]
         rows.append(("10 points, 250 g, RMSE", f"{_mm(p['rmse_open_loop_m'])} / {_mm(p['rmse_closed_loop_m'])}",
                      *_both(lambda c: _mm(pt.get(f"rmse_{c}_m")))))
-        rows.append(("Points: mean rise / settling", f"- / {p['rise_time_s']} s, {p['settling_time_s']} s",
-                     *_both(lambda c: f"{_num(pt.get(f'mean_rise_time_{c}_s'), ' s')}, "
-                                      f"{_num(pt.get(f'mean_settling_time_{c}_s'), ' s')}")))
+        rows.append(_timing_row("Points: mean rise / settling", p, pt, "mean_"))
     lr = m.get("load_ramp")
     if lr:
         p = lr["paper"]
         rows.append(("Load ramp RMSE(q)", f"- / {p['orientation_rmse_closed_loop_rad']} rad",
                      *_both(lambda c: _num(lr.get(f"orientation_rmse_{c}_rad"), " rad"))))
-        rows.append(("Load ramp: rise / settling", f"- / {p['rise_time_s']} s, {p['settling_time_s']} s",
-                     *_both(lambda c: f"{_num(lr.get(f'rise_time_{c}_s'), ' s')}, "
-                                      f"{_num(lr.get(f'settling_time_{c}_s'), ' s')}")))
+        rows.append(_timing_row("Load ramp: rise / settling", p, lr, ""))
     r = m.get("rom")
     if r:
         rows.append(("ROM RMSE(X, X_hat)", f"{_mm(r['paper']['rmse_position_m'])} / -", _mm(r["rmse_position_m"]), "-"))
