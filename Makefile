@@ -29,8 +29,10 @@ $(RUNTIME): pyproject.toml
 	touch $(RUNTIME)
 
 $(STAMP): $(RUNTIME)
-	$(BIN)/python -m pip install --quiet -e '.[test]'
-	$(BIN)/python -m ocm.warm
+	@# the test extras install (mostly waiting on the network) while the kernels only the tests use
+	@# compile (python -m ocm.warm --after-demo, from src: pip reinstalls the editable ocm meanwhile)
+	$(BIN)/python -m pip install --quiet -e '.[test]' & pip=$$!; \
+	  PYTHONPATH=src $(BIN)/python -m ocm.warm --after-demo; warm=$$?; wait $$pip && test $$warm -eq 0
 	touch $(STAMP)
 
 demo: $(RUNTIME)
@@ -44,8 +46,10 @@ browser:
 
 test: $(STAMP) browser
 	$(BIN)/ruff check src tests benchmarks firmware
-	$(BIN)/mypy
-	MPLBACKEND=Agg $(BIN)/python -m pytest -n auto
+	@# the type check runs beside the suite (its CPU fits in the suite's idle moments); both must pass
+	$(BIN)/mypy > $(VENV)/mypy.log 2>&1 & mypy=$$!; \
+	  MPLBACKEND=Agg $(BIN)/python -m pytest -n auto; tests=$$?; \
+	  wait $$mypy; typed=$$?; echo "mypy:"; cat $(VENV)/mypy.log; test $$tests -eq 0 && test $$typed -eq 0
 
 # The suite (on every core, as make test) RUNS times beside two CPU-bound processes (a loaded shared machine);
 # SELECT narrows it, e.g. make stress RUNS=10 SELECT='-k "serial or emulat or twin"'.

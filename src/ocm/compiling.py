@@ -256,6 +256,8 @@ def kernel_array(a, shape=None, dtype=float) -> np.ndarray:
     """``a`` (broadcast to ``shape``) as the kernels take it: C-contiguous and writable, a copy only
     where it is not. numba compiles (and caches) one specialisation per argument layout and
     read-only flag: a read-only view such as ``np.broadcast_to``'s would cost a compile of its own."""
+    if shape is None and type(a) is np.ndarray and a.dtype == dtype and a.flags.c_contiguous and a.flags.writeable:
+        return a  # the common case, at the cost of a few attribute reads (single queries count microseconds)
     a = np.asarray(a, dtype=dtype)
     if shape is not None:
         a = np.broadcast_to(a, shape)

@@ -236,7 +236,8 @@ def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES),
 
 #: ``python -m ocm.warm`` option -> lanes (every one without an option)
 OPTIONS = {"--demo": DEMO, "--first": BESIDE_ACTUATOR,
-           "--after-first": tuple(n for n in DEMO if n not in BESIDE_ACTUATOR)}
+           "--after-first": tuple(n for n in DEMO if n not in BESIDE_ACTUATOR),
+           "--after-demo": tuple(n for n in LANES if n not in DEMO)}
 
 
 def main() -> None:
@@ -244,18 +245,20 @@ def main() -> None:
     actuator model's kernels and the lanes beside them, which need only numpy, scipy, numba and
     pydantic (``make`` runs this while pip installs the rest); ``--after-first``: what ``--demo``
     adds to ``--first`` (``make`` runs it next; alone, its lanes would each compile the actuator
-    model's kernels)."""
+    model's kernels); ``--after-demo``: the lanes ``--demo`` leaves out (``make test``'s install step,
+    after the demo's)."""
     args = sys.argv[1:]
     if len(args) > 1 or (args and args[0] not in OPTIONS):
         raise SystemExit(f"python -m ocm.warm: unexpected arguments {' '.join(args)} (allowed: one of "
                          f"{', '.join(OPTIONS)}, or none: every kernel)")
     what = {"--demo": " ocm demo uses", "--first": " of the actuator model",
-            "--after-first": " ocm demo uses"}.get(args[0] if args else "", "")
-    tables = "" if args == ["--first"] else " and building the default lookup tables"
+            "--after-first": " ocm demo uses", "--after-demo": " only the tests use"}.get(args[0] if args else "", "")
+    tables = "" if args in (["--first"], ["--after-demo"]) else " and building the default lookup tables"
     print(f"ocm: compiling the numba kernels{what}{tables} once (1-3 minutes on a fresh install; later runs load "
           "them from the cache)...", file=sys.stderr, flush=True)
     t = time.perf_counter()
-    warm(lanes=OPTIONS[args[0]] if args else tuple(LANES), with_actuator=args != ["--after-first"])
+    warm(lanes=OPTIONS[args[0]] if args else tuple(LANES),
+         with_actuator=args not in (["--after-first"], ["--after-demo"]))
     cpu = sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
               for f in ("ru_utime", "ru_stime"))  # the lanes' processes have ended: children
     print(f"ocm: warm in {time.perf_counter() - t:.1f} s ({cpu:.1f} s CPU, every process)", file=sys.stderr,

@@ -28,7 +28,7 @@ import numpy as np
 
 from ocm import lut_kernels as lk
 from ocm import threads
-from ocm.compiling import kernel_array, njit
+from ocm.compiling import njit
 from ocm.lut_kernels import force, moment, strain, strain_f, strain_p
 from ocm.robot import kinematics as kin
 from ocm.robot import statics as st
@@ -64,11 +64,11 @@ CHUNKS = 4
 
 def in_parts(kernel, args, rows, parts=None) -> list:
     """[kernel(*args) on each contiguous chunk], in order, of a batch whose points are ``args[0]``'s
-    rows: the arguments at the indices ``rows`` (leading dimension 1, broadcast, or the batch's; made
-    :func:`kernel_array`) are sliced per chunk. One chunk below PARALLEL_MIN points (or inside a part);
-    else CHUNKS chunks per thread of :func:`ocm.threads.count` (``parts``: that many threads,
-    :func:`ocm.threads.map_parts`), each thread taking the next chunk not yet taken."""
-    args = [kernel_array(x, dtype=x.dtype) if i in rows else x for i, x in enumerate(args)]
+    rows: the arguments at the indices ``rows`` (leading dimension 1, broadcast, or the batch's; each
+    C-contiguous and writable, :func:`~ocm.compiling.kernel_array`) are sliced per chunk. One chunk
+    below PARALLEL_MIN points (or inside a part); else CHUNKS chunks per thread of
+    :func:`ocm.threads.count` (``parts``: that many threads, :func:`ocm.threads.map_parts`), each
+    thread taking the next chunk not yet taken."""
     n = args[0].shape[0]
 
     def run(a, b):

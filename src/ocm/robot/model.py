@@ -281,8 +281,7 @@ class Robot:
             zs = self._rest1
         else:
             zs = np.asarray(z0, dtype=float)
-            zs = zs.reshape(1, self.K, 3) if zs.ndim == 2 else \
-                kernel_array(zs, (N, self.K, 3))
+            zs = kernel_array(zs.reshape(1, self.K, 3)) if zs.ndim == 2 else kernel_array(zs, (N, self.K, 3))
         B, LM = self._tables
         zl, FS, J2, T, quat, sat, code, iters, step, fail, anysat = fast.fk_run(
             kernel_array(Pf), mass, fe, me, zs, z0 is None, float(tol), int(max_iter), self._sg, self._fr,
