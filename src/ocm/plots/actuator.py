@@ -89,6 +89,6 @@ def cylinder(points, facets, path, title=""):
     centre, span = (lo + hi) / 2, (hi - lo).max() / 2
     ax.set(xlim=(centre[0] - span, centre[0] + span), ylim=(centre[1] - span, centre[1] + span),
            zlim=(centre[2] - span, centre[2] + span), xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)", title=title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    ax.set_box_aspect(None, zoom=0.9)
+    fig.savefig(path, dpi=120, bbox_inches="tight", pad_inches=0.25)  # the 3-D axes' z label outside the axes box
     plt.close(fig)
