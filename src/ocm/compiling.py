@@ -184,10 +184,9 @@ class _Notice:
     def start(self, ev):
         if self.depth == 0 and not self.shown and wanted():
             self.shown = True
-            fn = getattr(ev.data.get("dispatcher"), "py_func", None)
-            name = f"{fn.__module__}.{fn.__qualname__}" if fn is not None else "a kernel"
-            print(f"ocm: compiling numba kernels for first use (starting with {name}); this takes up to a "
-                  f"minute or two once, later runs load them from the cache", file=sys.stderr, flush=True)
+            print(f"ocm: compiling numba kernels for first use (starting with {_kernel_name(ev, 'a kernel')}); "
+                  f"this takes up to a minute or two once, later runs load them from the cache", file=sys.stderr,
+                  flush=True)
         if self.depth == 0:
             self.clock = (time.perf_counter(), time.process_time())
         self.depth += 1
@@ -196,11 +195,16 @@ class _Notice:
         self.depth -= 1
         log = os.environ.get(LOG_ENV)
         if self.depth == 0 and log:
-            fn = getattr(ev.data.get("dispatcher"), "py_func", None)
-            name = f"{fn.__module__}.{fn.__qualname__}" if fn is not None else "?"
+            name = _kernel_name(ev, "?")
             wall, cpu = time.perf_counter() - self.clock[0], time.process_time() - self.clock[1]
             with open(log, "a") as f:  # one short write per line: lines of processes do not interleave
                 f.write(f"{os.getpid()}\t{name}\t{wall:.3f}\t{cpu:.3f}\t{ev.data.get('args')}\n")
+
+
+def _kernel_name(ev, unknown: str) -> str:
+    """``module.function`` of the kernel a numba compile event is about (``unknown`` if none)."""
+    fn = getattr(ev.data.get("dispatcher"), "py_func", None)
+    return f"{fn.__module__}.{fn.__qualname__}" if fn is not None else unknown
 
 
 def _listener(event):
