@@ -110,9 +110,9 @@ def fk() -> None:
     m = RobotModel("paper", lut=_coarse_lut)
     f = 0.75 * m.down
     P = np.array([[0.0, 2000.0, 4000.0], [3000.0, 0.0, 1000.0]])
-    rows = np.broadcast_to(f, P.shape)  # a force per row, read-only as the references pass it
+    rows = np.broadcast_to(f, P.shape)  # a force per row as the references pass it (the kernels get a copy)
     for args in ((np.zeros(3),), (np.zeros(3), 0.25), (np.zeros(3), 0.0, f), (np.zeros(3), 0.25, f), (P,),
-                 (P, 0.0, f), (P, 0.25, f), (P[:1], 0.0, f), (P, 0.0, rows), (P, 0.25, rows), (P, 0.0, rows.copy())):
+                 (P, 0.0, f), (P, 0.25, f), (P[:1], 0.0, f), (P, 0.0, rows), (P, 0.25, rows)):
         m.equilibrium(*args)
 
 
@@ -143,9 +143,9 @@ def inverse() -> None:
     x = np.array([0.01, 0.0, -0.23])
     m.su_for_position(np.tile(x, (2, 1)))
     su = np.array([[0.2, 0.0, 0.0], [0.21, 0.1, -0.05]])
-    rows = np.broadcast_to(f, su.shape)  # a force per row, read-only as the references pass it
+    rows = np.broadcast_to(f, su.shape)  # a force per row as the references pass it (the kernels get a copy)
     for args in ((su,), (su, 0.25), (su, 0.0, f), (su, 0.25, f), (su[:1], 0.0, f), (su[:1], 0.25, f),
-                 (su, 0.0, rows), (su, 0.25, rows), (su, 0.0, rows.copy()), (su, 0.25, rows.copy())):
+                 (su, 0.0, rows), (su, 0.25, rows)):
         m.pressures_for(*args)  # with payload and tool force: the inverse table and references
     lengths = np.array([[0.2, 0.21, 0.22], [0.21, 0.2, 0.2]])
     P = np.array([[0.0, 2000.0, 4000.0], [3000.0, 0.0, 1000.0]])
