@@ -8,6 +8,8 @@ message followed by its own wording for that argument (:data:`ocm.cli.REMEDIES`)
 
 from __future__ import annotations
 
+import contextlib
+
 
 class OcmError(Exception):
     """Base of every error ocm raises on purpose (the CLI prints it in one line).
@@ -50,3 +52,13 @@ def renamed(message: str, names: dict[str, str]) -> str:
     import re
 
     return re.sub(r"\b(" + "|".join(map(re.escape, names)) + r")\b", lambda found: names[found[1]], message)
+
+
+@contextlib.contextmanager
+def retold(names: dict[str, str], catch: type[OcmError] = OcmError):
+    """An error of type ``catch`` raised inside the block, retold with :func:`renamed` in the words
+    the user wrote (``names``: the library's name -> the user's), its type and remedy kept."""
+    try:
+        yield
+    except catch as exc:
+        raise type(exc)(renamed(exc.message, names), remedy=exc.remedy) from None

@@ -6,13 +6,12 @@ column tags loading/unloading rows).
 
 from __future__ import annotations
 
-import contextlib
 from pathlib import Path
 
 import click
 
 from ocm.cli.out import made_file, out_file
-from ocm.errors import OcmError, renamed
+from ocm.errors import retold
 
 _design = click.option("--design", "design_src", default=None, metavar="FILE|NAME",
                        help="Initial design (TOML with a [design] table, or a built-in name; default: paper).")
@@ -27,16 +26,6 @@ _loss = click.option("--loss", type=click.Choice(["soft_l1", "huber", "cauchy", 
 @click.group("fit")
 def command() -> None:
     """Fit model coefficients (k_b, k_h) to measured curves or robot workspace targets, or a Hall map."""
-
-
-@contextlib.contextmanager
-def _in_cli_words(names: dict[str, str]):
-    """A library error retold in the command's words (``names``: Python name -> what the user wrote),
-    its remedy kept for :func:`ocm.cli.cli_message`."""
-    try:
-        yield
-    except OcmError as exc:
-        raise type(exc)(renamed(exc.message, names), remedy=exc.remedy) from None
 
 
 def _write(out: Path, text: str) -> None:
@@ -59,7 +48,7 @@ def axial_cmd(data, design_src, out, area_scale, inner, loss):
     from ocm.calibration.fit import fit_axial_file
     from ocm.design import load_design
 
-    with _in_cli_words({"fit_axial": str(data), "k_h_N": "k_h_N (of --design)"}):
+    with retold({"fit_axial": str(data), "k_h_N": "k_h_N (of --design)"}):
         res = fit_axial_file(data, load_design(design_src), fit_area_scale=area_scale, inner=inner, loss=loss)
     click.echo(res.summary())
     _write(out, res.to_toml())
@@ -79,7 +68,7 @@ def bending_cmd(data, design_src, out, inner, loss):
     from ocm.calibration.fit import fit_bending_file
     from ocm.design import load_design
 
-    with _in_cli_words({"fit_bending": str(data), "k_h_N": "k_h_N (of --design)"}):
+    with retold({"fit_bending": str(data), "k_h_N": "k_h_N (of --design)"}):
         res = fit_bending_file(data, load_design(design_src), inner=inner, loss=loss)
     click.echo(res.summary())
     _write(out, res.to_toml())
@@ -101,7 +90,7 @@ def hall_cmd(data, out, degree, loss):
 
     from ocm.calibration.hall import fit_hall_file
 
-    with _in_cli_words({"fit_hall": str(data)}):
+    with retold({"fit_hall": str(data)}):
         cal = fit_hall_file(data, degree=degree, loss=loss)
     lo, hi = cal.v_range
     click.echo(f"Hall calibration, degree {cal.degree}, {cal.n_points} points over {lo:.4g}..{hi:.4g} V")

@@ -87,7 +87,7 @@ def build_cmd(design_src, out, model, inner, grid_file, strain_min, strain_max, 
     """
     from ocm.config import build, read_toml
     from ocm.design import load_design
-    from ocm.errors import DesignError, renamed
+    from ocm.errors import DesignError, retold
     from ocm.lut import LUTGrid, build_lut
 
     design = load_design(design_src)
@@ -101,13 +101,11 @@ def build_cmd(design_src, out, model, inner, grid_file, strain_min, strain_max, 
             flags[key] = f"{key} (--{key.removesuffix('_Pa').replace('_', '-')})"
     if no_bending:
         spec["bending"] = False
-    try:
+    with retold(flags, DesignError):
         grid = build(LUTGrid, spec, "lut grid")
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             lut = build_lut(design, grid, model=model, progress=not quiet, inner=inner)
-    except DesignError as exc:
-        raise DesignError(renamed(str(exc), flags)) from None
     lut.save(made_file(out))
     for w in caught:
         click.echo(f"warning: {w.message}", err=True)

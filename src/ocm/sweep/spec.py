@@ -48,7 +48,7 @@ import pydantic
 
 from ocm.config import Frozen, build, read_toml
 from ocm.design import Design, load_design, make_design
-from ocm.errors import DesignError, renamed
+from ocm.errors import DesignError, retold
 from ocm.lut.grid import LUTGrid
 from ocm.robot.config import SegmentConfig, load_robot, make_robot
 from ocm.twin.mismatch import MismatchParams
@@ -318,11 +318,9 @@ class Sweep:
         for k, v in point.values.items():
             if k in NOISE_KEYS:
                 part, name = NOISE_KEYS[k]
-                try:  # one key at a time, so that the error names the axis key the spec wrote
+                keys = {f: key for key, (pt, f) in NOISE_KEYS.items() if pt == part}
+                with retold(keys, DesignError):  # one key at a time: the error names the axis key the spec wrote
                     changes[part] = dataclasses.replace(changes.get(part, getattr(cfg, part)), **{name: float(v)})
-                except DesignError as exc:
-                    keys = {f: key for key, (pt, f) in NOISE_KEYS.items() if pt == part}
-                    raise DesignError(renamed(str(exc), keys)) from None
         return cfg.with_(**changes)
 
     def _check_points(self) -> None:
