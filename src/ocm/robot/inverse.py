@@ -194,8 +194,7 @@ def descend_lengths(robot, target, su, args, tol=1e-10, max_iter=60, damping=1e-
     unknown; the stop is a bound of the box), so the flat part of a stop does not hold the descent.
     Returns (su, distance (N,) m)."""
     K = robot.K
-    Lm = [np.asarray(robot._Lmat[k]) for k in range(K)]
-    Sm = [np.linalg.inv(a) for a in Lm]
+    Sm = [seg.su_matrix() for seg in robot.segments]  # eq. 26's inverse, in closed form
 
     def su_of(L):
         return np.stack([L[:, k] @ Sm[k].T for k in range(K)], axis=1)
