@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ocm.compiling import njit, register_jitable
+from ocm.compiling import kernel_array, njit, register_jitable
 from ocm.errors import RangeError
 from ocm.robot import kinematics as kin
 
@@ -590,8 +590,8 @@ def floor_loads(segments, su, base, gravity, tool_offset, tool_mass, f_ext=None,
     z = np.stack([np.broadcast_to(c, shape) for c in cols], axis=-1).reshape(-1, K, 3)
     N = z.shape[0]
     out, dout, pts, rots, ptool = _loads_batch(
-        z, np.broadcast_to(m_tool, shape).reshape(N).copy(), np.broadcast_to(fe, shape + (3,)).reshape(N, 3).copy(),
-        np.broadcast_to(me, shape + (3,)).reshape(N, 3).copy(), segment_array(segments),
+        z, kernel_array(m_tool, shape).reshape(N), kernel_array(fe, shape + (3,)).reshape(N, 3),
+        kernel_array(me, shape + (3,)).reshape(N, 3), segment_array(segments),
         frame_array(base, gravity, tool_offset), jac, True)
     Fz, M, frames, dFz, dM = [], [], [], [], []
     for k, seg in enumerate(segments):
