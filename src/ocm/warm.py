@@ -253,12 +253,12 @@ def main() -> None:
                          f"{', '.join(OPTIONS)}, or none: every kernel)")
     what = {"--demo": " ocm demo uses", "--first": " of the actuator model",
             "--after-first": " ocm demo uses", "--after-demo": " only the tests use"}.get(args[0] if args else "", "")
-    tables = "" if args in (["--first"], ["--after-demo"]) else " and building the default lookup tables"
+    lanes = OPTIONS[args[0]] if args else tuple(LANES)
+    tables = " and building the default lookup tables" if "tables" in lanes else ""
     print(f"ocm: compiling the numba kernels{what}{tables} once (1-3 minutes on a fresh install; later runs load "
           "them from the cache)...", file=sys.stderr, flush=True)
     t = time.perf_counter()
-    warm(lanes=OPTIONS[args[0]] if args else tuple(LANES),
-         with_actuator=args not in (["--after-first"], ["--after-demo"]))
+    warm(lanes=lanes, with_actuator=not (args and args[0].startswith("--after-")))  # "after": it is cached
     cpu = sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
               for f in ("ru_utime", "ru_stime"))  # the lanes' processes have ended: children
     print(f"ocm: warm in {time.perf_counter() - t:.1f} s ({cpu:.1f} s CPU, every process)", file=sys.stderr,
