@@ -160,10 +160,11 @@ def truths_section(by_source: dict) -> list[str]:
     per run (``by_source``: {plant label: {experiment: metrics}}, e.g. the three truths of the twin),
     the paper's (open / closed loop) beside them. A run that tripped shows its figure as n/a and is
     named below the table."""
-    cells = {src: dict((row[0], row[2:]) for row in _truth_cells(m)) for src, m in by_source.items()}
+    rows = {src: _truth_cells(m) for src, m in by_source.items()}
+    cells = {src: {row[0]: row[2:] for row in r} for src, r in rows.items()}
     metrics, paper = [], {}
-    for m in by_source.values():
-        for name, pap, *_ in _truth_cells(m):
+    for r in rows.values():
+        for name, pap, *_ in r:
             if name not in paper:
                 metrics.append(name)
                 paper[name] = pap
