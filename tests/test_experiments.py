@@ -96,8 +96,12 @@ def test_characterisation_row_from_the_synthetic_example_data(out):
     assert m["force_error_pct"] < 3.0 and (out / "ocm_metrics.json").exists()
 
 
-def test_report_has_the_table_and_figures(out):
-    path = write_report(out.parent / "report_here", out)
+def test_report_has_the_table_and_figures(setup, tmp_path):
+    """The report of a folder holding a triangle run and the characterisation (made here: the suite's
+    workers do not share the module's folder)."""
+    run_trajectory(setup, "triangle", tmp_path, cycles=1)
+    run_characterisation(tmp_path)
+    path = write_report(tmp_path / "report_here", tmp_path)
     text = path.read_text()
     assert "| Metric (Table 2) | Paper, open loop / model | Paper, closed loop (PD) |" in text
     assert "This work, closed loop (PID) |" in text  # ki = 6 by default: integral action
