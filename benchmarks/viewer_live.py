@@ -30,7 +30,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import shutil
 import signal
 import sys
 import threading
@@ -203,7 +202,7 @@ def main():
     ap.add_argument("--pairs", type=int, default=2, help="runs without and with the viewer, alternating")
     ap.add_argument("--client", choices=("browser", "sse"), default="browser")
     args = ap.parse_args()
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    exe = page.find_chromium()
     if args.client == "browser" and exe is None:
         sys.exit("benchmarks/viewer_live.py: chromium is missing (`make browser`), or give --client sse")
     setup = common.twin_setup("paper_fit", 0)

@@ -340,7 +340,7 @@ def test_report_links_self_contained_views_and_the_pose_still_shows_the_tool_whe
     want += [cam["rect"]["x"], cam["rect"]["y"]]  # the canvas in the page
     assert np.linalg.norm(np.array([xs.mean() + 0.5, ys.mean() + 0.5]) - want) < PROBE_PX
     # no chromium: the replay page is written, no still, and the report's section says why
-    monkeypatch.setattr(views.shutil, "which", lambda name: None)
+    monkeypatch.setattr(shutil, "which", lambda name: None)
     bare = views.export_replays(exp, tmp_path / "bare", robot)
     assert bare["views"][0]["html"].is_file() and bare["views"][0]["png"] is None
     section = "\n".join(views_section(bare, tmp_path))

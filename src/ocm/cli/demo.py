@@ -137,9 +137,9 @@ def command(out: Path, seed: int, quick: bool) -> None:
         click.echo(f"[2/4] lookup tables: {out / 'lut'} (paper, paper_fit, from the cache) ({t['lut']:.1f} s)")
         rom, t["workspace"] = f_ws.result()
         click.echo(f"[3/4] workspace: {out / 'workspace'} ({t['workspace']:.1f} s)")
-        t0 = time.perf_counter()
         results = finish_experiments(out, out / "experiments", futures, t_start)
-        t["experiments"] = sum(results[k]["runtime_s"] for k in results if k != "runtime_s")
+        runtimes = {k: results[k]["runtime_s"] for k in results if k != "runtime_s"}  # wall s in its worker
+        t["experiments"] = sum(runtimes.values())
         click.echo(f"[4/4] experiments on the digital twin: {out / 'experiments'} ({t['experiments']:.1f} s of "
                    f"work, done {time.perf_counter() - t_start:.1f} s after the start)")
 
@@ -153,7 +153,7 @@ def command(out: Path, seed: int, quick: bool) -> None:
     t["views_after_experiments"] = time.perf_counter() - t0
     click.echo(f"views: {views.summary(v)}; {t['views_after_experiments']:.1f} s after the experiments")
     t["wall"] = time.perf_counter() - t_start
-    each = {k: round(results[k]["runtime_s"], 2) for k in results if k != "runtime_s"}  # wall s in its worker
+    each = {k: round(v, 2) for k, v in runtimes.items()}
     (out / "demo_metrics.json").write_text(json.dumps({"timings_s": t, "experiments_s": each, "workers": workers,
                                                        "rom": rom}, indent=2))
     click.echo(f"report: {report} (total {t['wall']:.1f} s wall, {workers} processes)")

@@ -69,15 +69,21 @@ CHROMIUM_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--use-angle=sw
                   "--disable-sync", "--no-first-run", "--disable-quic", "--hide-scrollbars")
 
 
+def find_chromium() -> str | None:
+    """The path of chromium (Debian's ``chromium`` or another distribution's ``chromium-browser``), or None."""
+    import shutil
+
+    return shutil.which("chromium") or shutil.which("chromium-browser")
+
+
 def still(html_file, png_file, size=(960, 640), chromium: str | None = None, timeout_s: float = 120.0,
           fragment: str = "") -> Path:
     """A still image (PNG) of an exported page, taken by headless chromium from the file (no server);
     ``fragment``: the address's ``#...`` part (a replay opens at ``t=SECONDS``)."""
-    import shutil
     import subprocess
     import tempfile
 
-    exe = chromium or shutil.which("chromium") or shutil.which("chromium-browser")
+    exe = chromium or find_chromium()
     if exe is None:
         raise RangeError("--still needs chromium (Debian package chromium: `make browser` installs it)")
     png = Path(png_file).resolve()

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 import re
-import shutil
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -56,7 +55,7 @@ def _take_stills(views: list[dict], stills: bool) -> str | None:
         v["png"] = None
     if not stills:
         return "stills were not asked for"
-    if (shutil.which("chromium") or shutil.which("chromium-browser")) is None:
+    if page.find_chromium() is None:
         return "chromium was not found, so no still images were made (`make browser` installs Debian's chromium)"
     firsts = [v for i, v in enumerate(views) if v["kind"] not in [w["kind"] for w in views[:i]]]
 
