@@ -58,13 +58,17 @@ def test_mass_matrix_is_the_kinetic_energy_of_the_point_masses(dyn):
 
 
 def test_energy_is_conserved_with_damping_off_and_valves_shut(dyn):
-    """10 s at 1 kHz, closed chambers of isothermal air, the potential's statics (exactly
-    conservative): |E - E0| <= 1e-6 of the oscillation energy."""
-    dyn = DynamicModel(dyn.model, DynamicsParams(tol_m=1e-13, statics="potential"), maps=dyn.maps)
+    """10 s at 1 kHz, closed chambers of isothermal air, the default model (the potential pinned to
+    eq. 35's equilibrium): |E - E0| <= 1e-6 of the oscillation energy, about an equilibrium that is
+    eq. 35's."""
+    dyn = DynamicModel(dyn.model, DynamicsParams(tol_m=1e-13), maps=dyn.maps)
     p = np.array([12e3, 4e3, 0.0])
     l_eq = dyn.static(p)
     c = dyn.content(l_eq, p)  # valves shut at the equilibrium's pressures
     l_star = dyn.static(c, gas=True, l0=l_eq)
+    assert np.abs(l_star - l_eq).max() < 1e-9  # shut at rest, it stays there
+    assert np.abs(dyn.eq35_force(l_star, c, gas=True)).max() < 1e-6  # N: eq. 35's equilibrium
+    assert np.abs(dyn.bias(c, gas=True)).max() > 0.05  # N: which the bare potential's is not
     l = l_star + np.array([0.002, -0.001, 0.0005])
     v = np.array([0.02, 0.0, -0.01])
     e_min = dyn.energy(l_star, np.zeros(3), c, gas=True)
@@ -80,14 +84,10 @@ def test_energy_is_conserved_with_damping_off_and_valves_shut(dyn):
     assert scale > 1e-4  # J: a real oscillation
     assert p_hi - p_lo > 200.0  # Pa: the gas is compressed and expanded (it stores energy)
     assert worst <= 1e-6 * scale
-    # the path energy (kinetic + the force's work from the equilibrium along straight paths) is the
-    # same invariant for a conservative force
-    e_path = 0.5 * v @ dyn.M @ v + dyn.path_potential(l, l_star, c, gas=True)
-    assert e_path == pytest.approx(e0 - e_min, rel=1e-6)
 
 
-def _circulation(model, l_c, p, gas, a=2e-3):
-    """(work of the force around a square of side ``a`` in the (l1, l2) plane at ``l_c``, the work
+def _circulation(force, l_c, a=2e-3):
+    """(work of ``force(l)`` around a square of side ``a`` in the (l1, l2) plane at ``l_c``, the work
     along its first side) J, Gauss-Legendre on every side."""
     x, w = np.polynomial.legendre.leggauss(8)
     e1, e2 = np.array([a, 0.0, 0.0]), np.array([0.0, a, 0.0])
@@ -95,40 +95,35 @@ def _circulation(model, l_c, p, gas, a=2e-3):
     works = []
     for k in range(4):
         s0, d = corners[k], corners[(k + 1) % 4] - corners[k]
-        works.append(sum(0.5 * wk * model.force(s0 + 0.5 * (1 + xk) * d, p, gas) @ d for xk, wk in zip(x, w)))
+        works.append(sum(0.5 * wk * force(s0 + 0.5 * (1 + xk) * d) @ d for xk, wk in zip(x, w)))
     return sum(works), abs(works[0])
 
 
-def test_eq35_statics_are_nearly_conservative(dyn):
+def test_eq35_statics_are_not_conservative_and_the_pinned_potential_is(dyn):
     """Eq. 35's floor-by-floor force is not a gradient: its work around a closed 2 mm square is a few
-    1e-3 of the work along one side (the potential's: round-off), its stiffness is unsymmetric by a
-    few 1e-3, and over 10 s of free oscillation with the valves shut the path energy (kinetic + the
-    force's work from the equilibrium) drifts by about 1e-3 of the oscillation energy."""
-    pot = DynamicModel(dyn.model, DynamicsParams(statics="potential"), maps=dyn.maps)
+    1e-3 of the work along one side and its stiffness is unsymmetric by a few 1e-3, which is why the
+    model integrates the potential and takes from eq. 35 only where it rests. The model's force
+    (the potential minus its constant bias): round-off around the loop, and zero where eq. 35's is."""
     p = np.array([12e3, 4e3, 0.0])
     c = dyn.content(dyn.static(p), p)
     l_star = dyn.static(c, gas=True)
-    loop, side = _circulation(dyn, l_star, c, True)
+    loop, side = _circulation(lambda x: dyn.eq35_force(x, c, True), l_star)
     assert 1e-4 < abs(loop) / side < 2e-2
-    loop, side = _circulation(pot, l_star, c, True)
+    loop, side = _circulation(lambda x: dyn.force(x, c, True), l_star)
     assert abs(loop) / side < 1e-9
-    K = dyn.hessian(l_star, c, gas=True)
+    h = 1e-7
+    K = np.column_stack([(dyn.eq35_force(l_star + h * e, c, True) - dyn.eq35_force(l_star - h * e, c, True)) / (2 * h)
+                         for e in np.eye(3)])
     assert 1e-4 < np.linalg.norm(K - K.T) / np.linalg.norm(K) < 1e-2
-    d = DynamicModel(dyn.model, DynamicsParams(tol_m=1e-13), maps=dyn.maps)
-    l, v = l_star + np.array([0.002, -0.001, 0.0005]), np.array([0.02, 0.0, -0.01])
-    e0 = 0.5 * v @ d.M @ v + d.path_potential(l, l_star, c, gas=True)
-    worst = 0.0
-    for i in range(10_000):
-        d.step(l, v, c, gas=True, damping=False)
-        if i % 100 == 99:
-            worst = max(worst, abs(0.5 * v @ d.M @ v + d.path_potential(l, l_star, c, gas=True) - e0) / e0)
-    assert 1e-5 < worst < 5e-3
+    # the two forces share their zero; their stiffnesses differ by the models' few per cent
+    assert np.abs(dyn.force(l_star, c, True)).max() < 1e-6
+    assert np.linalg.norm(dyn.hessian(l_star, c, True) - K) / np.linalg.norm(K) < 0.1
 
 
 @pytest.mark.parametrize("p", [(15e3, 5e3, 0.0), (0.0, 0.0, 0.0), (5e3, 20e3, 12e3)])
 def test_motion_settles_to_the_fk_pose_at_constant_pressure(dyn, p):
     """Damped motion from rest length at held pressures ends within 1e-6 m of Robot.fk's
-    equilibrium (eq. 35): column lengths and tool position."""
+    equilibrium (eq. 35): column lengths and tool position (the same model as the energy test)."""
     p = np.array(p)
     l, v = dyn.rest_lengths.copy(), np.zeros(3)
     for _ in range(2500):

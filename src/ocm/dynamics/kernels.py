@@ -4,10 +4,11 @@ Generalised coordinates: the three column lengths ``l`` (m) of one segment; ``z 
 B l`` (eq. 26, ``B`` the segment's ``su_matrix``). Every body is a point mass on the
 constant-curvature arc (as in the statics, :mod:`ocm.robot.statics`) at arc fraction ``alpha``
 with an offset ``o`` in its frame (the tool point). The potential ``W(l)`` (docs/model.md section
-10, "Potential") is the sum of the columns' OCM energy and pressure part (isothermal gas in a
+11, "Potential") is the sum of the columns' OCM energy and pressure part (isothermal gas in a
 chamber of fixed content, or a held gauge pressure), the backbone's OCM energy, the OCMs' bending
-energy, the strain stops and gravity. The step is a discrete-gradient rule (Gonzalez)
-(section 11, "Integration"). Packed constants: ``prm`` (indices ``P_*``), the OCM map table ``T``
+energy, the strain stops and gravity; a constant bias force (:func:`pin`) puts its equilibria at
+eq. 35's floor-by-floor statics (:func:`fk_force`, the FK's). The step is a discrete-gradient rule
+(Gonzalez) (section 11, "Integration"). Packed constants: ``prm`` (indices ``P_*``), the OCM map table ``T``
 (:mod:`ocm.dynamics.maps`), bodies ``bod`` (rows: alpha, o_x, o_y, o_z, mass). SI units.
 """
 
@@ -155,7 +156,7 @@ def potential(l, p, gas, prm, T, bod, grad, wk):
 # ----------------------------------------------------------------------------- eq. 35 statics
 # The generalised force of eq. 35's floor-by-floor statics on the three column lengths.
 #
-# The dynamic model's default statics (docs/model.md section 11, "Statics: eq. 35"): at column
+# What :func:`pin` solves for the dynamic model's equilibria (docs/model.md section 11, "Statics"): at column
 # lengths ``l`` (m, ``z = B l``) the floor loads of :func:`ocm.robot.statics.loads1` (gravity on
 # the bodies above each floor's base plate, the tool force), the backbone force and the OCMs'
 # secant bending stiffness of :func:`ocm.robot.fast.passive` and eq. 29's sharing
@@ -167,18 +168,16 @@ def potential(l, p, gas, prm, T, bod, grad, wk):
 #
 #     sum_j [l0 s_i (1 + eps(f_ij + tau_i, g_i P_i)) + spacer] = l_i,      Q_i = -tau_i
 #
-# (``Q`` the load minus the OCMs' push, the sign of ``grad W`` above: the column is
-# pushed back toward ``G_i``). ``tau_i`` by a fixed number of Newton steps from 0, so ``Q`` is a
-# smooth function of ``l`` and zero exactly where ``l = G(l)``: the equilibria of the dynamics are the
-# FK's (eq. 35). It is not the gradient of a potential (docs/model.md section 11 quantifies by how
-# much). ``s_i``, ``g_i``: the twin's rest-length scale and pressure-area gain (1 for the model). The
-# strain stops are the potential's one-sided springs on the column length. Below the table's lowest
-# pressure (a shut chamber expanded past it) the force extends affinely in P with the maps' area,
+# (``Q`` the load minus the OCMs' push, the sign of ``grad W`` above: the column is pushed back
+# toward ``G_i``). ``tau_i`` by one Newton step from 0, ``tau_i = (l_i - G_i)/(dG_i/dtau)`` (the
+# length mismatch over the column's compliance): zero exactly where ``l = G(l)``, the FK's fixed
+# point (eq. 35), with the exact ``tau``'s derivative there. It is not the gradient of a potential
+# (docs/model.md section 11 quantifies by how much), which is why the dynamics integrate the
+# potential and only pin its equilibrium here. ``s_i``, ``g_i``: the twin's rest-length scale and
+# pressure-area gain (1 for the model). The strain stops are the potential's one-sided springs on
+# the column length. Below the table's lowest pressure (a shut chamber expanded past it) the force
+# extends affinely in P with the maps' area,
 # ``F_A(eps, P) = F_A(eps, P_lo) + (P - P_lo) A(eps)``, at the column's mean strain. SI units.
-
-#: Newton steps of the load shift tau (quadratic convergence from the floors' own loads)
-SHIFT_STEPS = 3
-
 
 @njit(cache=True)
 def fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q):
@@ -210,19 +209,17 @@ def fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q):
             Pe = LM[li, L_P0]
         jj, tt, fa, span, dfa, dfb, okP = strain_p(LM, li, LB, Pe)
         c, sn = SG[0, SG_COS + i], SG[0, SG_SIN + i]
-        tau = 0.0
-        for _ in range(SHIFT_STEPS):
-            h, dh = -l[i], 0.0
-            for j in range(F):
-                f = share_terms(out[0, j, 0] - fbb, out[0, j, 1] + mxp, out[0, j, 2] - myp, k2, c, sn) + tau - shift
-                e, eF, _, _ = strain_f(LM, li, LB, f, jj, tt, fa, span, dfa, dfb, okP)
-                h += l0 * s * (1.0 + e) + sp
-                dh += l0 * s * eF
-            if not dh < 0.0:  # every floor outside the table: the maps' slope at the mean strain
-                lo, st_ = prm[P_LO], prm[P_STEP]
-                k = -(map_eval(T, lo, st_, eps, 0)[1] + Pe * map_eval(T, lo, st_, eps, 1)[1])
-                dh = -F * l0 * s / max(k, 1.0)
-            tau -= h / dh
+        h, dh = -l[i], 0.0
+        for j in range(F):
+            f = share_terms(out[0, j, 0] - fbb, out[0, j, 1] + mxp, out[0, j, 2] - myp, k2, c, sn) - shift
+            e, eF, _, _ = strain_f(LM, li, LB, f, jj, tt, fa, span, dfa, dfb, okP)
+            h += l0 * s * (1.0 + e) + sp
+            dh += l0 * s * eF
+        if not dh < 0.0:  # every floor outside the table: the maps' slope at the mean strain
+            lo, st_ = prm[P_LO], prm[P_STEP]
+            k = -(map_eval(T, lo, st_, eps, 0)[1] + Pe * map_eval(T, lo, st_, eps, 1)[1])
+            dh = -F * l0 * s / max(k, 1.0)
+        tau = -h / dh
         Q[i] = -tau
         lim_hi = F * (l0 * s * (1.0 + prm[P_EMAX]) + sp)
         lim_lo = F * (l0 * s * (1.0 + prm[P_EMIN]) + sp)
@@ -296,41 +293,28 @@ def solve3(A, b, x):
 
 
 @njit(cache=True)
-def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc, a_step):
-    """One step of ``M l'' + D l' + Q_s(l) = Q``: updates ``l``, ``v`` (3,) in place; returns the
-    Newton iterations used (``max_iter + 1`` if not converged). ``a_step`` (3,): the step's mean
-    acceleration ``(v1 - v0)/dt`` on return; with ``fk`` a finite ``a_step`` on entry (the previous
-    step's) is the Newton predictor's, in place of the explicit acceleration at ``l0`` (one
-    evaluation of the force fewer).
+def dg_step(l, v, p, gas, f_base, bias, dt, M, D, prm, T, bod, tool, tol, max_iter):
+    """One step of ``M l'' + D l' + grad W(l) = Q_tool(l) + bias``: updates ``l``, ``v`` (3,) in
+    place; returns the Newton iterations used (``max_iter + 1`` if not converged).
 
-    ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar - dt D (v0 + v1)/2 + dt Q(mid)``.
-    Without ``fk`` (the potential's statics, ``Q_s = grad W``) ``gbar`` is the discrete gradient
-    ``gt + (W(l1) - W(l0) - gt . dl) dl / |dl|^2``, ``gt = (grad W(l0) + grad W(l1))/2`` (the
-    trapezoidal form of Gonzalez's: one potential evaluation per Newton iteration), so that with
-    ``D = 0, Q = 0`` the energy ``v.M v/2 + W`` is conserved exactly and a quadratic ``W`` gives the
-    implicit midpoint rule. With ``fk`` (eq. 35's statics) ``gbar - Q(mid)`` is :func:`fk_force` at
-    the midpoint (constants ``fkc``, the tool force in its loads): the implicit midpoint rule
-    (section 11)."""
-    buf = np.empty(36)
+    ``bias`` (3,) N: a constant generalised force (:func:`pin`'s, which puts the equilibria at eq.
+    35's; zeros for the bare potential). ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar -
+    dt D (v0 + v1)/2 + dt (Q_tool(mid) + bias)``, ``gbar`` the discrete gradient ``gt + (W(l1) - W(l0)
+    - gt . dl) dl / |dl|^2``, ``gt = (grad W(l0) + grad W(l1))/2`` (the trapezoidal form of
+    Gonzalez's: one potential evaluation per Newton iteration). With ``D = 0`` and no tool force the
+    energy ``v.M v/2 + W - bias . l`` is conserved exactly; a quadratic ``W`` gives the implicit
+    midpoint rule (section 11)."""
+    buf = np.empty(24)
     g0, gm, g1, Q = buf[0:3], buf[3:6], buf[6:9], buf[9:12]
     kd, mid, l1, R = buf[12:15], buf[15:18], buf[18:21], buf[21:24]
-    delta, wk = buf[24:27], np.empty(12)
+    delta, wk = np.empty(3), np.empty(12)
     A = np.empty((3, 3))
-    W0 = W1 = 0.0
-    # predictor: the explicit acceleration at l0 (or, eq. 35's statics, the previous step's)
-    if fk and math.isfinite(a_step[0]):
-        for i in range(3):
-            delta[i] = a_step[i]
-    else:
-        if fk:
-            fk_force(l, p, gas, f_base, prm, T, bod, fkc, g0)
-            Q[0] = Q[1] = Q[2] = 0.0
-        else:
-            W0 = potential(l, p, gas, prm, T, bod, g0, wk)
-            generalised_force(l, f_base, prm, tool, Q, wk)
-        for i in range(3):
-            R[i] = Q[i] - g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
-        solve3(M, R, delta)
+    # predictor: the explicit acceleration at l0
+    W0 = potential(l, p, gas, prm, T, bod, g0, wk)
+    generalised_force(l, f_base, prm, tool, Q, wk)
+    for i in range(3):
+        R[i] = Q[i] + bias[i] - g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
+    solve3(M, R, delta)
     for i in range(3):
         l1[i] = l[i] + dt * v[i] + 0.5 * dt * dt * delta[i]
     it = 0
@@ -339,17 +323,14 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk
         dl0, dl1, dl2 = l1[0] - l[0], l1[1] - l[1], l1[2] - l[2]
         for i in range(3):
             mid[i] = 0.5 * (l[i] + l1[i])
+        W1 = potential(l1, p, gas, prm, T, bod, g1, wk)
+        for i in range(3):
+            gm[i] = 0.5 * (g0[i] + g1[i])
         corr = 0.0
-        if fk:
-            fk_force(mid, p, gas, f_base, prm, T, bod, fkc, gm)
-        else:
-            W1 = potential(l1, p, gas, prm, T, bod, g1, wk)
-            for i in range(3):
-                gm[i] = 0.5 * (g0[i] + g1[i])
-            nn = dl0 * dl0 + dl1 * dl1 + dl2 * dl2
-            if nn > 1e-30:
-                corr = (W1 - W0 - (gm[0] * dl0 + gm[1] * dl1 + gm[2] * dl2)) / nn
-            generalised_force(mid, f_base, prm, tool, Q, wk)
+        nn = dl0 * dl0 + dl1 * dl1 + dl2 * dl2
+        if nn > 1e-30:
+            corr = (W1 - W0 - (gm[0] * dl0 + gm[1] * dl1 + gm[2] * dl2)) / nn
+        generalised_force(mid, f_base, prm, tool, Q, wk)
         dl = (dl0, dl1, dl2)
         column_stiffness(mid, p, gas, prm, T, kd)
         for i in range(3):
@@ -359,7 +340,7 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk
                 acc += M[i, j] * (vj - v[j]) + dt * D[i, j] * 0.5 * (vj + v[j])
                 A[i, j] = 2.0 * M[i, j] / dt + D[i, j]
             A[i, i] += 0.5 * dt * kd[i]
-            R[i] = acc + dt * (gm[i] + corr * dl[i]) - dt * Q[i]
+            R[i] = acc + dt * (gm[i] + corr * dl[i]) - dt * (Q[i] + bias[i])
         solve3(A, R, delta)
         step = 0.0
         for i in range(3):
@@ -370,8 +351,62 @@ def dg_step(l, v, p, gas, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk
     else:
         it = max_iter + 1
     for i in range(3):
-        vi = 2.0 * (l1[i] - l[i]) / dt - v[i]
-        a_step[i] = (vi - v[i]) / dt
-        v[i] = vi
+        v[i] = 2.0 * (l1[i] - l[i]) / dt - v[i]
         l[i] = l1[i]
     return it
+
+
+#: the pin's chord Newton: finite-difference step (m) of its Jacobian, the iterations a full solve
+#: may take, and the steps a Jacobian serves at most
+PIN_H = 1e-7
+PIN_ITER = 40
+PIN_REUSE = 20
+
+
+@njit(cache=True)
+def pin(l, p, gas, f_base, prm, T, bod, tool, fkc, tol, max_it, J, r, bias):
+    """Eq. 35's equilibrium, and the bias that puts the potential's equilibrium there.
+
+    Chord Newton on :func:`fk_force` ``= 0`` from ``l`` (3,) m, in place, toward the column lengths
+    of ``Robot.fk``'s pose at held gauge pressures ``p`` or, with ``gas``, chamber contents ``p``
+    (Pa m^3), tool force ``f_base`` (base frame, N): until a step moves no column by ``tol`` (m), at
+    most ``max_it`` steps (one, to track a moving equilibrium from step to step). ``J`` (3, 3): the
+    chord's Jacobian, in and out (NaN: compute it); ``r`` (2,): the residual (N) when it was computed
+    and the steps left to it: a residual twice that, one that did not halve within this call, or
+    ``PIN_REUSE`` steps compute it afresh. Then
+    ``bias = grad W(l) - Q_tool(l)`` (3,) N, so that ``grad W - Q_tool - bias`` vanishes at ``l``: a
+    constant force for given chambers and load, so the biased potential ``W - bias . l`` stays
+    exactly conservative (docs/model.md section 11). Returns the last step (m)."""
+    Q, Qp, Qm, x, dl, wk = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(12)
+    fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q)
+    step, last = math.inf, math.inf
+    for it in range(max_it):
+        rn = max(abs(Q[0]), abs(Q[1]), abs(Q[2]))
+        r[1] -= 1.0
+        if not math.isfinite(J[0, 0]) or rn > 2.0 * r[0] + 1e-9 or r[1] < 0.0 or rn > 0.5 * last:
+            for j in range(3):
+                for i in range(3):
+                    x[i] = l[i]
+                x[j] = l[j] + PIN_H
+                fk_force(x, p, gas, f_base, prm, T, bod, fkc, Qp)
+                x[j] = l[j] - PIN_H
+                fk_force(x, p, gas, f_base, prm, T, bod, fkc, Qm)
+                for i in range(3):
+                    J[i, j] = (Qp[i] - Qm[i]) / (2.0 * PIN_H)
+            r[0], r[1] = rn, PIN_REUSE
+        solve3(J, Q, dl)
+        step = 0.0
+        for i in range(3):
+            dl[i] = min(max(dl[i], -0.005), 0.005)
+            step = max(step, abs(dl[i]))
+            l[i] -= dl[i]
+        if step < tol:
+            break
+        last = rn
+        if it + 1 < max_it:
+            fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q)
+    potential(l, p, gas, prm, T, bod, bias, wk)
+    generalised_force(l, f_base, prm, tool, Q, wk)
+    for i in range(3):
+        bias[i] -= Q[i]
+    return step

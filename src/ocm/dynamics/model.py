@@ -1,10 +1,9 @@
 """The dynamic model of a one-segment OCM manipulator (docs/model.md section 11).
 
-``M l'' + D l' + Q_s(l; chambers) = Q_tool(t)`` in the three column lengths ``l`` (m), with the
-statics' generalised force ``Q_s`` either eq. 35's floor-by-floor statics
-(:func:`ocm.dynamics.kernels.fk_force`, the default: the equilibria are the FK's, the force is not
-exactly conservative) or ``grad W`` of the potential below (virtual work with uniform floors,
-exactly conservative):
+``M l'' + D l' + grad W(l; chambers) = Q_tool(t) + bias`` in the three column lengths ``l`` (m): a
+Lagrangian model, exactly conservative without damping, whose static equilibria are the FK's
+(eq. 35) by a constant bias force (:func:`ocm.dynamics.kernels.pin`, ``statics="fk"``, the
+default) or the bare potential's (``statics="potential"``, ``bias = 0``):
 
 * ``M`` (3, 3): the kinetic energy of the statics' point masses (each floor's OCMs at its centre,
   the plates, tool and payload at the tool point; :mod:`ocm.robot.statics`) on the
@@ -15,11 +14,15 @@ exactly conservative):
 * ``D``: a viscous dashpot per column (``column_damping_Ns_per_m``);
 * ``Q_tool``: a force at the tool point (the loads of a :class:`ocm.twin.LoadSchedule`).
 
+* ``bias``: ``grad W - Q_tool`` at eq. 35's equilibrium for the present chambers and tool load
+  (eq. 35's floor-by-floor force, :func:`ocm.dynamics.kernels.fk_force`, is not a gradient, so it
+  fixes only where the model rests; the motion about it is the potential's).
+
 The chambers are either held at gauge pressures (``gas=False``: an ideal pressure source) or
 closed volumes of isothermal air with content ``c = P_abs V`` (``gas=True``), whose pressure
 follows the volume the columns' OCMs enclose (:mod:`ocm.dynamics.pneumatics` fills them).
-:meth:`DynamicModel.static` solves ``Q_s = Q`` (Newton), :meth:`DynamicModel.modes` gives the
-small-oscillation frequencies (eigenvalues of ``M^-1 K``, ``K = dQ_s/dl``).
+:meth:`DynamicModel.static` gives the equilibrium, :meth:`DynamicModel.modes` the
+small-oscillation frequencies (eigenvalues of ``M^-1 K``, ``K = d^2 W/dl^2``).
 """
 
 from __future__ import annotations
@@ -38,8 +41,8 @@ from ocm.robot import statics as st
 
 #: atmospheric pressure (Pa): gauge pressures are against it
 P_ATM = 101_325.0
-#: the statics of the model: eq. 35's floor by floor (its equilibria are the FK's), or the
-#: potential's virtual work with uniform floors (exactly conservative)
+#: the statics of the model: the potential pinned to eq. 35's floor-by-floor equilibria (the
+#: FK's), or the bare potential's virtual work with uniform floors (both exactly conservative)
 STATICS = ("fk", "potential")
 
 
@@ -50,9 +53,8 @@ class DynamicsParams:
     ``column_damping_Ns_per_m``: viscous damping of each column's OCM film; ``stop_stiffness_N_per_m``:
     the strain stops (tether and end caps) as stiff one-sided springs; ``dt_s``: the integration
     step; ``tol_m``: Newton tolerance of a step; ``dead_volume_m3``: tube and fitting volume added
-    to each channel's chambers; ``statics``: one of :data:`STATICS`, the generalised elastic,
-    pressure and gravity force (``fk``: :func:`ocm.dynamics.kernels.fk_force`; ``potential``:
-    ``grad W``)."""
+    to each channel's chambers; ``statics``: one of :data:`STATICS`, where the model rests
+    (``fk``: eq. 35's equilibria, :func:`ocm.dynamics.kernels.pin`; ``potential``: ``grad W = Q``)."""
 
     column_damping_Ns_per_m: float = 3.0
     stop_stiffness_N_per_m: float = 5e4
@@ -117,15 +119,19 @@ class DynamicModel:
         self.rest_lengths = np.full(3, F * (seg.l0 + seg.spacer))
         self.set_payload(payload_kg)
         self.D = pr.column_damping_Ns_per_m * np.eye(3)
-        self.fk = pr.statics == "fk"
+        self.pinned = pr.statics == "fk"
         rb = model.robot
         LB, LM = rb._tables
         W = st.load_work(1, F)
         self.fkc = (rb._sg, rb._fr, LM, LB, np.zeros((1, 3)), np.zeros(3), W[6], W[7], W[10])
         self._RT = np.ascontiguousarray(np.asarray(model.base, dtype=float)[:3, :3].T)
         self._default_pneumatics = PneumaticParams()
-        self._pn: PneumaticParams | None = None
-        self._pn_consts = (0.0, 0.0)
+        # the pin's state: eq. 35's equilibrium and chord Jacobian (warm starts), the bias of a key
+        self._pin_l = self.rest_lengths.copy()
+        self._pin_J = np.full((3, 3), np.nan)
+        self._pin_r = np.zeros(2)
+        self._bias = np.zeros(3)
+        self._bias_key: tuple | None = None
 
     # ------------------------------------------------------------------ inertia
     def _body_jacobians(self, z):
@@ -172,39 +178,57 @@ class DynamicModel:
         """A world-frame force at the tool point (3,) N in the base frame."""
         return self._RT @ np.asarray(f_world, dtype=float)
 
-    def force(self, l, p, gas: bool = False, f_base=(0.0, 0.0, 0.0)) -> np.ndarray:
-        """The statics' generalised force (3,) N at column lengths ``l``: the loads minus the OCMs'
-        push, minus the tool force's share (``grad W - Q`` with ``statics="potential"``, eq. 35's
-        :func:`ocm.dynamics.kernels.fk_force` with ``"fk"``); zero at a static equilibrium."""
-        l, fb = np.asarray(l, dtype=float), np.asarray(f_base, dtype=float)
+    def eq35_force(self, l, p, gas: bool = False, f_base=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """Eq. 35's floor-by-floor generalised force (3,) N at column lengths ``l`` (m)
+        (:func:`ocm.dynamics.kernels.fk_force`): zero exactly at ``Robot.fk``'s pose; not a gradient."""
         out = np.zeros(3)
-        if self.fk:
-            kn.fk_force(l, np.asarray(p, dtype=float), gas, fb, self.prm, self.maps.table, self.bodies, self.fkc, out)
-            return out
+        kn.fk_force(np.asarray(l, dtype=float), np.asarray(p, dtype=float), gas, np.asarray(f_base, dtype=float),
+                    self.prm, self.maps.table, self.bodies, self.fkc, out)
+        return out
+
+    def bias(self, p, gas: bool = False, f_base=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """The constant generalised force (3,) N that puts the potential's equilibrium at eq. 35's
+        for held pressures or chamber contents ``p`` and tool force ``f_base`` (base frame, N)
+        (:func:`ocm.dynamics.kernels.pin`; zeros with ``statics="potential"``)."""
+        if not self.pinned:
+            return np.zeros(3)
+        p, fb = np.asarray(p, dtype=float), np.asarray(f_base, dtype=float)
+        key = (p.tobytes(), bool(gas), fb.tobytes(), self.payload_kg)
+        if key != self._bias_key:
+            step = kn.pin(self._pin_l, p, gas, fb, self.prm, self.maps.table, self.bodies, self.tool, self.fkc,
+                          1e-12, kn.PIN_ITER, self._pin_J, self._pin_r, self._bias)
+            if not step < 1e-12:
+                self._pin_l[:], self._pin_J[0, 0] = self.rest_lengths, np.nan
+                raise DesignError(f"dynamics: eq. 35's equilibrium not found at p = {p.tolist()}")
+            self._bias_key = key
+        return self._bias.copy()
+
+    def force(self, l, p, gas: bool = False, f_base=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """The model's generalised force (3,) N at column lengths ``l``: ``grad W - Q_tool - bias``,
+        the loads minus the OCMs' push minus the tool force's share; zero at a static equilibrium."""
+        l, fb = np.asarray(l, dtype=float), np.asarray(f_base, dtype=float)
         Q = np.zeros(3)
         kn.generalised_force(l, fb, self.prm, self.tool, Q, np.empty(12))
-        return self.potential(l, p, gas)[1] - Q
+        return self.potential(l, p, gas)[1] - Q - self.bias(p, gas, fb)
 
-    def hessian(self, l, p, gas: bool = False, h: float = 1e-7, f_base=(0.0, 0.0, 0.0)) -> np.ndarray:
-        """Stiffness ``K = d(force)/dl`` (3, 3) N/m by central differences of :meth:`force`
-        (symmetrised with the potential's statics, where it is ``d^2 W/dl^2``; eq. 35's is not
-        symmetric)."""
+    def hessian(self, l, p, gas: bool = False, h: float = 1e-7) -> np.ndarray:
+        """Stiffness ``K = d^2 W/dl^2`` (3, 3) N/m by central differences of the gradient, symmetrised
+        (the bias and a constant tool force add none; the tool force's own change is left out)."""
         l = np.asarray(l, dtype=float)
         K = np.zeros((3, 3))
         for j in range(3):
             e = np.zeros(3)
             e[j] = h
-            K[:, j] = (self.force(l + e, p, gas, f_base) - self.force(l - e, p, gas, f_base)) / (2 * h)
-        return K if self.fk else 0.5 * (K + K.T)
+            K[:, j] = (self.potential(l + e, p, gas)[1] - self.potential(l - e, p, gas)[1]) / (2 * h)
+        return 0.5 * (K + K.T)
 
     def static(self, p, gas: bool = False, f_base=(0.0, 0.0, 0.0), l0=None, tol: float = 1e-12) -> np.ndarray:
-        """Column lengths (3,) m where :meth:`force` is zero (the model's static equilibrium; eq. 35's
-        with ``statics="fk"``) at held pressures or chamber contents ``p``, tool force ``f_base``
-        (base frame, N). Newton from ``l0``."""
+        """Column lengths (3,) m where :meth:`force` is zero (the model's static equilibrium: eq. 35's,
+        ``Robot.fk``'s, with ``statics="fk"``) at held pressures or chamber contents ``p``, tool force
+        ``f_base`` (base frame, N). Newton from ``l0``."""
         l = np.array(self.rest_lengths if l0 is None else l0, dtype=float)
         for _ in range(100):
-            K = self.hessian(l, p, gas, f_base=f_base)
-            dl = np.clip(np.linalg.solve(K, -self.force(l, p, gas, f_base)), -0.005, 0.005)
+            dl = np.clip(np.linalg.solve(self.hessian(l, p, gas), -self.force(l, p, gas, f_base)), -0.005, 0.005)
             l = l + dl
             if np.abs(dl).max() < tol:
                 return l
@@ -213,46 +237,40 @@ class DynamicModel:
 
     def modes(self, l, p, gas: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """(frequencies (3,) Hz ascending, mode shapes (3, 3) columns) of small oscillations about
-        ``l``: the eigenvalues of ``M^-1 K`` (undamped; their real parts, for eq. 35's slightly
-        unsymmetric ``K``)."""
-        K = self.hessian(l, p, gas)
-        w2, vec = np.linalg.eig(np.linalg.solve(self.M, K))
+        ``l``: the eigenvalues of ``M^-1 K`` (undamped)."""
+        w2, vec = np.linalg.eig(np.linalg.solve(self.M, self.hessian(l, p, gas)))
         order = np.argsort(w2.real)
         return np.sqrt(w2.real[order]) / (2 * np.pi), vec.real[:, order]
 
-    def path_potential(self, l, l_ref, p, gas: bool = False, nodes: int = 8) -> float:
-        """Work (J) of :meth:`force` along the straight path from ``l_ref`` to ``l`` (Gauss-Legendre,
-        ``nodes`` points): ``W(l) - W(l_ref)`` for a conservative force, and with it an energy
-        ``v.M v/2 + path_potential`` whose drift measures how far eq. 35's force is from conservative."""
-        x, w = np.polynomial.legendre.leggauss(nodes)
-        a, d = np.asarray(l_ref, dtype=float), np.asarray(l, dtype=float) - np.asarray(l_ref, dtype=float)
-        return float(sum(0.5 * wk * self.force(a + 0.5 * (1 + xk) * d, p, gas) @ d for xk, wk in zip(x, w)))
-
     def energy(self, l, v, p, gas: bool = False) -> float:
-        """``v.M v/2 + W`` (J)."""
+        """``v.M v/2 + W - bias . l`` (J), no tool force: the invariant of an undamped step."""
         v = np.asarray(v, dtype=float)
-        return 0.5 * float(v @ self.M @ v) + self.potential(l, p, gas)[0]
+        return 0.5 * float(v @ self.M @ v) + self.potential(l, p, gas)[0] - float(self.bias(p, gas) @ l)
 
     def step(self, l, v, p, gas: bool = False, f_base=(0.0, 0.0, 0.0), damping: bool = True) -> int:
         """One step of ``dt_s`` (in place on ``l``, ``v``; returns the Newton iterations)."""
         pr = self.params
         D = self.D if damping else np.zeros((3, 3))
-        return kn.dg_step(l, v, np.asarray(p, dtype=float), gas, np.asarray(f_base, dtype=float), pr.dt_s,
-                          self.M, D, self.prm, self.maps.table, self.bodies, self.tool, pr.tol_m, pr.max_iter,
-                          self.fk, self.fkc, np.full(3, np.nan))
+        p, fb = np.asarray(p, dtype=float), np.asarray(f_base, dtype=float)
+        return kn.dg_step(l, v, p, gas, fb, self.bias(p, gas, fb), pr.dt_s, self.M, D, self.prm, self.maps.table,
+                          self.bodies, self.tool, pr.tol_m, pr.max_iter)
 
     def advance(self, l, v, c, p0, p1, n: int, f_base=(0.0, 0.0, 0.0), pneumatics=None) -> np.ndarray:
         """``n`` steps with the regulator outputs moving linearly from ``p0`` to ``p1`` (gauge Pa),
-        the chambers filling through the tubes (:func:`ocm.dynamics.pneumatics.advance`); in place on
-        ``l``, ``v``, ``c``. Returns the chambers' gauge pressures (3,) Pa at the end."""
+        the chambers filling through the tubes (:func:`ocm.dynamics.pneumatics.advance`; the bias
+        from each step's chamber contents); in place on ``l``, ``v``, ``c``. Returns the
+        chambers' gauge pressures (3,) Pa at the end."""
         pn = pneumatics or self._default_pneumatics
-        if pn is not self._pn:  # the tube's constants, once per pneumatics (the twin calls this per 5 ms)
-            self._pn, self._pn_consts = pn, (pn.conductance, pn.flow_limit(P_ATM))
         pr, out = self.params, np.zeros(3)
-        kappa, q_max = self._pn_consts
-        pn_advance(l, v, c, np.asarray(p0, dtype=float), np.asarray(p1, dtype=float), int(n), pr.dt_s, kappa, q_max,
-                   np.asarray(f_base, dtype=float), self.M, self.D, self.prm, self.maps.table, self.bodies, self.tool,
-                   pr.tol_m, pr.max_iter, self.fk, self.fkc, out)
+        self._bias_key = None  # the kernel moves the pin's state
+        worst = pn_advance(l, v, c, np.asarray(p0, dtype=float), np.asarray(p1, dtype=float), int(n), pr.dt_s,
+                   pn.conductance, pn.flow_limit(P_ATM), np.asarray(f_base, dtype=float), self.M, self.D, self.prm,
+                   self.maps.table, self.bodies, self.tool, pr.tol_m, pr.max_iter, self.pinned, self.fkc,
+                   self._pin_l, self._pin_J, self._pin_r, self._bias, out)
+        if worst < 0:
+            self._pin_l[:], self._pin_J[0, 0] = self.rest_lengths, np.nan
+            raise DesignError(f"dynamics: eq. 35's equilibrium lost with the chambers at "
+                              f"{self.pressure(l, c).tolist()} Pa")
         return out
 
     def pose(self, l):

@@ -20,10 +20,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from ocm.compiling import njit
-from ocm.dynamics.kernels import P_PATM, chamber_volume, dg_step
+from ocm.dynamics.kernels import P_PATM, chamber_volume, dg_step, pin
 from ocm.errors import DesignError
 
 #: dynamic viscosity of air at 20 degC (Pa s)
@@ -78,20 +76,26 @@ def fill(c, V, p_reg_abs, kappa, q_max, dt):
 
 
 @njit(cache=True)
-def advance(l, v, c, p0, p1, n, dt, kappa, q_max, f_base, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc, chamber):
+def advance(l, v, c, p0, p1, n, dt, kappa, q_max, f_base, M, D, prm, T, bod, tool, tol, max_iter, pinned, fkc, pin_l,
+            pin_J, pin_r, bias, chamber):
     """``n`` steps of ``dt``: per step the regulator output moves linearly from ``p0`` to ``p1``
     (gauge, Pa, (3,)), each channel's chambers fill through the tube at the current volume, then
     the mechanics take one discrete-gradient step with the contents held. In place on ``l``, ``v``,
-    ``c``; the chambers' gauge pressures at the end go to ``chamber`` (3,). Returns the most Newton
-    iterations of a step."""
+    ``c``; the chambers' gauge pressures at the end go to ``chamber`` (3,). With ``pinned`` the bias
+    force (3,) is :func:`ocm.dynamics.kernels.pin`'s for each step's contents, after the fill: one
+    chord step a step, tracking eq. 35's equilibrium ``pin_l`` (its Jacobian and residual state
+    ``pin_J``, ``pin_r``, in place); else ``bias`` is used as given. Returns the most Newton
+    iterations of a step, or -1 if the pin's equilibrium is lost (not finite)."""
     worst = 0
-    acc = np.full(3, np.nan)  # the predictor's acceleration, carried from step to step
     for k in range(n):
         frac = (k + 1.0) / n
         for i in range(3):
             pr = p0[i] + (p1[i] - p0[i]) * frac + prm[P_PATM]
             c[i] = fill(c[i], chamber_volume(l[i], i, prm, T), pr, kappa, q_max, dt)
-        it = dg_step(l, v, c, True, f_base, dt, M, D, prm, T, bod, tool, tol, max_iter, fk, fkc, acc)
+        if pinned and not math.isfinite(pin(pin_l, c, True, f_base, prm, T, bod, tool, fkc, 0.0, 1, pin_J, pin_r,
+                                            bias) + bias[0] + bias[1] + bias[2]):
+            return -1
+        it = dg_step(l, v, c, True, f_base, bias, dt, M, D, prm, T, bod, tool, tol, max_iter)
         worst = max(worst, it)
     for i in range(3):
         chamber[i] = c[i] / chamber_volume(l[i], i, prm, T) - prm[P_PATM]
