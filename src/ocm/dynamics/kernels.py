@@ -81,6 +81,17 @@ def column_strain(l_i, i, prm):
 
 
 @njit(cache=True)
+def stop_spring(l_i, i, prm):
+    """(energy J, force N, stiffness N/m) of column ``i``'s strain stops at length ``l_i`` (m): a
+    one-sided spring of ``P_KSTOP`` beyond the lengths of the strain limits ``strain_min/max``."""
+    F, l0s, sp, k = prm[P_F], prm[P_L0] * prm[P_SCALE + i], prm[P_SPACER], prm[P_KSTOP]
+    over = l_i - F * (l0s * (1.0 + prm[P_EMAX]) + sp)
+    if over <= 0.0:
+        over = min(l_i - F * (l0s * (1.0 + prm[P_EMIN]) + sp), 0.0)
+    return 0.5 * k * over * over, k * over, (k if over != 0.0 else 0.0)
+
+
+@njit(cache=True)
 def chamber_volume(l_i, i, prm, T):
     """Volume (m^3) of channel ``i``'s chambers at column length ``l_i``: the dead volume, ``F`` rest
     volumes and the volume change ``g F s l0 int_0^eps A`` (maps)."""
@@ -117,15 +128,9 @@ def potential(l, p, gas, prm, T, bod, grad, wk):
             P = p[i]
             W -= P * dV
         grad[i] = -f0 - P * g * a
-        lim_hi = F * (l0 * s * (1.0 + prm[P_EMAX]) + sp)
-        lim_lo = F * (l0 * s * (1.0 + prm[P_EMIN]) + sp)
-        k = prm[P_KSTOP]
-        if l[i] > lim_hi:
-            W += 0.5 * k * (l[i] - lim_hi) ** 2
-            grad[i] += k * (l[i] - lim_hi)
-        elif l[i] < lim_lo:
-            W += 0.5 * k * (l[i] - lim_lo) ** 2
-            grad[i] += k * (l[i] - lim_lo)
+        w_stop, f_stop, _ = stop_spring(l[i], i, prm)
+        W += w_stop
+        grad[i] += f_stop
     S = prm[P_B] * l[0] + prm[P_B + 1] * l[1] + prm[P_B + 2] * l[2]
     ux = prm[P_B + 3] * l[0] + prm[P_B + 4] * l[1] + prm[P_B + 5] * l[2]
     uy = prm[P_B + 6] * l[0] + prm[P_B + 7] * l[1] + prm[P_B + 8] * l[2]
@@ -202,7 +207,7 @@ def fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q):
         s, g = prm[P_SCALE + i], prm[P_GAIN + i]
         P = p[i] / chamber_volume(l[i], i, prm, T) - prm[P_PATM] if gas else p[i]
         Pe = g * P
-        eps = (l[i] / F - sp) / (l0 * s) - 1.0
+        eps = column_strain(l[i], i, prm)
         shift = 0.0
         if Pe < LM[li, L_P0]:  # below the table (a closed chamber expanded): affine in P, as the maps
             shift = (Pe - LM[li, L_P0]) * map_eval(T, prm[P_LO], prm[P_STEP], eps, 1)[0]
@@ -220,13 +225,7 @@ def fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q):
             k = -(map_eval(T, lo, st_, eps, 0)[1] + Pe * map_eval(T, lo, st_, eps, 1)[1])
             dh = -F * l0 * s / max(k, 1.0)
         tau = -h / dh
-        Q[i] = -tau
-        lim_hi = F * (l0 * s * (1.0 + prm[P_EMAX]) + sp)
-        lim_lo = F * (l0 * s * (1.0 + prm[P_EMIN]) + sp)
-        if l[i] > lim_hi:
-            Q[i] += prm[P_KSTOP] * (l[i] - lim_hi)
-        elif l[i] < lim_lo:
-            Q[i] += prm[P_KSTOP] * (l[i] - lim_lo)
+        Q[i] = -tau + stop_spring(l[i], i, prm)[1]
 
 
 @njit(cache=True)
@@ -254,7 +253,7 @@ def generalised_force(l, f_base, prm, tool, Q, wk):
 def column_stiffness(l, p, gas, prm, T, out):
     """Diagonal column stiffness d(grad W)_i/dl_i (N/m) without gravity and backbone (the
     integration's Newton matrix), into ``out`` (3,)."""
-    F, l0, sp = prm[P_F], prm[P_L0], prm[P_SPACER]
+    F, l0 = prm[P_F], prm[P_L0]
     for i in range(3):
         s, g = prm[P_SCALE + i], prm[P_GAIN + i]
         deps = 1.0 / (F * l0 * s)
@@ -267,10 +266,7 @@ def column_stiffness(l, p, gas, prm, T, out):
             k = -(df0 + P * g * da) * deps + (p[i] / (V * V)) * (g * a) ** 2
         else:
             k = -(df0 + p[i] * g * da) * deps
-        lim_hi = F * (l0 * s * (1.0 + prm[P_EMAX]) + sp)
-        lim_lo = F * (l0 * s * (1.0 + prm[P_EMIN]) + sp)
-        if l[i] > lim_hi or l[i] < lim_lo:
-            k += prm[P_KSTOP]
+        k += stop_spring(l[i], i, prm)[2]
         out[i] = max(k, 0.0)
 
 
