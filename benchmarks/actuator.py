@@ -1,5 +1,5 @@
 """Time of the forward model: F_A over 1000 strains x 16 pressures, M over 1000 bending
-states (issue 2 target: <= 10 us per strain value, vectorised). Prints the figures."""
+states (target: <= 10 us per strain value, vectorised). Prints the figures."""
 
 import time
 

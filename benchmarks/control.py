@@ -1,4 +1,4 @@
-"""Control-loop speed (issue 5 targets): the median time of one closed-loop step (estimate +
+"""Control-loop speed against its targets: the median time of one closed-loop step (estimate +
 PD + inverse model + limits; target <= 50 us) and how fast a 100 s closed-loop experiment at
 100 Hz simulates on the digital twin (target >= 20x real time). Prints the figures."""
 

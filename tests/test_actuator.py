@@ -1,4 +1,4 @@
-"""The per-layer OCM model (issue 2): geometry, energies, F_A and M, each against an
+"""The per-layer OCM model: geometry, energies, F_A and M, each against an
 independent value."""
 
 import math
