@@ -233,3 +233,23 @@ def test_a_step_log_without_the_regulator_pressures_is_refused_naming_them(tmp_p
     f.write_text("t_s,x_world_m,y_world_m,z_world_m\n0,0,0,-0.2\n0.01,0,0,-0.2\n0.02,0,0,-0.2\n")
     with pytest.raises(DataError, match="p1_regulator_Pa"):
         read_log(f)
+
+
+def test_the_shipped_step_example_is_fitted_back_to_its_damping_and_tube(tmp_path):
+    """`ocm fit dynamics` on src/ocm/data/step_example.csv (examples/make_fit_examples.py: damping
+    6 N s/m, tube 1.8 mm, noise 0.05 mm and 50 Pa) recovers both within 5 %, down to the noise."""
+    import tomllib
+    from pathlib import Path
+
+    from click.testing import CliRunner
+
+    from ocm.cli import cli
+
+    data = Path(__file__).resolve().parents[1] / "src" / "ocm" / "data" / "step_example.csv"
+    out = tmp_path / "dynamics.toml"
+    r = CliRunner().invoke(cli, ["fit", "dynamics", str(data), "--out", str(out)])
+    assert r.exit_code == 0, r.output
+    fit = tomllib.loads(out.read_text())["dynamics"]
+    assert fit["column_damping_Ns_per_m"] == pytest.approx(6.0, rel=0.05)
+    assert fit["tube_inner_diameter_m"] == pytest.approx(1.8e-3, rel=0.05)
+    assert 0.8 * 5e-5 < fit["rmse_position_m"] < 1.2 * 5e-5  # the residual is the position noise

@@ -19,7 +19,7 @@ def command(log, robot, out):
     p1..3_chamber_Pa (the trajectory.csv of `ocm simulate`; docs/model.md section 11). The logged
     regulator pressures drive the model; its tool positions (and chamber pressures) are fitted.
 
-    Example: ocm fit dynamics out/sim/trajectory.csv --out dynamics.toml
+    Example: ocm fit dynamics src/ocm/data/step_example.csv --out dynamics.toml
     """
     from ocm.dynamics import DynamicModel
     from ocm.dynamics.identify import fit_dynamics, read_log
