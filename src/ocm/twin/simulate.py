@@ -95,7 +95,8 @@ def plot(sim: Simulation, path: Path) -> None:
     r = sim.rows
     fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
     for j, name in enumerate("xyz"):
-        ax1.plot(r[:, 0], (r[:, 1 + j] - r[0, 1 + j]) * 1e3, label=f"{name} (from {r[0, 1 + j] * 1e3:.1f} mm)")
+        start_mm = round(r[0, 1 + j] * 1e3, 1) + 0.0  # + 0.0: no "-0.0"
+        ax1.plot(r[:, 0], (r[:, 1 + j] - r[0, 1 + j]) * 1e3, label=f"{name} (from {start_mm:.1f} mm)")
     ax1.set_ylabel("tool point moved, world (mm)")
     ax1.legend(fontsize=8, loc="best")
     ax1.set_title(f"{sim.robot}, {sim.plant} truth: open-loop response")
