@@ -100,8 +100,8 @@ def _circulation(force, l_c, a=2e-3):
 
 
 def test_eq35_statics_are_not_conservative_and_the_pinned_potential_is(dyn):
-    """Eq. 35's floor-by-floor force is not a gradient: its work around a closed 2 mm square is a few
-    1e-3 of the work along one side and its stiffness is unsymmetric by a few 1e-3, which is why the
+    """Eq. 35's floor-by-floor force is not a gradient: its work around a closed 2 mm square is about
+    1e-3 of the work along one side and its stiffness is unsymmetric by some 1e-4, which is why the
     model integrates the potential and takes from eq. 35 only where it rests. The model's force
     (the potential minus its constant bias): round-off around the loop, and zero where eq. 35's is."""
     p = np.array([12e3, 4e3, 0.0])
@@ -115,8 +115,8 @@ def test_eq35_statics_are_not_conservative_and_the_pinned_potential_is(dyn):
     K = np.column_stack([(dyn.eq35_force(l_star + h * e, c, True) - dyn.eq35_force(l_star - h * e, c, True)) / (2 * h)
                          for e in np.eye(3)])
     assert 1e-4 < np.linalg.norm(K - K.T) / np.linalg.norm(K) < 1e-2
-    # the two forces share their zero; their stiffnesses differ by the models' few per cent
-    assert np.abs(dyn.force(l_star, c, True)).max() < 1e-6
+    # the model rests where eq. 35's force vanishes; their stiffnesses differ by the models' few per cent
+    assert np.abs(dyn.eq35_force(l_star, c, True)).max() < 1e-6
     assert np.linalg.norm(dyn.hessian(l_star, c, True) - K) / np.linalg.norm(K) < 0.1
 
 
@@ -137,6 +137,57 @@ def test_motion_settles_to_the_fk_pose_at_constant_pressure(dyn, p):
     # the potential's virtual-work statics (uniform floors) are a different static model
     pot = DynamicModel(dyn.model, DynamicsParams(statics="potential"), maps=dyn.maps)
     assert np.linalg.norm(pot.pose(pot.static(p))[1] - fk.position) > 5e-5
+
+
+def test_with_a_tool_force_and_a_payload_the_model_rests_at_the_fk_pose_and_conserves_energy(dyn):
+    """Eq. 35's equilibrium with a payload and a tool force (``RobotModel.equilibrium``) is the
+    model's rest point; with the force held the undamped motion conserves ``v.M v/2 + W - f.x_tool -
+    b.l`` (the tool force inside the discrete gradient)."""
+    d = DynamicModel(dyn.model, DynamicsParams(tol_m=1e-13), maps=dyn.maps, payload_kg=0.1)
+    p, f_world = np.array([10e3, 2e3, 6e3]), np.array([1.5, -0.5, -3.0])
+    fb = d.tool_force(f_world)
+    fk = d.model.equilibrium(p, payload_kg=0.1, f_ext=f_world)
+    l_eq = d.static(p, f_base=fb)
+    assert np.abs(l_eq - fk.lengths).max() < 1e-9
+    d.set_payload(0.3)  # a new payload: a new equilibrium, not the cached one
+    assert np.abs(d.static(p, f_base=fb) - d.model.equilibrium(p, payload_kg=0.3, f_ext=f_world).lengths).max() < 1e-9
+    l, v = d.static(p, f_base=fb) + np.array([0.002, -0.001, 0.0]), np.array([0.0, 0.01, 0.0])
+    e0 = d.energy(l, v, p, f_base=fb)
+    worst = 0.0
+    for _ in range(2000):
+        d.step(l, v, p, f_base=fb, damping=False)
+        worst = max(worst, abs(d.energy(l, v, p, f_base=fb) - e0))
+    assert worst <= 1e-6 * (e0 - d.energy(d.static(p, f_base=fb), np.zeros(3), p, f_base=fb))
+
+
+def test_a_failed_pin_is_refused_and_leaves_no_stale_or_nan_bias(dyn):
+    from ocm.errors import DesignError
+
+    d = DynamicModel(dyn.model, maps=dyn.maps)
+    p = np.array([8e3, 0.0, 3e3])
+    good = d.bias(p)
+    with pytest.raises(DesignError, match="equilibrium not found"):
+        d.bias([np.nan, 0.0, 0.0])
+    assert np.array_equal(d.bias(p), good)  # recomputed, not the failed call's
+    assert np.isfinite(d.static(p)).all()
+
+
+def test_filling_through_the_tubes_the_bias_tracks_eq35_right_after_a_held_static(dyn):
+    """After a held-pressure static (the twin's reset and settle) the tube-fed steps track eq. 35's
+    equilibrium for each step's contents: through a 25/0/10 -> 0 kPa step the carried bias stays
+    within 0.02 N of a fresh solve at every step (a chord Jacobian left from the held solve, where
+    the trapped air's stiffness is missing, diverged to 3.9 N here)."""
+    d = DynamicModel(dyn.model, maps=dyn.maps)
+    fresh = DynamicModel(dyn.model, maps=dyn.maps)
+    p0 = np.array([25e3, 0.0, 10e3])
+    l, v = d.static(p0), np.zeros(3)
+    c = d.content(l, p0)
+    worst = 0.0
+    for _ in range(100):
+        d.advance(l, v, c, np.zeros(3), np.zeros(3), 1)
+        worst = max(worst, np.abs(d._bias - fresh.bias(c, gas=True)).max())
+    assert worst < 0.02, worst
+    assert np.abs(fresh.bias(c, gas=True)).max() > 0.05  # N: the bias tracked is not nothing
 
 
 @pytest.mark.parametrize("gas", [False, True])

@@ -231,10 +231,11 @@ def fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q):
 @njit(cache=True)
 def generalised_force(l, f_base, prm, tool, Q, wk):
     """Generalised force (N) on ``l`` of a force ``f_base`` (3,) in the base frame at the tool
-    point (``tool`` = (alpha, o_x, o_y, o_z)): ``Q = B^T J^T f``, into ``Q`` (3,); ``wk`` (12,) work."""
+    point (``tool`` = (alpha, o_x, o_y, o_z)): ``Q = B^T J^T f``, into ``Q`` (3,); ``wk`` (12,) work.
+    Returns the force's potential ``-f . x_tool`` (J; its gradient is ``-Q``)."""
     if f_base[0] == 0.0 and f_base[1] == 0.0 and f_base[2] == 0.0:
         Q[0] = Q[1] = Q[2] = 0.0
-        return
+        return 0.0
     S = prm[P_B] * l[0] + prm[P_B + 1] * l[1] + prm[P_B + 2] * l[2]
     ux = prm[P_B + 3] * l[0] + prm[P_B + 4] * l[1] + prm[P_B + 5] * l[2]
     uy = prm[P_B + 6] * l[0] + prm[P_B + 7] * l[1] + prm[P_B + 8] * l[2]
@@ -247,6 +248,7 @@ def generalised_force(l, f_base, prm, tool, Q, wk):
             jk = J[k] * f_base[0] + J[3 + k] * f_base[1] + J[6 + k] * f_base[2]
             acc += prm[P_B + 3 * k + i] * jk
         Q[i] = acc
+    return -(f_base[0] * pos[0] + f_base[1] * pos[1] + f_base[2] * pos[2])
 
 
 @njit(cache=True)
@@ -290,26 +292,27 @@ def solve3(A, b, x):
 
 @njit(cache=True)
 def dg_step(l, v, p, gas, f_base, bias, dt, M, D, prm, T, bod, tool, tol, max_iter):
-    """One step of ``M l'' + D l' + grad W(l) = Q_tool(l) + bias``: updates ``l``, ``v`` (3,) in
-    place; returns the Newton iterations used (``max_iter + 1`` if not converged).
+    """One step of ``M l'' + D l' + grad V(l) = 0``, ``V = W - f . x_tool - bias . l``: updates ``l``,
+    ``v`` (3,) in place; returns the Newton iterations used (``max_iter + 1`` if not converged).
 
-    ``bias`` (3,) N: a constant generalised force (:func:`pin`'s, which puts the equilibria at eq.
-    35's; zeros for the bare potential). ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar -
-    dt D (v0 + v1)/2 + dt (Q_tool(mid) + bias)``, ``gbar`` the discrete gradient ``gt + (W(l1) - W(l0)
-    - gt . dl) dl / |dl|^2``, ``gt = (grad W(l0) + grad W(l1))/2`` (the trapezoidal form of
-    Gonzalez's: one potential evaluation per Newton iteration). With ``D = 0`` and no tool force the
-    energy ``v.M v/2 + W - bias . l`` is conserved exactly; a quadratic ``W`` gives the implicit
-    midpoint rule (section 11)."""
+    ``f_base`` (3,) N: a force at the tool point (base frame), constant over the step; ``bias`` (3,)
+    N: a constant generalised force (:func:`pin`'s, which puts the equilibria at eq. 35's; zeros for
+    the bare potential). ``l1 = l0 + dt (v0 + v1)/2``, ``M (v1 - v0) = -dt gbar - dt D (v0 + v1)/2``,
+    ``gbar`` the discrete gradient of ``V``: ``gt + (V(l1) - V(l0) - gt . dl) dl / |dl|^2``, ``gt =
+    (grad V(l0) + grad V(l1))/2`` (the trapezoidal form of Gonzalez's: one potential evaluation per
+    Newton iteration). With ``D = 0`` the energy ``v.M v/2 + V`` is conserved exactly; a quadratic
+    ``V`` gives the implicit midpoint rule (section 11)."""
     buf = np.empty(24)
     g0, gm, g1, Q = buf[0:3], buf[3:6], buf[6:9], buf[9:12]
-    kd, mid, l1, R = buf[12:15], buf[15:18], buf[18:21], buf[21:24]
-    delta, wk = np.empty(3), np.empty(12)
+    kd, l1, R, delta = buf[12:15], buf[15:18], buf[18:21], buf[21:24]
+    wk = np.empty(12)
     A = np.empty((3, 3))
-    # predictor: the explicit acceleration at l0
-    W0 = potential(l, p, gas, prm, T, bod, g0, wk)
-    generalised_force(l, f_base, prm, tool, Q, wk)
+    # V and its gradient at l0; the predictor: the explicit acceleration there
+    V0 = potential(l, p, gas, prm, T, bod, g0, wk) + generalised_force(l, f_base, prm, tool, Q, wk)
     for i in range(3):
-        R[i] = Q[i] + bias[i] - g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
+        V0 -= bias[i] * l[i]
+        g0[i] -= Q[i] + bias[i]
+        R[i] = -g0[i] - (D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2])
     solve3(M, R, delta)
     for i in range(3):
         l1[i] = l[i] + dt * v[i] + 0.5 * dt * dt * delta[i]
@@ -317,18 +320,19 @@ def dg_step(l, v, p, gas, f_base, bias, dt, M, D, prm, T, bod, tool, tol, max_it
     while it < max_iter:
         it += 1
         dl0, dl1, dl2 = l1[0] - l[0], l1[1] - l[1], l1[2] - l[2]
+        V1 = potential(l1, p, gas, prm, T, bod, g1, wk) + generalised_force(l1, f_base, prm, tool, Q, wk)
         for i in range(3):
-            mid[i] = 0.5 * (l[i] + l1[i])
-        W1 = potential(l1, p, gas, prm, T, bod, g1, wk)
-        for i in range(3):
+            V1 -= bias[i] * l1[i]
+            g1[i] -= Q[i] + bias[i]
             gm[i] = 0.5 * (g0[i] + g1[i])
         corr = 0.0
         nn = dl0 * dl0 + dl1 * dl1 + dl2 * dl2
         if nn > 1e-30:
-            corr = (W1 - W0 - (gm[0] * dl0 + gm[1] * dl1 + gm[2] * dl2)) / nn
-        generalised_force(mid, f_base, prm, tool, Q, wk)
+            corr = (V1 - V0 - (gm[0] * dl0 + gm[1] * dl1 + gm[2] * dl2)) / nn
         dl = (dl0, dl1, dl2)
-        column_stiffness(mid, p, gas, prm, T, kd)
+        for i in range(3):
+            Q[i] = 0.5 * (l[i] + l1[i])  # the midpoint, for the Newton matrix
+        column_stiffness(Q, p, gas, prm, T, kd)
         for i in range(3):
             acc = 0.0
             for j in range(3):
@@ -336,7 +340,7 @@ def dg_step(l, v, p, gas, f_base, bias, dt, M, D, prm, T, bod, tool, tol, max_it
                 acc += M[i, j] * (vj - v[j]) + dt * D[i, j] * 0.5 * (vj + v[j])
                 A[i, j] = 2.0 * M[i, j] / dt + D[i, j]
             A[i, i] += 0.5 * dt * kd[i]
-            R[i] = acc + dt * (gm[i] + corr * dl[i]) - dt * (Q[i] + bias[i])
+            R[i] = acc + dt * (gm[i] + corr * dl[i])
         solve3(A, R, delta)
         step = 0.0
         for i in range(3):
@@ -357,6 +361,9 @@ def dg_step(l, v, p, gas, f_base, bias, dt, M, D, prm, T, bod, tool, tol, max_it
 PIN_H = 1e-7
 PIN_ITER = 40
 PIN_REUSE = 20
+#: the pin's state ``r``: the residual (N) when its Jacobian was computed, the steps left to it, the
+#: chambers' mode it was computed in (1 gas, 0 held), the residual of the last step (N)
+R_REF, R_LEFT, R_GAS, R_LAST = 0, 1, 2, 3
 
 
 @njit(cache=True)
@@ -367,19 +374,22 @@ def pin(l, p, gas, f_base, prm, T, bod, tool, fkc, tol, max_it, J, r, bias):
     of ``Robot.fk``'s pose at held gauge pressures ``p`` or, with ``gas``, chamber contents ``p``
     (Pa m^3), tool force ``f_base`` (base frame, N): until a step moves no column by ``tol`` (m), at
     most ``max_it`` steps (one, to track a moving equilibrium from step to step). ``J`` (3, 3): the
-    chord's Jacobian, in and out (NaN: compute it); ``r`` (2,): the residual (N) when it was computed
-    and the steps left to it: a residual twice that, one that did not halve within this call, or
-    ``PIN_REUSE`` steps compute it afresh. Then
-    ``bias = grad W(l) - Q_tool(l)`` (3,) N, so that ``grad W - Q_tool - bias`` vanishes at ``l``: a
-    constant force for given chambers and load, so the biased potential ``W - bias . l`` stays
-    exactly conservative (docs/model.md section 11). Returns the last step (m)."""
+    chord's Jacobian, in and out (NaN: compute it); ``r`` (4,): its state (``R_*``). A fresh
+    Jacobian is computed when there is none, it was computed in the other chambers' mode, it has
+    served ``PIN_REUSE`` steps, or the residual is more than twice the one it was computed at or the
+    last step's, or did not halve within this call. Then ``bias = grad W(l) - Q_tool(l)`` (3,) N, so
+    that ``grad W - Q_tool - bias`` vanishes at ``l``: a constant force for given chambers and load,
+    so the biased potential ``W - f . x_tool - bias . l`` stays exactly conservative (docs/model.md
+    section 11). Returns the last step (m; NaN if the state is not finite)."""
     Q, Qp, Qm, x, dl, wk = np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(12)
     fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q)
-    step, last = math.inf, math.inf
+    mode = 1.0 if gas else 0.0
+    step, last = math.inf, r[R_LAST]
     for it in range(max_it):
         rn = max(abs(Q[0]), abs(Q[1]), abs(Q[2]))
-        r[1] -= 1.0
-        if not math.isfinite(J[0, 0]) or rn > 2.0 * r[0] + 1e-9 or r[1] < 0.0 or rn > 0.5 * last:
+        r[R_LEFT] -= 1.0
+        if (not math.isfinite(J[0, 0]) or r[R_GAS] != mode or r[R_LEFT] < 0.0 or rn > 2.0 * r[R_REF] + 1e-9
+                or rn > (0.5 if it > 0 else 2.0) * last + 1e-9):
             for j in range(3):
                 for i in range(3):
                     x[i] = l[i]
@@ -389,18 +399,24 @@ def pin(l, p, gas, f_base, prm, T, bod, tool, fkc, tol, max_it, J, r, bias):
                 fk_force(x, p, gas, f_base, prm, T, bod, fkc, Qm)
                 for i in range(3):
                     J[i, j] = (Qp[i] - Qm[i]) / (2.0 * PIN_H)
-            r[0], r[1] = rn, PIN_REUSE
+            r[R_REF], r[R_LEFT], r[R_GAS] = rn, PIN_REUSE, mode
+        last = rn
         solve3(J, Q, dl)
         step = 0.0
         for i in range(3):
-            dl[i] = min(max(dl[i], -0.005), 0.005)
-            step = max(step, abs(dl[i]))
+            if dl[i] > 0.005:  # a 5 mm cap per step (comparisons keep a NaN)
+                dl[i] = 0.005
+            elif dl[i] < -0.005:
+                dl[i] = -0.005
+            a = abs(dl[i])
+            if not a <= step:  # NaN too: it stays NaN
+                step = a
             l[i] -= dl[i]
-        if step < tol:
+        if not step >= tol:
             break
-        last = rn
         if it + 1 < max_it:
             fk_force(l, p, gas, f_base, prm, T, bod, fkc, Q)
+    r[R_LAST] = last
     potential(l, p, gas, prm, T, bod, bias, wk)
     generalised_force(l, f_base, prm, tool, Q, wk)
     for i in range(3):

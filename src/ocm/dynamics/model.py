@@ -129,7 +129,7 @@ class DynamicModel:
         # the pin's state: eq. 35's equilibrium and chord Jacobian (warm starts), the bias of a key
         self._pin_l = self.rest_lengths.copy()
         self._pin_J = np.full((3, 3), np.nan)
-        self._pin_r = np.zeros(2)
+        self._pin_r = np.zeros(4)
         self._bias = np.zeros(3)
         self._bias_key: tuple | None = None
 
@@ -195,11 +195,13 @@ class DynamicModel:
         p, fb = np.asarray(p, dtype=float), np.asarray(f_base, dtype=float)
         key = (p.tobytes(), bool(gas), fb.tobytes(), self.payload_kg)
         if key != self._bias_key:
+            self._bias_key = None  # the kernel writes the bias in place
             step = kn.pin(self._pin_l, p, gas, fb, self.prm, self.maps.table, self.bodies, self.tool, self.fkc,
                           1e-12, kn.PIN_ITER, self._pin_J, self._pin_r, self._bias)
-            if not step < 1e-12:
+            if not (step < 1e-12 and np.isfinite(self._bias).all()):
                 self._pin_l[:], self._pin_J[0, 0] = self.rest_lengths, np.nan
-                raise DesignError(f"dynamics: eq. 35's equilibrium not found at p = {p.tolist()}")
+                raise DesignError(f"dynamics: eq. 35's equilibrium not found at p = {p.tolist()}"
+                                  f"{' (chamber contents, Pa m^3)' if gas else ' Pa'}, tool force {fb.tolist()} N")
             self._bias_key = key
         return self._bias.copy()
 
@@ -213,7 +215,8 @@ class DynamicModel:
 
     def hessian(self, l, p, gas: bool = False, h: float = 1e-7) -> np.ndarray:
         """Stiffness ``K = d^2 W/dl^2`` (3, 3) N/m by central differences of the gradient, symmetrised
-        (the bias and a constant tool force add none; the tool force's own change is left out)."""
+        (the constant bias adds none; the geometric stiffness of a tool force is left out: this is
+        the small-oscillation stiffness without one, and Newton's matrix in :meth:`static`)."""
         l = np.asarray(l, dtype=float)
         K = np.zeros((3, 3))
         for j in range(3):
@@ -242,10 +245,12 @@ class DynamicModel:
         order = np.argsort(w2.real)
         return np.sqrt(w2.real[order]) / (2 * np.pi), vec.real[:, order]
 
-    def energy(self, l, v, p, gas: bool = False) -> float:
-        """``v.M v/2 + W - bias . l`` (J), no tool force: the invariant of an undamped step."""
-        v = np.asarray(v, dtype=float)
-        return 0.5 * float(v @ self.M @ v) + self.potential(l, p, gas)[0] - float(self.bias(p, gas) @ l)
+    def energy(self, l, v, p, gas: bool = False, f_base=(0.0, 0.0, 0.0)) -> float:
+        """``v.M v/2 + W - f . x_tool - bias . l`` (J) with the tool force ``f_base`` (base frame, N):
+        the invariant of an undamped step."""
+        l, v, fb = (np.asarray(x, dtype=float) for x in (l, v, f_base))
+        tool = kn.generalised_force(l, fb, self.prm, self.tool, np.zeros(3), np.empty(12))
+        return 0.5 * float(v @ self.M @ v) + self.potential(l, p, gas)[0] + tool - float(self.bias(p, gas, fb) @ l)
 
     def step(self, l, v, p, gas: bool = False, f_base=(0.0, 0.0, 0.0), damping: bool = True) -> int:
         """One step of ``dt_s`` (in place on ``l``, ``v``; returns the Newton iterations)."""
