@@ -36,25 +36,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ocm.control.loop import LOG_FIELDS, run
+from ocm.control.loop import LOG_FIELDS, log_row, run
 from ocm.control.pd import PDController
 from ocm.control.reference import positions_to_su
 from ocm.experiments import common
 from ocm.experiments.trajectories import CIRCLE_RADIUS_M, PERIOD_S, circle
 from ocm.records import Records
 from ocm.twin.plant import DigitalTwin
+from proc_tree import rss_MB
 
 #: The circle's plane for the Table 1 (`paper`) robot, which hangs lower than `paper_fit`
 #: (the experiments' default plane is `paper_fit`'s).
 PAPER_PLANE_Z_M = -0.245
-
-
-def rss_MB() -> float:
-    """Resident set size of this process (MB) from /proc/self/status."""
-    for line in Path("/proc/self/status").read_text().splitlines():
-        if line.startswith("VmRSS:"):
-            return int(line.split()[1]) / 1024.0
-    raise RuntimeError("no VmRSS in /proc/self/status")
 
 
 class _Cycle:
@@ -110,9 +103,7 @@ class YoungLoop:
         m = tw.read()
         cmd = self.ctrl.step(k, m, self.ref)
         applied = tw.send_pressures(np.asarray(cmd.pressures))
-        e, pm = cmd.estimate, m.pressure_Pa if m.pressure_Pa is not None else (np.nan,) * 3
-        self.records.append([tw.time() - self.t0, m.seq, *cmd.pressures, *applied, *pm, *e.lengths, *e.su,
-                             *e.position, *e.quat_base, cmd.saturated, 0.0, 0.0])
+        self.records.append(log_row(tw.time() - self.t0, m, cmd, applied, 0.0))
         self.k = k + 1
 
     def close(self) -> None:

@@ -37,6 +37,8 @@ import time
 import urllib.request
 from pathlib import Path
 
+from proc_tree import cpu_s, machine_busy_s, tree  # (this folder's, before it leaves sys.path)
+
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 import numpy as np  # noqa: E402
@@ -48,8 +50,6 @@ from ocm.experiments import common  # noqa: E402
 from ocm.experiments.trajectories import CIRCLE_RADIUS_M, PERIOD_S, PLANE_Z_M, circle  # noqa: E402
 from ocm.twin.mechanics import LoadSchedule  # noqa: E402
 from ocm.viewer import live, page  # noqa: E402
-
-TICK = os.sysconf("SC_CLK_TCK")
 
 
 class Paced:
@@ -73,38 +73,6 @@ class Paced:
 
     def __getattr__(self, name):
         return getattr(self._plant, name)
-
-
-def cpu_s(pid: int) -> float:
-    """User + system processor seconds of process ``pid`` (0 once it is gone)."""
-    try:
-        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    except OSError:
-        return 0.0
-    return (int(fields[11]) + int(fields[12])) / TICK
-
-
-def tree(root: int) -> list[int]:
-    """``root`` and every process below it."""
-    parents = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                parents[int(d.name)] = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                pass
-    out, todo = [], [root]
-    while todo:
-        p = todo.pop()
-        out.append(p)
-        todo += [c for c, pp in parents.items() if pp == p]
-    return out
-
-
-def machine_busy_s() -> float:
-    """Busy processor seconds of the whole machine (all cores) since boot (/proc/stat)."""
-    v = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
-    return (sum(v[:8]) - v[3] - v[4]) / TICK
 
 
 def _client_main(kind, url, exe, frames, drawn, ready, stop):

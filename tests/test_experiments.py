@@ -165,13 +165,14 @@ def test_cli_experiment_and_report(tmp_path):
     assert r.exit_code == 0 and (tmp_path / "report.md").exists()
 
 
-def test_a_worker_process_gives_the_same_figures_as_this_one(setup, tmp_path):
+def test_a_worker_process_gives_the_same_figures_as_this_one_and_a_run_without_plot(setup, tmp_path):
     from ocm.experiments import run_experiment, run_in_worker, worker_pool
 
     with worker_pool(1) as pool:  # a spawned process with its own twin setup, numba on one thread
         m_w = pool.submit(run_in_worker, "rom", "paper_fit", 0, True, tmp_path / "worker").result()
-    m = run_experiment("rom", setup, tmp_path / "here", 0, True)
+    m = run_experiment("rom", setup, tmp_path / "here", 0, True, plot=False)  # a sweep's run: no plot drawn
     assert m_w["n_points"] == 512 and m_w["runtime_s"] > 0
+    assert (tmp_path / "worker" / "rom.png").is_file() and not (tmp_path / "here" / "rom.png").exists()
     for k in ("rmse_position_m", "rmse_quaternion_rad", "l_max_m", "theta_max_rad", "rmse_sensors_vs_truth_m"):
         assert m_w[k] == m[k], k
     assert (tmp_path / "worker" / "rom.csv").read_bytes() == (tmp_path / "here" / "rom.csv").read_bytes()

@@ -44,6 +44,11 @@ def robot():
     return Robot("paper_fit", lut=default_lut)
 
 
+def _magenta(img):
+    """The pixels of the tool (unlit magenta) in an RGB image (H, W, 3)."""
+    return (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] > 200)
+
+
 class Page:
     """One page with its console errors and page errors collected."""
 
@@ -67,7 +72,7 @@ class Page:
         cam = self.page.evaluate("window.ocmViewer.camera()")
         shot = self.page.locator("#scene").screenshot()
         img = np.asarray(Image.open(io.BytesIO(shot)).convert("RGB")).astype(int)
-        mask = (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] > 200)
+        mask = _magenta(img)
         assert mask.sum() > 20, "no magenta tool in the screenshot"
         ys, xs = np.nonzero(mask)
         return np.array([xs.mean() + 0.5, ys.mean() + 0.5]), cam, img
@@ -291,10 +296,6 @@ def test_live_page_draws_the_streamed_frames(browser, robot):
         hub.close()
         httpd.shutdown()
         httpd.server_close()
-
-
-def _magenta(img):
-    return (img[..., 0] > 200) & (img[..., 1] < 60) & (img[..., 2] > 200)
 
 
 def test_report_links_self_contained_views_and_the_pose_still_shows_the_tool_where_fk_puts_it(browser, robot,

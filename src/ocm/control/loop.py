@@ -161,6 +161,17 @@ class _Watch:
         return None
 
 
+def log_row(t: float, m, cmd, applied, compute_s: float) -> list:
+    """The log row (:data:`LOG_FIELDS`) of a tick at ``t`` s since the start: measurement ``m``, the
+    controller's command ``cmd``, the pressures the plant applied (Pa) and the step's compute time (s);
+    not skipped (a skipped tick repeats the last row with ``t`` and the last two fields changed)."""
+    pm = _NAN3 if m.pressure_Pa is None else m.pressure_Pa
+    est = cmd.estimate
+    return [t, m.seq, *cmd.pressures, *applied, *pm,
+            *(_NAN13 if est is None else (*est.lengths, *est.su, *est.position, *est.quat_base)),
+            cmd.saturated, compute_s, 0.0]
+
+
 def _finite(a) -> bool:
     return a is None or bool(np.all(np.isfinite(np.asarray(a, dtype=float))))
 
@@ -267,10 +278,7 @@ def _loop(plant, controller, ref, s: SafetyParams, clock, records: Records) -> R
         except Exception as exc:
             return trip("error", f"plant rejected the command: {type(exc).__name__}: {exc}", t_tick)
         last_good = cmd.pressures
-        pm = _NAN3 if m.pressure_Pa is None else m.pressure_Pa
-        last_row = [t_tick - t0, m.seq, *cmd.pressures, *applied, *pm,
-                    *(_NAN13 if est is None else (*est.lengths, *est.su, *est.position, *est.quat_base)),
-                    cmd.saturated, compute, 0.0]
+        last_row = log_row(t_tick - t0, m, cmd, applied, compute)
         records.append(last_row)
     return RunResult(controller.name, "completed", "completed", None, None, records.arrays(), total_misses,
                      records.total, compute_max)

@@ -31,16 +31,18 @@ EXPERIMENTS = ("rom", "triangle", "circle", "points", "load_ramp")
 SYSTEMS = ("max_load", "pick_place")
 
 
-def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool = False) -> dict:
-    """Run one experiment by name into ``out_dir`` (its files are prefixed with the name)."""
+def run_experiment(name: str, setup: Setup, out_dir, seed: int = 0, quick: bool = False, plot: bool = True) -> dict:
+    """Run one experiment by name into ``out_dir`` (its files are prefixed with the name; ``plot``:
+    with its PNG plots)."""
     if name == "rom":
-        return run_rom(setup, out_dir, n_levels=8 if quick else 16)
+        return run_rom(setup, out_dir, n_levels=8 if quick else 16, plot=plot)
     if name in ("triangle", "circle"):
-        return run_trajectory(setup, name, out_dir, cycles=1 if quick else 3)
+        return run_trajectory(setup, name, out_dir, cycles=1 if quick else 3, plot=plot)
     if name == "points":
-        return run_points(setup, out_dir, n_targets=4 if quick else 10, seed=seed)
+        return run_points(setup, out_dir, n_targets=4 if quick else 10, seed=seed, plot=plot)
     if name == "load_ramp":
-        return run_load_ramp(setup, out_dir, **({"settle_s": 3.0, "hold_s": 2.0, "ramp_s": 10.0} if quick else {}))
+        return run_load_ramp(setup, out_dir, plot=plot,
+                             **({"settle_s": 3.0, "hold_s": 2.0, "ramp_s": 10.0} if quick else {}))
     raise KeyError(f"unknown experiment {name!r}: one of {', '.join(EXPERIMENTS)}")
 
 

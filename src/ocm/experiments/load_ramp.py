@@ -49,8 +49,8 @@ def theta_max(model, limits) -> float:
 
 
 def run_load_ramp(setup, out_dir, settle_s: float = 5.0, hold_s: float = 5.0, ramp_s: float = RAMP_S,
-                  f0_N: float = F0_N, f1_N: float = F1_N) -> dict:
-    """Run open and closed loop; writes logs, metrics and plots to ``out_dir``."""
+                  f0_N: float = F0_N, f1_N: float = F1_N, plot: bool = True) -> dict:
+    """Run open and closed loop; writes logs, metrics and plots (unless not ``plot``) to ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     model, dt = setup.model, setup.dt
@@ -113,5 +113,6 @@ def run_load_ramp(setup, out_dir, settle_s: float = 5.0, hold_s: float = 5.0, ra
             metrics[f"force_bias_{name}_N"] = float(np.mean(ew))
             metrics[f"force_raw_bias_{name}_N"] = float(np.mean(w_raw[sel] - r.truth["tool_load_N"][sel]))
     common.write_metrics(out / "load_ramp_metrics.json", metrics)
-    plots.load_ramp(out / "load_ramp.png", ref, runs, angle, force, t_ramp, setup.source)
+    if plot:
+        plots.load_ramp(out / "load_ramp.png", ref, runs, angle, force, t_ramp, setup.source)
     return metrics

@@ -50,8 +50,9 @@ def random_targets(setup, n: int, rng: np.random.Generator, payload_kg: float = 
 
 
 def run_points(setup, out_dir, n_targets: int = 10, seed: int = 0, window_s: float = WINDOW_S,
-               payload_kg: float = PAYLOAD_KG) -> dict:
-    """Run the targets open and closed loop; writes logs, metrics and plots to ``out_dir``."""
+               payload_kg: float = PAYLOAD_KG, plot: bool = True) -> dict:
+    """Run the targets open and closed loop; writes logs, metrics and plots (unless not ``plot``) to
+    ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     setup = dataclasses.replace(setup, lead_s=0.0)
@@ -92,5 +93,6 @@ def run_points(setup, out_dir, n_targets: int = 10, seed: int = 0, window_s: flo
             metrics[f"mean_{key}_time_{name}_s"] = float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
         metrics[f"settled_targets_{name}"] = int(np.isfinite(settle).sum())
     common.write_metrics(out / "points_metrics.json", metrics)
-    plots.points(out / "points.png", ref, runs, targets, windows, setup.source)
+    if plot:
+        plots.points(out / "points.png", ref, runs, targets, windows, setup.source)
     return metrics

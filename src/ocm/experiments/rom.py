@@ -60,8 +60,8 @@ def sweep(setup, levels, settle_s: float = 2.0):
     return np.asarray(applied), np.asarray(pos), np.asarray(quat), truth
 
 
-def run_rom(setup, out_dir, n_levels: int = 16) -> dict:
-    """The sweep, its metrics, CSV and plot in ``out_dir``."""
+def run_rom(setup, out_dir, n_levels: int = 16, plot: bool = True) -> dict:
+    """The sweep, its metrics, CSV and plot (unless not ``plot``) in ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     levels = pressure_levels(setup, n_levels)
@@ -106,5 +106,6 @@ def run_rom(setup, out_dir, n_levels: int = 16) -> dict:
     cols["quaternion_error_rad"] = e_q
     common.write_csv(out / "rom.csv", cols)
     common.write_metrics(out / "rom_metrics.json", metrics)
-    plots.rom(out / "rom.png", X, X_hat, err, setup.source)
+    if plot:
+        plots.rom(out / "rom.png", X, X_hat, err, setup.source)
     return metrics

@@ -59,7 +59,7 @@ def circle_comparison(make_serial: Callable, *, robot: str = "paper", seed: int 
 
     def metrics(make_plant, folder):
         m = run_trajectory(dataclasses.replace(base, make_plant=make_plant), "circle", folder, cycles=cycles,
-                           plane_z_m=plane_z_m)
+                           plane_z_m=plane_z_m, plot=False)
         return {name: m[key] for name, key in KEYS.items()}
 
     def serial_plant(load):

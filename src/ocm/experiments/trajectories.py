@@ -52,8 +52,10 @@ def triangle(t, radius=TRIANGLE_RADIUS_M, z=PLANE_Z_M, period=PERIOD_S, center=(
 SHAPES = {"triangle": triangle, "circle": circle}
 
 
-def run_trajectory(setup, shape: str, out_dir, cycles: int = 3, plane_z_m: float = PLANE_Z_M, size_m=None) -> dict:
-    """Run one trajectory open and closed loop on ``setup``'s plants; writes logs, metrics, plots."""
+def run_trajectory(setup, shape: str, out_dir, cycles: int = 3, plane_z_m: float = PLANE_Z_M, size_m=None,
+                   plot: bool = True) -> dict:
+    """Run one trajectory open and closed loop on ``setup``'s plants; writes logs, metrics, plots (unless
+    not ``plot``)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     fn = SHAPES[shape]
@@ -81,7 +83,8 @@ def run_trajectory(setup, shape: str, out_dir, cycles: int = 3, plane_z_m: float
         metrics[f"deadline_misses_{name}"] = r.result.deadline_misses
         common.write_log(out / f"{shape}_{name}.csv", r, ref)
     common.write_metrics(out / f"{shape}_metrics.json", metrics)
-    plots.trajectory(out / f"{shape}_xy.png", shape, ref, runs, start, setup.source)
-    plots.z_and_pressures(out / f"{shape}_z_pressures.png", shape, ref, runs, setup.source)
+    if plot:
+        plots.trajectory(out / f"{shape}_xy.png", shape, ref, runs, start, setup.source)
+        plots.z_and_pressures(out / f"{shape}_z_pressures.png", shape, ref, runs, setup.source)
     return metrics
 

@@ -170,8 +170,8 @@ def experiment_item(ctx: Context) -> dict:
     opt = ctx.sweep.spec.experiment
     seed = int(ctx.point.values.get("seed", ctx.sweep.spec.seed))
     setup = twin_setup(ctx.robot_config, seed, config=ctx.sweep.twin_config(ctx.point))
-    with tempfile.TemporaryDirectory() as tmp:  # the experiment's own logs and plots are not kept
-        m = run_experiment(opt.name, setup, tmp, seed=seed, quick=opt.quick)
+    with tempfile.TemporaryDirectory() as tmp:  # the experiment's own logs are not kept (nor its plots drawn)
+        m = run_experiment(opt.name, setup, tmp, seed=seed, quick=opt.quick, plot=False)
     m = {k: v for k, v in m.items() if not k.startswith(WALL_CLOCK_METRICS)}
     return {"twin_seed": seed, "rmse_open_loop_m": m.get("rmse_open_loop_m"),
             "rmse_closed_loop_m": m.get("rmse_closed_loop_m"),
