@@ -1,4 +1,4 @@
-"""ocm.threads: parts cover the batch once, in order; parts never nest; threaded solves equal
+"""ocm.threads: parts (one or several per thread) cover the batch once, in order; parts never nest; threaded solves equal
 the serial ones."""
 
 import numpy as np
@@ -22,6 +22,15 @@ def test_parts_cover_the_batch_in_order_and_never_nest(three_cpus):
     assert [p[:2] for p in parts] == [(0, 333), (333, 666), (666, 1000)]
     assert all(p[2] == 1 for p in parts)  # inside a part: serial
     assert threads.map_parts(lambda a, b: (a, b), 5, 10) == [(0, 5)]
+
+
+def test_chunks_per_thread_cover_the_batch_in_order_on_at_most_that_many_threads(three_cpus):
+    import threading
+
+    parts = threads.map_parts(lambda a, b: (a, b, threading.get_ident()), 1000, 10, chunks=4)
+    assert [p[:2] for p in parts] == [(1000 * i // 12, 1000 * (i + 1) // 12) for i in range(12)]
+    assert 1 <= len({p[2] for p in parts}) <= 3 and threading.get_ident() not in {p[2] for p in parts}
+    assert threads.map_parts(lambda a, b: (a, b), 5, 1, parts=2, chunks=4) == [(i, i + 1) for i in range(5)]  # at most n
 
 
 def test_serial_blocks_and_the_process_limit_run_batches_on_one_thread(three_cpus):

@@ -1,12 +1,14 @@
 """One thread pool for compiled kernels that release the GIL (numba ``nogil=True``).
 
-A large batch is cut into contiguous parts, one per thread (at most MAX_THREADS, at most
-the CPUs this process may use, at most :func:`set_limit`); each part runs the kernel on its own
-slice. Parts never nest: a part that asks for parts runs serially.
+A large batch is cut into contiguous parts, one per thread or several (at most MAX_THREADS
+threads, at most the CPUs this process may use, at most :func:`set_limit`), each thread taking the
+next part left; each part runs the kernel on its own slice. Parts never nest: a part that asks for
+parts runs serially. :func:`map_parts` is the one place that splits a batch.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 import threading
 from contextlib import contextmanager
@@ -50,17 +52,19 @@ def count(n: int, min_size: int) -> int:
     return max(1, min(len(os.sched_getaffinity(0)), MAX_THREADS, _LIMIT))
 
 
-def _run(fn, a, b):
+def _run(fn):
     _IN_PART.active = True
     try:
-        return fn(a, b)
+        return fn()
     finally:
         _IN_PART.active = False
 
 
-def map_parts(fn, n: int, min_size: int, parts: int | None = None) -> list:
-    """[fn(start, stop) for each part] of a batch of n points, the parts run on the pool
-    (``parts``: that many parts whatever the CPUs, for tests; still serial inside a part)."""
+def map_parts(fn, n: int, min_size: int, parts: int | None = None, chunks: int = 1) -> list:
+    """[fn(start, stop) for each contiguous part, in order] of a batch of n points, the parts run on
+    the pool by :func:`count`'s threads (``parts``: that many threads whatever the CPUs, for tests;
+    still serial inside a part). ``chunks``: parts per thread, each thread taking the next part not
+    yet taken (for batches whose points cost unequal times); one part (n itself) on one thread."""
     global _POOL
     k = count(n, min_size) if parts is None or getattr(_IN_PART, "active", False) else max(1, min(parts, n))
     if k == 1:
@@ -70,6 +74,14 @@ def map_parts(fn, n: int, min_size: int, parts: int | None = None) -> list:
             from concurrent.futures import ThreadPoolExecutor
 
             _POOL = ThreadPoolExecutor(max_workers=MAX_THREADS, thread_name_prefix="ocm")
-    cuts = np.linspace(0, n, k + 1).astype(int)
-    futures = [_POOL.submit(_run, fn, a, b) for a, b in zip(cuts[:-1], cuts[1:])]
-    return [f.result() for f in futures]
+    cuts = np.linspace(0, n, min(chunks * k, n) + 1).astype(int)
+    out: list = [None] * (len(cuts) - 1)
+    order = itertools.count()  # (next() on it is atomic under the GIL)
+
+    def take():
+        while (c := next(order)) < len(out):
+            out[c] = fn(cuts[c], cuts[c + 1])
+
+    for f in [_POOL.submit(_run, take) for _ in range(k)]:
+        f.result()
+    return out

@@ -21,7 +21,6 @@ the LUT rows ``LM`` of :mod:`ocm.lut_kernels`. Batch arguments with a leading di
 
 from __future__ import annotations
 
-import itertools
 import math
 
 import numpy as np
@@ -57,36 +56,22 @@ FD_STEP = 1e-7  # m and rad: central-difference step of the LUT's passive terms 
 
 #: batches at least this large run in parts on ocm.threads' pool (:func:`in_parts`)
 PARALLEL_MIN = 512
-#: contiguous chunks per thread of a threaded batch, each thread taking the next one left: the
-#: points' Newton costs differ over a pressure grid (the 16^3 sweep's first eighth costs 1.6x another)
+#: contiguous chunks per thread of a threaded batch (:func:`ocm.threads.map_parts`): the points'
+#: Newton costs differ over a pressure grid (the 16^3 sweep's first eighth costs 1.6x another)
 CHUNKS = 4
 
 
 def in_parts(kernel, args, rows, parts=None) -> list:
     """[kernel(*args) on each contiguous chunk], in order, of a batch whose points are ``args[0]``'s
     rows: the arguments at the indices ``rows`` (leading dimension 1, broadcast, or the batch's; each
-    C-contiguous and writable, :func:`~ocm.compiling.kernel_array`) are sliced per chunk. One chunk
-    below PARALLEL_MIN points (or inside a part); else CHUNKS chunks per thread of
-    :func:`ocm.threads.count` (``parts``: that many threads, :func:`ocm.threads.map_parts`), each
-    thread taking the next chunk not yet taken."""
-    n = args[0].shape[0]
+    C-contiguous and writable, :func:`~ocm.compiling.kernel_array`) are sliced per chunk. The chunks
+    are :func:`ocm.threads.map_parts`' (one below PARALLEL_MIN points, else CHUNKS per thread;
+    ``parts``: that many threads)."""
 
     def run(a, b):
         return kernel(*(x[a:b] if i in rows and x.shape[0] != 1 else x for i, x in enumerate(args)))
 
-    k = threads.count(n, PARALLEL_MIN) if parts is None else max(1, min(parts, n))
-    if k == 1:
-        return [run(0, n)]
-    cuts = np.linspace(0, n, min(CHUNKS * k, n) + 1).astype(int)
-    out: list = [None] * (len(cuts) - 1)
-    order = itertools.count()  # (next() on it is atomic under the GIL)
-
-    def take(a, b):
-        while (c := next(order)) < len(out):
-            out[c] = run(cuts[c], cuts[c + 1])
-
-    threads.map_parts(take, k, 1, k)
-    return out
+    return threads.map_parts(run, args[0].shape[0], PARALLEL_MIN, parts, CHUNKS)
 
 
 # ----------------------------------------------------------------------------- LUT evaluation
@@ -127,15 +112,6 @@ def passive(z, k, SG, LM, B):
     return fbb, dfbb, kb
 
 
-@njit(cache=True, _nrt=False)
-def max_floors(SG):
-    """Fmax: the most floors of any segment of SG (the floor dimension of the work and result arrays)."""
-    Fmax = 0
-    for k in range(SG.shape[0]):
-        Fmax = max(Fmax, int(SG[k, SG_F]))
-    return Fmax
-
-
 @njit(cache=True)
 def work(SG):
     """Work arrays of the point kernels for the K segments of SG (views of one allocation besides
@@ -143,7 +119,7 @@ def work(SG):
     and, for :func:`evaluate`, G (K, 3), [dG/dz, dG/dP] (2, 3K, 3K), [forces, strains] (2, K, Fmax, 3),
     dl/dz (3, 3K), the pressure parts of the columns (3K, 7), the Newton system (3K, 3K + 1), for
     :func:`pose` two 4 x 4, and the current z (K, 3), f_ext, m_ext (3,)."""
-    K, Fmax = SG.shape[0], max_floors(SG)
+    K, Fmax = SG.shape[0], st.max_floors(SG)
     n = 3 * K
     sizes = (K * 3, 2 * n * n, 2 * K * Fmax * 3, 3 * n, n * 7, n * (n + 1), 16, 16, K * 3, 3, 3)
     total = 0
@@ -379,9 +355,9 @@ def load_point(z, fe, me, p, FR, zp, feb, meb):
 
 # ----------------------------------------------------------------------------- FK (eq. 35)
 @njit(cache=True)
-def fk_points(p0, p1, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmin, pmax,
+def fk_points(P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmin, pmax,
               zl, FS, J2, T, quat, sat, info, steps):
-    """FK of the points p0 <= p < p1 of P (N, 3K) (``Robot.fk``), into the outputs of :func:`fk_batch`.
+    """FK of every point of P (N, 3K) (``Robot.fk``), into the outputs of :func:`fk_batch`.
 
     Newton on z per point from z0 ((1 or N), K, 3), with ``predict`` first one fixed-point step
     z0 <- G(z0) (no Jacobian); each point stops when its last step moves no column by more than
@@ -390,7 +366,7 @@ def fk_points(p0, p1, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, 
     K = SG.shape[0]
     n = 3 * K
     W, out, dout, fb, G, J2w, FSw, dl, PP, M, A, Tw, zp, feb, meb = work(SG)
-    for p in range(p0, p1):
+    for p in range(P.shape[0]):
         bad = False
         for q in range(n):
             v = P[p, q]
@@ -519,9 +495,9 @@ def fk_batch(P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmi
     max_iter, 3 a column length <= 0) and the :func:`_summary`.
     """
     N, K = P.shape[0], SG.shape[0]
-    Fmax = max_floors(SG)
+    Fmax = st.max_floors(SG)
     zl, FS, J2, T, quat, sat, info, steps = fk_outputs(N, K, Fmax)
-    fk_points(0, N, P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmin, pmax,
+    fk_points(P, mt, fe, me, z0, predict, tol, max_iter, SG, FR, B, LM, base, pmin, pmax,
               zl, FS, J2, T, quat, sat, info, steps)
     return (zl, FS, J2, T, quat, sat) + _summary(sat, info, steps)
 
@@ -543,7 +519,7 @@ def forces_batch(z, mt, fe, me, SG, FR, B, LM):
     """Column forces (N, K, Fmax, 3) (N, push positive) at configurations z (N, K, 3) under tool masses
     mt (1 or N) and world f_ext, m_ext ((1 or N), 3) (``Robot.column_forces``)."""
     N, K = z.shape[0], SG.shape[0]
-    Fmax = max_floors(SG)
+    Fmax = st.max_floors(SG)
     W = st.load_work(K, Fmax)
     forces = np.zeros((N, K, Fmax, 3))
     feb = np.zeros(3)
@@ -599,7 +575,7 @@ def hold_batch(masses, fe, rest, SG, FR, B, LM, pmin, pmax):
     flags (n, K, 2): an OCM beyond strain_max at pmin / below strain_min at pmax, and the largest column
     force (n, K)."""
     N, K = masses.shape[0], SG.shape[0]
-    Fmax = max_floors(SG)
+    Fmax = st.max_floors(SG)
     flags = np.zeros((N, K, 2), dtype=np.bool_)
     fmax = np.full((N, K), -math.inf)
     forces = np.zeros((K, Fmax, 3))

@@ -19,7 +19,7 @@ import numpy as np
 from ocm.compiling import njit
 from ocm.lut_kernels import pressure, strain_f, strain_p
 from ocm.robot import statics as st
-from ocm.robot.fast import forces_at, in_parts, load_point, max_floors, pose, rotate_to_base, solve_in_place
+from ocm.robot.fast import forces_at, in_parts, load_point, pose, rotate_to_base, solve_in_place
 from ocm.robot.statics import SG_BSU, SG_EMAX, SG_EMIN, SG_F, SG_L0, SG_LMAT, SG_LUT, SG_SPACER, point_loads
 
 
@@ -210,7 +210,7 @@ def pressures_batch(z, mt, fe, me, SG, FR, B, LM, pmin, pmax, tol, reach, max_it
     """:func:`pressures_point` over configurations z (N, K, 3); mt, fe, me as :func:`fk_batch`.
     Returns P (N, 3K), [forces, strains] (2, N, K, Fmax, 3), info (N, 5), value (N,), gap (N,), failures."""
     N, K = z.shape[0], z.shape[1]
-    Fmax = max_floors(SG)
+    Fmax = st.max_floors(SG)
     P = np.zeros((N, 3 * K))
     FS = np.zeros((2, N, K, Fmax, 3))
     forces, strains = FS[0], FS[1]  # (C-contiguous, the layout of ik_batch's: one compilation of pressures_point)
@@ -253,10 +253,10 @@ def ik_outputs(N, F):
 
 
 @njit(cache=True)
-def ik_points(p0, p1, target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter,
+def ik_points(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter,
               su, lengths, P, pos, quat, value, gap, forces, strains, T, info):
-    """IK of the targets p0..p1-1 into the arrays of :func:`ik_outputs` (own scratch: one thread per
-    call). Returns the number of unreachable targets among them."""
+    """IK of every target (N, 3) into the arrays of :func:`ik_outputs` (own scratch: one thread per
+    call). Returns the number of unreachable targets."""
     F = int(SG[0, SG_F])
     buf = np.zeros(59)
     Ms = buf[0:12].reshape((3, 4))
@@ -269,7 +269,7 @@ def ik_points(p0, p1, target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, p
     W = st.load_work(1, F)
     lw, dlw, fb = W[6], W[7], W[10]
     bad = 0
-    for p in range(p0, p1):
+    for p in range(target.shape[0]):
         ok = su_point(target, p, SG, FR, base, has_tool, W, su, Ms, zc, zero)
         if not ok:
             for c in range(3):
@@ -307,7 +307,7 @@ def ik_batch(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax
     target, value and gap (N,) as pressures_batch, and the number of unreachable targets."""
     N = target.shape[0]
     su, lengths, P, pos, quat, value, gap, forces, strains, T, info = ik_outputs(N, int(SG[0, SG_F]))
-    bad = ik_points(0, N, target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter,
+    bad = ik_points(target, mt, fe, me, rest, SG, FR, B, LM, base, has_tool, pmin, pmax, tol, reach, max_iter,
                     su, lengths, P, pos, quat, value, gap, forces, strains, T, info)
     return su, lengths, P, forces[:, 0], strains[:, 0], pos, quat, info, value, gap, bad
 

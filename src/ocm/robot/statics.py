@@ -207,6 +207,15 @@ def _bend(fb, k, m, a, t, jac):
     return f1, f2
 
 
+@njit(cache=True, _nrt=False)
+def max_floors(SG):
+    """Fmax: the most floors of any segment of SG (the floor dimension of the work and result arrays)."""
+    Fmax = 0
+    for k in range(SG.shape[0]):
+        Fmax = max(Fmax, int(SG[k, SG_F]))
+    return Fmax
+
+
 @njit(cache=True)
 def load_work(K, Fmax):
     """Work arrays for :func:`point_loads` of a robot with K segments of at most Fmax floors
@@ -538,9 +547,7 @@ def _loads_batch(z, mt, fe, me, SG, FR, jac, frames=True):
     """point_loads over configurations z (N, K, 3): (loads, their derivatives, arc points, plate
     rotations, tool point) per point (floor_loads; ``frames=False``: the one-segment route)."""
     N, K = z.shape[0], z.shape[1]
-    Fmax = 0
-    for k in range(K):
-        Fmax = max(Fmax, int(SG[k, SG_F]))
+    Fmax = max_floors(SG)
     n = 3 * K
     W = load_work(K, Fmax)
     out = np.zeros((N, K, Fmax, 3))
