@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from ocm import threads
-from ocm.compiling import njit
+from ocm.compiling import kernel_array, njit
 
 #: Round-off allowance of the inside test, in grid cells (or normalised units): a query
 #: this close to the table's edge counts as inside (evaluated at the edge).
@@ -468,17 +468,9 @@ def run(kernel, LM, li, B, inputs, outputs) -> int:
 
 
 def flat_args(*xs) -> tuple[tuple[int, ...], list[np.ndarray]]:
-    """(broadcast shape, contiguous 1-D float arrays of the batch size) for the batch kernels
-    (a broadcast input is written out: cheaper than a branch per query in the kernel); read-only."""
+    """(broadcast shape, 1-D float arrays of the batch size) for the batch kernels, each as every
+    kernel takes its batch arguments (:func:`~ocm.compiling.kernel_array`: C-contiguous, writable;
+    a broadcast input is written out, cheaper than a branch per query in the kernel)."""
     arrs = [np.asarray(x, dtype=float) for x in xs]
     shape = np.broadcast_shapes(*(a.shape for a in arrs))
-    return shape, [_read_only(np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1)) for a in arrs]
-
-
-def _read_only(a: np.ndarray) -> np.ndarray:
-    """A read-only view: every batch input has one numba type (a read-only array is another type,
-    and broadcast inputs come out read-only), so each batch kernel is compiled once."""
-    if a.flags.writeable:
-        a = a.view()
-        a.flags.writeable = False
-    return a
+    return shape, [kernel_array(a, None if a.shape == shape else shape).reshape(-1) for a in arrs]
