@@ -27,7 +27,7 @@ def robot():
 
 @pytest.fixture(scope="module")
 def served(robot):
-    data = {"mode": "interactive", "robot": scene.robot_info(robot), "pose": scene.pose(robot, [0.0] * 3)}
+    data = scene.pose_page(robot, [0.0] * 3, mode="interactive")
     httpd = server.serve(server.Viewer(robot, data))
     yield server.url(httpd)
     httpd.shutdown()

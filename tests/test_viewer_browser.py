@@ -92,7 +92,7 @@ def project(cam, x):
 
 
 def _pose_data(robot, P, payload=0.0):
-    return {"mode": "pose", "robot": scene.robot_info(robot), "pose": scene.pose(robot, P, payload), "title": "t"}
+    return scene.pose_page(robot, P, payload, title="t")
 
 
 def test_exported_pose_loads_offline_with_its_meshes_and_the_tool_where_fk_puts_it(browser, robot, tmp_path):
@@ -155,8 +155,7 @@ def _log(robot, path, n=60, dt=0.05):
 
 def test_exported_replay_seeks_plays_and_draws_the_estimated_tool(browser, robot, tmp_path):
     est = _log(robot, tmp_path / "run")
-    data = {"mode": "replay", "robot": scene.robot_info(robot), "replay": replay.replay(robot, tmp_path / "run"),
-            "title": "replay"}
+    data = replay.replay_page(robot, tmp_path / "run", "replay")
     pg = Page(browser, page.export(tmp_path / "replay.html", data).as_uri())
     pg.settle()
     assert pg.errors == []
@@ -190,8 +189,7 @@ def test_exported_replay_seeks_plays_and_draws_the_estimated_tool(browser, robot
 
 @pytest.fixture(scope="module")
 def served(robot):
-    data = {"mode": "interactive", "robot": scene.robot_info(robot), "pose": scene.pose(robot, [0.0] * 3, 0.0),
-            "title": "served"}
+    data = scene.pose_page(robot, [0.0] * 3, 0.0, "interactive", "served")
     httpd = server.serve(server.Viewer(robot, data))
     yield server.url(httpd)
     httpd.shutdown()
@@ -250,7 +248,7 @@ def test_served_ocm_view_shows_both_models_and_the_strain_slider_moves_them(brow
     from ocm.viewer.ocm_scene import OCMScene
 
     oc = OCMScene(PAPER)
-    data = {"mode": "ocm", "ocm": oc.info(), "ocm_state": oc.state(-0.2, 20e3, 0.0), "robot": None, "title": "ocm"}
+    data = oc.page("ocm")
     httpd = server.serve(server.Viewer(None, data, ocm=oc))
     try:
         pg = Page(browser, server.url(httpd))
@@ -274,8 +272,7 @@ def test_live_page_draws_the_streamed_frames(browser, robot):
     from ocm.viewer import live
 
     hub = live.Hub(robot)
-    data = {"mode": "live", "robot": scene.robot_info(robot), "live_pose": scene.pose(robot, [0.0] * 3),
-            "title": "live"}
+    data = scene.pose_page(robot, [0.0] * 3, mode="live", title="live")
     httpd = server.serve(server.Viewer(robot, data, live=hub))
     stream = live.Stream(hub.port, start=False)
     try:

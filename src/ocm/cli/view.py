@@ -80,20 +80,18 @@ def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_
             raise click.BadParameter(str(exc), param_hint="--pressures") from None
     if payload is not None and not payload >= 0:
         raise click.BadParameter(f"{payload} kg: must be >= 0", param_hint="--payload")
-    data = {"robot": scene.robot_info(robot), "pose": scene.pose(robot, P, payload)}
     if live_port is not None:
         from ocm.viewer import live
 
         if export_file or log_dir:
             raise click.UsageError("--live-port shows a running loop: it cannot go with --export or --log")
         hub = live.Hub(robot, live_port)
-        data.update(mode="live", live_pose=data.pop("pose"), title=f"ocm view: live, {robot.config.name}")
+        data = scene.pose_page(robot, P, payload, "live", f"ocm view: live, {robot.config.name}")
         return _serve(server.Viewer(robot, data, live=hub), host, port, duration)
     if log_dir is not None:
-        data.update(mode="replay", replay=replay.replay(robot, log_dir), title=f"ocm view: replay of {log_dir}")
-        data.pop("pose")
+        data = replay.replay_page(robot, log_dir, f"ocm view: replay of {log_dir}")
     else:
-        data.update(mode="pose" if export_file else "interactive", title=f"ocm view: {robot.config.name}")
+        data = scene.pose_page(robot, P, payload, "pose" if export_file else "interactive")
     if with_workspace:
         data["workspace"] = scene.workspace_cloud(robot, payload)
     if export_file:
@@ -105,10 +103,8 @@ def _ocm(design_src, export_file, still_file, host, port, duration):
     from ocm.design import load_design
     from ocm.viewer import ocm_scene, server
 
-    design = load_design(design_src)
-    oc = ocm_scene.OCMScene(design)
-    data = {"ocm": oc.info(), "ocm_state": oc.state(-0.2, 20e3, 0.0), "robot": None,
-            "title": f"ocm view: OCM {design.name}", "mode": "ocm_pose" if export_file else "ocm"}
+    oc = ocm_scene.OCMScene(load_design(design_src))
+    data = oc.page("ocm_pose" if export_file else "ocm")
     if export_file:
         return _export(export_file, still_file, data)
     _serve(server.Viewer(None, data, ocm=oc), host, port, duration)

@@ -276,7 +276,7 @@ def write_report(out_dir, exp_dir, results: dict | None = None, compare=()) -> P
 
 
 def views_section(views: dict, report_dir) -> list[str]:
-    """Report lines linking the exported 3-D views (:func:`ocm.viewer.views.export_views`'s result:
+    """Report lines linking the exported 3-D views (:func:`ocm.viewer.views.add_to_report`'s result:
     self-contained HTML files) with the still image of each kind, or the reason there is none."""
     def rel(p) -> str:
         return Path(os.path.relpath(p, report_dir)).as_posix()

@@ -19,6 +19,9 @@ from ocm.errors import RangeError
 from ocm.stack import Stack
 from ocm.viewer.scene import rounded
 
+#: the state a page opens at: strain, gauge pressure (Pa), bending angle (rad)
+FIRST_STATE = (-0.2, 20e3, 0.0)
+
 
 class OCMScene:
     """Both models of one design, solved on request (one Stack and one Actuator, reused)."""
@@ -32,6 +35,12 @@ class OCMScene:
         d = self.design
         return {"name": d.name, "l0_m": d.l0_m, "N": d.N, "n": d.n, "radius_m": d.ring_radius,
                 "strain_min": d.strain_min, "strain_max": d.strain_max}
+
+    def page(self, mode: str = "ocm_pose") -> dict:
+        """The page data (:func:`ocm.viewer.page.html`) of both models at :data:`FIRST_STATE`: ``mode``
+        "ocm_pose" (exported: that state) or "ocm" (served: sliders for the state)."""
+        return {"mode": mode, "robot": None, "ocm": self.info(), "ocm_state": self.state(*FIRST_STATE),
+                "title": f"ocm view: OCM {self.design.name}"}
 
     def state(self, strain: float, pressure_Pa: float, bend_rad: float = 0.0) -> dict:
         """Both models at ``strain`` (eps = l / l0 - 1), gauge ``pressure_Pa`` and bending ``bend_rad``."""

@@ -141,6 +141,12 @@ def run_data(robot, path, fps: float = 20.0) -> dict:
     }
 
 
-def replay(robot, log_dir, fps: float = 20.0) -> dict:
-    """Replay data of every run log in ``log_dir``."""
-    return {"log_dir": str(Path(log_dir)), "runs": [run_data(robot, p, fps) for p in find_logs(log_dir)]}
+def replay(robot, log_dir, fps: float = 20.0, logs=None) -> dict:
+    """Replay data of the run logs ``logs`` (paths; default every run log in ``log_dir``)."""
+    return {"log_dir": str(Path(log_dir)), "runs": [run_data(robot, p, fps) for p in logs or find_logs(log_dir)]}
+
+
+def replay_page(robot, log_dir, title: str, fps: float = 20.0, logs=None) -> dict:
+    """The page data (:func:`ocm.viewer.page.html`) of the :func:`replay` of ``log_dir`` (``logs``)."""
+    return {"mode": "replay", "robot": scene.robot_info(robot), "replay": replay(robot, log_dir, fps, logs),
+            "title": title}

@@ -110,6 +110,15 @@ def pose(robot, pressures, payload_kg: float | None = None) -> dict:
     return out
 
 
+def pose_page(robot, pressures, payload_kg: float | None = None, mode: str = "pose", title: str | None = None) -> dict:
+    """The page data (:func:`ocm.viewer.page.html`) of ``robot`` at FK of ``pressures`` (Pa) with
+    ``payload_kg`` (:func:`pose`): ``mode`` "pose" (an exported pose), "interactive" (served: sliders
+    and IK) or "live" (served: a running loop's frames, this pose until the first). Its ``workspace``
+    (:func:`workspace_cloud`) is the caller's to add."""
+    return {"mode": mode, "robot": robot_info(robot), "live_pose" if mode == "live" else "pose":
+            pose(robot, pressures, payload_kg), "title": title or f"ocm view: {robot.config.name}"}
+
+
 def strain_range(robot) -> list:
     return [min(s.strain_min for s in robot.segments), max(s.strain_max for s in robot.segments)]
 

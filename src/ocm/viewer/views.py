@@ -81,31 +81,33 @@ def _result(views, note, t0, t1, extra=None) -> dict:
 
 
 def export_static(views_dir, robot="paper_fit", design="paper", stills: bool = True) -> dict:
-    """The pose of ``robot`` (with its workspace cloud) and one OCM of ``design``, into ``views_dir``;
-    result as :func:`export_views`."""
+    """The pose of ``robot`` (with its workspace cloud) and one OCM of ``design``, into ``views_dir``.
+    Returns ``{"views": [{"kind", "title", "html", "png" (Path or None)}], "stills_note": why stills
+    are missing (or None), "replay_note": None, "seconds": {"export", "stills" (wall), "cpu"
+    (processor, chromium included)}}``."""
     from ocm.design import load_design
-    from ocm.viewer.ocm_scene import OCMScene
+    from ocm.viewer.ocm_scene import FIRST_STATE, OCMScene
 
     t0 = _clock()
     rob, out = _robot(robot), Path(views_dir)
     P = list(POSE_PRESSURES_PA) + [0.0] * (3 * rob.K - 3)
     kpa = ", ".join(f"{p / 1e3:g}" for p in P)
-    data: dict = {"mode": "pose", "robot": scene.robot_info(rob), "pose": scene.pose(rob, P),
-            "workspace": scene.workspace_cloud(rob), "title": f"ocm view: {rob.config.name} at {kpa} kPa"}
+    data = scene.pose_page(rob, P, title=f"ocm view: {rob.config.name} at {kpa} kPa")
+    data["workspace"] = scene.workspace_cloud(rob)
     views: list[dict] = [{"kind": "pose", "title": f"robot `{rob.config.name}` at {kpa} kPa, with its workspace cloud",
-              "html": page.export(out / "robot_pose.html", data)}]
+                          "html": page.export(out / "robot_pose.html", data)}]
     oc = OCMScene(load_design(design))
-    data = {"mode": "ocm_pose", "robot": None, "ocm": oc.info(), "ocm_state": oc.state(-0.2, 20e3, 0.0),
-            "title": f"ocm view: OCM {oc.design.name}"}
-    views.append({"kind": "ocm", "title": f"one OCM of design `{oc.design.name}` at strain -0.2, 20 kPa: the full "
-                  "N-layer model beside the per-layer model", "html": page.export(out / "ocm.html", data)})
+    strain, p_Pa, _ = FIRST_STATE
+    views.append({"kind": "ocm", "title": f"one OCM of design `{oc.design.name}` at strain {strain:g}, {p_Pa / 1e3:g} "
+                  "kPa: the full N-layer model beside the per-layer model",
+                  "html": page.export(out / "ocm.html", oc.page())})
     t1 = _clock()
     return _result(views, _take_stills(views, stills), t0, t1)
 
 
 def export_replays(exp_dir, views_dir, robot="paper_fit", stills: bool = True) -> dict:
     """One replay page per experiment of the run logs in ``exp_dir``, into ``views_dir``; a directory
-    without run logs gives none and says why (``replay_note``). Result as :func:`export_views`."""
+    without run logs gives none and says why (``replay_note``). Result as :func:`export_static`."""
     t0 = _clock()
     rob, out = _robot(robot), Path(views_dir)
     try:
@@ -117,9 +119,9 @@ def export_replays(exp_dir, views_dir, robot="paper_fit", stills: bool = True) -
         groups.setdefault(experiment_of(log), []).append(log)
     views = []
     for name, paths in groups.items():
-        runs = [replay.run_data(rob, p, REPLAY_FPS) for p in paths]
-        data = {"mode": "replay", "robot": scene.robot_info(rob), "replay": {"log_dir": str(exp_dir), "runs": runs},
-                "title": f"ocm view: replay of {name} ({', '.join(p.stem for p in paths)})"}
+        data = replay.replay_page(rob, exp_dir, f"ocm view: replay of {name} ({', '.join(p.stem for p in paths)})",
+                                  REPLAY_FPS, paths)
+        runs = data["replay"]["runs"]
         t_mid = 0.5 * (runs[0]["frame_t"][0] + runs[0]["frame_t"][-1])
         views.append({"kind": "replay", "fragment": f"t={t_mid:.2f}",
                       "title": f"{name.replace('_', ' ')}: replay of {', '.join(p.name for p in paths)}",
@@ -136,26 +138,16 @@ def combine(*parts: dict) -> dict:
             "seconds": {k: sum(p["seconds"][k] for p in parts) for k in ("export", "stills", "cpu")}}
 
 
-def export_views(exp_dir, views_dir, robot="paper_fit", design="paper", stills: bool = True) -> dict:
-    """Every view of a report into ``views_dir``: :func:`export_replays` of ``exp_dir``, then
-    :func:`export_static`. Returns ``{"views": [{"kind", "title", "html", "png" (Path or None)}],
-    "stills_note": why stills are missing (or None), "replay_note": why there are no replays (or None),
-    "seconds": {"export", "stills" (wall), "cpu" (processor, chromium included)}}``."""
-    rob = _robot(robot)
-    return combine(export_replays(exp_dir, views_dir, rob, stills), export_static(views_dir, rob, design, stills))
-
-
 def add_to_report(report_path, exp_dir, views_dir, static: dict | None = None, robot="paper_fit",
                   stills: bool = True) -> dict:
-    """The views into ``views_dir`` (only the replays when ``static``, an :func:`export_static`
-    result, is given), their section appended to the report at ``report_path``
-    (:func:`ocm.experiments.report.add_views`); returns the views."""
+    """Every view of a report into ``views_dir``: :func:`export_replays` of ``exp_dir``, then
+    :func:`export_static` (unless ``static``, its result, is given), joined by :func:`combine`; their section
+    appended to the report at ``report_path`` (:func:`ocm.experiments.report.add_views`); returns the views."""
     from ocm.experiments.report import add_views
 
-    if static is None:
-        views = export_views(exp_dir, views_dir, robot, stills=stills)
-    else:
-        views = combine(export_replays(exp_dir, views_dir, robot, stills), static)
+    rob = _robot(robot)
+    replays = export_replays(exp_dir, views_dir, rob, stills)
+    views = combine(replays, static if static is not None else export_static(views_dir, rob, stills=stills))
     add_views(report_path, views)
     return views
 
