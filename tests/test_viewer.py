@@ -90,6 +90,25 @@ def test_the_server_sends_its_assets_and_nothing_else(served):
     assert served.startswith("http://127.0.0.1:")
 
 
+def test_an_exported_page_packs_the_data_and_three_js_and_names_no_url(robot, tmp_path):
+    """The exported page's packed blocks unpack (gzip, base64) to the page's JSON data and to three.js
+    itself; no src/href in it (the browser tests load such pages and draw them)."""
+    import base64
+    import gzip
+    import json
+    import re
+
+    data = scene.pose_page(robot, [20e3, 0.0, 10e3], title="a </script> title")
+    text = page.export(tmp_path / "a.html", data).read_text()
+    blocks = dict(re.findall(r'<script id="(ocm-\w+)" type="[^"]+">(.*?)</script>', text, re.S))
+    unpack = lambda b: gzip.decompress(base64.b64decode(b)).decode()  # noqa: E731
+    assert json.loads(unpack(blocks["ocm-data"])) == json.loads(json.dumps(data))  # ("<\\/" reads as "</")
+    assert unpack(blocks["ocm-three"]) == page.asset("three.min.js").decode()
+    assert blocks["ocm-viewer"] == page.asset("viewer.js").decode()
+    assert not re.search(r"\b(src|href)=", text.replace('href="data:,"', ""))
+    assert len(text) < 0.5 * len(page.asset("three.min.js"))  # three.js alone was larger
+
+
 def test_the_server_answers_fk_and_reports_bad_queries(served, robot):
     status, body = get(served + "api/fk?p_kPa=20,0,5&payload_g=100")
     assert status == 200

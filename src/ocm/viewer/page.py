@@ -4,10 +4,19 @@ The page is ``static/viewer.html`` with the scene data as JSON in a ``<script ty
 block, three.js (vendored, ``static/three.min.js``: three r187 and its OrbitControls bundled into one
 file, see ``static/VENDOR.md``) and ``static/viewer.js``. An exported file has no URL in it at all: it
 opens from disk with no server and no network.
+
+An exported file holds the data and three.js gzip-compressed (base64 text in non-running script
+blocks) and a loader (``static/unpack.js``) that unpacks them with the browser's
+``DecompressionStream`` and then runs three.js and viewer.js as the served page does: a replay's
+data (numbers as text) and three.js take about a third of their size, and three.js is in every
+exported file.
 """
 
 from __future__ import annotations
 
+import base64
+import functools
+import gzip
 import json
 from importlib import resources
 from pathlib import Path
@@ -18,11 +27,15 @@ from ocm.errors import RangeError
 ASSETS = {"three.min.js": "text/javascript", "viewer.js": "text/javascript", "viewer.css": "text/css"}
 
 
+def _static(name: str) -> bytes:
+    return resources.files("ocm.viewer").joinpath("static", name).read_bytes()
+
+
 def asset(name: str) -> bytes:
     """The bytes of one of :data:`ASSETS` (KeyError for any other name)."""
     if name not in ASSETS:
         raise KeyError(name)
-    return resources.files("ocm.viewer").joinpath("static", name).read_bytes()
+    return _static(name)
 
 
 def _json_in_html(data: dict) -> str:
@@ -36,20 +49,35 @@ def _js_in_html(code: str) -> str:
     return code
 
 
+def _packed(text: str) -> str:
+    """``text`` gzip-compressed (no time stamp: the same file for the same page), as base64."""
+    return base64.b64encode(gzip.compress(text.encode("utf-8"), compresslevel=3, mtime=0)).decode("ascii")
+
+
+@functools.cache
+def _packed_asset(name: str) -> str:
+    return _packed(asset(name).decode("utf-8"))
+
+
 def html(data: dict, inline: bool) -> str:
-    """The page for ``data`` (``scene``/``replay`` output with a ``mode``); ``inline``: self-contained."""
+    """The page for ``data`` (``scene``/``replay`` output with a ``mode``); ``inline``: self-contained
+    (the data and three.js packed, :func:`_packed`, unpacked by ``static/unpack.js``)."""
     template = resources.files("ocm.viewer").joinpath("static", "viewer.html").read_text(encoding="utf-8")
     if inline:
         style = f"<style>{asset('viewer.css').decode()}</style>"
-        three = f"<script>{_js_in_html(asset('three.min.js').decode())}</script>"
-        viewer = f"<script>{_js_in_html(asset('viewer.js').decode())}</script>"
+        three = f'<script id="ocm-three" type="application/gzip">{_packed_asset("three.min.js")}</script>'
+        viewer = (f'<script id="ocm-viewer" type="text/plain">{_js_in_html(asset("viewer.js").decode())}</script>\n'
+                  f"<script>{_js_in_html(_static('unpack.js').decode())}</script>")
+        kind, text = "application/gzip", _packed(_json_in_html(data))
     else:
         style = '<link rel="stylesheet" href="assets/viewer.css">'
         three = '<script src="assets/three.min.js"></script>'
         viewer = '<script src="assets/viewer.js"></script>'
+        kind, text = "application/json", _json_in_html(data)
     title = data.get("title", "ocm view")
     return (template.replace("{{STYLE}}", style).replace("{{THREE}}", three).replace("{{VIEWER}}", viewer)
-            .replace("{{TITLE}}", title.replace("<", "&lt;")).replace("{{DATA}}", _json_in_html(data)))
+            .replace("{{TITLE}}", title.replace("<", "&lt;")).replace("{{DATA_TYPE}}", kind)
+            .replace("{{DATA}}", text))
 
 
 def export(path, data: dict) -> Path:

@@ -26,7 +26,7 @@ from ocm.viewer import page, replay, scene
 #: the pose shown (Pa, one segment; the first three channels of a longer robot): bent towards channel 1
 POSE_PRESSURES_PA = (20e3, 0.0, 10e3)
 RUN_SUFFIX = re.compile(r"_(open|closed)_loop$")
-REPLAY_FPS = 10.0  # replay frames per second of log time in a report's view (the file size: ~1.5 MB per 10 s run)
+REPLAY_FPS = 10.0  # replay frames per second of log time in a report's view (the file size: ~0.5 MB per 10 s run)
 STILL_SIZE = (960, 600)  # px
 
 
