@@ -75,10 +75,11 @@ def test_twin_axes_need_the_experiment_item():
 def test_the_experiment_runs_on_the_points_twin(tmp_path, monkeypatch):
     """On a LocalCluster (in-process, so the experiment can be replaced by one that reports the
     plant it was given): each point's twin has the point's hysteresis band (the play's half-width is
-    proportional to it) and Hall noise; the controller's model is the nominal robot's."""
+    proportional to it) and Hall noise; the controller's model is the nominal robot's; no plot drawn."""
     import ocm.experiments
 
-    def report(name, setup, out_dir, seed, quick):
+    def report(name, setup, out_dir, seed, quick, plot):
+        assert plot is False  # the sweep keeps no plot: it asks for none
         plant = setup.make_plant(None)
         # the controller's model is paper_fit's; the twin's columns sit at the default d_scale = 1.02 x d
         nominal, twin = setup.model.robot.config, plant.model.robot.config
