@@ -1,8 +1,9 @@
 """Dynamic twin speed: the cost of one 1 kHz step of the dynamic model (tube filling, chambers,
-mechanics: the potential pinned to eq. 35's equilibria, the twin's default; target <= 20 us) and how fast a 100 s closed-loop circle at 100 Hz
-simulates on the twin with the dynamic truth (target >= 20x real time). Prints the figures in
-wall time and in this process's CPU time (on a shared, loaded machine the wall figures include the
-time spent waiting for a core), the machine's load average, then one JSON line."""
+mechanics: the potential pinned to eq. 35's equilibria, the twin's default; target <= 20 us) and
+how fast a 100 s closed-loop circle at 100 Hz simulates on the twin with the dynamic truth (target
+>= 20x real time). Prints the figures in wall time and in this process's CPU time (on a shared,
+loaded machine the wall figures include the time spent waiting for a core), the machine's load
+average, then one JSON line."""
 
 import json
 import os
