@@ -11,27 +11,38 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: demo test bench stress clean firmware test-firmware firmware-deps browser
 
+# The installer: uv (from PyPI, put into the venv by pip: ocm's dependencies in about 4 s CPU where
+# pip takes 25), or, where uv cannot be had, the venv's own pip. Neither byte-compiles what it
+# installs: each module is compiled once, at its first import (below), only what is imported.
+INSTALL = sh -c 'if test -x $(BIN)/uv; then exec $(BIN)/uv pip install --quiet --python $(BIN)/python "$$@"; \
+  else exec $(BIN)/python -m pip install --quiet --no-compile "$$@"; fi' install
+# Python's default, whatever the caller's shell says: the first import of a module writes its
+# bytecode. With PYTHONDONTWRITEBYTECODE set, every process of the warm-up, the demo and the suite
+# compiled numpy's, scipy's and numba's sources again (about 4 s CPU each).
+unexport PYTHONDONTWRITEBYTECODE
+
 $(RUNTIME): pyproject.toml
-	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	@# pip's own upgrade pays for itself: pip 23.2 installs ocm's dependencies in 43 s CPU, pip 26 in 28 s
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	@# first what the actuator model's kernels need (pyproject's lower bounds, pip's latest), then
-	@# they compile (python -m ocm.warm --first, from src) while pip installs the rest, mostly waiting.
-	@# --no-compile on the first part only: the warm-up byte-compiles what it imports, once, instead
-	@# of pip all of scipy before any kernel starts; the rest pip byte-compiles beside the kernels
-	@# (without, the demo's three processes each compiled matplotlib's: 40 -> 53 s CPU)
-	$(BIN)/python -m pip install --quiet --no-compile numpy scipy numba pydantic
+	test -x $(BIN)/python || $(PYTHON) -m venv --without-pip $(VENV)
+	@# uv: by this Python's pip into the venv (no pip of the venv's own: 6 s CPU); failing that by
+	@# the venv's pip; failing that the venv's pip installs everything (upgraded: pip 23.2 takes
+	@# 43 s CPU for ocm's dependencies, pip 26 28 s)
+	test -x $(BIN)/uv || $(PYTHON) -m pip install -qq --prefix $(VENV) uv >/dev/null 2>&1 || true
+	test -x $(BIN)/uv || $(BIN)/python -m pip --version >/dev/null 2>&1 || $(BIN)/python -m ensurepip -q --default-pip
+	test -x $(BIN)/uv || $(BIN)/python -m pip install --quiet uv || $(BIN)/python -m pip install --quiet --upgrade pip
+	@# first what the actuator model's kernels need (pyproject's lower bounds, the latest releases),
+	@# then they compile (python -m ocm.warm --first, from src) while the rest installs
+	$(INSTALL) numpy scipy numba pydantic
 	@# numba's cache does not see a change in a kernel inlined from another module: compile afresh
 	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
-	$(BIN)/python -m pip install --quiet -e . & pip=$$!; \
+	$(INSTALL) -e . & pip=$$!; \
 	  PYTHONPATH=src $(BIN)/python -m ocm.warm --first; warm=$$?; wait $$pip && test $$warm -eq 0
 	$(BIN)/python -m ocm.warm --after-first
 	touch $(RUNTIME)
 
 $(STAMP): $(RUNTIME)
 	@# the test extras install (mostly waiting on the network) while the kernels only the tests use
-	@# compile (python -m ocm.warm --after-demo, from src: pip reinstalls the editable ocm meanwhile)
-	$(BIN)/python -m pip install --quiet -e '.[test]' & pip=$$!; \
+	@# compile (python -m ocm.warm --after-demo, from src: the installer reinstalls the editable ocm meanwhile)
+	$(INSTALL) -e '.[test]' & pip=$$!; \
 	  PYTHONPATH=src $(BIN)/python -m ocm.warm --after-demo; warm=$$?; wait $$pip && test $$warm -eq 0
 	touch $(STAMP)
 
