@@ -29,14 +29,12 @@ $(RUNTIME): pyproject.toml
 	test -x $(BIN)/uv || $(PYTHON) -m pip install -qq --prefix $(VENV) uv >/dev/null 2>&1 || true
 	test -x $(BIN)/uv || $(BIN)/python -m pip --version >/dev/null 2>&1 || $(BIN)/python -m ensurepip -q --default-pip
 	test -x $(BIN)/uv || $(BIN)/python -m pip install --quiet uv || $(BIN)/python -m pip install --quiet --upgrade pip
-	@# first what the actuator model's kernels need (pyproject's lower bounds, the latest releases),
-	@# then they compile (python -m ocm.warm --first, from src) while the rest installs
-	$(INSTALL) numpy scipy numba pydantic
+	$(INSTALL) -e .
 	@# numba's cache does not see a change in a kernel inlined from another module: compile afresh
 	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
-	$(INSTALL) -e . & pip=$$!; \
-	  PYTHONPATH=src $(BIN)/python -m ocm.warm --first; warm=$$?; wait $$pip && test $$warm -eq 0
-	$(BIN)/python -m ocm.warm --after-first
+	@# every lane of the demo at once (the actuator model's kernels, then the tables, here; the
+	@# others in worker processes on coarse tables that need no compiled kernel)
+	$(BIN)/python -m ocm.warm --demo
 	touch $(RUNTIME)
 
 $(STAMP): $(RUNTIME)

@@ -1,7 +1,7 @@
 """`make demo` on a fresh clone: the wall time a new user waits, install included.
 
 A `git clone` of this repository's committed HEAD (or ``--ref``) into a temporary folder, then
-`make demo` there: a new venv, pip install, the numba warm-up (``python -m ocm.warm``, a cold
+`make demo` there: a new venv, the install (uv, or pip where uv cannot be had), the numba warm-up (``python -m ocm.warm``, a cold
 numba cache: the clone has no ``__pycache__``) and the demo itself. By default the LUT cache is a
 fresh empty ``OCM_CACHE`` too (a new machine: every table is built); ``--shared-lut-cache`` keeps
 the user's (a second clone on the same machine). pip's own download cache is the user's, as on
@@ -125,7 +125,7 @@ def main() -> None:
     lanes: dict[str, list[float]] = {}  # python -m ocm.warm's "  name: wall s (cpu s CPU)", each run of it
     for m in (re.match(r"  ([a-z ]+): ([0-9.]+) s \(([0-9.]+) s CPU\)", ln) for ln in lines):
         if m:
-            name = m[1] if m[1] not in lanes else f"{m[1]} (again)"  # --first's lanes load from the cache in --demo
+            name = m[1] if m[1] not in lanes else f"{m[1]} (again)"  # a lane that ran twice
             lanes[name] = [float(m[2]), float(m[3])]
     phases = {"install_s": stamps.get("warm", wall), "warm_s": stamps.get("demo", wall) - stamps.get("warm", 0.0),
               "demo_s": wall - stamps.get("demo", 0.0)}

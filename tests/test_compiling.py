@@ -184,13 +184,34 @@ def test_read_only_loads_use_the_compiled_signature_of_writable_ones():
 
 
 def test_warm_up_lanes_of_the_demo_are_lanes_and_unknown_ones_are_refused():
-    """`python -m ocm.warm --demo` / `--first` warm subsets of every lane; a lane name that does
-    not exist is refused with the list of lanes (nothing compiled)."""
+    """`python -m ocm.warm --demo` / `--after-demo` warm complementary subsets of every lane; a lane
+    name that does not exist is refused with the list of lanes (nothing compiled)."""
     from ocm import warm
 
-    assert set(warm.DEMO) < set(warm.LANES) and set(warm.BESIDE_ACTUATOR) <= set(warm.DEMO)
-    with pytest.raises(ValueError, match="unknown warm-up lanes \\['nope'\\]: the lanes are fk, inverse"):
+    assert set(warm.DEMO) < set(warm.LANES) and set(warm.AFTER_ACTUATOR) <= set(warm.DEMO)
+    with pytest.raises(ValueError, match="unknown warm-up lanes \\['nope'\\]: the lanes are inverse, fk"):
         warm.warm(progress=False, lanes=("fk", "nope"))
     r = subprocess.run([sys.executable, "-m", "ocm.warm", "--all"], capture_output=True, text=True)
-    assert r.returncode != 0 and "allowed: one of --demo, --first, --after-first" in r.stderr
-    assert set(warm.OPTIONS["--first"]) | set(warm.OPTIONS["--after-first"]) == set(warm.DEMO)
+    assert r.returncode != 0 and "allowed: one of --demo, --after-demo" in r.stderr
+    assert set(warm.OPTIONS["--demo"]) | set(warm.OPTIONS["--after-demo"]) == set(warm.LANES)
+    assert not set(warm.OPTIONS["--demo"]) & set(warm.OPTIONS["--after-demo"])
+
+
+def test_a_lanes_coarse_table_is_built_without_numba_and_equals_the_compiled_build(tmp_path):
+    """A warm-up lane builds its coarse table with the actuator model's Python source (numba not
+    loaded: no lane waits for the actuator model's kernels to compile), and gets the table the
+    compiled kernels build: the same arrays, the same values."""
+    from ocm import warm
+
+    code = ("import sys, numpy as np, ocm; from ocm import compiling, warm; lut = warm._coarse_lut(ocm.PAPER); "
+            "assert not compiling.loaded(), 'numba loaded'; "
+            "np.savez(sys.argv[1], **{k: v for n, t in lut._t.items() for k, v in t.arrays(n).items()})")
+    subprocess.run([sys.executable, "-c", code, str(tmp_path / "lut.npz")], check=True)
+    compiling.compile_all()  # here the compiled kernels build it
+    lut = warm._coarse_lut(ocm.PAPER)
+    want = {k: v for n, t in lut._t.items() for k, v in t.arrays(n).items()}
+    got = np.load(tmp_path / "lut.npz")
+    assert sorted(got.files) == sorted(want)
+    for k, v in want.items():
+        np.testing.assert_allclose(got[k], v, rtol=1e-9, atol=1e-9 * np.abs(v).max(), err_msg=k)
+        assert got[k].dtype == v.dtype and got[k].shape == v.shape, k

@@ -2,18 +2,20 @@
 and build the lookup tables their defaults use, so that the first real run starts warm (``make``
 runs this at install). Prints what it does and how long it took; safe to rerun (then it only loads).
 ``python -m ocm.warm --demo`` does only what ``ocm demo`` needs (:data:`DEMO`: ``make demo``'s
-install step; ``make test``'s adds the rest).
+install step; ``make test``'s adds the rest, ``--after-demo``).
 
-First, in this process, the actuator model's kernels (every table is built with them); beside
-them, the lanes that do not need them (:data:`BESIDE_ACTUATOR`: the full N-layer model). Then the
-rest runs in parallel "lanes", one process each, at most as many at a time as this process has
-CPUs (numba compiles on one thread): the tables (the default LUTs of ``paper`` and ``paper_fit``,
-the digital twin's), the robot's FK, the controllers' and experiments' inverse model calls, the
-dynamic model, the CLI's IK, the LUT queries. The
-compiling lanes do not wait for the tables: a kernel's machine code does not depend on the table
-it reads, only on the types of its arguments, so they compile on a coarse table (:data:`COARSE`,
-built in about a second). Lanes that share a kernel may both compile it; numba's cache writes are
-locked (:mod:`ocm.compiling`), so both entries are kept.
+The work is split into "lanes" that run side by side, one process each, at most as many at a
+time as this process has CPUs (numba compiles on one thread): the actuator model's kernels, the
+full N-layer model, the robot's FK, the controllers' and experiments' inverse model calls, the
+dynamic model, the CLI's IK, the LUT queries, and the tables (the default LUTs of ``paper`` and
+``paper_fit``, the digital twin's). This process compiles the actuator model's kernels, then
+builds the tables with them (:data:`AFTER_ACTUATOR`: elsewhere they would compile those kernels
+again); every other lane starts at once, in the worker processes. The compiling lanes need no
+real table: a kernel's machine code does not depend on the table it reads, only on the types of
+its arguments, so they compile on a coarse table (:data:`COARSE`), built with the actuator
+model's Python source (about a second, :func:`ocm.compiling.interpret`) where its kernels are
+not loaded yet, so that no lane waits for the actuator model's. Lanes that share a kernel may
+both compile it; numba's cache writes are locked (:mod:`ocm.compiling`), so both entries are kept.
 
 The FK and IK of large batches (``ocm robot workspace``) run the same kernels in parts on a thread
 pool (:func:`ocm.robot.fast.in_parts`): nothing more to compile.
@@ -36,9 +38,12 @@ COARSE = dict(n_strain=9, pressure_step_Pa=20000.0, n_force=9, n_bend_strain=5, 
 
 
 def _coarse_lut(design):
+    """A LUT of ``design`` on :data:`COARSE`, built by the kernels' Python source where numba is not
+    loaded yet (a lane's start: the actuator model's kernels compile in another lane)."""
+    from ocm.compiling import interpret
     from ocm.lut import LUTGrid, build_lut
 
-    with warnings.catch_warnings():
+    with warnings.catch_warnings(), interpret():
         warnings.simplefilter("ignore")  # monotonicity notes of a table that is never queried for values
         return build_lut(design, LUTGrid(**COARSE), progress=False, selfcheck=0)
 
@@ -104,9 +109,8 @@ def fk() -> None:
     from ocm.robot.segment import RobotModel
 
     r = Robot("paper", lut=_coarse_lut)
-    one = r.fk(np.array([0.0, 2000.0, 4000.0]))
+    r.fk(np.array([0.0, 2000.0, 4000.0]))
     r.fk(np.array([[0.0, 2000.0, 4000.0], [1000.0, 0.0, 0.0]]))
-    r.column_forces(one.su, 0.0)  # the controllers' tool-force estimate
     m = RobotModel("paper", lut=_coarse_lut)
     f = 0.75 * m.down
     P = np.array([[0.0, 2000.0, 4000.0], [3000.0, 0.0, 1000.0]])
@@ -118,7 +122,8 @@ def fk() -> None:
 
 def ik() -> None:
     """The robot's IK as the CLI calls it (``ocm robot ik``: one point, a batch) and the FK Jacobian
-    of the pose IK (``ik_pose``), at an FK the fk lane compiled (``make`` runs this lane after it)."""
+    of the pose IK (``ik_pose``), at an FK the fk lane compiled (``make`` runs this lane after the
+    demo's, ``--after-demo``)."""
     from ocm.robot.model import Robot
 
     r = Robot("paper", lut=_coarse_lut)
@@ -133,7 +138,8 @@ def inverse() -> None:
     """The one-segment model's inverse calls of the controllers and references (the demo's
     experiments): the configuration of tool positions, the pressures holding configurations (with
     and without payload and tool force), the tool-force estimate; and the floor loads of the
-    lifting test (``ocm.experiments.max_load``)."""
+    lifting test (``ocm.experiments.max_load``). The tool-force estimate compiles the column forces
+    of ``Robot.column_forces`` too (one signature: not in the fk lane, which compiled it again)."""
     from ocm.control.force_estimation import tool_force
     from ocm.experiments.max_load import VacuumLift
     from ocm.robot.segment import RobotModel
@@ -178,13 +184,13 @@ def dynamics() -> None:
 
 
 #: name -> what the lane runs, the longest first
-LANES = {"fk": fk, "inverse": inverse, "tables": tables, "stack": stack, "dynamics": dynamics, "ik": ik,
-         "queries": queries}
+LANES = {"inverse": inverse, "fk": fk, "ik": ik, "dynamics": dynamics, "queries": queries, "stack": stack,
+         "tables": tables}
 #: the lanes ``ocm demo`` needs (``python -m ocm.warm --demo``, ``make demo``'s install step); the
 #: others (the CLI's IK and queries, the dynamic model) only ``make test``'s
-DEMO = ("fk", "inverse", "tables", "stack")
-#: lanes that need none of the actuator model's kernels: they start beside it
-BESIDE_ACTUATOR = ("stack",)
+DEMO = ("inverse", "fk", "stack", "tables")
+#: lanes that run the actuator model's kernels: they run in this process after those compiled
+AFTER_ACTUATOR = ("tables",)
 
 
 def _timed(fn) -> tuple[float, float]:
@@ -198,11 +204,11 @@ def _timed(fn) -> tuple[float, float]:
 def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES),
          with_actuator: bool = True) -> dict[str, tuple[float, float]]:
     """Compile (or load from the cache) the kernels of ``lanes`` (default all: every kernel) and the
-    actuator model's, build the default tables if asked (module doc); ``jobs`` lanes at a time
-    (default: this process's CPUs, at most 4; 1 runs them here, one after the other). The lanes of
-    :data:`BESIDE_ACTUATOR` start with the actuator model's kernels, the others after them
-    (``with_actuator=False``: no actuator step, they are in the cache already). Returns (wall, CPU)
-    seconds per step."""
+    actuator model's, build the default tables if asked (module doc); ``jobs`` worker processes
+    (default: this process's CPUs, at most 4; 1: every lane here, one after the other). This
+    process compiles the actuator model's kernels (``with_actuator=False``: not, they are in the
+    cache already) and then runs the lanes of :data:`AFTER_ACTUATOR`; the others start at once in
+    the workers. Returns (wall, CPU) seconds per step."""
     times: dict[str, tuple[float, float]] = {}
     unknown = sorted(set(lanes) - set(LANES))
     if unknown:
@@ -214,51 +220,47 @@ def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES),
             print(f"  {name}: {seconds[0]:.1f} s ({seconds[1]:.1f} s CPU)", file=sys.stderr, flush=True)
 
     jobs = jobs or max(1, min(4, len(os.sched_getaffinity(0))))
-    if jobs == 1:
+    here = [n for n in lanes if n in AFTER_ACTUATOR]
+    beside = [n for n in lanes if n not in AFTER_ACTUATOR]
+    if jobs == 1 or not beside:
         if with_actuator:
             done("actuator model", _timed(actuator))
-        for name in lanes:
+        for name in here + beside:
             done(name, _timed(LANES[name]))
         return times
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        first = [n for n in lanes if n in BESIDE_ACTUATOR]
-        futures = {pool.submit(_timed, LANES[name]): name for name in first}
+    with ProcessPoolExecutor(min(jobs, len(beside)), mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_timed, LANES[name]): name for name in beside}
         if with_actuator:
             done("actuator model", _timed(actuator))
-        futures.update({pool.submit(_timed, LANES[name]): name for name in lanes if name not in first})
+        for name in here:
+            done(name, _timed(LANES[name]))
         for f in as_completed(futures):
             done(futures[f], f.result())
     return times
 
 
 #: ``python -m ocm.warm`` option -> lanes (every one without an option)
-OPTIONS = {"--demo": DEMO, "--first": BESIDE_ACTUATOR,
-           "--after-first": tuple(n for n in DEMO if n not in BESIDE_ACTUATOR),
-           "--after-demo": tuple(n for n in LANES if n not in DEMO)}
+OPTIONS = {"--demo": DEMO, "--after-demo": tuple(n for n in LANES if n not in DEMO)}
 
 
 def main() -> None:
-    """``python -m ocm.warm``: every lane; ``--demo``: the demo's (:data:`DEMO`); ``--first``: the
-    actuator model's kernels and the lanes beside them, which need only numpy, scipy, numba and
-    pydantic (``make`` runs this while pip installs the rest); ``--after-first``: what ``--demo``
-    adds to ``--first`` (``make`` runs it next; alone, its lanes would each compile the actuator
-    model's kernels); ``--after-demo``: the lanes ``--demo`` leaves out (``make test``'s install step,
-    after the demo's)."""
+    """``python -m ocm.warm``: every lane; ``--demo``: the demo's (:data:`DEMO`); ``--after-demo``:
+    the lanes ``--demo`` leaves out, without the actuator model's kernels (``make test``'s install
+    step after the demo's: they are in the cache)."""
     args = sys.argv[1:]
     if len(args) > 1 or (args and args[0] not in OPTIONS):
         raise SystemExit(f"python -m ocm.warm: unexpected arguments {' '.join(args)} (allowed: one of "
                          f"{', '.join(OPTIONS)}, or none: every kernel)")
-    what = {"--demo": " ocm demo uses", "--first": " of the actuator model",
-            "--after-first": " ocm demo uses", "--after-demo": " only the tests use"}.get(args[0] if args else "", "")
+    what = {"--demo": " ocm demo uses", "--after-demo": " only the tests use"}.get(args[0] if args else "", "")
     lanes = OPTIONS[args[0]] if args else tuple(LANES)
     tables = " and building the default lookup tables" if "tables" in lanes else ""
     print(f"ocm: compiling the numba kernels{what}{tables} once (1-3 minutes on a fresh install; later runs load "
           "them from the cache)...", file=sys.stderr, flush=True)
     t = time.perf_counter()
-    warm(lanes=lanes, with_actuator=not (args and args[0].startswith("--after-")))  # "after": it is cached
+    warm(lanes=lanes, with_actuator=not (args and args[0] == "--after-demo"))  # "after": it is cached
     cpu = sum(getattr(resource.getrusage(who), f) for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN)
               for f in ("ru_utime", "ru_stime"))  # the lanes' processes have ended: children
     print(f"ocm: warm in {time.perf_counter() - t:.1f} s ({cpu:.1f} s CPU, every process)", file=sys.stderr,
