@@ -1,12 +1,13 @@
 """`make demo` on a fresh clone: the wall time a new user waits, install included.
 
 A `git clone` of this repository's committed HEAD (or ``--ref``) into a temporary folder, then
-`make demo` there: a new venv, the install (uv, or pip where uv cannot be had), the numba warm-up (``python -m ocm.warm``, a cold
-numba cache: the clone has no ``__pycache__``) and the demo itself. By default the LUT cache is a
-fresh empty ``OCM_CACHE`` too (a new machine: every table is built); ``--shared-lut-cache`` keeps
-the user's (a second clone on the same machine). pip's own download cache is the user's, as on
-any machine that has installed Python packages before. Checks that the report and its PNGs
-exist, and counts the compile notices printed during the demo itself (``OCM_COMPILE_NOTICE=1``:
+`make demo` there: a new venv, the install (uv, or pip where uv cannot be had), the numba warm-up
+(``python -m ocm.warm``, a cold numba cache: the clone has no ``__pycache__``) and the demo
+itself. By default the LUT cache is a fresh empty ``OCM_CACHE`` too (a new machine: every table
+is built); ``--shared-lut-cache`` keeps the user's (a second clone on the same machine). The
+installer's download cache is the user's, as on any machine that has installed Python packages
+before. Checks that the report and its PNGs exist, and counts the compile notices printed during
+the demo itself (``OCM_COMPILE_NOTICE=1``:
 a kernel the warm-up did not compile).
 
 Prints the wall and CPU time of each phase (install, warm-up, demo: from the make output's time
