@@ -27,7 +27,7 @@ $(RUNTIME): pyproject.toml
 	@# the venv's pip; failing that the venv's pip installs everything (upgraded: pip 23.2 takes
 	@# 43 s CPU for ocm's dependencies, pip 26 28 s)
 	test -x $(BIN)/uv || $(PYTHON) -m pip install -qq --prefix $(VENV) uv >/dev/null 2>&1 || true
-	test -x $(BIN)/uv || $(BIN)/python -m pip --version >/dev/null 2>&1 || $(BIN)/python -m ensurepip -q --default-pip
+	test -x $(BIN)/uv || $(BIN)/python -m pip --version >/dev/null 2>&1 || $(BIN)/python -m ensurepip --default-pip >/dev/null
 	test -x $(BIN)/uv || $(BIN)/python -m pip install --quiet uv || $(BIN)/python -m pip install --quiet --upgrade pip
 	$(INSTALL) -e .
 	@# numba's cache does not see a change in a kernel inlined from another module: compile afresh
