@@ -329,3 +329,33 @@ def test_experiment_setup_on_a_rig_stops_after_a_fault(em):
     plant.close()
     with pytest.raises(DesignError, match="one \\[\\[hall\\]\\] calibration per column"):
         rig_setup(load_rig(emulated_rig_config(em)))
+
+
+def test_a_device_disconnected_while_the_emulator_waits_on_it_is_not_a_model_failure(em, monkeypatch):
+    """The emulator's loop builds its list of open ports, then waits on them outside the lock: a
+    disconnect in between closes a descriptor it is about to wait on. That is the device leaving
+    (the host sees imu[1] disappear), not the emulated board faulting ("emulator model failed"),
+    which it had reported on a loaded machine."""
+    import threading
+
+    import ocm.hardware.emulator as emulator_module
+
+    real_select = emulator_module.select.select
+    state = {"armed": False, "hit": 0}
+
+    def select_after_a_disconnect(r, w, x, timeout):
+        if state["armed"] and threading.current_thread().name == "ocm-emulator":  # its wait, not the host's
+            state["armed"] = False
+            em.disconnect("imu1")  # lands between the list of open ports and the wait on them
+            state["hit"] += 1
+        return real_select(r, w, x, timeout)
+
+    monkeypatch.setattr(emulator_module.select, "select", select_after_a_disconnect)
+    with SerialRig(rig_config(em)) as rig:
+        pressurise(rig)
+        state["armed"] = True
+        err, _ = run_until_fault(rig)
+        assert state["hit"] == 1
+        assert em.error is None, em.error
+        assert "imu[1]" in str(err) and "disappeared" in str(err) and "VENT sent" in str(err)
+        assert_vented(em)

@@ -277,7 +277,12 @@ class Emulator:
                 if not fds:
                     self._stop.wait(0.01)
                     continue
-                readable, _, _ = select.select(fds, [], [], max(0.0, wake - now))
+                try:
+                    readable, _, _ = select.select(fds, [], [], max(0.0, wake - now))
+                except OSError as exc:  # a device disconnected (its fd closed) after the list was made
+                    if exc.errno != errno.EBADF:
+                        raise
+                    continue
                 now = self.clock()
                 self.max_loop_gap_s = max(self.max_loop_gap_s, now - last)
                 last = now
