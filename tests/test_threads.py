@@ -27,9 +27,19 @@ def test_parts_cover_the_batch_in_order_and_never_nest(three_cpus):
 def test_chunks_per_thread_cover_the_batch_in_order_on_at_most_that_many_threads(three_cpus):
     import threading
 
-    parts = threads.map_parts(lambda a, b: (a, b, threading.get_ident()), 1000, 10, chunks=4)
+    # the first three parts meet at a barrier: they can pass it only if three threads run at once
+    meet = threading.Barrier(3, timeout=30)
+    first = {1000 * i // 12 for i in range(3)}
+
+    def part(a, b):
+        if a in first:
+            meet.wait()
+        return a, b, threading.get_ident()
+
+    parts = threads.map_parts(part, 1000, 10, chunks=4)
     assert [p[:2] for p in parts] == [(1000 * i // 12, 1000 * (i + 1) // 12) for i in range(12)]
-    assert 1 <= len({p[2] for p in parts}) <= 3 and threading.get_ident() not in {p[2] for p in parts}
+    ran_on = {p[2] for p in parts}
+    assert len(ran_on) == 3 and threading.get_ident() not in ran_on  # three pool threads, not the caller
     assert threads.map_parts(lambda a, b: (a, b), 5, 1, parts=2, chunks=4) == [(i, i + 1) for i in range(5)]  # at most n
 
 
