@@ -302,9 +302,9 @@ def dg_step(l, v, p, gas, f_base, bias, dt, M, D, prm, T, bod, tool, tol, max_it
     (grad V(l0) + grad V(l1))/2`` (the trapezoidal form of Gonzalez's: one potential evaluation per
     Newton iteration). With ``D = 0`` the energy ``v.M v/2 + V`` is conserved exactly; a quadratic
     ``V`` gives the implicit midpoint rule (section 11)."""
-    buf = np.empty(24)
+    buf = np.empty(27)
     g0, gm, g1, Q = buf[0:3], buf[3:6], buf[6:9], buf[9:12]
-    kd, l1, R, delta = buf[12:15], buf[15:18], buf[18:21], buf[21:24]
+    kd, mid, l1, R, delta = buf[12:15], buf[15:18], buf[18:21], buf[21:24], buf[24:27]
     wk = np.empty(12)
     A = np.empty((3, 3))
     # V and its gradient at l0; the predictor: the explicit acceleration there
@@ -331,8 +331,8 @@ def dg_step(l, v, p, gas, f_base, bias, dt, M, D, prm, T, bod, tool, tol, max_it
             corr = (V1 - V0 - (gm[0] * dl0 + gm[1] * dl1 + gm[2] * dl2)) / nn
         dl = (dl0, dl1, dl2)
         for i in range(3):
-            Q[i] = 0.5 * (l[i] + l1[i])  # the midpoint, for the Newton matrix
-        column_stiffness(Q, p, gas, prm, T, kd)
+            mid[i] = 0.5 * (l[i] + l1[i])  # the Newton matrix's column stiffness at the midpoint
+        column_stiffness(mid, p, gas, prm, T, kd)
         for i in range(3):
             acc = 0.0
             for j in range(3):

@@ -199,11 +199,15 @@ class DynamicModel:
             step = kn.pin(self._pin_l, p, gas, fb, self.prm, self.maps.table, self.bodies, self.tool, self.fkc,
                           1e-12, kn.PIN_ITER, self._pin_J, self._pin_r, self._bias)
             if not (step < 1e-12 and np.isfinite(self._bias).all()):
-                self._pin_l[:], self._pin_J[0, 0] = self.rest_lengths, np.nan
+                self._reset_pin()
                 raise DesignError(f"dynamics: eq. 35's equilibrium not found at p = {p.tolist()}"
                                   f"{' (chamber contents, Pa m^3)' if gas else ' Pa'}, tool force {fb.tolist()} N")
             self._bias_key = key
         return self._bias.copy()
+
+    def _reset_pin(self) -> None:
+        """After a failed pin: start the next one from rest length with a fresh Jacobian."""
+        self._pin_l[:], self._pin_J[0, 0] = self.rest_lengths, np.nan
 
     def force(self, l, p, gas: bool = False, f_base=(0.0, 0.0, 0.0)) -> np.ndarray:
         """The model's generalised force (3,) N at column lengths ``l``: ``grad W - Q_tool - bias``,
@@ -273,7 +277,7 @@ class DynamicModel:
                    self.maps.table, self.bodies, self.tool, pr.tol_m, pr.max_iter, self.pinned, self.fkc,
                    self._pin_l, self._pin_J, self._pin_r, self._bias, out)
         if worst < 0:
-            self._pin_l[:], self._pin_J[0, 0] = self.rest_lengths, np.nan
+            self._reset_pin()
             raise DesignError(f"dynamics: eq. 35's equilibrium lost with the chambers at "
                               f"{self.pressure(l, c).tolist()} Pa")
         return out
