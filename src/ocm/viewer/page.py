@@ -28,6 +28,7 @@ ASSETS = {"three.min.js": "text/javascript", "viewer.js": "text/javascript", "vi
 
 
 def _static(name: str) -> bytes:
+    """The bytes of a file of ``static/`` (the page template, its loader and :data:`ASSETS`)."""
     return resources.files("ocm.viewer").joinpath("static", name).read_bytes()
 
 
@@ -62,7 +63,7 @@ def _packed_asset(name: str) -> str:
 def html(data: dict, inline: bool) -> str:
     """The page for ``data`` (``scene``/``replay`` output with a ``mode``); ``inline``: self-contained
     (the data and three.js packed, :func:`_packed`, unpacked by ``static/unpack.js``)."""
-    template = resources.files("ocm.viewer").joinpath("static", "viewer.html").read_text(encoding="utf-8")
+    template = _static("viewer.html").decode("utf-8")
     if inline:
         style = f"<style>{asset('viewer.css').decode()}</style>"
         three = f'<script id="ocm-three" type="application/gzip">{_packed_asset("three.min.js")}</script>'
