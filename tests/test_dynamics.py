@@ -257,8 +257,8 @@ def test_channels_filled_through_the_tubes_settle_at_the_regulator_pressure(dyn)
 
 
 def test_fit_dynamics_recovers_the_damping_and_tube_of_a_twin_log(dyn, tmp_path):
-    """A step response of the dynamic truth with known damping and tube, written as ocm simulate
-    writes it, read back and fitted: both within 5 %."""
+    """A step response of the dynamic truth with known damping and tube and a payload that drops,
+    written as ocm simulate writes it (the tool load a column), read back and fitted: both within 5 %."""
     from ocm.dynamics.identify import fit_dynamics, read_log
     from ocm.dynamics.pneumatics import PneumaticParams
     from ocm.twin.simulate import simulate, write_csv
@@ -266,9 +266,10 @@ def test_fit_dynamics_recovers_the_damping_and_tube_of_a_twin_log(dyn, tmp_path)
     truth = dict(dynamics=DynamicsParams(column_damping_Ns_per_m=6.0),
                  pneumatics=PneumaticParams(tube_inner_diameter_m=1.8e-3))
     sim = simulate("paper_fit", (0.0, 0.0, 0.0), 1.2, "dynamic", step_at_s=0.1,
-                   step_pressures=(12e3, 0.0, 4e3), **truth)
+                   step_pressures=(12e3, 0.0, 4e3), payload_kg=0.25, drop_at_s=0.7, **truth)
     write_csv(sim, tmp_path / "trajectory.csv")
     log = read_log(tmp_path / "trajectory.csv")
+    assert log.tool_load[0] == pytest.approx(0.25 * 9.81, rel=1e-3) and log.tool_load[-1] == 0.0
     model = DynamicModel(dyn.model, maps=dyn.maps)
     fit = fit_dynamics(model, log)
     assert fit.column_damping_Ns_per_m == pytest.approx(6.0, rel=0.05)

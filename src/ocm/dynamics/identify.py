@@ -4,13 +4,15 @@ Log format (CSV, the header names the columns; ``ocm simulate`` writes it as ``t
 docs/model.md section 11): ``t_s`` (uniform sample times, s), ``x_world_m, y_world_m, z_world_m``
 (the tool point in the world), ``p1_regulator_Pa .. p3_regulator_Pa`` (the regulators' output
 pressures, gauge: the input), optionally ``p1_chamber_Pa .. p3_chamber_Pa`` (measured chamber
-pressures; empty cells or absent columns: not used). Other columns are ignored.
+pressures; empty cells or absent columns: not used) and ``tool_load_N`` (a load at the tool point
+along gravity, N, e.g. a payload's weight: an input too; absent: none). Other columns are ignored.
 
 The model (:class:`ocm.dynamics.DynamicModel` of the robot) is driven by the logged regulator
-pressures (linear between samples), from rest at the static pose of the first sample's pressures,
-and the column damping ``D`` and the tube's inner diameter (its conductance, hence the chamber
-filling time constant) are fitted by least squares (``scipy.optimize.least_squares`` on their
-logarithms) to the logged tool positions (residual scale 0.1 mm) and chamber pressures (100 Pa).
+pressures (linear between samples) and tool load (each interval at its end value), from rest at
+the static pose of the first sample's, and the column damping ``D`` and the tube's inner diameter
+(its conductance, hence the chamber filling time constant) are fitted by least squares
+(``scipy.optimize.least_squares`` on their logarithms) to the logged tool positions (residual scale
+0.1 mm) and chamber pressures (100 Pa).
 SI units.
 """
 
@@ -34,12 +36,13 @@ _CH = ("p1_chamber_Pa", "p2_chamber_Pa", "p3_chamber_Pa")
 @dataclass(frozen=True)
 class StepLog:
     """A logged response: ``t`` (N,) s, ``position`` (N, 3) m world, ``regulator`` (N, 3) Pa,
-    ``chamber`` (N, 3) Pa or None."""
+    ``chamber`` (N, 3) Pa or None, ``tool_load`` (N,) N along gravity."""
 
     t: np.ndarray
     position: np.ndarray
     regulator: np.ndarray
     chamber: np.ndarray | None
+    tool_load: np.ndarray
 
 
 def read_log(path) -> StepLog:
@@ -82,19 +85,23 @@ def read_log(path) -> StepLog:
         ch = np.stack([column(c, allow_empty=True) for c in _CH], 1)
         if not np.isfinite(ch[1:]).all():
             ch = None
-    return StepLog(t=t, position=pos, regulator=reg, chamber=ch)
+    load = column("tool_load_N") if "tool_load_N" in head else np.zeros(len(t))
+    return StepLog(t=t, position=pos, regulator=reg, chamber=ch, tool_load=load)
 
 
 def respond(model, log: StepLog, pneumatics: PneumaticParams):
-    """(positions (N, 3), chamber pressures (N, 3)) of ``model`` driven by the log's regulators."""
+    """(positions (N, 3), chamber pressures (N, 3)) of ``model`` driven by the log's regulators and
+    tool load (each interval's load held at its end value, as the twin applies a schedule's)."""
     dt = model.params.dt_s
     p0 = log.regulator[0]
-    l, v = model.static(p0), np.zeros(3)
+    down = model.tool_force(model.model.down)  # a unit load along gravity, base frame
+    l, v = model.static(p0, f_base=down * log.tool_load[0]), np.zeros(3)
     c = model.content(l, p0)
     pos, ch = [model.pose(l)[1]], [p0.copy()]
     for k in range(len(log.t) - 1):
         n = max(1, int(round((log.t[k + 1] - log.t[k]) / dt)))
-        ch.append(model.advance(l, v, c, log.regulator[k], log.regulator[k + 1], n, pneumatics=pneumatics))
+        ch.append(model.advance(l, v, c, log.regulator[k], log.regulator[k + 1], n,
+                                f_base=down * log.tool_load[k + 1], pneumatics=pneumatics))
         pos.append(model.pose(l)[1])
     return np.array(pos), np.array(ch)
 

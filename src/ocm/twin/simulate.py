@@ -4,8 +4,9 @@ The twin (:class:`ocm.twin.plant.DigitalTwin`, a chosen truth model, no model mi
 asked) is commanded constant pressures, optionally stepped to other pressures at a time, with an
 optional payload at the tool point that may drop at a time. The result is the truth at every
 sensor instant (100 Hz): time, the tool position in the world, the tip orientation in the
-segment base frame, the regulator pressures and, on the dynamic truth, the chamber pressures
-(:func:`write_csv`, :func:`plot`). SI units; kPa and mm only in the plot.
+segment base frame, the regulator pressures, on the dynamic truth the chamber pressures, and the
+tool load along gravity (the payload's weight, N) (:func:`write_csv`, :func:`plot`). SI units; kPa
+and mm only in the plot.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ from ocm.twin.mismatch import MismatchParams
 
 #: CSV columns of :func:`write_csv` (frames in the names: world position, base-frame quaternion)
 COLUMNS = ("t_s", "x_world_m", "y_world_m", "z_world_m", "qw_base", "qx_base", "qy_base", "qz_base",
-           "p1_regulator_Pa", "p2_regulator_Pa", "p3_regulator_Pa", "p1_chamber_Pa", "p2_chamber_Pa", "p3_chamber_Pa")
+           "p1_regulator_Pa", "p2_regulator_Pa", "p3_regulator_Pa", "p1_chamber_Pa", "p2_chamber_Pa", "p3_chamber_Pa",
+           "tool_load_N")
 
 
 @dataclass(frozen=True)
@@ -71,7 +73,7 @@ def simulate(robot: str = "paper_fit", pressures=(0.0, 0.0, 0.0), duration_s: fl
         chamber.append(twin.chamber if twin.dynamic_model is not None else np.full(3, np.nan))
     tr = twin.truth
     chamber = np.vstack([np.full(3, np.nan) if twin.dynamic_model is None else np.zeros(3), *chamber])
-    rows = np.column_stack([tr.t, tr.position, tr.quat_base, tr.pressure, chamber[: len(tr.t)]])
+    rows = np.column_stack([tr.t, tr.position, tr.quat_base, tr.pressure, chamber[: len(tr.t)], tr.tool_load_N])
     return Simulation(rows=rows, plant=plant, robot=str(robot))
 
 
