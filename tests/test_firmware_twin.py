@@ -121,8 +121,10 @@ def test_lockstep_a_host_slower_than_the_avr_sees_the_board_as_a_fast_one():
     assert [e.cycle - h for e, h in zip(sets, held)] == [1 + (len(e.text) + 1) * byte_cycles for e in sets]
     assert all(host == avr for host, avr in newest)
     assert stats["lost_samples"] == 0 and stats["acks_missed"] == 0 and rig.fault is None
-    # the ticks on the AVR's clock: each held at its tick time, or an instruction past it
+    # the ticks on the AVR's clock: each held at its tick time, or one simavr step past it (the
+    # harness stops between steps; measured up to 30 cycles, in about one run of ten, before and
+    # after this bound was 16; 32 cycles are 2 us at 16 MHz, 1/5000 of a tick)
     f = em.sim.f_cpu
     late = [h - math.ceil((rig.t0 + t0 + 0.01 * k) * f - 1e-6) for k, h in enumerate(held)]
     print(f"cycles past the tick: {min(late)}..{max(late)}")
-    assert 0 <= min(late) and max(late) <= 16
+    assert 0 <= min(late) and max(late) <= 32
