@@ -129,7 +129,7 @@ def test_imu_that_disappears_vents_the_board(em):
         em.disconnect("imu1")
         err, _ = run_until_fault(rig)
         # the reader thread's read error, not the (1 s) silence limit, found it
-        assert "imu[1]" in str(err) and "disappeared" in str(err) and "VENT sent" in str(err)
+        assert "imu[1]" in str(err) and "disappeared" in str(err) and "VENT sent" in str(err), str(err)
         assert_vented(em)
 
 
@@ -354,8 +354,8 @@ def test_a_device_disconnected_while_the_emulator_waits_on_it_is_not_a_model_fai
     with SerialRig(rig_config(em)) as rig:
         pressurise(rig)
         state["armed"] = True
+        assert wait_for(lambda: state["hit"] == 1)  # the emulator's next wait (within its 5 ms)
         err, _ = run_until_fault(rig)
-        assert state["hit"] == 1
         assert em.error is None, em.error
-        assert "imu[1]" in str(err) and "disappeared" in str(err) and "VENT sent" in str(err)
+        assert "imu[1]" in str(err) and "disappeared" in str(err) and "VENT sent" in str(err), str(err)
         assert_vented(em)
