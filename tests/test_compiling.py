@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import ast
 import json
+import multiprocessing
 import os
 import subprocess
 import sys
@@ -189,12 +190,25 @@ def test_warm_up_lanes_of_the_demo_are_lanes_and_unknown_ones_are_refused():
     from ocm import warm
 
     assert set(warm.DEMO) < set(warm.LANES) and set(warm.AFTER_ACTUATOR) <= set(warm.DEMO)
-    with pytest.raises(ValueError, match="unknown warm-up lanes \\['nope'\\]: the lanes are inverse, fk"):
+    with pytest.raises(ValueError, match="unknown warm-up lanes \\['nope'\\]: the lanes are inverse, stack, fk"):
         warm.warm(progress=False, lanes=("fk", "nope"))
     r = subprocess.run([sys.executable, "-m", "ocm.warm", "--all"], capture_output=True, text=True)
     assert r.returncode != 0 and "allowed: one of --demo, --after-demo" in r.stderr
     assert set(warm.OPTIONS["--demo"]) | set(warm.OPTIONS["--after-demo"]) == set(warm.LANES)
     assert not set(warm.OPTIONS["--demo"]) & set(warm.OPTIONS["--after-demo"])
+
+
+def test_warm_up_processes_take_every_lane_once():
+    """Two processes of a warm-up take the lanes from one shared count: every lane asked for runs
+    exactly once (here or in the worker), and no other."""
+    from ocm import warm
+
+    times = warm.warm(progress=False, jobs=2, lanes=("stack", "queries", "dynamics"), with_actuator=False)
+    assert sorted(times) == ["dynamics", "queries", "stack"]
+    assert all(wall > 0 and cpu > 0 for wall, cpu in times.values())
+    taken = multiprocessing.get_context("spawn").Value("i", 1)  # another process has taken the first lane
+    warm._share(taken)
+    assert list(warm._take(("stack", "queries"), False)) == ["queries"] and taken.value == 3
 
 
 def test_a_lanes_coarse_table_is_built_without_numba_and_equals_the_compiled_build(tmp_path):
@@ -208,7 +222,7 @@ def test_a_lanes_coarse_table_is_built_without_numba_and_equals_the_compiled_bui
             "np.savez(sys.argv[1], **{k: v for n, t in lut._t.items() for k, v in t.arrays(n).items()})")
     subprocess.run([sys.executable, "-c", code, str(tmp_path / "lut.npz")], check=True)
     compiling.compile_all()  # here the compiled kernels build it
-    lut = warm._coarse_lut(ocm.PAPER)
+    lut = warm._build_coarse(ocm.PAPER)
     want = {k: v for n, t in lut._t.items() for k, v in t.arrays(n).items()}
     got = np.load(tmp_path / "lut.npz")
     assert sorted(got.files) == sorted(want)

@@ -266,3 +266,13 @@ def kernel_array(a, shape=None, dtype=float) -> np.ndarray:
     if shape is not None:
         a = np.broadcast_to(a, shape)
     return np.require(a, requirements=("C", "W"))
+
+
+@register_jitable
+def copy_into(dst, src) -> None:
+    """``dst[...] = src`` for two C-contiguous arrays of one size, element by element, inside a kernel.
+    numba's slice assignment from an array compiles a formatted shape-mismatch error (its string
+    machinery: 2-5 s of compile per pair of ranks, in every process that compiles one)."""
+    d, s = dst.reshape(dst.size), src.reshape(src.size)
+    for i in range(d.size):
+        d[i] = s[i]

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ocm import elements as el
-from ocm.compiling import njit
+from ocm.compiling import copy_into, njit
 
 
 @njit(cache=True)
@@ -217,7 +217,9 @@ def axial_batch(h, r, rho, P, w, u, kind, R, bars, hinges, tets, wb, wh, wt, lb0
                                       work)
         r_out[b], rho_out[b] = rb, pb
         total[b], vol[b] = E, V
-        grad[b], hess[b], dvol[b] = g, H, dV
+        copy_into(grad[b], g)
+        copy_into(hess[b], H)
+        copy_into(dvol[b], dV)
         iters[b] = it
         resid[b] = np.hypot(g[1], g[2])
     return r_out, rho_out, total, vol, grad, hess, dvol, iters, resid, tols
@@ -237,7 +239,10 @@ def energy_batch(X, D, D2, bars, hinges, tets, wb, wh, wt, lb0, th0, V0, kb, kh,
         E, Ub, Uh, V = point_energy(X[b], D[b], D2[b] if curved else D2[0], bars, hinges, tets, wb, wh, wt,
                                     lb0, th0, V0, kb, kh, P[b], order, curved, work)
         out[b, 0], out[b, 1], out[b, 2], out[b, 3] = E, Ub, Uh, V
-        grad[b], hess[b], dvol[b], d2vol[b] = work[0], work[1], work[2], work[3]
+        copy_into(grad[b], work[0])
+        copy_into(hess[b], work[1])
+        copy_into(dvol[b], work[2])
+        copy_into(d2vol[b], work[3])
     return out, grad, hess, dvol, d2vol
 
 

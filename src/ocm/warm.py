@@ -4,18 +4,24 @@ runs this at install). Prints what it does and how long it took; safe to rerun (
 ``python -m ocm.warm --demo`` does only what ``ocm demo`` needs (:data:`DEMO`: ``make demo``'s
 install step; ``make test``'s adds the rest, ``--after-demo``).
 
-The work is split into "lanes" that run side by side, one process each, at most as many at a
-time as this process has CPUs (numba compiles on one thread): the actuator model's kernels, the
-full N-layer model, the robot's FK, the controllers' and experiments' inverse model calls, the
-dynamic model, the CLI's IK, the LUT queries, and the tables (the default LUTs of ``paper`` and
-``paper_fit``, the digital twin's). This process compiles the actuator model's kernels, then
-builds the tables with them (:data:`AFTER_ACTUATOR`: elsewhere they would compile those kernels
-again); every other lane starts at once, in the worker processes. The compiling lanes need no
-real table: a kernel's machine code does not depend on the table it reads, only on the types of
-its arguments, so they compile on a coarse table (:data:`COARSE`), built with the actuator
-model's Python source (about a second, :func:`ocm.compiling.interpret`) where its kernels are
-not loaded yet, so that no lane waits for the actuator model's. Lanes that share a kernel may
-both compile it; numba's cache writes are locked (:mod:`ocm.compiling`), so both entries are kept.
+The work is split into "lanes" (the actuator model's kernels, the full N-layer model, the robot's
+FK, the controllers' and experiments' inverse model calls, the dynamic model, the CLI's IK, the
+LUT queries, and the tables: the default LUTs of ``paper`` and ``paper_fit``, the digital
+twin's), taken in :data:`ORDER` by as many processes as this process has CPUs (at most 4; numba
+compiles on one thread): each process, this one and the workers, takes the next lane not yet
+taken when it is free. Lanes run one after the other in a process because kernels compiled once
+in a process are reused by its later lanes (the robot's statics are in the FK, the IK, the
+inverse calls and the dynamics), while two processes compiling at the same time compile the
+kernels they share each again: on 2 CPUs, starting every lane at once cost 164 s CPU for the
+demo's lanes where one process took 84 s. This process compiles the actuator model's kernels
+first, then builds the tables with them (:data:`AFTER_ACTUATOR`: elsewhere they would compile
+those kernels again), then takes lanes like the workers; the workers start at once. The compiling
+lanes need no real table: a kernel's machine code does not depend on the table it reads, only on
+the types of its arguments, so they compile on a coarse table (:data:`COARSE`, one per process),
+built with the actuator model's Python source (about a second, :func:`ocm.compiling.interpret`)
+where its kernels are not loaded yet, so that no lane waits for the actuator model's. Lanes that
+share a kernel may still both compile it; numba's cache writes are locked
+(:mod:`ocm.compiling`), so both entries are kept.
 
 The FK and IK of large batches (``ocm robot workspace``) run the same kernels in parts on a thread
 pool (:func:`ocm.robot.fast.in_parts`): nothing more to compile.
@@ -23,11 +29,13 @@ pool (:func:`ocm.robot.fast.in_parts`): nothing more to compile.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import resource
 import sys
 import time
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -37,9 +45,21 @@ COARSE = dict(n_strain=9, pressure_step_Pa=20000.0, n_force=9, n_bend_strain=5, 
               bend_pressure_step_Pa=20000.0, n_bend_moment=5)
 
 
+#: this process's coarse tables, by design digest: built once (a later lane of a process that has
+#: compiled kernels would compile the actuator model's to build its own)
+_COARSE_LUTS: dict = {}
+
+
 def _coarse_lut(design):
+    """This process's LUT of ``design`` on :data:`COARSE` (:func:`_build_coarse`, once)."""
+    if design.digest not in _COARSE_LUTS:
+        _COARSE_LUTS[design.digest] = _build_coarse(design)
+    return _COARSE_LUTS[design.digest]
+
+
+def _build_coarse(design):
     """A LUT of ``design`` on :data:`COARSE`, built by the kernels' Python source where numba is not
-    loaded yet (a lane's start: the actuator model's kernels compile in another lane)."""
+    loaded yet (a worker's first lane: the actuator model's kernels compile in another process)."""
     from ocm.compiling import interpret
     from ocm.lut import LUTGrid, build_lut
 
@@ -183,14 +203,24 @@ def dynamics() -> None:
     d.advance(x, v, d.content(x, p), p, p, 2, f_base=np.array([0.0, 0.0, -1.0]))
 
 
-#: name -> what the lane runs, the longest first
-LANES = {"inverse": inverse, "fk": fk, "ik": ik, "dynamics": dynamics, "queries": queries, "stack": stack,
+#: name -> what the lane runs, in the order the lanes are taken (module doc): the longest first, and
+#: the stack before the FK, so that the robot's statics have compiled (in the inverse lane, into
+#: numba's cache) by the time a second process starts the FK
+LANES = {"inverse": inverse, "stack": stack, "fk": fk, "ik": ik, "dynamics": dynamics, "queries": queries,
          "tables": tables}
 #: the lanes ``ocm demo`` needs (``python -m ocm.warm --demo``, ``make demo``'s install step); the
 #: others (the CLI's IK and queries, the dynamic model) only ``make test``'s
 DEMO = ("inverse", "fk", "stack", "tables")
 #: lanes that run the actuator model's kernels: they run in this process after those compiled
 AFTER_ACTUATOR = ("tables",)
+
+_taken: Any = None  # the shared count of lanes taken (:func:`_share`)
+
+
+def _share(taken) -> None:
+    """Hold ``taken``, the count of lanes taken that every process of a warm-up shares."""
+    global _taken
+    _taken = taken
 
 
 def _timed(fn) -> tuple[float, float]:
@@ -201,44 +231,57 @@ def _timed(fn) -> tuple[float, float]:
     return time.perf_counter() - t, time.process_time() - c
 
 
+def _report(name: str, seconds: tuple[float, float], progress: bool) -> tuple[float, float]:
+    if progress:
+        print(f"  {name}: {seconds[0]:.1f} s ({seconds[1]:.1f} s CPU)", file=sys.stderr, flush=True)
+    return round(seconds[0], 2), round(seconds[1], 2)
+
+
+def _take(queue: tuple[str, ...], progress: bool) -> dict[str, tuple[float, float]]:
+    """Run the lanes of ``queue`` not yet taken by another process, the next one each time this
+    process is free (the count :func:`_share` holds); (wall, CPU) seconds per lane run here."""
+    times: dict[str, tuple[float, float]] = {}
+    while True:
+        with _taken.get_lock():
+            i = _taken.value
+            _taken.value += 1
+        if i >= len(queue):
+            return times
+        times[queue[i]] = _report(queue[i], _timed(LANES[queue[i]]), progress)
+
+
 def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES),
          with_actuator: bool = True) -> dict[str, tuple[float, float]]:
     """Compile (or load from the cache) the kernels of ``lanes`` (default all: every kernel) and the
-    actuator model's, build the default tables if asked (module doc); ``jobs`` worker processes
+    actuator model's, build the default tables if asked (module doc), in ``jobs`` processes
     (default: this process's CPUs, at most 4; 1: every lane here, one after the other). This
     process compiles the actuator model's kernels (``with_actuator=False``: not, they are in the
-    cache already) and then runs the lanes of :data:`AFTER_ACTUATOR`; the others start at once in
-    the workers. Returns (wall, CPU) seconds per step."""
-    times: dict[str, tuple[float, float]] = {}
+    cache already) and runs the lanes of :data:`AFTER_ACTUATOR`, then takes lanes as the workers
+    do. Returns (wall, CPU) seconds per lane run (and "actuator model")."""
     unknown = sorted(set(lanes) - set(LANES))
     if unknown:
         raise ValueError(f"unknown warm-up lanes {unknown}: the lanes are {', '.join(LANES)}")
-
-    def done(name, seconds):
-        times[name] = (round(seconds[0], 2), round(seconds[1], 2))
-        if progress:
-            print(f"  {name}: {seconds[0]:.1f} s ({seconds[1]:.1f} s CPU)", file=sys.stderr, flush=True)
-
     jobs = jobs or max(1, min(4, len(os.sched_getaffinity(0))))
-    here = [n for n in lanes if n in AFTER_ACTUATOR]
-    beside = [n for n in lanes if n not in AFTER_ACTUATOR]
-    if jobs == 1 or not beside:
-        if with_actuator:
-            done("actuator model", _timed(actuator))
-        for name in here + beside:
-            done(name, _timed(LANES[name]))
-        return times
+    queue = tuple(n for n in LANES if n in lanes and n not in AFTER_ACTUATOR)
     import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    from concurrent.futures import ProcessPoolExecutor
 
-    with ProcessPoolExecutor(min(jobs, len(beside)), mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_timed, LANES[name]): name for name in beside}
+    ctx = multiprocessing.get_context("spawn")
+    taken = ctx.Value("i", 0)
+    _share(taken)
+    workers = min(jobs - 1, len(queue))
+    pool = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_share, initargs=(taken,)) if workers else None
+    with pool or contextlib.nullcontext():
+        futures = [pool.submit(_take, queue, progress) for _ in range(workers)] if pool else []
+        times: dict[str, tuple[float, float]] = {}
         if with_actuator:
-            done("actuator model", _timed(actuator))
-        for name in here:
-            done(name, _timed(LANES[name]))
-        for f in as_completed(futures):
-            done(futures[f], f.result())
+            times["actuator model"] = _report("actuator model", _timed(actuator), progress)
+        for name in lanes:
+            if name in AFTER_ACTUATOR:
+                times[name] = _report(name, _timed(LANES[name]), progress)
+        times.update(_take(queue, progress))
+        for f in futures:
+            times.update(f.result())
     return times
 
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ocm.compiling import kernel_array, njit, register_jitable
+from ocm.compiling import copy_into, kernel_array, njit, register_jitable
 from ocm.errors import RangeError
 from ocm.robot import kinematics as kin
 
@@ -557,12 +557,12 @@ def _loads_batch(z, mt, fe, me, SG, FR, jac, frames=True):
     ptool = np.zeros((N, 3))
     for p in range(N):
         point_loads(z[p], mt[p], fe[p], me[p], SG, FR, jac, frames, W, W[6], W[7], W[10])
-        out[p] = W[6]
+        copy_into(out[p], W[6])
         if jac:
-            dout[p] = W[7]
-        pts[p] = W[0]
-        rots[p] = W[2]
-        ptool[p] = W[4]
+            copy_into(dout[p], W[7])
+        copy_into(pts[p], W[0])
+        copy_into(rots[p], W[2])
+        copy_into(ptool[p], W[4])
     return out, dout, pts, rots, ptool
 
 
