@@ -190,7 +190,7 @@ def test_warm_up_lanes_of_the_demo_are_lanes_and_unknown_ones_are_refused():
     from ocm import warm
 
     assert set(warm.DEMO) < set(warm.LANES) and set(warm.AFTER_ACTUATOR) <= set(warm.DEMO)
-    with pytest.raises(ValueError, match="unknown warm-up lanes \\['nope'\\]: the lanes are inverse, stack, fk"):
+    with pytest.raises(ValueError, match="unknown warm-up lanes \\['nope'\\]: the lanes are inverse, fk, holding, stack"):
         warm.warm(progress=False, lanes=("fk", "nope"))
     r = subprocess.run([sys.executable, "-m", "ocm.warm", "--all"], capture_output=True, text=True)
     assert r.returncode != 0 and "allowed: one of --demo, --after-demo" in r.stderr
@@ -229,3 +229,14 @@ def test_a_lanes_coarse_table_is_built_without_numba_and_equals_the_compiled_bui
     for k, v in want.items():
         np.testing.assert_allclose(got[k], v, rtol=1e-9, atol=1e-9 * np.abs(v).max(), err_msg=k)
         assert got[k].dtype == v.dtype and got[k].shape == v.shape, k
+
+
+def test_the_loop_vectorizer_is_off_unless_numba_loop_vectorize_is_set():
+    """The kernels compile without LLVM's loop vectorizer (:mod:`ocm.compiling`'s doc: 12 % of the
+    compile time, no run time); ``NUMBA_LOOP_VECTORIZE`` set by the user wins."""
+    code = "from ocm import compiling; compiling.compile_all(); import numba; print(numba.config.LOOP_VECTORIZE)"
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_LOOP_VECTORIZE"}
+    off = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    on = subprocess.run([sys.executable, "-c", code], env={**env, "NUMBA_LOOP_VECTORIZE": "1"},
+                        capture_output=True, text=True, check=True)
+    assert (off.stdout.strip(), on.stdout.strip()) == ("0", "1")

@@ -17,6 +17,13 @@ The notice: numba compiles each kernel on its first call and caches the machine 
 ``make`` (the install step, ``python -m ocm.warm``) fills that cache, so a compile at run time
 means a new signature, a changed source file or a fresh ``NUMBA_CACHE_DIR``. The notice is
 printed once per process, when stderr is a terminal or ``OCM_COMPILE_NOTICE=1`` (never with ``0``).
+
+LLVM's loop vectorizer is off (numba's ``LOOP_VECTORIZE``; ``NUMBA_LOOP_VECTORIZE=1`` turns it back
+on; its SLP vectorizer is off by numba's default). The kernels loop over 3-vectors, floors and
+elements with branches in the loop bodies: on this machine the vectorizer took 12 % of the compile
+time of every kernel (84 s against 96 s CPU for all of them, one process) and the kernels ran as
+fast without it (benchmarks/robot.py, dynamics.py, actuator.py within their run-to-run spread),
+with the same results to the last bit in the FK and IK.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import time
 import numpy as np
 
 ENV = "OCM_COMPILE_NOTICE"
+VECTORIZE_ENV = "NUMBA_LOOP_VECTORIZE"
 LOG_ENV = "OCM_COMPILE_LOG"
 
 _LOCK = threading.RLock()
@@ -108,6 +116,8 @@ def compile_all() -> None:
         from numba.extending import register_jitable as jitable
 
         caching.IndexDataCacheFile.save = _locked_save(caching.IndexDataCacheFile.save)
+        if VECTORIZE_ENV not in os.environ:
+            numba.config.LOOP_VECTORIZE = 0  # type: ignore[attr-defined]  # (module doc)
 
         for fn in _JITABLE:
             jitable(fn)

@@ -5,9 +5,9 @@ runs this at install). Prints what it does and how long it took; safe to rerun (
 install step; ``make test``'s adds the rest, ``--after-demo``).
 
 The work is split into "lanes" (the actuator model's kernels, the full N-layer model, the robot's
-FK, the controllers' and experiments' inverse model calls, the dynamic model, the CLI's IK, the
-LUT queries, and the tables: the default LUTs of ``paper`` and ``paper_fit``, the digital
-twin's), taken in :data:`ORDER` by as many processes as this process has CPUs (at most 4; numba
+FK, the controllers' and experiments' inverse model calls in two, the dynamic model, the CLI's IK,
+the LUT queries, and the tables: the default LUTs of ``paper`` and ``paper_fit``, the digital
+twin's), taken in the order of :data:`LANES` by as many processes as this process has CPUs (at most 4; numba
 compiles on one thread): each process, this one and the workers, takes the next lane not yet
 taken when it is free. Lanes run one after the other in a process because kernels compiled once
 in a process are reused by its later lanes (the robot's statics are in the FK, the IK, the
@@ -155,8 +155,17 @@ def ik() -> None:
 
 
 def inverse() -> None:
-    """The one-segment model's inverse calls of the controllers and references (the demo's
-    experiments): the configuration of tool positions, the pressures holding configurations (with
+    """The one-segment model's configuration of tool positions (the controllers' and references'
+    inverse model, the demo's experiments): with the model's construction, the robot's statics
+    that the other robot lanes reuse."""
+    from ocm.robot.segment import RobotModel
+
+    m = RobotModel("paper", lut=_coarse_lut)
+    m.su_for_position(np.tile(np.array([0.01, 0.0, -0.23]), (2, 1)))
+
+
+def holding() -> None:
+    """The one-segment model's other inverse calls: the pressures holding configurations (with
     and without payload and tool force), the tool-force estimate; and the floor loads of the
     lifting test (``ocm.experiments.max_load``). The tool-force estimate compiles the column forces
     of ``Robot.column_forces`` too (one signature: not in the fk lane, which compiled it again)."""
@@ -166,8 +175,6 @@ def inverse() -> None:
 
     m = RobotModel("paper", lut=_coarse_lut)
     f = 0.75 * m.down
-    x = np.array([0.01, 0.0, -0.23])
-    m.su_for_position(np.tile(x, (2, 1)))
     su = np.array([[0.2, 0.0, 0.0], [0.21, 0.1, -0.05]])
     rows = np.broadcast_to(f, su.shape)  # a force per row as the references pass it (the kernels get a copy)
     for args in ((su,), (su, 0.25), (su, 0.0, f), (su, 0.25, f), (su[:1], 0.0, f), (su[:1], 0.25, f),
@@ -203,14 +210,15 @@ def dynamics() -> None:
     d.advance(x, v, d.content(x, p), p, p, 2, f_base=np.array([0.0, 0.0, -1.0]))
 
 
-#: name -> what the lane runs, in the order the lanes are taken (module doc): the longest first, and
-#: the stack before the FK, so that the robot's statics have compiled (in the inverse lane, into
-#: numba's cache) by the time a second process starts the FK
-LANES = {"inverse": inverse, "stack": stack, "fk": fk, "ik": ik, "dynamics": dynamics, "queries": queries,
-         "tables": tables}
+#: name -> what the lane runs, in the order the lanes are taken (module doc): the inverse model first
+#: (it compiles the robot's statics, which every other robot lane reuses from numba's cache), the
+#: FK next (on 2 CPUs this process takes it after the tables, by when the statics have compiled),
+#: then the rest; the tables run here after the actuator model (:data:`AFTER_ACTUATOR`)
+LANES = {"inverse": inverse, "fk": fk, "holding": holding, "stack": stack, "ik": ik, "dynamics": dynamics,
+         "queries": queries, "tables": tables}
 #: the lanes ``ocm demo`` needs (``python -m ocm.warm --demo``, ``make demo``'s install step); the
 #: others (the CLI's IK and queries, the dynamic model) only ``make test``'s
-DEMO = ("inverse", "fk", "stack", "tables")
+DEMO = ("inverse", "fk", "holding", "stack", "tables")
 #: lanes that run the actuator model's kernels: they run in this process after those compiled
 AFTER_ACTUATOR = ("tables",)
 
