@@ -8,6 +8,11 @@ BIN    := $(VENV)/bin
 # for make demo; STAMP (RUNTIME, the test extras, every kernel) for make test and the others
 RUNTIME := $(VENV)/.runtime
 STAMP  := $(VENV)/.installed
+# The kernels RUNTIME's warm-up compiles (python -m ocm.warm): the demo's for make demo, every one
+# for the targets that need STAMP (one warm-up: the demo's and then the rest's took 8-13 s longer on
+# 2 CPUs, the second's processes loading again what the first's had compiled). RUNTIME records it.
+WARM := --demo
+test stress bench test-firmware: WARM :=
 
 .PHONY: demo test bench stress clean firmware test-firmware firmware-deps browser
 
@@ -32,16 +37,15 @@ $(RUNTIME): pyproject.toml
 	$(INSTALL) -e .
 	@# numba's cache does not see a change in a kernel inlined from another module: compile afresh
 	find src -path '*/__pycache__/*' \( -name '*.nbi' -o -name '*.nbc' \) -delete
-	@# every lane of the demo at once (the actuator model's kernels, then the tables, here; the
-	@# others in worker processes on coarse tables that need no compiled kernel)
-	$(BIN)/python -m ocm.warm --demo
-	touch $(RUNTIME)
+	@# the lanes in one process per CPU (the actuator model's kernels, then the tables, here; the
+	@# others on coarse tables that need no compiled kernel)
+	$(BIN)/python -m ocm.warm $(WARM)
+	echo "$(WARM)" > $(RUNTIME)
 
 $(STAMP): $(RUNTIME)
-	@# the test extras install (mostly waiting on the network) while the kernels only the tests use
-	@# compile (python -m ocm.warm --after-demo, from src: the installer reinstalls the editable ocm meanwhile)
-	$(INSTALL) -e '.[test]' & pip=$$!; \
-	  PYTHONPATH=src $(BIN)/python -m ocm.warm --after-demo; warm=$$?; wait $$pip && test $$warm -eq 0
+	$(INSTALL) -e '.[test]'
+	@# after make demo's install: the kernels only the tests use
+	if grep -q -- --demo $(RUNTIME); then $(BIN)/python -m ocm.warm --after-demo; fi
 	touch $(STAMP)
 
 demo: $(RUNTIME)
