@@ -9,7 +9,8 @@ Prints:
   ``ocm robot fk`` and ``ocm robot ik`` (target <= 0.5 s each; and ``ocm robot ik`` on the
   two-segment robot, which runs compiled), with three floors for scale:
   ``python -c "import ocm"``, the libraries every single query loads (numpy, click and pydantic
-  with its model class, what ``ocm.config`` needs), and a process that imports numba and calls
+  with one model of one field defined: pydantic loads most of its own modules at the first model
+  class, as at ``ocm.config``'s), and a process that imports numba and calls
   one cached kernel (numba's own start-up, which a single query no longer pays: it runs the
   kernels' Python source, ``ocm.compiling.interpret``).
 
@@ -62,12 +63,22 @@ def wall(cmd, env=None) -> float:
     return run(cmd, env)[0]
 
 
-def timed(cmd, repeat: int, env=None) -> dict:
-    run(cmd, env)  # the first run may fill caches; not counted
-    runs = [run(cmd, env) for _ in range(repeat)]
-    w, c = [r[0] for r in runs], [r[1] for r in runs]
-    return {"best_s": round(min(w), 3), "median_s": round(statistics.median(w), 3),
-            "cpu_best_s": round(min(c), 3), "cpu_median_s": round(statistics.median(c), 3)}
+def timed(cases: dict, repeat: int, env=None) -> dict:
+    """Best and median wall and CPU time of each command of ``cases``, run in turns (one run of
+    each, ``repeat`` times): this machine's speed changes by up to 2x from minute to minute, and
+    in turns every command sees the same minutes."""
+    for cmd in cases.values():
+        run(cmd, env)  # the first run may fill caches; not counted
+    runs: dict = {name: [] for name in cases}
+    for _ in range(repeat):
+        for name, cmd in cases.items():
+            runs[name].append(run(cmd, env))
+    out = {}
+    for name, r in runs.items():
+        w, c = [x[0] for x in r], [x[1] for x in r]
+        out[name] = {"best_s": round(min(w), 3), "median_s": round(statistics.median(w), 3),
+                     "cpu_best_s": round(min(c), 3), "cpu_median_s": round(statistics.median(c), 3)}
+    return out
 
 
 def main() -> None:
@@ -97,7 +108,8 @@ def main() -> None:
     floor.write_text(NUMBA_FLOOR)
     cases = {
         "import_ocm": [sys.executable, "-c", "import ocm"],
-        "libraries_floor": [sys.executable, "-c", "import numpy, click, pydantic; pydantic.BaseModel"],
+        "libraries_floor": [sys.executable, "-c",
+                            "import numpy, click, pydantic\nclass M(pydantic.BaseModel):\n    x: float = 0.0"],
         "numba_floor": [sys.executable, str(floor)],
         "lut_query": [str(BIN / "ocm"), "lut", "query", str(lut_file), "--force", "1", "--pressure", "10kPa"],
         "robot_fk": [str(BIN / "ocm"), "robot", "fk", "--pressures", "0,2000,4000"],
@@ -107,8 +119,7 @@ def main() -> None:
                                  "--target", "0.054029,-0.031251,-0.509401"],
     }
     warm = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-    for name, cmd in cases.items():
-        r = timed(cmd, args.repeat, warm)
+    for name, r in timed(cases, args.repeat, warm).items():
         result[name] = r
         target = "  (target <= 0.5 s)" if name in ("lut_query", "robot_fk", "robot_ik") else ""
         print(f"{name:12s} wall best {r['best_s']:.3f} s, median {r['median_s']:.3f} s; CPU best "
