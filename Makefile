@@ -40,12 +40,12 @@ $(RUNTIME): pyproject.toml
 	@# the lanes in one process per CPU (the actuator model's kernels, then the tables, here; the
 	@# others on coarse tables that need no compiled kernel)
 	$(BIN)/python -m ocm.warm $(WARM)
-	echo "$(WARM)" > $(RUNTIME)
+	echo "$(or $(WARM),every kernel)" > $(RUNTIME)
 
 $(STAMP): $(RUNTIME)
 	$(INSTALL) -e '.[test]'
-	@# after make demo's install: the kernels only the tests use
-	if grep -q -- --demo $(RUNTIME); then $(BIN)/python -m ocm.warm --after-demo; fi
+	@# after make demo's install (or one older than this record): the kernels only the tests use
+	grep -qx 'every kernel' $(RUNTIME) || $(BIN)/python -m ocm.warm --after-demo
 	touch $(STAMP)
 
 demo: $(RUNTIME)

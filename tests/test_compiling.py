@@ -211,6 +211,22 @@ def test_warm_up_processes_take_every_lane_once():
     assert list(warm._take(("stack", "queries"), False)) == ["queries"] and taken.value == 3
 
 
+def test_a_failing_lane_leaves_no_lane_for_the_other_processes(monkeypatch):
+    """A lane that fails raises, and the shared count is pushed past the queue: the other
+    processes stop after their present lane instead of running every lane left first."""
+    from ocm import warm
+
+    def broken():
+        raise RuntimeError("lane broke")
+
+    monkeypatch.setitem(warm.LANES, "broken", broken)
+    taken = multiprocessing.get_context("spawn").Value("i", 0)
+    warm._share(taken)
+    with pytest.raises(RuntimeError, match="lane broke"):
+        warm._take(("broken", "stack", "queries"), False)
+    assert taken.value >= 3
+
+
 def test_a_lanes_coarse_table_is_built_without_numba_and_equals_the_compiled_build(tmp_path):
     """A warm-up lane builds its coarse table with the actuator model's Python source (numba not
     loaded: no lane waits for the actuator model's kernels to compile), and gets the table the
@@ -240,3 +256,15 @@ def test_the_loop_vectorizer_is_off_unless_numba_loop_vectorize_is_set():
     on = subprocess.run([sys.executable, "-c", code], env={**env, "NUMBA_LOOP_VECTORIZE": "1"},
                         capture_output=True, text=True, check=True)
     assert (off.stdout.strip(), on.stdout.strip()) == ("0", "1")
+
+
+def test_copy_into_copies_and_refuses_a_destination_a_reshape_would_copy():
+    """``copy_into`` (the kernels' array copy) writes every element, compiled and in Python; a
+    non-contiguous destination, where a reshape would write into a copy, is refused."""
+    a, src = np.zeros((2, 3, 4)), np.arange(12.0).reshape(3, 4)
+    compiled = compiling.njit(lambda d, s: compiling.copy_into(d, s))
+    compiling.copy_into(a[0], src)
+    compiled(a[1], src)
+    np.testing.assert_array_equal(a, [src, src])
+    with pytest.raises(ValueError, match="two C-contiguous arrays of one size"):
+        compiling.copy_into(np.zeros((3, 8))[:, :4], src)

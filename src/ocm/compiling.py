@@ -283,6 +283,8 @@ def copy_into(dst, src) -> None:
     """``dst[...] = src`` for two C-contiguous arrays of one size, element by element, inside a kernel.
     numba's slice assignment from an array compiles a formatted shape-mismatch error (its string
     machinery: 2-5 s of compile per pair of ranks, in every process that compiles one)."""
+    if not (dst.flags.c_contiguous and src.flags.c_contiguous and dst.size == src.size):
+        raise ValueError("copy_into takes two C-contiguous arrays of one size")  # (a reshape would copy)
     d, s = dst.reshape(dst.size), src.reshape(src.size)
     for i in range(d.size):
         d[i] = s[i]

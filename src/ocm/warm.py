@@ -12,7 +12,7 @@ compiles on one thread): each process, this one and the workers, takes the next 
 taken when it is free. Lanes run one after the other in a process because kernels compiled once
 in a process are reused by its later lanes (the robot's statics are in the FK, the IK, the
 inverse calls and the dynamics), while two processes compiling at the same time compile the
-kernels they share each again: on 2 CPUs, starting every lane at once cost 164 s CPU for the
+kernels they share each again: on 2 CPUs, starting every lane at once cost 161 s CPU for the
 demo's lanes where one process took 84 s. This process compiles the actuator model's kernels
 first, then builds the tables with them (:data:`AFTER_ACTUATOR`: elsewhere they would compile
 those kernels again), then takes lanes like the workers; the workers start at once. The compiling
@@ -212,8 +212,9 @@ def dynamics() -> None:
 
 #: name -> what the lane runs, in the order the lanes are taken (module doc): the inverse model first
 #: (it compiles the robot's statics, which every other robot lane reuses from numba's cache), the
-#: FK next (on 2 CPUs this process takes it after the tables, by when the statics have compiled),
-#: then the rest; the tables run here after the actuator model (:data:`AFTER_ACTUATOR`)
+#: FK next (on 2 CPUs this process takes it after the tables, by when the statics have compiled:
+#: an order, not a lock), then the rest; the tables run here after the actuator model
+#: (:data:`AFTER_ACTUATOR`)
 LANES = {"inverse": inverse, "fk": fk, "holding": holding, "stack": stack, "ik": ik, "dynamics": dynamics,
          "queries": queries, "tables": tables}
 #: the lanes ``ocm demo`` needs (``python -m ocm.warm --demo``, ``make demo``'s install step); the
@@ -255,7 +256,18 @@ def _take(queue: tuple[str, ...], progress: bool) -> dict[str, tuple[float, floa
             _taken.value += 1
         if i >= len(queue):
             return times
-        times[queue[i]] = _report(queue[i], _timed(LANES[queue[i]]), progress)
+        try:
+            times[queue[i]] = _report(queue[i], _timed(LANES[queue[i]]), progress)
+        except BaseException:
+            _stop()
+            raise
+
+
+def _stop() -> None:
+    """Leave no lane to take: after a failure every process stops once its present lane ends (the
+    error is reported then, not after the other lanes)."""
+    with _taken.get_lock():
+        _taken.value = 1 << 30
 
 
 def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES),
@@ -282,14 +294,18 @@ def warm(progress: bool = True, jobs: int | None = None, lanes=tuple(LANES),
     with pool or contextlib.nullcontext():
         futures = [pool.submit(_take, queue, progress) for _ in range(workers)] if pool else []
         times: dict[str, tuple[float, float]] = {}
-        if with_actuator:
-            times["actuator model"] = _report("actuator model", _timed(actuator), progress)
-        for name in lanes:
-            if name in AFTER_ACTUATOR:
-                times[name] = _report(name, _timed(LANES[name]), progress)
-        times.update(_take(queue, progress))
-        for f in futures:
-            times.update(f.result())
+        try:
+            if with_actuator:
+                times["actuator model"] = _report("actuator model", _timed(actuator), progress)
+            for name in lanes:
+                if name in AFTER_ACTUATOR:
+                    times[name] = _report(name, _timed(LANES[name]), progress)
+            times.update(_take(queue, progress))
+            for f in futures:
+                times.update(f.result())
+        except BaseException:
+            _stop()
+            raise
     return times
 
 
