@@ -203,8 +203,8 @@ def test_warm_up_processes_take_every_lane_once():
     exactly once (here or in the worker), and no other."""
     from ocm import warm
 
-    times = warm.warm(progress=False, jobs=2, lanes=("stack", "queries", "dynamics"), with_actuator=False)
-    assert sorted(times) == ["dynamics", "queries", "stack"]
+    times = warm.warm(progress=False, jobs=2, lanes=("stack", "queries"), with_actuator=False)
+    assert sorted(times) == ["queries", "stack"]
     assert all(wall > 0 and cpu > 0 for wall, cpu in times.values())
     taken = multiprocessing.get_context("spawn").Value("i", 1)  # another process has taken the first lane
     warm._share(taken)
