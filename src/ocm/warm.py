@@ -324,7 +324,7 @@ def main() -> None:
     what = {"--demo": " ocm demo uses", "--after-demo": " only the tests use"}.get(args[0] if args else "", "")
     lanes = OPTIONS[args[0]] if args else tuple(LANES)
     tables = " and building the default lookup tables" if "tables" in lanes else ""
-    print(f"ocm: compiling the numba kernels{what}{tables} once (1-3 minutes on a fresh install; later runs load "
+    print(f"ocm: compiling the numba kernels{what}{tables} once (about a minute on a fresh install; later runs load "
           "them from the cache)...", file=sys.stderr, flush=True)
     t = time.perf_counter()
     warm(lanes=lanes, with_actuator=not (args and args[0] == "--after-demo"))  # "after": it is cached
