@@ -12,7 +12,7 @@ STAMP  := $(VENV)/.installed
 # for the targets that need STAMP (one warm-up: the demo's and then the rest's took 8-13 s longer on
 # 2 CPUs, the second's processes loading again what the first's had compiled). RUNTIME records it.
 WARM := --demo
-test stress bench test-firmware: WARM :=
+$(STAMP): WARM :=
 
 .PHONY: demo test bench stress clean firmware test-firmware firmware-deps browser
 
