@@ -10,7 +10,8 @@ Prints:
   two-segment robot, which runs compiled), with three floors for scale:
   ``python -c "import ocm"``, the libraries every single query loads (numpy, click and pydantic
   with one model of one field defined: pydantic loads most of its own modules at the first model
-  class, as at ``ocm.config``'s), and a process that imports numba and calls
+  class, as at ``ocm.config``'s; with the CLI's settings: no pydantic plugins, one OpenBLAS
+  thread), and a process that imports numba and calls
   one cached kernel (numba's own start-up, which a single query no longer pays: it runs the
   kernels' Python source, ``ocm.compiling.interpret``).
 
@@ -38,6 +39,15 @@ import time
 from pathlib import Path
 
 BIN = Path(sys.executable).parent
+#: the libraries a single query loads, with the settings the CLI makes before it loads them
+LIBRARIES_FLOOR = """
+import os
+os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import numpy, click, pydantic
+class M(pydantic.BaseModel):
+    x: float = 0.0
+"""
 NUMBA_FLOOR = """
 from numba import njit
 @njit(cache=True)
@@ -108,8 +118,7 @@ def main() -> None:
     floor.write_text(NUMBA_FLOOR)
     cases = {
         "import_ocm": [sys.executable, "-c", "import ocm"],
-        "libraries_floor": [sys.executable, "-c",
-                            "import numpy, click, pydantic\nclass M(pydantic.BaseModel):\n    x: float = 0.0"],
+        "libraries_floor": [sys.executable, "-c", LIBRARIES_FLOOR],
         "numba_floor": [sys.executable, str(floor)],
         "lut_query": [str(BIN / "ocm"), "lut", "query", str(lut_file), "--force", "1", "--pressure", "10kPa"],
         "robot_fk": [str(BIN / "ocm"), "robot", "fk", "--pressures", "0,2000,4000"],

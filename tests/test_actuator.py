@@ -64,7 +64,7 @@ def _min_flat_misfit(design):
 
     def misfit(x):
         X = g.nodes(0.0, x[0], x[1])
-        with np.errstate(invalid="ignore"):  # a virtual crease may reach zero length at h = 0
+        with np.errstate(invalid="ignore", divide="ignore"):  # a virtual crease may reach zero length at h = 0
             lengths, _ = el.bar(X[g.bars[:, 0]], X[g.bars[:, 1]])
         return np.sum((lengths - g.pattern_lengths) ** 2) / design.L_m**2
 

@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import ast
 import json
+import os
 import re
 import sys
 from pathlib import Path
 
 import pytest
 
+from ocm import __version__ as ocm_version
 from ocm import cli as cli_module
 from ocm.cli import REMEDIES, cli_message, main
 from ocm.errors import RangeError
@@ -195,3 +197,12 @@ def test_json_outputs_carry_units_in_their_keys(monkeypatch, capsys):
     assert keys_without_units(g) == [] and g["ki_per_s"] == [1.0, 2.0, 3.0]
     assert g["max_correction"] == {"S_m": 0.03, "ux_rad": 0.4, "uy_rad": 0.4}
     assert keys_without_units({"gains": {"ki": [1.0]}, "target_su": [0.2, 0.0, 0.1]}) == ["gains.ki", "target_su"]
+
+
+def test_the_cli_keeps_the_callers_blas_and_plugin_settings(monkeypatch, capsys):
+    """The CLI sets OPENBLAS_NUM_THREADS=1 and PYDANTIC_DISABLE_PLUGINS only where the caller has not."""
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "2")
+    monkeypatch.setenv("PYDANTIC_DISABLE_PLUGINS", "some_plugin")
+    code, out = ocm(monkeypatch, capsys, "--version")
+    assert code == 0 and ocm_version in out
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "2" and os.environ["PYDANTIC_DISABLE_PLUGINS"] == "some_plugin"

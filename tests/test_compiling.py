@@ -38,8 +38,9 @@ def test_only_compiling_imports_numba():
 
 def test_single_queries_do_not_load_numba_and_agree_with_the_compiled_kernels(tmp_path):
     """`ocm robot fk`, `ocm robot ik` and `ocm lut query` on one point, in a fresh process: numba is
-    never imported, and the results (the kernels' Python source) equal this process's compiled
-    kernels to rounding (numba fuses multiply-adds)."""
+    never imported, the process has no thread but its own (the CLI asks OpenBLAS for one thread
+    before numpy loads; a value the caller set is kept), and the results (the kernels' Python
+    source) equal this process's compiled kernels to rounding (numba fuses multiply-adds)."""
     from ocm.design import PAPER
     from ocm.lut import default_lut
     from ocm.robot.model import Robot
@@ -58,12 +59,14 @@ def test_single_queries_do_not_load_numba_and_agree_with_the_compiled_kernels(tm
             "    with contextlib.redirect_stdout(buf):\n"
             "        try:\n            main()\n        except SystemExit as e:\n            assert not e.code, e.code\n"
             "    out.append(json.loads(buf.getvalue()))\n"
-            "print(json.dumps({'numba': 'numba' in sys.modules, 'out': out}))\n")
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
-                       env={**os.environ, "OCM_COMPILE_NOTICE": "0"})
+            "print(json.dumps({'numba': 'numba' in sys.modules, 'out': out, 'threads': "
+            "len(os.listdir('/proc/self/task')), 'blas': os.environ['OPENBLAS_NUM_THREADS']}))\n")
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
+    r = subprocess.run([sys.executable, "-c", "import os\n" + code], capture_output=True, text=True,
+                       timeout=120, env={**env, "OCM_COMPILE_NOTICE": "0"})
     assert r.returncode == 0, r.stderr
     got = json.loads(r.stdout.strip().splitlines()[-1])
-    assert got["numba"] is False
+    assert got["numba"] is False and got["threads"] == 1 and got["blas"] == "1"
     fk, ik, query = got["out"]
     assert compiling.loaded()  # this process ran the compiled kernels
     assert np.allclose(fk["position_world_m"], want.position, rtol=0, atol=1e-12)

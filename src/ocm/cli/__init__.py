@@ -91,6 +91,12 @@ def main() -> None:
     # no pydantic plugins in the CLI (ocm uses none): spares a scan of every installed package's
     # metadata at start-up; a value the user set is kept
     os.environ.setdefault("PYDANTIC_DISABLE_PLUGINS", "__all__")
+    # one OpenBLAS thread (numpy is imported after this, by the command): ocm's linear algebra is
+    # small matrices (3x3 to 6x6 per point, banded truss solves), too small for OpenBLAS to split,
+    # while its pool's idle thread spins about 0.1 s CPU at start-up (a single query took 0.44 s CPU
+    # against 0.34 s); its kernels' parallelism is ocm.threads'. As dask gives its workers; a value
+    # the user set is kept
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
         cli.main(standalone_mode=False)
     except click.exceptions.Abort:
