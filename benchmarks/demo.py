@@ -25,43 +25,13 @@ import argparse
 import json
 import os
 import re
-import resource
 import shutil
-import subprocess
-import tempfile
-import time
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[1]
+import fresh_clone  # this folder's
+
 TARGET_S = 90.0
 MARKS = {"warm": "ocm: compiling the numba kernels", "demo": "ocm demo:", "done": "report:"}
-
-
-def tree_cpu(root: int) -> float:
-    """CPU seconds (user + system) of process ``root`` and its descendants so far: the live ones'
-    own time plus their waited-for children's (an ended process's time is in its parent's)."""
-    parent, ticks = {}, {}
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                with open(f"/proc/{d}/stat") as f:
-                    fields = f.read().rsplit(")", 1)[1].split()
-            except OSError:
-                continue  # ended meanwhile
-            parent[int(d)] = int(fields[1])
-            ticks[int(d)] = sum(int(v) for v in fields[11:15])  # utime stime cutime cstime
-    total, todo, seen = 0, [root], set()
-    children: dict[int, list[int]] = {}
-    for pid, pp in parent.items():
-        children.setdefault(pp, []).append(pid)
-    while todo:
-        pid = todo.pop()
-        if pid in seen or pid not in ticks:
-            continue
-        seen.add(pid)
-        total += ticks[pid]
-        todo.extend(children.get(pid, []))
-    return total / os.sysconf("SC_CLK_TCK")
 
 
 def compiles(log: Path) -> list[tuple[str, float]]:
@@ -77,44 +47,18 @@ def main() -> None:
     ap.add_argument("--shared-lut-cache", action="store_true", help="keep the user's LUT cache (default: a fresh one)")
     ap.add_argument("--keep", action="store_true", help="keep the clone (its path is printed)")
     args = ap.parse_args()
-    tmp = Path(tempfile.mkdtemp(prefix="ocm-demo-"))
-    clone = tmp / "ocm"
-    subprocess.run(["git", "clone", "--quiet", "--no-hardlinks", str(REPO), str(clone)], check=True)
-    subprocess.run(["git", "-C", str(clone), "checkout", "--quiet", args.ref], check=True)
-    rev = subprocess.run(["git", "-C", str(clone), "rev-parse", "--short", "HEAD"], capture_output=True,
-                         text=True, check=True).stdout.strip()
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("VIRTUAL_ENV", "NUMBA_", "OCM_"))}
-    env["PATH"] = os.pathsep.join(p for p in env.get("PATH", "").split(os.pathsep) if "/.venv/" not in p)
-    env["OCM_COMPILE_NOTICE"] = "1"  # a kernel the warm-up missed shows as a compile notice during the demo
+    tmp, clone, rev = fresh_clone.clone(args.ref, "ocm-demo-")
     log = tmp / "compile.log"
-    env["OCM_COMPILE_LOG"] = str(log)
-    if not args.shared_lut_cache:
-        env["OCM_CACHE"] = str(tmp / "lut-cache")
+    # a kernel the warm-up missed shows as a compile notice during the demo
+    env = fresh_clone.clean_env(tmp, args.shared_lut_cache, OCM_COMPILE_NOTICE="1", OCM_COMPILE_LOG=str(log))
     load0 = os.getloadavg()[0]
-    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.perf_counter()
-    stamps: dict[str, float] = {}
-    cpu_at: dict[str, float] = {}
     log_at: dict[str, int] = {}
-    lines = []
-    with subprocess.Popen(["make", "demo"], cwd=clone, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                          text=True, bufsize=1) as proc:
-        for line in proc.stdout:
-            now = time.perf_counter() - t0
-            lines.append(line)
-            print(f"{now:7.1f} s | {line}", end="", flush=True)
-            for key, mark in MARKS.items():
-                if key not in stamps and line.startswith(mark):
-                    stamps[key] = now
-                    cpu_at[key] = tree_cpu(proc.pid)
-                    log_at[key] = len(compiles(log))
-    wall = time.perf_counter() - t0
+    run = fresh_clone.run_make("demo", clone, env, MARKS, at_mark=lambda key: log_at.update({key: len(compiles(log))}))
+    wall, cpu, lines, stamps, cpu_at = run.wall_s, run.cpu_s, run.lines, run.stamps, run.cpu_at
     demo_compiles = sum(1 for ln in lines[next((i for i, ln in enumerate(lines) if ln.startswith(MARKS["demo"])),
                                                len(lines)):] if "compiling numba kernels for first use" in ln)
-    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (cpu1.ru_utime - cpu0.ru_utime) + (cpu1.ru_stime - cpu0.ru_stime)
-    if proc.returncode != 0:
-        raise SystemExit(f"make demo failed ({proc.returncode}) in {clone}:\n{''.join(lines[-30:])}")
+    if run.returncode != 0:
+        raise SystemExit(f"make demo failed ({run.returncode}) in {clone}:\n{''.join(lines[-30:])}")
     out = clone / "out"
     pngs = sorted(p.relative_to(out).as_posix() for p in out.rglob("*.png"))
     report = (out / "report.md").read_text()

@@ -43,6 +43,20 @@ def tree(root: int) -> list[int]:
     return out
 
 
+def tree_cpu_s(root: int) -> float:
+    """User + system processor seconds of ``root`` and every process below it so far: the live
+    ones' own time and that of their children already waited for (an ended process's time is in
+    its parent's)."""
+    total = 0.0
+    for pid in tree(root):
+        try:
+            fields = _stat(pid)
+        except OSError:
+            continue  # ended meanwhile
+        total += sum(int(v) for v in fields[11:15]) / TICK  # utime stime cutime cstime
+    return total
+
+
 def machine_busy_s() -> float:
     """Busy processor seconds of the whole machine (all cores) since boot (/proc/stat)."""
     v = [int(x) for x in Path("/proc/stat").read_text().split("\n", 1)[0].split()[1:]]
