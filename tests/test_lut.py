@@ -20,6 +20,7 @@ from ocm.lut import ActuatorLUT, LUTGrid, MonotonicityWarning, Query, build_lut,
 from ocm.lut import build as lutbuild
 from ocm.lut import cache as lutcache
 from ocm.lut import grid as lutgrid
+from ocm.lut.query import OPERATING_TOL
 
 SMALL = LUTGrid(n_strain=33, pressure_step_Pa=10e3, n_force=33, n_bend_strain=9, n_bend_angle=9,
                 bend_pressure_step_Pa=20e3, n_bend_moment=9)
@@ -290,10 +291,13 @@ def test_truncated_corrupt_and_foreign_files_are_refused(small_file, tmp_path):
     (tmp_path / "corrupt.npz").write_bytes(bytes(bad))
     (tmp_path / "text.npz").write_text("not a table")
     np.savez(tmp_path / "foreign.npz", a=np.zeros(3))
+    np.savez(tmp_path / "objects.npz", a=np.array([{"x": 1}], dtype=object))
     for name, msg in (("trunc", "truncated or corrupt"), ("corrupt", "truncated or corrupt|checksum"),
-                      ("text", "truncated or corrupt"), ("foreign", "not an ocm LUT"), ("missing", "not found")):
-        with pytest.raises(DataError, match=msg):
+                      ("text", "not a .npz file"), ("foreign", "not an ocm LUT"), ("missing", "not found"),
+                      ("objects", "arrays of Python objects")):
+        with pytest.raises(DataError, match=msg) as err:
             ActuatorLUT.load(tmp_path / f"{name}.npz")
+        assert "pickle=" not in str(err.value)  # numpy's Python argument, not the user's words
 
 
 def test_modified_arrays_fail_the_checksum(small_file, tmp_path):
@@ -335,19 +339,21 @@ def test_an_older_format_is_refused_with_the_rebuild_command(small_file, tmp_pat
 def test_queries_flag_strains_outside_the_operating_range(small):
     lo, hi = PAPER.strain_min, PAPER.strain_max
     assert small.operating_strain_range == (lo, hi) and small.strain_range[1] > hi
-    e = np.array([lo - 0.1, lo, 0.0, hi, hi + 0.1, 1.5])
-    want = (e >= lo) & (e <= hi)
+    tol = OPERATING_TOL  # a strain this close to a limit counts as inside (the tables' rounding)
+    e = np.array([lo - 0.1, lo - 2 * tol, lo - 0.5 * tol, lo, 0.0, hi, hi + 0.5 * tol, hi + 2 * tol, hi + 0.1, 1.5])
+    want = (e >= lo - tol) & (e <= hi + tol)
+    assert want.tolist() == [False, False, True, True, True, True, True, False, False, False]
     F = small.force(e, 1e4)
     assert np.array_equal(F.in_operating_range, want) and F.inside.all()
     back = small.strain(F.value, 1e4)  # the flag of a strain query is on its result
-    assert np.array_equal(back.in_operating_range, (back.value >= lo) & (back.value <= hi))
-    assert back.in_operating_range[2] and not back.in_operating_range[5]
+    assert np.array_equal(back.in_operating_range, (back.value >= lo - tol) & (back.value <= hi + tol))
+    assert back.in_operating_range[4] and not back.in_operating_range[9]
     assert np.array_equal(small.pressure(F.value, e).in_operating_range, want)
     assert np.array_equal(small.dstrain(F.value, 1e4).in_operating_range, back.in_operating_range)
     s = PAPER.l0_m * (1 + e)  # bending queries: the initial strain s/l0 - 1
     e0 = s / PAPER.l0_m - 1
-    assert np.array_equal(small.moment(0.05, s, 0.0).in_operating_range, (e0 >= lo) & (e0 <= hi))
-    q = small.strain(float(F.value[5]), 1e4)  # scalars: Python bools, and float(q) is the value
+    assert np.array_equal(small.moment(0.05, s, 0.0).in_operating_range, (e0 >= lo - tol) & (e0 <= hi + tol))
+    q = small.strain(float(F.value[9]), 1e4)  # scalars: Python bools, and float(q) is the value
     assert q.in_operating_range is False and q.inside is True and float(q) == q.value
     assert small.force(0.1, 1e4).in_operating_range is True
     d = small.dstrain(10.0, 1e4)

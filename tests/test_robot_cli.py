@@ -94,6 +94,30 @@ def test_workspace_files(tmp_path):
     assert (out / "workspace.png").stat().st_size > 1000
 
 
+@pytest.mark.parametrize(("p_max", "step", "levels"), [(30e3, 16e3, [0, 16e3]), (30e3, 40e3, [0]),
+                                                      (30e3, 2e3, list(range(0, 30001, 2000))),
+                                                      (0.3, 0.1, [0, 0.1, 0.2, 0.3])])
+def test_workspace_levels_stop_at_the_highest_pressure(p_max, step, levels):
+    """The levels never pass --max-pressure (0, 16 and 32 kPa for 30 kPa in 16 kPa steps was a
+    bug), and reach it where the steps do, to rounding (0.1 + 0.2 != 0.3)."""
+    from ocm.robot.workspace import pressure_grid, pressure_levels
+
+    got = pressure_levels(0.0, p_max, step)
+    assert np.allclose(got, levels, rtol=0, atol=1e-12) and got.max() <= p_max + 1e-12
+    assert np.array_equal(np.unique(pressure_grid(2, 0.0, p_max, step)[:, :3]), got)
+
+
+def test_the_systems_write_where_the_report_reads():
+    """`ocm experiment max-load` and `pick-place` write, by default, into the folder `ocm experiment NAME`
+    writes and `ocm report` reads."""
+    ctx = cli.make_context("ocm", ["experiment", "--help"], resilient_parsing=True)
+    group = cli.get_command(ctx, "experiment")
+    defaults = {name: {p.name: p.default for p in group.get_command(ctx, name).params}["out"]
+                for name in ("points", "max-load", "pick-place")}
+    report = {p.name: p.default for p in cli.get_command(ctx, "report").params}["out"]
+    assert set(map(str, defaults.values())) == {str(report)} == {"out/experiments"}, (defaults, report)
+
+
 def test_ik_interprets_one_segment_and_compiles_several(monkeypatch):
     """One segment's IK is closed form: one target runs the kernels' Python source (no numba start-up).
     With several segments a missed descent restarts from a grid of 5**(3K) pressures, which takes

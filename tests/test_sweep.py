@@ -382,3 +382,6 @@ def test_where_expressions():
                      ("c > 1", "no column 'c'")):
         with pytest.raises(DataError, match=msg):
             where(table, bad)
+    for maximize, flag in ((True, "--maximize"), (False, "--minimize")):  # the flag that named the column
+        with pytest.raises(DataError, match=f"^{flag}: no column 'c'"):
+            best(table, None, "c", maximize=maximize)

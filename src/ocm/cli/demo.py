@@ -17,6 +17,7 @@ import click
 
 from ocm.actuator import Actuator, info
 from ocm.cli.actuator import write_curves
+from ocm.cli.values import SEED
 from ocm.design import PAPER, PAPER_FIT
 
 PAPER_ROM = {"extent_mm": [160, 160, 80], "l_max_mm": 157.79, "theta_max_rad": 0.788}
@@ -101,7 +102,7 @@ def _workers() -> int:
 
 @click.command("demo")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out"), show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the digital twin.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the digital twin.")
 @click.option("--quick", is_flag=True, help="Shorter experiments (a smoke run).")
 def command(out: Path, seed: int, quick: bool) -> None:
     """Run the whole pipeline (Table 1's `paper` OCM, the calibrated `paper_fit` robot) into OUT.

@@ -10,7 +10,7 @@ from pathlib import Path
 import click
 
 from ocm.cli.out import out_dir
-from ocm.cli.values import NonNegative
+from ocm.cli.values import SEED, NonNegative
 
 #: the twin's truth model (ocm.twin.plant.PLANTS; click names the flag and the choices on a bad value)
 PLANT = click.option("--plant", type=click.Choice(["quasi-static", "dynamic", "stack"]), default="quasi-static",
@@ -24,7 +24,7 @@ def _options(f):
         out_dir("CSV logs, a metrics JSON, PNG plots", default=Path("out/experiments"), show_default=True,
                 help="Folder for the experiment's CSV logs, NAME_metrics.json and plots (`ocm report --out DIR` "
                      "reads them there)."),
-        click.option("--seed", type=int, default=0, show_default=True, help="Twin seed (mismatch, noise, targets)."),
+        click.option("--seed", type=SEED, default=0, show_default=True, help="Twin seed (mismatch, noise, targets)."),
         click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE",
                      help="Robot config (built-in name or TOML file)."),
         click.option("--quick", is_flag=True, help="Shorter runs (1 cycle, 4 targets, 8^3 sweep, short ramp)."),
@@ -133,7 +133,7 @@ command.add_command(pick_place_cmd)
 @command.command("all")
 @out_dir("every experiment's files and report.md", default=Path("out/experiments"), show_default=True,
          help="Folder for every experiment's files and report.md.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True)
 @click.option("--quick", is_flag=True, help="Shorter runs.")
 @PLANT
 def all_cmd(out, seed, quick, plant):

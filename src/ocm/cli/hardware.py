@@ -16,6 +16,7 @@ import numpy as np
 
 from ocm.cli.experiment import PLANT
 from ocm.cli.out import out_dir
+from ocm.cli.values import SEED
 from ocm.errors import DesignError, SafetyError
 
 #: Hardware bring-up experiments built into `ocm run` (open loop, pressure only).
@@ -53,7 +54,7 @@ def _make_model(kind: str, seed: int, n: int, robot: str, plant: str = "quasi-st
 @click.command("emulate")
 @click.option("--model", "kind", type=click.Choice(["auto", "twin", "first-order"]), default="auto",
               show_default=True, help="Device model behind the terminals (auto: the twin if available).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the model (twin: mismatch and noise).")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of the model (twin: mismatch and noise).")
 @click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE", help="Robot of the twin.")
 @click.option("--channels", "n", type=click.IntRange(1, 9), default=3, show_default=True,
               help="Channels of the first-order model.")
@@ -157,7 +158,7 @@ def _builtin(name: str, rig, duration: float, pressure: float, rate: float):
 @click.option("--robot", default="paper_fit", show_default=True, metavar="NAME|FILE",
               help="Robot model of the controllers.")
 @click.option("--quick", is_flag=True, help="Shorter experiments (as `ocm experiment --quick`).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of an experiment's random targets.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of an experiment's random targets.")
 @click.option("--view", is_flag=True, help="Stream an experiment's loop to a 3-D viewer on 127.0.0.1:8765.")
 def run(rig_path, experiment, out, log_path, on_fault, duration, pressure, rate, robot, quick, seed, view):
     """Run EXPERIMENT on the rig RIG: a built-in bring-up check (hold, sine: open-loop

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from ocm.cli.out import out_dir
+
 
 def _levels(text: str, flag: str) -> list[float]:
     try:
@@ -24,8 +26,9 @@ def _levels(text: str, flag: str) -> list[float]:
               help="The regulator's lowest gauge pressure (Pa, <= 0): the deepest vacuum it gives.")
 @click.option("--stroke", type=float, default=0.010, show_default=True, metavar="M",
               help="Criterion: the mass must be held at least this far (m) above the unloaded rest pose.")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/experiments/max_load"),
-              show_default=True, help="Output directory (max_load.csv, .json, .png).")
+@out_dir("max_load.csv, max_load.json, max_load.png", default=Path("out/experiments"), show_default=True,
+        help="Folder for max_load.csv, max_load.json, max_load.png (`ocm report --out DIR` reads them "
+             "there).")
 @click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON.")
 def max_load_cmd(robot, vacuum, regulator_min, stroke, out, as_json):
     """Vacuum lifting test: the largest hanging mass lifted by --stroke at each vacuum (Table 3).

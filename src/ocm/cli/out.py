@@ -14,8 +14,9 @@ import click
 
 
 class OutPath(click.ParamType):
-    """``--out FILE`` (``name="file"``; ``hint``: a file name to suggest) or ``--out DIR``
-    (``name="directory"``; ``hint``: what the command writes there): refuses the other kind."""
+    """``--out FILE`` (``name="file"``; ``hint``: a file name to suggest, whose suffix the file
+    must have) or ``--out DIR`` (``name="directory"``; ``hint``: what the command writes there):
+    refuses the other kind."""
 
     def __init__(self, name: str, hint: str):
         self.name, self.hint = name, hint
@@ -30,6 +31,9 @@ class OutPath(click.ParamType):
             why = f"a directory; this command writes one file: give its name, e.g. {path / self.hint}"
             if not wrong and path.parent.exists() and not path.parent.is_dir():
                 wrong, why = True, f"in {path.parent}, a file, not a folder"
+            suffix = Path(self.hint).suffix
+            if not wrong and path.suffix.lower() != suffix:
+                self.fail(f"{value}: the file name must end in {suffix} (e.g. {self.hint})", param, ctx)
         if wrong:
             self.fail(f"{value} is {why}", param, ctx)
         return path

@@ -7,11 +7,14 @@ from pathlib import Path
 
 import click
 
+from ocm.cli.out import out_dir
+from ocm.cli.values import SEED
+
 
 @click.command("pick-place")
 @click.option("--robot", default="two_segment_gripper_fit", show_default=True, metavar="NAME|FILE",
               help="A two-segment robot: built-in name or robot TOML file.")
-@click.option("--seed", type=int, default=0, show_default=True, help="Twin seed (mismatch draws, noise).")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Twin seed (mismatch draws, noise).")
 @click.option("--step-time", "step_s", type=float, default=5.0, show_default=True, metavar="S",
               help="Duration of each of the five steps (s).")
 @click.option("--object", "obj", default="sphere:0.03", show_default=True, metavar="sphere:DIAMETER_m",
@@ -20,8 +23,9 @@ import click
 @click.option("--friction", type=float, default=0.5, show_default=True, metavar="MU", help="Finger friction.")
 @click.option("--object-at", default=None, metavar="X,Y,Z",
               help="Object position in the world (m); default: the built-in predefined position.")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=Path("out/experiments/pick_place"),
-              show_default=True, help="Output directory (pick_place.json, per-run CSVs, pick_place.png).")
+@out_dir("pick_place.json, pick_place_*.csv, pick_place.png", default=Path("out/experiments"), show_default=True,
+        help="Folder for pick_place.json, pick_place_*.csv, pick_place.png (`ocm report --out DIR` reads them "
+             "there).")
 @click.option("--serial", is_flag=True,
               help="Run both through the emulator over pseudo-terminals (board + 2 IMUs, a serial rig), in real time.")
 @click.option("--json", "as_json", is_flag=True, help="Print the metrics as JSON.")
@@ -66,8 +70,8 @@ def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, ser
     except RangeError as exc:
         hint = ("--object-at places the object, the steps are offsets from it; --mass loads steps 4-5; --robot"
                 if str(exc).startswith("step ") else "--robot, --object-at" if str(exc).startswith("robot ")
-                else "--mass, --friction, --object")
-        raise RangeError(f"{exc} ({hint})") from None
+                else "--robot, --mass, --friction, --object")
+        raise RangeError(f"{exc.message} ({hint})") from None
     if as_json:
         click.echo(json.dumps(m, indent=2))
         return

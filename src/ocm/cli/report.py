@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from ocm.cli.out import out_dir
+from ocm.cli.values import SEED
 
 
 @click.command("report")
@@ -15,7 +16,7 @@ from ocm.cli.out import out_dir
               "there too.")
 @click.option("--run", "rerun", is_flag=True, help="Run every experiment on the twin into DIR first (several "
               "minutes; as `ocm experiment all`).")
-@click.option("--seed", type=int, default=0, show_default=True, help="Twin seed when running.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Twin seed when running.")
 @click.option("--quick", is_flag=True, help="Shorter runs when running.")
 @click.option("--compare", multiple=True, type=click.Path(exists=True, file_okay=False, path_type=Path),
               metavar="DIR", help="Another run's folder (e.g. `ocm experiment all --plant stack --out DIR`), tabled "

@@ -24,6 +24,8 @@ payload_option = click.option(
     "--payload", "payload", type=NonNegative("kg"), default=None, metavar="KG",
     help="Payload at the tool point in kg (default: the robot file's payload_kg).",
 )
+#: the most pressure levels per channel of `ocm robot workspace` (100^3 = a million FK points)
+MAX_LEVELS = 100
 json_option = click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SI units).")
 
 
@@ -95,9 +97,10 @@ def _config(su):
     return su[:, 0], theta, np.where(theta == 0, 0.0, np.arctan2(su[:, 2], su[:, 1]))
 
 
-def _read_csv(path, flag, columns):
+def _read_csv(path, flag, columns, refused=(), why=""):
     """Rows (N, len(columns)) of the named columns of a CSV file, else a UsageError naming ``flag``.
-    ``columns``: a list of alternatives per column (the first name present is used)."""
+    ``columns``: a list of alternatives per column (the first name present is used); a column named
+    in ``refused`` is an error, ``why`` saying why."""
     import csv
 
     try:
@@ -108,6 +111,9 @@ def _read_csv(path, flag, columns):
     if not rows:
         raise click.UsageError(f"{flag} {path}: the file is empty (expected a header row)")
     header = [h.strip() for h in rows[0]]
+    bad = [h for h in header if h in refused]
+    if bad:
+        raise click.UsageError(f"{flag} {path}: has column {bad[0]}: {why}")
     idx = []
     for names in columns:
         hit = [header.index(n) for n in names if n in header]
@@ -117,11 +123,12 @@ def _read_csv(path, flag, columns):
         idx.append(hit[0])
     out = np.empty((len(rows) - 1, len(idx)))
     for n, row in enumerate(rows[1:]):
-        try:
-            out[n] = [float(row[i]) for i in idx]
-        except (ValueError, IndexError):
-            raise click.UsageError(f"{flag} {path}: row {n + 2} has no number in column "
-                                   f"{', '.join(columns[0])} .. {', '.join(columns[-1])}") from None
+        for j, i in enumerate(idx):
+            try:
+                out[n, j] = float(row[i])
+            except (ValueError, IndexError):
+                what = f"{row[i]!r} is not a number" if i < len(row) else "missing (the row is short)"
+                raise click.UsageError(f"{flag} {path}: row {n + 2}, column {header[i]}: {what}") from None
     return out
 
 
@@ -182,7 +189,9 @@ def _fk_batch(robot, path, out_file, payload, saturate):
     if out_file is None:
         raise click.UsageError("--pressures-file needs --out FILE.csv")
     names = pressure_columns(robot.K)
-    P = _read_csv(path, "--pressures-file", [[n] for n in names])
+    more = pressure_columns(robot.K + 1)[len(names):]  # the first columns of a robot with one more segment
+    P = _read_csv(path, "--pressures-file", [[n] for n in names], refused=more,
+                  why=f"pressures for more channels than --robot has ({len(names)}: {names[0]} .. {names[-1]})")
     inside = np.all(np.isfinite(P) & (P >= robot.p_min) & (P <= robot.p_max), axis=-1)
     fk = robot.fk(np.where(inside[:, None], P, robot.p_min), payload_kg=payload, saturate=True)
     tilt = tilt_from_base(robot, fk.quaternion)
@@ -278,9 +287,11 @@ def _ik_batch(robot, path, out_file, payload):
               help="Pressure step in Pa (the paper: 16 levels, 0-30 kPa in 2 kPa steps).")
 @click.option("--no-plot", is_flag=True, help="Skip the PNG figure.")
 def workspace_cmd(robot_src, payload, out, p_max, step, no_plot):
-    """All pressure combinations -> tip poses, like Fig 7A: DIR/workspace.csv, rom.json, workspace.png.
+    """The first segment's pressure combinations -> tip poses, like Fig 7A: DIR/workspace.csv, rom.json, workspace.png.
 
-    CSV columns p1_Pa .. p3K_Pa, x_world_m, y_world_m, z_world_m, qw_world .. qz_world (world frame),
+    The levels run from the robot's pressure_min_Pa up by --step to at most --max-pressure (at most
+    100 levels); the other segments of a multi-segment robot stay at pressure_min_Pa. CSV columns
+    p1_Pa .. p3K_Pa, x_world_m, y_world_m, z_world_m, qw_world .. qz_world (world frame),
     tilt_base_rad (tip rotation relative to the base frame), saturated; rom.json holds l_max_m
     (eq. 40), theta_max_rad and extent_m = [dx, dy, dz]. Strain limits act as hard stops.
     """
@@ -291,6 +302,12 @@ def workspace_cmd(robot_src, payload, out, p_max, step, no_plot):
         click.echo(f"warning: --max-pressure {p_max:g} Pa is above the robot's pressure_max_Pa = {robot.p_max:g} Pa: "
                    f"clamped, the levels stop at {robot.p_max:g} Pa", err=True)
         p_max = robot.p_max
+    levels = ws.pressure_levels(robot.p_min, p_max, step)
+    if len(levels) > MAX_LEVELS:
+        raise click.BadParameter(f"--step {step:g} Pa gives {len(levels)} levels from {robot.p_min:g} to {p_max:g} Pa "
+                                 f"({len(levels) ** 3:.3g} points); at most {MAX_LEVELS} levels ({MAX_LEVELS ** 3} "
+                                 f"points): use a --step of at least {(p_max - robot.p_min) / (MAX_LEVELS - 1):.4g} Pa",
+                                 param_hint="--step")
     grid = ws.pressure_grid(robot.K, robot.p_min, p_max, step)
     result = ws.sweep(robot, grid, payload_kg=payload)
     rom = ws.write(result, out, plot=not no_plot)

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from ocm.cli.values import NonNegative
+
 
 def _pressures(text: str, flag: str):
     try:
@@ -22,7 +24,8 @@ def _pressures(text: str, flag: str):
 @click.option("--plant", type=click.Choice(["quasi-static", "dynamic", "stack"]), default="dynamic", show_default=True,
               help="The twin's truth model.")
 @click.option("--pressures", required=True, metavar="P1,P2,P3", help="Held pressures (Pa).")
-@click.option("--payload", type=float, default=0.0, show_default=True, help="Payload at the tool point (kg).")
+@click.option("--payload", type=NonNegative("kg"), default=0.0, show_default=True,
+              help="Payload at the tool point (kg).")
 @click.option("--duration", type=float, default=2.0, show_default=True, help="Simulated time (s).")
 @click.option("--step-at", type=float, default=None, help="Time (s) of a pressure step to --step-pressures.")
 @click.option("--step-pressures", default=None, metavar="P1,P2,P3", help="Pressures (Pa) after the step.")

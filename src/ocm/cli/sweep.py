@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from ocm.cli.out import out_file
+
 
 class _SweepGroup(click.Group):
     """``ocm sweep SPEC.toml ...`` runs a sweep (the ``run`` subcommand, implied)."""
@@ -72,8 +74,7 @@ def run_cmd(spec_path, out, scheduler, workers, retry_failed, timeout_s, no_prog
 @click.option("--color", default=None, metavar="COL", help="Column that colours the points.")
 @click.option("--pareto", default=None, metavar="SENSE,SENSE",
               help="Draw the Pareto front: max or min for --x, then for --y (e.g. max,max).")
-@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path), default=None, metavar="PNG",
-              help="Figure file (default: RESULTS_Y_vs_X.png beside RESULTS).")
+@out_file("sweep.png", help="Figure file, PNG (default: RESULTS_Y_vs_X.png beside RESULTS).")
 def plot_cmd(results, x, y, color, pareto, out):
     """Scatter of one results column against another, optionally coloured, with a Pareto front.
 
@@ -100,8 +101,8 @@ def plot_cmd(results, x, y, color, pareto, out):
                    "error never qualify).")
 @click.option("--maximize", default=None, metavar="COL", help="Choose the row with the largest COL.")
 @click.option("--minimize", default=None, metavar="COL", help="Choose the row with the smallest COL.")
-@click.option("--out", "out", required=True, type=click.Path(dir_okay=False, path_type=Path), metavar="DESIGN.toml",
-              help="Design TOML of the chosen point (for --design of the other commands); with robot axes in "
+@out_file("best.toml", required=True,
+          help="Design TOML of the chosen point (for --design of the other commands); with robot axes in "
                    "the spec also DESIGN_robot.toml (for --robot).")
 def best_cmd(results, expr, maximize, minimize, out):
     """The best point of a results file: prints it and writes its design as a design TOML.

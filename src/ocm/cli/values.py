@@ -34,3 +34,7 @@ class Positive(NonNegative):
         if x == 0:
             self.fail(f"{value}: must be > 0{' ' + self.unit if self.unit else ''}", param, ctx)
         return x
+
+
+#: A random seed: an integer >= 0 (numpy's generators refuse a negative one).
+SEED = click.IntRange(min=0)

@@ -74,7 +74,7 @@ def _gripper(diameter, mass, mu):
         grasp = gripper.grasp("sphere", diameter, GRASP_SAFETY * mass, mu)
     except RangeError as exc:
         raise RangeError(f"the grasp of the {mass:g} kg, {diameter * 1e3:.4g} mm sphere (planned for "
-                         f"{GRASP_SAFETY:g} x its mass): {exc}") from None
+                         f"{GRASP_SAFETY:g} x its mass): {exc.message}") from None
     return gripper, grasp, gripper.span()[1] / 2
 
 
@@ -151,7 +151,8 @@ def _run(plant, truth, cals, lock, seed, closed, step_s, rate_Hz, diameter, mass
                 _SET_POINTS[key] = ctl.set_point(X, payload_kg=key[-1])
             except RangeError as exc:
                 load = f" with the {mass:g} kg object held" if i >= 3 else ""
-                raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}){load}: {exc}") from None
+                # the message alone: its remedy (saturate) is no argument of this experiment
+                raise RangeError(f"step {i + 1} ({STEP_NAMES[i]}){load}: {exc.message}") from None
         sps.append(_SET_POINTS[key])
     n_step = int(round(step_s * rate_Hz))
     rows, steps, state = [], [], {"held": False, "g": 0.0, "status": "completed", "tick": 0}

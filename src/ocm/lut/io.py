@@ -99,7 +99,14 @@ def read_lut(path, design: Design | None = None) -> tuple[Design | None, dict, d
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+    except ValueError as exc:  # numpy's words name its Python argument allow_pickle: told here instead
+        if "pickled" in str(exc):  # neither a zip archive nor a .npy array: numpy would try pickle
+            raise DataError(f"{path}: not a .npz file (not a LUT; a LUT is a .npz archive); {REBUILD}") from None
+        if "Object arrays" in str(exc):
+            raise DataError(f"{path}: holds arrays of Python objects, which an ocm LUT never does (not loaded: "
+                            f"unpickling can run code); {REBUILD}") from None
+        raise DataError(f"{path}: not a readable LUT file ({exc}); {REBUILD}") from None
+    except (OSError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
         raise DataError(
             f"{path}: not a readable LUT file ({type(exc).__name__}: {exc}): the file is truncated or corrupt "
             f"(or not a LUT); rebuild it with `ocm lut build --design DESIGN --out {path}`"

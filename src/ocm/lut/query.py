@@ -42,6 +42,12 @@ def _second(value, x, y, *rest):
     return y
 
 
+#: A strain this close to an operating limit counts as inside it: the inverse tables round at about
+#: 1e-9 (the force a table's own axial.csv lists at strain -0.6 comes back as -0.600000001), far
+#: below any strain a sensor resolves.
+OPERATING_TOL = 1e-6
+
+
 class Query(NamedTuple):
     """Result of a table query: the value(s), whether each query was inside the table, and
     whether its strain lies inside the design's operating limits. ``float(q)`` is the value of
@@ -172,9 +178,10 @@ class ActuatorLUT:
         return self._operating_range
 
     def _operating(self, eps):
-        """Whether strain(s) ``eps`` lie inside the design's operating limits (bool or array)."""
+        """Whether strain(s) ``eps`` lie inside the design's operating limits, to
+        :data:`OPERATING_TOL` (bool or array)."""
         lo, hi = self.operating_strain_range
-        ok = (eps >= lo) & (eps <= hi)
+        ok = (eps >= lo - OPERATING_TOL) & (eps <= hi + OPERATING_TOL)
         return bool(ok) if isinstance(eps, float) else ok
 
     def _query(self, kernel, batch_kernel, name, clamp, strain_of, *x):

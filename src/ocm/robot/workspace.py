@@ -35,10 +35,17 @@ def tilt_from_base(robot, quaternion):
     return kin.quaternion_angle_error(quaternion, kin.rotation_to_quaternion(robot.base[:3, :3]))
 
 
+def pressure_levels(p_min=0.0, p_max=30e3, step=2e3) -> np.ndarray:
+    """The levels ``p_min, p_min + step, ..., <= p_max`` (Pa; ``p_max`` itself where the steps
+    reach it to rounding)."""
+    n = int(np.floor((p_max - p_min) / step + 1e-9)) + 1
+    return p_min + step * np.arange(max(n, 1))
+
+
 def pressure_grid(n_segments=1, p_min=0.0, p_max=30e3, step=2e3) -> np.ndarray:
-    """All combinations (M, 3) of the levels ``p_min, p_min + step, ..., <= p_max`` (Pa) for one
-    segment's three actuators (the other segments, if any, at ``p_min``)."""
-    levels = np.arange(p_min, p_max + 0.5 * step, step)
+    """All combinations (M, 3) of :func:`pressure_levels` for the first segment's three actuators
+    (the other segments, if any, at ``p_min``)."""
+    levels = pressure_levels(p_min, p_max, step)
     grid = np.stack(np.meshgrid(levels, levels, levels, indexing="ij"), axis=-1).reshape(-1, 3)
     if n_segments > 1:
         grid = np.concatenate([grid, np.full((len(grid), 3 * (n_segments - 1)), p_min)], axis=1)

@@ -20,9 +20,10 @@ _COMPARE = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.
 _ARITH = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv}
 
 
-def _column(table, name: str) -> np.ndarray:
+def _column(table, name: str, flag: str = "--where") -> np.ndarray:
+    """The values of column ``name`` (NaN where empty); a DataError naming ``flag`` if there is none."""
     if name not in table.column_names:
-        raise DataError(f"--where: no column {name!r} (columns: {', '.join(table.column_names)})")
+        raise DataError(f"{flag}: no column {name!r} (columns: {', '.join(table.column_names)})")
     return np.array([np.nan if v is None else v for v in table.column(name).to_pylist()], dtype=float)
 
 
@@ -79,7 +80,7 @@ def best(table, expr: str | None, column: str, maximize: bool = True) -> int:
     """Row index of the largest (``maximize``) or smallest value of ``column`` among the rows
     :func:`where` keeps (DataError if none does)."""
     mask = where(table, expr)
-    values = _column(table, column)
+    values = _column(table, column, "--maximize" if maximize else "--minimize")
     mask &= np.isfinite(values)
     if not mask.any():
         raise DataError(f"no row without an error satisfies --where {expr!r} and has a value of {column!r}")
