@@ -36,14 +36,23 @@ def _floats(text: str, n: int | None, what: str):
         raise click.BadParameter(f"{what}: expected comma-separated numbers, got {text!r}") from None
     if n is not None and len(values) != n:
         raise click.BadParameter(f"{what}: expected {n} comma-separated numbers, got {len(values)}")
+    if not all(np.isfinite(values)):
+        raise click.BadParameter(f"{what}: {text!r}: every value must be a finite number (no nan or inf)")
     return np.array(values)
 
 
 def _robot(src):
+    """The robot of ``--robot`` (a DesignError of its file or name says --robot)."""
+    from ocm.errors import DesignError
     from ocm.lut import default_lut
+    from ocm.robot.config import load_robot
     from ocm.robot.model import Robot
 
-    return Robot(src, lut=default_lut)
+    try:
+        config = load_robot(src)
+    except DesignError as exc:
+        raise DesignError(f"--robot: {exc.message}", remedy=exc.remedy) from None
+    return Robot(config, lut=default_lut)
 
 
 def _pose(robot, position, quaternion, su):
@@ -145,7 +154,18 @@ def _num(v, fmt=".9g"):
     return format(float(v), fmt)
 
 
-@click.group("robot")
+class _RobotGroup(click.Group):
+    """The robot commands, whose library errors say ``--payload`` where the library says "payload"
+    (each command has the flag; the robot file's payload_kg is its default)."""
+
+    def invoke(self, ctx):
+        from ocm.errors import OcmError, retold
+
+        with retold({"payload": "--payload"}, OcmError):
+            return super().invoke(ctx)
+
+
+@click.group("robot", cls=_RobotGroup)
 def command() -> None:
     """The OCM manipulator: workspace, forward and inverse kinematics from pressures (eqs. 26-36).
 

@@ -23,7 +23,8 @@ def _pressures(text: str, flag: str):
 @click.command("simulate")
 @click.option("--plant", type=click.Choice(["quasi-static", "dynamic", "stack"]), default="dynamic", show_default=True,
               help="The twin's truth model.")
-@click.option("--pressures", required=True, metavar="P1,P2,P3", help="Held pressures (Pa).")
+@click.option("--pressures", required=True, metavar="P1,P2,P3",
+              help="Held pressures (Pa), within the twin's limits (0-35000 Pa).")
 @click.option("--payload", type=NonNegative("kg"), default=0.0, show_default=True,
               help="Payload at the tool point (kg).")
 @click.option("--duration", type=float, default=2.0, show_default=True, help="Simulated time (s).")
@@ -38,6 +39,7 @@ def command(plant, pressures, payload, duration, step_at, step_pressures, drop_a
 
     Example: ocm simulate --plant dynamic --pressures 15000,5000,0 --step-at 1 --step-pressures 0,0,0 --out out/sim
     """
+    from ocm.errors import DesignError, retold
     from ocm.twin.simulate import plot, simulate, write_csv
 
     p = _pressures(pressures, "--pressures")
@@ -46,7 +48,10 @@ def command(plant, pressures, payload, duration, step_at, step_pressures, drop_a
         raise click.UsageError("--step-at and --step-pressures go together")
     if drop_at is not None and payload <= 0:
         raise click.UsageError("--drop-at needs --payload > 0")
-    sim = simulate(robot, p, duration, plant, payload, step_at, p2, drop_at)
+    flags = {"duration": "--duration", "step pressures": "--step-pressures", "pressures": "--pressures",
+             "step time": "--step-at", "drop time": "--drop-at"}
+    with retold(flags, DesignError):  # the library's words for the flags
+        sim = simulate(robot, p, duration, plant, payload, step_at, p2, drop_at)
     write_csv(sim, out / "trajectory.csv")
     plot(sim, out / "trajectory.png")
     end = sim.rows[-1]

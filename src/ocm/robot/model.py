@@ -367,8 +367,10 @@ class Robot:
                         f"{self.p_min:g} Pa" if flags[n, k, 0] else
                         f"compresses an OCM below strain {seg.strain_min:g} even at pressure_max_Pa = "
                         f"{self.p_max:g} Pa")
+                pull = "tension" if flags[n, k, 0] else "compression"
                 raise RangeError(f"payload {worst[n]:g} kg is beyond what robot {self.config.name!r} can hold: "
-                                 f"segment {k + 1}'s load ({fmax[n, k]:.3g} N per column at most) {side}")
+                                 f"segment {k + 1}'s load (up to {abs(fmax[n, k]):.3g} N of {pull} per column) "
+                                 f"{side}")
 
     # ------------------------------------------------------------------ Jacobian w.r.t. pressures
     def jacobian(self, pressures, payload_kg=None, f_ext=None, m_ext=None, exact=True, fk=None):

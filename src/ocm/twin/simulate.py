@@ -53,6 +53,9 @@ def simulate(robot: str = "paper_fit", pressures=(0.0, 0.0, 0.0), duration_s: fl
         raise DesignError("simulate: step pressures need a step time")
     if drop_at_s is not None and payload_kg <= 0:
         raise DesignError("simulate: a payload drop needs a payload > 0 kg")
+    for name, t in (("step time", step_at_s), ("drop time", drop_at_s)):
+        if t is not None and not (np.isfinite(t) and 0 <= t < duration_s):
+            raise DesignError(f"simulate: {name} {t!r} s must be in [0, {duration_s:g}) s, inside the duration")
     cfg = TwinConfig(plant=plant, mismatch=mismatch or MismatchParams.none(), **config)
     for name, q in (("pressures", p), ("step pressures", p2)):
         if q.size != 3 or not np.all(np.isfinite(q)) or q.min() < cfg.limits.min_Pa or q.max() > cfg.limits.max_Pa:
