@@ -8,6 +8,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from ocm.plots.ticks import sparse_3d_ticks  # noqa: E402
+
 STYLE = {"open_loop": dict(color="tab:orange", label="open loop (OL)"),
          "closed_loop": dict(color="tab:blue", label="closed loop (CL)")}
 
@@ -174,12 +176,12 @@ def rom(path, model_xyz, measured_xyz, error, source=None):
     sc = ax.scatter(measured_xyz[:, 0] * 1e3, measured_xyz[:, 1] * 1e3, measured_xyz[:, 2] * 1e3, c=error * 1e3,
                     s=3, cmap="viridis")
     ax.set(xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)", title="measured tool points (Fig. 7A)")
-    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):  # fewer ticks: the labels of a 3-D panel crowd
-        axis.set_major_locator(plt.MaxNLocator(5))
+    sparse_3d_ticks(ax)
     fig.colorbar(sc, ax=ax, shrink=0.6, pad=0.15, label="|X - X_hat| (mm)")  # clear of the z ticks
     ax2 = fig.add_subplot(1, 2, 2)
     ax2.scatter(model_xyz[:, 0] * 1e3, model_xyz[:, 2] * 1e3, s=2, color="0.6", label="model FK (X)")
     ax2.scatter(measured_xyz[:, 0] * 1e3, measured_xyz[:, 2] * 1e3, s=2, color="tab:blue", label="measured (X_hat)")
     ax2.set(xlabel="x (mm)", ylabel="z (mm)", title="x-z projection")
-    ax2.legend(fontsize=7, markerscale=4)
+    ax2.legend(fontsize=7, markerscale=4, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=2,
+               frameon=False)  # below the panel: inside, it covered points
     _save(fig, path, source=source)

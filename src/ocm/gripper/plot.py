@@ -8,11 +8,12 @@ import numpy as np
 from ocm.gripper.grasp import Gripper
 
 
-def _legend(ax1, ax2, loc: str) -> None:
-    """One legend on ``ax1`` for the curves of ``ax1`` and of its twin ``ax2``."""
+def _legend(ax1, ax2, **where) -> None:
+    """One legend on ``ax1`` for the curves of ``ax1`` and of its twin ``ax2``; ``where``: matplotlib's
+    ``loc`` and its options."""
     h1, l1 = ax1.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
-    ax1.legend(h1 + h2, l1 + l2, fontsize=8, loc=loc)
+    ax1.legend(h1 + h2, l1 + l2, fontsize=8, **where)
 
 
 def _finger_polyline(g: Gripper, phi: float, side: float, n: int = 30):
@@ -55,7 +56,7 @@ def plot_info(g: Gripper, path, pressures=None) -> None:
     ax2 = ax1.twinx()
     ax2.plot(p_kpa, [r["phi_rad"] for r in rows], "^--", color="C3", label="bending angle (rad)")
     ax2.set_ylabel("bending angle (rad)", color="C3")
-    _legend(ax1, ax2, "center left")
+    _legend(ax1, ax2, loc="upper center", bbox_to_anchor=(0.5, -0.13), ncol=3, frameon=False)  # inside, it hid points
     ax1.set_title(f"free fingertip against pressure ({g.design.name})")
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -96,7 +97,7 @@ def plot_grasp(g: Gripper, result: dict, path, n: int = 25) -> None:
     ax2.set_ylabel(f"holdable mass at mu = {mu:g} (g)")
     ax2.axhline(m * 1e3, color="C1", lw=1, ls=":", label=f"object {m * 1e3:.4g} g")
     ax2.axvline(result["pressure_Pa"] / 1e3, color="0.5", lw=0.8, label="pressure used")
-    _legend(ax1, ax2, "upper left")
+    _legend(ax1, ax2, loc="upper left")
     ax1.set_title(f"blocked at {phi_c:.3f} rad; touch at {result['touch_pressure_Pa'] / 1e3:.2f} kPa")
     fig.savefig(path, dpi=120)
     plt.close(fig)

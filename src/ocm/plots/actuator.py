@@ -13,6 +13,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # noqa: E402
 
+from ocm.plots.ticks import sparse_3d_ticks  # noqa: E402
+
 
 def _family(ax, values, curves, label, fmt):
     """Curves coloured by a parameter, with a colour bar for it instead of a legend (a legend
@@ -90,5 +92,6 @@ def cylinder(points, facets, path, title=""):
     ax.set(xlim=(centre[0] - span, centre[0] + span), ylim=(centre[1] - span, centre[1] + span),
            zlim=(centre[2] - span, centre[2] + span), xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)", title=title)
     ax.set_box_aspect(None, zoom=0.9)
+    sparse_3d_ticks(ax)
     fig.savefig(path, dpi=120, bbox_inches="tight", pad_inches=0.25)  # the 3-D axes' z label outside the axes box
     plt.close(fig)

@@ -111,6 +111,8 @@ def plot_workspace(ws: Workspace, path, title=None):
     matplotlib.use("Agg", force=False)
     import matplotlib.pyplot as plt
 
+    from ocm.plots.ticks import sparse_3d_ticks
+
     x, y, z = (ws.position * 1e3).T
     c = np.degrees(ws.tilt)
     fig = plt.figure(figsize=(11, 8))
@@ -119,6 +121,7 @@ def plot_workspace(ws: Workspace, path, title=None):
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
+    sparse_3d_ticks(ax)
     for i, (a, b, la, lb) in enumerate([(x, y, "x", "y"), (x, z, "x", "z"), (y, z, "y", "z")]):
         axp = fig.add_subplot(2, 2, i + 2)
         axp.scatter(a, b, c=c, s=3, cmap="viridis")
@@ -126,7 +129,7 @@ def plot_workspace(ws: Workspace, path, title=None):
         axp.set_ylabel(f"{lb} (mm)")
         axp.set_aspect("equal", adjustable="datalim")
         axp.grid(alpha=0.3)
-    fig.subplots_adjust(left=0.07, right=0.84, wspace=0.45, hspace=0.3)  # the 3-D z label clear of its neighbour
+    fig.subplots_adjust(left=0.07, right=0.84, wspace=0.6, hspace=0.3)  # the 3-D z label clear of its neighbour
     fig.colorbar(sc, ax=fig.axes, shrink=0.6, label="tip tilt (deg)")
     rom = ws.rom()
     fig.suptitle(title or (f"workspace, {len(x)} pressure combinations, payload {ws.payload_kg:g} kg: "

@@ -10,6 +10,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from mpl_toolkits.mplot3d.art3d import Line3DCollection, Poly3DCollection  # noqa: E402
 
+from ocm.plots.ticks import sparse_3d_ticks  # noqa: E402
+
 
 def show_state(state, mesh, path, title: str | None = None) -> None:
     """3-D picture of a solved state: translucent facets, bars coloured by their strain
@@ -28,6 +30,7 @@ def show_state(state, mesh, path, title: str | None = None) -> None:
     ax.set(xlim=(mid[0] - span, mid[0] + span), ylim=(mid[1] - span, mid[1] + span),
            zlim=(mid[2] - span, mid[2] + span), xlabel="x (mm)", ylabel="y (mm)", zlabel="z (mm)")
     ax.set_box_aspect((1, 1, 1))
+    sparse_3d_ticks(ax)
     sm = plt.cm.ScalarMappable(norm=norm, cmap="coolwarm")
     fig.colorbar(sm, ax=ax, shrink=0.6, label="bar strain (l - l0)/l0")
     ax.set_title(title or (f"l = {state.length * 1e3:.2f} mm, P = {state.pressure / 1e3:.1f} kPa, "

@@ -98,12 +98,14 @@ def plot(sim: Simulation, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     r = sim.rows
-    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(8.5, 5.5), sharex=True)
     for j, name in enumerate("xyz"):
         start_mm = round(r[0, 1 + j] * 1e3, 1) + 0.0  # + 0.0: no "-0.0"
         ax1.plot(r[:, 0], (r[:, 1 + j] - r[0, 1 + j]) * 1e3, label=f"{name} (from {start_mm:.1f} mm)")
     ax1.set_ylabel("tool point moved, world (mm)")
-    ax1.legend(fontsize=8, loc="best")
+    # beside the panels: inside, they covered curves
+    outside = dict(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+    ax1.legend(**outside)
     ax1.set_title(f"{sim.robot}, {sim.plant} truth: open-loop response")
     for j in range(3):
         line, = ax2.plot(r[:, 0], r[:, 8 + j] * 1e-3, lw=1, label=f"P{j + 1} regulator")
@@ -111,7 +113,7 @@ def plot(sim: Simulation, path: Path) -> None:
             ax2.plot(r[:, 0], r[:, 11 + j] * 1e-3, "--", color=line.get_color(), lw=1, label=f"P{j + 1} chamber")
     ax2.set_xlabel("t (s)")
     ax2.set_ylabel("pressure (kPa)")
-    ax2.legend(fontsize=8, ncol=2, loc="best")
+    ax2.legend(**outside)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
