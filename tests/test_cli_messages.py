@@ -128,6 +128,8 @@ CASES = {
                               ["--pressures", "[0, 35000] Pa"]),
     "robot unknown": (lambda t, lut: ["robot", "fk", "--robot", "nosuch", "--pressures", "0,0,0"],
                       ["--robot: robot 'nosuch'", "neither a built-in"]),
+    "emulate rate": (lambda t, lut: ["emulate", "--model", "first-order", "--rate-hz", "0", "--duration", "1"],
+                     ["--rate-hz = 0.0 must be in 10..1000"]),
     "lut query on a text file": (lambda t, lut: ["lut", "query", _csv(t, "t.npz", "p1_Pa\n1\n"), "--strain", "0",
                                                  "--pressure", "0"], ["not a .npz file", "ocm lut build"]),
 }
@@ -194,7 +196,7 @@ def test_experiment_metrics_on_screen_carry_the_unit_shown():
     assert shown("rmse_open_loop_m", 0.0052) == "rmse_open_loop = 5.2 mm"
     assert shown("orientation_rmse_closed_loop_rad", 0.0076) == "orientation_rmse_closed_loop = 0.0076 rad"
     assert shown("mean_rise_time_open_loop_s", 1.25) == "mean_rise_time_open_loop = 1.25 s"
-    assert shown("rmse_position_pct", 2.02) == "rmse_position = 2.02 %"
+    assert shown("rmse_position_pct", 2.02) == "rmse_position (relative) = 2.02 %"  # beside rmse_position in mm
     assert shown("deadline_misses_open_loop", 3) is None
 
 

@@ -356,6 +356,7 @@ def test_best_writes_a_design_and_robot_the_other_commands_accept(two_workers, t
     assert r.exit_code == 0, r.output
     assert r.output.startswith("point 0: tool_mass_kg = 0, d_m = 0.05; theta_max_rad = ")
     row = runner.read_results(out)[0].to_pylist()[0]
+    assert '_point0"' in (tmp_path / "best_robot.toml").read_text().split("name = ", 1)[1].split("\n", 1)[0]
     # the robot file, fed back to `ocm robot workspace`, gives the row's figures
     r = CliRunner().invoke(cli, ["robot", "workspace", "--robot", str(tmp_path / "best_robot.toml"), "--out",
                                  str(tmp_path / "ws"), "--step", "15000", "--no-plot"])

@@ -64,7 +64,8 @@ def shown(key: str, value) -> str | None:
     unit shown (lengths in mm): ``rmse_open_loop_m`` 0.0052 -> ``rmse_open_loop = 5.200 mm``."""
     for suffix, (factor, unit) in DISPLAY.items():
         if key.endswith(suffix) and isinstance(value, float):
-            return f"{key[:-len(suffix)]} = {value * factor:.4g} {unit}"
+            relative = " (relative)" if suffix == "_pct" else ""  # beside the same metric in mm or N
+            return f"{key[:-len(suffix)]}{relative} = {value * factor:.4g} {unit}"
     return None
 
 
@@ -151,6 +152,8 @@ def all_cmd(out, seed, quick, plant):
             if name == "pick_place":
                 parts = [f"mean step error {k.replace('_', ' ')} = {m[k]['mean_position_error_m'] * 1e3:.2f} mm, "
                          f"grasp {'held' if m[k]['grasp_success'] else 'failed'}" for k in ("open_loop", "closed_loop")]
+            elif name == "ocm":
+                parts = [shown(k, m[k]) for k in ("force_error_pct", "moment_error_pct")]
             elif name == "max_load":
                 parts = [f"{m['max_payload_at_deepest_N']:.1f} N lifted at {-min(m['vacuum_Pa']) / 1e3:g} kPa "
                          f"(Table 3: {m['paper_table3_payload_N']:g} N)"]

@@ -17,7 +17,7 @@ import numpy as np
 from ocm.cli.experiment import PLANT
 from ocm.cli.out import out_dir
 from ocm.cli.values import SEED
-from ocm.errors import DesignError, SafetyError
+from ocm.errors import DesignError, SafetyError, retold
 
 #: Hardware bring-up experiments built into `ocm run` (open loop, pressure only).
 BUILTIN_EXPERIMENTS = ("hold", "sine")
@@ -86,8 +86,11 @@ def emulate(kind, seed, robot, n, rate, imu_rate, baud, imu_baud, imu_mode, vers
         raise DesignError(f"--duration {duration:g}: must be a finite number of seconds > 0 "
                           "(or left out: until Ctrl-C)")
     model, hall = _make_model(kind, seed, n, robot, plant)
-    em = Emulator(model, sample_rate_Hz=rate, imu_rate_Hz=imu_rate, board_baud=baud, imu_baud=imu_baud,
-                  imu_mode=imu_mode, version=version, link_dir=link_dir, seed=seed)
+    flags = {"sample_rate_Hz": "--rate-hz", "imu_rate_Hz": "--imu-rate-hz", "board_baud": "--baud",
+             "imu_baud": "--imu-baud"}
+    with retold(flags, DesignError):  # the emulator's argument names, told as the flags
+        em = Emulator(model, sample_rate_Hz=rate, imu_rate_Hz=imu_rate, board_baud=baud, imu_baud=imu_baud,
+                      imu_mode=imu_mode, version=version, link_dir=link_dir, seed=seed)
     stop = threading.Event()
 
     def on_signal(signum, frame):  # noqa: ARG001

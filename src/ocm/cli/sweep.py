@@ -121,6 +121,9 @@ def best_cmd(results, expr, maximize, minimize, out):
     sweep = runner.sweep_of(meta)
     point = sweep.points[row["point"]]
     design = sweep.design_of(point)
+    label = f"{meta.get('spec', {}).get('name') or 'sweep'}_point{point.index}"  # the base's name would hide the change
+    if design is not sweep.design:
+        design = design.replace(name=f"{design.name}_{label}")
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(design_to_toml(design))
     column = maximize or minimize
@@ -129,6 +132,7 @@ def best_cmd(results, expr, maximize, minimize, out):
     click.echo(f"wrote {out} (design {design.name!r})")
     if any(k in SEGMENT_KEYS + ROBOT_KEYS for k in point.values):
         data = sweep.robot_data(point)
+        data["name"] = f"{data['name']}_{label}"
         for seg in data["segments"]:
             seg["design"] = out.name  # relative to the robot file
         robot_out = out.with_name(out.stem + "_robot.toml")
