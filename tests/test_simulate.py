@@ -32,6 +32,6 @@ def test_simulate_writes_the_trajectory_and_ends_at_the_static_pose_after_the_st
 
 def test_simulate_refuses_bad_pressures_naming_the_flag(tmp_path):
     r = CliRunner().invoke(cli, ["simulate", "--pressures", "1000,2000", "--out", str(tmp_path)])
-    assert r.exit_code != 0 and "--pressures" in r.output and "three pressures" in r.output
+    assert r.exit_code != 0 and "--pressures" in r.output and "expected 3 comma-separated numbers" in r.output
     r = CliRunner().invoke(cli, ["simulate", "--pressures", "90000,0,0", "--duration", "0.1", "--out", str(tmp_path)])
     assert isinstance(r.exception, DesignError) and "twin's limits" in str(r.exception)

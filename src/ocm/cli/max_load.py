@@ -8,13 +8,7 @@ from pathlib import Path
 import click
 
 from ocm.cli.out import out_dir
-
-
-def _levels(text: str, flag: str) -> list[float]:
-    try:
-        return [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise click.BadParameter(f"{text!r}: expected comma-separated numbers", param_hint=flag) from None
+from ocm.cli.values import floats
 
 
 @click.command("max-load")
@@ -38,7 +32,7 @@ def max_load_cmd(robot, vacuum, regulator_min, stroke, out, as_json):
     from ocm.errors import RangeError
     from ocm.experiments.max_load import run_max_load
 
-    levels = _levels(vacuum, "--vacuum")
+    levels = floats(vacuum, "--vacuum")
     if not levels or any(not (v == v and v > 0) for v in levels):
         raise click.BadParameter(f"{vacuum!r}: vacuum levels must be positive (Pa below atmosphere)",
                                  param_hint="--vacuum")

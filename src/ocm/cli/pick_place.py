@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ocm.cli.out import out_dir
-from ocm.cli.values import SEED
+from ocm.cli.values import SEED, floats
 
 
 @click.command("pick-place")
@@ -58,12 +58,7 @@ def pick_place_cmd(robot, seed, step_s, obj, mass, friction, object_at, out, ser
                                  param_hint="--object")
     at = None
     if object_at is not None:
-        try:
-            at = [float(v) for v in object_at.split(",")]
-        except ValueError:
-            at = []
-        if len(at) != 3:
-            raise click.BadParameter(f"{object_at!r}: expected X,Y,Z in m", param_hint="--object-at")
+        at = floats(object_at, "--object-at", 3)
     try:
         m = run_experiment_pick_place(out, robot, seed, step_s, diameter=diameter, mass=mass, mu=friction,
                                       object_position=at, serial=serial)

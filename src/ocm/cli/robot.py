@@ -12,7 +12,7 @@ import click
 import numpy as np
 
 from ocm.cli.out import made_file, out_dir, out_file
-from ocm.cli.values import NonNegative, Positive
+from ocm.cli.values import NonNegative, Positive, floats
 from ocm.compiling import interpret
 
 robot_option = click.option(
@@ -27,18 +27,6 @@ payload_option = click.option(
 #: the most pressure levels per channel of `ocm robot workspace` (100^3 = a million FK points)
 MAX_LEVELS = 100
 json_option = click.option("--json", "as_json", is_flag=True, help="Print one JSON object (SI units).")
-
-
-def _floats(text: str, n: int | None, what: str):
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise click.BadParameter(f"{what}: expected comma-separated numbers, got {text!r}") from None
-    if n is not None and len(values) != n:
-        raise click.BadParameter(f"{what}: expected {n} comma-separated numbers, got {len(values)}")
-    if not all(np.isfinite(values)):
-        raise click.BadParameter(f"{what}: {text!r}: every value must be a finite number (no nan or inf)")
-    return np.array(values)
 
 
 def _robot(src):
@@ -197,7 +185,7 @@ def fk_cmd(pressures, pressures_file, out, robot_src, payload, saturate, as_json
         return _fk_batch(robot, pressures_file, out, payload, saturate)
     if out is not None:
         raise click.UsageError("--out goes with --pressures-file (the batch form)")
-    P = _floats(pressures, 3 * robot.K, "--pressures")
+    P = np.array(floats(pressures, "--pressures", 3 * robot.K))
     with interpret():  # one point: the kernels' Python source, no numba start-up
         r = robot.fk(P, payload_kg=payload, saturate=saturate)
     _report(robot, r, P, {"iterations": int(r.iterations), "saturated": bool(r.saturated)}, as_json)
@@ -256,7 +244,7 @@ def ik_cmd(target, targets_file, out, robot_src, payload, as_json):
         return _ik_batch(robot, targets_file, out, payload)
     if out is not None:
         raise click.UsageError("--out goes with --targets (the batch form)")
-    x = _floats(target, 3, "--target")
+    x = np.array(floats(target, "--target", 3))
     # one target of one segment (closed form): the kernels' Python source, no numba start-up; several
     # segments: compiled, since a missed descent restarts from a grid of 5**(3K) pressures (minutes in Python)
     with interpret() if robot.K == 1 else contextlib.nullcontext():

@@ -6,18 +6,7 @@ from pathlib import Path
 
 import click
 
-from ocm.cli.values import NonNegative
-
-
-def _pressures(text: str, flag: str):
-    try:
-        vals = [float(x) for x in text.split(",")]
-    except ValueError:
-        raise click.BadParameter(f"{text!r}: three numbers in Pa separated by commas, e.g. 15000,5000,0",
-                                 param_hint=flag) from None
-    if len(vals) != 3:
-        raise click.BadParameter(f"{text!r}: three pressures (Pa) are needed, got {len(vals)}", param_hint=flag)
-    return vals
+from ocm.cli.values import NonNegative, floats
 
 
 @click.command("simulate")
@@ -42,8 +31,8 @@ def command(plant, pressures, payload, duration, step_at, step_pressures, drop_a
     from ocm.errors import DesignError, retold
     from ocm.twin.simulate import plot, simulate, write_csv
 
-    p = _pressures(pressures, "--pressures")
-    p2 = None if step_pressures is None else _pressures(step_pressures, "--step-pressures")
+    p = floats(pressures, "--pressures", 3)
+    p2 = None if step_pressures is None else floats(step_pressures, "--step-pressures", 3)
     if (step_at is None) != (p2 is None):
         raise click.UsageError("--step-at and --step-pressures go together")
     if drop_at is not None and payload <= 0:

@@ -12,20 +12,11 @@ import numpy as np
 from tqdm import tqdm
 
 from ocm.cli.out import made_dir, made_file, out_dir, out_file
+from ocm.cli.values import floats
 from ocm.design import load_design
 from ocm.errors import RangeError
 from ocm.stack import Stack
 from ocm.stack.plot import show_state
-
-
-def _floats(text: str, what: str) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",") if v.strip()]
-    except ValueError:
-        raise RangeError(f"{what} {text!r}: expected a comma-separated list of numbers") from None
-    if not values:
-        raise RangeError(f"{what} {text!r}: empty list")
-    return values
 
 
 def _range(text: str, what: str, example: str) -> np.ndarray:
@@ -94,7 +85,7 @@ def solve_cmd(design_src, ring_creases, ends, rings, pressures, lengths, out):
     """
     st = _stack(design_src, ring_creases, ends, rings)
     d = st.design
-    P = _floats(pressures, "--pressures")
+    P = floats(pressures, "--pressures")
     if lengths is None:
         lo, hi = d.l0_m * (1 + d.strain_min), d.l0_m * (1 + d.strain_max)
         L = np.linspace(lo, hi, int(np.ceil((hi - lo) / 1e-3 - 1e-9)) + 1)
@@ -144,7 +135,7 @@ def bend_cmd(design_src, ring_creases, ends, rings, length, pressures, phis, out
     st = _stack(design_src, ring_creases, ends, rings)
     length = st.design.l0_m if length is None else length
     st.check_length(length)
-    P = _floats(pressures, "--pressures")
+    P = floats(pressures, "--pressures")
     angles = np.linspace(0.0, 0.5 * st.phi_max(length), 11) if phis is None else _range(phis, "--phis", "0:0.8:9 (rad)")
     made_dir(out)
     t0 = time.perf_counter()

@@ -11,19 +11,8 @@ import time
 import click
 
 from ocm.cli.robot import payload_option
+from ocm.cli.values import floats
 from ocm.errors import OcmError
-
-
-def _pressures(text: str, n: int) -> list[float]:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise click.BadParameter(f"expected comma-separated numbers (Pa), got {text!r}",
-                                 param_hint="--pressures") from None
-    if len(values) != n:
-        raise click.BadParameter(f"expected {n} comma-separated pressures (Pa), got {len(values)}",
-                                 param_hint="--pressures")
-    return values
 
 
 @click.command("view")
@@ -72,7 +61,7 @@ def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_
     except OcmError as exc:  # a file that does not load: say so against the flag
         raise click.BadParameter(str(exc), param_hint="--robot") from None
     n = 3 * robot.K
-    P = _pressures(pressures, n) if pressures else [robot.p_min] * n
+    P = floats(pressures, "--pressures", n) if pressures else [robot.p_min] * n
     if pressures:
         try:
             robot.check_pressures(P)
