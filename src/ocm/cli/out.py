@@ -1,6 +1,7 @@
 """One meaning of ``--out`` for every command.
 
-A command that writes one file takes ``--out FILE``: that file (its folder is created). A command
+A command that writes one file takes ``--out FILE``: that file (its folder is created), whose name
+ends in the suffix of what it writes (.png, .csv, .npz, .toml). A command
 that writes several takes ``--out DIR``: a folder, created if missing, that receives its files
 directly (``ocm report --out DIR`` reads the metrics that ``ocm experiment NAME --out DIR`` wrote
 there). Given the other kind, the command stops before running and says which kind it wants.
