@@ -43,13 +43,13 @@ SEED = click.IntRange(min=0)
 def floats(text: str, flag: str, n: int | None = None) -> list[float]:
     """The comma-separated numbers of option ``flag`` (``n`` of them if given), every one finite;
     else a BadParameter naming the flag. An empty item ("1,,2", "1,") is an error, not skipped."""
-    items = text.split(",")
-    try:
-        values = [float(v) for v in items]
-    except ValueError:
-        bad = next(v for v in items if not _is_number(v))
-        raise click.BadParameter(f"{text!r}: {bad.strip()!r} is not a number (expected {n or 'some'} "
-                                 "comma-separated numbers)", param_hint=flag) from None
+    values = []
+    for item in text.split(","):
+        try:
+            values.append(float(item))
+        except ValueError:
+            raise click.BadParameter(f"{text!r}: {item.strip()!r} is not a number (expected {n or 'some'} "
+                                     "comma-separated numbers)", param_hint=flag) from None
     if n is not None and len(values) != n:
         raise click.BadParameter(f"{text!r}: expected {n} comma-separated numbers, got {len(values)}",
                                  param_hint=flag)
@@ -57,10 +57,3 @@ def floats(text: str, flag: str, n: int | None = None) -> list[float]:
         raise click.BadParameter(f"{text!r}: every value must be a finite number (no nan or inf)", param_hint=flag)
     return values
 
-
-def _is_number(text: str) -> bool:
-    try:
-        float(text)
-    except ValueError:
-        return False
-    return True
