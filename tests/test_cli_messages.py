@@ -136,6 +136,10 @@ CASES = {
                         ["--vacuum", "'' is not a number", "comma-separated numbers"]),
     "object-at nan": (lambda t, lut: ["experiment", "pick-place", "--object-at", "nan,0,-0.5", "--out", t],
                       ["--object-at", "every value must be a finite number"]),
+    "negative step": (lambda t, lut: ["robot", "workspace", "--out", t, "--step", "-1"],
+                      ["--step", "must be a finite number > 0 Pa"]),
+    "still not a png": (lambda t, lut: ["view", "--export", t / "v.html", "--still", t / "v.txt"],
+                        ["--still", "must end in .png"]),
     "lut query on a text file": (lambda t, lut: ["lut", "query", _csv(t, "t.npz", "p1_Pa\n1\n"), "--strain", "0",
                                                  "--pressure", "0"], ["not a .npz file", "ocm lut build"]),
 }
@@ -239,6 +243,11 @@ def test_json_outputs_carry_units_in_their_keys(monkeypatch, capsys):
     assert keys_without_units(g) == [] and g["ki_per_s"] == [1.0, 2.0, 3.0]
     assert g["max_correction"] == {"S_m": 0.03, "ux_rad": 0.4, "uy_rad": 0.4}
     assert keys_without_units({"gains": {"ki": [1.0]}, "target_su": [0.2, 0.0, 0.1]}) == ["gains.ki", "target_su"]
+
+
+def test_a_refused_still_leaves_no_page(monkeypatch, capsys, tmp_path):
+    code, _ = ocm(monkeypatch, capsys, "view", "--export", tmp_path / "v.html", "--still", tmp_path / "v.txt")
+    assert code == 2 and not (tmp_path / "v.html").exists()
 
 
 def test_the_cli_keeps_the_callers_blas_and_plugin_settings(monkeypatch, capsys):

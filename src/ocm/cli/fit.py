@@ -76,7 +76,8 @@ def bending_cmd(data, design_src, out, inner, loss):
 
 @command.command("hall")
 @click.argument("data", type=click.Path(dir_okay=False))
-@_out
+@out_file("hall.toml", required=True,
+          help="TOML file to write: a [hall] table with the polynomial, its voltage range and the residuals.")
 @click.option("--degree", type=click.IntRange(min=1), default=1, show_default=True,
               help="Polynomial degree of length(voltage), >= 1.")
 @click.option("--loss", type=click.Choice(["linear", "soft_l1", "huber", "cauchy", "arctan"]), default="linear",

@@ -30,9 +30,12 @@ class Positive(NonNegative):
     """A finite number > 0."""
 
     def convert(self, value, param, ctx):
-        x = super().convert(value, param, ctx)
-        if x == 0:
-            self.fail(f"{value}: must be > 0{' ' + self.unit if self.unit else ''}", param, ctx)
+        try:
+            x = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not (math.isfinite(x) and x > 0):
+            self.fail(f"{value}: must be a finite number > 0{' ' + self.unit if self.unit else ''}", param, ctx)
         return x
 
 

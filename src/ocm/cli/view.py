@@ -54,6 +54,8 @@ def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_
 
     if still_file and not export_file:
         raise click.UsageError("--still goes with --export FILE.html (it is a picture of that file)")
+    if still_file and not str(still_file).lower().endswith(".png"):  # before anything is written
+        raise click.BadParameter(f"{still_file}: the file name must end in .png", param_hint="--still")
     if ocm_design is not None:
         return _ocm(ocm_design, export_file, still_file, host, port, duration)
     try:
