@@ -33,7 +33,7 @@ def max_load_cmd(robot, vacuum, regulator_min, stroke, out, as_json):
     from ocm.experiments.max_load import run_max_load
 
     levels = floats(vacuum, "--vacuum")
-    if not levels or any(not (v == v and v > 0) for v in levels):
+    if any(v <= 0 for v in levels):  # floats: at least one, every one finite
         raise click.BadParameter(f"{vacuum!r}: vacuum levels must be positive (Pa below atmosphere)",
                                  param_hint="--vacuum")
     if not (regulator_min == regulator_min and -101_325.0 <= regulator_min <= 0):

@@ -12,31 +12,32 @@ class NonNegative(click.ParamType):
     """A finite number >= 0 (``unit``: shown in the error, e.g. "kg")."""
 
     name = "number"
+    bound = ">= 0"  # what the error says is allowed
 
     def __init__(self, unit: str = ""):
         self.unit = unit
+
+    def allows(self, x: float) -> bool:
+        return x >= 0
 
     def convert(self, value, param, ctx):
         try:
             x = float(value)
         except (TypeError, ValueError):
             self.fail(f"{value!r} is not a number", param, ctx)
-        if not (math.isfinite(x) and x >= 0):
-            self.fail(f"{value}: must be a finite number >= 0{' ' + self.unit if self.unit else ''}", param, ctx)
+        if not (math.isfinite(x) and self.allows(x)):
+            self.fail(f"{value}: must be a finite number {self.bound}{' ' + self.unit if self.unit else ''}",
+                      param, ctx)
         return x
 
 
 class Positive(NonNegative):
     """A finite number > 0."""
 
-    def convert(self, value, param, ctx):
-        try:
-            x = float(value)
-        except (TypeError, ValueError):
-            self.fail(f"{value!r} is not a number", param, ctx)
-        if not (math.isfinite(x) and x > 0):
-            self.fail(f"{value}: must be a finite number > 0{' ' + self.unit if self.unit else ''}", param, ctx)
-        return x
+    bound = "> 0"
+
+    def allows(self, x: float) -> bool:
+        return x > 0
 
 
 #: A random seed: an integer >= 0 (numpy's generators refuse a negative one).
@@ -59,4 +60,3 @@ def floats(text: str, flag: str, n: int | None = None) -> list[float]:
     if not all(math.isfinite(v) for v in values):
         raise click.BadParameter(f"{text!r}: every value must be a finite number (no nan or inf)", param_hint=flag)
     return values
-

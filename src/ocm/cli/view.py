@@ -10,6 +10,7 @@ import time
 
 import click
 
+from ocm.cli.out import OutPath
 from ocm.cli.robot import payload_option
 from ocm.cli.values import floats
 from ocm.errors import OcmError
@@ -35,7 +36,7 @@ from ocm.errors import OcmError
               help="Show the workspace cloud (a pressure sweep) from the start.")
 @click.option("--export", "export_file", default=None, type=click.Path(dir_okay=False), metavar="FILE.html",
               help="Write a self-contained HTML file (no server, no network) and exit.")
-@click.option("--still", "still_file", default=None, type=click.Path(dir_okay=False), metavar="FILE.png",
+@click.option("--still", "still_file", default=None, type=OutPath("file", "view.png"), metavar="FILE.png",
               help="With --export: also a still image of the exported page (headless chromium).")
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to bind the server to (the default serves this machine only).")
@@ -54,8 +55,6 @@ def command(robot_src, pressures, payload, log_dir, ocm_design, live_port, with_
 
     if still_file and not export_file:
         raise click.UsageError("--still goes with --export FILE.html (it is a picture of that file)")
-    if still_file and not str(still_file).lower().endswith(".png"):  # before anything is written
-        raise click.BadParameter(f"{still_file}: the file name must end in .png", param_hint="--still")
     if ocm_design is not None:
         return _ocm(ocm_design, export_file, still_file, host, port, duration)
     try:
