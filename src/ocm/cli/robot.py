@@ -30,7 +30,7 @@ json_option = click.option("--json", "as_json", is_flag=True, help="Print one JS
 
 
 def _robot(src):
-    """The robot of ``--robot`` (a DesignError of its file or name says --robot)."""
+    """The robot of ``--robot`` (a file or name that does not load is a bad --robot, as in `ocm view`)."""
     from ocm.errors import DesignError
     from ocm.lut import default_lut
     from ocm.robot.config import load_robot
@@ -39,7 +39,7 @@ def _robot(src):
     try:
         config = load_robot(src)
     except DesignError as exc:
-        raise DesignError(f"--robot: {exc.message}", remedy=exc.remedy) from None
+        raise click.BadParameter(str(exc), param_hint="--robot") from None
     return Robot(config, lut=default_lut)
 
 
